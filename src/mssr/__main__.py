@@ -1,0 +1,5 @@
+"""``python -m mssr``: the same as the ``mssr`` command."""
+
+from mssr.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of the ``mssr`` command, one module each (see :mod:`mssr.cli`)."""

@@ -1,0 +1,1 @@
+"""Sensor fusion: the paper's EKF (numba kernels and typed wrappers), noise models, runners."""

@@ -1,0 +1,1 @@
+"""Differential-drive kinematics: wheel geometry and the odometry integrator."""

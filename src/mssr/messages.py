@@ -1,0 +1,403 @@
+"""Message types, shaped after ROS 2 messages.
+
+All messages are frozen dataclasses. Units are SI (metres, seconds, radians); frames follow
+ROS REP-103 (x forward, y left, z up; yaw counter-clockwise from east, ENU for geographic
+frames); invalid ranges follow REP-117 (NaN erroneous, +inf no return, -inf too close).
+
+Arrays inside a message are made read-only when the message is built, so a message really
+is immutable; take a copy (``np.array(msg.ranges)``) to modify values. Covariances are
+``(n, n)`` float64 arrays.
+
+ROS 2 counterparts:
+
+=================  ===================================
+mssr               ROS 2
+=================  ===================================
+Header             std_msgs/Header
+LaserScan          sensor_msgs/LaserScan
+PointCloud         sensor_msgs/PointCloud2 (xyz only)
+Range              sensor_msgs/Range
+NavSatStatus       sensor_msgs/NavSatStatus
+NavSatFix          sensor_msgs/NavSatFix
+Heading            (compass yaw with variance)
+WheelTicks         (raw encoder counters)
+Pose2D             geometry_msgs/PoseWithCovariance (planar)
+Image              sensor_msgs/Image
+=================  ===================================
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from mssr.errors import ConfigurationError
+
+__all__ = [
+    "CovarianceType",
+    "Header",
+    "Heading",
+    "Image",
+    "LaserScan",
+    "NavSatFix",
+    "NavSatService",
+    "NavSatStatus",
+    "PointCloud",
+    "Pose2D",
+    "RadiationType",
+    "Range",
+    "WheelTicks",
+    "now_ns",
+]
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def now_ns() -> int:
+    """Current time from ``time.monotonic_ns()``, in integer nanoseconds."""
+    return time.monotonic_ns()
+
+
+def _frozen_array(value: Any, dtype: Any, name: str, ndim: int | None = None) -> np.ndarray:
+    arr = np.array(value, dtype=dtype, copy=True, order="C")
+    if ndim is not None and arr.ndim != ndim:
+        raise ConfigurationError(f"{name} must have {ndim} dimension(s), got shape {arr.shape}")
+    arr.setflags(write=False)
+    return arr
+
+
+def _covariance(value: Any, n: int, name: str) -> FloatArray:
+    arr = _frozen_array(value, np.float64, name)
+    if arr.shape != (n, n):
+        raise ConfigurationError(f"{name} must have shape ({n}, {n}), got {arr.shape}")
+    return arr
+
+
+def _set(obj: object, name: str, value: object) -> None:
+    object.__setattr__(obj, name, value)
+
+
+@dataclass(frozen=True, slots=True)
+class Header:
+    """Time stamp and coordinate frame of a measurement.
+
+    Attributes:
+        stamp_ns: acquisition time in integer nanoseconds. From ``time.monotonic_ns()``
+            unless the device reports its own time (then the driver documents the clock).
+        frame_id: the coordinate frame the data is expressed in, e.g. ``"laser"``.
+    """
+
+    stamp_ns: int
+    frame_id: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.stamp_ns, int) or isinstance(self.stamp_ns, bool):
+            raise ConfigurationError(f"stamp_ns must be an int, got {self.stamp_ns!r}")
+
+    @classmethod
+    def now(cls, frame_id: str = "") -> Header:
+        """A header stamped with ``time.monotonic_ns()``."""
+        return cls(now_ns(), frame_id)
+
+    @property
+    def stamp(self) -> float:
+        """The stamp in seconds (float)."""
+        return self.stamp_ns * 1e-9
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class LaserScan:
+    """One planar laser scan (sensor_msgs/LaserScan).
+
+    Angles in radians in the sensor frame, 0 straight ahead, counter-clockwise positive.
+    Ranges in metres: NaN for an erroneous or dazzled reading, +inf for no return (REP-117).
+
+    Attributes:
+        header: stamp and frame.
+        angle_min: angle of the first range, rad.
+        angle_max: angle of the last range, rad.
+        angle_increment: angular step between ranges, rad.
+        time_increment: time between measurements, s.
+        scan_time: time between scans, s.
+        range_min: minimum valid range, m.
+        range_max: maximum valid range, m.
+        ranges: (N,) float32 ranges, m.
+        intensities: (N,) float32 intensities (empty when the device gives none).
+        flags: (N,) uint8 per-beam device flags (for the SICK LMS: bit 0 field A,
+            bit 1 field B, bit 2 field C / dazzle); empty when the device gives none.
+    """
+
+    header: Header
+    angle_min: float
+    angle_max: float
+    angle_increment: float
+    time_increment: float
+    scan_time: float
+    range_min: float
+    range_max: float
+    ranges: npt.NDArray[np.float32]
+    intensities: npt.NDArray[np.float32] = field(
+        default_factory=lambda: np.zeros(0, dtype=np.float32)
+    )
+    flags: npt.NDArray[np.uint8] = field(default_factory=lambda: np.zeros(0, dtype=np.uint8))
+
+    def __post_init__(self) -> None:
+        ranges = _frozen_array(self.ranges, np.float32, "ranges", ndim=1)
+        intensities = _frozen_array(self.intensities, np.float32, "intensities", ndim=1)
+        flags = _frozen_array(self.flags, np.uint8, "flags", ndim=1)
+        n = ranges.shape[0]
+        for name, arr in (("intensities", intensities), ("flags", flags)):
+            if arr.shape[0] not in (0, n):
+                raise ConfigurationError(
+                    f"{name} has {arr.shape[0]} values but ranges has {n}"
+                )
+        if not self.angle_increment or not math.isfinite(self.angle_increment):
+            raise ConfigurationError(
+                f"angle_increment must be finite and non-zero, got {self.angle_increment!r}"
+            )
+        _set(self, "ranges", ranges)
+        _set(self, "intensities", intensities)
+        _set(self, "flags", flags)
+
+    @property
+    def angles(self) -> FloatArray:
+        """The angle of every range, rad."""
+        n = self.ranges.shape[0]
+        return self.angle_min + self.angle_increment * np.arange(n, dtype=np.float64)
+
+    def __len__(self) -> int:
+        return int(self.ranges.shape[0])
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PointCloud:
+    """A set of 3D points (sensor_msgs/PointCloud2 with x, y, z fields only).
+
+    Attributes:
+        header: stamp and frame.
+        points: (N, 3) float32 coordinates in metres.
+    """
+
+    header: Header
+    points: npt.NDArray[np.float32]
+
+    def __post_init__(self) -> None:
+        pts = _frozen_array(self.points, np.float32, "points")
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ConfigurationError(f"points must have shape (N, 3), got {pts.shape}")
+        _set(self, "points", pts)
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+
+class RadiationType(IntEnum):
+    """sensor_msgs/Range radiation types."""
+
+    ULTRASOUND = 0
+    INFRARED = 1
+
+
+@dataclass(frozen=True, slots=True)
+class Range:
+    """One range reading of a single-beam ranger (sensor_msgs/Range).
+
+    Attributes:
+        header: stamp and frame (the ranger's own frame).
+        radiation_type: ULTRASOUND or INFRARED.
+        field_of_view: full cone angle, rad.
+        min_range: minimum valid range, m.
+        max_range: maximum valid range, m.
+        range: the reading, m; +inf no object, -inf too close, NaN erroneous (REP-117).
+        valid: True when ``min_range <= range <= max_range``.
+    """
+
+    header: Header
+    radiation_type: RadiationType
+    field_of_view: float
+    min_range: float
+    max_range: float
+    range: float
+
+    @property
+    def valid(self) -> bool:
+        """True when the reading lies within [min_range, max_range]."""
+        return bool(self.min_range <= self.range <= self.max_range)
+
+
+class NavSatStatus(IntEnum):
+    """sensor_msgs/NavSatStatus status values."""
+
+    STATUS_NO_FIX = -1
+    STATUS_FIX = 0
+    STATUS_SBAS_FIX = 1
+    STATUS_GBAS_FIX = 2
+
+
+class NavSatService(IntEnum):
+    """sensor_msgs/NavSatStatus service bits."""
+
+    SERVICE_GPS = 1
+    SERVICE_GLONASS = 2
+    SERVICE_COMPASS = 4
+    SERVICE_GALILEO = 8
+
+
+class CovarianceType(IntEnum):
+    """sensor_msgs/NavSatFix position covariance types."""
+
+    COVARIANCE_TYPE_UNKNOWN = 0
+    COVARIANCE_TYPE_APPROXIMATED = 1
+    COVARIANCE_TYPE_DIAGONAL_KNOWN = 2
+    COVARIANCE_TYPE_KNOWN = 3
+
+
+def _nan_cov3() -> FloatArray:
+    return np.zeros((3, 3))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class NavSatFix:
+    """A satellite navigation fix (sensor_msgs/NavSatFix).
+
+    Attributes:
+        header: stamp and frame (``"gps"``).
+        status: fix status; with STATUS_NO_FIX, latitude/longitude/altitude are NaN.
+        service: bitmask of NavSatService values.
+        latitude: WGS84 latitude, degrees, north positive.
+        longitude: WGS84 longitude, degrees, east positive.
+        altitude: height above the WGS84 ellipsoid, m (NaN when unknown).
+        position_covariance: (3, 3) ENU covariance, m^2.
+        position_covariance_type: how the covariance was obtained.
+    """
+
+    header: Header
+    status: NavSatStatus
+    latitude: float
+    longitude: float
+    altitude: float
+    position_covariance: FloatArray = field(default_factory=_nan_cov3)
+    position_covariance_type: CovarianceType = CovarianceType.COVARIANCE_TYPE_UNKNOWN
+    service: int = NavSatService.SERVICE_GPS
+
+    def __post_init__(self) -> None:
+        _set(
+            self,
+            "position_covariance",
+            _covariance(self.position_covariance, 3, "position_covariance"),
+        )
+
+    @property
+    def has_fix(self) -> bool:
+        """True when the status is a fix and the position is finite."""
+        return self.status != NavSatStatus.STATUS_NO_FIX and math.isfinite(self.latitude)
+
+
+@dataclass(frozen=True, slots=True)
+class Heading:
+    """A heading measurement in REP-103 yaw.
+
+    Attributes:
+        header: stamp and frame.
+        yaw: counter-clockwise from east, rad, wrapped into (-pi, pi].
+        variance: variance of yaw, rad^2.
+    """
+
+    header: Header
+    yaw: float
+    variance: float
+
+
+@dataclass(frozen=True, slots=True)
+class WheelTicks:
+    """Raw wheel encoder counters as the hardware reports them.
+
+    Attributes:
+        header: stamp and frame (``"base_link"``).
+        left: left wheel counter, ticks (raw, may wrap).
+        right: right wheel counter, ticks (raw, may wrap).
+        bits: counter width in bits (16 or 32), so consumers unwrap correctly.
+    """
+
+    header: Header
+    left: int
+    right: int
+    bits: int = 32
+
+    def __post_init__(self) -> None:
+        if self.bits not in (16, 32, 64):
+            raise ConfigurationError(f"bits must be 16, 32 or 64, got {self.bits!r}")
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Pose2D:
+    """A planar pose with covariance (geometry_msgs/PoseWithCovariance, planar).
+
+    Attributes:
+        header: stamp and frame (``"odom"`` or ``"map"``).
+        x: m.
+        y: m.
+        theta: yaw, rad, counter-clockwise.
+        covariance: (3, 3) covariance of (x, y, theta), in m^2, m*rad, rad^2.
+    """
+
+    header: Header
+    x: float
+    y: float
+    theta: float
+    covariance: FloatArray = field(default_factory=lambda: np.zeros((3, 3)))
+
+    def __post_init__(self) -> None:
+        _set(self, "covariance", _covariance(self.covariance, 3, "covariance"))
+
+    def as_array(self) -> FloatArray:
+        """``[x, y, theta]`` as a float64 array."""
+        return np.array([self.x, self.y, self.theta], dtype=np.float64)
+
+
+_CHANNELS = {"mono8": 1, "mono16": 1, "bgr8": 3, "rgb8": 3, "bgra8": 4, "rgba8": 4}
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Image:
+    """A camera image (sensor_msgs/Image).
+
+    Attributes:
+        header: stamp and frame.
+        data: (H, W) or (H, W, C) array, row-major, read-only.
+        encoding: ``"bgr8"`` (OpenCV's order), ``"rgb8"``, ``"mono8"``, ``"mono16"``, ...
+    """
+
+    header: Header
+    data: np.ndarray
+    encoding: str = "bgr8"
+
+    def __post_init__(self) -> None:
+        if self.encoding not in _CHANNELS:
+            raise ConfigurationError(
+                f"unknown encoding {self.encoding!r}; expected one of {sorted(_CHANNELS)}"
+            )
+        arr = np.array(self.data, copy=True, order="C")
+        channels = 1 if arr.ndim == 2 else (arr.shape[2] if arr.ndim == 3 else -1)
+        if channels != _CHANNELS[self.encoding]:
+            raise ConfigurationError(
+                f"image of shape {arr.shape} does not match encoding {self.encoding!r}"
+            )
+        arr.setflags(write=False)
+        _set(self, "data", arr)
+
+    @property
+    def height(self) -> int:
+        """Rows, pixels."""
+        return int(self.data.shape[0])
+
+    @property
+    def width(self) -> int:
+        """Columns, pixels."""
+        return int(self.data.shape[1])

@@ -1,0 +1,52 @@
+"""Test-suite wide fixtures: every test must leave no thread and no file descriptor behind."""
+
+from __future__ import annotations
+
+import gc
+import os
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+
+
+def _open_fds() -> dict[int, str]:
+    fds: dict[int, str] = {}
+    for name in os.listdir("/proc/self/fd"):
+        try:
+            fds[int(name)] = os.readlink(f"/proc/self/fd/{name}")
+        except OSError:  # the fd of the listing itself, closed by now
+            continue
+    return fds
+
+
+def _threads() -> set[threading.Thread]:
+    return {t for t in threading.enumerate() if t.is_alive()}
+
+
+@pytest.fixture(autouse=True)
+def no_leaks(request: pytest.FixtureRequest) -> Iterator[None]:
+    """Fail a test that leaves a thread running or a file descriptor open."""
+    threads_before = _threads()
+    fds_before = _open_fds()
+    yield
+    # Give stopping threads a bounded chance to finish (a join, not a sleep).
+    deadline = time.monotonic() + 2.0
+    for t in _threads() - threads_before:
+        t.join(max(0.0, deadline - time.monotonic()))
+    leaked_threads = sorted(t.name for t in _threads() - threads_before)
+    gc.collect()
+    fds_after = _open_fds()
+    leaked_fds = {
+        fd: target
+        for fd, target in fds_after.items()
+        if fds_before.get(fd) != target
+    }
+    problems = []
+    if leaked_threads:
+        problems.append(f"threads left running: {leaked_threads}")
+    if leaked_fds:
+        problems.append(f"file descriptors left open: {leaked_fds}")
+    if problems:
+        pytest.fail(f"{request.node.nodeid} leaked " + "; ".join(problems), pytrace=False)
