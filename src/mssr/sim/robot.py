@@ -1,0 +1,200 @@
+"""The simulated robot's true motion, and a simulation clock.
+
+:class:`SimulatedRobot` is the ground truth every simulator reads: its pose in the
+:class:`~mssr.sim.world.World`, and the true rotation of each wheel shaft (what a quadrature
+encoder counts). Wheels are driven by angular speeds (rad/s) that a motor model, for
+instance the simulated MSSR board's PID loop, sets. The ground distance a wheel covers is
+its rotation times its *true* radius (which may differ from the nominal radius that
+odometry assumes: the systematic error) times a random slip factor (the non-systematic
+error), so dead reckoning from the encoders drifts exactly as the paper describes.
+
+:class:`SimClock` steps simulated time by ``dt`` (the paper's dT = 100 ms) and can run
+faster than real time or paced to the wall clock.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from mssr.errors import ConfigurationError
+from mssr.sim.world import World
+
+__all__ = ["RobotState", "SimClock", "SimulatedRobot"]
+
+
+def _wrap(a: float) -> float:
+    """Wrap an angle into (-pi, pi]."""
+    w = math.fmod(a + math.pi, 2.0 * math.pi)
+    if w <= 0.0:
+        w += 2.0 * math.pi
+    return w - math.pi
+
+
+class SimClock:
+    """Simulated time in steps of ``dt`` seconds.
+
+    Args:
+        dt: step, s (default 0.1 s, the paper's dT).
+        realtime_factor: 0 runs as fast as possible; 1.0 paces steps to the wall clock;
+            2.0 runs twice as fast as real time.
+    """
+
+    def __init__(self, dt: float = 0.1, *, realtime_factor: float = 0.0) -> None:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
+        if not (realtime_factor >= 0 and math.isfinite(realtime_factor)):
+            raise ConfigurationError(f"realtime_factor must be >= 0, got {realtime_factor!r}")
+        self.dt = float(dt)
+        self.realtime_factor = float(realtime_factor)
+        self.steps = 0
+        self._wall0 = time.monotonic()
+
+    @property
+    def now(self) -> float:
+        """Simulated time since start, s."""
+        return self.steps * self.dt
+
+    @property
+    def now_ns(self) -> int:
+        """Simulated time since start, integer ns."""
+        return round(self.steps * self.dt * 1e9)
+
+    def tick(self) -> float:
+        """Advance one step (waiting for the wall clock when paced); returns the new time."""
+        self.steps += 1
+        if self.realtime_factor > 0:
+            due = self._wall0 + self.now / self.realtime_factor
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+        return self.now
+
+
+@dataclass(frozen=True, slots=True)
+class RobotState:
+    """A snapshot of the true robot.
+
+    Attributes:
+        x, y: position in the world, m.
+        theta: heading, rad, counter-clockwise from +x, in (-pi, pi].
+        phi_right, phi_left: accumulated wheel shaft angles, rad.
+        omega_right, omega_left: wheel angular speeds, rad/s.
+        t: simulated time, s.
+    """
+
+    x: float
+    y: float
+    theta: float
+    phi_right: float
+    phi_left: float
+    omega_right: float
+    omega_left: float
+    t: float
+
+
+class SimulatedRobot:
+    """True differential-drive motion with wheel-radius mismatch and slip.
+
+    Args:
+        world: the world the robot moves in (sensors ray-cast in it).
+        pose: initial (x, y, theta), m and rad.
+        wheel_radius: nominal wheel radius, m (paper: 0.05).
+        wheelbase: distance between the wheels, m (paper: 0.6).
+        radius_scale: (right, left) true radius / nominal radius, e.g. (1.0, 0.99) for a
+            1 % smaller left wheel: the systematic odometry error.
+        slip_std: standard deviation of the per-step relative slip of each wheel
+            (0.02 = 2 %): the non-systematic error.
+        seed: seed of the slip noise.
+
+    Thread-safe: simulators read it from their own threads while a driver loop steps it.
+    """
+
+    def __init__(
+        self,
+        world: World | None = None,
+        *,
+        pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        wheel_radius: float = 0.05,
+        wheelbase: float = 0.6,
+        radius_scale: tuple[float, float] = (1.0, 1.0),
+        slip_std: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        for name, v in (("wheel_radius", wheel_radius), ("wheelbase", wheelbase)):
+            if not (v > 0 and math.isfinite(v)):
+                raise ConfigurationError(f"{name} must be positive and finite, got {v!r}")
+        if not all(s > 0 and math.isfinite(s) for s in radius_scale) or len(radius_scale) != 2:
+            raise ConfigurationError(
+                f"radius_scale must be two positive factors, got {radius_scale!r}"
+            )
+        if not (slip_std >= 0 and math.isfinite(slip_std)):
+            raise ConfigurationError(f"slip_std must be >= 0, got {slip_std!r}")
+        if len(pose) != 3 or not all(math.isfinite(p) for p in pose):
+            raise ConfigurationError(f"pose must be three finite numbers, got {pose!r}")
+        self.world = world if world is not None else World.rectangle()
+        self.wheel_radius = float(wheel_radius)
+        self.wheelbase = float(wheelbase)
+        self.radius_scale = (float(radius_scale[0]), float(radius_scale[1]))
+        self.slip_std = float(slip_std)
+        self._rng = np.random.default_rng(seed)
+        self._lock = threading.Lock()
+        self._x, self._y, self._theta = float(pose[0]), float(pose[1]), _wrap(float(pose[2]))
+        self._phi_r = self._phi_l = 0.0
+        self._w_r = self._w_l = 0.0
+        self._t = 0.0
+
+    def set_wheel_speeds(self, omega_right: float, omega_left: float) -> None:
+        """Set the wheels' angular speeds, rad/s (positive drives forward)."""
+        if not (math.isfinite(omega_right) and math.isfinite(omega_left)):
+            raise ConfigurationError(
+                f"wheel speeds must be finite, got ({omega_right!r}, {omega_left!r})"
+            )
+        with self._lock:
+            self._w_r, self._w_l = float(omega_right), float(omega_left)
+
+    def step(self, dt: float) -> RobotState:
+        """Advance the true motion by ``dt`` seconds; returns the new state."""
+        if not (dt >= 0 and math.isfinite(dt)):
+            raise ConfigurationError(f"dt must be >= 0 s, got {dt!r}")
+        with self._lock:
+            dphi_r, dphi_l = self._w_r * dt, self._w_l * dt
+            slip = self._rng.normal(0.0, self.slip_std, 2) if self.slip_std else (0.0, 0.0)
+            ds_r = dphi_r * self.wheel_radius * self.radius_scale[0] * (1.0 + slip[0])
+            ds_l = dphi_l * self.wheel_radius * self.radius_scale[1] * (1.0 + slip[1])
+            ds = 0.5 * (ds_r + ds_l)
+            dth = (ds_r - ds_l) / self.wheelbase
+            # Exact arc (the true motion, not the midpoint approximation odometry uses).
+            if abs(dth) > 1e-12:
+                rad = ds / dth
+                self._x += rad * (math.sin(self._theta + dth) - math.sin(self._theta))
+                self._y -= rad * (math.cos(self._theta + dth) - math.cos(self._theta))
+            else:
+                self._x += ds * math.cos(self._theta)
+                self._y += ds * math.sin(self._theta)
+            self._theta = _wrap(self._theta + dth)
+            self._phi_r += dphi_r
+            self._phi_l += dphi_l
+            self._t += dt
+            return self._state()
+
+    def _state(self) -> RobotState:
+        return RobotState(
+            self._x, self._y, self._theta, self._phi_r, self._phi_l, self._w_r, self._w_l, self._t
+        )
+
+    @property
+    def state(self) -> RobotState:
+        """The current true state."""
+        with self._lock:
+            return self._state()
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        """The current true (x, y, theta), m and rad."""
+        with self._lock:
+            return self._x, self._y, self._theta
