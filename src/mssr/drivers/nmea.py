@@ -1,0 +1,1319 @@
+"""NMEA 0183 codec: sentences, a byte-stream decoder and a fix assembler. No I/O.
+
+Three layers, each usable on its own (the GPS driver, the GPS simulator, the ``mssr gps decode``
+command, the corpus check and the fuzz tests all share them):
+
+* :func:`parse` turns one sentence (``str`` or ``bytes``) into a typed sentence: :class:`GGA`,
+  :class:`RMC`, :class:`GSA`, :class:`GSV`, :class:`VTG`, :class:`GLL`, :class:`ZDA`,
+  :class:`GNS` or :class:`GST`; any other well-formed sentence (``$GPRMB``, proprietary
+  ``$PGRME``, ...) becomes a :class:`RawSentence` with its talker, type and fields. Every talker
+  id is accepted (GP, GN, GL, GA, GB, BD, QZ, ...). The checksum is verified whenever present
+  (upper- or lowercase hex); a missing checksum is accepted and marked
+  (``checksum_present=False``) unless ``strict=True``. Empty fields become ``None``.
+  :func:`format_sentence` is the inverse framing helper (adds ``$``, ``*HH`` and CRLF).
+* :class:`NmeaStreamDecoder` takes raw bytes in chunks of any size and yields every valid
+  sentence. It skips and counts garbage (NUL bytes, binary protocols, comments, truncated or
+  overlong sentences, bad checksums) and never loses a valid sentence that follows garbage.
+* :class:`FixAssembler` merges the sentences of one epoch (same time of day) into an
+  :class:`Epoch`, which converts to a :class:`~mssr.messages.NavSatFix`.
+
+Units: positions in degrees (WGS84, north and east positive), altitudes and errors in metres,
+speeds in m/s, angles of satellites and courses in radians (azimuth and course clockwise from
+true north, as NMEA gives them), times of day in seconds since midnight UTC.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Generic, NamedTuple, TypeVar, overload
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from mssr.errors import ConfigurationError, FrameError
+from mssr.messages import CovarianceType, Header, NavSatFix, NavSatStatus, now_ns
+
+__all__ = [
+    "GGA",
+    "GLL",
+    "GNS",
+    "GSA",
+    "GST",
+    "GSV",
+    "RMC",
+    "VTG",
+    "ZDA",
+    "ChecksumError",
+    "Epoch",
+    "FixAssembler",
+    "NmeaStreamDecoder",
+    "RawSentence",
+    "SatelliteInView",
+    "Sentence",
+    "StreamStats",
+    "checksum",
+    "decode_capture",
+    "format_sentence",
+    "format_time_of_day",
+    "gpsd_delay_cookie",
+    "parse",
+    "status_from_quality",
+]
+
+KNOT = 1852.0 / 3600.0  # m/s per knot
+_DEG = math.pi / 180.0
+
+
+class ChecksumError(FrameError):
+    """A sentence's ``*HH`` checksum does not match its contents (or is missing when strict)."""
+
+
+# --------------------------------------------------------------------------- checksum
+# XOR of all bytes via big-integer folding: one C-level XOR per halving instead of one
+# Python-level operation per byte.
+_MASKS = [(1 << (8 * h)) - 1 for h in range(0, 1025)]
+
+
+def _xor_bytes(data: bytes) -> int:
+    width = len(data)
+    if width == 0:
+        return 0
+    x = int.from_bytes(data, "little")
+    masks = _MASKS
+    while width > 1:
+        h = width >> 1
+        if h >= len(masks):
+            h = len(masks) - 1
+        x = (x >> (8 * h)) ^ (x & masks[h])
+        width -= h
+    return x
+
+
+def checksum(body: str | bytes) -> int:
+    """The NMEA checksum (XOR of every byte) of ``body``, the text between ``$`` and ``*``."""
+    if isinstance(body, str):
+        try:
+            data = body.encode("ascii")
+        except UnicodeEncodeError:
+            raise FrameError(f"NMEA text must be ASCII, got {body!r}") from None
+    else:
+        data = bytes(body)
+    return _xor_bytes(data)
+
+
+def format_sentence(body: str) -> bytes:
+    """Frame ``body`` (e.g. ``"GPGGA,..."``) as ``$body*HH\\r\\n`` bytes."""
+    if not body or "$" in body or "*" in body or "\r" in body or "\n" in body:
+        raise FrameError(f"cannot frame NMEA body {body!r}")
+    return f"${body}*{checksum(body):02X}\r\n".encode("ascii")
+
+
+# --------------------------------------------------------------------------- field helpers
+def _f(s: str) -> float | None:
+    if not s:
+        return None
+    v = float(s)
+    if v != v or v in (math.inf, -math.inf):
+        raise ValueError(f"non-finite number {s!r}")
+    return v
+
+
+def _i(s: str) -> int | None:
+    return int(s) if s else None
+
+
+def _c(s: str) -> str | None:
+    return s if s else None
+
+
+def _tod(s: str) -> float | None:
+    """hhmmss[.sss] -> seconds since midnight."""
+    if not s:
+        return None
+    if len(s) < 6 or not s[:4].isdigit():
+        raise ValueError(f"bad time of day {s!r}")
+    hh = int(s[0:2])
+    mm = int(s[2:4])
+    ss = float(s[4:])
+    if hh > 23 or mm > 59 or not 0.0 <= ss < 61.0:
+        raise ValueError(f"bad time of day {s!r}")
+    return hh * 3600 + mm * 60 + ss
+
+
+def _lat(v: str, h: str) -> float | None:
+    if not v:
+        return None
+    x = float(v)
+    d = int(x // 100.0)
+    m = x - 100.0 * d
+    if not (0.0 <= m <= 60.0 and d <= 90):
+        raise ValueError(f"bad latitude {v!r}")
+    lat = d + m / 60.0
+    if h == "S":
+        return -lat
+    if h == "N" or h == "":
+        return lat
+    raise ValueError(f"bad latitude hemisphere {h!r}")
+
+
+def _lon(v: str, h: str) -> float | None:
+    if not v:
+        return None
+    x = float(v)
+    d = int(x // 100.0)
+    m = x - 100.0 * d
+    if not (0.0 <= m <= 60.0 and d <= 180):
+        raise ValueError(f"bad longitude {v!r}")
+    lon = d + m / 60.0
+    if h == "W":
+        return -lon
+    if h == "E" or h == "":
+        return lon
+    raise ValueError(f"bad longitude hemisphere {h!r}")
+
+
+def _date(s: str) -> _dt.date | None:
+    """ddmmyy -> date (years 80..99 are 19xx, 00..79 are 20xx)."""
+    if not s:
+        return None
+    if len(s) != 6 or not s.isdigit():
+        raise ValueError(f"bad date {s!r}")
+    yy = int(s[4:6])
+    return _dt.date(yy + (1900 if yy >= 80 else 2000), int(s[2:4]), int(s[0:2]))
+
+
+# --------------------------------------------------------------------------- sentences
+T = TypeVar("T")
+
+
+class _Field(Generic[T]):
+    """A typed sentence field decoded on access from the text fields at ``idx``."""
+
+    __slots__ = ("conv", "idx", "name")
+
+    def __init__(self, conv: Callable[..., T], *idx: int) -> None:
+        self.conv = conv
+        self.idx = idx
+        self.name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    @overload
+    def __get__(self, obj: None, objtype: type | None = None) -> _Field[T]: ...
+    @overload
+    def __get__(self, obj: NmeaSentence, objtype: type | None = None) -> T: ...
+    def __get__(self, obj: NmeaSentence | None, objtype: type | None = None) -> T | _Field[T]:
+        if obj is None:
+            return self
+        f = obj.fields
+        n = len(f)
+        try:
+            return self.conv(*[f[i] if i < n else "" for i in self.idx])
+        except (ValueError, OverflowError) as exc:
+            raise FrameError(
+                f"bad {self.name} in {obj.talker}{obj.sentence_type} field "
+                f"{self.idx[0] + 1}: {exc}"
+            ) from None
+
+
+def _knots(s: str) -> float | None:
+    v = _f(s)
+    return None if v is None else v * KNOT
+
+
+def _degrad(s: str) -> float | None:
+    v = _f(s)
+    return None if v is None else v * _DEG
+
+
+def _magvar(v: str, h: str) -> float | None:
+    x = _degrad(v)
+    if x is None:
+        return None
+    return -x if h == "W" else x
+
+
+class NmeaSentence:
+    """Base of every decoded sentence.
+
+    Attributes:
+        talker: the talker id (``"GP"``, ``"GN"``, ``"BD"``, ...; ``"P"`` for proprietary).
+        sentence_type: ``"GGA"``, ``"RMC"``, ... (for proprietary sentences the rest of the
+            address field, e.g. ``"GRME"``).
+        fields: the text of the data fields after the address field (``""`` when empty).
+        checksum_present: False when the sentence came without ``*HH`` (lenient mode).
+
+    Typed fields are decoded from the text when read (so a sentence costs little until it is
+    used); a field that cannot be decoded raises :class:`~mssr.errors.FrameError` naming it.
+    :meth:`validate` decodes every field at once. Empty fields read as ``None``.
+    """
+
+    __slots__ = ("checksum_present", "fields", "sentence_type", "talker")
+    MIN_FIELDS = 0
+    FIELDS: tuple[str, ...] = ()
+
+    def __init__(
+        self, talker: str, sentence_type: str, fields: list[str], checksum_present: bool = True
+    ) -> None:
+        if len(fields) < self.MIN_FIELDS:
+            raise FrameError(
+                f"{talker}{sentence_type} needs at least {self.MIN_FIELDS} fields, "
+                f"got {len(fields)}"
+            )
+        self.talker = talker
+        self.sentence_type = sentence_type
+        self.fields = fields
+        self.checksum_present = checksum_present
+
+    def as_dict(self) -> dict[str, object]:
+        """Every typed field decoded, by name (raises FrameError for a bad one)."""
+        return {name: getattr(self, name) for name in self.FIELDS}
+
+    def validate(self) -> NmeaSentence:
+        """Decode every typed field now; return self, or raise FrameError."""
+        self.as_dict()
+        return self
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, NmeaSentence):
+            return NotImplemented
+        return (type(self), self.talker, self.sentence_type, list(self.fields)) == (
+            type(other), other.talker, other.sentence_type, list(other.fields))
+
+    def __hash__(self) -> int:
+        return hash((self.talker, self.sentence_type, tuple(self.fields)))
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.talker}{self.sentence_type} {','.join(self.fields)}>"
+
+
+class RawSentence(NmeaSentence):
+    """Any well-formed sentence without a typed decoder."""
+
+    __slots__ = ()
+
+    @property
+    def values(self) -> tuple[str | None, ...]:
+        """The fields as text, ``None`` for empty ones."""
+        return tuple(x or None for x in self.fields)
+
+
+class GGA(NmeaSentence):
+    """Fix data.
+
+    time: s since midnight UTC; latitude/longitude: degrees; quality: 0 none, 1 GPS,
+    2 DGPS, 3 PPS, 4 RTK, 5 float RTK, 6 estimated, 7 manual, 8 simulation;
+    satellites_used; hdop; altitude: above mean sea level, m; geoid_separation: geoid above
+    the WGS84 ellipsoid, m; dgps_age: s; dgps_station.
+    """
+
+    __slots__ = ()
+    MIN_FIELDS = 9
+    FIELDS = ("time", "latitude", "longitude", "quality", "satellites_used", "hdop",
+              "altitude", "geoid_separation", "dgps_age", "dgps_station")
+    time = _Field(_tod, 0)
+    latitude = _Field(_lat, 1, 2)
+    longitude = _Field(_lon, 3, 4)
+    quality = _Field(_i, 5)
+    satellites_used = _Field(_i, 6)
+    hdop = _Field(_f, 7)
+    altitude = _Field(_f, 8)
+    geoid_separation = _Field(_f, 10)
+    dgps_age = _Field(_f, 12)
+    dgps_station = _Field(_c, 13)
+
+
+class RMC(NmeaSentence):
+    """Recommended minimum data.
+
+    time: s since midnight UTC; status: 'A' valid, 'V' warning; latitude/longitude:
+    degrees; speed over ground: m/s; course over ground: rad clockwise from true north;
+    date; magnetic_variation: rad, east positive; mode: indicator (NMEA 2.3: A, D, E, N,
+    ...); nav_status: NMEA 4.1 navigational status.
+    """
+
+    __slots__ = ()
+    MIN_FIELDS = 9
+    FIELDS = ("time", "status", "latitude", "longitude", "speed", "course", "date",
+              "magnetic_variation", "mode", "nav_status")
+    time = _Field(_tod, 0)
+    status = _Field(_c, 1)
+    latitude = _Field(_lat, 2, 3)
+    longitude = _Field(_lon, 4, 5)
+    speed = _Field(_knots, 6)
+    course = _Field(_degrad, 7)
+    date = _Field(_date, 8)
+    magnetic_variation = _Field(_magvar, 9, 10)
+    mode = _Field(_c, 11)
+    nav_status = _Field(_c, 12)
+
+    @property
+    def valid(self) -> bool:
+        """True when the status is 'A' and the mode (if any) is not 'N' (no fix)."""
+        f = self.fields
+        return f[1] == "A" and (len(f) < 12 or f[11] != "N")
+
+
+def _prns(*f: str) -> tuple[int, ...]:
+    return tuple(int(p) for p in f if p)
+
+
+class GSA(NmeaSentence):
+    """DOP and active satellites.
+
+    selection_mode: 'A' automatic / 'M' manual; fix_type: 1 none, 2 2D, 3 3D; prns: PRNs
+    used; pdop, hdop, vdop; system_id: NMEA 4.11 GNSS system id.
+    """
+
+    __slots__ = ()
+    MIN_FIELDS = 5
+    FIELDS = ("selection_mode", "fix_type", "prns", "pdop", "hdop", "vdop", "system_id")
+    selection_mode = _Field(_c, 0)
+    fix_type = _Field(_i, 1)
+
+    def _dop_base(self) -> int:
+        n = len(self.fields)
+        return 14 if n == 18 else n - 3
+
+    @property
+    def prns(self) -> tuple[int, ...]:
+        """PRNs of the satellites used."""
+        try:
+            return _prns(*self.fields[2 : self._dop_base()])
+        except ValueError as exc:
+            raise FrameError(f"bad prns in {self.talker}GSA: {exc}") from None
+
+    def _dop(self, k: int, name: str) -> float | None:
+        try:
+            return _f(self.fields[self._dop_base() + k])
+        except ValueError as exc:
+            raise FrameError(f"bad {name} in {self.talker}GSA: {exc}") from None
+
+    @property
+    def pdop(self) -> float | None:
+        """Position dilution of precision."""
+        return self._dop(0, "pdop")
+
+    @property
+    def hdop(self) -> float | None:
+        """Horizontal dilution of precision."""
+        return self._dop(1, "hdop")
+
+    @property
+    def vdop(self) -> float | None:
+        """Vertical dilution of precision."""
+        return self._dop(2, "vdop")
+
+    @property
+    def system_id(self) -> int | None:
+        """NMEA 4.11 system id (1 GPS, 2 GLONASS, 3 Galileo, 4 BeiDou), if sent."""
+        if len(self.fields) != 18:
+            return None
+        s = self.fields[17]
+        return int(s) if s.isdigit() else None
+
+
+class SatelliteInView(NamedTuple):
+    """One satellite of a GSV sentence: elevation and azimuth (clockwise from true north) in
+    rad, SNR in dB-Hz; None when not given."""
+
+    prn: int
+    elevation: float | None
+    azimuth: float | None
+    snr: float | None
+
+
+class GSV(NmeaSentence):
+    """Satellites in view: message_count, message_number, in_view (total), satellites (up to
+    four :class:`SatelliteInView`), signal_id (NMEA 4.10)."""
+
+    __slots__ = ()
+    MIN_FIELDS = 3
+    FIELDS = ("message_count", "message_number", "in_view", "satellites", "signal_id")
+    message_count = _Field(_i, 0)
+    message_number = _Field(_i, 1)
+    in_view = _Field(_i, 2)
+
+    @property
+    def signal_id(self) -> str | None:
+        """NMEA 4.10 signal id, if sent."""
+        n = len(self.fields)
+        return self.fields[n - 1] or None if (n - 3) % 4 == 1 else None
+
+    @property
+    def satellites(self) -> tuple[SatelliteInView, ...]:
+        """The satellites of this message."""
+        f = self.fields
+        n = len(f)
+        end = n - 1 if (n - 3) % 4 == 1 else n
+        sats = []
+        try:
+            for k in range(3, end, 4):
+                g = f[k : k + 4]
+                if not g[0]:
+                    continue
+                g += [""] * (4 - len(g))
+                sats.append(SatelliteInView(int(g[0]), _degrad(g[1]), _degrad(g[2]), _f(g[3])))
+        except ValueError as exc:
+            raise FrameError(f"bad satellite in {self.talker}GSV: {exc}") from None
+        return tuple(sats)
+
+
+class VTG(NmeaSentence):
+    """Course over ground (rad clockwise from true / magnetic north), speed over ground (m/s,
+    from knots, else km/h) and mode indicator. The NMEA 1.5 form without unit letters too."""
+
+    __slots__ = ()
+    MIN_FIELDS = 4
+    FIELDS = ("course_true", "course_magnetic", "speed", "mode")
+
+    def _old(self) -> bool:
+        return self.fields[1] not in ("T", "")
+
+    def _get(self, conv: Callable[[str], float | None], new: int, old: int, name: str
+             ) -> float | None:
+        i = old if self._old() else new
+        try:
+            return conv(self.fields[i]) if i < len(self.fields) else None
+        except ValueError as exc:
+            raise FrameError(f"bad {name} in {self.talker}VTG: {exc}") from None
+
+    @property
+    def course_true(self) -> float | None:
+        """Course over ground, rad clockwise from true north."""
+        return self._get(_degrad, 0, 0, "course_true")
+
+    @property
+    def course_magnetic(self) -> float | None:
+        """Course over ground, rad clockwise from magnetic north."""
+        return self._get(_degrad, 2, 1, "course_magnetic")
+
+    @property
+    def speed(self) -> float | None:
+        """Speed over ground, m/s."""
+        kn = self._get(_knots, 4, 2, "speed")
+        if kn is not None:
+            return kn
+        kmh = self._get(_f, 6, 3, "speed")
+        return None if kmh is None else kmh / 3.6
+
+    @property
+    def mode(self) -> str | None:
+        """Mode indicator (NMEA 2.3), if sent."""
+        f = self.fields
+        return None if self._old() or len(f) < 9 else (f[8] or None)
+
+
+class GLL(NmeaSentence):
+    """Geographic position: latitude, longitude (degrees), time (s since midnight UTC,
+    absent in NMEA 1.5), status ('A' / 'V'), mode indicator."""
+
+    __slots__ = ()
+    MIN_FIELDS = 4
+    FIELDS = ("latitude", "longitude", "time", "status", "mode")
+    latitude = _Field(_lat, 0, 1)
+    longitude = _Field(_lon, 2, 3)
+    time = _Field(_tod, 4)
+    status = _Field(_c, 5)
+    mode = _Field(_c, 6)
+
+    @property
+    def valid(self) -> bool:
+        """True when a position is given, the status is not 'V' and the mode is not 'N'."""
+        f = self.fields
+        n = len(f)
+        return bool(f[0]) and not (n > 5 and f[5] == "V") and not (n > 6 and f[6] == "N")
+
+
+class ZDA(NmeaSentence):
+    """Time and date: time (s since midnight UTC), day, month, year, zone_hours,
+    zone_minutes."""
+
+    __slots__ = ()
+    MIN_FIELDS = 4
+    FIELDS = ("time", "day", "month", "year", "zone_hours", "zone_minutes", "date")
+    time = _Field(_tod, 0)
+    day = _Field(_i, 1)
+    month = _Field(_i, 2)
+    year = _Field(_i, 3)
+    zone_hours = _Field(_i, 4)
+    zone_minutes = _Field(_i, 5)
+
+    @property
+    def date(self) -> _dt.date | None:
+        """The date, when day, month and year are all given and valid."""
+        d, m, y = self.day, self.month, self.year
+        if d is None or m is None or y is None:
+            return None
+        try:
+            return _dt.date(y, m, d)
+        except ValueError:
+            return None
+
+
+class GNS(NmeaSentence):
+    """Multi-constellation fix: time (s since midnight UTC), latitude/longitude (degrees),
+    mode (one letter per system: N no fix, A autonomous, D differential, P precise, R RTK,
+    F float RTK, E estimated, M manual, S simulator), satellites_used, hdop, altitude (MSL,
+    m), geoid_separation (m), dgps_age (s), dgps_station, nav_status (NMEA 4.1)."""
+
+    __slots__ = ()
+    MIN_FIELDS = 8
+    FIELDS = ("time", "latitude", "longitude", "mode", "satellites_used", "hdop", "altitude",
+              "geoid_separation", "dgps_age", "dgps_station", "nav_status")
+    time = _Field(_tod, 0)
+    latitude = _Field(_lat, 1, 2)
+    longitude = _Field(_lon, 3, 4)
+    mode = _Field(_c, 5)
+    satellites_used = _Field(_i, 6)
+    hdop = _Field(_f, 7)
+    altitude = _Field(_f, 8)
+    geoid_separation = _Field(_f, 9)
+    dgps_age = _Field(_f, 10)
+    dgps_station = _Field(_c, 11)
+    nav_status = _Field(_c, 12)
+
+    @property
+    def valid(self) -> bool:
+        """True when some system has a fix (a mode letter other than 'N')."""
+        m = self.fields[5]
+        return bool(m) and any(c != "N" for c in m)
+
+
+class GST(NmeaSentence):
+    """Pseudorange error statistics, m: rms, error ellipse semi_major, semi_minor,
+    orientation (rad clockwise from true north), 1-sigma latitude_error, longitude_error,
+    altitude_error; time: s since midnight UTC."""
+
+    __slots__ = ()
+    MIN_FIELDS = 8
+    FIELDS = ("time", "rms", "semi_major", "semi_minor", "orientation", "latitude_error",
+              "longitude_error", "altitude_error")
+    time = _Field(_tod, 0)
+    rms = _Field(_f, 1)
+    semi_major = _Field(_f, 2)
+    semi_minor = _Field(_f, 3)
+    orientation = _Field(_degrad, 4)
+    latitude_error = _Field(_f, 5)
+    longitude_error = _Field(_f, 6)
+    altitude_error = _Field(_f, 7)
+
+
+Sentence = NmeaSentence
+"""What :func:`parse` returns (an :class:`NmeaSentence` subclass)."""
+
+_TYPES: dict[str, type[NmeaSentence]] = {
+    "GGA": GGA, "RMC": RMC, "GSA": GSA, "GSV": GSV, "VTG": VTG, "GLL": GLL, "ZDA": ZDA,
+    "GNS": GNS, "GST": GST,
+}
+
+_HEX = frozenset("0123456789ABCDEFabcdef")
+_ADDRESS_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789abcdefghijklmnopqrstuvwxyz")
+
+
+def _build(body: str, present: bool) -> NmeaSentence:
+    """Make the sentence object from the text between '$' and '*' (checksum done)."""
+    head, _, rest = body.partition(",")
+    fields = rest.split(",") if rest or _ else []
+    stype = head[2:]
+    cls = _TYPES.get(stype)
+    if cls is not None and head.isalnum():
+        return cls(head[:2], stype, fields, present)
+    if head[0:1] == "P":  # proprietary: P + manufacturer + type; checksummed text may be free
+        if not head.isalnum() and not present:
+            raise FrameError(f"bad NMEA address field {head!r}")
+        return RawSentence("P", head[1:], fields, present)
+    if len(head) < 3 or not head.isalnum() or not head.isascii():
+        raise FrameError(f"bad NMEA address field {head!r}")
+    return RawSentence(head[:2], head[2:], fields, present)
+
+
+def _parse_text(text: str, strict: bool) -> NmeaSentence:
+    if not text or (text[0] != "$" and text[0] != "!"):
+        raise FrameError(f"an NMEA sentence starts with '$' or '!', got {text[:20]!r}")
+    if not text.isascii() or not text.isprintable():
+        raise FrameError(f"NMEA sentence with non-text characters: {text[:40]!r}")
+    star = text.rfind("*")
+    if star >= 0:
+        body = text[1:star]
+        hh = text[star + 1 :]
+        if len(hh) != 2 or hh[0] not in _HEX or hh[1] not in _HEX:
+            raise ChecksumError(f"bad checksum field {hh!r} in {text!r}")
+        actual = _xor_bytes(body.encode("ascii"))
+        if actual != int(hh, 16):
+            raise ChecksumError(
+                f"checksum mismatch in {text!r}: sentence says {hh}, contents give {actual:02X}"
+            )
+        present = True
+    else:
+        if strict:
+            raise ChecksumError(f"missing checksum in {text!r} (strict mode)")
+        body = text[1:]
+        present = False
+    try:
+        return _build(body, present)
+    except FrameError as exc:
+        raise FrameError(f"{exc} in {text!r}") from None
+
+
+def parse(
+    sentence: str | bytes | bytearray | memoryview, *, strict: bool = False
+) -> NmeaSentence:
+    """Decode one NMEA sentence.
+
+    Args:
+        sentence: the sentence, with or without the trailing CR/LF.
+        strict: reject a sentence without a checksum (default: accept it and set
+            ``checksum_present=False``). A checksum that is present is always verified.
+
+    Returns:
+        a typed sentence (GGA, RMC, GSA, GSV, VTG, GLL, ZDA, GNS, GST) or a
+        :class:`RawSentence` for any other type. Typed fields decode when read.
+
+    Raises:
+        ChecksumError: the checksum does not match (or is missing with ``strict``).
+        FrameError: not a sentence, a bad address field, or too few fields.
+    """
+    if isinstance(sentence, str):
+        text = sentence
+    elif isinstance(sentence, (bytes, bytearray, memoryview)):
+        try:
+            text = bytes(sentence).decode("ascii")
+        except UnicodeDecodeError:
+            raise FrameError(f"non-ASCII NMEA sentence {bytes(sentence)[:40]!r}") from None
+    else:
+        raise FrameError(f"an NMEA sentence is str or bytes, got {type(sentence).__name__}")
+    return _parse_text(text.strip(), strict)
+
+
+# --------------------------------------------------------------------------- stream framing
+# Candidate flags written by the framing kernel.
+_OK = 0  # '$' ... '*HH', checksum matches
+_NO_CHECKSUM = 1  # '$' ... line end, no '*'
+_BAD_CHECKSUM = 2  # '*HH' does not match
+_TRUNCATED = 3  # cut by '$', a non-text byte, or a bad '*' field
+_OVERLONG = 4  # longer than max_length
+
+
+def _hexval(c: int) -> int:
+    if 48 <= c <= 57:
+        return c - 48
+    if 65 <= c <= 70:
+        return c - 55
+    if 97 <= c <= 102:
+        return c - 87
+    return -1
+
+
+_hexval_jit = njit(cache=True)(_hexval)
+
+
+@njit(cache=True)
+def _frame_kernel(
+    buf: npt.NDArray[np.uint8],
+    final: bool,
+    max_length: int,
+    starts: npt.NDArray[np.int64],
+    ends: npt.NDArray[np.int64],
+    flags: npt.NDArray[np.int64],
+) -> tuple[int, int, int]:
+    """Find sentence candidates in ``buf``.
+
+    Writes (start of '$', end of body (index of '*' or line end), flag) per candidate and
+    returns (candidates, consumed bytes, skipped bytes outside candidates, not counting
+    CR/LF). Bytes from ``consumed`` on are an unterminated candidate to keep for later.
+    """
+    n = buf.shape[0]
+    k = 0
+    i = 0
+    skipped = 0
+    cap = starts.shape[0]
+    while i < n:
+        c = buf[i]
+        if c != 36:  # not '$'
+            if c != 10 and c != 13:
+                skipped += 1
+            i += 1
+            continue
+        start = i
+        x = 0
+        j = i + 1
+        end = -1
+        flag = _TRUNCATED
+        nxt = -1  # where scanning resumes
+        while j < n:
+            d = buf[j]
+            if d == 42:  # '*'
+                if j + 2 >= n:  # the checksum digits have not arrived yet
+                    if not final:
+                        return k, start, skipped
+                    end = j
+                    flag = _TRUNCATED
+                    nxt = n
+                    break
+                h1 = _hexval_jit(buf[j + 1])
+                h2 = _hexval_jit(buf[j + 2])
+                end = j
+                if h1 < 0 or h2 < 0:
+                    flag = _TRUNCATED
+                    nxt = j + 1
+                else:
+                    flag = _OK if (h1 * 16 + h2) == x else _BAD_CHECKSUM
+                    nxt = j + 3
+                break
+            if d == 10 or d == 13:
+                end = j
+                flag = _NO_CHECKSUM
+                nxt = j
+                break
+            if d == 36 or d < 32 or d > 126:
+                end = j
+                flag = _TRUNCATED
+                nxt = j
+                break
+            x ^= d
+            j += 1
+            if j - start > max_length:
+                end = j
+                flag = _OVERLONG
+                nxt = j
+                break
+        if end < 0:
+            if final:
+                end = n
+                flag = _NO_CHECKSUM
+                nxt = n
+            else:
+                return k, start, skipped  # wait for more bytes
+        if end - start > max_length:
+            flag = _OVERLONG
+        if k < cap:
+            starts[k] = start
+            ends[k] = end
+            flags[k] = flag
+            k += 1
+        i = nxt
+    return k, n, skipped
+
+
+def frame_candidates(
+    buf: bytes | bytearray, *, final: bool = False, max_length: int = 255
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], int, int]:
+    """Typed wrapper of the framing kernel (whole buffer in one jitted call).
+
+    Returns ``(starts, ends, flags, consumed, skipped)``: per candidate the index of its
+    ``$``, the index of its ``*`` (or line end) and its flag (0 checksum ok, 1 no checksum,
+    2 checksum mismatch, 3 truncated, 4 overlong); the number of bytes consumed (the rest is
+    an unterminated candidate) and the bytes skipped outside candidates (CR/LF excluded).
+    """
+    if not isinstance(buf, (bytes, bytearray)):
+        raise ConfigurationError(f"buf must be bytes, got {type(buf).__name__}")
+    arr = np.frombuffer(buf, dtype=np.uint8)
+    cap = buf.count(b"$") + 1
+    starts = np.empty(cap, dtype=np.int64)
+    ends = np.empty(cap, dtype=np.int64)
+    flags = np.empty(cap, dtype=np.int64)
+    k, consumed, skipped = _frame_kernel(arr, final, int(max_length), starts, ends, flags)
+    return starts[:k], ends[:k], flags[:k], int(consumed), int(skipped)
+
+
+# --------------------------------------------------------------------------- stream decoder
+@dataclass
+class StreamStats:
+    """Counters of a :class:`NmeaStreamDecoder`.
+
+    Attributes:
+        sentences: valid sentences decoded.
+        checksum_failures: sentences whose checksum did not match (or was missing, strict).
+        malformed: sentences framed correctly but with a bad address field or too few fields.
+        truncated: candidates cut off by a new ``$`` or a non-text byte, or overlong.
+        bytes_skipped: bytes that were not part of any valid sentence (CR/LF excluded).
+        missing_checksum: valid sentences accepted without a checksum.
+    """
+
+    sentences: int = 0
+    checksum_failures: int = 0
+    malformed: int = 0
+    truncated: int = 0
+    bytes_skipped: int = 0
+    missing_checksum: int = 0
+
+
+class NmeaStreamDecoder:
+    """Find and decode NMEA sentences in a raw byte stream.
+
+    Feed bytes as they arrive (any chunking); :meth:`feed` returns the sentences completed so
+    far. A sentence runs from ``$`` to ``*HH`` or, without a checksum, to CR or LF. Anything
+    else is skipped and counted in :attr:`stats`: bytes outside sentences (binary protocols,
+    NULs, comments), a candidate cut off by a new ``$`` or by a non-text byte (truncated),
+    one longer than ``max_length``, bad checksums, bad address fields. Scanning restarts at
+    every ``$``, so a valid sentence after garbage is never lost. Framing and checksums run
+    in one numba-compiled pass over each chunk.
+
+    Args:
+        strict: reject sentences without a checksum (see :func:`parse`).
+        max_length: longest accepted sentence in characters from ``$`` to ``*`` (NMEA allows
+            79; receivers exceed it, so the default is 255).
+        on_error: optional callback given a :class:`FrameError` for each rejected sentence.
+    """
+
+    def __init__(
+        self,
+        *,
+        strict: bool = False,
+        max_length: int = 255,
+        on_error: Callable[[FrameError], object] | None = None,
+    ) -> None:
+        if not isinstance(max_length, int) or isinstance(max_length, bool) or max_length < 6:
+            raise ConfigurationError(f"max_length must be an int >= 6, got {max_length!r}")
+        self.strict = strict
+        self.max_length = max_length
+        self.on_error = on_error
+        self.stats = StreamStats()
+        self._partial = b""
+
+    def reset(self) -> None:
+        """Forget any partial sentence (its bytes count as skipped)."""
+        self.stats.bytes_skipped += len(self._partial)
+        self._partial = b""
+
+    def feed(self, data: bytes | bytearray | memoryview) -> list[NmeaSentence]:
+        """Consume ``data``; return the sentences completed by it, in order."""
+        buf = self._partial + bytes(data) if self._partial else bytes(data)
+        out = self._run(buf, final=False)
+        return out
+
+    def flush(self) -> list[NmeaSentence]:
+        """End of stream: decode a final sentence that lacked its line end."""
+        buf, self._partial = self._partial, b""
+        return self._run(buf, final=True) if buf else []
+
+    def decode(self, data: bytes | bytearray | memoryview) -> list[NmeaSentence]:
+        """Decode a whole capture at once (feed + flush)."""
+        return self.feed(data) + self.flush()
+
+    def __call__(self, chunks: Iterable[bytes]) -> Iterator[NmeaSentence]:
+        """Decode an iterable of byte chunks lazily."""
+        for chunk in chunks:
+            yield from self.feed(chunk)
+        yield from self.flush()
+
+    def _reject(self, exc: FrameError) -> None:
+        if self.on_error is not None:
+            self.on_error(exc)
+
+    def _run(self, buf: bytes, final: bool) -> list[NmeaSentence]:
+        stats = self.stats
+        starts, ends, flags, consumed, skipped = frame_candidates(
+            buf, final=final, max_length=self.max_length
+        )
+        stats.bytes_skipped += skipped
+        out: list[NmeaSentence] = []
+        strict = self.strict
+        build = _build
+        text = buf.decode("latin-1")  # candidates hold only bytes 32..126 (kernel-checked)
+        n_ok = 0
+        for s, e, fl in zip(starts.tolist(), ends.tolist(), flags.tolist(), strict=True):
+            if fl == 0:  # _OK, the common case
+                try:
+                    out.append(build(text[s + 1 : e], True))
+                    n_ok += 1
+                    continue
+                except FrameError as exc:
+                    stats.malformed += 1
+                    stats.bytes_skipped += e + 3 - s
+                    self._reject(exc)
+                    continue
+            full = e + 3 if fl == _BAD_CHECKSUM else e
+            if fl == _NO_CHECKSUM and not strict:
+                try:
+                    out.append(build(text[s + 1 : e], False))
+                except FrameError as exc:
+                    stats.malformed += 1
+                    stats.bytes_skipped += full - s
+                    self._reject(exc)
+                    continue
+                n_ok += 1
+                stats.missing_checksum += 1
+                continue
+            stats.bytes_skipped += full - s
+            if fl in (_BAD_CHECKSUM, _NO_CHECKSUM):
+                stats.checksum_failures += 1
+                if self.on_error is not None:
+                    what = "missing (strict mode)" if fl == _NO_CHECKSUM else "mismatch"
+                    self._reject(ChecksumError(f"checksum {what} in {buf[s:full]!r}"))
+            else:
+                stats.truncated += 1
+                if self.on_error is not None:
+                    kind = "overlong" if fl == _OVERLONG else "truncated"
+                    self._reject(FrameError(f"{kind} sentence {buf[s:full][:80]!r}"))
+        stats.sentences += n_ok
+        self._partial = buf[consumed:]
+        if len(self._partial) > self.max_length + 3:  # cannot become a sentence any more
+            stats.truncated += 1
+            stats.bytes_skipped += len(self._partial)
+            self._partial = b""
+        return out
+
+# --------------------------------------------------------------------------- fix assembler
+def status_from_quality(quality: int | None) -> NavSatStatus:
+    """Map a GGA fix quality to a NavSatStatus.
+
+    0 (invalid) -> NO_FIX; 2 (DGPS, including SBAS) -> SBAS_FIX; 4 and 5 (RTK fixed/float)
+    -> GBAS_FIX; 1, 3 (PPS), 6 (estimated), 7 (manual), 8 (simulation) -> FIX.
+    """
+    if quality is None or quality <= 0:
+        return NavSatStatus.STATUS_NO_FIX
+    if quality == 2:
+        return NavSatStatus.STATUS_SBAS_FIX
+    if quality in (4, 5):
+        return NavSatStatus.STATUS_GBAS_FIX
+    return NavSatStatus.STATUS_FIX
+
+
+_GNS_STATUS = {"D": NavSatStatus.STATUS_SBAS_FIX, "R": NavSatStatus.STATUS_GBAS_FIX,
+               "F": NavSatStatus.STATUS_GBAS_FIX}
+
+
+_TIMED = frozenset(("GGA", "RMC", "GLL", "GNS", "ZDA", "GST"))
+
+
+def format_time_of_day(t: float | None) -> str | None:
+    """Seconds since midnight -> ``"hh:mm:ss.sss"`` (``None`` stays ``None``)."""
+    if t is None:
+        return None
+    ms = round(t * 1000.0)
+    h, rem = divmod(ms, 3_600_000)
+    m, rem = divmod(rem, 60_000)
+    s, ms = divmod(rem, 1000)
+    return f"{h:02d}:{m:02d}:{s:02d}.{ms:03d}"
+
+
+@dataclass
+class Epoch:
+    """Everything one epoch's sentences said, merged.
+
+    Attributes:
+        time: time of day, s since midnight UTC (None if no sentence carried one).
+        date: UTC date from RMC or ZDA.
+        status: fix status; NO_FIX means latitude/longitude are None.
+        quality: GGA fix quality (None without GGA).
+        fix_type: GSA fix type (1 none, 2 2D, 3 3D).
+        latitude, longitude: degrees, None without a valid fix.
+        altitude: above mean sea level, m.
+        geoid_separation: geoid above the ellipsoid, m.
+        satellites_used: from GGA/GNS, else the number of GSA PRNs.
+        hdop, vdop, pdop: dilutions of precision.
+        speed: over ground, m/s. course: over ground, rad clockwise from true north.
+        latitude_error, longitude_error, altitude_error: 1-sigma errors from GST, m.
+        sentences: types that contributed, in arrival order.
+        positions: the valid position each source sentence type gave (receivers round GGA,
+            RMC and GLL positions differently, some even report different positions).
+    """
+
+    time: float | None = None
+    date: _dt.date | None = None
+    status: NavSatStatus = NavSatStatus.STATUS_NO_FIX
+    quality: int | None = None
+    fix_type: int | None = None
+    latitude: float | None = None
+    longitude: float | None = None
+    altitude: float | None = None
+    geoid_separation: float | None = None
+    satellites_used: int | None = None
+    hdop: float | None = None
+    vdop: float | None = None
+    pdop: float | None = None
+    speed: float | None = None
+    course: float | None = None
+    latitude_error: float | None = None
+    longitude_error: float | None = None
+    altitude_error: float | None = None
+    sentences: list[str] = field(default_factory=list)
+    positions: dict[str, tuple[float, float]] = field(default_factory=dict)
+    _source_rank: int = 0
+
+    @property
+    def has_fix(self) -> bool:
+        """True when the epoch holds a valid position."""
+        return self.status != NavSatStatus.STATUS_NO_FIX and self.latitude is not None
+
+    @property
+    def timestamp(self) -> _dt.datetime | None:
+        """UTC date and time, when both the date and the time of day are known."""
+        if self.date is None or self.time is None:
+            return None
+        midnight = _dt.datetime(self.date.year, self.date.month, self.date.day,
+                                tzinfo=_dt.UTC)
+        return midnight + _dt.timedelta(seconds=self.time)
+
+    @property
+    def ellipsoid_altitude(self) -> float:
+        """Height above the WGS84 ellipsoid, m: MSL altitude + geoid separation (the MSL
+        altitude when the separation is unknown; NaN when there is no altitude)."""
+        if self.altitude is None:
+            return math.nan
+        return self.altitude + (self.geoid_separation or 0.0)
+
+    def covariance(self, uere: float = 5.0) -> tuple[np.ndarray, CovarianceType]:
+        """ENU position covariance (3x3, m^2) and how it was obtained.
+
+        GST 1-sigma errors when present (DIAGONAL_KNOWN); otherwise HDOP x UERE for east and
+        north and VDOP x UERE (2 x HDOP x UERE without VDOP) for up (APPROXIMATED); UNKNOWN
+        (zeros) with neither.
+
+        Args:
+            uere: user equivalent range error, m (1 sigma).
+        """
+        if self.latitude_error is not None and self.longitude_error is not None:
+            up = self.altitude_error if self.altitude_error is not None else (
+                2.0 * max(self.latitude_error, self.longitude_error))
+            cov = np.diag([self.longitude_error**2, self.latitude_error**2, up**2])
+            return cov, CovarianceType.COVARIANCE_TYPE_DIAGONAL_KNOWN
+        if self.hdop is not None:
+            h = (self.hdop * uere) ** 2
+            v = ((self.vdop if self.vdop is not None else 2.0 * self.hdop) * uere) ** 2
+            return np.diag([h, h, v]), CovarianceType.COVARIANCE_TYPE_APPROXIMATED
+        return np.zeros((3, 3)), CovarianceType.COVARIANCE_TYPE_UNKNOWN
+
+    def to_navsatfix(
+        self, *, uere: float = 5.0, frame_id: str = "gps", stamp_ns: int | None = None
+    ) -> NavSatFix:
+        """This epoch as a NavSatFix (NaN position without a fix; altitude above the
+        ellipsoid, see :attr:`ellipsoid_altitude`)."""
+        header = Header(now_ns() if stamp_ns is None else stamp_ns, frame_id)
+        if not self.has_fix:
+            return NavSatFix(header, NavSatStatus.STATUS_NO_FIX, math.nan, math.nan, math.nan)
+        cov, kind = self.covariance(uere)
+        lat = math.nan if self.latitude is None else self.latitude
+        lon = math.nan if self.longitude is None else self.longitude
+        return NavSatFix(header, self.status, lat, lon,
+                         self.ellipsoid_altitude, cov, kind)
+
+    def to_json(self) -> dict[str, object]:
+        """A JSON-ready summary (the ``mssr gps decode`` line)."""
+        return {
+            "time": format_time_of_day(self.time),
+            "date": None if self.date is None else self.date.isoformat(),
+            "lat": round(self.latitude, 9) if self.has_fix and self.latitude is not None
+            else None,
+            "lon": round(self.longitude, 9) if self.has_fix and self.longitude is not None
+            else None,
+            "alt": self.altitude if self.has_fix else None,
+            "status": self.status.name,
+            "quality": self.quality,
+            "fix_type": self.fix_type,
+            "satellites_used": self.satellites_used,
+            "hdop": self.hdop,
+            **self._other_positions(),
+        }
+
+    def _other_positions(self) -> dict[str, object]:
+        if not self.has_fix:
+            return {}
+        main = (self.latitude, self.longitude)
+        others = {k: [round(v[0], 9), round(v[1], 9)] for k, v in self.positions.items()
+                  if v != main}
+        return {"other_positions": others} if others else {}
+
+
+class FixAssembler:
+    """Merge the sentences of each epoch into an :class:`Epoch`.
+
+    An epoch is the run of sentences sharing one time of day; sentences without a time
+    (GSA, GSV, VTG, GLL of NMEA 1.5) join the current epoch. :meth:`add` returns the epoch a
+    new time of day closes (or ``None``); :meth:`flush` returns the last one.
+
+    The position comes from the most authoritative sentence that has one, GGA, then GNS, then
+    RMC, then GLL. Status: GGA quality when a GGA came (quality 0 is no fix), else GNS mode,
+    else RMC/GLL validity ('A' is a fix, 'V' is not). With NO_FIX the position is None.
+
+    GSV sentences are collected in :attr:`satellites` (the last complete sky view). A
+    sentence with a field that cannot be decoded is dropped and counted in :attr:`malformed`.
+    """
+
+    def __init__(self) -> None:
+        self.malformed = 0
+        self._cur: Epoch | None = None
+        self._sky: list[SatelliteInView] = []
+        self.satellites: tuple[SatelliteInView, ...] = ()
+        self._last_date: _dt.date | None = None
+
+    def add(self, s: Sentence) -> Epoch | None:
+        """Take one sentence; return the epoch it closed, if any."""
+        if isinstance(s, RawSentence):
+            return None
+        try:
+            s.validate()
+        except FrameError:
+            self.malformed += 1
+            return None
+        st = s.sentence_type
+        t = getattr(s, "time", None) if st in _TIMED else None
+        done: Epoch | None = None
+        cur = self._cur
+        if t is not None and cur is not None and cur.time is not None and t != cur.time:
+            done = self._finish(cur)
+            cur = None
+        if cur is None:
+            if isinstance(s, GSV):
+                self._gsv(s)
+                return done
+            cur = self._cur = Epoch(time=t)
+        elif cur.time is None and t is not None:
+            cur.time = t
+        self._merge(cur, s)
+        return done
+
+    def flush(self) -> Epoch | None:
+        """Return the epoch being assembled (end of stream), if any."""
+        cur, self._cur = self._cur, None
+        return None if cur is None else self._finish(cur)
+
+    def _finish(self, e: Epoch) -> Epoch:
+        if e.date is None and self._last_date is not None:
+            e.date = self._last_date
+        if e.status == NavSatStatus.STATUS_NO_FIX:
+            e.latitude = e.longitude = None
+            e.positions.clear()
+        self._cur = None
+        return e
+
+    def _gsv(self, s: GSV) -> None:
+        if s.message_number in (None, 1):
+            self._sky = []
+        self._sky.extend(s.satellites)
+        if s.message_number is None or s.message_number == s.message_count:
+            self.satellites = tuple(self._sky)
+
+    def _position(
+        self, e: Epoch, rank: int, src: str, lat: float | None, lon: float | None
+    ) -> None:
+        if lat is None or lon is None:
+            return
+        e.positions[src] = (lat, lon)
+        if rank >= e._source_rank:
+            e.latitude, e.longitude, e._source_rank = lat, lon, rank
+
+    def _merge(self, e: Epoch, s: Sentence) -> None:
+        e.sentences.append(s.sentence_type)
+        if isinstance(s, GGA):
+            e.quality = s.quality
+            e.status = status_from_quality(s.quality)
+            if s.quality:
+                self._position(e, 4, "GGA", s.latitude, s.longitude)
+            e.altitude = s.altitude if s.altitude is not None else e.altitude
+            e.geoid_separation = (
+                s.geoid_separation if s.geoid_separation is not None else e.geoid_separation
+            )
+            e.satellites_used = s.satellites_used
+            if s.hdop is not None:
+                e.hdop = s.hdop
+        elif isinstance(s, RMC):
+            if s.date is not None:
+                e.date = self._last_date = s.date
+            e.speed = s.speed if s.speed is not None else e.speed
+            e.course = s.course if s.course is not None else e.course
+            if s.valid:
+                self._position(e, 2, "RMC", s.latitude, s.longitude)
+                if e.quality is None and "GNS" not in e.sentences:
+                    e.status = max(e.status, NavSatStatus.STATUS_FIX)
+        elif isinstance(s, GLL):
+            if s.valid:
+                self._position(e, 1, "GLL", s.latitude, s.longitude)
+                if e.quality is None and "GNS" not in e.sentences:
+                    e.status = max(e.status, NavSatStatus.STATUS_FIX)
+        elif isinstance(s, GNS):
+            if s.valid:
+                self._position(e, 3, "GNS", s.latitude, s.longitude)
+                if e.quality is None:
+                    modes = s.mode or ""
+                    st = NavSatStatus.STATUS_FIX
+                    for c in modes:
+                        st = max(st, _GNS_STATUS.get(c, NavSatStatus.STATUS_FIX))
+                    e.status = st
+            if e.altitude is None:
+                e.altitude = s.altitude
+            if e.geoid_separation is None:
+                e.geoid_separation = s.geoid_separation
+            if e.satellites_used is None:
+                e.satellites_used = s.satellites_used
+            if e.hdop is None:
+                e.hdop = s.hdop
+        elif isinstance(s, GSA):
+            e.fix_type = s.fix_type
+            if e.hdop is None:
+                e.hdop = s.hdop
+            e.pdop = s.pdop if s.pdop is not None else e.pdop
+            e.vdop = s.vdop if s.vdop is not None else e.vdop
+            if e.satellites_used is None and s.prns:
+                e.satellites_used = len(s.prns)
+        elif isinstance(s, VTG):
+            if e.speed is None:
+                e.speed = s.speed
+            if e.course is None:
+                e.course = s.course_true
+        elif isinstance(s, ZDA):
+            d = s.date
+            if d is not None:
+                e.date = self._last_date = d
+        elif isinstance(s, GST):
+            e.latitude_error = s.latitude_error
+            e.longitude_error = s.longitude_error
+            e.altitude_error = s.altitude_error
+        elif isinstance(s, GSV):
+            self._gsv(s)
+
+    def feed(self, sentences: Iterable[Sentence]) -> list[Epoch]:
+        """Add many sentences; return the epochs they closed."""
+        out = []
+        for s in sentences:
+            e = self.add(s)
+            if e is not None:
+                out.append(e)
+        return out
+
+
+def gpsd_delay_cookie(data: bytes) -> bytes | None:
+    """The delay-cookie character a gpsd regression log declares in its header, if any.
+
+    gpsd test logs may start with ``# Delay-Cookie: | 0.01``: the character (here ``|``)
+    marks write boundaries inside the data and is not part of what the receiver sent.
+    """
+    for line in data.split(b"\n", 64)[:64]:
+        if not line.startswith(b"#"):
+            continue
+        key, _, value = line[1:].partition(b":")
+        if key.strip().lower() == b"delay-cookie":
+            parts = value.split()
+            if parts and len(parts[0]) == 1:
+                return parts[0]
+    return None
+
+
+def decode_capture(
+    data: bytes, *, strict: bool = False, max_length: int = 255
+) -> tuple[list[Epoch], NmeaStreamDecoder]:
+    """Decode a whole capture into fix epochs.
+
+    A gpsd-style delay cookie declared in the header (see :func:`gpsd_delay_cookie`) is
+    removed first; comment lines are skipped like any other non-NMEA bytes.
+
+    Returns:
+        the epochs in order, and the decoder (for its :attr:`~NmeaStreamDecoder.stats`).
+    """
+    cookie = gpsd_delay_cookie(data)
+    if cookie is not None:
+        data = data.replace(cookie, b"")
+    dec = NmeaStreamDecoder(strict=strict, max_length=max_length)
+    asm = FixAssembler()
+    epochs = asm.feed(dec.decode(data))
+    last = asm.flush()
+    if last is not None:
+        epochs.append(last)
+    return epochs, dec
