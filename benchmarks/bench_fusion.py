@@ -1,0 +1,418 @@
+"""Fusion benchmarks: the jitted EKF and odometry against FilterPy and a plain-numpy EKF.
+
+Measured in one run, on the same model and the same inputs:
+
+* ``run_ekf``: per-step time of the batch EKF (predict + pose update) over 1e6 steps;
+* one ``DiffDriveEKF.predict`` + ``update_pose`` cycle called from Python;
+* ``integrate_odometry``: per-step time over 1e6 steps;
+* ``run_ekf_many``: many independent filters, with numba's thread count 1 and 2;
+* baselines: FilterPy's ``ExtendedKalmanFilter`` and a plain-numpy EKF (per step), and a
+  vectorised numpy odometry;
+* warm-cache ``import mssr.fusion`` + the first EKF step, in a fresh interpreter.
+
+Every time is the best of a few repeats (the least disturbed by the other processes on the
+machine). Ratios compare each mssr figure with its baseline measured in this same run.
+
+Run: ``python benchmarks/bench_fusion.py [--json] [--quick]`` or ``mssr bench fusion``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+AREA = "fusion"
+WHEELBASE = 0.6
+DELTA = 0.01
+
+# Targets on the project's 2-core machine (issue 3): (value, unit).
+TARGETS = {
+    "run_ekf_ns_per_step": 60.0,
+    "python_cycle_us": 2.0,
+    "odometry_ns_per_step": 15.0,
+    "warm_import_first_step_s": 1.0,
+}
+
+
+def _inputs(n: int, seed: int = 0) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Wheel increments near the paper's speeds and pose measurements every step."""
+    rng = np.random.default_rng(seed)
+    d_right = 0.03 + 0.003 * rng.standard_normal(n)
+    d_left = 0.025 + 0.003 * rng.standard_normal(n)
+    z = np.empty((n, 3))
+    z[:, 0] = rng.normal(0.0, 0.5, n)
+    z[:, 1] = rng.normal(0.0, 0.5, n)
+    z[:, 2] = rng.uniform(-math.pi, math.pi, n)
+    r = np.empty((n, 3))
+    r[:, 0] = r[:, 1] = 0.25
+    r[:, 2] = 0.01
+    return d_right, d_left, z, r
+
+
+def _best(fn: Callable[[], object], repeats: int) -> float:
+    """Best wall time of ``repeats`` calls, s."""
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+# ----------------------------------------------------------------------------- baselines
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class NumpyEKF:
+    """The same EKF written the obvious way with numpy matrices (the baseline)."""
+
+    def __init__(self, x0: FloatArray, P0: FloatArray) -> None:
+        self.x = np.array(x0, dtype=np.float64)
+        self.P = np.array(P0, dtype=np.float64)
+        self.eye = np.eye(3)
+
+    def predict(self, dr: float, dl: float) -> None:
+        L = WHEELBASE
+        ds = 0.5 * (dr + dl)
+        dth = (dr - dl) / L
+        phi = self.x[2] + 0.5 * dth
+        c, s = math.cos(phi), math.sin(phi)
+        A = np.array([[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]])
+        W = np.array(
+            [
+                [0.5 * c - ds * s / (2 * L), 0.5 * c + ds * s / (2 * L)],
+                [0.5 * s + ds * c / (2 * L), 0.5 * s - ds * c / (2 * L)],
+                [1.0 / L, -1.0 / L],
+            ]
+        )
+        Q = np.diag([DELTA * dr * dr, DELTA * dl * dl])
+        self.x = np.array([self.x[0] + ds * c, self.x[1] + ds * s, _wrap(self.x[2] + dth)])
+        self.P = A @ self.P @ A.T + W @ Q @ W.T
+
+    def update_pose(self, z: FloatArray, R: FloatArray) -> None:
+        y = z - self.x
+        y[2] = _wrap(y[2])
+        S = self.P + R
+        K = self.P @ np.linalg.inv(S)
+        self.x = self.x + K @ y
+        self.x[2] = _wrap(self.x[2])
+        IK = self.eye - K
+        self.P = IK @ self.P @ IK.T + K @ R @ K.T
+
+
+def _filterpy_ekf(x0: FloatArray, P0: FloatArray) -> Any:
+    """FilterPy's ExtendedKalmanFilter set up with the same model (None if not installed)."""
+    try:
+        from filterpy.kalman import ExtendedKalmanFilter
+    except ImportError:
+        return None
+
+    class DiffDriveFilterPy(ExtendedKalmanFilter):  # type: ignore[misc]
+        def predict_diffdrive(self, dr: float, dl: float) -> None:
+            L = WHEELBASE
+            ds = 0.5 * (dr + dl)
+            dth = (dr - dl) / L
+            phi = self.x[2, 0] + 0.5 * dth
+            c, s = math.cos(phi), math.sin(phi)
+            self.F = np.array([[1.0, 0.0, -ds * s], [0.0, 1.0, ds * c], [0.0, 0.0, 1.0]])
+            W = np.array(
+                [
+                    [0.5 * c - ds * s / (2 * L), 0.5 * c + ds * s / (2 * L)],
+                    [0.5 * s + ds * c / (2 * L), 0.5 * s - ds * c / (2 * L)],
+                    [1.0 / L, -1.0 / L],
+                ]
+            )
+            self.Q = W @ np.diag([DELTA * dr * dr, DELTA * dl * dl]) @ W.T
+            self._u = (ds * c, ds * s, dth)
+            self.predict()
+
+        def predict_x(self, u: Any = 0) -> None:
+            dx, dy, dth = self._u
+            self.x = np.array([[self.x[0, 0] + dx], [self.x[1, 0] + dy],
+                               [_wrap(self.x[2, 0] + dth)]])
+
+    f = DiffDriveFilterPy(dim_x=3, dim_z=3)
+    f.x = np.array(x0, dtype=np.float64).reshape(3, 1)
+    f.P = np.array(P0, dtype=np.float64)
+    return f
+
+
+def _filterpy_update(f: Any, z: FloatArray, R: FloatArray) -> None:
+    eye = np.eye(3)
+
+    def residual(a: FloatArray, b: FloatArray) -> FloatArray:
+        y = a - b
+        y[2, 0] = _wrap(float(y[2, 0]))
+        return y
+
+    f.update(z.reshape(3, 1), lambda x: eye, lambda x: x, R=R, residual=residual)
+    f.x[2, 0] = _wrap(float(f.x[2, 0]))
+
+
+def _numpy_odometry(pose0: FloatArray, dr: FloatArray, dl: FloatArray) -> FloatArray:
+    """Vectorised midpoint odometry (cumulative sums), the fastest plain-numpy form."""
+    ds = 0.5 * (dr + dl)
+    dth = (dr - dl) / WHEELBASE
+    th_after = pose0[2] + np.cumsum(dth)
+    phi = th_after - 0.5 * dth
+    out = np.empty((dr.shape[0], 3))
+    out[:, 0] = pose0[0] + np.cumsum(ds * np.cos(phi))
+    out[:, 1] = pose0[1] + np.cumsum(ds * np.sin(phi))
+    out[:, 2] = (th_after + math.pi) % (2 * math.pi) - math.pi
+    return out
+
+
+# ----------------------------------------------------------------------------- measurements
+
+
+_COLD_SNIPPET = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from mssr.fusion import DiffDriveEKF
+ekf = DiffDriveEKF()
+ekf.predict(0.03, 0.029)
+ekf.update_pose(np.array([0.03, 0.0, 0.0]), np.diag([0.25, 0.25, 0.01]))
+print(time.perf_counter() - t0)
+"""
+
+
+def _fresh_import(repeats: int) -> tuple[float, float]:
+    """(in-process s, whole-interpreter s) of import + first step, warm numba cache."""
+    env = dict(os.environ)
+    env.pop("NUMBA_DISABLE_JIT", None)
+    cmd = [sys.executable, "-c", _COLD_SNIPPET]
+    subprocess.run(cmd, check=True, capture_output=True, env=env)  # fills the numba cache
+    inner, outer = math.inf, math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env)
+        outer = min(outer, time.perf_counter() - t0)
+        inner = min(inner, float(out.stdout.strip().splitlines()[-1]))
+    return inner, outer
+
+
+def measure(*, quick: bool = False) -> dict[str, Any]:
+    """Run every measurement; returns a dict of raw results (times in s unless named)."""
+    import numba
+
+    from mssr.fusion import DiffDriveEKF, run_ekf, run_ekf_many
+    from mssr.kinematics import integrate_odometry
+
+    n_big = 200_000 if quick else 1_000_000
+    n_py = 20_000 if quick else 100_000
+    n_base = 2_000 if quick else 10_000
+    reps = 3 if quick else 5
+    res: dict[str, Any] = {"quick": quick, "steps": n_big}
+
+    x0 = np.zeros(3)
+    P0 = np.diag([1e-4, 1e-4, 1e-4])
+    dr, dl, z, r = _inputs(n_big)
+
+    # run_ekf over the whole sequence in one jitted call (compile first, then time).
+    run_ekf(x0, P0, dr[:10], dl[:10], z[:10], r[:10], wheelbase=WHEELBASE, delta=DELTA)
+    t = _best(lambda: run_ekf(x0, P0, dr, dl, z, r, wheelbase=WHEELBASE, delta=DELTA), reps)
+    res["run_ekf_ns_per_step"] = t / n_big * 1e9
+
+    # One predict + update_pose cycle from Python.
+    ekf = DiffDriveEKF(wheelbase=WHEELBASE, delta=DELTA, x0=x0, P0=P0)
+    Rm = [np.diag(row) for row in r[:n_py]]
+    zs = [np.ascontiguousarray(row) for row in z[:n_py]]
+    drl = dr[:n_py].tolist()
+    dll = dl[:n_py].tolist()
+
+    def cycles() -> None:
+        for k in range(n_py):
+            ekf.predict(drl[k], dll[k])
+            ekf.update_pose(zs[k], Rm[k])
+
+    cycles()
+    res["python_cycle_us"] = _best(cycles, reps) / n_py * 1e6
+
+    def predicts() -> None:
+        for k in range(n_py):
+            ekf.predict(drl[k], dll[k])
+
+    res["python_predict_us"] = _best(predicts, reps) / n_py * 1e6
+
+    # Baselines: plain numpy and FilterPy, per step, on the same inputs.
+    base = NumpyEKF(x0, P0)
+
+    def numpy_cycles() -> None:
+        for k in range(n_base):
+            base.predict(drl[k], dll[k])
+            base.update_pose(zs[k], Rm[k])
+
+    res["numpy_cycle_us"] = _best(numpy_cycles, max(1, reps - 2)) / n_base * 1e6
+    fp = _filterpy_ekf(x0, P0)
+    if fp is not None:
+
+        def filterpy_cycles() -> None:
+            for k in range(n_base):
+                fp.predict_diffdrive(drl[k], dll[k])
+                _filterpy_update(fp, zs[k], Rm[k])
+
+        res["filterpy_cycle_us"] = _best(filterpy_cycles, max(1, reps - 2)) / n_base * 1e6
+
+    # Parity on the same inputs: the three implementations agree.
+    m = 2_000
+    xs, _ = run_ekf(x0, P0, dr[:m], dl[:m], z[:m], r[:m], wheelbase=WHEELBASE, delta=DELTA)
+    ref = NumpyEKF(x0, P0)
+    for k in range(m):
+        ref.predict(drl[k], dll[k])
+        ref.update_pose(zs[k], Rm[k])
+    res["parity_numpy_max_abs"] = float(np.max(np.abs(xs[-1] - ref.x)))
+    fp2 = _filterpy_ekf(x0, P0)
+    if fp2 is not None:
+        for k in range(m):
+            fp2.predict_diffdrive(drl[k], dll[k])
+            _filterpy_update(fp2, zs[k], Rm[k])
+        res["parity_filterpy_max_abs"] = float(np.max(np.abs(xs[-1] - fp2.x[:, 0])))
+
+    # Odometry.
+    integrate_odometry(x0, dr[:10], dl[:10], wheelbase=WHEELBASE)
+    t = _best(lambda: integrate_odometry(x0, dr, dl, wheelbase=WHEELBASE), reps)
+    res["odometry_ns_per_step"] = t / n_big * 1e9
+    t = _best(lambda: _numpy_odometry(x0, dr, dl), reps)
+    res["numpy_odometry_ns_per_step"] = t / n_big * 1e9
+
+    # Many filters in parallel: thread scaling.
+    n_filters = 64 if quick else 128
+    n_steps = 2_000 if quick else 10_000
+    sdr, sdl = dr[:n_steps].copy(), dl[:n_steps].copy()
+    sz, sr = z[:n_steps].copy(), r[:n_steps].copy()
+    deltas = np.linspace(0.005, 0.02, n_filters)  # a Monte-Carlo sweep of delta
+
+    def many(nt: int, d: FloatArray = deltas) -> object:
+        return run_ekf_many(x0, P0, sdr, sdl, sz, sr, wheelbase=WHEELBASE, delta=d,
+                            covariances="final", num_threads=nt)
+
+    max_threads = min(2, numba.config.NUMBA_NUM_THREADS)
+    scaling: dict[str, float] = {}
+    many(1, deltas[:2])  # compile
+    for nt in range(1, max_threads + 1):
+        t = _best(lambda nt=nt: many(nt), reps)  # type: ignore[misc]
+        scaling[str(nt)] = t / (n_filters * n_steps) * 1e9
+    res["run_ekf_many_ns_per_filter_step"] = scaling
+    res["run_ekf_many_filters"] = n_filters
+    res["run_ekf_many_steps"] = n_steps
+
+    inner, outer = _fresh_import(2 if quick else 3)
+    res["warm_import_first_step_s"] = inner
+    res["warm_interpreter_import_first_step_s"] = outer
+    res["machine"] = {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "cpus": os.cpu_count(),
+    }
+    return res
+
+
+def table(res: dict[str, Any]) -> list[dict[str, Any]]:
+    """Rows of (name, value, unit, target, baseline, ratio) from :func:`measure`'s results."""
+    rows: list[dict[str, Any]] = []
+
+    def row(name: str, key: str, unit: str, baseline_key: str | None = None) -> None:
+        if key not in res:
+            return
+        value = float(res[key])
+        target = TARGETS.get(key)
+        base = float(res[baseline_key]) if baseline_key and baseline_key in res else None
+        rows.append(
+            {
+                "name": name,
+                "value": value,
+                "unit": unit,
+                "target": target,
+                "meets_target": None if target is None else value <= target,
+                "baseline": baseline_key,
+                "speedup_vs_baseline": None if base is None else base / value,
+            }
+        )
+
+    scale = {"us": 1e3}  # baselines are per cycle in us; compare per-step ns with us * 1e3
+    res = dict(res)
+    for k in ("numpy_cycle_us", "filterpy_cycle_us"):
+        if k in res:
+            res[k.replace("_us", "_ns")] = res[k] * scale["us"]
+    row("run_ekf per step (predict+pose update)", "run_ekf_ns_per_step", "ns",
+        "numpy_cycle_ns")
+    row("run_ekf per step vs FilterPy", "run_ekf_ns_per_step", "ns", "filterpy_cycle_ns")
+    row("Python predict+update_pose cycle", "python_cycle_us", "us", "numpy_cycle_us")
+    row("Python cycle vs FilterPy", "python_cycle_us", "us", "filterpy_cycle_us")
+    row("Python predict alone", "python_predict_us", "us")
+    row("plain-numpy EKF cycle (baseline)", "numpy_cycle_us", "us")
+    row("FilterPy EKF cycle (baseline)", "filterpy_cycle_us", "us")
+    row("integrate_odometry per step", "odometry_ns_per_step", "ns",
+        "numpy_odometry_ns_per_step")
+    row("vectorised numpy odometry (baseline)", "numpy_odometry_ns_per_step", "ns")
+    scaling = res.get("run_ekf_many_ns_per_filter_step", {})
+    one = scaling.get("1")
+    for nt, v in scaling.items():
+        rows.append(
+            {
+                "name": f"run_ekf_many, {nt} thread(s), per filter-step",
+                "value": v,
+                "unit": "ns",
+                "target": None,
+                "meets_target": None,
+                "baseline": "run_ekf_many 1 thread",
+                "speedup_vs_baseline": None if one is None else one / v,
+            }
+        )
+    row("warm-cache import + first EKF step (in process)", "warm_import_first_step_s", "s")
+    row("  same, whole fresh interpreter", "warm_interpreter_import_first_step_s", "s")
+    return rows
+
+
+def format_table(rows: Sequence[dict[str, Any]], res: dict[str, Any]) -> str:
+    """The rows as an aligned text table, with parity figures underneath."""
+    out = [f"{'benchmark':50s}{'value':>12s} {'unit':4s}{'target':>9s}  {'ok':3s}{'x base':>9s}"]
+    for r in rows:
+        tgt = "" if r["target"] is None else f"{r['target']:g}"
+        ok = "" if r["meets_target"] is None else ("yes" if r["meets_target"] else "NO")
+        sp = "" if r["speedup_vs_baseline"] is None else f"{r['speedup_vs_baseline']:.1f}"
+        out.append(f"{r['name']:50s}{r['value']:12.3f} {r['unit']:4s}{tgt:>9s}  {ok:3s}{sp:>9s}")
+    out.append(
+        "x base: how many times faster than the baseline named in the row (same run, same inputs)."
+    )
+    for k in ("parity_numpy_max_abs", "parity_filterpy_max_abs"):
+        if k in res:
+            out.append(f"{k}: {res[k]:.3g} (final state after 2000 steps)")
+    return "\n".join(out)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Measure, print the table (or JSON with ``--json``); returns 0."""
+    p = argparse.ArgumentParser(prog="bench_fusion", description=__doc__.splitlines()[0])
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quick", action="store_true", help="fewer steps and repeats")
+    args = p.parse_args(argv)
+    res = measure(quick=args.quick)
+    rows = table(res)
+    if args.json:
+        print(json.dumps({"area": AREA, "rows": rows, "raw": res}))
+    else:
+        print(format_table(rows, res))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,128 @@
+"""``mssr bench [NAME ...] [--json]``: run the benchmark scripts of the source tree.
+
+Benchmarks live in the repository's ``benchmarks/`` directory as ``bench_<area>.py`` files,
+each with ``main(argv=None) -> int`` that prints a table (or, with ``--json``, one JSON
+object). The directory is found next to the source tree (``<repo>/src/mssr`` ->
+``<repo>/benchmarks``), else in the current directory, or given with ``--dir``.
+``mssr bench`` runs every one; ``mssr bench fusion`` only ``bench_fusion.py``. With
+``--json`` the output is one object mapping each area to its benchmark's JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.util
+import io
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import mssr
+from mssr.errors import ConfigurationError
+
+__all__ = ["find_benchmarks", "find_benchmarks_dir", "register", "run"]
+
+
+def register(sub: Any) -> None:
+    """Add the ``bench`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "bench", help="run the benchmarks (benchmarks/bench_*.py) and print their tables"
+    )
+    p.add_argument("names", nargs="*", metavar="NAME", help="areas to run (default: all)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quick", action="store_true", help="pass --quick to each benchmark")
+    p.add_argument("--dir", metavar="DIR", help="the benchmarks directory")
+    p.add_argument("--list", action="store_true", help="list the benchmarks found and stop")
+    p.set_defaults(func=run)
+
+
+def find_benchmarks_dir(explicit: str | None = None) -> Path:
+    """The benchmarks directory: ``explicit``, next to the source tree, or in the cwd."""
+    if explicit is not None:
+        d = Path(explicit)
+        if not d.is_dir():
+            raise ConfigurationError(f"benchmarks directory {explicit!r} does not exist")
+        return d
+    here = Path(mssr.__file__).resolve().parent  # <repo>/src/mssr
+    for d in (here.parent.parent / "benchmarks", Path.cwd() / "benchmarks"):
+        if d.is_dir() and any(d.glob("bench_*.py")):
+            return d
+    raise ConfigurationError(
+        f"no benchmarks directory with bench_*.py next to {here} or in {Path.cwd()}; "
+        "pass --dir (benchmarks ship with the source tree, not the wheel)"
+    )
+
+
+def find_benchmarks(directory: Path) -> dict[str, Path]:
+    """``{area: path}`` of every ``bench_<area>.py`` in ``directory``, sorted by area."""
+    found = {p.stem[len("bench_") :]: p for p in directory.glob("bench_*.py") if p.is_file()}
+    return dict(sorted(found.items()))
+
+
+def _load(area: str, path: Path) -> Any:
+    spec = importlib.util.spec_from_file_location(f"mssr_bench_{area}", path)
+    if spec is None or spec.loader is None:  # pragma: no cover - a .py file always has one
+        raise ConfigurationError(f"cannot load benchmark {str(path)!r}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception:
+        del sys.modules[spec.name]
+        raise
+    if not callable(getattr(module, "main", None)):
+        raise ConfigurationError(f"benchmark {str(path)!r} has no main(argv) function")
+    return module
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the selected benchmarks; returns 0, or 1 when one failed."""
+    directory = find_benchmarks_dir(args.dir)
+    available = find_benchmarks(directory)
+    if args.list:
+        for area, path in available.items():
+            print(f"{area:16s}{path}")
+        return 0
+    names = list(args.names) or list(available)
+    unknown = [n for n in names if n not in available]
+    if unknown:
+        raise ConfigurationError(
+            f"no benchmark named {', '.join(map(repr, unknown))} in {directory} "
+            f"(have: {', '.join(available) or 'none'})"
+        )
+    bench_argv = (["--json"] if args.json else []) + (["--quick"] if args.quick else [])
+    combined: dict[str, Any] = {}
+    status = 0
+    # Benchmarks import sibling helpers by plain name, as when run as scripts.
+    sys.path.insert(0, os.fspath(directory))
+    try:
+        for area in names:
+            module = _load(area, available[area])
+            if args.json:
+                buf = io.StringIO()
+                with contextlib.redirect_stdout(buf):
+                    rc = int(module.main(bench_argv))
+                text = buf.getvalue().strip()
+                try:
+                    combined[area] = json.loads(text.splitlines()[-1]) if text else None
+                except json.JSONDecodeError:
+                    combined[area] = {"unparsed_output": text}
+            else:
+                print(f"== {area} ({available[area].name})", flush=True)
+                rc = int(module.main(bench_argv))
+                print(flush=True)
+            if rc != 0:
+                status = 1
+                if args.json:
+                    combined.setdefault("failed", []).append(area)
+                else:
+                    print(f"benchmark {area} exited with status {rc}", file=sys.stderr)
+    finally:
+        with contextlib.suppress(ValueError):
+            sys.path.remove(os.fspath(directory))
+    if args.json:
+        print(json.dumps(combined))
+    return status

@@ -1,0 +1,89 @@
+"""``mssr demo``: the paper's localisation experiment (Section IV), odometry alone vs the EKF.
+
+The robot follows a rounded rectangle (or the curve of ``--path FILE.csv``) at the paper's
+speeds; the results table compares odometry alone with the EKF fusing the compass (adaptive
+r33). ``--plot-dir`` writes the paper's figures, ``--record`` the measurements for
+``mssr replay``, ``--json`` prints one JSON object with keys ``odometry`` and ``ekf``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from mssr.sim.experiment import (
+    ExperimentConfig,
+    FusionStep,
+    Reading,
+    run_experiment,
+    write_figures,
+)
+from mssr.sim.paths import Path
+
+SOURCES = ("inprocess",)
+
+
+def register(sub: Any) -> None:
+    """Add the ``demo`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "demo", help="simulate the paper's experiment: odometry alone vs EKF with compass"
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--laps", type=int, default=3, help="laps of the closed path (default 3)")
+    p.add_argument(
+        "--path",
+        metavar="CSV",
+        help="follow this curve instead of the rounded rectangle (CSV of x,y waypoints in m)",
+    )
+    p.add_argument("--closed", action="store_true", help="treat the --path curve as a loop")
+    p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")
+    p.add_argument("--record", metavar="FILE", help="save the measurements (.npz) for replay")
+    p.add_argument(
+        "--source", choices=SOURCES, default=SOURCES[0], help="where measurements come from"
+    )
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=run)
+
+
+class _Progress:
+    """Prints a progress line on stderr about every 10 % of the path."""
+
+    def __init__(self, total_steps_guess: int) -> None:
+        self.every = max(1, total_steps_guess // 10)
+
+    def __call__(self, k: int, r: Reading, st: FusionStep) -> None:
+        if k % self.every == 0:
+            x, y, th = st.ekf
+            print(
+                f"  t={r.t:7.1f} s  EKF pose ({x:6.2f} m, {y:6.2f} m, {th:+.3f} rad)  "
+                f"r33={st.r33:.2e}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiment and print the table (or JSON); returns 0."""
+    config = ExperimentConfig(seed=args.seed, laps=args.laps)
+    path = Path.from_csv(args.path, closed=args.closed) if args.path else Path.rounded_rectangle()
+    laps = config.laps if path.closed else 1
+    guess = int(path.length * laps / 0.3 / config.dt * 1.15)
+    progress = None if args.quiet else _Progress(guess)
+    if progress is not None:
+        print(f"mssr demo: {path.name}, {laps} lap(s), source {args.source}", file=sys.stderr)
+    result = run_experiment(config, path=path, progress=progress)
+    if args.record:
+        result.recording.save(args.record)
+    figures = write_figures(result, args.plot_dir) if args.plot_dir else []
+    if args.json:
+        print(json.dumps(result.to_json_dict()))
+    else:
+        print(result.table())
+        if args.record:
+            print(f"measurements recorded to {args.record}")
+        for f in figures:
+            print(f"wrote {f}")
+    return 0

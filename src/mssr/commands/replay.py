@@ -1,0 +1,37 @@
+"""``mssr replay FILE``: feed a recorded run's measurements back through the same fusion.
+
+The recording (from ``mssr demo --record``) holds every measurement the fusion consumed;
+replaying it prints the same table (or JSON) as the original run, bit for bit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from mssr.sim.experiment import Recording, replay, write_figures
+
+
+def register(sub: Any) -> None:
+    """Add the ``replay`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "replay", help="re-run the fusion over a recording made by 'mssr demo --record'"
+    )
+    p.add_argument("file", help="the recording (.npz)")
+    p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")
+    p.add_argument("--json", action="store_true", help="print the results as one JSON object")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Replay ``args.file`` and print the table (or JSON); returns 0."""
+    result = replay(Recording.load(args.file))
+    figures = write_figures(result, args.plot_dir) if args.plot_dir else []
+    if args.json:
+        print(json.dumps(result.to_json_dict()))
+    else:
+        print(result.table())
+        for f in figures:
+            print(f"wrote {f}")
+    return 0

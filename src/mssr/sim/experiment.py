@@ -1,0 +1,858 @@
+"""The paper's localisation experiment (Section IV): odometry alone against the EKF with compass.
+
+The pieces, each usable on its own:
+
+* :class:`ExperimentConfig`: every parameter (robot, noise, filter), with the paper's values
+  as defaults (dT = 100 ms, 0.3 / 0.05 m/s wheel speeds, 500 ticks per revolution, 0.1 deg
+  compass resolution, delta = 0.01).
+* A *measurement source* (:class:`MeasurementSource`): something that takes wheel speed
+  commands and returns what the sensors report after each step. :class:`InProcessSource`
+  simulates the sensors directly from the :class:`~mssr.sim.robot.SimulatedRobot`; a device
+  source does the same through real drivers talking to device simulators. The loop cannot
+  tell them apart.
+* :class:`Fusion`: odometry (equations (3)-(5)) and the EKF (7)-(11) with the compass and
+  the adaptive r33 of (13), one step at a time. The live run and :func:`replay` both use it,
+  so a replay gives bit-identical estimates.
+* :class:`Recording`: every measurement the fusion consumed (raw encoder counts, compass
+  yaw, optional GPS and laser) plus the truth, saved as ``.npz``.
+* :func:`run_experiment`: the loop (path follower -> source -> fusion -> recording), returning
+  an :class:`ExperimentResult` with :class:`Metrics` for both estimators, a text table, and
+  :func:`write_figures` for the paper's Fig. 8-11 (matplotlib, optional).
+
+Units: metres, seconds, radians, REP-103 (x east/forward, yaw counter-clockwise from east).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+import numpy.typing as npt
+
+from mssr.errors import ConfigurationError
+from mssr.fusion import AdaptiveR33, DiffDriveEKF
+from mssr.kinematics import DiffDriveGeometry, integrate_odometry, wrap_angle, wrap_angles
+from mssr.sim.paths import Path, PathFollower
+from mssr.sim.robot import SimClock, SimulatedRobot
+from mssr.sim.world import World
+
+__all__ = [
+    "RECORDING_VERSION",
+    "Estimates",
+    "ExperimentConfig",
+    "ExperimentResult",
+    "Fusion",
+    "FusionStep",
+    "InProcessSource",
+    "MeasurementSource",
+    "Metrics",
+    "Reading",
+    "Recording",
+    "compass_bearing_tenths",
+    "fuse",
+    "laser_map_points",
+    "replay",
+    "run_experiment",
+    "write_figures",
+]
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+RECORDING_VERSION = 1
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """Parameters of one experiment run. Defaults are the paper's (Section IV).
+
+    Attributes:
+        dt: sampling period dT, s.
+        laps: laps of a closed path.
+        seed: seed of every random draw (wheel speed noise, slip, compass noise).
+        wheel_radius: nominal wheel radius, m (10 cm wheels).
+        wheelbase: distance between the wheels L, m.
+        ticks_per_rev: encoder ticks per wheel revolution.
+        gear_ratio: motor revolutions per wheel revolution.
+        encoder_bits: width of the encoder counters (16 exercises the wrap-around).
+        radius_scale: (right, left) true / nominal wheel radius: the systematic error.
+        speed_noise: relative wheel speed error, uniform in +-speed_noise (paper: +-5 %).
+        slip_std: relative per-step wheel slip (standard deviation).
+        compass_noise_std: compass heading noise, rad (before the 0.1 deg quantisation).
+        compass_sigma: the filter's assumed compass accuracy, rad: the floor of r33.
+        delta: the factor of the input-noise covariance Q, eq. (12).
+        r33_window: samples N in the mean of eq. (13).
+        r33_reference: the heading theta^E the compass is compared with in eq. (13):
+            ``"odometry"`` (the paper: the encoders' dead-reckoned heading) or
+            ``"prediction"`` (the EKF's predicted heading, an innovation-based variant).
+        p0_std: initial state standard deviations (x, y, theta), m, m, rad.
+        room: (width, height) of the rectangular room, m.
+        laser_every: steps between laser scans (0: no laser).
+        laser_beams: beams per scan over 180 deg.
+        laser_max_range: laser range limit, m.
+        max_time: safety limit of simulated time, s (None: 3x the path's nominal time).
+    """
+
+    dt: float = 0.1
+    laps: int = 3
+    seed: int = 0
+    wheel_radius: float = 0.05
+    wheelbase: float = 0.6
+    ticks_per_rev: int = 500
+    gear_ratio: float = 1.0
+    encoder_bits: int = 16
+    radius_scale: tuple[float, float] = (1.005, 0.995)
+    speed_noise: float = 0.05
+    slip_std: float = 0.01
+    compass_noise_std: float = math.radians(0.5)
+    compass_sigma: float = math.radians(0.5)
+    delta: float = 0.01
+    r33_window: int = 10
+    r33_reference: str = "odometry"
+    p0_std: tuple[float, float, float] = (0.001, 0.001, math.radians(0.1))
+    room: tuple[float, float] = (8.0, 6.0)
+    laser_every: int = 5
+    laser_beams: int = 181
+    laser_max_range: float = 8.0
+    max_time: float | None = None
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> None:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0 and math.isfinite(v)):
+                raise ConfigurationError(f"{name} must be positive and finite, got {v!r}")
+
+        for name in ("dt", "wheel_radius", "wheelbase", "gear_ratio", "delta", "compass_sigma"):
+            positive(name)
+        for name in ("laps", "ticks_per_rev", "r33_window", "laser_beams"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ConfigurationError(f"{name} must be a positive integer, got {v!r}")
+        if self.r33_reference not in ("odometry", "prediction"):
+            raise ConfigurationError(
+                f"r33_reference must be 'odometry' or 'prediction', got {self.r33_reference!r}"
+            )
+        if self.encoder_bits not in (16, 32):
+            raise ConfigurationError(f"encoder_bits must be 16 or 32, got {self.encoder_bits!r}")
+        for name in ("speed_noise", "slip_std", "compass_noise_std"):
+            v = getattr(self, name)
+            if not (v >= 0 and math.isfinite(v)):
+                raise ConfigurationError(f"{name} must be >= 0, got {v!r}")
+        if self.speed_noise >= 1:
+            raise ConfigurationError(f"speed_noise must be below 1, got {self.speed_noise!r}")
+        if not isinstance(self.laser_every, int) or self.laser_every < 0:
+            raise ConfigurationError(f"laser_every must be >= 0, got {self.laser_every!r}")
+        if self.max_time is not None and not self.max_time > 0:
+            raise ConfigurationError(f"max_time must be positive, got {self.max_time!r}")
+
+    @property
+    def geometry(self) -> DiffDriveGeometry:
+        """The nominal wheel geometry odometry assumes."""
+        return DiffDriveGeometry(
+            wheel_radius=self.wheel_radius,
+            wheelbase=self.wheelbase,
+            ticks_per_rev=self.ticks_per_rev,
+            gear_ratio=self.gear_ratio,
+        )
+
+    @property
+    def r33_floor(self) -> float:
+        """Lower bound of r33: the compass accuracy squared plus its quantisation, rad^2."""
+        return float(self.compass_sigma**2 + math.radians(0.1) ** 2 / 12.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-able dict (tuples become lists)."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ExperimentConfig:
+        """Inverse of :meth:`to_dict`; unknown keys raise ConfigurationError."""
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ConfigurationError(f"unknown experiment settings: {sorted(unknown)}")
+        kw: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+        return cls(**kw)
+
+
+def compass_bearing_tenths(yaw: float) -> int:
+    """The CMPS03 reading for a REP-103 yaw: bearing clockwise from north, 0..3599 tenths of deg."""
+    bearing = math.degrees(0.5 * math.pi - yaw) % 360.0
+    return round(bearing * 10.0) % 3600
+
+
+def _yaw_from_tenths(tenths: int) -> float:
+    return wrap_angle(0.5 * math.pi - math.radians(tenths / 10.0))
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What the sensors report at the end of one step.
+
+    Attributes:
+        t: simulated time, s.
+        ticks_left, ticks_right: raw encoder counters (wrapping at the counter width).
+        compass_yaw: heading from the compass, rad (REP-103), NaN when none was read.
+        gps_xy: (east, north) position fix in the world frame, m, or None.
+        laser: ranges of a 180 deg scan in the robot frame, m (+inf: no return), or None.
+        truth: the true (x, y, theta) at ``t`` (for the metrics only; the fusion never sees it).
+    """
+
+    t: float
+    ticks_left: int
+    ticks_right: int
+    compass_yaw: float
+    truth: tuple[float, float, float]
+    gps_xy: tuple[float, float] | None = None
+    laser: FloatArray | None = None
+
+
+@runtime_checkable
+class MeasurementSource(Protocol):
+    """A robot plus its sensors as the experiment loop sees them.
+
+    ``reset()`` returns the readings at t = 0 (the encoder baseline); each ``step(v_right,
+    v_left)`` commands the wheel speeds (m/s) for one period ``dt``, advances the world and
+    returns the readings at its end. ``laser_angles`` are the beam angles of a scan in the
+    robot frame (rad) or None. ``close()`` releases every port and thread.
+    """
+
+    name: str
+    world: World
+    laser_angles: FloatArray | None
+
+    def reset(self) -> Reading: ...
+
+    def step(self, v_right: float, v_left: float) -> Reading: ...
+
+    def close(self) -> None: ...
+
+
+class InProcessSource:
+    """Sensors simulated directly from the :class:`SimulatedRobot`, no device protocol.
+
+    The commanded wheel speeds get a uniform +-``speed_noise`` relative error (the motor
+    controller's stability); the robot adds the radius mismatch and slip; encoders count
+    ``floor(phi / 2pi * ticks_per_rev * gear_ratio)`` wrapped to ``encoder_bits``
+    (:meth:`DiffDriveGeometry.counts_from_wheel_angle`); the compass reports the bearing with
+    Gaussian noise quantised to 0.1 deg; the laser ray-casts the room every ``laser_every``
+    steps.
+    """
+
+    name = "inprocess"
+
+    def __init__(
+        self, config: ExperimentConfig, pose0: tuple[float, float, float], world: World
+    ) -> None:
+        self.config = config
+        self.world = world
+        self._rng = np.random.default_rng([config.seed, 1])
+        self.robot = SimulatedRobot(
+            world,
+            pose=pose0,
+            wheel_radius=config.wheel_radius,
+            wheelbase=config.wheelbase,
+            radius_scale=config.radius_scale,
+            slip_std=config.slip_std,
+            seed=config.seed,
+        )
+        self.clock = SimClock(config.dt)
+        self._geometry = config.geometry
+        self._step = 0
+        if config.laser_every:
+            self.laser_angles: FloatArray | None = np.linspace(
+                -0.5 * math.pi, 0.5 * math.pi, config.laser_beams
+            )
+        else:
+            self.laser_angles = None
+
+    def _read(self) -> Reading:
+        s = self.robot.state
+        c = self.config
+        noisy = s.theta + float(self._rng.normal(0.0, c.compass_noise_std))
+        yaw = _yaw_from_tenths(compass_bearing_tenths(noisy))
+        laser = None
+        if self.laser_angles is not None and self._step % c.laser_every == 0:
+            laser = self.world.raycast(s.x, s.y, s.theta + self.laser_angles, c.laser_max_range)
+        return Reading(
+            t=s.t,
+            ticks_left=self._geometry.counts_from_wheel_angle(s.phi_left, c.encoder_bits),
+            ticks_right=self._geometry.counts_from_wheel_angle(s.phi_right, c.encoder_bits),
+            compass_yaw=yaw,
+            truth=(s.x, s.y, s.theta),
+            laser=laser,
+        )
+
+    def reset(self) -> Reading:
+        """Readings at the start."""
+        return self._read()
+
+    def step(self, v_right: float, v_left: float) -> Reading:
+        """Drive at (v_right, v_left) m/s for one dt and read the sensors."""
+        c = self.config
+        e = self._rng.uniform(-c.speed_noise, c.speed_noise, 2) if c.speed_noise else (0.0, 0.0)
+        self.robot.set_wheel_speeds(
+            v_right / c.wheel_radius * (1.0 + float(e[0])),
+            v_left / c.wheel_radius * (1.0 + float(e[1])),
+        )
+        self.robot.step(self.clock.dt)
+        self.clock.tick()
+        self._step += 1
+        return self._read()
+
+    def close(self) -> None:
+        """Nothing to release (present for the :class:`MeasurementSource` protocol)."""
+
+
+@dataclass(frozen=True)
+class FusionStep:
+    """One step's estimates: odometry and EKF poses (x, y, theta), r33 used, gate verdict."""
+
+    odometry: tuple[float, float, float]
+    ekf: tuple[float, float, float]
+    r33: float
+    accepted: bool
+
+
+class Fusion:
+    """Odometry and the EKF with compass, advanced one measurement step at a time.
+
+    Each step integrates the wheel increments with :func:`integrate_odometry` (odometry
+    alone), predicts the EKF with them (Q from ``delta``), and, when a compass heading is
+    present, updates the EKF heading with variance r33 from :class:`AdaptiveR33` fed with the
+    compass and the encoder (odometry) headings, as in eq. (13) (or, with
+    ``r33_reference="prediction"``, the EKF's predicted heading). An optional GPS fix updates
+    the position with variance ``gps_variance`` (m^2).
+
+    Args:
+        pose0: initial pose (x, y, theta), m and rad, known to both estimators.
+        wheelbase: L, m.
+        delta: Q factor, eq. (12).
+        r33_window: samples in the r33 mean.
+        r33_floor: lower bound of r33, rad^2.
+        r33_reference: ``"odometry"`` or ``"prediction"`` (see :class:`ExperimentConfig`).
+        p0_std: initial standard deviations of (x, y, theta).
+        gps_variance: variance of each GPS coordinate, m^2.
+    """
+
+    def __init__(
+        self,
+        pose0: tuple[float, float, float],
+        *,
+        wheelbase: float,
+        delta: float,
+        r33_window: int,
+        r33_floor: float,
+        r33_reference: str = "odometry",
+        p0_std: tuple[float, float, float] = (0.001, 0.001, 0.001),
+        gps_variance: float = 4.0,
+    ) -> None:
+        if r33_reference not in ("odometry", "prediction"):
+            raise ConfigurationError(
+                f"r33_reference must be 'odometry' or 'prediction', got {r33_reference!r}"
+            )
+        self._use_prediction = r33_reference == "prediction"
+        self.wheelbase = float(wheelbase)
+        self._odo = np.array(pose0, dtype=np.float64)
+        p0 = np.diag(np.square(np.asarray(p0_std, dtype=np.float64)))
+        self.ekf = DiffDriveEKF(wheelbase=wheelbase, delta=delta, x0=self._odo.copy(), P0=p0)
+        self.r33 = AdaptiveR33(r33_window, r33_floor)
+        self.gps_r = np.eye(2) * float(gps_variance)
+        self._dr = np.zeros(1)
+        self._dl = np.zeros(1)
+
+    def step(
+        self,
+        d_right: float,
+        d_left: float,
+        compass_yaw: float,
+        gps_xy: tuple[float, float] | None = None,
+    ) -> FusionStep:
+        """Advance by wheel increments (m); fuse the compass yaw (rad, NaN: none) and GPS."""
+        self._dr[0] = d_right
+        self._dl[0] = d_left
+        self._odo = integrate_odometry(self._odo, self._dr, self._dl, wheelbase=self.wheelbase)[0]
+        self.ekf.predict(d_right, d_left)
+        r33 = math.nan
+        accepted = False
+        if math.isfinite(compass_yaw):
+            ref = float(self.ekf.x[2]) if self._use_prediction else float(self._odo[2])
+            r33 = self.r33.update(compass_yaw, ref)
+            accepted = bool(self.ekf.update_heading(compass_yaw, r33).accepted)
+        if gps_xy is not None:
+            self.ekf.update_position(np.asarray(gps_xy, dtype=np.float64), self.gps_r)
+        x = self.ekf.x
+        o = self._odo
+        return FusionStep(
+            (float(o[0]), float(o[1]), float(o[2])),
+            (float(x[0]), float(x[1]), float(x[2])),
+            float(r33),
+            accepted,
+        )
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Every measurement a run's fusion consumed, with the truth and the settings.
+
+    Row 0 is the start (encoder baseline); rows 1..N are the steps.
+
+    Attributes:
+        config: the experiment settings (geometry and filter parameters are taken from it).
+        pose0: the initial pose given to both estimators.
+        t: (N+1,) times, s.
+        ticks_left, ticks_right: (N+1,) raw encoder counters.
+        compass_yaw: (N+1,) compass headings, rad (NaN: none).
+        gps_xy: (N+1, 2) GPS fixes, m (NaN rows: none).
+        truth: (N+1, 3) true poses.
+        laser_steps: (K,) rows at which a laser scan was taken.
+        laser_ranges: (K, B) ranges, m.
+        laser_angles: (B,) beam angles in the robot frame, rad.
+        meta: free-form JSON-able information (source, path name, ...).
+    """
+
+    config: ExperimentConfig
+    pose0: tuple[float, float, float]
+    t: FloatArray
+    ticks_left: IntArray
+    ticks_right: IntArray
+    compass_yaw: FloatArray
+    gps_xy: FloatArray
+    truth: FloatArray
+    laser_steps: IntArray
+    laser_ranges: FloatArray
+    laser_angles: FloatArray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    _ARRAYS = (
+        "t",
+        "ticks_left",
+        "ticks_right",
+        "compass_yaw",
+        "gps_xy",
+        "truth",
+        "laser_steps",
+        "laser_ranges",
+        "laser_angles",
+    )
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def save(self, file: str | os.PathLike[str]) -> None:
+        """Write to a ``.npz`` file (numpy's zip of arrays; the header as JSON text)."""
+        header = {
+            "version": RECORDING_VERSION,
+            "config": self.config.to_dict(),
+            "pose0": list(self.pose0),
+            "meta": self.meta,
+        }
+        arrays = {name: getattr(self, name) for name in self._ARRAYS}
+        with open(file, "wb") as fh:
+            np.savez_compressed(fh, header=np.array(json.dumps(header)), **arrays)
+
+    @classmethod
+    def load(cls, file: str | os.PathLike[str]) -> Recording:
+        """Read a file written by :meth:`save` (ConfigurationError when it is not one)."""
+        try:
+            with np.load(file, allow_pickle=False) as z:
+                header = json.loads(str(z["header"]))
+                arrays = {name: np.array(z[name]) for name in cls._ARRAYS}
+        except (OSError, KeyError, ValueError) as exc:
+            raise ConfigurationError(
+                f"{os.fspath(file)!r} is not an mssr recording: {exc}"
+            ) from exc
+        if header.get("version") != RECORDING_VERSION:
+            raise ConfigurationError(
+                f"{os.fspath(file)!r}: unsupported recording version {header.get('version')!r}"
+            )
+        p = header["pose0"]
+        return cls(
+            config=ExperimentConfig.from_dict(header["config"]),
+            pose0=(float(p[0]), float(p[1]), float(p[2])),
+            meta=dict(header.get("meta", {})),
+            **arrays,
+        )
+
+
+@dataclass(frozen=True)
+class Estimates:
+    """The estimators' outputs over a recording: (N+1, 3) poses, r33 and gate verdicts."""
+
+    odometry: FloatArray
+    ekf: FloatArray
+    r33: FloatArray
+    accepted: npt.NDArray[np.bool_]
+
+
+def fuse(rec: Recording, *, progress: Callable[[int, FusionStep], None] | None = None) -> Estimates:
+    """Run :class:`Fusion` over a recording's measurements (what :func:`replay` does)."""
+    c = rec.config
+    geo = c.geometry
+    fusion = Fusion(
+        rec.pose0,
+        wheelbase=c.wheelbase,
+        delta=c.delta,
+        r33_window=c.r33_window,
+        r33_floor=c.r33_floor,
+        r33_reference=c.r33_reference,
+        p0_std=c.p0_std,
+    )
+    n = len(rec)
+    odo = np.empty((n, 3))
+    ekf = np.empty((n, 3))
+    r33 = np.full(n, np.nan)
+    acc = np.zeros(n, dtype=bool)
+    odo[0] = ekf[0] = rec.pose0
+    for k in range(1, n):
+        d_right, d_left = geo.increments(
+            int(rec.ticks_left[k - 1]),
+            int(rec.ticks_right[k - 1]),
+            int(rec.ticks_left[k]),
+            int(rec.ticks_right[k]),
+            bits=c.encoder_bits,
+        )
+        g = rec.gps_xy[k]
+        gps = (float(g[0]), float(g[1])) if np.all(np.isfinite(g)) else None
+        st = fusion.step(d_right, d_left, float(rec.compass_yaw[k]), gps)
+        odo[k], ekf[k], r33[k], acc[k] = st.odometry, st.ekf, st.r33, st.accepted
+        if progress is not None:
+            progress(k, st)
+    return Estimates(odo, ekf, r33, acc)
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Errors of one estimator against the truth (rows 1..N).
+
+    Attributes:
+        position_rmse_m: sqrt(mean(dx^2 + dy^2)), m.
+        heading_rmse_rad: sqrt(mean(wrap(dtheta)^2)), rad.
+        final_position_error_m: distance at the last step, m.
+        x_rmse_m, y_rmse_m: per-axis RMSE, m.
+        final_x_error_m, final_y_error_m: signed errors at the last step, m.
+        final_heading_error_rad: wrapped signed heading error at the last step, rad.
+    """
+
+    position_rmse_m: float
+    heading_rmse_rad: float
+    final_position_error_m: float
+    x_rmse_m: float
+    y_rmse_m: float
+    final_x_error_m: float
+    final_y_error_m: float
+    final_heading_error_rad: float
+
+    @classmethod
+    def compute(cls, estimate: FloatArray, truth: FloatArray) -> Metrics:
+        """Metrics of ``estimate`` (N+1, 3) against ``truth`` (N+1, 3)."""
+        e = estimate[1:] - truth[1:]
+        if e.shape[0] == 0:
+            raise ConfigurationError("a run needs at least one step to compute metrics")
+        dth = wrap_angles(np.ascontiguousarray(e[:, 2]))
+        return cls(
+            position_rmse_m=float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2))),
+            heading_rmse_rad=float(np.sqrt(np.mean(dth**2))),
+            final_position_error_m=float(math.hypot(e[-1, 0], e[-1, 1])),
+            x_rmse_m=float(np.sqrt(np.mean(e[:, 0] ** 2))),
+            y_rmse_m=float(np.sqrt(np.mean(e[:, 1] ** 2))),
+            final_x_error_m=float(e[-1, 0]),
+            final_y_error_m=float(e[-1, 1]),
+            final_heading_error_rad=float(dth[-1]),
+        )
+
+    def to_dict(self) -> dict[str, float]:
+        """The metrics as a dict of floats."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class ExperimentResult:
+    """A finished run: its recording, both estimators' outputs and their metrics."""
+
+    recording: Recording
+    estimates: Estimates
+    odometry: Metrics
+    ekf: Metrics
+    wall_time_s: float = 0.0
+
+    @classmethod
+    def from_estimates(
+        cls, rec: Recording, est: Estimates, wall_time_s: float = 0.0
+    ) -> ExperimentResult:
+        """Score ``est`` against the recording's truth."""
+        return cls(
+            rec,
+            est,
+            Metrics.compute(est.odometry, rec.truth),
+            Metrics.compute(est.ekf, rec.truth),
+            wall_time_s,
+        )
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """``{"odometry": {...}, "ekf": {...}, "steps", "simulated_time_s", ...}``."""
+        rec = self.recording
+        return {
+            "odometry": self.odometry.to_dict(),
+            "ekf": self.ekf.to_dict(),
+            "steps": len(rec) - 1,
+            "simulated_time_s": float(rec.t[-1] - rec.t[0]),
+            "source": rec.meta.get("source", "unknown"),
+            "path": rec.meta.get("path", "unknown"),
+            "seed": rec.config.seed,
+        }
+
+    def table(self) -> str:
+        """A text table of RMSE and final errors of x, y, theta for both estimators."""
+        rows = [
+            ("position RMSE [m]", "position_rmse_m", 1.0),
+            ("x RMSE [m]", "x_rmse_m", 1.0),
+            ("y RMSE [m]", "y_rmse_m", 1.0),
+            ("heading RMSE [deg]", "heading_rmse_rad", 180.0 / math.pi),
+            ("final position error [m]", "final_position_error_m", 1.0),
+            ("final x error [m]", "final_x_error_m", 1.0),
+            ("final y error [m]", "final_y_error_m", 1.0),
+            ("final heading error [deg]", "final_heading_error_rad", 180.0 / math.pi),
+        ]
+        out = [f"{'':28s}{'odometry':>12s}{'EKF':>12s}{'EKF/odo':>10s}"]
+        for label, key, scale in rows:
+            a = getattr(self.odometry, key) * scale
+            b = getattr(self.ekf, key) * scale
+            ratio = f"{abs(b) / abs(a):10.3f}" if a != 0 else f"{'-':>10s}"
+            out.append(f"{label:28s}{a:12.4f}{b:12.4f}{ratio}")
+        rec = self.recording
+        out.append(
+            f"{len(rec) - 1} steps of {rec.config.dt * 1e3:.0f} ms "
+            f"({rec.t[-1] - rec.t[0]:.1f} s simulated, source {rec.meta.get('source', '?')}, "
+            f"path {rec.meta.get('path', '?')}, seed {rec.config.seed})"
+        )
+        return "\n".join(out)
+
+
+ProgressCallback = Callable[[int, Reading, FusionStep], None]
+
+
+def run_experiment(
+    config: ExperimentConfig | None = None,
+    *,
+    path: Path | None = None,
+    source_factory: Callable[[ExperimentConfig, tuple[float, float, float], World], Any]
+    | None = None,
+    progress: ProgressCallback | None = None,
+) -> ExperimentResult:
+    """Drive ``path`` (default: the rounded rectangle) and score odometry against the EKF.
+
+    The robot follows the path by pure pursuit at the paper's speeds, steered by the live EKF
+    estimate (as the paper's robot was "programmed to follow predefined paths"); closed paths
+    are driven ``config.laps`` times.
+
+    Args:
+        config: the settings (default :class:`ExperimentConfig`).
+        path: the path to follow.
+        source_factory: ``(config, pose0, world) -> MeasurementSource``
+            (default :class:`InProcessSource`).
+        progress: called after every step with (step, reading, fusion step).
+    """
+    cfg = config or ExperimentConfig()
+    base = path if path is not None else Path.rounded_rectangle()
+    world = World.rectangle(*cfg.room, landmarks=World.default_landmarks(*cfg.room))
+    route = base.repeated(cfg.laps)
+    pose0 = route.start_pose
+    follower = PathFollower(route, wheelbase=cfg.wheelbase)
+    max_time = cfg.max_time
+    if max_time is None:
+        max_time = 3.0 * route.length / (0.5 * (follower.cruise_speed + follower.inner_speed)) + 10
+    max_steps = math.ceil(max_time / cfg.dt)
+    factory = source_factory or InProcessSource
+    geo = cfg.geometry
+    fusion = Fusion(
+        pose0,
+        wheelbase=cfg.wheelbase,
+        delta=cfg.delta,
+        r33_window=cfg.r33_window,
+        r33_floor=cfg.r33_floor,
+        r33_reference=cfg.r33_reference,
+        p0_std=cfg.p0_std,
+    )
+    t0 = time.perf_counter()
+    source = factory(cfg, pose0, world)
+    try:
+        first = source.reset()
+        readings = [first]
+        steps: list[FusionStep] = []
+        est = pose0
+        prev = first
+        for k in range(1, max_steps + 1):
+            v_right, v_left = follower.command(est)
+            if follower.done:
+                break
+            r = source.step(v_right, v_left)
+            d_right, d_left = geo.increments(
+                prev.ticks_left, prev.ticks_right, r.ticks_left, r.ticks_right, cfg.encoder_bits
+            )
+            st = fusion.step(d_right, d_left, r.compass_yaw, r.gps_xy)
+            readings.append(r)
+            steps.append(st)
+            est = st.ekf
+            prev = r
+            if progress is not None:
+                progress(k, r, st)
+        laser_angles = source.laser_angles
+        source_name = str(source.name)
+    finally:
+        source.close()
+    rec = _recording(cfg, pose0, readings, laser_angles, {"source": source_name, "path": base.name})
+    n = len(readings)
+    odo = np.empty((n, 3))
+    ekf = np.empty((n, 3))
+    r33 = np.full(n, np.nan)
+    acc = np.zeros(n, dtype=bool)
+    odo[0] = ekf[0] = pose0
+    for k, st in enumerate(steps, start=1):
+        odo[k], ekf[k], r33[k], acc[k] = st.odometry, st.ekf, st.r33, st.accepted
+    return ExperimentResult.from_estimates(
+        rec, Estimates(odo, ekf, r33, acc), time.perf_counter() - t0
+    )
+
+
+def _recording(
+    cfg: ExperimentConfig,
+    pose0: tuple[float, float, float],
+    readings: list[Reading],
+    laser_angles: FloatArray | None,
+    meta: dict[str, Any],
+) -> Recording:
+    scans = [(k, r.laser) for k, r in enumerate(readings) if r.laser is not None]
+    beams = 0 if laser_angles is None else int(laser_angles.shape[0])
+    return Recording(
+        config=cfg,
+        pose0=pose0,
+        t=np.array([r.t for r in readings], dtype=np.float64),
+        ticks_left=np.array([r.ticks_left for r in readings], dtype=np.int64),
+        ticks_right=np.array([r.ticks_right for r in readings], dtype=np.int64),
+        compass_yaw=np.array([r.compass_yaw for r in readings], dtype=np.float64),
+        gps_xy=np.array(
+            [r.gps_xy if r.gps_xy is not None else (np.nan, np.nan) for r in readings],
+            dtype=np.float64,
+        ).reshape(-1, 2),
+        truth=np.array([r.truth for r in readings], dtype=np.float64),
+        laser_steps=np.array([k for k, _ in scans], dtype=np.int64),
+        laser_ranges=np.array([s for _, s in scans], dtype=np.float64).reshape(len(scans), beams),
+        laser_angles=(
+            np.zeros(0) if laser_angles is None else np.asarray(laser_angles, dtype=np.float64)
+        ),
+        meta=meta,
+    )
+
+
+def replay(rec: Recording) -> ExperimentResult:
+    """Feed a recording back through the same fusion; returns the scored result."""
+    t0 = time.perf_counter()
+    est = fuse(rec)
+    return ExperimentResult.from_estimates(rec, est, time.perf_counter() - t0)
+
+
+def laser_map_points(rec: Recording, poses: FloatArray) -> FloatArray:
+    """World-frame (P, 2) points of every finite laser return, placed with ``poses`` (N+1, 3)."""
+    if rec.laser_steps.shape[0] == 0:
+        return np.zeros((0, 2))
+    p = poses[rec.laser_steps]
+    ang = p[:, 2:3] + rec.laser_angles[None, :]
+    r = rec.laser_ranges
+    ok = np.isfinite(r)
+    x = p[:, 0:1] + r * np.cos(ang)
+    y = p[:, 1:2] + r * np.sin(ang)
+    return np.column_stack([x[ok], y[ok]])
+
+
+def write_figures(result: ExperimentResult, directory: str | os.PathLike[str]) -> list[str]:
+    """Write the paper's figures as PNG files into ``directory``; returns their paths.
+
+    ``paths.png`` (Fig. 8/11: true path, odometry, EKF), ``deviation.png`` (Fig. 9/10:
+    deviation in x, y and theta over time), ``r33.png`` (the adaptive compass variance) and,
+    when the run has laser scans, ``laser_map.png`` (scans placed with the EKF poses, and with
+    odometry for comparison). Needs matplotlib (ConfigurationError when it is missing).
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ConfigurationError(
+            "writing figures needs matplotlib: pip install 'mssr[plot]'"
+        ) from exc
+    out_dir = os.fspath(directory)
+    os.makedirs(out_dir, exist_ok=True)
+    rec = result.recording
+    est = result.estimates
+    truth = rec.truth
+    t = rec.t
+    written: list[str] = []
+
+    def save(fig: Any, name: str) -> None:
+        p = os.path.join(out_dir, name)
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        written.append(p)
+
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    xmin, ymin, xmax, ymax = World.rectangle(*rec.config.room).bounds
+    ax.plot([xmin, xmax, xmax, xmin, xmin], [ymin, ymin, ymax, ymax, ymin], "k-", lw=1.5)
+    ax.plot(truth[:, 0], truth[:, 1], "k-", lw=1.2, label="true path")
+    ax.plot(est.odometry[:, 0], est.odometry[:, 1], ".", ms=2, color="tab:red",
+            label="odometry alone")
+    ax.plot(est.ekf[:, 0], est.ekf[:, 1], "+", ms=3, color="tab:blue", label="EKF with compass")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("True path and its estimates (Fig. 8 / 11)")
+    ax.legend(loc="upper right", fontsize=8)
+    save(fig, "paths.png")
+
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    labels = ("x deviation [m]", "y deviation [m]", "heading deviation [deg]")
+    for i, axi in enumerate(axes):
+        for poses, lab, col in (
+            (est.odometry, "odometry", "tab:red"),
+            (est.ekf, "EKF", "tab:blue"),
+        ):
+            d = poses[:, i] - truth[:, i]
+            if i == 2:
+                d = np.degrees(wrap_angles(np.ascontiguousarray(d)))
+            axi.plot(t, d, color=col, lw=1, label=lab)
+        axi.axhline(0.0, color="k", lw=0.5)
+        axi.set_ylabel(labels[i])
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title("Deviation from the true path (Fig. 9 / 10)")
+    save(fig, "deviation.png")
+
+    fig, ax = plt.subplots(figsize=(7, 3))
+    ax.semilogy(t, est.r33, lw=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("r33 [rad²]")
+    ax.set_title("Adaptive compass variance, eq. (13)")
+    save(fig, "r33.png")
+
+    if rec.laser_steps.shape[0]:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), sharex=True, sharey=True)
+        for axi, poses, title in ((axes[0], est.ekf, "EKF poses"),
+                                  (axes[1], est.odometry, "odometry poses")):
+            pts = laser_map_points(rec, poses)
+            axi.plot(pts[:, 0], pts[:, 1], ",", color="tab:gray")
+            axi.plot(poses[:, 0], poses[:, 1], "-", lw=0.8, color="tab:blue")
+            axi.plot([xmin, xmax, xmax, xmin, xmin], [ymin, ymin, ymax, ymax, ymin], "k--", lw=0.6)
+            axi.set_aspect("equal")
+            axi.set_title(f"Laser map from {title}")
+            axi.set_xlabel("x [m]")
+        axes[0].set_ylabel("y [m]")
+        save(fig, "laser_map.png")
+    return written
+
