@@ -1,0 +1,39 @@
+"""The omnidirectional camera (the paper's Hyper-Omni Vision SOIOS 55 on IEEE-1394).
+
+* :class:`OmniCamera`: a :class:`~mssr.sensor.Sensor` of :class:`~mssr.messages.Image` on
+  ``cv2.VideoCapture`` (device, file, URL or pipeline); :func:`video_backends` lists what the
+  installed OpenCV can open.
+* :class:`OmniGeometry`: the catadioptric model (centre, ring, mounting yaw, handedness,
+  elevation range) shared by the unwarper and the simulated camera.
+* :class:`Unwarper`: panorama by ``cv2.remap`` with maps built once; column <-> bearing.
+* :func:`find_mirror`: mirror centre and usable ring from an image (circle fits).
+* :class:`LandmarkDetector`: coloured blobs in a panorama -> bearings with variances.
+
+Image processing here does no I/O; only :class:`OmniCamera` touches a device.
+"""
+
+from mssr.drivers.omnicam.calibration import CalibrationError, MirrorCalibration, find_mirror
+from mssr.drivers.omnicam.camera import OmniCamera, StreamEndedError, video_backends
+from mssr.drivers.omnicam.geometry import OmniGeometry
+from mssr.drivers.omnicam.landmarks import (
+    HsvRange,
+    LandmarkBearing,
+    LandmarkDetector,
+    hsv_range_for_bgr,
+)
+from mssr.drivers.omnicam.unwarp import Unwarper
+
+__all__ = [
+    "CalibrationError",
+    "HsvRange",
+    "LandmarkBearing",
+    "LandmarkDetector",
+    "MirrorCalibration",
+    "OmniCamera",
+    "OmniGeometry",
+    "StreamEndedError",
+    "Unwarper",
+    "find_mirror",
+    "hsv_range_for_bgr",
+    "video_backends",
+]

@@ -1,0 +1,238 @@
+"""Catadioptric image -> panorama, with maps built once and ``cv2.remap`` per frame.
+
+Panorama layout (``W`` columns, ``H`` rows):
+
+* row ``v`` samples the image circle of radius
+  ``r(v) = r_outer - (r_outer - r_inner) * v / (H - 1)``: the top row is the outer edge of the
+  ring, the bottom row the inner edge, so a camera below its mirror gives an upright panorama
+  (sky up, floor down);
+* column ``u`` samples the image angle ``alpha(u) = theta0 + handedness * 2 pi u / W``, so
+  robot-frame bearing falls by ``2 pi / W`` per column from left to right whatever the
+  handedness: the panorama is never mirrored, it reads like an ordinary camera's view.
+
+With ``handedness=+1`` this is OpenCV's ``warpPolar`` output rotated by 90 degrees
+counter-clockwise (rotated, not flipped).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from mssr.drivers.omnicam.geometry import OmniGeometry, _finite
+from mssr.errors import ConfigurationError
+from mssr.kinematics.geometry import wrap_angle, wrap_angles
+from mssr.messages import Image
+
+__all__ = ["Unwarper"]
+
+FloatArray = npt.NDArray[np.float64]
+_TWO_PI = 2.0 * math.pi
+
+_INTERPOLATIONS = {
+    cv2.INTER_NEAREST: "nearest",
+    cv2.INTER_LINEAR: "linear",
+    cv2.INTER_CUBIC: "cubic",
+    cv2.INTER_LANCZOS4: "lanczos4",
+}
+
+
+class Unwarper:
+    """Unwarp catadioptric images into panoramas and convert columns to bearings.
+
+    Args:
+        center: mirror centre (cx, cy), px.
+        r_inner: inner ring radius (bottom panorama row), px.
+        r_outer: outer ring radius (top panorama row), px.
+        width: panorama columns, px (>= 8).
+        theta0: image angle of column 0, rad, measured clockwise on screen from the image's
+            +x axis (0 = the panorama starts at the direction right of the centre).
+        height: panorama rows (>= 2); default ``round(r_outer - r_inner)``, one row per
+            radial pixel.
+        mounting_yaw: robot-frame bearing of the image's +x axis direction, rad (REP-103).
+        handedness: +1 image seen as from above, -1 mirrored image (see
+            :class:`~mssr.drivers.omnicam.geometry.OmniGeometry`).
+        elevation_inner, elevation_outer: elevations of the inner and outer ring, rad; only
+            used by :meth:`elevation_of_row`.
+        interpolation: an OpenCV interpolation flag (default bilinear).
+        fixed_point: convert the maps to OpenCV's 16-bit fixed-point form (1/32 px
+            resolution), which remaps about twice as fast as float maps.
+
+    Raises:
+        ConfigurationError: a value is out of range; the message names it.
+    """
+
+    def __init__(
+        self,
+        center: tuple[float, float],
+        r_inner: float,
+        r_outer: float,
+        width: int,
+        theta0: float = 0.0,
+        *,
+        height: int | None = None,
+        mounting_yaw: float = 0.0,
+        handedness: int = 1,
+        elevation_inner: float = -0.5,
+        elevation_outer: float = 0.3,
+        interpolation: int = cv2.INTER_LINEAR,
+        fixed_point: bool = True,
+    ) -> None:
+        try:
+            cx, cy = center
+        except (TypeError, ValueError):
+            raise ConfigurationError(f"center must be a pair (cx, cy), got {center!r}") from None
+        geometry = OmniGeometry(
+            float(cx), float(cy), r_inner, r_outer, mounting_yaw, handedness,
+            elevation_inner, elevation_outer,
+        )
+        self._init(geometry, width, theta0, height, interpolation, fixed_point)
+
+    @classmethod
+    def from_geometry(
+        cls,
+        geometry: OmniGeometry,
+        width: int,
+        theta0: float = 0.0,
+        *,
+        height: int | None = None,
+        interpolation: int = cv2.INTER_LINEAR,
+        fixed_point: bool = True,
+    ) -> Unwarper:
+        """An unwarper for an existing :class:`OmniGeometry`."""
+        self = cls.__new__(cls)
+        self._init(geometry, width, theta0, height, interpolation, fixed_point)
+        return self
+
+    def _init(
+        self,
+        geometry: OmniGeometry,
+        width: int,
+        theta0: float,
+        height: int | None,
+        interpolation: int,
+        fixed_point: bool,
+    ) -> None:
+        if not isinstance(geometry, OmniGeometry):
+            raise ConfigurationError(f"geometry must be an OmniGeometry, got {geometry!r}")
+        if isinstance(width, bool) or not isinstance(width, int | np.integer) or width < 8:
+            raise ConfigurationError(f"width must be an integer >= 8 px, got {width!r}")
+        if height is None:
+            height = max(2, round(geometry.r_outer - geometry.r_inner))
+        if isinstance(height, bool) or not isinstance(height, int | np.integer) or height < 2:
+            raise ConfigurationError(f"height must be an integer >= 2 px, got {height!r}")
+        if interpolation not in _INTERPOLATIONS:
+            raise ConfigurationError(
+                f"interpolation must be one of cv2.INTER_NEAREST/LINEAR/CUBIC/LANCZOS4, "
+                f"got {interpolation!r}"
+            )
+        self.geometry = geometry
+        self.width = int(width)
+        self.height = int(height)
+        self.theta0 = _finite("theta0", theta0)
+        self.interpolation = int(interpolation)
+        self.fixed_point = bool(fixed_point)
+        map_x, map_y = self._build_maps()
+        self.map_x: npt.NDArray[np.float32] = map_x
+        self.map_y: npt.NDArray[np.float32] = map_y
+        if self.fixed_point:
+            m1, m2 = cv2.convertMaps(map_x, map_y, cv2.CV_16SC2)
+            self._maps: tuple[np.ndarray, np.ndarray] = (m1, m2)
+        else:
+            self._maps = (map_x, map_y)
+
+    # -- maps ------------------------------------------------------------------------
+    def column_angles(self) -> FloatArray:
+        """Image angle of every column, rad (not wrapped)."""
+        u = np.arange(self.width, dtype=np.float64)
+        out: FloatArray = self.theta0 + self.geometry.handedness * _TWO_PI * u / self.width
+        return out
+
+    def row_radii(self) -> FloatArray:
+        """Image radius of every row, px (r_outer at row 0 down to r_inner)."""
+        g = self.geometry
+        v = np.arange(self.height, dtype=np.float64)
+        out: FloatArray = g.r_outer - (g.r_outer - g.r_inner) * v / (self.height - 1)
+        return out
+
+    def _build_maps(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+        a = self.column_angles()
+        r = self.row_radii()
+        map_x = (self.geometry.cx + r[:, None] * np.cos(a)[None, :]).astype(np.float32)
+        map_y = (self.geometry.cy + r[:, None] * np.sin(a)[None, :]).astype(np.float32)
+        return map_x, map_y
+
+    # -- per frame -------------------------------------------------------------------
+    def unwarp(self, image: np.ndarray | Image) -> np.ndarray:
+        """The ``(height, width[, C])`` panorama of a catadioptric image.
+
+        Args:
+            image: an (H, W) or (H, W, C) array of any OpenCV-supported dtype, or an
+                :class:`~mssr.messages.Image`. Pixels of the ring outside the image are 0.
+        """
+        data = image.data if isinstance(image, Image) else image
+        if not isinstance(data, np.ndarray) or data.ndim not in (2, 3) or data.size == 0:
+            shape = getattr(data, "shape", None)
+            raise ConfigurationError(
+                f"image must be a non-empty (H, W) or (H, W, C) array, got shape {shape!r}"
+            )
+        if data.ndim == 3 and data.shape[2] > 4:
+            raise ConfigurationError(f"image has {data.shape[2]} channels; at most 4 allowed")
+        out: np.ndarray = cv2.remap(
+            data, self._maps[0], self._maps[1], self.interpolation,
+            borderMode=cv2.BORDER_CONSTANT, borderValue=0,
+        )
+        return out
+
+    __call__ = unwarp
+
+    # -- columns <-> bearings --------------------------------------------------------------
+    @property
+    def bearing0(self) -> float:
+        """Robot-frame bearing of column 0, rad."""
+        g = self.geometry
+        return wrap_angle(g.mounting_yaw - g.handedness * self.theta0)
+
+    def bearing_of_column(self, u: float) -> float:
+        """Robot-frame bearing (REP-103, rad in (-pi, pi]) of the (fractional) column ``u``.
+
+        Bearing falls by ``2 pi / width`` per column; 0 is robot forward.
+        """
+        return wrap_angle(self.bearing0 - _TWO_PI * float(u) / self.width)
+
+    def bearings_of_columns(self, u: npt.ArrayLike) -> FloatArray:
+        """Vectorised :meth:`bearing_of_column`."""
+        cols = np.asarray(u, dtype=np.float64)
+        return wrap_angles(self.bearing0 - _TWO_PI * cols / self.width)
+
+    def column_of_bearing(self, bearing: float) -> float:
+        """The fractional column in ``[0, width)`` at which ``bearing`` (rad) appears."""
+        b = _finite("bearing", bearing)
+        u = ((self.bearing0 - b) / _TWO_PI * self.width) % self.width
+        return float(u) if u < self.width else 0.0
+
+    def radius_of_row(self, v: float) -> float:
+        """Image radius (px) sampled by the (fractional) row ``v``."""
+        g = self.geometry
+        return g.r_outer - (g.r_outer - g.r_inner) * float(v) / (self.height - 1)
+
+    def row_of_radius(self, radius: float) -> float:
+        """The fractional row sampling image radius ``radius`` (px)."""
+        g = self.geometry
+        return (g.r_outer - float(radius)) / (g.r_outer - g.r_inner) * (self.height - 1)
+
+    def elevation_of_row(self, v: float) -> float:
+        """Elevation (rad) of the scene points in the (fractional) row ``v``."""
+        return float(self.geometry.elevation_of_radius(self.radius_of_row(v)))
+
+    def __repr__(self) -> str:
+        g = self.geometry
+        return (
+            f"Unwarper(center=({g.cx:g}, {g.cy:g}), r_inner={g.r_inner:g}, "
+            f"r_outer={g.r_outer:g}, width={self.width}, theta0={self.theta0:g}, "
+            f"height={self.height}, mounting_yaw={g.mounting_yaw:g}, "
+            f"handedness={g.handedness})"
+        )
