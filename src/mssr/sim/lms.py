@@ -1,0 +1,409 @@
+"""A simulated SICK LMS 221 on one end of a virtual serial pair.
+
+:class:`SimulatedLms` opens end ``a`` of a :func:`mssr.transport.virtual_serial_pair`
+(or any port path) at the power-on 9600 Bd and answers, from a background thread, every
+request of the LMS 2xx protocol with the ACK byte and the reply telegram, using the same
+codec as the driver (:mod:`mssr.drivers.sick_lms.codec`):
+
+* 0x20 modes: installation mode (password checked), continuous output (0x24), on request
+  (0x25), and baud-rate switches (the simulator reconfigures its own end to the new rate
+  after the reply, so a host that does not follow sees garbage when the pair was made with
+  ``match_speeds=True``);
+* 0x3B variants (100/180 deg; 1, 0.5, 0.25 deg; 0.25 deg only at 100 deg; refused while
+  streaming), 0x74/0x77 configuration (units, measuring mode; writes need installation
+  mode), 0x31 status, 0x3A type, 0x30 single scans; 0x92 for unknown commands, a NAK byte
+  for a request with a bad CRC.
+
+Scans are ray-cast in the :class:`~mssr.sim.world.World` from the robot's true pose plus
+the laser's ``mount`` (x, y, yaw on the robot). In continuous output a scan goes out every
+``scan_time`` seconds of wall clock, or, with ``clock_driven=True``, once per
+:meth:`SimulatedLms.tick`. Faults are injected on request with :meth:`SimulatedLms.inject`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections import deque
+from enum import Enum
+from types import TracebackType
+from typing import Self, cast
+
+import numpy as np
+import serial
+
+from mssr.drivers.sick_lms import codec
+from mssr.drivers.sick_lms.codec import (
+    BAUD_CODES,
+    DEFAULT_PASSWORD,
+    STATUS_LENGTH,
+    Command,
+    LmsConfig,
+    Mode,
+    ReplyCode,
+    Telegram,
+    TelegramDecoder,
+    Unit,
+)
+from mssr.errors import ConfigurationError, DeviceError
+from mssr.sim.robot import SimulatedRobot
+from mssr.sim.world import World
+from mssr.transport import open_serial
+
+__all__ = ["Fault", "SimulatedLms"]
+
+_BAUD_OF_CODE = {code: baud for baud, code in BAUD_CODES.items()}
+
+
+class Fault(Enum):
+    """Faults :meth:`SimulatedLms.inject` can put on the next outgoing telegrams."""
+
+    BAD_CRC = "bad_crc"  #: flip the CRC of the telegram
+    DROP_BYTES = "drop_bytes"  #: leave out some bytes from the middle of the telegram
+    NAK = "nak"  #: answer a request with a NAK byte instead of ACK + reply
+    SILENCE = "silence"  #: send nothing at all for one request (or one scan)
+    GARBAGE = "garbage"  #: put random bytes in front of the telegram
+
+
+class SimulatedLms:
+    """A simulated LMS 221 speaking the LMS 2xx protocol on ``port``.
+
+    Args:
+        port: the simulator's end (``pair.a``), opened at 9600 Bd.
+        robot: the true robot; its pose places the laser (None: a fixed pose (0, 0, 0)).
+        world: the world to ray-cast in (default: the robot's, else an 8 x 6 m room).
+        mount: (x, y, yaw) of the laser on the robot, m and rad.
+        seed: seed of the range noise and the fault bytes.
+        clock_driven: in continuous output, send a scan only on :meth:`tick`.
+        range_noise: standard deviation of the range noise, m.
+        type_string: the reply to 0x3A.
+        password: the installation-mode password.
+        rs422: the 500 kBd rate is available (an RS-422 link).
+        address: the scanner address (replies carry 0x80 + address).
+        status_byte: the status byte of every reply.
+        baud_switch_delay: seconds between the reply to a baud-rate change and the switch.
+        start: start the thread at once.
+    """
+
+    def __init__(
+        self,
+        port: str,
+        robot: SimulatedRobot | None = None,
+        world: World | None = None,
+        *,
+        mount: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        seed: int = 0,
+        clock_driven: bool = False,
+        range_noise: float = 0.0,
+        type_string: str = "LMS221;30206;V02.10 ",
+        password: str = DEFAULT_PASSWORD,
+        rs422: bool = True,
+        address: int = 0,
+        status_byte: int = 0x10,
+        baud_switch_delay: float = 0.01,
+        start: bool = True,
+    ) -> None:
+        if len(mount) != 3 or not all(math.isfinite(m) for m in mount):
+            raise ConfigurationError(f"mount must be three finite numbers, got {mount!r}")
+        if not (range_noise >= 0 and math.isfinite(range_noise)):
+            raise ConfigurationError(f"range_noise must be >= 0 m, got {range_noise!r}")
+        codec._check_byte(address, "address")
+        codec._check_byte(status_byte, "status_byte")
+        self.robot = robot
+        self.world = world if world is not None else (
+            robot.world if robot is not None else World.rectangle()
+        )
+        self.mount = (float(mount[0]), float(mount[1]), float(mount[2]))
+        self.clock_driven = clock_driven
+        self.range_noise = float(range_noise)
+        self.type_string = type_string
+        self.password = password
+        self.rs422 = rs422
+        self.address = address
+        self.status_byte = status_byte
+        self.baud_switch_delay = float(baud_switch_delay)
+        self._rng = np.random.default_rng(seed)
+        # Device state.
+        self.baudrate = 9600
+        self.operating_mode = int(Mode.ON_REQUEST)
+        self.angle_deg = 180
+        self.resolution_cdeg = 50
+        self.config = LmsConfig.default()
+        # Bookkeeping.
+        self.requests: list[Telegram] = []
+        self.scans_sent = 0
+        self._faults: deque[Fault] = deque()
+        self.silent = False
+        self._write_lock = threading.Lock()
+        self._state_lock = threading.RLock()
+        self._stop = threading.Event()
+        self._decoder = TelegramDecoder()
+        self._closed = False
+        self._ser = cast(serial.Serial, open_serial(port, baudrate=9600, timeout=0.02))
+        self._thread = threading.Thread(target=self._run, name="mssr-sim-lms", daemon=True)
+        self._next_scan = time.monotonic()
+        self.exception: BaseException | None = None
+        if start:
+            self.start()
+
+    # -- public ----------------------------------------------------------------------
+    def start(self) -> None:
+        """Start answering requests."""
+        self._thread.start()
+
+    @property
+    def streaming(self) -> bool:
+        """True in continuous output (mode 0x24)."""
+        return self.operating_mode == Mode.STREAM
+
+    @property
+    def units(self) -> Unit:
+        """The configured unit."""
+        return Unit(self.config.units) if self.config.units in (0, 1) else Unit.CM
+
+    @property
+    def measuring_mode(self) -> int:
+        """The configured measuring mode byte."""
+        return self.config.measuring_mode
+
+    @property
+    def scan_time(self) -> float:
+        """Seconds between streamed scans: one 75 Hz mirror turn per interlaced pass."""
+        passes = {100: 1, 50: 2, 25: 4}[self.resolution_cdeg]
+        return passes / codec.MIRROR_HZ
+
+    @property
+    def beam_count(self) -> int:
+        """Values per scan of the current variant."""
+        return self.angle_deg * 100 // self.resolution_cdeg + 1
+
+    def inject(self, fault: Fault | str, count: int = 1) -> None:
+        """Apply ``fault`` to the next ``count`` outgoing telegrams (replies or scans)."""
+        f = Fault(fault)
+        if not isinstance(count, int) or count < 1:
+            raise ConfigurationError(f"count must be an int >= 1, got {count!r}")
+        with self._state_lock:
+            self._faults.extend([f] * count)
+
+    def tick(self) -> bool:
+        """Send one scan now if continuous output is on; returns whether one was sent.
+
+        With ``clock_driven=True`` this is the only way streamed scans go out (one per
+        simulated step); it may be called from any thread.
+        """
+        if not self.streaming or self._closed:
+            return False
+        self._send_scan()
+        return True
+
+    def scan_counts(self) -> np.ndarray:
+        """Distance counts of a scan from the current true pose (no faults applied)."""
+        pose = self.robot.pose if self.robot is not None else (0.0, 0.0, 0.0)
+        x, y, th = pose
+        mx, my, myaw = self.mount
+        c, s = math.cos(th), math.sin(th)
+        lx, ly, lyaw = x + c * mx - s * my, y + s * mx + c * my, th + myaw
+        n = self.beam_count
+        half = math.radians(self.angle_deg) / 2.0
+        beams = -half + math.radians(self.resolution_cdeg / 100.0) * np.arange(n)
+        mode = codec.measuring_mode(self.measuring_mode)
+        scale = self.units.metres
+        max_range = mode.max_valid * scale
+        r = self.world.raycast(lx, ly, lyaw + beams, max_range)
+        if self.range_noise:
+            r = r + self._rng.normal(0.0, self.range_noise, n)
+        counts = np.full(n, mode.full_scale - 8, dtype=np.int64)  # "no return" code
+        hit = np.isfinite(r)
+        counts[hit] = np.clip(np.rint(r[hit] / scale), 0, mode.max_valid).astype(np.int64)
+        return counts
+
+    # -- lifetime --------------------------------------------------------------------
+    def close(self) -> None:
+        """Stop the thread and close the port; idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(5.0)
+        with contextlib.suppress(Exception):
+            self._ser.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- output ----------------------------------------------------------------------
+    def _take_fault(self) -> Fault | None:
+        with self._state_lock:
+            return self._faults.popleft() if self._faults else None
+
+    def _mangle(self, data: bytes, fault: Fault | None) -> bytes:
+        if fault is Fault.BAD_CRC:
+            return data[:-1] + bytes((data[-1] ^ 0xFF,))
+        if fault is Fault.DROP_BYTES:
+            cut = max(1, len(data) // 4)
+            return data[:cut] + data[cut + max(1, len(data) // 8):]
+        if fault is Fault.GARBAGE:
+            junk = self._rng.integers(0, 256, 16).astype(np.uint8).tobytes()
+            return junk + data
+        return data
+
+    def _send(self, data: bytes) -> None:
+        with self._write_lock:
+            try:
+                self._ser.write(data)
+            except (serial.SerialException, OSError) as exc:
+                if not self._closed:
+                    raise DeviceError(f"simulated LMS cannot write: {exc}") from exc
+
+    def _reply(self, command: int, data: bytes) -> None:
+        fault = self._take_fault()
+        if self.silent or fault is Fault.SILENCE:
+            return
+        if fault is Fault.NAK:
+            self._send(bytes((codec.NAK,)))
+            return
+        tg = codec.build_reply(command, data, self.status_byte, self.address)
+        self._send(bytes((codec.ACK,)) + self._mangle(tg, fault))
+
+    def _scan_telegram(self) -> bytes:
+        with self._state_lock:
+            counts = self.scan_counts()
+            return codec.encode_measured_values(
+                counts, unit=self.units, mode=self.measuring_mode, status=self.status_byte,
+                address=self.address,
+            )
+
+    def _send_scan(self) -> None:
+        tg = self._scan_telegram()
+        fault = self._take_fault()
+        if self.silent or fault is Fault.SILENCE:
+            return
+        if fault is Fault.NAK:
+            fault = None
+        self._send(self._mangle(tg, fault))
+        self.scans_sent += 1
+
+    # -- request handling ------------------------------------------------------------
+    def _status_block(self) -> bytes:
+        block = bytearray(STATUS_LENGTH)
+        block[0:7] = b"V02.10 "
+        block[7] = self.operating_mode
+        block[8] = 0
+        block[101] = self.measuring_mode
+        block[106:108] = self.angle_deg.to_bytes(2, "little")
+        block[108:110] = self.resolution_cdeg.to_bytes(2, "little")
+        block[119] = self.address
+        block[121] = self.config.units
+        return bytes(block)
+
+    def _handle(self, tg: Telegram) -> None:
+        self.requests.append(tg)
+        cmd, data = tg.command, tg.data
+        if cmd == Command.MODE and data:
+            self._handle_mode(data)
+        elif cmd == Command.VARIANT and len(data) == 4:
+            angle = data[0] | data[1] << 8
+            res = data[2] | data[3] << 8
+            ok = (
+                not self.streaming
+                and angle in (100, 180)
+                and res in (25, 50, 100)
+                and not (res == 25 and angle == 180)
+            )
+            if ok:
+                self.angle_deg, self.resolution_cdeg = angle, res
+            echo = self.angle_deg.to_bytes(2, "little") + self.resolution_cdeg.to_bytes(
+                2, "little")
+            self._reply(ReplyCode.VARIANT, bytes((1 if ok else 0,)) + echo)
+        elif cmd == Command.REQUEST_VALUES and data[:1] == b"\x01":
+            fault = self._take_fault()
+            if self.silent or fault is Fault.SILENCE:
+                return
+            if fault is Fault.NAK:
+                self._send(bytes((codec.NAK,)))
+                return
+            self._send(bytes((codec.ACK,)) + self._mangle(self._scan_telegram(), fault))
+        elif cmd == Command.STATUS:
+            self._reply(ReplyCode.STATUS, self._status_block())
+        elif cmd == Command.TYPE:
+            self._reply(ReplyCode.TYPE, self.type_string.encode("ascii"))
+        elif cmd == Command.READ_CONFIG:
+            self._reply(ReplyCode.CONFIG, self.config.raw)
+        elif cmd == Command.CONFIGURE:
+            ok = self.operating_mode == Mode.INSTALLATION and len(data) >= 7
+            if ok:
+                try:
+                    codec.measuring_mode(data[5])
+                    Unit.parse(data[6])
+                except ConfigurationError:
+                    ok = False
+            if ok:
+                self.config = LmsConfig(bytes(data))
+            self._reply(ReplyCode.CONFIGURED, bytes((1 if ok else 0,)) + self.config.raw)
+        else:
+            self._reply(ReplyCode.NOT_ACKNOWLEDGED, bytes((cmd,)))
+
+    def _handle_mode(self, data: bytes) -> None:
+        mode = data[0]
+        if mode in _BAUD_OF_CODE:
+            baud = _BAUD_OF_CODE[mode]
+            ok = baud != 500000 or self.rs422
+            self._reply(ReplyCode.MODE, bytes((0 if ok else 1,)))
+            if ok and baud != self.baudrate:
+                with contextlib.suppress(serial.SerialException, OSError):
+                    self._ser.flush()
+                self._stop.wait(self.baud_switch_delay)
+                self._ser.baudrate = baud
+                self.baudrate = baud
+                self._decoder.reset()
+            return
+        if mode == Mode.INSTALLATION:
+            ok = data[1:9] == self.password.encode("ascii")
+            if ok:
+                self.operating_mode = mode
+            self._reply(ReplyCode.MODE, bytes((0 if ok else 1,)))
+            return
+        if mode in (Mode.STREAM, Mode.ON_REQUEST):
+            self.operating_mode = mode
+            if mode == Mode.STREAM:
+                self._next_scan = time.monotonic()
+            self._reply(ReplyCode.MODE, b"\x00")
+            return
+        self._reply(ReplyCode.MODE, b"\x02")  # a mode the simulator does not offer
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                try:
+                    chunk = self._ser.read(max(1, self._ser.in_waiting))
+                except (serial.SerialException, OSError):
+                    if self._stop.is_set():
+                        return
+                    raise
+                if chunk:
+                    naks = self._decoder.crc_failures
+                    for tg in self._decoder.feed(chunk):
+                        if tg.is_reply or tg.address != self.address:
+                            continue
+                        with self._state_lock:
+                            self._handle(tg)
+                    if self._decoder.crc_failures > naks and not self.silent:
+                        self._send(bytes((codec.NAK,)))
+                if self.streaming and not self.clock_driven:
+                    now = time.monotonic()
+                    if now >= self._next_scan:
+                        self._send_scan()
+                        self._next_scan = max(now, self._next_scan + self.scan_time)
+        except BaseException as exc:  # kept for tests; the thread must not die silently
+            self.exception = exc
