@@ -1,0 +1,337 @@
+"""``mssr lms``: decode SICK LMS 2xx captures and read scans.
+
+* ``mssr lms decode FILE [--json] [--measuring-mode N]``: decode a capture (raw bytes, or
+  hex text with any whitespace) and print each telegram; with ``--json`` one JSON object
+  per line per telegram and a final summary line (bytes skipped, CRC failures). Ranges
+  that are not finite (NaN erroneous, +inf no return) are written as ``null``; the raw
+  distance counts are in ``values``. The measuring mode (how many bits a value has) is
+  followed from the capture's configuration and status telegrams unless given.
+* ``mssr lms scan --port URL`` reads scans from a scanner; ``mssr lms scan --sim`` runs
+  the driver against a simulated LMS 221 in a simulated room.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import string
+import sys
+from collections.abc import Iterator
+from typing import Any
+
+from mssr.drivers.sick_lms import codec
+from mssr.drivers.sick_lms.codec import (
+    ConfigReply,
+    GenericReply,
+    MeasuredValues,
+    ModeReply,
+    NotAcknowledged,
+    StatusReply,
+    Telegram,
+    TelegramDecoder,
+    TypeReply,
+    VariantReply,
+)
+from mssr.errors import ConfigurationError, DeviceError, FrameError
+from mssr.messages import LaserScan
+
+__all__ = ["decode_capture", "read_capture", "register", "run"]
+
+_HEX = set(string.hexdigits)
+
+
+def register(sub: Any) -> None:
+    """Add the ``lms`` subcommand group."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "lms", help="SICK LMS 2xx laser: decode captures, read scans"
+    )
+    lsub = p.add_subparsers(dest="lms_command", metavar="ACTION")
+    d = lsub.add_parser("decode", help="decode a capture file (raw bytes or hex text)")
+    d.add_argument("file", help="capture file")
+    d.add_argument("--json", action="store_true", help="one JSON object per line")
+    d.add_argument(
+        "--measuring-mode",
+        type=lambda s: int(s, 0),
+        default=None,
+        help="measuring mode of the values (default: follow the capture, else 0)",
+    )
+    s = lsub.add_parser("scan", help="read scans from a scanner or the simulator")
+    src = s.add_mutually_exclusive_group(required=True)
+    src.add_argument("--port", help="device path or pyserial URL of the scanner")
+    src.add_argument("--sim", action="store_true", help="use a simulated LMS 221")
+    s.add_argument("--baud", type=int, default=38400, help="session rate (default 38400)")
+    s.add_argument("--variant", default=None, help="ANGLE:RESOLUTION, e.g. 180:0.5")
+    s.add_argument("--units", choices=("cm", "mm"), default=None, help="set the units")
+    s.add_argument("--count", type=int, default=1, help="scans to read (default 1)")
+    s.add_argument("--json", action="store_true", help="one JSON object per scan")
+    s.add_argument("--on-request", action="store_true",
+                   help="request each scan instead of streaming")
+    p.set_defaults(func=run, lms_parser=p)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Dispatch ``mssr lms ACTION``."""
+    action = getattr(args, "lms_command", None)
+    if action == "decode":
+        return _run_decode(args)
+    if action == "scan":
+        return _run_scan(args)
+    args.lms_parser.print_help()
+    return 2
+
+
+# -- decode ----------------------------------------------------------------------------
+def read_capture(path: str | os.PathLike[str]) -> bytes:
+    """The bytes of a capture: hex text (any whitespace, optional ``0x`` prefixes) is
+    converted, anything else is taken as raw bytes.
+
+    Raises:
+        DeviceError: the file cannot be read.
+    """
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError as exc:
+        raise DeviceError(f"cannot read capture {os.fspath(path)!r}: {exc}") from exc
+    try:
+        text = data.decode("ascii")
+    except UnicodeDecodeError:
+        return data
+    words = text.split()
+    if not words:
+        return data
+    words = [w[2:] if w[:2].lower() == "0x" else w for w in words]
+    joined = "".join(words)
+    if joined and len(joined) % 2 == 0 and set(joined) <= _HEX:
+        return bytes.fromhex(joined)
+    return data
+
+
+def _finite(values: Any) -> list[float | None]:
+    return [float(v) if math.isfinite(v) else None for v in values.tolist()]
+
+
+def _describe_reply(reply: codec.Reply) -> dict[str, Any]:
+    if isinstance(reply, MeasuredValues):
+        return {
+            "type": "measured_values",
+            "count": reply.count,
+            "unit": reply.unit.name.lower(),
+            "measuring_mode": reply.mode.code,
+            "status": reply.status,
+            "ranges": _finite(reply.ranges),
+            "flags": reply.flags.tolist(),
+            "values": reply.values.tolist(),
+        }
+    if isinstance(reply, ModeReply):
+        return {"type": "mode_reply", "accepted": reply.accepted, "code": reply.code,
+                "status": reply.status}
+    if isinstance(reply, VariantReply):
+        return {"type": "variant_reply", "accepted": reply.accepted,
+                "angle_deg": reply.angle_deg, "resolution_deg": reply.resolution_deg,
+                "status": reply.status}
+    if isinstance(reply, ConfigReply):
+        out: dict[str, Any] = {"type": "config" if reply.code is None else "configure_reply",
+                               "status": reply.status}
+        if reply.code is not None:
+            out["accepted"] = reply.accepted
+            out["code"] = reply.code
+        if reply.config is not None:
+            out.update(units=reply.config.units, measuring_mode=reply.config.measuring_mode,
+                       blanking=reply.config.blanking)
+        return out
+    if isinstance(reply, StatusReply):
+        return {"type": "status", "software_version": reply.software_version,
+                "operating_mode": reply.operating_mode, "error": reply.error,
+                "measuring_mode": reply.measuring_mode, "angle_deg": reply.angle_deg,
+                "resolution_cdeg": reply.resolution_cdeg, "units": reply.units,
+                "status": reply.status}
+    if isinstance(reply, TypeReply):
+        return {"type": "type", "type_string": reply.type_string, "status": reply.status}
+    if isinstance(reply, NotAcknowledged):
+        return {"type": "not_acknowledged", "code": reply.code, "status": reply.status}
+    assert isinstance(reply, GenericReply)
+    return {"type": "other", "data": reply.data.hex(), "status": reply.status}
+
+
+def decode_capture(
+    data: bytes, measuring_mode: int | None = None, chunk: int = 4096
+) -> Iterator[dict[str, Any]]:
+    """Decode a capture: one dict per telegram, then a summary dict (``"summary": True``).
+
+    The measuring mode follows the capture's 0xF4/0xF7/0xB1 replies and 0x77 requests
+    unless ``measuring_mode`` is given.
+    """
+    if measuring_mode is not None:
+        codec.measuring_mode(measuring_mode)
+    mode = 0 if measuring_mode is None else measuring_mode
+    dec = TelegramDecoder()
+    malformed = 0
+    index = 0
+
+    def one(tg: Telegram) -> dict[str, Any]:
+        nonlocal mode, malformed
+        base: dict[str, Any] = {
+            "index": index,
+            "direction": "reply" if tg.is_reply else "request",
+            "address": tg.address,
+            "command": f"0x{tg.command:02X}",
+            "description": codec.describe(tg),
+        }
+        if not tg.is_reply:
+            base["type"] = "request"
+            base["data"] = tg.data.hex()
+            if (measuring_mode is None and tg.command == codec.Command.CONFIGURE
+                    and len(tg.data) > 5 and tg.data[5] in codec.MEASURING_MODES):
+                mode = tg.data[5]
+            return base
+        try:
+            reply = codec.parse_reply(tg, mode)
+        except FrameError as exc:
+            malformed += 1
+            base.update(type="malformed", error=str(exc), data=tg.data.hex())
+            return base
+        if measuring_mode is None:
+            learned = None
+            if isinstance(reply, ConfigReply) and reply.config is not None and reply.accepted:
+                learned = reply.config.measuring_mode
+            elif isinstance(reply, StatusReply):
+                learned = reply.measuring_mode
+            if learned in codec.MEASURING_MODES:
+                mode = int(learned)
+        base.update(_describe_reply(reply))
+        return base
+
+    for start in range(0, len(data), chunk):
+        for tg in dec.feed(data[start : start + chunk]):
+            yield one(tg)
+            index += 1
+    trailing = dec.pending
+    dec.reset()
+    yield {
+        "summary": True,
+        "telegrams": dec.telegrams,
+        "bytes": len(data),
+        "bytes_skipped": dec.bytes_skipped,
+        "crc_failures": dec.crc_failures,
+        "acks": dec.acks,
+        "naks": dec.naks,
+        "malformed": malformed,
+        "trailing_bytes": trailing,
+    }
+
+
+def _text_line(item: dict[str, Any]) -> str:
+    if item.get("summary"):
+        return (
+            f"summary: {item['telegrams']} telegrams in {item['bytes']} bytes; "
+            f"{item['bytes_skipped']} bytes skipped, {item['crc_failures']} CRC failures, "
+            f"{item['acks']} ACK, {item['naks']} NAK, {item['malformed']} malformed"
+        )
+    head = f"#{item['index']} {item['description']}"
+    kind = item["type"]
+    if kind == "measured_values":
+        finite = [r for r in item["ranges"] if r is not None]
+        span = f"{min(finite):.3f}..{max(finite):.3f} m" if finite else "no valid range"
+        flagged = sum(1 for f in item["flags"] if f)
+        return (
+            f"{head}: {item['count']} values in {item['unit']}, {span}, "
+            f"{item['count'] - len(finite)} not finite, {flagged} flagged, "
+            f"status 0x{item['status']:02X}"
+        )
+    skip = {"index", "description", "type", "direction", "address", "command"}
+    rest = ", ".join(f"{k}={v}" for k, v in item.items() if k not in skip)
+    return f"{head} [{kind}] {rest}"
+
+
+def _run_decode(args: argparse.Namespace) -> int:
+    data = read_capture(args.file)
+    for item in decode_capture(data, args.measuring_mode):
+        if args.json:
+            print(json.dumps(item, allow_nan=False))
+        else:
+            print(_text_line(item))
+    return 0
+
+
+# -- scan ------------------------------------------------------------------------------
+def _scan_dict(i: int, scan: LaserScan) -> dict[str, Any]:
+    return {
+        "index": i,
+        "stamp_ns": scan.header.stamp_ns,
+        "frame_id": scan.header.frame_id,
+        "angle_min": scan.angle_min,
+        "angle_max": scan.angle_max,
+        "angle_increment": scan.angle_increment,
+        "scan_time": scan.scan_time,
+        "range_max": scan.range_max,
+        "ranges": _finite(scan.ranges),
+        "flags": scan.flags.tolist(),
+    }
+
+
+def _scan_text(i: int, scan: LaserScan) -> str:
+    r = scan.ranges
+    finite = [(float(v), k) for k, v in enumerate(r.tolist()) if math.isfinite(v)]
+    if finite:
+        near, k = min(finite)
+        nearest = f"nearest {near:.3f} m at {math.degrees(scan.angles[k]):+.1f} deg"
+    else:
+        nearest = "no valid range"
+    return (
+        f"scan {i}: {len(scan)} beams {math.degrees(scan.angle_min):+.1f}.."
+        f"{math.degrees(scan.angle_max):+.1f} deg, {nearest}, {len(finite)} finite"
+    )
+
+
+def _parse_variant(text: str | None) -> tuple[int, float] | None:
+    if text is None:
+        return None
+    try:
+        a, r = text.replace(",", ":").split(":")
+        return int(a), float(r)
+    except ValueError:
+        raise ConfigurationError(f"--variant must be ANGLE:RESOLUTION, got {text!r}") from None
+
+
+def _run_scan(args: argparse.Namespace) -> int:
+    from mssr.drivers.sick_lms.driver import Lms2xx
+
+    variant = _parse_variant(args.variant)
+    if args.count < 1:
+        raise ConfigurationError(f"--count must be >= 1, got {args.count!r}")
+    with contextlib.ExitStack() as stack:
+        port = args.port
+        settle = 0.25
+        if args.sim:
+            from mssr.sim.lms import SimulatedLms
+            from mssr.sim.robot import SimulatedRobot
+            from mssr.sim.world import World
+            from mssr.transport import virtual_serial_pair
+
+            pair = stack.enter_context(virtual_serial_pair(match_speeds=True))
+            world = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
+            robot = SimulatedRobot(world, pose=(3.0, 2.5, 0.3))
+            stack.enter_context(SimulatedLms(pair.a, robot, mount=(0.2, 0.0, 0.0)))
+            port = pair.b
+            settle = 0.05
+        lms = stack.enter_context(
+            Lms2xx(port, baudrate=args.baud, variant=variant, units=args.units,
+                   stream=not args.on_request, baud_settle=settle)
+        )
+        for i in range(args.count):
+            scan = lms.read()
+            if args.json:
+                print(json.dumps(_scan_dict(i, scan), allow_nan=False), flush=True)
+            else:
+                print(_scan_text(i, scan), flush=True)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from mssr.cli import main
+
+    sys.exit(main(["lms", *sys.argv[1:]]))
