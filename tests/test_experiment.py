@@ -351,3 +351,10 @@ def test_write_figures(one_lap: ExperimentResult, tmp_path: FsPath) -> None:
     assert names == ["deviation.png", "laser_map.png", "paths.png", "r33.png"]
     for f in files:
         assert FsPath(f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_load_rejects_a_bare_npy(tmp_path: FsPath) -> None:
+    f = tmp_path / "plain.npy"
+    np.save(f, np.arange(3.0))
+    with pytest.raises(ConfigurationError, match=r"not an \.npz archive"):
+        Recording.load(f)

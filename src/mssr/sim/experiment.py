@@ -28,6 +28,7 @@ import json
 import math
 import os
 import time
+import zipfile
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Protocol, runtime_checkable
@@ -461,10 +462,14 @@ class Recording:
     def load(cls, file: str | os.PathLike[str]) -> Recording:
         """Read a file written by :meth:`save` (ConfigurationError when it is not one)."""
         try:
-            with np.load(file, allow_pickle=False) as z:
-                header = json.loads(str(z["header"]))
-                arrays = {name: np.array(z[name]) for name in cls._ARRAYS}
-        except (OSError, KeyError, ValueError) as exc:
+            with open(file, "rb") as fh:
+                z = np.load(fh, allow_pickle=False)
+                if not isinstance(z, np.lib.npyio.NpzFile):  # a bare .npy array
+                    raise ValueError("not an .npz archive")
+                with z:
+                    header = json.loads(str(z["header"]))
+                    arrays = {name: np.array(z[name]) for name in cls._ARRAYS}
+        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
             raise ConfigurationError(
                 f"{os.fspath(file)!r} is not an mssr recording: {exc}"
             ) from exc

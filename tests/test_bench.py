@@ -1,0 +1,108 @@
+"""``mssr bench``: discovery of benchmarks/bench_*.py and running them (text and JSON)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from mssr.commands import bench
+from mssr.errors import ConfigurationError
+
+REPO_BENCHMARKS = Path(__file__).resolve().parent.parent / "benchmarks"
+
+TOY = '''
+import argparse, json, time
+
+def main(argv=None):
+    p = argparse.ArgumentParser()
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--quick", action="store_true")
+    a = p.parse_args(argv)
+    n = 1000 if a.quick else 10000
+    t0 = time.perf_counter()
+    total = sum(range(n))
+    dt = time.perf_counter() - t0
+    if a.json:
+        print(json.dumps({"area": "toy", "n": n, "total": total, "seconds": dt}))
+    else:
+        print(f"sum of {n}: {total} in {dt:.6f} s")
+    return 0
+'''
+
+
+def _parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="mssr")
+    bench.register(parser.add_subparsers())
+    return parser.parse_args(["bench", *argv])
+
+
+@pytest.fixture
+def bench_dir(tmp_path: Path) -> Path:
+    (tmp_path / "bench_toy.py").write_text(TOY)
+    (tmp_path / "bench_broken.py").write_text("def main(argv=None):\n    return 3\n")
+    (tmp_path / "helper.py").write_text("")  # not a benchmark
+    return tmp_path
+
+
+def test_finds_the_repository_benchmarks() -> None:
+    d = bench.find_benchmarks_dir()
+    assert d.resolve() == REPO_BENCHMARKS
+    assert "fusion" in bench.find_benchmarks(d)
+
+
+def test_discovery_and_list(bench_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert list(bench.find_benchmarks(bench_dir)) == ["broken", "toy"]
+    args = _parse("--dir", str(bench_dir), "--list")
+    assert args.func(args) == 0
+    assert "toy" in capsys.readouterr().out
+    with pytest.raises(ConfigurationError, match="nowhere"):
+        bench.find_benchmarks_dir(str(bench_dir / "nowhere"))
+
+
+def test_runs_one_by_name_as_text(bench_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = _parse("toy", "--dir", str(bench_dir), "--quick")
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert "== toy" in out
+    assert "sum of 1000: 499500" in out
+
+
+def test_json_combines_every_benchmark(bench_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = _parse("--dir", str(bench_dir), "--json")
+    assert args.func(args) == 1  # bench_broken returned 3
+    out = json.loads(capsys.readouterr().out)
+    assert out["toy"]["total"] == 49995000
+    assert out["failed"] == ["broken"]
+
+
+def test_unknown_name(bench_dir: Path) -> None:
+    args = _parse("nope", "--dir", str(bench_dir))
+    with pytest.raises(ConfigurationError, match=r"'nope'.*have: broken, toy"):
+        args.func(args)
+
+
+def test_bench_fusion_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
+    args = _parse("fusion", "--quick", "--json")
+    assert args.func(args) == 0
+    out = json.loads(capsys.readouterr().out)["fusion"]
+    assert out["area"] == "fusion"
+    rows = {r["name"]: r for r in out["rows"]}
+    for name in (
+        "run_ekf per step (predict+pose update)",
+        "Python predict+update_pose cycle",
+        "integrate_odometry per step",
+        "run_ekf_many, 1 thread(s), per filter-step",
+        "warm-cache import + first EKF step (in process)",
+    ):
+        assert math.isfinite(rows[name]["value"])
+        assert rows[name]["value"] > 0
+    raw = out["raw"]
+    # The three EKFs compute the same model: the jitted one matches numpy and FilterPy.
+    assert raw["parity_numpy_max_abs"] < 1e-9
+    if "parity_filterpy_max_abs" in raw:
+        assert raw["parity_filterpy_max_abs"] < 1e-9
+    assert rows["run_ekf per step (predict+pose update)"]["speedup_vs_baseline"] > 1

@@ -1,0 +1,101 @@
+"""``mssr demo`` and ``mssr replay`` through their command modules."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mssr.commands import demo, replay
+from mssr.errors import ConfigurationError
+
+
+def _parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="mssr")
+    sub = parser.add_subparsers()
+    demo.register(sub)
+    replay.register(sub)
+    return parser.parse_args(list(argv))
+
+
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
+    args = _parse(*argv)
+    assert args.func(args) == 0
+    return capsys.readouterr().out
+
+
+def test_demo_json_and_bit_identical_replay(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    rec = tmp_path / "run.npz"
+    out = _run(capsys, "demo", "--laps", "1", "--seed", "5", "--json", "--quiet",
+               "--record", str(rec))
+    live = json.loads(out)
+    for key in ("odometry", "ekf"):
+        for metric in ("position_rmse_m", "heading_rmse_rad", "final_position_error_m"):
+            assert isinstance(live[key][metric], float)
+    assert live["ekf"]["position_rmse_m"] < live["odometry"]["position_rmse_m"]
+    assert live["seed"] == 5
+    assert live["source"] == "inprocess"
+    again = _run(capsys, "replay", str(rec), "--json")
+    assert again == out  # the same text, digit for digit
+
+
+def test_demo_table_progress_and_seed(capsys: pytest.CaptureFixture[str]) -> None:
+    args = _parse("demo", "--laps", "1", "--seed", "2")
+    assert args.func(args) == 0
+    captured = capsys.readouterr()
+    assert "position RMSE [m]" in captured.out
+    assert "final heading error [deg]" in captured.out
+    assert "EKF pose" in captured.err  # progress lines on stderr
+    other = _run(capsys, "demo", "--laps", "1", "--seed", "3", "--quiet")
+    assert other != captured.out
+
+
+def test_demo_follows_a_csv_path(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    s = np.linspace(0.0, 1.0, 40)
+    f = tmp_path / "s_curve.csv"
+    np.savetxt(f, np.column_stack([1.5 + 4.0 * s, 3.0 + np.sin(2 * np.pi * s)]), delimiter=",")
+    out = json.loads(_run(capsys, "demo", "--path", str(f), "--json", "--quiet"))
+    assert out["path"] == "s_curve.csv"
+    assert 150 < out["steps"] < 300  # ~6 m of curve at 0.2-0.3 m/s
+
+
+def test_demo_bad_path_file(tmp_path: Path) -> None:
+    args = _parse("demo", "--path", str(tmp_path / "nope.csv"), "--quiet")
+    with pytest.raises(ConfigurationError, match="nope"):
+        args.func(args)
+
+
+def test_replay_rejects_a_non_recording(tmp_path: Path) -> None:
+    f = tmp_path / "x.npz"
+    f.write_bytes(b"PK\x03\x04 broken")
+    args = _parse("replay", str(f))
+    with pytest.raises(ConfigurationError, match="not an mssr recording"):
+        args.func(args)
+
+
+@pytest.fixture(scope="module")
+def matplotlib_warm(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Draw once before the leak check: matplotlib keeps its font files open (a cache)."""
+    pytest.importorskip("matplotlib")
+    args = _parse("demo", "--laps", "1", "--quiet", "--plot-dir",
+                  str(tmp_path_factory.mktemp("warm")))
+    args.func(args)
+
+
+@pytest.mark.usefixtures("matplotlib_warm")
+def test_demo_and_replay_write_figures(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    rec = tmp_path / "r.npz"
+    out = _run(capsys, "demo", "--laps", "1", "--quiet", "--record", str(rec),
+               "--plot-dir", str(tmp_path / "live"))
+    assert f"measurements recorded to {rec}" in out
+    names = {p.name for p in (tmp_path / "live").iterdir()}
+    assert names == {"paths.png", "deviation.png", "r33.png", "laser_map.png"}
+    out = _run(capsys, "replay", str(rec), "--plot-dir", str(tmp_path / "again"))
+    assert "wrote" in out
+    for name in names:
+        assert (tmp_path / "again" / name).read_bytes()[:4] == b"\x89PNG"
