@@ -1,0 +1,497 @@
+#!/usr/bin/env python3
+"""Replay a UTIAS MRCLAM dataset through mssr's dead reckoning and EKF, score both.
+
+The data
+--------
+The UTIAS Multi-Robot Cooperative Localization and Mapping dataset (K. Y. K. Leung et al.,
+IJRR 30(8), 2011) has nine runs of five iRobot Create robots driving among 15 barcoded
+landmark tubes in a 15 m x 8 m room. Each ``MRCLAM_DatasetN`` folder holds, per robot N:
+
+- ``RobotN_Odometry.dat``: time (Unix s), forward speed v (m/s), yaw rate omega (rad/s) at
+  67-100 Hz. These are the velocity *commands* the robot was sent, not measured wheel motion.
+- ``RobotN_Measurement.dat``: time, barcode, range (m), bearing (rad) from the robot's
+  camera. The second column is the barcode *read*; ``Barcodes.dat`` maps subject numbers
+  (robots 1-5, landmarks 6-20) to barcodes. Sightings of other robots are skipped here
+  (this replay localises against the landmark map only), and so are barcodes that are in no
+  table (misreads).
+- ``RobotN_Groundtruth.dat``: time, x, y, theta from a Vicon motion-capture system.
+- ``Landmark_Groundtruth.dat``: subject, x, y (m) of each landmark (the known map).
+
+The replay
+----------
+Time starts at the first odometry sample (the robot is parked until its first command) and
+both estimators start from the ground-truth pose at that instant, the usual practice for this
+dataset. Each odometry row is a command held until the next row (rows sharing a timestamp:
+the last one counts). Odometry and measurements are merged in time order: before each
+measurement the EKF predicts exactly up to the measurement's time with the command then in
+force, then applies the landmark update with a chi-square gate.
+
+- Dead reckoning: :func:`mssr.kinematics.integrate_velocity` over the commands.
+- EKF: :class:`mssr.fusion.DiffDriveEKF`. A twist (v, omega) held for dt is fed to
+  ``predict`` as wheel increments dR = (v + omega L/2) dt, dL = (v - omega L/2) dt with the
+  covariance of (ds, dtheta) mapped through the same linear map, so the result does not depend
+  on the wheelbase L chosen for the conversion.
+
+The noise model (from the physics, not fitted to any dataset)
+-----------------------------------------------------------
+- Odometry: the Create follows commands only approximately (acceleration limits, its own
+  wheel-speed loop, slip), so errors grow with the distance driven and the angle turned.
+  Each is modelled as a random walk: the variance of a step's distance increment ds and
+  heading increment dtheta is *proportional to the increment* (not to its square), so the
+  accumulated uncertainty depends on how far the robot moved, not on the logging rate:
+  var(ds) = 0.05^2 m * |ds|  (5 cm, 1 sigma, after 1 m),
+  var(dtheta) = 0.1^2 rad * |dtheta| + 0.05^2 rad^2/m * |ds|  (0.1 rad after turning 1 rad,
+  0.05 rad after driving 1 m straight). A parked robot (zero command) does not move.
+- Range: estimated from the apparent size of a barcode of known dimensions, so its error is
+  proportional to the range: sigma_r = 0.10 * range.
+- Bearing: from the barcode's image column on a 960-pixel-wide camera with a ~70 deg field of
+  view (about 1.3 mrad per pixel); a few pixels of detection error plus the camera's mounting
+  alignment give about 0.01 rad: sigma_b = 0.02 rad.
+  Both camera figures are twice the single-frame estimate (5 %, 0.01 rad) because the camera
+  sees the same barcode in several consecutive frames with errors that do not average out
+  (same pixels, same calibration) while the filter treats every row as independent.
+- Gate: updates whose normalised innovation squared exceeds the 99 % chi-square quantile
+  (2 degrees of freedom, 9.21) are rejected.
+
+Scoring
+-------
+Estimates are kept at every odometry time. They are linearly interpolated at each
+ground-truth time inside the replayed interval (heading unwrapped before interpolating), and
+the RMSE is taken over those times: position sqrt(mean(dx^2 + dy^2)) in m, heading
+sqrt(mean(wrap(dtheta)^2)) in rad. ``accepted_fraction`` is the share of landmark
+measurements in the interval that passed the gate.
+
+Usage::
+
+    python examples/mrclam.py DATASET_DIR --robot 1
+    python examples/mrclam.py DATASET_DIR --all --json
+    python examples/mrclam.py DATASET_DIR --robot 3 --duration 60
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from mssr.errors import ConfigurationError, MssrError
+from mssr.fusion.ekf import DiffDriveEKF
+from mssr.kinematics import integrate_velocity, wrap_angle, wrap_angles
+
+FloatArray = NDArray[np.float64]
+
+ROBOTS = (1, 2, 3, 4, 5)  # subject numbers of the robots; landmarks are 6-20
+
+# iRobot Create wheel separation, m (used only to express twists as wheel increments: the
+# replay's result is the same for any value).
+WHEELBASE = 0.26
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Odometry and camera noise (see the module docstring for the reasoning).
+
+    Attributes:
+        dist_var_per_m: variance of a distance increment per metre of it, m^2/m.
+        heading_var_per_rad: variance of a heading increment per radian of it, rad^2/rad.
+        heading_var_per_m: heading variance added per metre driven, rad^2/m.
+        range_std_fraction: range standard deviation as a fraction of the range.
+        bearing_std: bearing standard deviation, rad.
+        gate_probability: chi-square gate of the landmark update.
+    """
+
+    dist_var_per_m: float = 0.05**2
+    heading_var_per_rad: float = 0.10**2
+    heading_var_per_m: float = 0.05**2
+    range_std_fraction: float = 0.10
+    bearing_std: float = 0.02
+    gate_probability: float = 0.99
+
+    def step(self, v: float, omega: float, dt: float, L: float) -> tuple[float, float, FloatArray]:
+        """Wheel increments dR, dL (m) and their 2x2 covariance (m^2) for a twist held dt s."""
+        ds = v * dt
+        dth = omega * dt
+        var_s = self.dist_var_per_m * abs(ds)
+        var_th = self.heading_var_per_rad * abs(dth) + self.heading_var_per_m * abs(ds)
+        # (dR, dL) = J (ds, dth) with J = [[1, L/2], [1, -L/2]];  Q = J diag(var_s, var_th) J^T
+        half = 0.5 * L
+        a = var_th * half * half
+        Q = np.array([[var_s + a, var_s - a], [var_s - a, var_s + a]])
+        return ds + half * dth, ds - half * dth, Q
+
+    def measurement_covariance(self, rng: float) -> FloatArray:
+        """R of a (range m, bearing rad) measurement, m^2 and rad^2."""
+        sigma_r = self.range_std_fraction * rng
+        return np.diag([sigma_r * sigma_r, self.bearing_std * self.bearing_std])
+
+
+@dataclass(frozen=True)
+class RobotLog:
+    """One robot's files, sorted by time.
+
+    Attributes:
+        odometry: (N, 3) t s, v m/s, omega rad/s.
+        measurements: (M, 4) t s, subject number, range m, bearing rad (landmarks only).
+        ground_truth: (K, 4) t s, x m, y m, theta rad.
+        landmarks: subject number -> (x, y) m.
+        robot_sightings: rows that saw another robot (skipped).
+        unknown_barcodes: rows whose barcode is in no table (skipped).
+    """
+
+    robot: int
+    odometry: FloatArray
+    measurements: FloatArray
+    ground_truth: FloatArray
+    landmarks: dict[int, tuple[float, float]]
+    robot_sightings: FloatArray
+    unknown_barcodes: FloatArray
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """Scores of one replay (RMSE in m and rad; times in s)."""
+
+    robot: int
+    duration_s: float
+    dead_reckoning: tuple[float, float]
+    ekf: tuple[float, float]
+    landmark_measurements: int
+    accepted: int
+    robot_sightings: int
+    unknown_barcodes: int
+    run_time_s: float = 0.0
+
+    @property
+    def accepted_fraction(self) -> float:
+        """Share of landmark measurements that passed the gate (NaN if there were none)."""
+        return (
+            self.accepted / self.landmark_measurements if self.landmark_measurements else math.nan
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        """The result as a JSON-ready dictionary (NaN, i.e. nothing to score, becomes null)."""
+
+        def num(value: float) -> float | None:
+            return None if math.isnan(value) else value
+
+        return {
+            "robot": self.robot,
+            "duration_s": self.duration_s,
+            "dead_reckoning": {
+                "position_rmse_m": num(self.dead_reckoning[0]),
+                "heading_rmse_rad": num(self.dead_reckoning[1]),
+            },
+            "ekf": {"position_rmse_m": num(self.ekf[0]), "heading_rmse_rad": num(self.ekf[1])},
+            "accepted_fraction": num(self.accepted_fraction),
+            "measurements": {
+                "landmark": self.landmark_measurements,
+                "accepted": self.accepted,
+                "robot_sightings_skipped": self.robot_sightings,
+                "unknown_barcodes_skipped": self.unknown_barcodes,
+            },
+            "run_time_s": self.run_time_s,
+        }
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _table(path: Path, columns: int, *, by_time: bool = True) -> FloatArray:
+    """A whitespace table with ``#`` comments as (rows, columns) float64, sorted by its first
+    column (time) when ``by_time``, keeping the file's order among equal times."""
+    if not path.is_file():
+        raise ConfigurationError(f"missing dataset file {str(path)!r}")
+    try:
+        data = np.loadtxt(path, comments="#", dtype=np.float64, ndmin=2)
+    except ValueError as exc:
+        raise ConfigurationError(f"cannot read {str(path)!r}: {exc}") from None
+    if data.size == 0:
+        return np.empty((0, columns))
+    if data.shape[1] < columns:
+        raise ConfigurationError(
+            f"{str(path)!r} has {data.shape[1]} columns per row, expected {columns}"
+        )
+    data = data[:, :columns]
+    if not np.all(np.isfinite(data)):
+        row = int(np.flatnonzero(~np.all(np.isfinite(data), axis=1))[0])
+        raise ConfigurationError(f"{str(path)!r}: data row {row} is not finite: {data[row]!r}")
+    return data[np.argsort(data[:, 0], kind="stable")] if by_time else data
+
+
+def load_robot(directory: Path, robot: int) -> RobotLog:
+    """Read robot ``robot``'s files and the shared tables from an MRCLAM dataset folder.
+
+    Raises:
+        ConfigurationError: a missing or malformed file, or a robot number outside 1-5.
+    """
+    if robot not in ROBOTS:
+        raise ConfigurationError(f"robot must be one of {ROBOTS}, got {robot!r}")
+    if not directory.is_dir():
+        raise ConfigurationError(f"dataset directory {str(directory)!r} does not exist")
+    barcodes = _table(directory / "Barcodes.dat", 2, by_time=False)
+    subject_of = {int(b): int(s) for s, b in barcodes}
+    landmark_rows = _table(directory / "Landmark_Groundtruth.dat", 3, by_time=False)
+    landmarks = {int(s): (float(x), float(y)) for s, x, y in landmark_rows}
+    odometry = _table(directory / f"Robot{robot}_Odometry.dat", 3)
+    ground_truth = _table(directory / f"Robot{robot}_Groundtruth.dat", 4)
+    raw = _table(directory / f"Robot{robot}_Measurement.dat", 4)
+    if len(odometry) < 2:
+        raise ConfigurationError(
+            f"robot {robot}: need at least 2 odometry rows, got {len(odometry)}"
+        )
+    if len(ground_truth) < 1:
+        raise ConfigurationError(f"robot {robot}: the ground-truth file has no rows")
+
+    subjects = np.array([subject_of.get(round(float(b)), -1) for b in raw[:, 1]], dtype=np.float64)
+    is_robot = np.isin(subjects, ROBOTS)
+    is_landmark = np.array([int(s) in landmarks for s in subjects], dtype=bool)
+    measurements = raw[is_landmark].copy()
+    measurements[:, 1] = subjects[is_landmark]
+    return RobotLog(
+        robot=robot,
+        odometry=odometry,
+        measurements=measurements,
+        ground_truth=ground_truth,
+        landmarks=landmarks,
+        robot_sightings=raw[is_robot],
+        unknown_barcodes=raw[~is_robot & ~is_landmark],
+    )
+
+
+# --------------------------------------------------------------------------- replay
+
+
+def command_intervals(
+    odometry: FloatArray, duration: float | None
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Knot times and the command held on each interval.
+
+    Returns:
+        (times (n+1,), v (n,), omega (n,)): command k holds on [times[k], times[k+1]).
+        Rows sharing a timestamp keep the last; with ``duration`` the replay ends at
+        times[0] + duration.
+    """
+    t = odometry[:, 0]
+    keep = np.append(t[1:] > t[:-1], True)  # the last row of each run of equal times
+    rows = odometry[keep]
+    times = rows[:, 0].copy()
+    v, omega = rows[:-1, 1], rows[:-1, 2]
+    if duration is not None:
+        end = times[0] + duration
+        n = int(np.searchsorted(times, end, side="left"))  # knots strictly before the end
+        times = np.append(times[:n], end) if end < times[-1] else times
+        v, omega = v[: len(times) - 1], omega[: len(times) - 1]
+    return times, np.ascontiguousarray(v), np.ascontiguousarray(omega)
+
+
+def start_pose(ground_truth: FloatArray, t0: float) -> FloatArray:
+    """The ground-truth pose at t0 (linear interpolation, heading unwrapped), m and rad."""
+    gt_t = ground_truth[:, 0]
+    theta = np.unwrap(ground_truth[:, 3])
+    return np.array(
+        [
+            np.interp(t0, gt_t, ground_truth[:, 1]),
+            np.interp(t0, gt_t, ground_truth[:, 2]),
+            wrap_angle(float(np.interp(t0, gt_t, theta))),
+        ]
+    )
+
+
+def rmse_against_truth(
+    times: FloatArray, poses: FloatArray, ground_truth: FloatArray
+) -> tuple[float, float]:
+    """Position RMSE (m) and heading RMSE (rad) of poses (n, 3) at strictly increasing times,
+    interpolated at the ground-truth times inside [times[0], times[-1]]."""
+    gt = ground_truth[(ground_truth[:, 0] >= times[0]) & (ground_truth[:, 0] <= times[-1])]
+    if len(gt) == 0:
+        return math.nan, math.nan
+    x = np.interp(gt[:, 0], times, poses[:, 0])
+    y = np.interp(gt[:, 0], times, poses[:, 1])
+    theta = np.interp(gt[:, 0], times, np.unwrap(poses[:, 2]))
+    position = math.sqrt(float(np.mean((x - gt[:, 1]) ** 2 + (y - gt[:, 2]) ** 2)))
+    heading = math.sqrt(float(np.mean(wrap_angles(theta - gt[:, 3]) ** 2)))
+    return position, heading
+
+
+def _count_between(t: FloatArray, start: float, end: float) -> int:
+    return int(np.count_nonzero((t >= start) & (t < end)))
+
+
+@dataclass(frozen=True)
+class Trace:
+    """What a replay estimated.
+
+    Attributes:
+        times: (n+1,) knot times, s: the start and the end of every command interval.
+        dead_reckoning: (n+1, 3) dead-reckoning poses at those times (m, m, rad).
+        ekf: (n+1, 3) EKF poses at those times (after the updates inside each interval).
+        measurements: (M, 4) the landmark measurements offered to the filter, in time order.
+        nis: (M,) their normalised innovation squared (before the update).
+        accepted: (M,) whether each passed the gate.
+    """
+
+    times: FloatArray
+    dead_reckoning: FloatArray
+    ekf: FloatArray
+    measurements: FloatArray
+    nis: FloatArray
+    accepted: NDArray[np.bool_]
+
+
+def replay(
+    log: RobotLog,
+    model: NoiseModel | None = None,
+    *,
+    duration: float | None = None,
+    wheelbase: float = WHEELBASE,
+) -> tuple[ReplayResult, Trace]:
+    """Dead reckoning and the EKF over one robot's log (see the module docstring).
+
+    Args:
+        log: the robot's data.
+        model: noise model (default :class:`NoiseModel`).
+        duration: replay only this many seconds from the first odometry row.
+        wheelbase: L used to express twists as wheel increments, m (no effect on results).
+
+    Raises:
+        ConfigurationError: a non-positive duration.
+    """
+    model = model or NoiseModel()
+    if duration is not None and not duration > 0:
+        raise ConfigurationError(f"duration must be positive, got {duration!r} s")
+    times, v, omega = command_intervals(log.odometry, duration)
+    t0, t_end = float(times[0]), float(times[-1])
+    pose0 = start_pose(log.ground_truth, t0)
+
+    dead_reckoning = np.vstack([pose0, integrate_velocity(pose0, v, omega, np.diff(times))])
+
+    ekf = DiffDriveEKF(wheelbase=wheelbase, x0=pose0, P0=np.zeros((3, 3)))
+    in_window = (log.measurements[:, 0] >= t0) & (log.measurements[:, 0] < t_end)
+    meas = log.measurements[in_window]
+    estimates = np.empty((len(times), 3))
+    estimates[0] = pose0
+    nis = np.empty(len(meas))
+    accepted = np.zeros(len(meas), dtype=bool)
+    j = 0
+    t = t0
+    for k in range(len(v)):
+        t_next = float(times[k + 1])
+        while j < len(meas) and meas[j, 0] < t_next:
+            t_meas, subject, rng, bearing = meas[j]
+            if t_meas > t:  # predict up to the measurement's time
+                d_right, d_left, Q = model.step(v[k], omega[k], t_meas - t, wheelbase)
+                ekf.predict(d_right, d_left, Q=Q)
+                t = float(t_meas)
+            update = ekf.update_landmark(
+                (rng, bearing),
+                model.measurement_covariance(rng),
+                log.landmarks[int(subject)],
+                gate_probability=model.gate_probability,
+            )
+            nis[j] = update.nis
+            accepted[j] = update.accepted
+            j += 1
+        d_right, d_left, Q = model.step(v[k], omega[k], t_next - t, wheelbase)
+        ekf.predict(d_right, d_left, Q=Q)
+        t = t_next
+        estimates[k + 1] = ekf.x
+
+    result = ReplayResult(
+        robot=log.robot,
+        duration_s=t_end - t0,
+        dead_reckoning=rmse_against_truth(times, dead_reckoning, log.ground_truth),
+        ekf=rmse_against_truth(times, estimates, log.ground_truth),
+        landmark_measurements=len(meas),
+        accepted=int(np.count_nonzero(accepted)),
+        robot_sightings=_count_between(log.robot_sightings[:, 0], t0, t_end),
+        unknown_barcodes=_count_between(log.unknown_barcodes[:, 0], t0, t_end),
+    )
+    return result, Trace(times, dead_reckoning, estimates, meas, nis, accepted)
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def run_robot(
+    directory: Path, robot: int, duration: float | None, model: NoiseModel
+) -> ReplayResult:
+    """Load and replay one robot; the result carries the wall-clock run time."""
+    started = time.perf_counter()
+    log = load_robot(directory, robot)
+    result, *_ = replay(log, model, duration=duration)
+    return replace(result, run_time_s=time.perf_counter() - started)
+
+
+def format_table(dataset: str, results: list[ReplayResult]) -> str:
+    """A plain-text table of the results."""
+    lines = [
+        f"MRCLAM replay of {dataset}: start pose from ground truth, RMSE at ground-truth times",
+        "",
+        "robot  replayed  dead reckoning       EKF                  accepted          run",
+        "            (s)  pos (m)  head (rad)  pos (m)  head (rad)  landmark rows     (s)",
+    ]
+    for r in results:
+        accepted = f"{r.accepted}/{r.landmark_measurements} ({100 * r.accepted_fraction:.1f} %)"
+        lines.append(
+            f"{r.robot:5d}  {r.duration_s:8.1f}  {r.dead_reckoning[0]:7.3f}  "
+            f"{r.dead_reckoning[1]:10.3f}  {r.ekf[0]:7.3f}  {r.ekf[1]:10.3f}  "
+            f"{accepted:<17s} {r.run_time_s:4.1f}"
+        )
+    skipped_robots = sum(r.robot_sightings for r in results)
+    skipped_unknown = sum(r.unknown_barcodes for r in results)
+    lines += [
+        "",
+        f"skipped: {skipped_robots} sightings of other robots, {skipped_unknown} unknown barcodes",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the replay; returns the exit status (0 ok, 2 bad arguments or data)."""
+    parser = argparse.ArgumentParser(
+        description="Replay a UTIAS MRCLAM dataset through mssr's dead reckoning and EKF."
+    )
+    parser.add_argument("dataset", type=Path, help="an MRCLAM_DatasetN folder")
+    which = parser.add_mutually_exclusive_group(required=True)
+    which.add_argument("--robot", type=int, choices=ROBOTS, help="the robot to replay")
+    which.add_argument("--all", action="store_true", help="replay every robot")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="replay only the first S seconds (default: everything)",
+    )
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    args = parser.parse_args(argv)
+
+    robots = list(ROBOTS) if args.all else [args.robot]
+    try:
+        results = [run_robot(args.dataset, n, args.duration, NoiseModel()) for n in robots]
+    except MssrError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        if args.all:
+            payload: dict[str, Any] = {
+                "dataset": args.dataset.name,
+                "robots": [r.to_json() for r in results],
+            }
+        else:
+            payload = results[0].to_json()
+        print(json.dumps(payload, indent=2))
+    else:
+        print(format_table(args.dataset.name, results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,334 @@
+"""The MRCLAM replay example (examples/mrclam.py) on a real excerpt and on synthetic logs."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from mssr.fusion.ekf import DiffDriveEKF
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "examples" / "mrclam.py"
+FIXTURE = Path(__file__).resolve().parent / "fixtures" / "mrclam"
+DATASET6 = Path("/work/shared/data/mrclam/MRCLAM_Dataset6")
+ROBOT_BARCODES = {5, 14, 41, 32, 23}  # Barcodes.dat: subjects 1-5
+
+
+@pytest.fixture(scope="module")
+def mrclam() -> Iterator[ModuleType]:
+    """The example script imported as a module."""
+    spec = importlib.util.spec_from_file_location("mrclam_example", EXAMPLE)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while decorating
+    try:
+        spec.loader.exec_module(module)
+        yield module
+    finally:
+        del sys.modules[spec.name]
+
+
+def _rows(path: Path) -> np.ndarray:
+    return np.loadtxt(path, comments="#", ndmin=2)
+
+
+def _write(path: Path, rows: list[tuple[float, ...]], header: str = "# t ...") -> None:
+    path.write_text(header + "\n" + "".join(" ".join(repr(v) for v in r) + "\n" for r in rows))
+
+
+def _synthetic_dataset(directory: Path, measurements: list[tuple[float, ...]]) -> None:
+    """Robot 1 drives straight along +x at 0.1 m/s from (0, 0, 0) for 10 s (1 Hz commands);
+    the ground truth is that exact motion; landmark 6 (barcode 63) sits at (5, 0) and landmark 7
+    (barcode 81) at (2, 3)."""
+    _write(
+        directory / "Barcodes.dat", [(1, 5), (2, 14), (3, 41), (4, 32), (5, 23), (6, 63), (7, 81)]
+    )
+    _write(
+        directory / "Landmark_Groundtruth.dat", [(6, 5.0, 0.0, 0.0, 0.0), (7, 2.0, 3.0, 0.0, 0.0)]
+    )
+    _write(directory / "Robot1_Odometry.dat", [(100.0 + k, 0.1, 0.0) for k in range(11)])
+    _write(
+        directory / "Robot1_Groundtruth.dat",
+        [(100.0 + 0.25 * k, 0.025 * k, 0.0, 0.0) for k in range(41)],
+    )
+    _write(directory / "Robot1_Measurement.dat", measurements)
+
+
+def _exact(t: float, barcode: int) -> tuple[float, float, float, float]:
+    """A perfect (range, bearing) row at time t (s) for the synthetic straight drive."""
+    lx, ly = {63: (5.0, 0.0), 81: (2.0, 3.0)}[barcode]
+    x = 0.1 * (t - 100.0)
+    return (t, float(barcode), math.hypot(lx - x, ly), math.atan2(ly, lx - x))
+
+
+# --------------------------------------------------------------------------- the real excerpt
+
+
+def test_json_on_the_excerpt_ekf_beats_dead_reckoning(
+    mrclam: ModuleType, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert mrclam.main([str(FIXTURE), "--robot", "3", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("dead_reckoning", "ekf"):
+        assert set(out[key]) >= {"position_rmse_m", "heading_rmse_rad"}
+        assert all(isinstance(v, float) and v >= 0 for v in out[key].values())
+    dr, ekf = out["dead_reckoning"], out["ekf"]
+    # 120 s of robot 3: dead reckoning drifts ~0.6 m, the EKF stays near 0.1 m.
+    assert ekf["position_rmse_m"] < dr["position_rmse_m"] / 4
+    assert ekf["heading_rmse_rad"] < dr["heading_rmse_rad"] / 2
+    assert ekf["position_rmse_m"] < 0.2
+    assert 0.9 <= out["accepted_fraction"] <= 1.0
+    assert out["duration_s"] == pytest.approx(120.0, abs=0.05)
+
+    # Sightings of robots are skipped, every landmark row is offered to the filter.
+    raw = _rows(FIXTURE / "Robot3_Measurement.dat")
+    n_robot = int(np.isin(raw[:, 1], list(ROBOT_BARCODES)).sum())
+    assert n_robot > 0
+    assert out["measurements"]["robot_sightings_skipped"] == n_robot
+    assert out["measurements"]["landmark"] == len(raw) - n_robot
+    assert out["measurements"]["accepted"] == round(
+        out["accepted_fraction"] * out["measurements"]["landmark"]
+    )
+
+
+def test_script_runs_as_a_user_would() -> None:
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLE), str(FIXTURE), "--robot", "3", "--duration", "20"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "dead reckoning" in proc.stdout
+    assert "EKF" in proc.stdout
+    row = next(line for line in proc.stdout.splitlines() if line.strip().startswith("3 "))
+    assert row.split()[1] == "20.0"
+
+
+def test_duration_limits_the_replay(mrclam: ModuleType) -> None:
+    log = mrclam.load_robot(FIXTURE, 3)
+    result, trace = mrclam.replay(log, duration=30.0)
+    t0 = log.odometry[0, 0]
+    assert result.duration_s == pytest.approx(30.0)
+    assert trace.times[0] == t0
+    assert trace.times[-1] == pytest.approx(t0 + 30.0)
+    assert np.all(np.diff(trace.times) > 0)
+    in_30s = (log.measurements[:, 0] >= t0) & (log.measurements[:, 0] < t0 + 30.0)
+    assert result.landmark_measurements == int(in_30s.sum()) > 0
+    assert np.all(np.diff(trace.measurements[:, 0]) >= 0)
+
+
+def test_without_measurements_the_ekf_is_dead_reckoning(mrclam: ModuleType) -> None:
+    log = mrclam.load_robot(FIXTURE, 3)
+    blind = replace(log, measurements=log.measurements[:0])
+    result, trace = mrclam.replay(blind)
+    np.testing.assert_allclose(trace.ekf[:, :2], trace.dead_reckoning[:, :2], atol=1e-9)
+    np.testing.assert_allclose(
+        mrclam.wrap_angles(trace.ekf[:, 2] - trace.dead_reckoning[:, 2]), 0.0, atol=1e-9
+    )
+    assert result.ekf == pytest.approx(result.dead_reckoning, abs=1e-9)
+    assert result.landmark_measurements == 0
+    assert math.isnan(result.accepted_fraction)
+    assert result.to_json()["accepted_fraction"] is None
+
+
+def test_start_pose_is_the_ground_truth(mrclam: ModuleType) -> None:
+    log = mrclam.load_robot(FIXTURE, 3)
+    _, trace = mrclam.replay(log, duration=5.0)
+    gt = log.ground_truth
+    t0 = trace.times[0]
+    expected = [np.interp(t0, gt[:, 0], gt[:, c]) for c in (1, 2, 3)]
+    np.testing.assert_allclose(trace.ekf[0], expected, atol=1e-9)
+    np.testing.assert_allclose(trace.dead_reckoning[0], expected, atol=1e-9)
+
+
+def test_result_does_not_depend_on_the_wheelbase(mrclam: ModuleType) -> None:
+    log = mrclam.load_robot(FIXTURE, 3)
+    a, trace_a = mrclam.replay(log, duration=40.0, wheelbase=0.26)
+    b, trace_b = mrclam.replay(log, duration=40.0, wheelbase=0.6)
+    np.testing.assert_allclose(trace_a.ekf, trace_b.ekf, atol=1e-7)
+    np.testing.assert_allclose(trace_a.nis, trace_b.nis, rtol=1e-6, atol=1e-9)
+    assert a.accepted == b.accepted
+
+
+def test_twist_covariance_maps_through_the_wheel_jacobian(mrclam: ModuleType) -> None:
+    model = mrclam.NoiseModel()
+    v, omega, dt = 0.08, -0.4, 0.5
+    ds, dth = v * dt, omega * dt
+    covariances = []
+    for L in (0.26, 0.6):
+        d_right, d_left, Q = model.step(v, omega, dt, L)
+        assert (d_right + d_left) / 2 == pytest.approx(ds)
+        assert (d_right - d_left) / L == pytest.approx(dth)
+        # Back to (ds, dth): the variances the model states, no correlation.
+        J_inv = np.array([[0.5, 0.5], [1 / L, -1 / L]])
+        np.testing.assert_allclose(
+            J_inv @ Q @ J_inv.T,
+            np.diag(
+                [
+                    model.dist_var_per_m * abs(ds),
+                    model.heading_var_per_rad * abs(dth) + model.heading_var_per_m * abs(ds),
+                ]
+            ),
+            atol=1e-15,
+        )
+        ekf = DiffDriveEKF(wheelbase=L, x0=[1.0, 2.0, 0.3], P0=np.diag([0.01, 0.02, 0.003]))
+        ekf.predict(d_right, d_left, Q=Q)
+        covariances.append(ekf.P)
+    np.testing.assert_allclose(covariances[0], covariances[1], atol=1e-15)
+    # A parked robot gains no uncertainty.
+    assert not np.any(model.step(0.0, 0.0, 1.0, 0.26)[2])
+
+
+# --------------------------------------------------------------------------- synthetic logs
+
+
+def test_measurements_are_applied_at_their_own_time(mrclam: ModuleType, tmp_path: Path) -> None:
+    # Perfect rows between odometry knots: predicting to any other time than the row's own
+    # would leave an innovation (0.1 m/s * offset) in the range.
+    rows = [_exact(t, 63) for t in (100.5, 101.25, 103.9)] + [_exact(104.0, 81)]
+    _synthetic_dataset(tmp_path, rows)
+    log = mrclam.load_robot(tmp_path, 1)
+    result, trace = mrclam.replay(log)
+    assert result.landmark_measurements == 4
+    assert result.accepted == 4
+    np.testing.assert_allclose(trace.nis, 0.0, atol=1e-18)
+    assert result.ekf[0] == pytest.approx(0.0, abs=1e-9)
+    assert result.dead_reckoning[0] == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_allclose(trace.ekf[-1], [1.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_file_order_does_not_matter(mrclam: ModuleType, tmp_path: Path) -> None:
+    rows = [_exact(t, 63) for t in (100.5, 102.25, 103.9, 106.1)]
+    _synthetic_dataset(tmp_path, rows[::-1])
+    shuffled, _ = mrclam.replay(mrclam.load_robot(tmp_path, 1))
+    _synthetic_dataset(tmp_path, rows)
+    ordered, trace = mrclam.replay(mrclam.load_robot(tmp_path, 1))
+    assert shuffled == ordered
+    assert np.all(np.diff(trace.measurements[:, 0]) > 0)
+
+
+def test_barcodes_map_to_subjects_robots_and_misreads_skipped(
+    mrclam: ModuleType, tmp_path: Path
+) -> None:
+    rows = [
+        _exact(101.5, 63),  # landmark 6
+        (102.0, 5.0, 2.0, 0.1),  # robot 1
+        (102.0, 23.0, 3.0, -0.2),  # robot 5
+        (102.5, 99.0, 1.0, 0.0),  # not a barcode of this dataset
+        (103.0, 6.0, 1.0, 0.0),  # a subject number, but no barcode 6 exists: a misread
+        _exact(104.5, 81),  # landmark 7
+    ]
+    _synthetic_dataset(tmp_path, rows)
+    log = mrclam.load_robot(tmp_path, 1)
+    assert log.measurements[:, 1].tolist() == [6.0, 7.0]
+    result, _ = mrclam.replay(log)
+    assert (result.landmark_measurements, result.robot_sightings, result.unknown_barcodes) == (
+        2,
+        2,
+        2,
+    )
+
+
+def test_gate_rejects_a_wrong_landmark(mrclam: ModuleType, tmp_path: Path) -> None:
+    good = [_exact(100.0 + 0.5 * k, 63) for k in range(1, 8)]
+    # Landmark 7 reported 2 m too far and 0.5 rad off: far outside the 99 % gate.
+    t, code, rng, bearing = _exact(104.1, 81)
+    _synthetic_dataset(tmp_path, [*good, (t, code, rng + 2.0, bearing + 0.5)])
+    result, trace = mrclam.replay(mrclam.load_robot(tmp_path, 1))
+    assert trace.accepted.tolist() == [True] * 7 + [False]
+    assert trace.nis[-1] > 9.21
+    assert result.accepted_fraction == pytest.approx(7 / 8)
+    assert result.ekf[0] == pytest.approx(0.0, abs=1e-9)  # the outlier left no mark
+
+
+def test_rmse_interpolates_at_ground_truth_times(mrclam: ModuleType) -> None:
+    # The estimate turns counter-clockwise through +-pi; truth sampled at the midpoints.
+    times = np.array([0.0, 2.0, 4.0])
+    poses = np.array(
+        [[0.3, 0.4, math.pi - 0.01], [2.3, 0.4, 0.01 - math.pi], [4.3, 0.4, 0.03 - math.pi]]
+    )
+    # Truth at t = 1 and 3, and at t = 5 (after the last estimate: not scored).
+    gt = np.array([[1.0, 1.0, 0.0, math.pi], [3.0, 3.0, 0.0, -3.08], [5.0, 9.0, 9.0, 1.0]])
+    position, heading = mrclam.rmse_against_truth(times, poses, gt)
+    assert position == pytest.approx(0.5)
+    # Interpolated headings: pi at t = 1 (error 0), -pi + 0.02 at t = 3 (truth -3.08).
+    err3 = mrclam.wrap_angle(0.02 - math.pi + 3.08)
+    assert heading == pytest.approx(math.sqrt(err3**2 / 2), rel=1e-6)
+    assert heading < 0.1  # naive interpolation across the wrap would give about pi / sqrt(2)
+
+
+def test_command_intervals_keep_the_last_of_equal_times(mrclam: ModuleType) -> None:
+    odometry = np.array(
+        [[0.0, 0.1, 0.0], [1.0, 0.5, 0.5], [1.0, 0.2, 0.1], [2.0, 0.3, 0.0], [3.0, 0.0, 0.0]]
+    )
+    times, v, omega = mrclam.command_intervals(odometry, None)
+    assert times.tolist() == [0.0, 1.0, 2.0, 3.0]
+    assert v.tolist() == [0.1, 0.2, 0.3]
+    assert omega.tolist() == [0.0, 0.1, 0.0]
+    times, v, _ = mrclam.command_intervals(odometry, 1.5)
+    assert times.tolist() == [0.0, 1.0, 1.5]
+    assert v.tolist() == [0.1, 0.2]
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def test_missing_directory_is_a_clear_error(
+    mrclam: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "nowhere"
+    assert mrclam.main([str(missing), "--robot", "1"]) == 2
+    assert str(missing) in capsys.readouterr().err
+
+
+def test_missing_robot_file_is_named(
+    mrclam: ModuleType, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert mrclam.main([str(FIXTURE), "--all"]) == 2  # the excerpt holds robot 3 only
+    assert "Robot1_Odometry.dat" in capsys.readouterr().err
+
+
+def test_bad_duration_is_rejected(mrclam: ModuleType, capsys: pytest.CaptureFixture[str]) -> None:
+    assert mrclam.main([str(FIXTURE), "--robot", "3", "--duration", "-1"]) == 2
+    assert "-1" in capsys.readouterr().err
+
+
+def test_malformed_file_names_the_file(mrclam: ModuleType, tmp_path: Path) -> None:
+    _synthetic_dataset(tmp_path, [_exact(101.0, 63)])
+    (tmp_path / "Robot1_Odometry.dat").write_text("100.0 0.1 zero\n101.0 0.1 0.0\n")
+    with pytest.raises(mrclam.ConfigurationError, match=r"Robot1_Odometry\.dat"):
+        mrclam.load_robot(tmp_path, 1)
+    with pytest.raises(mrclam.ConfigurationError, match="robot must be one of"):
+        mrclam.load_robot(tmp_path, 6)
+
+
+# --------------------------------------------------------------------------- the full dataset
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not DATASET6.is_dir(), reason="MRCLAM dataset 6 is not on this machine")
+def test_dataset6_every_robot(mrclam: ModuleType, capsys: pytest.CaptureFixture[str]) -> None:
+    assert mrclam.main([str(DATASET6), "--all", "--json"]) == 0
+    robots = json.loads(capsys.readouterr().out)["robots"]
+    assert [r["robot"] for r in robots] == [1, 2, 3, 4, 5]
+    for r in robots:
+        dr, ekf = r["dead_reckoning"]["position_rmse_m"], r["ekf"]["position_rmse_m"]
+        assert ekf * 5 <= dr, r
+        # <= 0.20 m for robots 1, 2, 3, 5; robot 4 has a 75 s stretch without any landmark
+        # sighting (docs/validation-mrclam.md) and ends near 0.27 m.
+        assert ekf <= (0.30 if r["robot"] == 4 else 0.20), r
+        assert r["accepted_fraction"] > 0.9
+        assert r["run_time_s"] < 30
