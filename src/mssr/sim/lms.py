@@ -1,8 +1,8 @@
 """A simulated SICK LMS 221 on one end of a virtual serial pair.
 
 :class:`SimulatedLms` opens end ``a`` of a :func:`mssr.transport.virtual_serial_pair`
-(or any port path) at the power-on 9600 Bd and answers, from a background thread, every
-request of the LMS 2xx protocol with the ACK byte and the reply telegram, using the same
+(or any port path) at the power-on 9600 Bd (or ``baudrate``) and answers, from a thread,
+every request of the LMS 2xx protocol with the ACK byte and the reply telegram, using the same
 codec as the driver (:mod:`mssr.drivers.sick_lms.codec`):
 
 * 0x20 modes: installation mode (password checked), continuous output (0x24), on request
@@ -84,6 +84,8 @@ class SimulatedLms:
         address: the scanner address (replies carry 0x80 + address).
         status_byte: the status byte of every reply.
         baud_switch_delay: seconds between the reply to a baud-rate change and the switch.
+        baudrate: the rate the simulated scanner starts at (9600 after power-on; another
+            rate stands for a scanner left at it by an earlier session).
         start: start the thread at once.
     """
 
@@ -103,8 +105,14 @@ class SimulatedLms:
         address: int = 0,
         status_byte: int = 0x10,
         baud_switch_delay: float = 0.01,
+        baudrate: int = 9600,
         start: bool = True,
     ) -> None:
+        if baudrate not in BAUD_CODES:
+            raise ConfigurationError(
+                f"baudrate {baudrate!r} is not an LMS 2xx rate; expected one of "
+                f"{sorted(BAUD_CODES)}"
+            )
         if len(mount) != 3 or not all(math.isfinite(m) for m in mount):
             raise ConfigurationError(f"mount must be three finite numbers, got {mount!r}")
         if not (range_noise >= 0 and math.isfinite(range_noise)):
@@ -126,7 +134,7 @@ class SimulatedLms:
         self.baud_switch_delay = float(baud_switch_delay)
         self._rng = np.random.default_rng(seed)
         # Device state.
-        self.baudrate = 9600
+        self.baudrate = baudrate
         self.operating_mode = int(Mode.ON_REQUEST)
         self.angle_deg = 180
         self.resolution_cdeg = 50
@@ -141,7 +149,7 @@ class SimulatedLms:
         self._stop = threading.Event()
         self._decoder = TelegramDecoder()
         self._closed = False
-        self._ser = cast(serial.Serial, open_serial(port, baudrate=9600, timeout=0.02))
+        self._ser = cast(serial.Serial, open_serial(port, baudrate=baudrate, timeout=0.02))
         self._thread = threading.Thread(target=self._run, name="mssr-sim-lms", daemon=True)
         self._next_scan = time.monotonic()
         self.exception: BaseException | None = None

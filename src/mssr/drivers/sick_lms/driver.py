@@ -241,13 +241,12 @@ class Lms2xx(SensorBase[LaserScan]):
             ) from exc
 
     def _receive(self, deadline: float) -> list[Telegram]:
-        """Read what arrives before ``deadline`` (at least one byte wait) and decode it."""
+        """Read what arrives within one port timeout (50 ms) and decode it."""
         ser = self._port()
         remaining = deadline - time.monotonic()
         if remaining <= 0:
             return []
         try:
-            ser.timeout = min(remaining, 0.25)
             waiting = ser.in_waiting
             chunk = ser.read(max(1, waiting))
         except (serial.SerialException, OSError) as exc:
