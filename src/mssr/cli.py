@@ -16,6 +16,12 @@ from mssr.errors import MssrError
 
 # One module per subcommand group, each owning its own parser.
 SUBCOMMAND_MODULES: tuple[str, ...] = (
+    "mssr.commands.demo",
+    "mssr.commands.replay",
+    "mssr.commands.board",
+    "mssr.commands.lms",
+    "mssr.commands.gps",
+    "mssr.commands.bench",
     "mssr.commands.vserial",
 )
 
