@@ -103,6 +103,10 @@ class SimulatedOmniCamera:
         if not isinstance(self.geometry, OmniGeometry):
             raise ConfigurationError(f"geometry must be an OmniGeometry, got {geometry!r}")
         g = self.geometry
+        if not (0.0 <= g.cx < w and 0.0 <= g.cy < h):
+            raise ConfigurationError(
+                f"the geometry's centre ({g.cx:g}, {g.cy:g}) lies outside the {w}x{h} image"
+            )
         self.image_size = (w, h)
         self.rim_radius = 1.07 * g.r_outer if rim_radius is None else float(rim_radius)
         self.reflection_radius = (

@@ -1,0 +1,167 @@
+"""OmniCamera on cv2.VideoCapture, against real video files written with cv2.VideoWriter."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mssr.drivers.omnicam import (
+    LandmarkDetector,
+    OmniCamera,
+    StreamEndedError,
+    Unwarper,
+    hsv_range_for_bgr,
+    video_backends,
+)
+from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
+from mssr.kinematics.geometry import wrap_angle
+from mssr.messages import Image
+from mssr.sensor import Sensor
+from mssr.sim.omnicam import SimulatedOmniCamera, default_geometry
+from mssr.sim.robot import SimulatedRobot
+from mssr.sim.world import World
+
+ROOM = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
+SIZE = (480, 360)
+FPS = 10.0
+N = 8
+
+
+def _write_video(path: Path, cam: SimulatedOmniCamera, robot: SimulatedRobot) -> list[dict[int, float]]:
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, SIZE)
+    assert writer.isOpened()
+    truths = []
+    try:
+        for _ in range(N):
+            writer.write(cam.render())
+            truths.append(cam.true_bearings())
+            robot.step(0.1)
+    finally:
+        writer.release()
+    return truths
+
+
+@pytest.fixture
+def video(tmp_path: Path) -> tuple[Path, list[dict[int, float]]]:
+    robot = SimulatedRobot(ROOM, pose=(3.0, 2.5, 0.3))
+    robot.set_wheel_speeds(4.0, -4.0)  # turn on the spot: bearings change frame to frame
+    cam = SimulatedOmniCamera(robot, default_geometry(SIZE), image_size=SIZE, noise_std=2.0)
+    path = tmp_path / "omni.avi"
+    return path, _write_video(path, cam, robot)
+
+
+def test_reads_every_frame_of_a_real_video_and_bearings_survive_compression(
+    video: tuple[Path, list[dict[int, float]]],
+) -> None:
+    path, truths = video
+    uw = Unwarper.from_geometry(default_geometry(SIZE), 1440)
+    det = LandmarkDetector(uw, {str(lm.id): hsv_range_for_bgr(lm.color) for lm in ROOM.landmarks})
+    with OmniCamera(str(path), frame_id="omni_top") as cam:
+        assert isinstance(cam, Sensor)
+        assert cam.frame_size == SIZE
+        assert cam.fps == pytest.approx(FPS)
+        assert cam.backend
+        stamps = []
+        for truth in truths:
+            img = cam.read()
+            assert isinstance(img, Image)
+            assert img.encoding == "bgr8"
+            assert img.data.shape == (SIZE[1], SIZE[0], 3)
+            assert img.header.frame_id == "omni_top"
+            stamps.append(img.header.stamp_ns)
+            found = det.detect_image(img)
+            assert sorted(int(d.label) for d in found) == sorted(truth)
+            for d in found:
+                assert abs(wrap_angle(d.bearing - truth[int(d.label)])) < math.radians(1.0)
+        assert stamps == sorted(stamps)
+        assert cam.frames_read == N
+        with pytest.raises(StreamEndedError, match="stopped delivering"):
+            cam.read()
+        with pytest.raises(DeviceError, match="stopped delivering"):
+            cam.read()
+
+
+def test_stream_clock_stamps_follow_the_file(video: tuple[Path, list[dict[int, float]]]) -> None:
+    path, _ = video
+    with OmniCamera(str(path), stamp="stream") as cam:
+        stamps = [cam.read().header.stamp_ns for _ in range(N)]
+    np.testing.assert_allclose(np.diff(stamps), 1e9 / FPS, rtol=1e-3)
+
+
+def test_iteration_yields_frames_then_reports_the_end(
+    video: tuple[Path, list[dict[int, float]]],
+) -> None:
+    path, _ = video
+    seen = 0
+    with OmniCamera(str(path)) as cam, pytest.raises(StreamEndedError):  # noqa: PT012
+        for _ in cam:
+            seen += 1
+    assert seen == N
+
+
+def test_a_read_that_times_out_keeps_its_frame_for_the_next_read(
+    video: tuple[Path, list[dict[int, float]]],
+) -> None:
+    path, _ = video
+    means_direct = []
+    with OmniCamera(str(path)) as cam:
+        means_direct = [float(cam.read().data.mean()) for _ in range(N)]
+    timeouts, means = 0, []
+    with OmniCamera(str(path)) as cam:
+        while True:
+            try:
+                means.append(float(cam.read(timeout=0.0).data.mean()))
+            except MssrTimeoutError:
+                timeouts += 1
+                if timeouts > 100_000:
+                    pytest.fail("no frame ever arrived")
+            except StreamEndedError:
+                break
+    assert timeouts >= 1  # a zero timeout cannot wait for a decode
+    assert means == means_direct  # nothing lost, nothing reordered
+
+
+def test_missing_file_is_a_device_error(tmp_path: Path) -> None:
+    missing = tmp_path / "nope.avi"
+    with pytest.raises(DeviceError, match="nope.avi"):
+        OmniCamera(str(missing))
+
+
+def test_close_releases_and_is_idempotent(video: tuple[Path, list[dict[int, float]]]) -> None:
+    path, _ = video
+    cam = OmniCamera(str(path))
+    cam.read()
+    cam.close()
+    cam.close()
+    assert cam.closed
+    with pytest.raises(DeviceError, match="closed"):
+        cam.read()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "word"),
+    [
+        ({"source": -1}, "index"),
+        ({"source": 1.5}, "source"),
+        ({"stamp": "wall"}, "stamp"),
+        ({"width": 0}, "width"),
+        ({"fps": -3.0}, "fps"),
+        ({"default_timeout": 0.0}, "default_timeout"),
+    ],
+)
+def test_bad_arguments(kwargs: dict[str, object], word: str) -> None:
+    args: dict[str, object] = {"source": "/nonexistent.avi"}
+    args.update(kwargs)
+    with pytest.raises(ConfigurationError, match=word):
+        OmniCamera(**args)  # type: ignore[arg-type]
+
+
+def test_video_backends_lists_what_this_build_has() -> None:
+    b = video_backends()
+    assert set(b) == {"camera", "stream", "writer"}
+    assert "FFMPEG" in b["stream"]
+    assert all(isinstance(n, str) for names in b.values() for n in names)
