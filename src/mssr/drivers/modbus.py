@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import logging
 import math
+import termios
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -116,9 +117,9 @@ class MasterStats:
     Attributes:
         transactions: requests issued (each counted once however many attempts it took).
         retries: repeated attempts after a timeout, CRC error or short frame.
-        timeouts: attempts that received nothing at all.
+        timeouts: attempts that received no reply (nothing, or only frames of other devices).
         crc_errors: attempts whose reply failed the CRC check.
-        short_frames: attempts whose reply stopped before a whole frame.
+        short_frames: attempts whose reply stopped before a whole frame (or was garbage).
         exceptions: MODBUS exception responses received.
         failures: transactions that raised (timeout, frame or link error).
         bytes_sent: bytes written to the line, including retries.
@@ -148,10 +149,14 @@ class _ObservedFramerRTU(FramerRTU):
     repeat the request at once. All framing and CRC arithmetic stay in pymodbus.
     """
 
+    #: bytes received that do not (yet) form a whole frame; reset by the master per attempt
+    pending = 0
+
     def decode(self, data: bytes) -> tuple[int, int, int, bytes]:
         used, dev_id, tid, frame = super().decode(data)
         if used and not frame:  # the base framer consumed a whole frame that failed its CRC
             raise _BadCrcError(data.hex(" "))
+        self.pending = 0 if used else len(data)
         return used, dev_id, tid, frame
 
 
@@ -260,8 +265,11 @@ class ModbusRtuMaster:
         self._lock = threading.RLock()
         self._closed = False
         self._rx_in_attempt = 0
+        self._idle_since = 0.0
         #: one character time on the line (start + data + parity + stop bits), s
         self.char_time = (1 + bytesize + (parity != "N") + stopbits) / baudrate
+        #: minimum silence between frames, s: 3.5 characters, fixed 1.75 ms above 19200 Bd
+        self.frame_gap = 3.5 * self.char_time if baudrate <= 19200 else 0.00175
         self._client = ModbusSerialClient(
             port,
             framer=FramerType.RTU,
@@ -273,19 +281,22 @@ class ModbusRtuMaster:
             retries=0,
             trace_packet=self._trace_packet,
         )
-        framer = _ObservedFramerRTU(DecodePDU(False))
-        self._client.framer = framer
-        self._client.transaction.framer = framer
+        self._framer = _ObservedFramerRTU(DecodePDU(False))
+        self._client.framer = self._framer
+        self._client.transaction.framer = self._framer
         # Open with the project's one serial opener, then hand the port to pymodbus.
-        link = open_serial(
-            port,
-            baudrate=baudrate,
-            timeout=self.timeout,
-            write_timeout=max(1.0, self.timeout),
-            bytesize=bytesize,
-            parity=parity,
-            stopbits=stopbits,
-        )
+        try:
+            link = open_serial(
+                port,
+                baudrate=baudrate,
+                timeout=self.timeout,
+                write_timeout=max(1.0, self.timeout),
+                bytesize=bytesize,
+                parity=parity,
+                stopbits=stopbits,
+            )
+        except termios.error as exc:  # pyserial lets this through when a setting is refused
+            raise DeviceError(f"cannot configure serial port {port!r}: {exc}") from exc
         link.inter_byte_timeout = self._client.inter_byte_timeout or None
         self._client.socket = cast(serial.Serial, link)
 
@@ -332,11 +343,18 @@ class ModbusRtuMaster:
             for attempt in range(self.retries + 1):
                 if attempt:
                     self.stats.retries += 1
-                    # Let the line fall silent (3.5 characters at least) before repeating.
-                    time.sleep(max(3.5 * self.char_time, 0.001))
                 self._rx_in_attempt = 0
+                self._framer.pending = 0
+                # The line must be silent for t3.5 between frames (MODBUS over serial line
+                # v1.02, 2.5.1.1): wait out what is left of it since the last frame.
+                wait = self._idle_since + self.frame_gap - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
                 try:
-                    response = call()
+                    try:
+                        response = call()
+                    finally:
+                        self._idle_since = time.monotonic()
                 except _BadCrcError as exc:
                     bad_crc += 1
                     self.stats.crc_errors += 1
@@ -348,7 +366,7 @@ class ModbusRtuMaster:
                         f"serial line {self.port!r} failed talking to device {device_id}: {exc}"
                     ) from exc
                 except ModbusIOException:
-                    if self._rx_in_attempt:
+                    if self._framer.pending:  # bytes that never became a whole frame
                         short += 1
                         self.stats.short_frames += 1
                     else:

@@ -203,6 +203,8 @@ class SimulatedBoard:
         sonar_mounts: sonar placement on the robot.
         sonar_rays: rays cast across each sonar's beam (nearest hit wins).
         sonar_fov: beam full cone angle, rad.
+        map_version: register map version the simulated firmware reports (to test the
+            host's identity check).
 
     Raises:
         ConfigurationError: a bad argument.
@@ -231,6 +233,7 @@ class SimulatedBoard:
         sonar_mounts: Sequence[rm.SonarMount] = rm.SONAR_MOUNTS,
         sonar_rays: int = 5,
         sonar_fov: float = rm.SONAR_FIELD_OF_VIEW,
+        map_version: int = rm.MAP_VERSION,
     ) -> None:
         ids = (right_id, left_id, sensor_id)
         for name, v in zip(("right_id", "left_id", "sensor_id"), ids, strict=True):
@@ -260,6 +263,7 @@ class SimulatedBoard:
             raise ConfigurationError(f"sonar_rays must be an int >= 1, got {sonar_rays!r}")
         self.port = port
         self.robot = robot
+        self.map_version = int(map_version)
         self.geometry = (
             geometry
             if geometry is not None
@@ -444,7 +448,7 @@ class SimulatedBoard:
         registers[: len(values) - start] = values[start:]
 
     def _identity(self, firmware_id: int) -> list[int]:
-        return rm.encode_identity(rm.Identity(firmware_id, rm.MAP_VERSION, _FIRMWARE_VERSION))
+        return rm.encode_identity(rm.Identity(firmware_id, self.map_version, _FIRMWARE_VERSION))
 
     def _encoder_count(self, dev_id: int) -> int:
         st = self.robot.state
@@ -606,7 +610,9 @@ class SimulatedBoard:
                 h = min(_CONTROL_PERIOD, end - self.t)
                 noise = self._rng.normal(0.0, 1.0, 2)
                 for k, m in enumerate(self._motors.values()):
-                    m.control(h, self.t, m.model.disturbance * float(noise[k]))
+                    # Load ripple while driving; at a zero setpoint stiction holds the wheel.
+                    load = m.model.disturbance * float(noise[k]) if m.setpoint else 0.0
+                    m.control(h, self.t, load)
                 right = self._motors[self.right_id]
                 left = self._motors[self.left_id]
                 self.robot.set_wheel_speeds(right.omega, left.omega)

@@ -457,6 +457,27 @@ class Srf05Array(SensorBase[SonarSweep]):
         """The current values at once (``stale`` when the sweep counter has not moved)."""
         return self.sweep_from(*self._sample())
 
+    def wait_for_sweep(self, timeout: float = 1.0) -> int:
+        """Wait until the board completes a sweep; returns the new sweep counter.
+
+        Unlike :meth:`read` this consumes nothing: the next :meth:`poll` is not stale.
+
+        Raises:
+            MssrTimeoutError: the sweep counter did not move within ``timeout`` s.
+        """
+        start = self._sample()[0].sweep_counter
+
+        def moved() -> int | None:
+            c = self._sample()[0].sweep_counter
+            return None if c == start else c
+
+        got = _wait_new(moved, timeout, self.poll_period)
+        if got is None:
+            raise MssrTimeoutError(
+                f"sonar sweep counter of device {self.sensor_id} stuck at {start} for {timeout} s"
+            )
+        return got
+
     def _read(self, timeout: float) -> SonarSweep:
         def fresh() -> SonarSweep | None:
             sample, stamp = self._sample()
@@ -594,6 +615,8 @@ class MssrBoard:
         baudrate, timeout, retries: for the master when ``port`` is a string.
         right_id, left_id, sensor_id: device ids.
         geometry, max_wheel_speed, watchdog: for the :class:`DifferentialDrive`.
+        enable_drive: switch the H-bridges on at connect (False: write nothing to the
+            motor controllers at connect, e.g. to only inspect them).
         declination: for the :class:`BoardCompass`, rad.
 
     Raises:
@@ -618,6 +641,7 @@ class MssrBoard:
         max_wheel_speed: float = 0.5,
         watchdog: float | None = 0.5,
         declination: float = 0.0,
+        enable_drive: bool = True,
     ) -> None:
         self._owns_master = not isinstance(port, ModbusRtuMaster)
         self.master = (
@@ -642,6 +666,7 @@ class MssrBoard:
                 right_id=right_id,
                 left_id=left_id,
                 watchdog=watchdog,
+                enable=enable_drive,
             )
         except BaseException:
             self.close()

@@ -1,0 +1,171 @@
+"""``mssr board``: connect to the MSSR boards, check their identity, print one full poll.
+
+``mssr board --port URL`` talks to real boards (or anything speaking the register map) on a
+serial device path or pyserial URL; ``mssr board --sim`` starts the simulated board on a
+virtual serial pair, runs it in real time, and polls it through the same driver code.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import logging
+import math
+from collections.abc import Iterator
+from typing import Any
+
+from mssr.drivers.board import regmap as rm
+from mssr.drivers.board.drivers import BoardPoll, MssrBoard
+from mssr.errors import MssrTimeoutError
+
+
+def register(sub: Any) -> None:
+    """Add the ``board`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "board",
+        help="check the MSSR boards' identity and print one full poll",
+        description="Connect to the MSSR motor controllers and sensor board over MODBUS RTU, "
+        "check their identity and print encoders, speeds, sonar ranges and compass.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--port", help="serial device path or pyserial URL of the RS-485 line")
+    src.add_argument("--sim", action="store_true", help="poll a simulated board instead")
+    p.add_argument("--baudrate", type=int, default=115200, help="line rate, bit/s")
+    p.add_argument("--timeout", type=float, default=0.1, help="reply timeout, s")
+    p.add_argument("--retries", type=int, default=1, help="retries after a failed attempt")
+    p.add_argument("--right-id", type=int, default=rm.DEFAULT_RIGHT_ID)
+    p.add_argument("--left-id", type=int, default=rm.DEFAULT_LEFT_ID)
+    p.add_argument("--sensor-id", type=int, default=rm.DEFAULT_SENSOR_ID)
+    p.add_argument("--json", action="store_true", help="print the poll as JSON")
+    p.set_defaults(func=run)
+
+
+def _range_entry(name: str, value: float, valid: bool) -> dict[str, Any]:
+    if math.isnan(value):
+        return {"name": name, "range": None, "state": "not measured"}
+    if math.isinf(value):
+        return {"name": name, "range": None, "state": "no echo"}
+    return {"name": name, "range": round(value, 4), "state": "ok" if valid else "out of range"}
+
+
+def poll_report(board: MssrBoard, poll: BoardPoll) -> dict[str, Any]:
+    """A JSON-ready description of the identities and one poll."""
+    stats = board.master.stats
+    return {
+        "port": board.master.port,
+        "identity": {
+            str(dev): {
+                "kind": ident.kind,
+                "map_version": ident.map_version_str,
+                "firmware_version": ident.firmware_version_str,
+            }
+            for dev, ident in board.identities.items()
+        },
+        "encoders": {"right": poll.ticks.right, "left": poll.ticks.left, "bits": poll.ticks.bits},
+        "speeds_rad_s": {"right": poll.right.speed, "left": poll.left.speed},
+        "status": {
+            "right": [f.name for f in rm.MotorStatus if f in poll.right.status],
+            "left": [f.name for f in rm.MotorStatus if f in poll.left.status],
+        },
+        "faults": {
+            "right": [f.name for f in rm.MotorFault if f in poll.right.faults],
+            "left": [f.name for f in rm.MotorFault if f in poll.left.faults],
+        },
+        "sonar": {
+            "sweep": poll.sonar.sweep_counter,
+            "stale": poll.sonar.stale,
+            "ranges_m": [
+                _range_entry(r.header.frame_id, r.range, r.valid) for r in poll.sonar.ranges
+            ],
+        },
+        "compass": None
+        if poll.heading is None
+        else {"bearing_tenths_deg": board.compass.last_bearing, "yaw_rad": poll.heading.yaw},
+        "transactions": stats.transactions,
+        "errors": {
+            "timeouts": stats.timeouts,
+            "crc": stats.crc_errors,
+            "short": stats.short_frames,
+            "exceptions": stats.exceptions,
+        },
+    }
+
+
+def _print_text(rep: dict[str, Any]) -> None:
+    print(f"MSSR boards on {rep['port']}")
+    for dev, ident in rep["identity"].items():
+        print(
+            f"  device {dev}: {ident['kind']}, map {ident['map_version']}, "
+            f"firmware {ident['firmware_version']}"
+        )
+    enc, spd = rep["encoders"], rep["speeds_rad_s"]
+    for side in ("right", "left"):
+        status = ",".join(rep["status"][side]) or "-"
+        faults = ",".join(rep["faults"][side]) or "none"
+        print(
+            f"  {side:>5} wheel: count {enc[side]:>10}  speed {spd[side]:+7.3f} rad/s  "
+            f"status {status}  faults {faults}"
+        )
+    sonar = rep["sonar"]
+    print(f"  sonar sweep {sonar['sweep']}{' (stale)' if sonar['stale'] else ''}:")
+    for entry in sonar["ranges_m"]:
+        value = "" if entry["range"] is None else f"{entry['range']:.3f} m "
+        print(f"    {entry['name']:<18} {value}{entry['state']}")
+    comp = rep["compass"]
+    if comp is None:
+        print("  compass: not answering")
+    else:
+        print(
+            f"  compass: bearing {comp['bearing_tenths_deg'] / 10:.1f} deg, "
+            f"yaw {comp['yaw_rad']:+.4f} rad"
+        )
+    print(f"  {rep['transactions']} transactions, errors {rep['errors']}")
+
+
+@contextlib.contextmanager
+def _simulated_line(baudrate: int) -> Iterator[str]:
+    """A simulated board in real time on a virtual pair; yields the host's port."""
+    from mssr.sim.board import SimulatedBoard
+    from mssr.sim.robot import SimulatedRobot
+    from mssr.sim.world import World
+    from mssr.transport import virtual_serial_pair
+
+    world = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
+    robot = SimulatedRobot(world, pose=(2.0, 2.5, 0.4))
+    with (
+        virtual_serial_pair() as pair,
+        SimulatedBoard(pair.a, robot, baudrate=baudrate, seed=1) as sim,
+    ):
+        sim.start_realtime()
+        yield pair.b
+
+
+def run(args: argparse.Namespace) -> int:
+    """Connect, check identity, print one poll; exit status 0 on success."""
+    # pymodbus logs every timeout with a frame dump; mssr reports errors itself.
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    with contextlib.ExitStack() as stack:
+        port = stack.enter_context(_simulated_line(args.baudrate)) if args.sim else args.port
+        board = stack.enter_context(
+            MssrBoard(
+                port,
+                baudrate=args.baudrate,
+                timeout=args.timeout,
+                retries=args.retries,
+                right_id=args.right_id,
+                left_id=args.left_id,
+                sensor_id=args.sensor_id,
+                watchdog=None,
+                enable_drive=False,
+            )
+        )
+        # Wait for a sweep to complete so that all eight sonars have fired.
+        with contextlib.suppress(MssrTimeoutError):
+            board.sonars.wait_for_sweep(timeout=1.0)
+        rep = poll_report(board, board.poll())
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        _print_text(rep)
+    return 0
