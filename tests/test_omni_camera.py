@@ -31,7 +31,9 @@ FPS = 10.0
 N = 8
 
 
-def _write_video(path: Path, cam: SimulatedOmniCamera, robot: SimulatedRobot) -> list[dict[int, float]]:
+def _write_video(
+    path: Path, cam: SimulatedOmniCamera, robot: SimulatedRobot
+) -> list[dict[int, float]]:
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), FPS, SIZE)
     assert writer.isOpened()
     truths = []
@@ -127,7 +129,7 @@ def test_a_read_that_times_out_keeps_its_frame_for_the_next_read(
 
 def test_missing_file_is_a_device_error(tmp_path: Path) -> None:
     missing = tmp_path / "nope.avi"
-    with pytest.raises(DeviceError, match="nope.avi"):
+    with pytest.raises(DeviceError, match=r"nope\.avi"):
         OmniCamera(str(missing))
 
 
