@@ -1,0 +1,191 @@
+"""``mssr omni``: unwarp catadioptric images, find landmark bearings, calibrate the mirror.
+
+    mssr omni unwarp IMAGE --center CX,CY --radii RIN,ROUT [--width W] -o OUT.png
+    mssr omni bearings IMAGE --center CX,CY --radii RIN,ROUT [--json]
+    mssr omni calibrate IMAGE [--json]
+    mssr omni backends [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from mssr.drivers.omnicam import (
+    HsvRange,
+    LandmarkDetector,
+    Unwarper,
+    find_mirror,
+    hsv_range_for_bgr,
+    video_backends,
+)
+from mssr.errors import ConfigurationError, DeviceError
+
+# Default landmark colours: the four poles of World.default_landmarks (BGR).
+DEFAULT_COLOURS: dict[str, tuple[int, int, int]] = {
+    "red": (0, 0, 255),
+    "green": (0, 255, 0),
+    "blue": (255, 0, 0),
+    "yellow": (0, 255, 255),
+}
+
+
+def _pair(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    try:
+        a, b = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two numbers 'A,B', got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
+    return a, b
+
+
+def _hsv(text: str) -> tuple[str, HsvRange]:
+    """LABEL=H,S,V:H,S,V"""
+    try:
+        label, rest = text.split("=", 1)
+        lo, hi = rest.split(":")
+        lower = tuple(int(v) for v in lo.split(","))
+        upper = tuple(int(v) for v in hi.split(","))
+        return label, HsvRange(lower, upper)  # type: ignore[arg-type]
+    except (ValueError, ConfigurationError) as exc:
+        raise argparse.ArgumentTypeError(
+            f"expected LABEL=H,S,V:H,S,V (OpenCV HSV), got {text!r} ({exc})"
+        ) from None
+
+
+def register(sub: Any) -> None:
+    """Add the ``omni`` subcommand group."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "omni", help="omnidirectional camera: unwarp, landmark bearings, mirror calibration"
+    )
+    osub = p.add_subparsers(dest="omni_command", metavar="ACTION", required=True)
+
+    def ring(q: argparse.ArgumentParser) -> None:
+        q.add_argument("image", type=Path, help="catadioptric image file")
+        q.add_argument("--center", type=_pair, required=True, metavar="CX,CY",
+                       help="mirror centre, px")
+        q.add_argument("--radii", type=_pair, required=True, metavar="RIN,ROUT",
+                       help="inner and outer ring radius, px")
+        q.add_argument("--width", type=int, default=None,
+                       help="panorama columns (default: the outer ring's circumference)")
+        q.add_argument("--height", type=int, default=None, help="panorama rows")
+        q.add_argument("--theta0", type=float, default=0.0,
+                       help="image angle of column 0, deg (clockwise on screen from +x)")
+        q.add_argument("--mounting-yaw", type=float, default=0.0,
+                       help="robot bearing of the image's +x direction, deg")
+        q.add_argument("--handedness", type=int, choices=(1, -1), default=1,
+                       help="+1 image seen from above, -1 mirrored image")
+
+    u = osub.add_parser("unwarp", help="write the panorama of a catadioptric image")
+    ring(u)
+    u.add_argument("-o", "--out", type=Path, required=True, help="output image (PNG, JPEG)")
+    u.set_defaults(func=run_unwarp)
+
+    b = osub.add_parser("bearings", help="bearings of coloured landmarks in an image")
+    ring(b)
+    b.add_argument("--color", type=_hsv, action="append", default=None, metavar="LABEL=HSV:HSV",
+                   help="an HSV range to look for (repeatable); default red, green, blue, "
+                        "yellow")
+    b.add_argument("--min-area", type=int, default=20, help="least blob area, px")
+    b.add_argument("--json", action="store_true", help="print JSON")
+    b.set_defaults(func=run_bearings)
+
+    c = osub.add_parser("calibrate", help="find the mirror centre and a usable ring")
+    c.add_argument("image", type=Path)
+    c.add_argument("--json", action="store_true", help="print JSON")
+    c.set_defaults(func=run_calibrate)
+
+    k = osub.add_parser("backends", help="video backends of the installed OpenCV")
+    k.add_argument("--json", action="store_true", help="print JSON")
+    k.set_defaults(func=run_backends)
+
+
+def _read_image(path: Path) -> np.ndarray:
+    if not path.is_file():
+        raise ConfigurationError(f"image file {str(path)!r} does not exist")
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise ConfigurationError(f"cannot decode image file {str(path)!r}")
+    return img
+
+
+def _unwarper(args: argparse.Namespace) -> Unwarper:
+    r_in, r_out = args.radii
+    width = args.width if args.width is not None else max(8, round(2 * math.pi * r_out))
+    return Unwarper(
+        args.center, r_in, r_out, width, math.radians(args.theta0), height=args.height,
+        mounting_yaw=math.radians(args.mounting_yaw), handedness=args.handedness,
+    )
+
+
+def run_unwarp(args: argparse.Namespace) -> int:
+    """Write the panorama; print its size."""
+    img = _read_image(args.image)
+    uw = _unwarper(args)
+    pano = uw.unwarp(img)
+    if not cv2.imwrite(str(args.out), pano):
+        raise DeviceError(f"cannot write {str(args.out)!r} (unknown extension or bad path)")
+    print(f"{args.out}: {uw.width}x{uw.height} panorama")
+    return 0
+
+
+def run_bearings(args: argparse.Namespace) -> int:
+    """Print each landmark's bearing (deg) and standard deviation (deg)."""
+    img = _read_image(args.image)
+    uw = _unwarper(args)
+    ranges = (
+        dict(args.color) if args.color
+        else {k: hsv_range_for_bgr(v) for k, v in DEFAULT_COLOURS.items()}
+    )
+    found = LandmarkDetector(uw, ranges, min_area=args.min_area).detect_image(img)
+    if args.json:
+        print(json.dumps([
+            {"label": d.label, "bearing": d.bearing, "variance": d.variance,
+             "bearing_deg": math.degrees(d.bearing), "sigma_deg": math.degrees(d.sigma),
+             "column": d.column, "row": d.row, "area": d.area}
+            for d in found
+        ]))
+    else:
+        if not found:
+            print("no landmarks found")
+        for d in found:
+            print(f"{d.label:>10}  bearing {math.degrees(d.bearing):8.2f} deg  "
+                  f"sigma {math.degrees(d.sigma):.2f} deg  column {d.column:.1f}  "
+                  f"area {d.area} px")
+    return 0
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """Print the mirror centre and a ring for ``--center`` / ``--radii``."""
+    cal = find_mirror(_read_image(args.image))
+    if args.json:
+        print(json.dumps({
+            "center": [cal.cx, cal.cy], "rim_radius": cal.rim_radius,
+            "inner_radius": cal.inner_radius, "radii": [cal.r_inner, cal.r_outer],
+            "rim_support": cal.rim_support, "rim_residual": cal.rim_residual,
+        }))
+    else:
+        print(f"mirror rim centre ({cal.cx:.1f}, {cal.cy:.1f}) px, radius {cal.rim_radius:.1f} "
+              f"px (support {cal.rim_support:.0%}, residual {cal.rim_residual:.2f} px); "
+              f"camera reflection radius {cal.inner_radius:.1f} px")
+        print(f"--center {cal.cx:.1f},{cal.cy:.1f} --radii {cal.r_inner:.1f},{cal.r_outer:.1f}")
+    return 0
+
+
+def run_backends(args: argparse.Namespace) -> int:
+    """Print the video backends available for cameras, streams and writers."""
+    b = video_backends()
+    if args.json:
+        print(json.dumps(b))
+    else:
+        for use, names in b.items():
+            print(f"{use:>7}: {', '.join(names) or '(none)'}")
+    return 0

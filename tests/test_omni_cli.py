@@ -1,0 +1,107 @@
+"""``mssr omni`` subcommands (parsed by the module's own ``register``) and the example."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import cv2
+import pytest
+
+from mssr.commands import omni
+from mssr.errors import ConfigurationError
+from mssr.sim.omnicam import SimulatedOmniCamera, default_geometry
+from mssr.sim.robot import SimulatedRobot
+from mssr.sim.world import World
+
+FIXTURE = Path(__file__).parent / "fixtures" / "omni" / "example_960x540.jpg"
+EXAMPLE = Path(__file__).parent.parent / "examples" / "omni_panorama.py"
+
+
+def _run(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="mssr")
+    omni.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(argv)
+    return int(args.func(args))
+
+
+def test_unwarp_writes_the_panorama(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "pano.png"
+    rc = _run(["omni", "unwarp", str(FIXTURE), "--center", "487,273", "--radii", "117.5,270",
+               "--width", "1024", "-o", str(out)])
+    assert rc == 0
+    pano = cv2.imread(str(out))
+    assert pano.shape == (152, 1024, 3)
+    assert "1024x152" in capsys.readouterr().out
+
+
+def test_bearings_json_of_a_simulated_image(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    world = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
+    robot = SimulatedRobot(world, pose=(3.0, 2.0, 0.5))
+    g = default_geometry((640, 480))
+    cam = SimulatedOmniCamera(robot, g)
+    path = tmp_path / "omni.png"
+    cv2.imwrite(str(path), cam.render())
+    rc = _run(["omni", "bearings", str(path), "--center", f"{g.cx},{g.cy}",
+               "--radii", f"{g.r_inner},{g.r_outer}", "--json"])
+    assert rc == 0
+    found = json.loads(capsys.readouterr().out)
+    truth = cam.true_bearings()
+    by_colour = {"red": 1, "green": 2, "blue": 3, "yellow": 4}
+    assert sorted(d["label"] for d in found) == sorted(by_colour)
+    for d in found:
+        err = math.remainder(d["bearing"] - truth[by_colour[d["label"]]], 2 * math.pi)
+        assert abs(err) < math.radians(1.0)
+    # A custom HSV range, plain-text output.
+    rc = _run(["omni", "bearings", str(path), "--center", f"{g.cx},{g.cy}",
+               "--radii", f"{g.r_inner},{g.r_outer}", "--color", "pole=50,100,100:70,255,255"])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "pole" in text
+    assert "bearing" in text
+
+
+def test_calibrate_and_backends(capsys: pytest.CaptureFixture[str]) -> None:
+    assert _run(["omni", "calibrate", str(FIXTURE), "--json"]) == 0
+    cal = json.loads(capsys.readouterr().out)
+    assert cal["center"][0] == pytest.approx(490.0, abs=6.0)
+    assert _run(["omni", "calibrate", str(FIXTURE)]) == 0
+    assert "--center" in capsys.readouterr().out
+    assert _run(["omni", "backends", "--json"]) == 0
+    assert "FFMPEG" in json.loads(capsys.readouterr().out)["stream"]
+
+
+def test_errors(tmp_path: Path) -> None:
+    with pytest.raises(ConfigurationError, match="does not exist"):
+        _run(["omni", "unwarp", str(tmp_path / "x.png"), "--center", "1,2", "--radii", "3,4",
+              "-o", str(tmp_path / "o.png")])
+    bad = tmp_path / "bad.png"
+    bad.write_bytes(b"not an image")
+    with pytest.raises(ConfigurationError, match="decode"):
+        _run(["omni", "bearings", str(bad), "--center", "1,2", "--radii", "3,4"])
+    with pytest.raises(SystemExit):
+        _run(["omni", "unwarp", str(FIXTURE), "--center", "1", "--radii", "3,4", "-o", "o.png"])
+    with pytest.raises(SystemExit):
+        _run(["omni", "bearings", str(FIXTURE), "--center", "1,2", "--radii", "3,4",
+              "--color", "nonsense"])
+    with pytest.raises(ConfigurationError, match="r_outer"):
+        _run(["omni", "unwarp", str(FIXTURE), "--center", "1,2", "--radii", "5,4",
+              "-o", str(tmp_path / "o.png")])
+
+
+def test_example_writes_the_panorama(tmp_path: Path) -> None:
+    spec = importlib.util.spec_from_file_location("omni_panorama", EXAMPLE)
+    assert spec is not None
+    assert spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "pano.png"
+    assert mod.main([str(FIXTURE), "--out", str(out), "--width", "1024"]) == 0
+    pano = cv2.imread(str(out))
+    assert pano.shape[1] == 1024
+    assert pano.shape[0] > 100
