@@ -1,0 +1,195 @@
+"""GpsReceiver against SimulatedGps over a virtual serial pair, and the `mssr gps` command."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from mssr.commands import gps as gps_cmd
+from mssr.drivers.gps import GpsReceiver
+from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
+from mssr.messages import CovarianceType, NavSatStatus
+from mssr.sensor import Sensor
+from mssr.sim.gps import SimulatedGps
+from mssr.sim.robot import SimulatedRobot
+from mssr.transport import VirtualSerialPair, virtual_serial_pair
+
+DATUM = (52.0, 4.0, 50.0)
+FIXTURES = Path(__file__).parent / "fixtures" / "gpsd"
+
+
+@pytest.fixture
+def pair() -> Iterator[VirtualSerialPair]:
+    with virtual_serial_pair() as p:
+        yield p
+
+
+def test_receiver_recovers_the_true_position(pair: VirtualSerialPair) -> None:
+    robot = SimulatedRobot(pose=(12.0, -7.5, 0.3))
+    with SimulatedGps(pair.a, robot, datum=DATUM, clock_driven=True, noise_std=0.0,
+                      vertical_noise_std=0.0) as sim, GpsReceiver(pair.b, datum=DATUM) as rx:
+        assert isinstance(rx, Sensor)
+        assert sim.tick(0.0) == 1
+        fix = rx.read(3.0)
+        assert fix.status == NavSatStatus.STATUS_FIX
+        assert fix.position_covariance_type == CovarianceType.COVARIANCE_TYPE_APPROXIMATED
+        z, R = rx.position_update(fix)
+        assert z == pytest.approx([12.0, -7.5], abs=0.03)  # 1e-5 minute resolution
+        assert R[0, 0] == pytest.approx((0.9 * 5.0) ** 2)
+        assert fix.altitude == pytest.approx(50.0, abs=0.1)
+        assert len(rx.satellites) == 12
+        robot.set_wheel_speeds(10.0, 10.0)
+        robot.step(1.0)
+        sim.tick(1.0)
+        epoch = rx.read_epoch(3.0)
+        assert epoch.time == pytest.approx(12 * 3600 + 1.0)
+        assert epoch.speed == pytest.approx(0.5, abs=0.01)
+        assert rx.enu(epoch.to_navsatfix())[0] == pytest.approx(
+            [robot.pose[0], robot.pose[1]], abs=0.03)
+        assert rx.stats["checksum_failures"] == 0
+
+
+def test_outage_gives_no_fix_then_recovers(pair: VirtualSerialPair) -> None:
+    robot = SimulatedRobot()
+    with SimulatedGps(pair.a, robot, datum=DATUM, clock_driven=True,
+                      outages=[(1.0, 3.0)]) as sim, GpsReceiver(pair.b) as rx:
+        statuses = []
+        for t in range(5):
+            sim.tick(float(t))
+            statuses.append(rx.read(3.0).status)
+        assert statuses == [NavSatStatus.STATUS_FIX, NavSatStatus.STATUS_NO_FIX,
+                            NavSatStatus.STATUS_NO_FIX, NavSatStatus.STATUS_FIX,
+                            NavSatStatus.STATUS_FIX]
+
+
+def test_noise_is_realistic_and_seeded(pair: VirtualSerialPair) -> None:
+    robot = SimulatedRobot()
+    errs = []
+    with SimulatedGps(pair.a, robot, datum=DATUM, clock_driven=True, noise_std=2.0,
+                      noise_tau=5.0, seed=3) as sim, GpsReceiver(pair.b, datum=DATUM) as rx:
+        for t in range(20):
+            sim.tick(float(t))
+            z, _ = rx.position_update(rx.read(3.0))
+            errs.append(math.hypot(z[0], z[1]))
+    assert 0.2 < max(errs) < 15.0
+    assert len(set(round(e, 3) for e in errs)) > 10
+
+
+def test_corrupt_sentences_are_counted_and_fixes_keep_coming(pair: VirtualSerialPair) -> None:
+    robot = SimulatedRobot()
+    with SimulatedGps(pair.a, robot, datum=DATUM, clock_driven=True,
+                      corrupt_probability=0.3, seed=1) as sim, GpsReceiver(pair.b) as rx:
+        fixes = 0
+        for t in range(12):
+            sim.tick(float(t))
+            try:
+                fixes += rx.read(1.0).has_fix
+            except MssrTimeoutError:
+                pass
+        assert sim.sentences_corrupted > 0
+        st = rx.stats
+        assert st["checksum_failures"] + st["truncated"] > 0
+        assert fixes >= 6
+
+
+def test_wall_clock_simulator(pair: VirtualSerialPair) -> None:
+    robot = SimulatedRobot(pose=(3.0, 4.0, 0.0))
+    with SimulatedGps(pair.a, robot, datum=DATUM, rate_hz=10.0, noise_std=0.0,
+                      vertical_noise_std=0.0), GpsReceiver(pair.b, datum=DATUM) as rx:
+        fixes = [rx.read(3.0) for _ in range(3)]
+    assert all(f.has_fix for f in fixes)
+    assert rx.closed
+
+
+def test_silent_port_times_out(pair: VirtualSerialPair) -> None:
+    with GpsReceiver(pair.b) as rx, pytest.raises(MssrTimeoutError, match="NMEA epoch"):
+        rx.read(0.2)
+    with pytest.raises(DeviceError, match="closed"):
+        rx.read(0.1)
+
+
+def test_bad_arguments() -> None:
+    with pytest.raises(DeviceError, match="/dev/nonexistent-gps"):
+        GpsReceiver("/dev/nonexistent-gps")
+    with pytest.raises(ConfigurationError, match="uere"):
+        GpsReceiver("loop://", uere=-1.0)
+    with pytest.raises(ConfigurationError, match="rate_hz"):
+        SimulatedGps("loop://", SimulatedRobot(), rate_hz=0.0)
+    with pytest.raises(ConfigurationError, match="tick"), SimulatedGps(
+        "loop://", SimulatedRobot(), rate_hz=1.0
+    ) as sim:
+        sim.tick(0.0)
+
+
+def test_send_sentence_reaches_the_device(pair: VirtualSerialPair) -> None:
+    import serial
+
+    with GpsReceiver(pair.b) as rx, serial.Serial(pair.a, timeout=1.0) as dev:
+        rx.send_sentence("PSRF100,1,4800,8,1,0")
+        line = dev.readline()
+    assert line.startswith(b"$PSRF100,1,4800,8,1,0*")
+    assert line.endswith(b"\r\n")
+
+
+def test_satellite_callbacks(pair: VirtualSerialPair) -> None:
+    seen: list[int] = []
+    with SimulatedGps(pair.a, SimulatedRobot(), clock_driven=True) as sim, GpsReceiver(
+        pair.b, on_satellites=[lambda sats: seen.append(len(sats))]
+    ) as rx:
+        sim.tick(0.0)
+        rx.read(3.0)
+    assert seen == [12]
+
+
+# ----------------------------------------------------------------------------- CLI
+def _decode(path: Path, *flags: str, capsys: pytest.CaptureFixture[str]) -> list[dict[str, object]]:
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers()
+    gps_cmd.register(sub)
+    args = parser.parse_args(["gps", "decode", str(path), *flags])
+    assert args.func(args) == 0
+    return [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+
+
+def test_cli_decode_json(capsys: pytest.CaptureFixture[str]) -> None:
+    rows = _decode(FIXTURES / "tcp-torture.log", "--json", capsys=capsys)
+    *epochs, summary = rows
+    assert "summary" in summary
+    s = summary["summary"]
+    assert isinstance(s, dict)
+    assert s["sentences"] == 7
+    assert {"checksum_failures", "bytes_skipped"} <= set(s)
+    fix = [e for e in epochs if e["lat"] is not None]
+    assert len(fix) == 1
+    assert fix[0]["time"] == "19:32:21.000"
+    assert fix[0]["lat"] == pytest.approx(20.628798667, abs=1e-6)
+    assert fix[0]["status"] == "STATUS_FIX"
+    assert fix[0]["satellites_used"] == 4
+
+
+def test_cli_decode_text_and_missing_file(capsys: pytest.CaptureFixture[str],
+                                          tmp_path: Path) -> None:
+    parser = argparse.ArgumentParser()
+    gps_cmd.register(parser.add_subparsers())
+    args = parser.parse_args(["gps", "decode", str(FIXTURES / "GPSmap-76S.log")])
+    assert args.func(args) == 0
+    out = capsys.readouterr().out
+    assert "38.9084" in out
+    assert "sentences=" in out
+    args = parser.parse_args(["gps", "decode", str(tmp_path / "nope.log")])
+    assert args.func(args) == 1
+
+
+def test_cli_read_sim(capsys: pytest.CaptureFixture[str]) -> None:
+    parser = argparse.ArgumentParser()
+    gps_cmd.register(parser.add_subparsers())
+    args = parser.parse_args(["gps", "read", "--sim", "--count", "2", "--json"])
+    assert args.func(args) == 0
+    rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert len(rows) == 2
+    assert rows[0]["status"] == "STATUS_FIX"

@@ -1,0 +1,549 @@
+"""NMEA codec: sentences, checksums, the stream decoder and the fix assembler."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mssr.drivers import nmea
+from mssr.errors import FrameError, MssrError
+from mssr.messages import CovarianceType, NavSatStatus
+
+FIXTURES = Path(__file__).parent / "fixtures" / "gpsd"
+
+# The classic NMEA example sentence, checksum 47.
+GGA = "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47"
+RMC = "$GPRMC,123519,A,4807.038,N,01131.000,E,022.4,084.4,230394,003.1,W*6A"
+
+
+def s(body: str) -> str:
+    """A correctly framed sentence (no CR/LF) for ``body``."""
+    return nmea.format_sentence(body).decode().strip()
+
+
+# ----------------------------------------------------------------------------- sentences
+def test_checksum_of_the_classic_example() -> None:
+    body = GGA[1 : GGA.index("*")]
+    assert nmea.checksum(body) == 0x47
+    assert nmea.checksum(body.encode()) == 0x47
+    assert nmea.format_sentence(body) == (GGA + "\r\n").encode()
+
+
+def test_gga_fields() -> None:
+    g = nmea.parse(GGA)
+    assert isinstance(g, nmea.GGA)
+    assert (g.talker, g.sentence_type, g.checksum_present) == ("GP", "GGA", True)
+    assert g.time == pytest.approx(12 * 3600 + 35 * 60 + 19)
+    assert g.latitude == pytest.approx(48 + 7.038 / 60, abs=1e-12)
+    assert g.longitude == pytest.approx(11 + 31.0 / 60, abs=1e-12)
+    assert g.quality == 1
+    assert g.satellites_used == 8
+    assert g.hdop == pytest.approx(0.9)
+    assert g.altitude == pytest.approx(545.4)
+    assert g.geoid_separation == pytest.approx(46.9)
+    assert g.dgps_age is None
+    assert g.dgps_station is None
+
+
+def test_southern_western_hemispheres_and_fractional_seconds() -> None:
+    g = nmea.parse(s("GPGGA,235959.75,3345.1200,S,07030.6000,W,2,12,0.6,10.0,M,-3.0,M,1.5,0123"))
+    assert isinstance(g, nmea.GGA)
+    assert g.latitude == pytest.approx(-(33 + 45.12 / 60))
+    assert g.longitude == pytest.approx(-(70 + 30.6 / 60))
+    assert g.time == pytest.approx(86399.75)
+    assert g.dgps_age == pytest.approx(1.5)
+    assert g.dgps_station == "0123"
+
+
+def test_rmc_fields_in_si_units() -> None:
+    r = nmea.parse(RMC)
+    assert isinstance(r, nmea.RMC)
+    assert r.status == "A"
+    assert r.valid
+    assert r.speed == pytest.approx(22.4 * 1852 / 3600)
+    assert r.course == pytest.approx(math.radians(84.4))
+    assert r.date == dt.date(1994, 3, 23)
+    assert r.magnetic_variation == pytest.approx(-math.radians(3.1))
+    assert r.mode is None
+
+
+def test_rmc_nmea41_nav_status_and_void() -> None:
+    r = nmea.parse(s("GNRMC,000344.03,V,,,,,,,070419,,,N,V"))
+    assert isinstance(r, nmea.RMC)
+    assert (r.status, r.mode, r.nav_status) == ("V", "N", "V")
+    assert not r.valid
+    assert r.latitude is None
+    assert r.speed is None
+    assert r.date == dt.date(2019, 4, 7)
+
+
+def test_gsa_classic_and_nmea411_system_id() -> None:
+    g = nmea.parse("$GPGSA,A,3,04,05,,09,12,,,24,,,,,2.5,1.3,2.1*39")
+    assert isinstance(g, nmea.GSA)
+    assert g.selection_mode == "A"
+    assert g.fix_type == 3
+    assert g.prns == (4, 5, 9, 12, 24)
+    assert (g.pdop, g.hdop, g.vdop) == (2.5, 1.3, 2.1)
+    assert g.system_id is None
+    g4 = nmea.parse(s("GNGSA,A,3,02,03,04,,,,,,,,,,5.1,1.3,4.9,4"))
+    assert isinstance(g4, nmea.GSA)
+    assert g4.prns == (2, 3, 4)
+    assert g4.system_id == 4
+    assert g4.vdop == pytest.approx(4.9)
+
+
+def test_gsv_with_empty_snr_and_signal_id() -> None:
+    g = nmea.parse(s("GPGSV,3,2,11,02,56,323,,04,41,024,47,12,,,30,17,31,085,"))
+    assert isinstance(g, nmea.GSV)
+    assert (g.message_count, g.message_number, g.in_view) == (3, 2, 11)
+    sats = g.satellites
+    assert [x.prn for x in sats] == [2, 4, 12, 17]
+    assert sats[0].snr is None
+    assert sats[0].elevation == pytest.approx(math.radians(56))
+    assert sats[0].azimuth == pytest.approx(math.radians(323))
+    assert sats[2].elevation is None
+    assert sats[1].snr == 47.0
+    assert g.signal_id is None
+    g41 = nmea.parse(s("GAGSV,1,1,02,07,10,333,39,08,12,279,35,7"))
+    assert isinstance(g41, nmea.GSV)
+    assert g41.signal_id == "7"
+    assert len(g41.satellites) == 2
+    empty = nmea.parse(s("GLGSV,1,1,00"))
+    assert isinstance(empty, nmea.GSV)
+    assert empty.satellites == ()
+
+
+def test_vtg_both_forms() -> None:
+    v = nmea.parse(s("GPVTG,054.7,T,034.4,M,005.5,N,010.2,K,A"))
+    assert isinstance(v, nmea.VTG)
+    assert v.course_true == pytest.approx(math.radians(54.7))
+    assert v.course_magnetic == pytest.approx(math.radians(34.4))
+    assert v.speed == pytest.approx(5.5 * 1852 / 3600)
+    assert v.mode == "A"
+    old = nmea.parse(s("GPVTG,054.7,034.4,005.5,010.2"))
+    assert isinstance(old, nmea.VTG)
+    assert old.course_magnetic == pytest.approx(math.radians(34.4))
+    assert old.speed == pytest.approx(5.5 * 1852 / 3600)
+    kmh = nmea.parse(s("GPVTG,,T,,M,,N,36.0,K"))
+    assert isinstance(kmh, nmea.VTG)
+    assert kmh.speed == pytest.approx(10.0)
+    assert kmh.course_true is None
+
+
+def test_gll_zda_gns_gst() -> None:
+    g = nmea.parse(s("GPGLL,4916.45,N,12311.12,W,225444,A,A"))
+    assert isinstance(g, nmea.GLL)
+    assert g.latitude == pytest.approx(49 + 16.45 / 60)
+    assert g.longitude == pytest.approx(-(123 + 11.12 / 60))
+    assert g.time == pytest.approx(22 * 3600 + 54 * 60 + 44)
+    assert g.valid
+    z = nmea.parse("$GNZDA,003956.00,12,04,2019,00,00*7C")
+    assert isinstance(z, nmea.ZDA)
+    assert z.date == dt.date(2019, 4, 12)
+    assert (z.zone_hours, z.zone_minutes) == (0, 0)
+    n = nmea.parse(s("GNGNS,014035.00,4332.69262,S,17235.48549,E,RR,13,0.9,25.63,11.24,,,S"))
+    assert isinstance(n, nmea.GNS)
+    assert n.mode == "RR"
+    assert n.valid
+    assert n.latitude == pytest.approx(-(43 + 32.69262 / 60))
+    assert n.satellites_used == 13
+    assert n.nav_status == "S"
+    nofix = nmea.parse("$GNGNS,074150.799,,,,,NNNN,00,,,0.0,,0000*63")
+    assert isinstance(nofix, nmea.GNS)
+    assert not nofix.valid
+    assert nofix.latitude is None
+    t = nmea.parse("$GNGST,003956.00,235111,,,,2.3,3.5,4.0*46")
+    assert isinstance(t, nmea.GST)
+    assert (t.latitude_error, t.longitude_error, t.altitude_error) == (2.3, 3.5, 4.0)
+    assert t.semi_major is None
+
+
+@pytest.mark.parametrize("talker", ["GP", "GN", "GL", "GA", "GB", "BD", "QZ", "GI", "IN"])
+def test_every_talker(talker: str) -> None:
+    g = nmea.parse(s(f"{talker}GGA,120000,0100.000,N,00200.000,E,1,05,1.0,1.0,M,0.0,M,,"))
+    assert isinstance(g, nmea.GGA)
+    assert g.talker == talker
+
+
+def test_unknown_and_proprietary_sentences_come_back_raw() -> None:
+    r = nmea.parse("$GPRMB,V,,,,,,,,,,,,A,S*0E")
+    assert isinstance(r, nmea.RawSentence)
+    assert (r.talker, r.sentence_type) == ("GP", "RMB")
+    assert r.values[0] == "V"
+    assert r.values[1] is None
+    p = nmea.parse(s("PGRME,15.0,M,45.0,M,25.0,M"))
+    assert isinstance(p, nmea.RawSentence)
+    assert (p.talker, p.sentence_type) == ("P", "GRME")
+    txt = nmea.parse("$PSRFTXTVersion GSW3.2.2_3.1.00.12-SDK003P1.01a *78")
+    assert isinstance(txt, nmea.RawSentence)
+
+
+def test_lowercase_checksum_bytes_and_line_end() -> None:
+    low = GGA[:-2] + GGA[-2:].lower() + "\r\n"
+    assert nmea.parse(low) == nmea.parse(GGA)
+    assert nmea.parse(GGA.encode() + b"\r\n") == nmea.parse(GGA)
+    assert nmea.parse(bytearray(RMC.encode())) == nmea.parse(RMC)
+
+
+def test_bad_checksum_raises_naming_both_values() -> None:
+    with pytest.raises(nmea.ChecksumError, match="48") as info:
+        nmea.parse(GGA[:-2] + "48")
+    assert isinstance(info.value, FrameError)
+    with pytest.raises(nmea.ChecksumError, match="bad checksum field"):
+        nmea.parse(GGA[:-2] + "G7")
+
+
+def test_missing_checksum_lenient_marks_strict_raises() -> None:
+    bare = GGA[: GGA.index("*")]
+    g = nmea.parse(bare)
+    assert isinstance(g, nmea.GGA)
+    assert not g.checksum_present
+    assert g.quality == 1
+    with pytest.raises(nmea.ChecksumError, match="missing checksum"):
+        nmea.parse(bare, strict=True)
+
+
+def test_empty_fields_are_none() -> None:
+    g = nmea.parse("$GPGGA,,,,,,0,,,,M,,M,,*66")
+    assert isinstance(g, nmea.GGA)
+    d = g.as_dict()
+    assert d["quality"] == 0
+    assert all(v is None for k, v in d.items() if k != "quality")
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "",
+        "GPGGA,1*00",
+        "$",
+        "$*00",
+        "$GP,1,2",
+        "$G\x00GGA,1",
+        "$GPGGA,1,2",  # too few fields
+        "$GP GGA,1,2,3,4,5,6,7,8,9",
+    ],
+)
+def test_not_a_sentence_raises_frame_error(text: str) -> None:
+    with pytest.raises(FrameError):
+        nmea.parse(text)
+
+
+def test_non_text_input_types() -> None:
+    with pytest.raises(FrameError, match="int"):
+        nmea.parse(42)  # type: ignore[arg-type]
+    with pytest.raises(FrameError, match="non-ASCII"):
+        nmea.parse(b"$GPGGA,\xff*00")
+
+
+def test_bad_field_raises_on_access_naming_it() -> None:
+    g = nmea.parse(s("GPGGA,123519,48x7.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"))
+    assert isinstance(g, nmea.GGA)
+    assert g.quality == 1  # other fields stay usable
+    with pytest.raises(FrameError, match="latitude"):
+        _ = g.latitude
+    with pytest.raises(FrameError, match="latitude"):
+        g.validate()
+    bad_time = nmea.parse(s("GPRMC,256199,A,4807.038,N,01131.000,E,0,0,230394,,"))
+    with pytest.raises(FrameError, match="time"):
+        bad_time.validate()
+    with pytest.raises(FrameError, match="hemisphere"):
+        nmea.parse(s("GPGLL,4916.45,Q,12311.12,W,225444,A")).validate()
+
+
+def test_format_sentence_rejects_framing_characters() -> None:
+    for body in ("", "GP*GGA", "GP$GGA", "GPGGA\r\n"):
+        with pytest.raises(FrameError):
+            nmea.format_sentence(body)
+
+
+# ----------------------------------------------------------------------------- stream
+def _types(sentences: list[nmea.NmeaSentence]) -> list[str]:
+    return [x.talker + x.sentence_type for x in sentences]
+
+
+def test_stream_skips_garbage_and_keeps_what_follows() -> None:
+    data = (
+        b"\x00\x00\x00" + GGA.encode() + b"\r\n"
+        + b"\xb5\x62\x01\x07$\x10\x20junk\r\n"  # binary with a '$' inside
+        + b"$GPGGA,123519,4807.0"  # truncated by the next sentence
+        + RMC.encode() + b"\r\n"
+        + b"# a comment line\n"
+        + GGA[:-2].encode() + b"00\r\n"  # bad checksum
+        + RMC.encode() + b"\n"
+    )
+    dec = nmea.NmeaStreamDecoder()
+    out = dec.decode(data)
+    assert _types(out) == ["GPGGA", "GPRMC", "GPRMC"]
+    st_ = dec.stats
+    assert st_.sentences == 3
+    assert st_.checksum_failures == 1
+    assert st_.truncated == 2
+    assert st_.bytes_skipped > 0
+
+
+def test_stream_glued_sentences_cr_only_and_final_flush() -> None:
+    data = (GGA + RMC + "\r" + GGA).encode()  # glued, CR-only, last without line end
+    dec = nmea.NmeaStreamDecoder()
+    assert _types(dec.feed(data)) == ["GPGGA", "GPRMC", "GPGGA"]
+    bare = GGA[: GGA.index("*")].encode()
+    assert dec.feed(bare) == []
+    tail = dec.flush()
+    assert _types(tail) == ["GPGGA"]
+    assert not tail[0].checksum_present
+
+
+def test_stream_byte_by_byte_equals_whole() -> None:
+    data = (FIXTURES / "gp-320fw-2019-04-07-coldboot.log").read_bytes()
+    whole = nmea.NmeaStreamDecoder()
+    expect = whole.decode(data)
+    pieces = nmea.NmeaStreamDecoder()
+    got: list[nmea.NmeaSentence] = []
+    for i in range(len(data)):
+        got += pieces.feed(data[i : i + 1])
+    got += pieces.flush()
+    assert got == expect
+    assert pieces.stats == whole.stats
+
+
+def test_stream_overlong_line_is_dropped_without_growing() -> None:
+    dec = nmea.NmeaStreamDecoder(max_length=82)
+    assert dec.feed(b"$GPTXT," + b"A" * 5000) == []
+    assert len(dec._partial) <= 85
+    out = dec.feed(b"\r\n" + GGA.encode() + b"\r\n")
+    assert _types(out) == ["GPGGA"]
+    assert dec.stats.truncated >= 1
+
+
+def test_stream_strict_counts_missing_checksums() -> None:
+    bare = GGA[: GGA.index("*")].encode() + b"\r\n"
+    lenient = nmea.NmeaStreamDecoder()
+    assert len(lenient.decode(bare)) == 1
+    assert lenient.stats.missing_checksum == 1
+    errors: list[FrameError] = []
+    strict = nmea.NmeaStreamDecoder(strict=True, on_error=errors.append)
+    assert strict.decode(bare) == []
+    assert strict.stats.checksum_failures == 1
+    assert "missing" in str(errors[0])
+
+
+def test_stream_rejects_bad_max_length() -> None:
+    with pytest.raises(nmea.ConfigurationError, match="max_length"):
+        nmea.NmeaStreamDecoder(max_length=2)
+
+
+@pytest.mark.kernel
+def test_frame_kernel_flags() -> None:
+    buf = (GGA + "\r\n$GPX,1*ZZ\r\n" + GGA[:-2] + "00\r\n$GPAB,1\n$GPC").encode()
+    starts, ends, flags, consumed, skipped = nmea.frame_candidates(buf, final=False)
+    assert flags.tolist() == [0, 3, 2, 1]
+    assert buf[starts[0] : ends[0] + 3].decode() == GGA
+    assert consumed == buf.index(b"$GPC")
+    assert skipped == 2  # the 'ZZ' after the bad '*'
+    *_, consumed_final, _ = nmea.frame_candidates(buf, final=True)
+    assert consumed_final == len(buf)
+    with pytest.raises(nmea.ConfigurationError):
+        nmea.frame_candidates("text")  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------- assembler
+def _epochs(lines: list[str]) -> list[nmea.Epoch]:
+    epochs, _ = nmea.decode_capture(("\r\n".join(lines) + "\r\n").encode())
+    return epochs
+
+
+def test_epoch_merges_gga_rmc_gsa() -> None:
+    gsa = s("GPGSA,A,3,04,05,09,12,24,,,,,,,,2.5,1.3,2.1")
+    (e,) = _epochs([GGA, RMC, gsa])
+    assert e.has_fix
+    assert e.status == NavSatStatus.STATUS_FIX
+    assert e.quality == 1
+    assert e.fix_type == 3
+    assert e.hdop == pytest.approx(0.9)  # GGA's HDOP wins over GSA's
+    assert e.vdop == pytest.approx(2.1)
+    assert e.date == dt.date(1994, 3, 23)
+    assert e.timestamp == dt.datetime(1994, 3, 23, 12, 35, 19, tzinfo=dt.UTC)
+    assert e.ellipsoid_altitude == pytest.approx(545.4 + 46.9)
+    assert e.sentences == ["GGA", "RMC", "GSA"]
+    cov, kind = e.covariance(uere=4.0)
+    assert kind == CovarianceType.COVARIANCE_TYPE_APPROXIMATED
+    assert np.allclose(np.diag(cov), [(0.9 * 4) ** 2, (0.9 * 4) ** 2, (2.1 * 4) ** 2])
+    fix = e.to_navsatfix(uere=4.0, stamp_ns=5)
+    assert fix.has_fix
+    assert fix.latitude == pytest.approx(48 + 7.038 / 60)
+    assert fix.altitude == pytest.approx(592.3)
+    assert fix.header.stamp_ns == 5
+
+
+def test_epoch_boundaries_follow_time_of_day() -> None:
+    lines = []
+    for k in range(3):
+        t = f"1200{k:02d}"
+        lines += [s(f"GPRMC,{t},A,4807.038,N,01131.000,E,0,0,010124,,"),
+                  s(f"GPGGA,{t},4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
+                  s("GPGSA,A,3,04,05,,,,,,,,,,,2.5,1.3,2.1")]
+    epochs = _epochs(lines)
+    assert [e.time for e in epochs] == [43200.0, 43201.0, 43202.0]
+    assert all(e.sentences == ["RMC", "GGA", "GSA"] for e in epochs)
+
+
+def test_no_fix_epoch_has_no_position() -> None:
+    (e,) = _epochs([s("GPGGA,120000,4807.038,N,01131.000,E,0,00,,,M,,M,,"),
+                    s("GPRMC,120000,V,4807.038,N,01131.000,E,,,010124,,,N")])
+    assert e.status == NavSatStatus.STATUS_NO_FIX
+    assert e.latitude is None
+    assert not e.has_fix
+    j = e.to_json()
+    assert j["lat"] is None
+    assert j["lon"] is None
+    fix = e.to_navsatfix()
+    assert math.isnan(fix.latitude)
+    assert fix.status == NavSatStatus.STATUS_NO_FIX
+
+
+def test_rmc_alone_gives_status_and_dgps_quality_maps_to_sbas() -> None:
+    (e,) = _epochs([RMC])
+    assert e.status == NavSatStatus.STATUS_FIX
+    assert e.latitude == pytest.approx(48 + 7.038 / 60)
+    cov, kind = e.covariance()
+    assert kind == CovarianceType.COVARIANCE_TYPE_UNKNOWN
+    (v,) = _epochs([s("GPRMC,123519,V,4807.038,N,01131.000,E,,,230394,,")])
+    assert not v.has_fix
+    (d,) = _epochs([GGA.replace(",1,08,", ",2,08,")[: GGA.index("*")]])
+    assert d.status == NavSatStatus.STATUS_SBAS_FIX
+    assert nmea.status_from_quality(4) == NavSatStatus.STATUS_GBAS_FIX
+    assert nmea.status_from_quality(8) == NavSatStatus.STATUS_FIX
+    assert nmea.status_from_quality(None) == NavSatStatus.STATUS_NO_FIX
+
+
+def test_gst_gives_known_diagonal_covariance_and_gns_status() -> None:
+    (e,) = _epochs([
+        s("GNGNS,014035.00,4332.69262,S,17235.48549,E,RR,13,0.9,25.63,11.24,,,S"),
+        s("GNGST,014035.00,1.0,,,,0.02,0.03,0.05"),
+    ])
+    assert e.status == NavSatStatus.STATUS_GBAS_FIX
+    cov, kind = e.covariance()
+    assert kind == CovarianceType.COVARIANCE_TYPE_DIAGONAL_KNOWN
+    assert np.allclose(np.diag(cov), [0.03**2, 0.02**2, 0.05**2])  # E, N, U
+
+
+def test_assembler_collects_satellites_and_drops_malformed() -> None:
+    asm = nmea.FixAssembler()
+    for line in [s("GPGSV,2,1,05,01,10,100,30,02,20,200,31,03,30,300,32,04,40,040,33"),
+                 s("GPGSV,2,2,05,05,50,050,34")]:
+        asm.add(nmea.parse(line))
+    assert [x.prn for x in asm.satellites] == [1, 2, 3, 4, 5]
+    assert asm.add(nmea.parse(s("GPGGA,12x000,,,,,0,,,,M,,M,,"))) is None
+    assert asm.malformed == 1
+
+
+def test_json_line_shape() -> None:
+    (e,) = _epochs([GGA])
+    j = e.to_json()
+    assert set(j) >= {"time", "lat", "lon", "alt", "status", "quality", "satellites_used",
+                      "hdop"}
+    assert j["time"] == "12:35:19.000"
+    json.dumps(j)
+
+
+# ----------------------------------------------------------------------------- fixtures
+def _chk_positions(chk: Path) -> set[tuple[float, float]]:
+    out = set()
+    for line in chk.read_bytes().splitlines():
+        if line.startswith(b'{"class":"TPV"'):
+            d = json.loads(line)
+            if "lat" in d:
+                out.add((round(d["lat"], 6), round(d["lon"], 6)))
+    return out
+
+
+def _our_positions(epochs: list[nmea.Epoch]) -> list[tuple[float, float]]:
+    return [p for e in epochs if e.has_fix for p in e.positions.values()]
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in FIXTURES.glob("*.log")))
+def test_fixture_logs_match_gpsd(name: str) -> None:
+    log = FIXTURES / name
+    epochs, dec = nmea.decode_capture(log.read_bytes())
+    ours = _our_positions(epochs)
+    for p in _chk_positions(log.with_name(name + ".chk")):
+        assert any(abs(p[0] - q[0]) <= 1.0e-6 + 1e-12 and abs(p[1] - q[1]) <= 1.0e-6 + 1e-12
+                   for q in ours), (name, p)
+    assert dec.stats.sentences > 0
+
+
+def test_delay_cookie_log_equals_plain_log() -> None:
+    torture = (FIXTURES / "tcp-torture.log").read_bytes()
+    assert nmea.gpsd_delay_cookie(torture) == b"|"
+    epochs, _ = nmea.decode_capture(torture)
+    assert [e.time for e in epochs if e.has_fix] == [19 * 3600 + 32 * 60 + 21.0]
+
+
+def test_coldboot_and_binary_logs_are_counted() -> None:
+    _, cold = nmea.decode_capture((FIXTURES / "gp-320fw-2019-04-07-coldboot.log").read_bytes())
+    assert cold.stats.checksum_failures > 10
+    assert cold.stats.truncated > 0
+    _, binary = nmea.decode_capture((FIXTURES / "ac12_binary.log").read_bytes())
+    assert binary.stats.truncated > 0
+    _, bare = nmea.decode_capture((FIXTURES / "hp58534a.log").read_bytes())
+    assert bare.stats.missing_checksum == bare.stats.sentences
+
+
+def test_simulation_quality_8_is_a_fix_despite_rmc_void() -> None:
+    epochs, _ = nmea.decode_capture((FIXTURES / "GPSmap-76S.log").read_bytes())
+    assert any(e.has_fix and e.quality == 8 for e in epochs)
+
+
+# ----------------------------------------------------------------------------- fuzzing
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(st.text(max_size=120), st.binary(max_size=120)))
+def test_fuzz_parse_raises_only_mssr_errors(data: str | bytes) -> None:
+    for candidate in (data, "$" + data if isinstance(data, str) else b"$" + data):
+        try:
+            sentence = nmea.parse(candidate)
+        except MssrError:
+            continue
+        try:
+            sentence.validate()
+        except MssrError:
+            pass
+
+
+_VALID = [GGA, RMC, "$GPGSA,A,3,04,05,,09,12,,,24,,,,,2.5,1.3,2.1*39",
+          "$GNZDA,003956.00,12,04,2019,00,00*7C", "$GPRMB,V,,,,,,,,,,,,A,S*0E"]
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.tuples(st.binary(max_size=40), st.sampled_from(_VALID)), max_size=8),
+    st.lists(st.integers(min_value=1, max_value=50), min_size=1, max_size=10),
+)
+def test_fuzz_stream_keeps_every_valid_sentence(
+    parts: list[tuple[bytes, str]], chunk_sizes: list[int]
+) -> None:
+    data = b""
+    expected = []
+    for garbage, sentence in parts:
+        data += garbage + sentence.encode() + b"\r\n"
+        expected.append(nmea.parse(sentence))
+    dec = nmea.NmeaStreamDecoder()
+    got: list[nmea.NmeaSentence] = []
+    i = k = 0
+    while i < len(data):
+        n = chunk_sizes[k % len(chunk_sizes)]
+        got += dec.feed(data[i : i + n])
+        i += n
+        k += 1
+    got += dec.flush()
+    it = iter(got)
+    assert all(any(g == e for g in it) for e in expected)  # expected is a subsequence
+    asm = nmea.FixAssembler()
+    asm.feed(got)
+    asm.flush()
