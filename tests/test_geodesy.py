@@ -19,8 +19,8 @@ MM = 1e-3
 def test_wgs84_constants() -> None:
     # NIMA TR8350.2: a = 6378137 m, 1/f = 298.257223563, b = 6356752.3142 m,
     # e^2 = 0.00669437999014.
-    assert g.WGS84_B == pytest.approx(6356752.3142, abs=1e-4)
-    assert g.WGS84_E2 == pytest.approx(0.00669437999014, abs=1e-14)
+    assert pytest.approx(6356752.3142, abs=1e-4) == g.WGS84_B
+    assert pytest.approx(0.00669437999014, abs=1e-14) == g.WGS84_E2
 
 
 @pytest.mark.parametrize(

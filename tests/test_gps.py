@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 from collections.abc import Iterator
@@ -87,10 +88,8 @@ def test_corrupt_sentences_are_counted_and_fixes_keep_coming(pair: VirtualSerial
         fixes = 0
         for t in range(12):
             sim.tick(float(t))
-            try:
+            with contextlib.suppress(MssrTimeoutError):
                 fixes += rx.read(1.0).has_fix
-            except MssrTimeoutError:
-                pass
         assert sim.sentences_corrupted > 0
         st = rx.stats
         assert st["checksum_failures"] + st["truncated"] > 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 import math
@@ -412,7 +413,7 @@ def test_rmc_alone_gives_status_and_dgps_quality_maps_to_sbas() -> None:
     (e,) = _epochs([RMC])
     assert e.status == NavSatStatus.STATUS_FIX
     assert e.latitude == pytest.approx(48 + 7.038 / 60)
-    cov, kind = e.covariance()
+    _cov, kind = e.covariance()
     assert kind == CovarianceType.COVARIANCE_TYPE_UNKNOWN
     (v,) = _epochs([s("GPRMC,123519,V,4807.038,N,01131.000,E,,,230394,,")])
     assert not v.has_fix
@@ -510,10 +511,8 @@ def test_fuzz_parse_raises_only_mssr_errors(data: str | bytes) -> None:
             sentence = nmea.parse(candidate)
         except MssrError:
             continue
-        try:
+        with contextlib.suppress(MssrError):
             sentence.validate()
-        except MssrError:
-            pass
 
 
 _VALID = [GGA, RMC, "$GPGSA,A,3,04,05,,09,12,,,24,,,,,2.5,1.3,2.1*39",
