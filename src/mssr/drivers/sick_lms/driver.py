@@ -13,6 +13,7 @@ or :class:`~mssr.errors.DeviceError` naming the request sent (as hex).
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 import time
 from collections import deque
@@ -48,6 +49,10 @@ __all__ = ["POWER_ON_BAUDRATE", "Lms2xx"]
 #: The rate an LMS 2xx talks at after power-on, bit/s.
 POWER_ON_BAUDRATE = 9600
 _PROBE_ORDER = (9600, 19200, 38400, 500000)
+
+
+class _NakError(DeviceError):
+    """The scanner answered NAK to every try."""
 
 
 def _positive(value: float, name: str) -> float:
@@ -110,7 +115,9 @@ class Lms2xx(SensorBase[LaserScan]):
         baud_settle: float = 0.25,
         serial_kwargs: dict[str, Any] | None = None,
     ) -> None:
-        super().__init__(frame_id=frame_id, default_timeout=message_timeout)
+        # A bad message_timeout is reported below under its own name.
+        ok = isinstance(message_timeout, (int, float)) and 0 < message_timeout < math.inf
+        super().__init__(frame_id=frame_id, default_timeout=message_timeout if ok else 1.0)
         if baudrate not in BAUD_CODES:
             raise ConfigurationError(
                 f"baudrate {baudrate!r} is not an LMS 2xx rate; expected one of "
@@ -296,7 +303,7 @@ class Lms2xx(SensorBase[LaserScan]):
                         got_nak = True
                         naks += 1
             if naks == n:
-                raise DeviceError(
+                raise _NakError(
                     f"LMS on {self.port!r} answered NAK to {what} {n} times"
                 )
             raise MssrTimeoutError(
@@ -476,7 +483,8 @@ class Lms2xx(SensorBase[LaserScan]):
         """
         if self._streaming:
             raise ConfigurationError("request_scan needs on-request mode; streaming is on")
-        t = self.message_timeout if timeout is None else _positive(timeout, "timeout")
+        t = self.message_timeout * self.tries if timeout is None else _positive(
+            timeout, "timeout")
         return self._request(t)
 
     # -- reading ---------------------------------------------------------------------
@@ -495,20 +503,32 @@ class Lms2xx(SensorBase[LaserScan]):
             return None
 
     def _request(self, timeout: float) -> LaserScan:
+        """Request scans until one decodes or ``timeout`` s pass (NAKs: up to ``tries``)."""
+        req = codec.scan_request(self.address)
         deadline = time.monotonic() + timeout
+        naks = 0
         with self._lock:
             while True:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
-                per_try = min(self.message_timeout, left)
-                tg = self._transact(codec.scan_request(self.address), ReplyCode.VALUES,
-                                    per_try, tries=max(1, min(self.tries,
-                                                              int(left / per_try))))
+                try:
+                    tg = self._transact(req, ReplyCode.VALUES, min(self.message_timeout, left),
+                                        tries=1)
+                except _NakError:
+                    naks += 1
+                    if naks >= self.tries:
+                        raise
+                    continue
+                except MssrTimeoutError:
+                    continue
                 scan = self._to_scan(time.monotonic_ns(), tg)
                 if scan is not None:
                     return scan
-        raise MssrTimeoutError(f"no valid scan from LMS on {self.port!r} within {timeout} s")
+        raise MssrTimeoutError(
+            f"no valid scan from LMS on {self.port!r} within {timeout:g} s (sent "
+            f"{codec.describe(req)} [{req.hex(' ')}] at {self._baudrate} Bd)"
+        )
 
     def _read(self, timeout: float) -> LaserScan:
         if not self._streaming:
