@@ -1,1 +1,34 @@
-"""Sensor fusion: the paper's EKF (numba kernels and typed wrappers), noise models, runners."""
+"""Sensor fusion: the paper's EKF (numba kernels and typed wrappers), noise models, runners.
+
+- :class:`DiffDriveEKF` (step by step, from Python) and :class:`UpdateResult`.
+- :func:`run_ekf` (a whole sequence in one jitted call) and :func:`run_ekf_many`
+  (M independent filters in parallel).
+- Noise: :func:`delta_input_covariance` (eq 12), :func:`adaptive_r33` /
+  :class:`AdaptiveR33` (eq 13), :func:`chi2_quantile` / :func:`chi2_cdf` for gates.
+"""
+
+from __future__ import annotations
+
+from mssr.fusion.batch import run_ekf, run_ekf_many
+from mssr.fusion.ekf import DiffDriveEKF, UpdateResult
+from mssr.fusion.noise import (
+    AdaptiveR33,
+    adaptive_r33,
+    chi2_cdf,
+    chi2_quantile,
+    delta_input_covariance,
+    gate_threshold,
+)
+
+__all__ = [
+    "AdaptiveR33",
+    "DiffDriveEKF",
+    "UpdateResult",
+    "adaptive_r33",
+    "chi2_cdf",
+    "chi2_quantile",
+    "delta_input_covariance",
+    "gate_threshold",
+    "run_ekf",
+    "run_ekf_many",
+]

@@ -1,0 +1,431 @@
+"""The paper's EKF over x = [x, y, theta] (Section III, equations (7)-(12)), step by step.
+
+:class:`DiffDriveEKF` is a thin typed wrapper: it validates shapes cheaply, then calls the
+jitted step functions of :mod:`mssr.fusion.kernels` on preallocated buffers (the same
+functions the batch runners use). Kernels validate values (finite z, symmetric positive
+definite R) before they touch the state, so a rejected or invalid update leaves x and P as
+they were.
+
+Model (units: m, rad):
+
+- predict with wheel increments dR, dL (m): ds = (dR + dL)/2, dth = (dR - dL)/L,
+  phi = theta + dth/2; x += ds cos(phi); y += ds sin(phi); theta = wrap(theta + dth);
+  P = A P A^T + W Q W^T with A = df/dx, W = df/d(dR, dL) and, by default,
+  Q = diag(delta dR^2, delta dL^2) (eq (12) on increments).
+- updates: innovation y = z - h(x) with angles wrapped, S = H P H^T + R, K = P H^T S^-1,
+  x += K y (theta wrapped), Joseph form P = (I - K H) P (I - K H)^T + K R K^T.
+- gating: NIS = y^T S^-1 y; with a gate the update is rejected (state untouched) when the
+  NIS exceeds chi2_quantile(gate_probability, m) or gate_distance^2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mssr.errors import ConfigurationError
+from mssr.fusion import kernels as _k
+from mssr.fusion.noise import gate_threshold
+from mssr.kinematics.geometry import wrap_angle
+
+__all__ = ["DiffDriveEKF", "UpdateResult"]
+
+FloatArray = NDArray[np.float64]
+
+_F64 = np.float64
+_INF = math.inf
+# With the JIT on, kernels are called first with the caller's objects: their explicit
+# signatures accept float64 C-contiguous arrays only and raise TypeError for anything else,
+# which sends the call down the converting path. Without the JIT (coverage runs) every call
+# converts first.
+_FAST = not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
+
+_ERRORS = {
+    _k.ERR_Z_INVALID: "the measurement {z} is not finite (or a range is negative)",
+    _k.ERR_R_NONFINITE: "the measurement covariance R={R} is not finite",
+    _k.ERR_R_NOT_SYMMETRIC: "the measurement covariance R={R} is not symmetric",
+    _k.ERR_R_NOT_PD: "the measurement covariance R={R} is not positive definite",
+    _k.ERR_DEGENERATE: "the robot is at the landmark {landmark}: range and bearing are undefined",
+    _k.ERR_S_SINGULAR: "the innovation covariance H P H^T + R is singular (R={R})",
+    _k.ERR_SHAPE: "z={z} or R={R} has the wrong shape",
+    _k.ERR_U_INVALID: "the wheel increments {z} are not finite",
+}
+
+
+def _new_result(accepted: bool, nis: float, innovation: FloatArray) -> UpdateResult:
+    """Build an UpdateResult without the frozen dataclass __init__ (a hot path)."""
+    r = _object_new(UpdateResult)
+    _set_accepted(r, accepted)
+    _set_nis(r, nis)
+    _set_innovation(r, innovation)
+    return r
+
+
+@dataclass(frozen=True, slots=True)
+class UpdateResult:
+    """What a measurement update did.
+
+    Attributes:
+        accepted: True when the update was applied (it passed the gate, if any).
+        nis: normalised innovation squared y^T S^-1 y (the squared Mahalanobis distance).
+        innovation: y = z - h(x_prior), angles wrapped into (-pi, pi] (units of z).
+    """
+
+    accepted: bool
+    nis: float
+    innovation: FloatArray
+
+
+_object_new = object.__new__
+# Slot descriptors write the fields directly (what the frozen __init__ does, minus overhead).
+_set_accepted = UpdateResult.__dict__["accepted"].__set__
+_set_nis = UpdateResult.__dict__["nis"].__set__
+_set_innovation = UpdateResult.__dict__["innovation"].__set__
+
+
+def _as_vector(name: str, v: ArrayLike, n: int) -> FloatArray:
+    try:
+        a = np.ascontiguousarray(v, dtype=_F64)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{name} must be {n} numbers, got {v!r}") from None
+    if a.shape != (n,):
+        raise ConfigurationError(f"{name} must have shape ({n},), got {a.shape}: {v!r}")
+    return a
+
+
+def _as_matrix(name: str, v: ArrayLike, n: int) -> FloatArray:
+    try:
+        a = np.ascontiguousarray(v, dtype=_F64)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{name} must be a {n}x{n} matrix, got {v!r}") from None
+    if a.shape != (n, n):
+        raise ConfigurationError(f"{name} must have shape ({n}, {n}), got {a.shape}: {v!r}")
+    return a
+
+
+def _to_float(name: str, v: float) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise ConfigurationError(f"{name} must be a number, got {v!r}") from None
+
+
+def _as_float(name: str, v: float) -> float:
+    f = _to_float(name, v)
+    if not math.isfinite(f):
+        raise ConfigurationError(f"{name} must be finite, got {v!r}")
+    return f
+
+
+def check_covariance(name: str, P: ArrayLike, n: int, *, definite: bool) -> FloatArray:
+    """Validate an n x n covariance: finite, symmetric (rtol 1e-9), PSD (PD if ``definite``).
+
+    Returns the symmetric part as a new C-contiguous float64 array.
+    """
+    a = _as_matrix(name, P, n)
+    if not np.all(np.isfinite(a)):
+        raise ConfigurationError(f"{name} must be finite, got {a.tolist()!r}")
+    scale = float(np.max(np.abs(a))) if a.size else 0.0
+    if np.max(np.abs(a - a.T)) > 1e-9 * scale:
+        raise ConfigurationError(f"{name} must be symmetric, got {a.tolist()!r}")
+    sym = np.ascontiguousarray(0.5 * (a + a.T))
+    eig = np.linalg.eigvalsh(sym)
+    tol = 1e-12 * max(scale, 1e-300)
+    if (definite and eig.min() <= 0.0) or eig.min() < -tol:
+        kind = "positive definite" if definite else "positive semi-definite"
+        raise ConfigurationError(
+            f"{name} must be {kind}, got {a.tolist()!r} (eigenvalues {eig.tolist()!r})"
+        )
+    return sym
+
+
+class DiffDriveEKF:
+    """The paper's extended Kalman filter for a differential-drive robot.
+
+    Args:
+        wheelbase: L, m (paper: 0.6).
+        delta: the input-noise factor of eq (12): var(dR) = delta dR^2 (paper: 0.01).
+        x0: initial state (x m, y m, theta rad); default the origin facing +x.
+        P0: initial 3x3 covariance (m^2, m rad, rad^2), symmetric positive semi-definite;
+            default zeros (the start pose is known exactly, as in the paper).
+
+    Every method validates its inputs before it changes anything: on ConfigurationError
+    (a ValueError) x and P are untouched. Not thread-safe: one filter belongs to one thread.
+
+    Fast path: pass z and R as float64 C-contiguous numpy arrays (other array-likes work but
+    are converted on each call); :meth:`predict_update_pose` does both steps in one kernel call.
+    """
+
+    __slots__ = ("_L", "_P_view", "_delta", "_innov", "_s", "_x_view")
+
+    def __init__(
+        self,
+        wheelbase: float = 0.6,
+        delta: float = 0.01,
+        x0: ArrayLike | None = None,
+        P0: ArrayLike | None = None,
+    ) -> None:
+        L = _as_float("wheelbase", wheelbase)
+        if L <= 0.0:
+            raise ConfigurationError(f"wheelbase must be positive, got {wheelbase!r}")
+        d = _as_float("delta", delta)
+        if d < 0.0:
+            raise ConfigurationError(f"delta must be >= 0, got {delta!r}")
+        self._L = L
+        self._delta = d
+        self._s = np.zeros(_k.STATE_SIZE, dtype=_F64)
+        self._s[_k.I_INV_L] = 1.0 / L
+        self._s[_k.I_DELTA] = d
+        self._x_view = self._s[0:3]
+        self._P_view = self._s[3:12].reshape(3, 3)
+        self._innov = (self._s[12:13], self._s[12:14], self._s[12:15])
+        self.reset(
+            np.zeros(3) if x0 is None else x0,
+            np.zeros((3, 3)) if P0 is None else P0,
+        )
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def wheelbase(self) -> float:
+        """L, m."""
+        return self._L
+
+    @property
+    def delta(self) -> float:
+        """The input-noise factor of eq (12)."""
+        return self._delta
+
+    @property
+    def x(self) -> FloatArray:
+        """A copy of the state (x m, y m, theta rad), theta in (-pi, pi]."""
+        return self._x_view.copy()
+
+    @property
+    def P(self) -> FloatArray:
+        """A copy of the 3x3 state covariance (m^2, m rad, rad^2)."""
+        return self._P_view.copy()
+
+    def reset(self, x: ArrayLike, P: ArrayLike) -> None:
+        """Set the state and covariance (validated first; on error nothing changes).
+
+        Raises:
+            ConfigurationError: x not three finite numbers; P not a finite symmetric positive
+                semi-definite 3x3 matrix.
+        """
+        xa = _as_vector("x", x, 3)
+        if not np.all(np.isfinite(xa)):
+            raise ConfigurationError(f"x must be finite, got {xa.tolist()!r}")
+        Pa = check_covariance("P", P, 3, definite=False)
+        self._x_view[0] = xa[0]
+        self._x_view[1] = xa[1]
+        self._x_view[2] = wrap_angle(float(xa[2]))
+        self._P_view[:, :] = Pa
+
+    # ------------------------------------------------------------------ predict
+
+    def predict(self, d_right: float, d_left: float, *, Q: ArrayLike | None = None) -> None:
+        """Time update (eqs 7-8) with the wheel increments of one step, m.
+
+        Args:
+            d_right, d_left: distance each wheel covered since the last predict, m.
+            Q: optional 2x2 covariance of (d_right, d_left), m^2, replacing the delta model
+                of eq (12) for this step (symmetric positive semi-definite).
+
+        Raises:
+            ConfigurationError: non-finite increments or an invalid Q (state untouched).
+        """
+        if Q is None:
+            if _FAST:
+                try:
+                    code = _k.predict_delta(self._s, d_right, d_left)
+                except TypeError:
+                    code = _k.predict_delta(
+                        self._s, _to_float("d_right", d_right), _to_float("d_left", d_left)
+                    )
+            else:
+                code = _k.predict_delta(
+                    self._s, _to_float("d_right", d_right), _to_float("d_left", d_left)
+                )
+        else:
+            dr = _to_float("d_right", d_right)
+            dl = _to_float("d_left", d_left)
+            q = check_covariance("Q", Q, 2, definite=False)
+            code = _k.predict_q(self._s, dr, dl, q[0, 0], q[0, 1], q[1, 1])
+        if code < 0.0:
+            raise ConfigurationError(
+                f"increments must be finite, got ({d_right!r}, {d_left!r}); state left unchanged"
+            )
+
+    # ------------------------------------------------------------------ updates
+
+    def _raise(self, code: float, **ctx: object) -> None:
+        raise ConfigurationError(_ERRORS[code].format(**ctx) + "; state left unchanged")
+
+    def _result(self, code: float, m: int, gate2: float, **ctx: object) -> UpdateResult:
+        if code < 0.0:
+            self._raise(code, **ctx)
+        return _new_result(code <= gate2, code, self._innov[m - 1].copy())
+
+    def update_pose(
+        self,
+        z: ArrayLike,
+        R: ArrayLike,
+        *,
+        gate_probability: float | None = None,
+        gate_distance: float | None = None,
+    ) -> UpdateResult:
+        """Full-pose measurement z = (x m, y m, theta rad), H = I, R 3x3 (m^2, rad^2).
+
+        Raises:
+            ConfigurationError: z not finite, R not finite symmetric positive definite, or a
+                bad gate (x and P untouched).
+        """
+        if gate_probability is None and gate_distance is None:
+            gate2 = _INF
+        else:
+            gate2 = gate_threshold(3, gate_probability, gate_distance)
+        if _FAST:
+            try:
+                code = _k.pose_update(self._s, z, R, gate2)  # type: ignore[arg-type]
+            except TypeError:
+                code = _k.pose_update(self._s, _as_vector("z", z, 3), _as_matrix("R", R, 3), gate2)
+        else:
+            code = _k.pose_update(self._s, _as_vector("z", z, 3), _as_matrix("R", R, 3), gate2)
+        if code < 0.0:
+            self._raise(code, z=np.asarray(z).tolist(), R=np.asarray(R).tolist())
+        return _new_result(code <= gate2, code, self._innov[2].copy())
+
+    def predict_update_pose(
+        self,
+        d_right: float,
+        d_left: float,
+        z: ArrayLike,
+        R: ArrayLike,
+        *,
+        gate_probability: float | None = None,
+        gate_distance: float | None = None,
+    ) -> UpdateResult:
+        """:meth:`predict` (delta model) then :meth:`update_pose`, in one kernel call.
+
+        Everything is validated first: on error neither step happens.
+        """
+        if gate_probability is None and gate_distance is None:
+            gate2 = _INF
+        else:
+            gate2 = gate_threshold(3, gate_probability, gate_distance)
+        if _FAST:
+            try:
+                code = _k.predict_pose_update(
+                    self._s,
+                    d_right,
+                    d_left,
+                    z,  # type: ignore[arg-type]
+                    R,  # type: ignore[arg-type]
+                    gate2,
+                )
+            except TypeError:
+                code = self._predict_pose_slow(d_right, d_left, z, R, gate2)
+        else:
+            code = self._predict_pose_slow(d_right, d_left, z, R, gate2)
+        if code < 0.0:
+            if code == _k.ERR_U_INVALID:
+                self._raise(code, z=(d_right, d_left))
+            self._raise(code, z=np.asarray(z).tolist(), R=np.asarray(R).tolist())
+        return _new_result(code <= gate2, code, self._innov[2].copy())
+
+    def _predict_pose_slow(
+        self, d_right: float, d_left: float, z: ArrayLike, R: ArrayLike, gate2: float
+    ) -> float:
+        dr = _to_float("d_right", d_right)
+        dl = _to_float("d_left", d_left)
+        za = _as_vector("z", z, 3)
+        Ra = _as_matrix("R", R, 3)
+        code: float = _k.predict_pose_update(self._s, dr, dl, za, Ra, gate2)
+        return code
+
+    def update_heading(
+        self,
+        theta: float,
+        variance: float,
+        *,
+        gate_probability: float | None = None,
+        gate_distance: float | None = None,
+    ) -> UpdateResult:
+        """Heading measurement (the compass alone), rad, with its variance, rad^2; H = [0 0 1].
+
+        The innovation wrap(theta - x[2]) is wrapped into (-pi, pi].
+        """
+        th = _to_float("theta", theta)
+        var = _to_float("variance", variance)
+        gate2 = gate_threshold(1, gate_probability, gate_distance)
+        code = _k.heading_update(self._s, th, var, gate2)
+        return self._result(code, 1, gate2, z=theta, R=variance)
+
+    def update_position(
+        self,
+        z_xy: ArrayLike,
+        R: ArrayLike,
+        *,
+        gate_probability: float | None = None,
+        gate_distance: float | None = None,
+    ) -> UpdateResult:
+        """Position measurement z = (x, y), m, in the filter's frame (e.g. GPS in a local ENU
+        frame), R 2x2, m^2; H = [[1 0 0], [0 1 0]]."""
+        za = _as_vector("z_xy", z_xy, 2)
+        Ra = _as_matrix("R", R, 2)
+        gate2 = gate_threshold(2, gate_probability, gate_distance)
+        code = _k.position_update(self._s, za, Ra, gate2)
+        return self._result(code, 2, gate2, z=za.tolist(), R=Ra.tolist())
+
+    def update_landmark(
+        self,
+        z_range_bearing: ArrayLike,
+        R: ArrayLike,
+        landmark_xy: ArrayLike,
+        *,
+        gate_probability: float | None = None,
+        gate_distance: float | None = None,
+    ) -> UpdateResult:
+        """Range (m) and bearing (rad, robot frame, CCW from the heading) to a known landmark at
+        ``landmark_xy`` (m); R 2x2 (m^2, m rad, rad^2). The bearing innovation is wrapped.
+
+        Raises:
+            ConfigurationError: invalid z/R/landmark, a negative range, or the robot standing on
+                the landmark (x and P untouched).
+        """
+        za = _as_vector("z_range_bearing", z_range_bearing, 2)
+        Ra = _as_matrix("R", R, 2)
+        lm = _as_vector("landmark_xy", landmark_xy, 2)
+        gate2 = gate_threshold(2, gate_probability, gate_distance)
+        code = _k.landmark_update(self._s, za, Ra, float(lm[0]), float(lm[1]), gate2)
+        return self._result(code, 2, gate2, z=za.tolist(), R=Ra.tolist(), landmark=lm.tolist())
+
+    def update_bearing(
+        self,
+        bearing: float,
+        variance: float,
+        landmark_xy: ArrayLike,
+        *,
+        gate_probability: float | None = None,
+        gate_distance: float | None = None,
+    ) -> UpdateResult:
+        """Bearing only (rad, robot frame) to a known landmark at ``landmark_xy`` (m), with its
+        variance (rad^2): h = wrap(atan2(ly - y, lx - x) - theta), innovation wrapped."""
+        lm = _as_vector("landmark_xy", landmark_xy, 2)
+        b = _to_float("bearing", bearing)
+        var = _to_float("variance", variance)
+        gate2 = gate_threshold(1, gate_probability, gate_distance)
+        code = _k.bearing_update(self._s, b, var, float(lm[0]), float(lm[1]), gate2)
+        return self._result(code, 1, gate2, z=bearing, R=variance, landmark=lm.tolist())
+
+    def __repr__(self) -> str:
+        x = self._x_view
+        return (
+            f"DiffDriveEKF(wheelbase={self._L!r}, delta={self._delta!r}, "
+            f"x=[{x[0]:.6g}, {x[1]:.6g}, {x[2]:.6g}])"
+        )

@@ -1,0 +1,664 @@
+"""Numba kernels of the paper's EKF, equations (7)-(12): one set of step functions.
+
+Everything here is ``@njit(cache=True)`` and works on preallocated float64 C-contiguous
+buffers, so a step allocates nothing. The Python-facing :class:`~mssr.fusion.ekf.DiffDriveEKF`
+and the batch runners :func:`~mssr.fusion.batch.run_ekf` / ``run_ekf_many`` call the same
+step functions below; the maths exists once.
+
+Buffers:
+
+- state ``s``: float64 (STATE_SIZE,): ``s[0:3]`` = x = (x m, y m, theta rad),
+  ``s[3:12]`` = P (3x3, row-major; m^2, m rad, rad^2), ``s[12:15]`` = the last update's
+  innovation (first m entries), ``s[16]`` = 1/L (1/m), ``s[17]`` = delta (eq (12)).
+
+Update kernels return the innovation's NIS (squared Mahalanobis distance y^T S^-1 y >= 0;
+the update was applied iff NIS <= gate2) or a negative status code (nothing was changed):
+see the ``ERR_*`` constants.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from mssr.kinematics.geometry import wrap_angle_nb
+
+__all__ = [
+    "ERR_DEGENERATE",
+    "ERR_R_NONFINITE",
+    "ERR_R_NOT_PD",
+    "ERR_R_NOT_SYMMETRIC",
+    "ERR_SHAPE",
+    "ERR_S_SINGULAR",
+    "ERR_U_INVALID",
+    "ERR_Z_INVALID",
+    "I_DELTA",
+    "I_INV_L",
+    "STATE_SIZE",
+    "bearing_update",
+    "heading_update",
+    "landmark_update",
+    "pose_update",
+    "position_update",
+    "predict_delta",
+    "predict_pose_update",
+    "predict_q",
+    "run_many",
+    "run_sequence",
+]
+
+FloatArray = NDArray[np.float64]
+
+STATE_SIZE = 18
+I_INV_L = 16  # s[16] = 1 / wheelbase, 1/m (read by the Python-facing predict kernels)
+I_DELTA = 17  # s[17] = delta of eq (12)
+
+ERR_Z_INVALID = -1.0  # z not finite (or a negative range)
+ERR_R_NONFINITE = -2.0
+ERR_R_NOT_SYMMETRIC = -3.0
+ERR_R_NOT_PD = -4.0
+ERR_DEGENERATE = -5.0  # the robot sits on the landmark: range/bearing undefined
+ERR_S_SINGULAR = -6.0  # H P H^T + R not invertible (cannot happen for PD R and PSD P)
+ERR_SHAPE = -7.0  # z or R has the wrong length / shape
+ERR_U_INVALID = -8.0  # wheel increments (or Q) not finite
+
+# Explicit signatures of the kernels Python calls step by step: calling them with anything
+# else raises TypeError at once (the wrapper then converts and validates), and their machine
+# code is loaded from the cache at import.
+_S = "float64[::1]"
+_V = "Array(float64, 1, 'C', readonly=True)"
+_M = "Array(float64, 2, 'C', readonly=True)"
+
+# Relative tolerance on R's asymmetry; the symmetric part (R + R^T) / 2 is used.
+_SYM_RTOL = 1e-9
+
+
+# --------------------------------------------------------------------------- predict (7), (8)
+
+
+@njit(cache=True, inline="always")
+def _predict(
+    s: FloatArray, dr: float, dl: float, inv_L: float, q00: float, q01: float, q11: float
+) -> None:
+    """x = f(x, u) (eq 7) and P = A P A^T + W Q W^T (eq 8, corrected), in place.
+
+    u = (dr, dl) wheel increments, m; Q = [[q00, q01], [q01, q11]] their covariance, m^2.
+    """
+    ds = 0.5 * (dr + dl)
+    dth = (dr - dl) * inv_L
+    phi = s[2] + 0.5 * dth
+    c = math.cos(phi)
+    sn = math.sin(phi)
+    s[0] += ds * c
+    s[1] += ds * sn
+    s[2] = wrap_angle_nb(s[2] + dth)
+
+    # A = df/dx = [[1, 0, a02], [0, 1, a12], [0, 0, 1]]
+    a02 = -ds * sn
+    a12 = ds * c
+    p00 = s[3]
+    p01 = s[4]
+    p02 = s[5]
+    p11 = s[7]
+    p12 = s[8]
+    p22 = s[11]
+    n00 = p00 + 2.0 * a02 * p02 + a02 * a02 * p22
+    n01 = p01 + a02 * p12 + a12 * p02 + a02 * a12 * p22
+    n02 = p02 + a02 * p22
+    n11 = p11 + 2.0 * a12 * p12 + a12 * a12 * p22
+    n12 = p12 + a12 * p22
+    n22 = p22
+
+    # W = df/d(dr, dl)
+    k = 0.5 * ds * inv_L
+    w00 = 0.5 * c - k * sn
+    w01 = 0.5 * c + k * sn
+    w10 = 0.5 * sn + k * c
+    w11 = 0.5 * sn - k * c
+    w20 = inv_L
+    w21 = -inv_L
+    # G = W Q, then W Q W^T = G W^T
+    g00 = w00 * q00 + w01 * q01
+    g01 = w00 * q01 + w01 * q11
+    g10 = w10 * q00 + w11 * q01
+    g11 = w10 * q01 + w11 * q11
+    g20 = w20 * q00 + w21 * q01
+    g21 = w20 * q01 + w21 * q11
+    n00 += g00 * w00 + g01 * w01
+    n01 += g00 * w10 + g01 * w11
+    n02 += g00 * w20 + g01 * w21
+    n11 += g10 * w10 + g11 * w11
+    n12 += g10 * w20 + g11 * w21
+    n22 += g20 * w20 + g21 * w21
+
+    s[3] = n00
+    s[4] = n01
+    s[5] = n02
+    s[6] = n01
+    s[7] = n11
+    s[8] = n12
+    s[9] = n02
+    s[10] = n12
+    s[11] = n22
+
+
+@njit(cache=True, inline="always")
+def _delta_q(dr: float, dl: float, delta: float) -> tuple[float, float, float]:
+    """The paper's input noise (12) on increments: Q = diag(delta dR^2, delta dL^2), m^2."""
+    return delta * dr * dr, 0.0, delta * dl * dl
+
+
+@njit(cache=True, inline="always")
+def _predict_delta(s: FloatArray, dr: float, dl: float, inv_L: float, delta: float) -> None:
+    """Predict with the paper's input-noise model Q = diag(delta dR^2, delta dL^2)."""
+    q00, q01, q11 = _delta_q(dr, dl, delta)
+    _predict(s, dr, dl, inv_L, q00, q01, q11)
+
+
+@njit("float64(" + _S + ", float64, float64)", cache=True)
+def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
+    """Predict with the delta model, 1/L and delta taken from s; 0.0 or ERR_U_INVALID."""
+    if not (np.isfinite(dr) and np.isfinite(dl)):
+        return ERR_U_INVALID
+    _predict_delta(s, dr, dl, s[I_INV_L], s[I_DELTA])
+    return 0.0
+
+
+@njit("float64(" + _S + ", float64, float64, float64, float64, float64)", cache=True)
+def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
+    """Predict with an explicit 2x2 input covariance [[q00, q01], [q01, q11]] (m^2).
+
+    Q was validated by the caller. Returns 0.0 or ERR_U_INVALID.
+    """
+    if not (np.isfinite(dr) and np.isfinite(dl)):
+        return ERR_U_INVALID
+    _predict(s, dr, dl, s[I_INV_L], q00, q01, q11)
+    return 0.0
+
+
+# --------------------------------------------------------------------------- update (9)-(11)
+#
+# Small matrices are tuples (row-major 3x3 = 9 floats): numba keeps them in registers, so an
+# update allocates nothing. A measurement of dimension m < 3 is padded to 3: its unused
+# innovation entries and H rows are 0 and its unused R block is the identity. Then S is
+# block-diagonal [S_m, I], S^-1 = [S_m^-1, I], the padded columns of K are exactly 0, and
+# the result equals the m-dimensional update.
+
+Mat3 = tuple[float, float, float, float, float, float, float, float, float]
+Vec3 = tuple[float, float, float]
+
+
+@njit(cache=True, inline="always")
+def _det3(a: Mat3) -> float:
+    """Determinant of a row-major 3x3."""
+    det: float = (
+        a[0] * (a[4] * a[8] - a[5] * a[7])
+        - a[1] * (a[3] * a[8] - a[5] * a[6])
+        + a[2] * (a[3] * a[7] - a[4] * a[6])
+    )
+    return det
+
+
+@njit(cache=True, inline="always")
+def _inv3(a: Mat3) -> tuple[bool, Mat3]:
+    """Inverse of a row-major 3x3 by cofactors; (False, a) when singular or not finite."""
+    det = _det3(a)
+    if not (det != 0.0 and np.isfinite(det)):
+        return False, a
+    d = 1.0 / det
+    return True, (
+        (a[4] * a[8] - a[5] * a[7]) * d,
+        (a[2] * a[7] - a[1] * a[8]) * d,
+        (a[1] * a[5] - a[2] * a[4]) * d,
+        (a[5] * a[6] - a[3] * a[8]) * d,
+        (a[0] * a[8] - a[2] * a[6]) * d,
+        (a[2] * a[3] - a[0] * a[5]) * d,
+        (a[3] * a[7] - a[4] * a[6]) * d,
+        (a[1] * a[6] - a[0] * a[7]) * d,
+        (a[0] * a[4] - a[1] * a[3]) * d,
+    )
+
+
+@njit(cache=True, inline="always")
+def _mul(a: Mat3, b: Mat3) -> Mat3:
+    """a b for row-major 3x3."""
+    return (
+        a[0] * b[0] + a[1] * b[3] + a[2] * b[6],
+        a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+        a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+        a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
+        a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+        a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+        a[6] * b[0] + a[7] * b[3] + a[8] * b[6],
+        a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+        a[6] * b[2] + a[7] * b[5] + a[8] * b[8],
+    )
+
+
+@njit(cache=True, inline="always")
+def _mul_bt_sym(a: Mat3, b: Mat3) -> tuple[float, float, float, float, float, float]:
+    """Upper triangle (00, 01, 02, 11, 12, 22) of a b^T, for products known to be symmetric."""
+    return (
+        a[0] * b[0] + a[1] * b[1] + a[2] * b[2],
+        a[0] * b[3] + a[1] * b[4] + a[2] * b[5],
+        a[0] * b[6] + a[1] * b[7] + a[2] * b[8],
+        a[3] * b[3] + a[4] * b[4] + a[5] * b[5],
+        a[3] * b[6] + a[4] * b[7] + a[5] * b[8],
+        a[6] * b[6] + a[7] * b[7] + a[8] * b[8],
+    )
+
+
+@njit(cache=True)
+def _update(s: FloatArray, y: Vec3, H: Mat3, R: Mat3, gate2: float) -> float:
+    """The linearised measurement update (eqs 9-11) with a Joseph-form covariance.
+
+    y = z - h(x) (angles wrapped), H the (padded) Jacobian, R the (padded) symmetric PD
+    measurement covariance. Writes y to s[12:15] and returns the NIS y^T S^-1 y; applies
+    x += K y (theta wrapped) and P = (I - K H) P (I - K H)^T + K R K^T only when
+    NIS <= gate2. Returns ERR_S_SINGULAR (state untouched) if S cannot be inverted.
+    """
+    s[12] = y[0]
+    s[13] = y[1]
+    s[14] = y[2]
+    P = (s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11])
+    # U = P H^T (3x3: column a is P h_a)
+    U = (
+        P[0] * H[0] + P[1] * H[1] + P[2] * H[2],
+        P[0] * H[3] + P[1] * H[4] + P[2] * H[5],
+        P[0] * H[6] + P[1] * H[7] + P[2] * H[8],
+        P[3] * H[0] + P[4] * H[1] + P[5] * H[2],
+        P[3] * H[3] + P[4] * H[4] + P[5] * H[5],
+        P[3] * H[6] + P[4] * H[7] + P[5] * H[8],
+        P[6] * H[0] + P[7] * H[1] + P[8] * H[2],
+        P[6] * H[3] + P[7] * H[4] + P[8] * H[5],
+        P[6] * H[6] + P[7] * H[7] + P[8] * H[8],
+    )
+    # S = H P H^T + R (eq 9 with V = I)
+    HU = _mul(H, U)
+    s01 = 0.5 * (HU[1] + HU[3]) + R[1]
+    s02 = 0.5 * (HU[2] + HU[6]) + R[2]
+    s12 = 0.5 * (HU[5] + HU[7]) + R[5]
+    S = (HU[0] + R[0], s01, s02, s01, HU[4] + R[4], s12, s02, s12, HU[8] + R[8])
+    ok, Si = _inv3(S)
+    if not ok:
+        return ERR_S_SINGULAR
+    t0 = Si[0] * y[0] + Si[1] * y[1] + Si[2] * y[2]
+    t1 = Si[3] * y[0] + Si[4] * y[1] + Si[5] * y[2]
+    t2 = Si[6] * y[0] + Si[7] * y[1] + Si[8] * y[2]
+    nis = y[0] * t0 + y[1] * t1 + y[2] * t2
+    if not nis <= gate2:
+        return nis
+    K = _mul(U, Si)  # eq (9)
+    # x += K y (eq 10), theta wrapped
+    s[0] += K[0] * y[0] + K[1] * y[1] + K[2] * y[2]
+    s[1] += K[3] * y[0] + K[4] * y[1] + K[5] * y[2]
+    s[2] = wrap_angle_nb(s[2] + K[6] * y[0] + K[7] * y[1] + K[8] * y[2])
+    # Joseph form of eq (11): A = I - K H; P = (A P) A^T + (K R) K^T
+    KH = _mul(K, H)
+    A = (
+        1.0 - KH[0], -KH[1], -KH[2],
+        -KH[3], 1.0 - KH[4], -KH[5],
+        -KH[6], -KH[7], 1.0 - KH[8],
+    )  # fmt: skip
+    j1 = _mul_bt_sym(_mul(A, P), A)
+    j2 = _mul_bt_sym(_mul(K, R), K)
+    _store_p(s, j1, j2)
+    return nis
+
+
+@njit(cache=True, inline="always")
+def _store_p(
+    s: FloatArray,
+    j1: tuple[float, float, float, float, float, float],
+    j2: tuple[float, float, float, float, float, float],
+) -> None:
+    """P = j1 + j2 (upper triangles 00, 01, 02, 11, 12, 22), mirrored into s[3:12]."""
+    p00 = j1[0] + j2[0]
+    p01 = j1[1] + j2[1]
+    p02 = j1[2] + j2[2]
+    p11 = j1[3] + j2[3]
+    p12 = j1[4] + j2[4]
+    p22 = j1[5] + j2[5]
+    s[3] = p00
+    s[4] = p01
+    s[5] = p02
+    s[6] = p01
+    s[7] = p11
+    s[8] = p12
+    s[9] = p02
+    s[10] = p12
+    s[11] = p22
+
+
+@njit(cache=True)
+def _sym_r(R: FloatArray, m: int) -> tuple[float, Mat3]:
+    """Validate an m x m array R (finite, symmetric to rtol 1e-9, positive definite) and
+    return (0.0, its symmetric part padded to 3x3) or (ERR_* code, identity)."""
+    eye = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    scale = 0.0
+    for i in range(m):
+        for j in range(m):
+            v = R[i, j]
+            if not np.isfinite(v):
+                return ERR_R_NONFINITE, eye
+            scale = max(scale, abs(v))
+    for i in range(m):
+        for j in range(i + 1, m):
+            if abs(R[i, j] - R[j, i]) > _SYM_RTOL * scale:
+                return ERR_R_NOT_SYMMETRIC, eye
+    r00 = R[0, 0]
+    if m == 1:
+        out = (r00, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    elif m == 2:
+        r01 = 0.5 * (R[0, 1] + R[1, 0])
+        out = (r00, r01, 0.0, r01, R[1, 1], 0.0, 0.0, 0.0, 1.0)
+    else:
+        r01 = 0.5 * (R[0, 1] + R[1, 0])
+        r02 = 0.5 * (R[0, 2] + R[2, 0])
+        r12 = 0.5 * (R[1, 2] + R[2, 1])
+        out = (r00, r01, r02, r01, R[1, 1], r12, r02, r12, R[2, 2])
+    # Sylvester's criterion (the padding adds unit pivots)
+    if not (out[0] > 0.0 and out[0] * out[4] - out[1] * out[3] > 0.0 and _det3(out) > 0.0):
+        return ERR_R_NOT_PD, eye
+    return 0.0, out
+
+
+@njit(cache=True, inline="always")
+def _pose_core(s: FloatArray, z0: float, z1: float, z2: float, R: Mat3, gate2: float) -> float:
+    """Pose update, h(x) = x and H = I: :func:`_update` specialised (same maths, fewer flops).
+
+    z = (x m, y m, theta rad); theta innovation wrapped; R the symmetric PD 3x3 (m^2, rad^2).
+    """
+    y0 = z0 - s[0]
+    y1 = z1 - s[1]
+    y2 = wrap_angle_nb(z2 - s[2])
+    s[12] = y0
+    s[13] = y1
+    s[14] = y2
+    # S = P + R (eq 9 with H = V = I) and its inverse by cofactors
+    p00 = s[3]
+    p01 = s[4]
+    p02 = s[5]
+    p11 = s[7]
+    p12 = s[8]
+    p22 = s[11]
+    s00 = p00 + R[0]
+    s01 = p01 + 0.5 * (R[1] + R[3])
+    s02 = p02 + 0.5 * (R[2] + R[6])
+    s11 = p11 + R[4]
+    s12 = p12 + 0.5 * (R[5] + R[7])
+    s22 = p22 + R[8]
+    c00 = s11 * s22 - s12 * s12
+    c01 = s02 * s12 - s01 * s22
+    c02 = s01 * s12 - s02 * s11
+    det = s00 * c00 + s01 * c01 + s02 * c02
+    if not (det != 0.0 and np.isfinite(det)):
+        return ERR_S_SINGULAR
+    d = 1.0 / det
+    i00 = c00 * d
+    i01 = c01 * d
+    i02 = c02 * d
+    i11 = (s00 * s22 - s02 * s02) * d
+    i12 = (s01 * s02 - s00 * s12) * d
+    i22 = (s00 * s11 - s01 * s01) * d
+    t0 = i00 * y0 + i01 * y1 + i02 * y2
+    t1 = i01 * y0 + i11 * y1 + i12 * y2
+    t2 = i02 * y0 + i12 * y1 + i22 * y2
+    nis: float = y0 * t0 + y1 * t1 + y2 * t2
+    if not nis <= gate2:
+        return nis
+    # K = P S^-1 (eq 9); x += K y (eq 10); Joseph form of (11) with A = I - K
+    P = (p00, p01, p02, p01, p11, p12, p02, p12, p22)
+    Si = (i00, i01, i02, i01, i11, i12, i02, i12, i22)
+    K = _mul(P, Si)
+    s[0] += K[0] * y0 + K[1] * y1 + K[2] * y2
+    s[1] += K[3] * y0 + K[4] * y1 + K[5] * y2
+    s[2] = wrap_angle_nb(s[2] + K[6] * y0 + K[7] * y1 + K[8] * y2)
+    A = (1.0 - K[0], -K[1], -K[2], -K[3], 1.0 - K[4], -K[5], -K[6], -K[7], 1.0 - K[8])
+    j1 = _mul_bt_sym(_mul(A, P), A)
+    j2 = _mul_bt_sym(_mul(K, R), K)
+    _store_p(s, j1, j2)
+    return nis
+
+
+@njit("float64(" + _S + ", " + _V + ", " + _M + ", float64)", cache=True)
+def pose_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -> float:
+    """Full-pose measurement z = (x m, y m, theta rad), R 3x3 (m^2, rad^2)."""
+    if z.shape[0] != 3 or R.shape[0] != 3 or R.shape[1] != 3:
+        return ERR_SHAPE
+    if not (np.isfinite(z[0]) and np.isfinite(z[1]) and np.isfinite(z[2])):
+        return ERR_Z_INVALID
+    err, Rt = _sym_r(R, 3)
+    if err < 0.0:
+        return err
+    return _pose_core(s, z[0], z[1], z[2], Rt, gate2)
+
+
+@njit(
+    "float64(" + _S + ", float64, float64, " + _V + ", " + _M + ", float64)", cache=True
+)
+def predict_pose_update(
+    s: FloatArray, dr: float, dl: float, z: FloatArray, R: FloatArray, gate2: float
+) -> float:
+    """:func:`predict_delta` then :func:`pose_update` in one call (nothing changes on error)."""
+    if not (np.isfinite(dr) and np.isfinite(dl)):
+        return ERR_U_INVALID
+    if z.shape[0] != 3 or R.shape[0] != 3 or R.shape[1] != 3:
+        return ERR_SHAPE
+    if not (np.isfinite(z[0]) and np.isfinite(z[1]) and np.isfinite(z[2])):
+        return ERR_Z_INVALID
+    err, Rt = _sym_r(R, 3)
+    if err < 0.0:
+        return err
+    _predict_delta(s, dr, dl, s[I_INV_L], s[I_DELTA])
+    return _pose_core(s, z[0], z[1], z[2], Rt, gate2)
+
+
+@njit(cache=True)
+def _scalar_r(variance: float) -> tuple[float, Mat3]:
+    """Validate a scalar variance; (0.0, padded R) or (ERR_* code, identity)."""
+    if not np.isfinite(variance):
+        return ERR_R_NONFINITE, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    if not variance > 0.0:
+        return ERR_R_NOT_PD, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    return 0.0, (variance, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+
+@njit("float64(" + _S + ", float64, float64, float64)", cache=True)
+def heading_update(s: FloatArray, theta: float, variance: float, gate2: float) -> float:
+    """Heading (compass) measurement theta, rad, with its variance, rad^2; H = [0 0 1]."""
+    if not np.isfinite(theta):
+        return ERR_Z_INVALID
+    err, Rt = _scalar_r(variance)
+    if err < 0.0:
+        return err
+    y = (wrap_angle_nb(theta - s[2]), 0.0, 0.0)
+    return _update(s, y, (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), Rt, gate2)
+
+
+@njit("float64(" + _S + ", " + _V + ", " + _M + ", float64)", cache=True)
+def position_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -> float:
+    """Position measurement z = (x, y), m, in the filter's frame (e.g. local ENU), R 2x2, m^2."""
+    if z.shape[0] != 2 or R.shape[0] != 2 or R.shape[1] != 2:
+        return ERR_SHAPE
+    if not (np.isfinite(z[0]) and np.isfinite(z[1])):
+        return ERR_Z_INVALID
+    err, Rt = _sym_r(R, 2)
+    if err < 0.0:
+        return err
+    y = (z[0] - s[0], z[1] - s[1], 0.0)
+    return _update(s, y, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0), Rt, gate2)
+
+
+@njit("float64(" + _S + ", " + _V + ", " + _M + ", float64, float64, float64)", cache=True)
+def landmark_update(
+    s: FloatArray, z: FloatArray, R: FloatArray, lx: float, ly: float, gate2: float
+) -> float:
+    """Range-bearing to a known landmark at (lx, ly) m: z = (range m, bearing rad), R 2x2.
+
+    h(x) = (sqrt(dx^2 + dy^2), wrap(atan2(dy, dx) - theta)) with (dx, dy) = landmark - (x, y);
+    the bearing innovation is wrapped.
+    """
+    if z.shape[0] != 2 or R.shape[0] != 2 or R.shape[1] != 2:
+        return ERR_SHAPE
+    if not (np.isfinite(z[0]) and np.isfinite(z[1]) and z[0] >= 0.0):
+        return ERR_Z_INVALID
+    if not (np.isfinite(lx) and np.isfinite(ly)):
+        return ERR_Z_INVALID
+    err, Rt = _sym_r(R, 2)
+    if err < 0.0:
+        return err
+    dx = lx - s[0]
+    dy = ly - s[1]
+    q = dx * dx + dy * dy
+    if not q > 0.0:
+        return ERR_DEGENERATE
+    rng = math.sqrt(q)
+    y = (z[0] - rng, wrap_angle_nb(z[1] - (math.atan2(dy, dx) - s[2])), 0.0)
+    H = (-dx / rng, -dy / rng, 0.0, dy / q, -dx / q, -1.0, 0.0, 0.0, 0.0)
+    return _update(s, y, H, Rt, gate2)
+
+
+@njit("float64(" + _S + ", float64, float64, float64, float64, float64)", cache=True)
+def bearing_update(
+    s: FloatArray, bearing: float, variance: float, lx: float, ly: float, gate2: float
+) -> float:
+    """Bearing only to a known landmark: h(x) = wrap(atan2(ly - y, lx - x) - theta), rad."""
+    if not (np.isfinite(bearing) and np.isfinite(lx) and np.isfinite(ly)):
+        return ERR_Z_INVALID
+    err, Rt = _scalar_r(variance)
+    if err < 0.0:
+        return err
+    dx = lx - s[0]
+    dy = ly - s[1]
+    q = dx * dx + dy * dy
+    if not q > 0.0:
+        return ERR_DEGENERATE
+    y = (wrap_angle_nb(bearing - (math.atan2(dy, dx) - s[2])), 0.0, 0.0)
+    H = (dy / q, -dx / q, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return _update(s, y, H, Rt, gate2)
+
+
+# --------------------------------------------------------------------------- batch sequences
+
+
+@njit(cache=True)
+def run_sequence(
+    s: FloatArray,
+    d_right: FloatArray,
+    d_left: FloatArray,
+    z: FloatArray,
+    r: FloatArray,
+    inv_L: float,
+    delta: float,
+    gate2: float,
+    xs: FloatArray,
+    Ps: FloatArray,
+    nis: FloatArray,
+) -> None:
+    """Predict + pose update for every step of a sequence, in one call.
+
+    z (N, 3): a row holding any NaN is a step without measurement (predict only);
+    r (N, 3): the diagonal of R per step. xs (N, 3) and Ps (N, 3, 3) receive the state after
+    each step, nis (N,) the NIS of the step's update (NaN when there was none; an update with
+    NIS > gate2 was rejected). If Ps has a single row only the final covariance is kept.
+    Inputs were validated by the caller.
+    """
+    n = d_right.shape[0]
+    all_p = Ps.shape[0] == n
+    for k in range(n):
+        _predict_delta(s, d_right[k], d_left[k], inv_L, delta)
+        z0 = z[k, 0]
+        z1 = z[k, 1]
+        z2 = z[k, 2]
+        if np.isnan(z0) or np.isnan(z1) or np.isnan(z2):
+            nis[k] = np.nan
+        else:
+            R = (r[k, 0], 0.0, 0.0, 0.0, r[k, 1], 0.0, 0.0, 0.0, r[k, 2])
+            nis[k] = _pose_core(s, z0, z1, z2, R, gate2)
+        xs[k, 0] = s[0]
+        xs[k, 1] = s[1]
+        xs[k, 2] = s[2]
+        kp = k if all_p else 0
+        for i in range(3):
+            for j in range(3):
+                Ps[kp, i, j] = s[3 + 3 * i + j]
+
+
+@njit(cache=True, parallel=True)
+def run_many(
+    s0: FloatArray,
+    d_right: FloatArray,
+    d_left: FloatArray,
+    z: FloatArray,
+    r: FloatArray,
+    inv_L: FloatArray,
+    delta: FloatArray,
+    gate2: float,
+    xs: FloatArray,
+    Ps: FloatArray,
+    nis: FloatArray,
+) -> None:
+    """:func:`run_sequence` for M independent filters in parallel (numba prange).
+
+    Every input's leading axis is M (one per filter) or 1 (shared by all filters):
+    s0 (M|1, STATE_SIZE), d_right/d_left (M|1, N), z/r (M|1, N, 3), inv_L/delta (M|1,).
+    Outputs: xs (M, N, 3), Ps (M, N|1, 3, 3), nis (M, N).
+    """
+    m_filters = xs.shape[0]
+    for i in prange(m_filters):
+        s = s0[i % s0.shape[0]].copy()
+        run_sequence(
+            s,
+            d_right[i % d_right.shape[0]],
+            d_left[i % d_left.shape[0]],
+            z[i % z.shape[0]],
+            r[i % r.shape[0]],
+            inv_L[i % inv_L.shape[0]],
+            delta[i % delta.shape[0]],
+            gate2,
+            xs[i],
+            Ps[i],
+            nis[i],
+        )
+
+
+@njit(cache=True)
+def first_invalid(
+    d_right: FloatArray, d_left: FloatArray, z: FloatArray, r: FloatArray
+) -> tuple[int, int, int]:
+    """Scan a (possibly stacked) sequence for the first invalid input in one pass.
+
+    Shapes: d_right, d_left (F, N); z, r (F, N, 3) with F filters (F may differ per input:
+    1 or M). Returns (kind, filter, step): kind 0 = all valid, 1 = d_right not finite,
+    2 = d_left not finite, 3 = z has an infinite value on a row with a measurement,
+    4 = r not a positive finite variance on a row with a measurement.
+    """
+    for f in range(d_right.shape[0]):
+        for k in range(d_right.shape[1]):
+            if not np.isfinite(d_right[f, k]):
+                return 1, f, k
+    for f in range(d_left.shape[0]):
+        for k in range(d_left.shape[1]):
+            if not np.isfinite(d_left[f, k]):
+                return 2, f, k
+    n_f = max(z.shape[0], r.shape[0])
+    for f in range(n_f):
+        zf = z[f % z.shape[0]]
+        rf = r[f % r.shape[0]]
+        for k in range(zf.shape[0]):
+            z0 = zf[k, 0]
+            z1 = zf[k, 1]
+            z2 = zf[k, 2]
+            if np.isnan(z0) or np.isnan(z1) or np.isnan(z2):
+                continue
+            if not (np.isfinite(z0) and np.isfinite(z1) and np.isfinite(z2)):
+                return 3, f % z.shape[0], k
+            for j in range(3):
+                v = rf[k, j]
+                if not (v > 0.0 and np.isfinite(v)):
+                    return 4, f % r.shape[0], k
+    return 0, 0, 0
