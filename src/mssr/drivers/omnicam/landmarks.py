@@ -212,21 +212,21 @@ class LandmarkDetector:
         empty = np.flatnonzero(~occupied)
         shift = int(empty[0]) if empty.size else 0
         rolled = np.ascontiguousarray(np.roll(mask, -shift, axis=1))
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(rolled, connectivity=8)
+        n, _, stats, centroids = cv2.connectedComponentsWithStats(rolled, connectivity=8)
         step = 2.0 * math.pi / W
         out: list[LandmarkBearing] = []
         for i in range(1, n):
             area = int(stats[i, cv2.CC_STAT_AREA])
             if area < self.min_area:
                 continue
-            ys, xs = np.nonzero(labels == i)
-            col = (float(xs.mean()) + shift) % W
+            # connectedComponentsWithStats' centroid is the pixel-weighted mean (x, y).
+            col = (float(centroids[i, 0]) + shift) % W
             ncols = int(stats[i, cv2.CC_STAT_WIDTH])
             var = self.sigma_calibration**2 + step * step / 12.0 * (1.0 + 1.0 / ncols)
             out.append(
                 LandmarkBearing(
                     label, self.unwarper.bearing_of_column(col), var, col,
-                    float(ys.mean()), ncols, area,
+                    float(centroids[i, 1]), ncols, area,
                 )
             )
         return out
