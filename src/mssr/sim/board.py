@@ -71,8 +71,9 @@ class MotorModel:
     Attributes:
         no_load_speed: wheel speed at full duty without load, rad/s.
         tau: mechanical time constant, s.
-        disturbance: standard deviation of the load disturbance, as a fraction of full duty
-            per control period.
+        disturbance: standard deviation of the load disturbance per control period, as a
+            fraction of the setpoint (load ripple; the closed loop holds the speed within
+            about +-3 % of the setpoint with the default).
         kp: default proportional gain, duty per rad/s.
         ki: default integral gain, duty per rad.
         kd: default derivative gain, duty per rad/s^2.
@@ -83,7 +84,7 @@ class MotorModel:
 
     no_load_speed: float = 30.0
     tau: float = 0.08
-    disturbance: float = 0.02
+    disturbance: float = 0.2
     kp: float = 0.08
     ki: float = 1.5
     kd: float = 0.0
@@ -120,7 +121,7 @@ class _Motor:
         self.max_speed = self.model.max_speed
 
     def control(self, dt: float, t: float, noise: float) -> None:
-        """One speed-loop period: watchdog, PID, motor dynamics."""
+        """One speed-loop period: watchdog, PID, motor dynamics (``noise`` in rad/s)."""
         armed = self.armed_at
         if armed is not None and self.watchdog_ms and t - armed > self.watchdog_ms / 1000.0:
             self.setpoint = 0.0
@@ -141,9 +142,9 @@ class _Motor:
             self.integral = 0.0
             self.prev_error = 0.0
         m = self.model
-        drive = m.no_load_speed * (self.duty + noise)
+        drive = m.no_load_speed * self.duty + noise
         if not self.enabled or blocked:
-            drive = m.no_load_speed * noise * (abs(self.omega) > 1e-3)
+            drive = 0.0
         self.omega += (drive - self.omega) * (dt / m.tau)
         self.loop_counter = (self.loop_counter + 1) & 0xFFFF
 
@@ -611,7 +612,7 @@ class SimulatedBoard:
                 noise = self._rng.normal(0.0, 1.0, 2)
                 for k, m in enumerate(self._motors.values()):
                     # Load ripple while driving; at a zero setpoint stiction holds the wheel.
-                    load = m.model.disturbance * float(noise[k]) if m.setpoint else 0.0
+                    load = m.model.disturbance * m.setpoint * float(noise[k])
                     m.control(h, self.t, load)
                 right = self._motors[self.right_id]
                 left = self._motors[self.left_id]
