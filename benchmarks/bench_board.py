@@ -1,0 +1,171 @@
+"""Board benchmark: full polls per second over a virtual serial pair at a configured 115200 Bd.
+
+A full poll is three MODBUS RTU transactions (right motor, left motor, sensor board: both
+encoders and speeds, eight sonars, compass), against the simulated board (a real pymodbus
+RTU server) on the other end of a :func:`mssr.transport.virtual_serial_pair`.
+
+Measured in one run:
+
+* ``pymodbus bare``: the same three reads with a bare ``ModbusSerialClient`` (the baseline:
+  what the transport, pymodbus and the simulator cost without mssr);
+* ``mssr master``: the three reads through :class:`~mssr.drivers.modbus.ModbusRtuMaster`
+  (lock, argument checks, failure classification, and the 1.75 ms inter-frame silence the
+  MODBUS serial-line spec requires above 19200 Bd);
+* ``MssrBoard.poll``: the same plus decoding into WheelTicks, SonarSweep and Heading;
+* ``MssrBoard.poll, paced``: the pair's relay paces bytes at 115200 Bd (10 bits per byte),
+  as a real line would.
+
+Beside them, the wire-time limit of a real 115200 Bd line: the bits of the six frames plus
+the 1.75 ms silence before each frame (pure bit time without the silences is shown too).
+Ratios compare each figure with the bare pymodbus baseline of the same run.
+
+Run: ``python benchmarks/bench_board.py [--json] [--polls N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import platform
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from pymodbus.client import ModbusSerialClient
+from pymodbus.framer import FramerType
+
+from mssr.drivers.board import regmap as rm
+from mssr.drivers.board.drivers import MssrBoard
+from mssr.drivers.modbus import ModbusRtuMaster
+from mssr.sim.board import SimulatedBoard
+from mssr.sim.robot import SimulatedRobot
+from mssr.transport import virtual_serial_pair
+
+AREA = "board"
+BAUD = 115200
+BITS_PER_CHAR = 10  # start + 8 data + 1 stop, no parity
+FRAME_GAP = 0.00175  # t3.5 above 19200 Bd, s
+
+
+def frame_bytes() -> list[tuple[int, int]]:
+    """(request, reply) sizes in bytes of the three transactions of a full poll."""
+    motor_reply = 3 + 2 * rm.MOTOR_POLL_COUNT + 2  # id, fc, byte count, data, CRC
+    sensor_reply = 3 + 2 * rm.SENSOR_POLL_COUNT + 2
+    return [(8, motor_reply), (8, motor_reply), (8, sensor_reply)]
+
+
+def wire_limit(with_gaps: bool = True) -> float:
+    """Seconds per full poll on a real line at BAUD."""
+    frames = frame_bytes()
+    nbytes = sum(q + r for q, r in frames)
+    t = nbytes * BITS_PER_CHAR / BAUD
+    if with_gaps:
+        t += 2 * len(frames) * FRAME_GAP
+    return t
+
+
+def _best_rate(poll: Callable[[], object], n: int, repeats: int = 3) -> float:
+    """Best polls per second over ``repeats`` runs of ``n`` polls (after a warm-up)."""
+    for _ in range(5):
+        poll()
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            poll()
+        best = max(best, n / (time.perf_counter() - t0))
+    return best
+
+
+def _bare_poll(client: ModbusSerialClient) -> Callable[[], None]:
+    """The three reads of a full poll with a bare pymodbus client (no checks, no gaps)."""
+
+    def poll() -> None:
+        client.read_input_registers(rm.MOTOR_POLL_ADDRESS, count=rm.MOTOR_POLL_COUNT, device_id=1)
+        client.read_input_registers(rm.MOTOR_POLL_ADDRESS, count=rm.MOTOR_POLL_COUNT, device_id=2)
+        client.read_input_registers(rm.SENSOR_POLL_ADDRESS, count=rm.SENSOR_POLL_COUNT, device_id=3)
+
+    return poll
+
+
+def measure(n: int) -> dict[str, float]:
+    """Polls per second of every variant."""
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    out: dict[str, float] = {}
+    for paced in (False, True):
+        with (
+            virtual_serial_pair(baudrate=BAUD if paced else None) as pair,
+            SimulatedBoard(pair.a, SimulatedRobot(), baudrate=BAUD) as sim,
+        ):
+            sim.step(0.3)
+            if not paced:
+                bare = ModbusSerialClient(
+                    pair.b, framer=FramerType.RTU, baudrate=BAUD, timeout=0.5, retries=0
+                )
+                bare.connect()
+                try:
+                    out["pymodbus bare"] = _best_rate(_bare_poll(bare), n)
+                finally:
+                    bare.close()  # type: ignore[no-untyped-call]
+            with ModbusRtuMaster(pair.b, baudrate=BAUD, timeout=0.5) as master:
+                if not paced:
+
+                    def master_poll() -> None:
+                        master.read_input_registers(1, rm.MOTOR_POLL_ADDRESS, rm.MOTOR_POLL_COUNT)
+                        master.read_input_registers(2, rm.MOTOR_POLL_ADDRESS, rm.MOTOR_POLL_COUNT)
+                        master.read_input_registers(3, rm.SENSOR_POLL_ADDRESS, rm.SENSOR_POLL_COUNT)
+
+                    out["mssr master"] = _best_rate(master_poll, n)
+                with MssrBoard(master, watchdog=None, enable_drive=False) as board:
+                    key = "MssrBoard.poll, paced 115200" if paced else "MssrBoard.poll"
+                    out[key] = _best_rate(board.poll, n if not paced else max(10, n // 2))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the table (or JSON with ``--json``); returns 0."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument("--polls", type=int, default=100, help="polls per timed run")
+    args = ap.parse_args(argv)
+    rates = measure(args.polls)
+    base = rates["pymodbus bare"]
+    limit = 1.0 / wire_limit(True)
+    bits_only = 1.0 / wire_limit(False)
+    rows: list[dict[str, Any]] = [
+        {"case": "wire limit 115200 Bd (bits + t3.5 gaps)", "polls_per_s": limit},
+        {"case": "wire limit 115200 Bd (bits only)", "polls_per_s": bits_only},
+    ]
+    for name, rate in rates.items():
+        rows.append({"case": name, "polls_per_s": rate})
+    for row in rows:
+        row["ms_per_poll"] = 1000.0 / row["polls_per_s"]
+        row["vs_bare_pymodbus"] = row["polls_per_s"] / base
+        row["vs_wire_limit"] = row["polls_per_s"] / limit
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "area": AREA,
+                    "python": platform.python_version(),
+                    "transactions_per_poll": 3,
+                    "bytes_per_poll": sum(q + r for q, r in frame_bytes()),
+                    "rows": rows,
+                }
+            )
+        )
+        return 0
+    print(f"Full polls (3 transactions, {sum(q + r for q, r in frame_bytes())} bytes) at {BAUD} Bd")
+    print(f"{'case':<42} {'polls/s':>9} {'ms/poll':>9} {'vs bare':>8} {'vs wire':>8}")
+    for row in rows:
+        print(
+            f"{row['case']:<42} {row['polls_per_s']:>9.1f} {row['ms_per_poll']:>9.2f} "
+            f"{row['vs_bare_pymodbus']:>8.2f} {row['vs_wire_limit']:>8.2f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
