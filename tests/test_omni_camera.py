@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from pathlib import Path
 
 import cv2
@@ -20,7 +21,7 @@ from mssr.drivers.omnicam import (
 from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
 from mssr.kinematics.geometry import wrap_angle
 from mssr.messages import Image
-from mssr.sensor import Sensor
+from mssr.sensor import BackgroundReader, Sensor
 from mssr.sim.omnicam import SimulatedOmniCamera, default_geometry
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
@@ -131,6 +132,26 @@ def test_missing_file_is_a_device_error(tmp_path: Path) -> None:
     missing = tmp_path / "nope.avi"
     with pytest.raises(DeviceError, match=r"nope\.avi"):
         OmniCamera(str(missing))
+
+
+@pytest.mark.skipif(Path("/dev/video0").exists(), reason="a real camera is attached")
+def test_missing_camera_index_is_a_device_error() -> None:
+    with pytest.raises(DeviceError, match="cannot open video source 0"):
+        OmniCamera(0)
+
+
+def test_background_reader_collects_every_frame_then_reports_the_end(
+    video: tuple[Path, list[dict[int, float]]],
+) -> None:
+    path, _ = video
+    ended = threading.Event()
+    with OmniCamera(str(path)) as cam:
+        reader = BackgroundReader(cam, on_error=[lambda exc: ended.set()], poll=0.5)
+        frames = [reader.get(timeout=5.0) for _ in range(N)]
+        assert ended.wait(timeout=5.0)
+        with pytest.raises(StreamEndedError):
+            reader.stop()
+    assert [f.header.stamp_ns for f in frames] == sorted(f.header.stamp_ns for f in frames)
 
 
 def test_close_releases_and_is_idempotent(video: tuple[Path, list[dict[int, float]]]) -> None:

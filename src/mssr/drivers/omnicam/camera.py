@@ -199,9 +199,15 @@ class OmniCamera(SensorBase[Image]):
         self.frames_read += 1
         stamp_ns = f.stamp_ns if self.stamp == "monotonic" else round(f.pos_ms * 1e6)
         data = f.data
-        encoding = "mono8" if data.ndim == 2 else ("bgra8" if data.shape[2] == 4 else "bgr8")
-        if data.dtype == np.uint16:
-            encoding = "mono16"
+        if data.ndim == 2:
+            encoding = "mono16" if data.dtype == np.uint16 else "mono8"
+        elif data.dtype == np.uint8 and data.shape[2] in (3, 4):
+            encoding = "bgr8" if data.shape[2] == 3 else "bgra8"
+        else:
+            raise DeviceError(
+                f"video source {self.source!r} delivered a {data.dtype} frame of shape "
+                f"{data.shape}, which no Image encoding describes"
+            )
         return Image(Header(stamp_ns, self.frame_id), data, encoding)
 
     @property
