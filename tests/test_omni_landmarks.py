@@ -153,3 +153,32 @@ def test_bearing_updates_reduce_pose_error_in_a_simulated_run() -> None:
     assert cam_rms < 0.3 * odo_rms
     assert cam_heading < odo_heading
     assert cam_heading < math.radians(2.0)
+
+
+def test_bearings_within_one_degree_over_random_poses() -> None:
+    rng = np.random.default_rng(2024)
+    geometry = default_geometry((480, 360), mounting_yaw=0.8, handedness=-1)
+    uw = Unwarper.from_geometry(geometry, 1440)
+    det = _detector(uw)
+    robot = SimulatedRobot(ROOM)
+    cam = SimulatedOmniCamera(robot, geometry, image_size=(480, 360), noise_std=3.0, seed=4)
+    checked = 0
+    for _ in range(20):
+        pose = (rng.uniform(1.2, 6.8), rng.uniform(1.2, 4.8), rng.uniform(-math.pi, math.pi))
+        truth = cam.true_bearings(pose)
+        found = {int(d.label): d for d in det.detect(uw.unwarp(cam.render(pose)))}
+        assert set(found) == set(truth)
+        for ident, d in found.items():
+            lm = ROOM.landmark_by_id(ident)
+            dist = math.hypot(lm.x - pose[0], lm.y - pose[1])
+            # Skip a pole partly hidden behind a nearer one (its visible centre shifts).
+            hidden = any(
+                other.id != ident
+                and math.hypot(other.x - pose[0], other.y - pose[1]) < dist
+                and abs(wrap_angle(truth[other.id] - truth[ident])) < 4 * lm.radius / dist
+                for other in ROOM.landmarks
+            )
+            if not hidden:
+                assert abs(wrap_angle(d.bearing - truth[ident])) < math.radians(1.0)
+                checked += 1
+    assert checked >= 70
