@@ -83,7 +83,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mssr.errors import ConfigurationError, MssrError
-from mssr.fusion.ekf import DiffDriveEKF
+from mssr.fusion import DiffDriveEKF
 from mssr.kinematics import integrate_velocity, wrap_angle, wrap_angles
 
 FloatArray = NDArray[np.float64]

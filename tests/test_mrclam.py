@@ -15,7 +15,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from mssr.fusion.ekf import DiffDriveEKF
+from mssr.fusion import DiffDriveEKF
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "mrclam.py"
