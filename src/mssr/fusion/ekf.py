@@ -59,6 +59,9 @@ _ERRORS = {
 def _new_result(accepted: bool, nis: float, innovation: FloatArray) -> UpdateResult:
     """Build an UpdateResult without the frozen dataclass __init__ (a hot path)."""
     r = _object_new(UpdateResult)
+    if not _FAST:  # pure-Python kernels return numpy scalars
+        accepted = bool(accepted)
+        nis = float(nis)
     _set_accepted(r, accepted)
     _set_nis(r, nis)
     _set_innovation(r, innovation)

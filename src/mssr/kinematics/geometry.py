@@ -80,7 +80,8 @@ def wrap_angles(a: ArrayLike) -> FloatArray:
     Non-finite elements become NaN.
     """
     arr = np.asarray(a, dtype=np.float64)
-    w = np.mod(arr + _PI, _TWO_PI)
+    with np.errstate(invalid="ignore"):  # inf -> NaN, as documented
+        w = np.mod(arr + _PI, _TWO_PI)
     # np.mod is in [0, 2 pi); 0 must map to +pi, not -pi.
     w = np.where(w <= 0.0, w + _TWO_PI, w) - _PI
     w = np.where(w <= -_PI, _PI, w)
