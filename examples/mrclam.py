@@ -42,14 +42,14 @@ The noise model (from the physics, not fitted to any dataset)
   var(ds) = 0.05^2 m * |ds|  (5 cm, 1 sigma, after 1 m),
   var(dtheta) = 0.1^2 rad * |dtheta| + 0.05^2 rad^2/m * |ds|  (0.1 rad after turning 1 rad,
   0.05 rad after driving 1 m straight). A parked robot (zero command) does not move.
-- Range: estimated from the apparent size of a barcode of known dimensions, so its error is
-  proportional to the range: sigma_r = 0.10 * range.
-- Bearing: from the barcode's image column on a 960-pixel-wide camera with a ~70 deg field of
-  view (about 1.3 mrad per pixel); a few pixels of detection error plus the camera's mounting
-  alignment give about 0.01 rad: sigma_b = 0.02 rad.
-  Both camera figures are twice the single-frame estimate (5 %, 0.01 rad) because the camera
-  sees the same barcode in several consecutive frames with errors that do not average out
-  (same pixels, same calibration) while the filter treats every row as independent.
+- Camera, one frame: the range is estimated from the apparent size of a barcode of known
+  dimensions, so its error is proportional to the range, about 5 %; the bearing comes from
+  the barcode's image column on a 960-pixel-wide camera with a ~70 deg field of view (about
+  1.3 mrad per pixel), and a few pixels of detection error plus the camera's mounting
+  alignment give about 0.01 rad.
+- Camera, as used: the camera sees the same barcode in several consecutive frames whose
+  errors do not average out (same pixels, same calibration), while the filter treats every
+  row as independent; so both figures are doubled: sigma_r = 0.10 * range, sigma_b = 0.02 rad.
 - Gate: updates whose normalised innovation squared exceeds the 99 % chi-square quantile
   (2 degrees of freedom, 9.21) are rejected.
 
@@ -105,7 +105,7 @@ class NoiseModel:
         heading_var_per_m: heading variance added per metre driven, rad^2/m.
         range_std_fraction: range standard deviation as a fraction of the range.
         bearing_std: bearing standard deviation, rad.
-        gate_probability: chi-square gate of the landmark update.
+        gate_probability: chi-square gate of the landmark update (None: no gate).
     """
 
     dist_var_per_m: float = 0.05**2
@@ -113,7 +113,7 @@ class NoiseModel:
     heading_var_per_m: float = 0.05**2
     range_std_fraction: float = 0.10
     bearing_std: float = 0.02
-    gate_probability: float = 0.99
+    gate_probability: float | None = 0.99
 
     def step(self, v: float, omega: float, dt: float, L: float) -> tuple[float, float, FloatArray]:
         """Wheel increments dR, dL (m) and their 2x2 covariance (m^2) for a twist held dt s."""
@@ -209,12 +209,14 @@ def _table(path: Path, columns: int, *, by_time: bool = True) -> FloatArray:
     column (time) when ``by_time``, keeping the file's order among equal times."""
     if not path.is_file():
         raise ConfigurationError(f"missing dataset file {str(path)!r}")
+    with path.open() as f:
+        lines = [line for line in f if line.strip() and not line.lstrip().startswith("#")]
+    if not lines:
+        return np.empty((0, columns))
     try:
-        data = np.loadtxt(path, comments="#", dtype=np.float64, ndmin=2)
+        data = np.loadtxt(lines, dtype=np.float64, ndmin=2)
     except ValueError as exc:
         raise ConfigurationError(f"cannot read {str(path)!r}: {exc}") from None
-    if data.size == 0:
-        return np.empty((0, columns))
     if data.shape[1] < columns:
         raise ConfigurationError(
             f"{str(path)!r} has {data.shape[1]} columns per row, expected {columns}"
@@ -439,7 +441,9 @@ def format_table(dataset: str, results: list[ReplayResult]) -> str:
         "            (s)  pos (m)  head (rad)  pos (m)  head (rad)  landmark rows     (s)",
     ]
     for r in results:
-        accepted = f"{r.accepted}/{r.landmark_measurements} ({100 * r.accepted_fraction:.1f} %)"
+        accepted = f"{r.accepted}/{r.landmark_measurements}"
+        if r.landmark_measurements:
+            accepted += f" ({100 * r.accepted_fraction:.1f} %)"
         lines.append(
             f"{r.robot:5d}  {r.duration_s:8.1f}  {r.dead_reckoning[0]:7.3f}  "
             f"{r.dead_reckoning[1]:10.3f}  {r.ekf[0]:7.3f}  {r.ekf[1]:10.3f}  "

@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+import warnings
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -304,6 +305,19 @@ def test_missing_robot_file_is_named(
 def test_bad_duration_is_rejected(mrclam: ModuleType, capsys: pytest.CaptureFixture[str]) -> None:
     assert mrclam.main([str(FIXTURE), "--robot", "3", "--duration", "-1"]) == 2
     assert "-1" in capsys.readouterr().err
+
+
+def test_a_log_without_measurements_replays(
+    mrclam: ModuleType, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _synthetic_dataset(tmp_path, [])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert mrclam.main([str(tmp_path), "--robot", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["accepted_fraction"] is None
+    assert out["measurements"]["landmark"] == 0
+    assert out["ekf"] == pytest.approx(out["dead_reckoning"], abs=1e-12)
 
 
 def test_malformed_file_names_the_file(mrclam: ModuleType, tmp_path: Path) -> None:
