@@ -162,6 +162,8 @@ class Lms2xx(SensorBase[LaserScan]):
         self._on_close(self._shutdown)
 
         self._connect([POWER_ON_BAUDRATE] + [r for r in rates if r != POWER_ON_BAUDRATE])
+        if baudrate != self._baudrate:
+            self.set_baudrate(baudrate)
         cfg = self.read_config()
         self._measuring_mode = cfg.measuring_mode
         self._units = Unit(cfg.units) if cfg.units in (0, 1) else Unit.CM
@@ -169,8 +171,6 @@ class Lms2xx(SensorBase[LaserScan]):
             st = self.status()
             if st.angle_deg in (100, 180) and st.resolution_cdeg in (25, 50, 100):
                 self._variant = (st.angle_deg, st.resolution_cdeg / 100.0)
-        if baudrate != self._baudrate:
-            self.set_baudrate(baudrate)
         if variant is not None:
             self.set_variant(*variant)
         if unit is not None or measuring_mode is not None:
