@@ -19,7 +19,7 @@ Beside them, the wire-time limit of a real 115200 Bd line: the bits of the six f
 the 1.75 ms silence before each frame (pure bit time without the silences is shown too).
 Ratios compare each figure with the bare pymodbus baseline of the same run.
 
-Run: ``python benchmarks/bench_board.py [--json] [--polls N]``.
+Run: ``python benchmarks/bench_board.py [--json] [--quick] [--polls N]`` or ``mssr bench board``.
 """
 
 from __future__ import annotations
@@ -129,8 +129,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     ap.add_argument("--polls", type=int, default=100, help="polls per timed run")
+    ap.add_argument("--quick", action="store_true", help="20 polls per timed run")
     args = ap.parse_args(argv)
-    rates = measure(args.polls)
+    rates = measure(20 if args.quick else args.polls)
     base = rates["pymodbus bare"]
     limit = 1.0 / wire_limit(True)
     bits_only = 1.0 / wire_limit(False)

@@ -449,3 +449,26 @@ def test_cli_port_text(rig: Rig, capsys: pytest.CaptureFixture[str]) -> None:
     assert "device 1: motor controller, map 1.0" in out
     assert "sonar_rear_left" in out
     assert "compass: bearing 90.0 deg" in out
+
+
+def test_benchmark_runs_and_reports_json(capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "benchmarks" / "bench_board.py"
+    spec = importlib.util.spec_from_file_location("bench_board", path)
+    assert spec is not None
+    assert spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main(["--json", "--quick"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["area"] == "board"
+    assert rep["transactions_per_poll"] == 3
+    assert rep["bytes_per_poll"] == 87
+    cases = {row["case"]: row for row in rep["rows"]}
+    assert cases["pymodbus bare"]["vs_bare_pymodbus"] == 1.0
+    assert cases["wire limit 115200 Bd (bits + t3.5 gaps)"]["ms_per_poll"] == pytest.approx(
+        18.05, abs=0.01
+    )
+    assert all(row["polls_per_s"] > 0 for row in rep["rows"])
