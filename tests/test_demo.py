@@ -23,6 +23,8 @@ def _parse(*argv: str) -> argparse.Namespace:
 
 def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
     args = _parse(*argv)
+    if "--source" not in argv and argv[0] == "demo":
+        args.source = "inprocess"  # fast; the device stack has its own test below
     assert args.func(args) == 0
     return capsys.readouterr().out
 
@@ -45,7 +47,7 @@ def test_demo_json_and_bit_identical_replay(
 
 
 def test_demo_table_progress_and_seed(capsys: pytest.CaptureFixture[str]) -> None:
-    args = _parse("demo", "--laps", "1", "--seed", "2")
+    args = _parse("demo", "--laps", "1", "--seed", "2", "--source", "inprocess")
     assert args.func(args) == 0
     captured = capsys.readouterr()
     assert "position RMSE [m]" in captured.out
@@ -82,7 +84,7 @@ def test_replay_rejects_a_non_recording(tmp_path: Path) -> None:
 def matplotlib_warm(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Draw once before the leak check: matplotlib keeps its font files open (a cache)."""
     pytest.importorskip("matplotlib")
-    args = _parse("demo", "--laps", "1", "--quiet", "--plot-dir",
+    args = _parse("demo", "--laps", "1", "--quiet", "--source", "inprocess", "--plot-dir",
                   str(tmp_path_factory.mktemp("warm")))
     args.func(args)
 
@@ -99,3 +101,20 @@ def test_demo_and_replay_write_figures(capsys: pytest.CaptureFixture[str], tmp_p
     assert "wrote" in out
     for name in names:
         assert (tmp_path / "again" / name).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_demo_through_the_device_stack(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    f = tmp_path / "short.csv"
+    f.write_text("x,y\n2.0,1.5\n3.5,1.5\n4.5,2.2\n")
+    rec = tmp_path / "dev.npz"
+    args = _parse("demo", "--path", str(f), "--json", "--record", str(rec))
+    assert args.source == "devices"  # the default
+    assert args.func(args) == 0
+    captured = capsys.readouterr()
+    live = json.loads(captured.out)
+    assert live["source"] == "devices"
+    assert "source devices" in captured.err  # the progress header
+    assert live["ekf"]["heading_rmse_rad"] < live["odometry"]["heading_rmse_rad"]
+    assert _run(capsys, "replay", str(rec), "--json") == captured.out

@@ -19,7 +19,6 @@ from mssr.sim.experiment import (
     MeasurementSource,
     Metrics,
     Recording,
-    compass_bearing_tenths,
     fuse,
     laser_map_points,
     replay,
@@ -135,15 +134,6 @@ def test_config_validation_names_the_bad_value() -> None:
         ExperimentConfig.from_dict({"bogus": 1})
     c = ExperimentConfig(seed=7, radius_scale=(1.0, 0.98))
     assert ExperimentConfig.from_dict(c.to_dict()) == c
-
-
-def test_compass_bearing_is_clockwise_from_north() -> None:
-    assert compass_bearing_tenths(0.0) == 900  # facing east
-    assert compass_bearing_tenths(math.pi / 2) == 0  # north
-    assert compass_bearing_tenths(math.pi) == 2700  # west
-    assert compass_bearing_tenths(-math.pi / 2) == 1800  # south
-    assert compass_bearing_tenths(math.pi / 2 + math.radians(0.04)) == 0  # rounds to 0.1 deg
-    assert compass_bearing_tenths(math.pi / 2 + math.radians(0.06)) == 3599
 
 
 def test_inprocess_source_quantises_like_the_sensors() -> None:

@@ -2,8 +2,14 @@
 
 The robot follows a rounded rectangle (or the curve of ``--path FILE.csv``) at the paper's
 speeds; the results table compares odometry alone with the EKF fusing the compass (adaptive
-r33). ``--plot-dir`` writes the paper's figures, ``--record`` the measurements for
-``mssr replay``, ``--json`` prints one JSON object with keys ``odometry`` and ``ekf``.
+r33). ``--plot-dir`` writes the paper's figures and the laser map, ``--record`` the
+measurements for ``mssr replay``, ``--json`` prints one JSON object with keys ``odometry``
+and ``ekf``.
+
+``--source devices`` (the default) starts the simulated MSSR boards, LMS 221 and GPS on
+virtual serial pairs and reads everything through the real drivers
+(:class:`mssr.sim.devices.DeviceSource`); ``--source inprocess`` simulates the sensors
+directly (:class:`mssr.sim.experiment.InProcessSource`).
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from mssr.sim.experiment import (
 )
 from mssr.sim.paths import Path
 
-SOURCES = ("inprocess",)
+SOURCES = ("devices", "inprocess")
 
 
 def register(sub: Any) -> None:
@@ -41,7 +47,11 @@ def register(sub: Any) -> None:
     p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")
     p.add_argument("--record", metavar="FILE", help="save the measurements (.npz) for replay")
     p.add_argument(
-        "--source", choices=SOURCES, default=SOURCES[0], help="where measurements come from"
+        "--source",
+        choices=SOURCES,
+        default=SOURCES[0],
+        help="devices: real drivers talking to device simulators on virtual serial pairs "
+        "(default); inprocess: sensors simulated directly",
     )
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -74,7 +84,12 @@ def run(args: argparse.Namespace) -> int:
     progress = None if args.quiet else _Progress(guess)
     if progress is not None:
         print(f"mssr demo: {path.name}, {laps} lap(s), source {args.source}", file=sys.stderr)
-    result = run_experiment(config, path=path, progress=progress)
+    factory = None
+    if args.source == "devices":
+        from mssr.sim.devices import device_source_factory
+
+        factory = device_source_factory()
+    result = run_experiment(config, path=path, source_factory=factory, progress=progress)
     if args.record:
         result.recording.save(args.record)
     figures = write_figures(result, args.plot_dir) if args.plot_dir else []

@@ -30,15 +30,16 @@ import os
 import time
 import zipfile
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
 
+from mssr.drivers.board.regmap import bearing_to_yaw, yaw_to_bearing
 from mssr.errors import ConfigurationError
 from mssr.fusion import AdaptiveR33, DiffDriveEKF
-from mssr.kinematics import DiffDriveGeometry, integrate_odometry, wrap_angle, wrap_angles
+from mssr.kinematics import DiffDriveGeometry, integrate_odometry, wrap_angles
 from mssr.sim.paths import Path, PathFollower
 from mssr.sim.robot import SimClock, SimulatedRobot
 from mssr.sim.world import World
@@ -55,7 +56,6 @@ __all__ = [
     "Metrics",
     "Reading",
     "Recording",
-    "compass_bearing_tenths",
     "fuse",
     "laser_map_points",
     "replay",
@@ -93,6 +93,9 @@ class ExperimentConfig:
             ``"odometry"`` (the paper: the encoders' dead-reckoned heading) or
             ``"prediction"`` (the EKF's predicted heading, an innovation-based variant).
         p0_std: initial state standard deviations (x, y, theta), m, m, rad.
+        gps_variance: variance of each GPS coordinate for the EKF's position update, m^2;
+            None records GPS fixes without fusing them (the default: indoors, and GPS errors
+            are correlated over tens of seconds, which a white-noise update misjudges).
         room: (width, height) of the rectangular room, m.
         laser_every: steps between laser scans (0: no laser).
         laser_beams: beams per scan over 180 deg.
@@ -117,6 +120,7 @@ class ExperimentConfig:
     r33_window: int = 10
     r33_reference: str = "odometry"
     p0_std: tuple[float, float, float] = (0.001, 0.001, math.radians(0.1))
+    gps_variance: float | None = None
     room: tuple[float, float] = (8.0, 6.0)
     laser_every: int = 5
     laser_beams: int = 181
@@ -149,6 +153,10 @@ class ExperimentConfig:
             raise ConfigurationError(f"speed_noise must be below 1, got {self.speed_noise!r}")
         if not isinstance(self.laser_every, int) or self.laser_every < 0:
             raise ConfigurationError(f"laser_every must be >= 0, got {self.laser_every!r}")
+        if self.gps_variance is not None and not (
+            self.gps_variance > 0 and math.isfinite(self.gps_variance)
+        ):
+            raise ConfigurationError(f"gps_variance must be positive, got {self.gps_variance!r}")
         if self.max_time is not None and not self.max_time > 0:
             raise ConfigurationError(f"max_time must be positive, got {self.max_time!r}")
 
@@ -182,16 +190,6 @@ class ExperimentConfig:
         return cls(**kw)
 
 
-def compass_bearing_tenths(yaw: float) -> int:
-    """The CMPS03 reading for a REP-103 yaw: bearing clockwise from north, 0..3599 tenths of deg."""
-    bearing = math.degrees(0.5 * math.pi - yaw) % 360.0
-    return round(bearing * 10.0) % 3600
-
-
-def _yaw_from_tenths(tenths: int) -> float:
-    return wrap_angle(0.5 * math.pi - math.radians(tenths / 10.0))
-
-
 @dataclass(frozen=True)
 class Reading:
     """What the sensors report at the end of one step.
@@ -202,6 +200,7 @@ class Reading:
         compass_yaw: heading from the compass, rad (REP-103), NaN when none was read.
         gps_xy: (east, north) position fix in the world frame, m, or None.
         laser: ranges of a 180 deg scan in the robot frame, m (+inf: no return), or None.
+        sonar: the sonar ranges of the latest sweep, m (+inf: no echo), or None.
         truth: the true (x, y, theta) at ``t`` (for the metrics only; the fusion never sees it).
     """
 
@@ -212,6 +211,7 @@ class Reading:
     truth: tuple[float, float, float]
     gps_xy: tuple[float, float] | None = None
     laser: FloatArray | None = None
+    sonar: tuple[float, ...] | None = None
 
 
 @runtime_checkable
@@ -221,12 +221,14 @@ class MeasurementSource(Protocol):
     ``reset()`` returns the readings at t = 0 (the encoder baseline); each ``step(v_right,
     v_left)`` commands the wheel speeds (m/s) for one period ``dt``, advances the world and
     returns the readings at its end. ``laser_angles`` are the beam angles of a scan in the
-    robot frame (rad) or None. ``close()`` releases every port and thread.
+    robot frame (rad) or None; ``encoder_bits`` the width of the encoder counters.
+    ``close()`` releases every port and thread.
     """
 
     name: str
     world: World
     laser_angles: FloatArray | None
+    encoder_bits: int
 
     def reset(self) -> Reading: ...
 
@@ -253,6 +255,7 @@ class InProcessSource:
     ) -> None:
         self.config = config
         self.world = world
+        self.encoder_bits = config.encoder_bits
         self._rng = np.random.default_rng([config.seed, 1])
         self.robot = SimulatedRobot(
             world,
@@ -277,7 +280,7 @@ class InProcessSource:
         s = self.robot.state
         c = self.config
         noisy = s.theta + float(self._rng.normal(0.0, c.compass_noise_std))
-        yaw = _yaw_from_tenths(compass_bearing_tenths(noisy))
+        yaw = bearing_to_yaw(yaw_to_bearing(noisy))  # 0.1 deg steps, as the CMPS03
         laser = None
         if self.laser_angles is not None and self._step % c.laser_every == 0:
             laser = self.world.raycast(s.x, s.y, s.theta + self.laser_angles, c.laser_max_range)
@@ -328,8 +331,8 @@ class Fusion:
     alone), predicts the EKF with them (Q from ``delta``), and, when a compass heading is
     present, updates the EKF heading with variance r33 from :class:`AdaptiveR33` fed with the
     compass and the encoder (odometry) headings, as in eq. (13) (or, with
-    ``r33_reference="prediction"``, the EKF's predicted heading). An optional GPS fix updates
-    the position with variance ``gps_variance`` (m^2).
+    ``r33_reference="prediction"``, the EKF's predicted heading). With ``gps_variance`` set
+    (m^2), a GPS fix updates the position; with None fixes are ignored.
 
     Args:
         pose0: initial pose (x, y, theta), m and rad, known to both estimators.
@@ -339,7 +342,7 @@ class Fusion:
         r33_floor: lower bound of r33, rad^2.
         r33_reference: ``"odometry"`` or ``"prediction"`` (see :class:`ExperimentConfig`).
         p0_std: initial standard deviations of (x, y, theta).
-        gps_variance: variance of each GPS coordinate, m^2.
+        gps_variance: variance of each GPS coordinate, m^2 (None: do not fuse GPS).
     """
 
     def __init__(
@@ -352,7 +355,7 @@ class Fusion:
         r33_floor: float,
         r33_reference: str = "odometry",
         p0_std: tuple[float, float, float] = (0.001, 0.001, 0.001),
-        gps_variance: float = 4.0,
+        gps_variance: float | None = None,
     ) -> None:
         if r33_reference not in ("odometry", "prediction"):
             raise ConfigurationError(
@@ -364,7 +367,7 @@ class Fusion:
         p0 = np.diag(np.square(np.asarray(p0_std, dtype=np.float64)))
         self.ekf = DiffDriveEKF(wheelbase=wheelbase, delta=delta, x0=self._odo.copy(), P0=p0)
         self.r33 = AdaptiveR33(r33_window, r33_floor)
-        self.gps_r = np.eye(2) * float(gps_variance)
+        self.gps_r = None if gps_variance is None else np.eye(2) * float(gps_variance)
         self._dr = np.zeros(1)
         self._dl = np.zeros(1)
 
@@ -386,7 +389,7 @@ class Fusion:
             ref = float(self.ekf.x[2]) if self._use_prediction else float(self._odo[2])
             r33 = self.r33.update(compass_yaw, ref)
             accepted = bool(self.ekf.update_heading(compass_yaw, r33).accepted)
-        if gps_xy is not None:
+        if gps_xy is not None and self.gps_r is not None:
             self.ekf.update_position(np.asarray(gps_xy, dtype=np.float64), self.gps_r)
         x = self.ekf.x
         o = self._odo
@@ -415,6 +418,7 @@ class Recording:
         laser_steps: (K,) rows at which a laser scan was taken.
         laser_ranges: (K, B) ranges, m.
         laser_angles: (B,) beam angles in the robot frame, rad.
+        sonar: (N+1, S) sonar ranges, m (S = 0 when the source has no sonars).
         meta: free-form JSON-able information (source, path name, ...).
     """
 
@@ -429,6 +433,7 @@ class Recording:
     laser_steps: IntArray
     laser_ranges: FloatArray
     laser_angles: FloatArray
+    sonar: FloatArray
     meta: dict[str, Any] = field(default_factory=dict)
 
     _ARRAYS = (
@@ -441,6 +446,7 @@ class Recording:
         "laser_steps",
         "laser_ranges",
         "laser_angles",
+        "sonar",
     )
 
     def __len__(self) -> int:
@@ -508,6 +514,7 @@ def fuse(rec: Recording, *, progress: Callable[[int, FusionStep], None] | None =
         r33_floor=c.r33_floor,
         r33_reference=c.r33_reference,
         p0_std=c.p0_std,
+        gps_variance=c.gps_variance,
     )
     n = len(rec)
     odo = np.empty((n, 3))
@@ -684,10 +691,14 @@ def run_experiment(
         r33_floor=cfg.r33_floor,
         r33_reference=cfg.r33_reference,
         p0_std=cfg.p0_std,
+        gps_variance=cfg.gps_variance,
     )
     t0 = time.perf_counter()
     source = factory(cfg, pose0, world)
     try:
+        bits = int(source.encoder_bits)
+        if bits != cfg.encoder_bits:  # the recording states the counters it really holds
+            cfg = replace(cfg, encoder_bits=bits)
         first = source.reset()
         readings = [first]
         steps: list[FusionStep] = []
@@ -699,7 +710,7 @@ def run_experiment(
                 break
             r = source.step(v_right, v_left)
             d_right, d_left = geo.increments(
-                prev.ticks_left, prev.ticks_right, r.ticks_left, r.ticks_right, cfg.encoder_bits
+                prev.ticks_left, prev.ticks_right, r.ticks_left, r.ticks_right, bits
             )
             st = fusion.step(d_right, d_left, r.compass_yaw, r.gps_xy)
             readings.append(r)
@@ -752,6 +763,9 @@ def _recording(
         laser_angles=(
             np.zeros(0) if laser_angles is None else np.asarray(laser_angles, dtype=np.float64)
         ),
+        sonar=np.array(
+            [r.sonar if r.sonar is not None else () for r in readings], dtype=np.float64
+        ).reshape(len(readings), -1),
         meta=meta,
     )
 
