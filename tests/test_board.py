@@ -250,7 +250,10 @@ def test_encoder_counters_wrap_at_32_bits() -> None:
                 r.run(1.0, drive)
                 t1 = enc.read()
                 assert t1.right < 1000  # wrapped past 2**32 - 1
-                d_right, d_left = GEOM.increments(t0.left, t0.right, t1.left, t1.right, bits=32)
+                d_right, d_left = enc.increments(t0, t1)
+                assert (d_right, d_left) == GEOM.increments(
+                    t0.left, t0.right, t1.left, t1.right, bits=32
+                )
                 assert d_right == pytest.approx(0.18, rel=0.1)
                 assert d_left > 0
                 phi = r.robot.state.phi_right

@@ -116,6 +116,8 @@ def test_wire_format_of_every_function_code(pair: VirtualSerialPair) -> None:
         dev.close()
     assert dev.received == [req for req, _ in script]
     assert master.stats.transactions == 7
+    assert master.stats.bytes_sent == sum(len(req) for req, _ in script)
+    assert master.stats.bytes_received == sum(len(rep) for _, rep in script)
     assert master.stats.retries == master.stats.timeouts == master.stats.crc_errors == 0
 
 
@@ -146,6 +148,16 @@ def test_reply_from_another_device_is_not_taken(pair: VirtualSerialPair) -> None
         dev.close()
 
 
+def test_reply_with_another_function_code_is_a_frame_error(pair: VirtualSerialPair) -> None:
+    dev, master = run_script(pair, [(rtu("05 03 00 00 00 01"), rtu("05 04 02 12 34"))])
+    try:
+        with pytest.raises(FrameError, match="function 0x04 to a request of function 0x03"):
+            master.read_holding_registers(5, 0, 1)
+    finally:
+        master.close()
+        dev.close()
+
+
 def test_wrong_register_count_is_a_frame_error(pair: VirtualSerialPair) -> None:
     dev, master = run_script(pair, [(rtu("05 03 00 00 00 02"), rtu("05 03 02 12 34"))])
     try:
@@ -154,6 +166,39 @@ def test_wrong_register_count_is_a_frame_error(pair: VirtualSerialPair) -> None:
     finally:
         master.close()
         dev.close()
+
+
+def test_master_on_a_socket_url() -> None:
+    """Any pyserial URL works: here socket://, against a scripted device behind TCP."""
+    import socket
+
+    request = rtu("02 04 00 03 00 06")
+    reply = rtu("02 04 0C 00 01 00 02 00 03 00 04 00 05 00 06")
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        port = server.getsockname()[1]
+        received: list[bytes] = []
+
+        def serve() -> None:
+            conn, _ = server.accept()
+            with conn:
+                buf = b""
+                while len(buf) < len(request):
+                    chunk = conn.recv(64)
+                    if not chunk:
+                        return
+                    buf += chunk
+                received.append(buf)
+                conn.sendall(reply)
+                conn.recv(64)  # wait for the client to hang up
+
+        thread = threading.Thread(target=serve, name="tcp-device")
+        thread.start()
+        try:
+            with ModbusRtuMaster(f"socket://127.0.0.1:{port}", timeout=1.0, retries=0) as m:
+                assert m.read_input_registers(2, 3, 6) == [1, 2, 3, 4, 5, 6]
+        finally:
+            thread.join(5.0)
+    assert received == [request]
 
 
 # -- against the simulated board ---------------------------------------------------------

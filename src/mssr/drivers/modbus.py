@@ -41,7 +41,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Self, cast
+from typing import Any, Self, cast
 
 import serial
 from pymodbus.client import ModbusSerialClient
@@ -135,6 +135,24 @@ class MasterStats:
     failures: int = 0
     bytes_sent: int = 0
     bytes_received: int = 0
+
+
+class _CountingSerialClient(ModbusSerialClient):
+    """pymodbus's sync serial client, counting the bytes it moves into ``stats``."""
+
+    def __init__(self, stats: MasterStats, port: str, **kwargs: Any) -> None:
+        super().__init__(port, **kwargs)
+        self._stats = stats
+
+    def send(self, request: bytes, addr: tuple[Any, ...] | None = None) -> int:
+        n = super().send(request, addr)
+        self._stats.bytes_sent += n
+        return n
+
+    def recv(self, size: int | None) -> bytes:
+        data: bytes = super().recv(size)
+        self._stats.bytes_received += len(data)
+        return data
 
 
 class _BadCrcError(Exception):
@@ -264,13 +282,13 @@ class ModbusRtuMaster:
         self.stats = MasterStats()
         self._lock = threading.RLock()
         self._closed = False
-        self._rx_in_attempt = 0
         self._idle_since = 0.0
         #: one character time on the line (start + data + parity + stop bits), s
         self.char_time = (1 + bytesize + (parity != "N") + stopbits) / baudrate
         #: minimum silence between frames, s: 3.5 characters, fixed 1.75 ms above 19200 Bd
         self.frame_gap = 3.5 * self.char_time if baudrate <= 19200 else 0.00175
-        self._client = ModbusSerialClient(
+        self._client = _CountingSerialClient(
+            self.stats,
             port,
             framer=FramerType.RTU,
             baudrate=baudrate,
@@ -279,7 +297,6 @@ class ModbusRtuMaster:
             stopbits=stopbits,
             timeout=self.timeout,
             retries=0,
-            trace_packet=self._trace_packet,
         )
         self._framer = _ObservedFramerRTU(DecodePDU(False))
         self._client.framer = self._framer
@@ -301,15 +318,6 @@ class ModbusRtuMaster:
         self._client.socket = cast(serial.Serial, link)
 
     # -- plumbing ------------------------------------------------------------------------
-    def _trace_packet(self, sending: bool, data: bytes) -> bytes:
-        if sending:
-            self.stats.bytes_sent += len(data)
-        else:
-            # pymodbus passes the whole buffer received so far in this attempt.
-            self.stats.bytes_received += max(0, len(data) - self._rx_in_attempt)
-            self._rx_in_attempt = len(data)
-        return data
-
     @property
     def closed(self) -> bool:
         """True once :meth:`close` has been called."""
@@ -343,7 +351,6 @@ class ModbusRtuMaster:
             for attempt in range(self.retries + 1):
                 if attempt:
                     self.stats.retries += 1
-                self._rx_in_attempt = 0
                 self._framer.pending = 0
                 # The line must be silent for t3.5 between frames (MODBUS over serial line
                 # v1.02, 2.5.1.1): wait out what is left of it since the last frame.
@@ -387,6 +394,12 @@ class ModbusRtuMaster:
                     self.stats.exceptions += 1
                     code = int(getattr(response, "exception_code", 0))
                     raise ModbusExceptionError(device_id, function_code, code)
+                if response.function_code != function_code:
+                    self.stats.failures += 1
+                    raise FrameError(
+                        f"device {device_id} answered function 0x{response.function_code:02X} "
+                        f"to a request of function 0x{function_code:02X}"
+                    )
                 return response
             self.stats.failures += 1
             attempts = self.retries + 1

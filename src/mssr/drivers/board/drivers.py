@@ -116,6 +116,7 @@ class WheelEncoders(SensorBase[WheelTicks]):
     Args:
         master: the line.
         right_id, left_id: motor controller device ids.
+        geometry: converts counts to metres in :meth:`increments`.
         frame_id: frame of the readings.
     """
 
@@ -125,10 +126,12 @@ class WheelEncoders(SensorBase[WheelTicks]):
         *,
         right_id: int = rm.DEFAULT_RIGHT_ID,
         left_id: int = rm.DEFAULT_LEFT_ID,
+        geometry: DiffDriveGeometry | None = None,
         frame_id: str = "base_link",
     ) -> None:
         super().__init__(frame_id=frame_id, default_timeout=max(1.0, master.timeout * 4))
         self.master = master
+        self.geometry = geometry if geometry is not None else DiffDriveGeometry()
         self.right_id = _check_id(right_id, "right_id")
         self.left_id = _check_id(left_id, "left_id")
         self.last_right: rm.MotorSample | None = None
@@ -144,6 +147,16 @@ class WheelEncoders(SensorBase[WheelTicks]):
         self.last_right, self.last_left = right, left
         header = Header(stamp_ns, self.frame_id)
         return WheelTicks(header, left=left.count, right=right.count, bits=32)
+
+    def increments(self, prev: WheelTicks, curr: WheelTicks) -> tuple[float, float]:
+        """Wheel travel ``(d_right, d_left)`` in m between two readings, wrap-aware.
+
+        Uses :meth:`mssr.kinematics.DiffDriveGeometry.increments` (signed difference modulo
+        2**bits, so a counter passing 2**32 - 1 -> 0 reads as a small step).
+        """
+        if prev.bits != curr.bits:
+            raise ConfigurationError(f"readings of {prev.bits} and {curr.bits} bits do not mix")
+        return self.geometry.increments(prev.left, prev.right, curr.left, curr.right, curr.bits)
 
     def _read(self, timeout: float) -> WheelTicks:
         t0 = now_ns()
@@ -656,7 +669,9 @@ class MssrBoard:
                 left_id: check_identity(self.master, left_id, rm.FIRMWARE_ID_MOTOR),
                 sensor_id: check_identity(self.master, sensor_id, rm.FIRMWARE_ID_SENSOR),
             }
-            self.encoders = WheelEncoders(self.master, right_id=right_id, left_id=left_id)
+            self.encoders = WheelEncoders(
+                self.master, right_id=right_id, left_id=left_id, geometry=geometry
+            )
             self.sonars = Srf05Array(self.master, sensor_id=sensor_id)
             self.compass = BoardCompass(self.master, sensor_id=sensor_id, declination=declination)
             self.drive = DifferentialDrive(
