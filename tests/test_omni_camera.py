@@ -174,6 +174,7 @@ def test_close_releases_and_is_idempotent(video: tuple[Path, list[dict[int, floa
         ({"width": 0}, "width"),
         ({"fps": -3.0}, "fps"),
         ({"default_timeout": 0.0}, "default_timeout"),
+        ({"open_timeout": 0.0}, "open_timeout"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, object], word: str) -> None:

@@ -24,7 +24,7 @@ import numpy as np
 
 from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
 from mssr.messages import Header, Image
-from mssr.sensor import SensorBase
+from mssr.sensor import SensorBase, check_timeout
 
 __all__ = ["OmniCamera", "StreamEndedError", "video_backends"]
 
@@ -116,12 +116,16 @@ class OmniCamera(SensorBase[Image]):
                 raise ConfigurationError(f"{name} must be a positive integer, got {size!r}")
         if fps is not None and not fps > 0:
             raise ConfigurationError(f"fps must be > 0, got {fps!r}")
+        ot = check_timeout(open_timeout, "open_timeout")
+        if ot is None or ot <= 0.0:
+            raise ConfigurationError(f"open_timeout must be > 0 s, got {open_timeout!r}")
         self.source = source
         self.stamp = stamp
-        params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, int(open_timeout * 1000)]
+        self._thread: threading.Thread | None = None
+        params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, max(1, round(ot * 1000))]
         cap = cv2.VideoCapture(source, api_preference, params)
         self._cap = cap
-        self._on_close(cap.release)
+        self._on_close(self._release)
         if not cap.isOpened():
             raise DeviceError(
                 f"cannot open video source {source!r} (backends available here: "
@@ -174,7 +178,15 @@ class OmniCamera(SensorBase[Image]):
     def _shutdown(self) -> None:
         self._stop.set()
         self._requests.put(False)
-        self._thread.join(timeout=5.0)
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+
+    def _release(self) -> None:
+        # A worker stuck inside VideoCapture.read() (a hung device) still uses the capture:
+        # releasing it under that thread's feet is unsafe, so leave both to the process exit.
+        if self._thread is not None and self._thread.is_alive():
+            return
+        self._cap.release()
 
     # -- Sensor ----------------------------------------------------------------------
     def _read(self, timeout: float) -> Image:
