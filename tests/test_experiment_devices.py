@@ -32,6 +32,15 @@ def device_run() -> ExperimentResult:
     return run_experiment(CONFIG, path=L_PATH, source_factory=device_source_factory())
 
 
+def test_cmps03_on_the_register_file_bus() -> None:
+    with DeviceSource(CONFIG, (2.0, 1.5, math.pi / 2), World.rectangle(), laser=False,
+                      gps=False) as src:
+        assert src.cmps03 is not None
+        r = src.reset()
+        assert abs(r.compass_yaw - math.pi / 2) < math.radians(3.0)  # facing north
+        assert src.cmps03.revision == 14
+
+
 def test_every_device_is_read(device_run: ExperimentResult) -> None:
     rec = device_run.recording
     n = len(rec)
@@ -106,12 +115,17 @@ def test_gps_fusion_is_optional(device_run: ExperimentResult) -> None:
 
 def test_source_without_laser_and_gps_and_bad_options() -> None:
     world = World.rectangle()
-    with DeviceSource(CONFIG, (2.0, 1.5, 0.0), world, laser=False, gps=False) as src:
+    with DeviceSource(
+        CONFIG, (2.0, 1.5, 0.0), world, laser=False, gps=False, compass="board"
+    ) as src:
         assert isinstance(src, MeasurementSource)
+        assert src.cmps03 is None
         r0 = src.reset()
         r1 = src.step(0.3, 0.3)
         assert r1.laser is None
         assert r1.gps_xy is None
+        # The sensor board's relayed bearing: east is 90.0 deg, so yaw ~ 0.
+        assert abs(r1.compass_yaw) < math.radians(3.0)
         assert r1.ticks_right > r0.ticks_right
         assert src.stats["commands_sent"] == 1
         src.step(0.3, 0.3)  # the same command within the deadband: not re-sent ...
@@ -121,6 +135,8 @@ def test_source_without_laser_and_gps_and_bad_options() -> None:
         assert src.stats["commands_sent"] == 2
         src.step(0.25, 0.3)  # a real change goes out at once
         assert src.stats["commands_sent"] == 3
+    with pytest.raises(ConfigurationError, match="'magnetometer'"):
+        DeviceSource(CONFIG, (2.0, 1.5, 0.0), world, compass="magnetometer")
     with pytest.raises(ConfigurationError, match="command_deadband"):
         DeviceSource(CONFIG, (2.0, 1.5, 0.0), world, command_deadband=-1.0)
     with pytest.raises(ConfigurationError, match="refresh_steps"):

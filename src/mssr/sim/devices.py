@@ -13,7 +13,11 @@ whole MSSR sensor stack in simulation, each device on its own virtual serial pai
   180 deg / 1 deg scan on request every ``laser_every`` steps, read with
   :class:`~mssr.drivers.sick_lms.Lms2xx`;
 * the GPS (:class:`~mssr.sim.gps.SimulatedGps`, NMEA 0183 at 1 Hz), read with
-  :class:`~mssr.drivers.gps.GpsReceiver` and converted to the world (local ENU) frame.
+  :class:`~mssr.drivers.gps.GpsReceiver` and converted to the world (local ENU) frame;
+* the CMPS03 compass (:class:`~mssr.sim.cmps03.SimulatedCmps03`) on the register-file I2C
+  bus (:class:`~mssr.drivers.i2c.RegisterFileBus`), read with
+  :class:`~mssr.drivers.cmps03.Cmps03` (or, with ``compass="board"``, the bearing the
+  sensor board relays).
 
 Everything runs in simulated time: each :meth:`DeviceSource.step` writes the command,
 advances the board simulator (and so the robot) by ``dt``, then polls the devices, so a run
@@ -30,11 +34,14 @@ import numpy as np
 import numpy.typing as npt
 
 from mssr.drivers.board import MssrBoard
+from mssr.drivers.cmps03 import CMPS03_ADDRESS, Cmps03
 from mssr.drivers.gps import GpsReceiver
+from mssr.drivers.i2c import RegisterFileBus
 from mssr.drivers.sick_lms import Lms2xx
-from mssr.errors import ConfigurationError, MssrError
+from mssr.errors import ConfigurationError, MssrError, MssrTimeoutError
 from mssr.messages import NavSatStatus
 from mssr.sim.board import SimulatedBoard
+from mssr.sim.cmps03 import SimulatedCmps03
 from mssr.sim.experiment import ExperimentConfig, Reading
 from mssr.sim.gps import SimulatedGps
 from mssr.sim.lms import SimulatedLms
@@ -60,6 +67,8 @@ class DeviceSource:
         laser: start the LMS simulator and driver.
         gps: start the GPS simulator and driver.
         gps_noise_std: the simulated receiver's horizontal error, m (1 sigma).
+        compass: ``"cmps03"``: the CMPS03 driver on the I2C register-file bus;
+            ``"board"``: the bearing relayed by the sensor board over MODBUS.
         command_deadband: a wheel speed command within this of the last one sent is not
             re-sent, m/s (spares the RS-485 line: each command is two transactions) ...
         refresh_steps: ... except at least every this many steps, to feed the boards'
@@ -84,6 +93,7 @@ class DeviceSource:
         laser: bool = True,
         gps: bool = True,
         gps_noise_std: float = 1.5,
+        compass: str = "cmps03",
         command_deadband: float = 0.002,
         refresh_steps: int = 3,
         encoder_start: tuple[int, int] = (0, 0),
@@ -94,6 +104,9 @@ class DeviceSource:
             )
         if type(refresh_steps) is not int or refresh_steps < 1:
             raise ConfigurationError(f"refresh_steps must be an int >= 1, got {refresh_steps!r}")
+        if compass not in ("cmps03", "board"):
+            raise ConfigurationError(f"compass must be 'cmps03' or 'board', got {compass!r}")
+        self.compass = compass
         self.command_deadband = float(command_deadband)
         self.refresh_steps = refresh_steps
         self._sent: tuple[float, float] | None = None
@@ -115,6 +128,7 @@ class DeviceSource:
         self.lms: Lms2xx | None = None
         self.gps: GpsReceiver | None = None
         self.gps_sim: SimulatedGps | None = None
+        self.cmps03: Cmps03 | None = None
         self.stats: dict[str, int] = {
             "laser_scans": 0,
             "gps_fixes": 0,
@@ -163,6 +177,12 @@ class DeviceSource:
             self.laser_angles = np.asarray(
                 scan.angle_min + scan.angle_increment * np.arange(n), dtype=np.float64
             )
+        if self.compass == "cmps03":
+            module = SimulatedCmps03(
+                self.robot, noise_std_deg=math.degrees(c.compass_noise_std), seed=c.seed + 3
+            )
+            bus = enter(RegisterFileBus({CMPS03_ADDRESS: module}))
+            self.cmps03 = enter(Cmps03(bus, variance=c.compass_sigma**2))
         if gps:
             gpair = enter(virtual_serial_pair())
             self.gps_sim = enter(
@@ -181,11 +201,17 @@ class DeviceSource:
     def _read(self) -> Reading:
         c = self.config
         p = self.board.poll()
-        if p.heading is None:
+        heading = p.heading
+        if self.cmps03 is not None:
+            try:
+                heading = self.cmps03.read()
+            except MssrTimeoutError:
+                heading = None
+        if heading is None:
             self.stats["compass_missing"] += 1
             yaw = math.nan
         else:
-            yaw = float(p.heading.yaw)
+            yaw = float(heading.yaw)
         laser = None
         if self.lms is not None and self._step % c.laser_every == 0:
             scan = self.lms.request_scan()

@@ -793,7 +793,7 @@ def laser_map_points(rec: Recording, poses: FloatArray) -> FloatArray:
 def write_figures(result: ExperimentResult, directory: str | os.PathLike[str]) -> list[str]:
     """Write the paper's figures as PNG files into ``directory``; returns their paths.
 
-    ``paths.png`` (Fig. 8/11: true path, odometry, EKF), ``deviation.png`` (Fig. 9/10:
+    ``paths.png`` (Fig. 8/11: true path, odometry, EKF, GPS fixes if any), ``deviation.png`` (Fig. 9/10:
     deviation in x, y and theta over time), ``r33.png`` (the adaptive compass variance) and,
     when the run has laser scans, ``laser_map.png`` (scans placed with the EKF poses, and with
     odometry for comparison). Needs matplotlib (ConfigurationError when it is missing).
@@ -828,6 +828,11 @@ def write_figures(result: ExperimentResult, directory: str | os.PathLike[str]) -
     ax.plot(est.odometry[:, 0], est.odometry[:, 1], ".", ms=2, color="tab:red",
             label="odometry alone")
     ax.plot(est.ekf[:, 0], est.ekf[:, 1], "+", ms=3, color="tab:blue", label="EKF with compass")
+    fixes = np.all(np.isfinite(rec.gps_xy), axis=1)
+    if fixes.any():
+        fused = "fused" if rec.config.gps_variance is not None else "not fused"
+        ax.plot(rec.gps_xy[fixes, 0], rec.gps_xy[fixes, 1], "x", ms=3, color="tab:green",
+                alpha=0.6, label=f"GPS fixes ({fused})")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
