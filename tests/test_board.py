@@ -284,6 +284,18 @@ def test_sonar_ranges_match_the_ray_cast_truth(rig: Rig) -> None:
             else:
                 assert r.range == pytest.approx(truth, abs=0.02)  # 5 mm noise, 4 sigma
                 assert r.valid
+        # Independently: the beam axis from each mount, ray-cast in the world (walls are
+        # perpendicular to every axis here, so the axis is the nearest ray of the cone).
+        x, y, th = rig.robot.pose
+        for m in rm.SONAR_MOUNTS:
+            sx = x + math.cos(th) * m.x - math.sin(th) * m.y
+            sy = y + math.sin(th) * m.x + math.cos(th) * m.y
+            axis = float(rig.robot.world.raycast(sx, sy, [th + m.yaw])[0])
+            got = sweep.distances[m.index]
+            if axis > rm.SONAR_MAX_RANGE:
+                assert got == math.inf
+            else:
+                assert got == pytest.approx(axis, abs=0.02)
         assert sweep.distances[4] == pytest.approx(1.65, abs=0.02)
         assert sweep.distances[2] == pytest.approx(2.65, abs=0.02)
         assert sweep.distances[0] == math.inf
@@ -475,3 +487,33 @@ def test_benchmark_runs_and_reports_json(capsys: pytest.CaptureFixture[str]) -> 
         18.05, abs=0.01
     )
     assert all(row["polls_per_s"] > 0 for row in rep["rows"])
+
+
+def test_cli_bad_port_is_a_device_error() -> None:
+    with pytest.raises(DeviceError, match="/dev/no-such-line"):
+        _run_cli("--port", "/dev/no-such-line")
+
+
+def test_sim_on_a_missing_port_is_a_device_error() -> None:
+    with pytest.raises(DeviceError, match="/dev/no-such-line"):
+        SimulatedBoard("/dev/no-such-line", SimulatedRobot())
+
+
+def test_sonar_cone_sees_an_off_axis_pole() -> None:
+    from mssr.sim.world import Landmark
+
+    # Sonar 0 sits at (2.35, 3.15) facing +x; a thin pole 1 m ahead and 0.2 m to the left
+    # (11 degrees off the axis, inside the 30 degree cone) echoes; the axis ray misses it.
+    world = World.rectangle(8.0, 6.0, landmarks=[Landmark(1, 3.35, 3.35, radius=0.05)])
+    robot = SimulatedRobot(world, pose=(2.0, 3.0, 0.0))
+    assert float(world.raycast(2.35, 3.15, [0.0])[0]) == pytest.approx(5.65)
+    with (
+        virtual_serial_pair() as pair,
+        SimulatedBoard(pair.a, robot, sonar_noise=0.0) as sim,
+        ModbusRtuMaster(pair.b, timeout=0.1) as master,
+        Srf05Array(master) as sonars,
+    ):
+        sim.step(0.2)
+        front_left = sonars.read().ranges[0]
+    assert front_left.range == pytest.approx(math.hypot(1.0, 0.2) - 0.05, abs=0.01)
+    assert front_left.valid

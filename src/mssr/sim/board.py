@@ -232,7 +232,7 @@ class SimulatedBoard:
         compass_present: bool = True,
         sonar_noise: float = 0.005,
         sonar_mounts: Sequence[rm.SonarMount] = rm.SONAR_MOUNTS,
-        sonar_rays: int = 5,
+        sonar_rays: int = 9,
         sonar_fov: float = rm.SONAR_FIELD_OF_VIEW,
         map_version: int = rm.MAP_VERSION,
     ) -> None:
