@@ -317,6 +317,7 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
     res["warm_import_first_step_s"] = inner
     res["warm_interpreter_import_first_step_s"] = outer
     res["machine"] = {
+        "load_average_1min": os.getloadavg()[0],
         "python": platform.python_version(),
         "numpy": np.__version__,
         "numba": numba.__version__,
@@ -396,6 +397,13 @@ def format_table(rows: Sequence[dict[str, Any]], res: dict[str, Any]) -> str:
     for k in ("parity_numpy_max_abs", "parity_filterpy_max_abs"):
         if k in res:
             out.append(f"{k}: {res[k]:.3g} (final state after 2000 steps)")
+    m = res.get("machine", {})
+    if m:
+        out.append(
+            f"{m['cpus']} CPUs, load average {m['load_average_1min']:.2f} at the end "
+            "(other processes share the machine: thread scaling needs an idle core); "
+            f"numba {m['numba']}, numpy {m['numpy']}, Python {m['python']}"
+        )
     return "\n".join(out)
 
 

@@ -793,9 +793,10 @@ def laser_map_points(rec: Recording, poses: FloatArray) -> FloatArray:
 def write_figures(result: ExperimentResult, directory: str | os.PathLike[str]) -> list[str]:
     """Write the paper's figures as PNG files into ``directory``; returns their paths.
 
-    ``paths.png`` (Fig. 8/11: true path, odometry, EKF, GPS fixes if any), ``deviation.png`` (Fig. 9/10:
-    deviation in x, y and theta over time), ``r33.png`` (the adaptive compass variance) and,
-    when the run has laser scans, ``laser_map.png`` (scans placed with the EKF poses, and with
+    ``paths.png`` (Fig. 8/11: true path, odometry, EKF, GPS fixes if any),
+    ``deviation.png`` (Fig. 9/10: deviation in x, y and theta over time), ``r33.png`` (the
+    adaptive compass variance) and, when the run has laser scans, ``laser_map.png`` (scans
+    placed with the EKF poses, and with
     odometry for comparison). Needs matplotlib (ConfigurationError when it is missing).
     """
     try:
