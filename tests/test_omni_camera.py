@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Iterator
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import cv2
@@ -126,6 +128,69 @@ def test_a_read_that_times_out_keeps_its_frame_for_the_next_read(
                 break
     assert timeouts >= 1  # a zero timeout cannot wait for a decode
     assert means == means_direct  # nothing lost, nothing reordered
+
+
+class _StallingServer:
+    """A real HTTP server that sends the first half of a video, then stalls until released."""
+
+    def __init__(self, data: bytes) -> None:
+        self.release = threading.Event()
+        release = self.release
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, format: str, *args: object) -> None:
+                pass
+
+            def do_GET(self) -> None:
+                self.send_response(200)
+                self.send_header("Content-Type", "video/x-msvideo")
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                half = len(data) // 2
+                self.wfile.write(data[:half])
+                self.wfile.flush()
+                release.wait(10.0)
+                self.wfile.write(data[half:])
+
+        self.server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.thread = threading.Thread(target=self.server.serve_forever, name="stall-http")
+        self.thread.start()
+        self.url = f"http://127.0.0.1:{self.server.server_address[1]}/omni.avi"
+
+    def close(self) -> None:
+        self.release.set()
+        self.server.shutdown()
+        self.server.server_close()
+        self.thread.join()
+
+
+@pytest.fixture
+def stalling(video: tuple[Path, list[dict[int, float]]]) -> Iterator[_StallingServer]:
+    srv = _StallingServer(video[0].read_bytes())
+    try:
+        yield srv
+    finally:
+        srv.close()
+
+
+def test_a_stalled_network_source_times_out_then_resumes_without_loss(
+    video: tuple[Path, list[dict[int, float]]], stalling: _StallingServer
+) -> None:
+    with OmniCamera(str(video[0])) as cam:
+        expected = [float(cam.read().data.mean()) for _ in range(N)]
+    means = []
+    with OmniCamera(stalling.url) as cam:
+        assert cam.backend == "FFMPEG"
+        with pytest.raises(MssrTimeoutError, match="no frame"):  # noqa: PT012
+            while True:
+                means.append(float(cam.read(timeout=1.0).data.mean()))
+        assert len(means) < N  # the second half of the file has not been sent
+        stalling.release.set()
+        while len(means) < N:
+            means.append(float(cam.read(timeout=5.0).data.mean()))
+        with pytest.raises(StreamEndedError):
+            cam.read(timeout=5.0)
+    assert means == expected
 
 
 def test_missing_file_is_a_device_error(tmp_path: Path) -> None:
