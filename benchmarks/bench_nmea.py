@@ -56,7 +56,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"no NMEA sentences found under {args.data}")
         return 1
 
-    def run_mssr() -> int:
+    def run_mssr() -> int:  # one sentence at a time, like the baseline
         ok = 0
         parse = nmea.parse
         for line in lines:
@@ -79,8 +79,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             n += len(nmea.decode_capture(blob)[0])
         return n
 
-    rows: list[dict[str, object]] = []
-    t_m, ok_m = _best(run_mssr, args.repeat)
+    cases: list[tuple[str, Callable[[], int]]] = []
     try:
         import pynmea2  # the baseline, measured in the same run
     except ImportError:
@@ -98,20 +97,26 @@ def main(argv: Sequence[str] | None = None) -> int:
                     pass
             return ok
 
-        t_p, ok_p = _best(run_pynmea2, args.repeat)
-        rows.append({"case": "pynmea2.parse (baseline)", "sentences": len(lines), "accepted": ok_p,
-                     "seconds": t_p, "per_s": len(lines) / t_p, "ratio": 1.0})
-    else:
-        t_p = float("nan")
-    base = t_p
-    rows.append({"case": "mssr nmea.parse", "sentences": len(lines), "accepted": ok_m,
-                 "seconds": t_m, "per_s": len(lines) / t_m, "ratio": base / t_m})
-    t_s, n_s = _best(run_stream, args.repeat)
-    rows.append({"case": "mssr NmeaStreamDecoder (raw bytes)", "sentences": len(lines),
-                 "accepted": n_s, "seconds": t_s, "per_s": len(lines) / t_s, "ratio": base / t_s})
-    t_e, n_e = _best(run_epochs, args.repeat)
-    rows.append({"case": "mssr decode_capture (+ fix epochs)", "sentences": len(lines),
-                 "accepted": n_e, "seconds": t_e, "per_s": len(lines) / t_e, "ratio": base / t_e})
+        cases.append(("pynmea2.parse (baseline)", run_pynmea2))
+    cases += [
+        ("mssr nmea.parse", run_mssr),
+        ("mssr NmeaStreamDecoder (raw bytes)", run_stream),
+        ("mssr decode_capture (+ fix epochs)", run_epochs),
+    ]
+    for _, fn in cases:  # warm up: numba cache load, imports
+        fn()
+    best = {name: float("inf") for name, _ in cases}
+    counts = {name: 0 for name, _ in cases}
+    for _ in range(args.repeat):  # rounds interleave the cases, so load hits all alike
+        for name, fn in cases:
+            t, counts[name] = _best(fn, 1)
+            best[name] = min(best[name], t)
+    base = best[cases[0][0]] if pynmea2 is not None else float("nan")
+    rows: list[dict[str, object]] = [
+        {"case": name, "sentences": len(lines), "accepted": counts[name],
+         "seconds": best[name], "per_s": len(lines) / best[name], "ratio": base / best[name]}
+        for name, _ in cases
+    ]
     if args.json:
         print(json.dumps({"benchmark": "nmea", "rows": rows}, indent=2))
         return 0

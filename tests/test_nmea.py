@@ -443,6 +443,16 @@ def test_assembler_collects_satellites_and_drops_malformed() -> None:
     assert [x.prn for x in asm.satellites] == [1, 2, 3, 4, 5]
     assert asm.add(nmea.parse(s("GPGGA,12x000,,,,,0,,,,M,,M,,"))) is None
     assert asm.malformed == 1
+    asm.flush()
+    assert asm.add(nmea.parse(s("GPGSV,1,1,01,x1,10,100,30"))) is None  # no epoch open
+    assert asm.add(nmea.parse(GGA)) is None
+    assert asm.add(nmea.parse(s("GPGSV,1,1,01,x1,10,100,30"))) is None  # inside an epoch
+    assert asm.add(nmea.parse(s("GPGSA,A,3,0x,,,,,,,,,,,,2.5,1.3,2.1"))) is None
+    assert asm.satellites == ()  # the bad GSV is left out
+    assert asm.malformed == 3
+    e = asm.flush()
+    assert e is not None
+    assert e.sentences == ["GGA", "GSV"]
 
 
 def test_json_line_shape() -> None:
@@ -516,6 +526,7 @@ def test_fuzz_parse_raises_only_mssr_errors(data: str | bytes) -> None:
 
 
 _VALID = [GGA, RMC, "$GPGSA,A,3,04,05,,09,12,,,24,,,,,2.5,1.3,2.1*39",
+          "$GPGSV,3,1,10,03,41,050,46,07,60,317,49,08,34,315,45,11,35,148,45*71",
           "$GNZDA,003956.00,12,04,2019,00,00*7C", "$GPRMB,V,,,,,,,,,,,,A,S*0E"]
 
 
@@ -546,3 +557,35 @@ def test_fuzz_stream_keeps_every_valid_sentence(
     asm = nmea.FixAssembler()
     asm.feed(got)
     asm.flush()
+
+
+_FIELD = st.text(alphabet="0123456789.-+eENSWAVT", max_size=12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(["GGA", "RMC", "GSA", "GSV", "VTG", "GLL", "ZDA", "GNS",
+                                   "GST"]),
+                  st.lists(_FIELD, max_size=20)),
+        min_size=1, max_size=12,
+    )
+)
+def test_fuzz_assembler_never_raises(sentences: list[tuple[str, list[str]]]) -> None:
+    asm = nmea.FixAssembler()
+    epochs = []
+    for stype, fields in sentences:
+        try:
+            sentence = nmea.parse(s(",".join(["GP" + stype, *fields])))
+        except MssrError:
+            continue
+        e = asm.add(sentence)
+        if e is not None:
+            epochs.append(e)
+    last = asm.flush()
+    if last is not None:
+        epochs.append(last)
+    for e in epochs:
+        json.dumps(e.to_json())
+        with contextlib.suppress(MssrError):
+            e.to_navsatfix()

@@ -103,6 +103,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
         self.last_epoch: Epoch | None = None
         self._ready: collections.deque[Epoch] = collections.deque()
         self._sky: tuple[SatelliteInView, ...] = ()
+        self._sky_version = 0
         self._pending_position = False
         self._flushed_time: float | None = None
         self._serial: serial.SerialBase = self._own(
@@ -180,7 +181,8 @@ class GpsReceiver(SensorBase[NavSatFix]):
                 self._pending_position = False
             if s.sentence_type in _POSITION_TYPES:
                 self._pending_position = True
-            if s.sentence_type == "GSV" and asm.satellites is not self._sky:
+            if s.sentence_type == "GSV" and asm.sky_version != self._sky_version:
+                self._sky_version = asm.sky_version
                 self._sky = asm.satellites
                 for cb in self.on_satellites:
                     cb(self._sky)

@@ -26,9 +26,9 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Generic, NamedTuple, TypeVar, overload
+from typing import Any, Generic, NamedTuple, Self, TypeVar, cast, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -153,6 +153,8 @@ def _lat(v: str, h: str) -> float | None:
     if not (0.0 <= m <= 60.0 and d <= 90):
         raise ValueError(f"bad latitude {v!r}")
     lat = d + m / 60.0
+    if lat > 90.0:
+        raise ValueError(f"latitude {v!r} is beyond 90 degrees")
     if h == "S":
         return -lat
     if h == "N" or h == "":
@@ -169,6 +171,8 @@ def _lon(v: str, h: str) -> float | None:
     if not (0.0 <= m <= 60.0 and d <= 180):
         raise ValueError(f"bad longitude {v!r}")
     lon = d + m / 60.0
+    if lon > 180.0:
+        raise ValueError(f"longitude {v!r} is beyond 180 degrees")
     if h == "W":
         return -lon
     if h == "E" or h == "":
@@ -210,13 +214,13 @@ class _Field(Generic[T]):
     def __get__(self, obj: NmeaSentence | None, objtype: type | None = None) -> T | _Field[T]:
         if obj is None:
             return self
-        f = obj.fields
+        f = obj[2]
         n = len(f)
         try:
             return self.conv(*[f[i] if i < n else "" for i in self.idx])
         except (ValueError, OverflowError) as exc:
             raise FrameError(
-                f"bad {self.name} in {obj.talker}{obj.sentence_type} field "
+                f"bad {self.name} in {obj[0]}{obj[1]} field "
                 f"{self.idx[0] + 1}: {exc}"
             ) from None
 
@@ -238,8 +242,8 @@ def _magvar(v: str, h: str) -> float | None:
     return -x if h == "W" else x
 
 
-class NmeaSentence:
-    """Base of every decoded sentence.
+class NmeaSentence(tuple[Any, ...]):
+    """Base of every decoded sentence (an immutable tuple underneath, for speed).
 
     Attributes:
         talker: the talker id (``"GP"``, ``"GN"``, ``"BD"``, ...; ``"P"`` for proprietary).
@@ -253,22 +257,42 @@ class NmeaSentence:
     :meth:`validate` decodes every field at once. Empty fields read as ``None``.
     """
 
-    __slots__ = ("checksum_present", "fields", "sentence_type", "talker")
+    __slots__ = ()
     MIN_FIELDS = 0
     FIELDS: tuple[str, ...] = ()
 
-    def __init__(
-        self, talker: str, sentence_type: str, fields: list[str], checksum_present: bool = True
-    ) -> None:
-        if len(fields) < self.MIN_FIELDS:
+    def __new__(
+        cls, talker: str, sentence_type: str, fields: Sequence[str],
+        checksum_present: bool = True,
+    ) -> Self:
+        """Make a sentence from its parts (``parse`` is the usual way)."""
+        fields = list(fields)
+        if len(fields) < cls.MIN_FIELDS:
             raise FrameError(
-                f"{talker}{sentence_type} needs at least {self.MIN_FIELDS} fields, "
+                f"{talker}{sentence_type} needs at least {cls.MIN_FIELDS} fields, "
                 f"got {len(fields)}"
             )
-        self.talker = talker
-        self.sentence_type = sentence_type
-        self.fields = fields
-        self.checksum_present = checksum_present
+        return _tuple_new(cls, (talker, sentence_type, fields, bool(checksum_present)))
+
+    @property
+    def talker(self) -> str:
+        """The talker id."""
+        return cast(str, self[0])
+
+    @property
+    def sentence_type(self) -> str:
+        """The sentence type (``"GGA"``, ...)."""
+        return cast(str, self[1])
+
+    @property
+    def fields(self) -> list[str]:
+        """The data fields as text (do not modify)."""
+        return cast(list[str], self[2])
+
+    @property
+    def checksum_present(self) -> bool:
+        """False when the sentence came without a checksum."""
+        return cast(bool, self[3])
 
     def as_dict(self) -> dict[str, object]:
         """Every typed field decoded, by name (raises FrameError for a bad one)."""
@@ -282,14 +306,20 @@ class NmeaSentence:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, NmeaSentence):
             return NotImplemented
-        return (type(self), self.talker, self.sentence_type, list(self.fields)) == (
-            type(other), other.talker, other.sentence_type, list(other.fields))
+        return type(self) is type(other) and tuple.__eq__(self, other)
+
+    def __ne__(self, other: object) -> bool:
+        eq = self.__eq__(other)
+        return eq if eq is NotImplemented else not eq
 
     def __hash__(self) -> int:
-        return hash((self.talker, self.sentence_type, tuple(self.fields)))
+        return hash((self[0], self[1], tuple(self[2]), self[3]))
 
     def __repr__(self) -> str:
-        return f"<{type(self).__name__} {self.talker}{self.sentence_type} {','.join(self.fields)}>"
+        return f"<{type(self).__name__} {self[0]}{self[1]} {','.join(self[2])}>"
+
+
+_tuple_new = tuple.__new__
 
 
 class RawSentence(NmeaSentence):
@@ -623,14 +653,18 @@ def _build(body: str, present: bool) -> NmeaSentence:
     stype = head[2:]
     cls = _TYPES.get(stype)
     if cls is not None and head.isalnum():
-        return cls(head[:2], stype, fields, present)
+        if len(fields) < cls.MIN_FIELDS:
+            raise FrameError(
+                f"{head} needs at least {cls.MIN_FIELDS} fields, got {len(fields)}"
+            )
+        return _tuple_new(cls, (head[:2], stype, fields, present))
     if head[0:1] == "P":  # proprietary: P + manufacturer + type; checksummed text may be free
         if not head.isalnum() and not present:
             raise FrameError(f"bad NMEA address field {head!r}")
-        return RawSentence("P", head[1:], fields, present)
+        return _tuple_new(RawSentence, ("P", head[1:], fields, present))
     if len(head) < 3 or not head.isalnum() or not head.isascii():
         raise FrameError(f"bad NMEA address field {head!r}")
-    return RawSentence(head[:2], head[2:], fields, present)
+    return _tuple_new(RawSentence, (head[:2], head[2:], fields, present))
 
 
 def _parse_text(text: str, strict: bool) -> NmeaSentence:
@@ -1071,14 +1105,14 @@ class Epoch:
             uere: user equivalent range error, m (1 sigma).
         """
         if self.latitude_error is not None and self.longitude_error is not None:
-            up = self.altitude_error if self.altitude_error is not None else (
-                2.0 * max(self.latitude_error, self.longitude_error))
-            cov = np.diag([self.longitude_error**2, self.latitude_error**2, up**2])
+            ex, ny = self.longitude_error, self.latitude_error
+            up = self.altitude_error if self.altitude_error is not None else 2.0 * max(ex, ny)
+            cov = np.diag([ex * ex, ny * ny, up * up])
             return cov, CovarianceType.COVARIANCE_TYPE_DIAGONAL_KNOWN
         if self.hdop is not None:
-            h = (self.hdop * uere) ** 2
-            v = ((self.vdop if self.vdop is not None else 2.0 * self.hdop) * uere) ** 2
-            return np.diag([h, h, v]), CovarianceType.COVARIANCE_TYPE_APPROXIMATED
+            h = self.hdop * uere
+            v = (self.vdop if self.vdop is not None else 2.0 * self.hdop) * uere
+            return np.diag([h * h, h * h, v * v]), CovarianceType.COVARIANCE_TYPE_APPROXIMATED
         return np.zeros((3, 3)), CovarianceType.COVARIANCE_TYPE_UNKNOWN
 
     def to_navsatfix(
@@ -1140,21 +1174,23 @@ class FixAssembler:
     def __init__(self) -> None:
         self.malformed = 0
         self._cur: Epoch | None = None
-        self._sky: list[SatelliteInView] = []
-        self.satellites: tuple[SatelliteInView, ...] = ()
+        self._sky: list[GSV] = []
+        self._sky_done: tuple[GSV, ...] = ()
+        self._sky_cache: tuple[SatelliteInView, ...] | None = ()
+        self.sky_version = 0
+        """Incremented each time a complete GSV set arrives."""
         self._last_date: _dt.date | None = None
 
     def add(self, s: Sentence) -> Epoch | None:
         """Take one sentence; return the epoch it closed, if any."""
         if isinstance(s, RawSentence):
             return None
+        st = s.sentence_type
         try:
-            s.validate()
+            t = getattr(s, "time", None) if st in _TIMED else None
         except FrameError:
             self.malformed += 1
             return None
-        st = s.sentence_type
-        t = getattr(s, "time", None) if st in _TIMED else None
         done: Epoch | None = None
         cur = self._cur
         if t is not None and cur is not None and cur.time is not None and t != cur.time:
@@ -1162,12 +1198,18 @@ class FixAssembler:
             cur = None
         if cur is None:
             if isinstance(s, GSV):
-                self._gsv(s)
+                try:
+                    self._gsv(s)
+                except FrameError:
+                    self.malformed += 1
                 return done
             cur = self._cur = Epoch(time=t)
         elif cur.time is None and t is not None:
             cur.time = t
-        self._merge(cur, s)
+        try:
+            self._merge(cur, s)
+        except FrameError:
+            self.malformed += 1
         return done
 
     def flush(self) -> Epoch | None:
@@ -1185,11 +1227,28 @@ class FixAssembler:
         return e
 
     def _gsv(self, s: GSV) -> None:
-        if s.message_number in (None, 1):
+        number, count = s.message_number, s.message_count
+        if number in (None, 1):
             self._sky = []
-        self._sky.extend(s.satellites)
-        if s.message_number is None or s.message_number == s.message_count:
-            self.satellites = tuple(self._sky)
+        self._sky.append(s)
+        if number is None or number == count:
+            self._sky_done = tuple(self._sky)
+            self._sky_cache = None
+            self.sky_version += 1
+
+    @property
+    def satellites(self) -> tuple[SatelliteInView, ...]:
+        """The satellites of the last complete GSV set (decoded on first access; a GSV with
+        an undecodable satellite is left out and counted in :attr:`malformed`)."""
+        if self._sky_cache is None:
+            sats: list[SatelliteInView] = []
+            for msg in self._sky_done:
+                try:
+                    sats.extend(msg.satellites)
+                except FrameError:
+                    self.malformed += 1
+            self._sky_cache = tuple(sats)
+        return self._sky_cache
 
     def _position(
         self, e: Epoch, rank: int, src: str, lat: float | None, lon: float | None
@@ -1201,73 +1260,87 @@ class FixAssembler:
             e.latitude, e.longitude, e._source_rank = lat, lon, rank
 
     def _merge(self, e: Epoch, s: Sentence) -> None:
-        e.sentences.append(s.sentence_type)
+        # Each branch decodes every field it needs before changing the epoch, so a bad
+        # field (FrameError) leaves the epoch as it was.
         if isinstance(s, GGA):
-            e.quality = s.quality
-            e.status = status_from_quality(s.quality)
-            if s.quality:
-                self._position(e, 4, "GGA", s.latitude, s.longitude)
-            e.altitude = s.altitude if s.altitude is not None else e.altitude
-            e.geoid_separation = (
-                s.geoid_separation if s.geoid_separation is not None else e.geoid_separation
-            )
-            e.satellites_used = s.satellites_used
-            if s.hdop is not None:
-                e.hdop = s.hdop
+            q, lat, lon = s.quality, s.latitude, s.longitude
+            alt, sep, sats, hdop = s.altitude, s.geoid_separation, s.satellites_used, s.hdop
+            e.quality = q
+            e.status = status_from_quality(q)
+            if q:
+                self._position(e, 4, "GGA", lat, lon)
+            if alt is not None:
+                e.altitude = alt
+            if sep is not None:
+                e.geoid_separation = sep
+            e.satellites_used = sats
+            if hdop is not None:
+                e.hdop = hdop
         elif isinstance(s, RMC):
-            if s.date is not None:
-                e.date = self._last_date = s.date
-            e.speed = s.speed if s.speed is not None else e.speed
-            e.course = s.course if s.course is not None else e.course
-            if s.valid:
-                self._position(e, 2, "RMC", s.latitude, s.longitude)
+            date, speed, course, valid = s.date, s.speed, s.course, s.valid
+            lat, lon = (s.latitude, s.longitude) if valid else (None, None)
+            if date is not None:
+                e.date = self._last_date = date
+            if speed is not None:
+                e.speed = speed
+            if course is not None:
+                e.course = course
+            if valid:
+                self._position(e, 2, "RMC", lat, lon)
                 if e.quality is None and "GNS" not in e.sentences:
                     e.status = max(e.status, NavSatStatus.STATUS_FIX)
         elif isinstance(s, GLL):
             if s.valid:
-                self._position(e, 1, "GLL", s.latitude, s.longitude)
+                lat, lon = s.latitude, s.longitude
+                self._position(e, 1, "GLL", lat, lon)
                 if e.quality is None and "GNS" not in e.sentences:
                     e.status = max(e.status, NavSatStatus.STATUS_FIX)
         elif isinstance(s, GNS):
-            if s.valid:
-                self._position(e, 3, "GNS", s.latitude, s.longitude)
+            valid, mode = s.valid, s.mode
+            lat, lon = (s.latitude, s.longitude) if valid else (None, None)
+            alt, sep, sats, hdop = s.altitude, s.geoid_separation, s.satellites_used, s.hdop
+            if valid:
+                self._position(e, 3, "GNS", lat, lon)
                 if e.quality is None:
-                    modes = s.mode or ""
                     st = NavSatStatus.STATUS_FIX
-                    for c in modes:
+                    for c in mode or "":
                         st = max(st, _GNS_STATUS.get(c, NavSatStatus.STATUS_FIX))
                     e.status = st
             if e.altitude is None:
-                e.altitude = s.altitude
+                e.altitude = alt
             if e.geoid_separation is None:
-                e.geoid_separation = s.geoid_separation
+                e.geoid_separation = sep
             if e.satellites_used is None:
-                e.satellites_used = s.satellites_used
+                e.satellites_used = sats
             if e.hdop is None:
-                e.hdop = s.hdop
+                e.hdop = hdop
         elif isinstance(s, GSA):
-            e.fix_type = s.fix_type
+            fix_type, hdop, pdop, vdop, prns = s.fix_type, s.hdop, s.pdop, s.vdop, s.prns
+            e.fix_type = fix_type
             if e.hdop is None:
-                e.hdop = s.hdop
-            e.pdop = s.pdop if s.pdop is not None else e.pdop
-            e.vdop = s.vdop if s.vdop is not None else e.vdop
-            if e.satellites_used is None and s.prns:
-                e.satellites_used = len(s.prns)
+                e.hdop = hdop
+            if pdop is not None:
+                e.pdop = pdop
+            if vdop is not None:
+                e.vdop = vdop
+            if e.satellites_used is None and prns:
+                e.satellites_used = len(prns)
         elif isinstance(s, VTG):
+            speed, course = s.speed, s.course_true
             if e.speed is None:
-                e.speed = s.speed
+                e.speed = speed
             if e.course is None:
-                e.course = s.course_true
+                e.course = course
         elif isinstance(s, ZDA):
             d = s.date
             if d is not None:
                 e.date = self._last_date = d
         elif isinstance(s, GST):
-            e.latitude_error = s.latitude_error
-            e.longitude_error = s.longitude_error
-            e.altitude_error = s.altitude_error
+            errs = (s.latitude_error, s.longitude_error, s.altitude_error)
+            e.latitude_error, e.longitude_error, e.altitude_error = errs
         elif isinstance(s, GSV):
             self._gsv(s)
+        e.sentences.append(s.sentence_type)
 
     def feed(self, sentences: Iterable[Sentence]) -> list[Epoch]:
         """Add many sentences; return the epochs they closed."""
