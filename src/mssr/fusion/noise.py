@@ -181,31 +181,42 @@ def _check_dof(dof: int) -> int:
 
 
 def _chi2_tails(x: float, dof: int) -> tuple[float, float]:
-    """(P, Q) = lower and upper regularised incomplete gamma at (dof/2, x/2).
+    """(P, Q) = lower and upper regularised incomplete gamma at (a, t) = (dof/2, x/2).
 
-    Uses the closed forms for a = 1/2 (erf) and a = 1 (exp) and the recurrence
-    P(a + 1, t) = P(a, t) - t^a e^-t / Gamma(a + 1), Q(a + 1, t) = Q(a, t) + the same term.
+    Below t = a + 1 the lower tail comes from its power series (no cancellation for tiny P);
+    above, the upper tail from the closed forms for a = 1/2 (erfc) and a = 1 (exp) and the
+    recurrence Q(a + 1, t) = Q(a, t) + t^a e^-t / Gamma(a + 1), a sum of positive terms.
     """
     if x <= 0.0:
         return 0.0, 1.0
     if math.isinf(x):
         return 1.0, 0.0
+    a = 0.5 * dof
     t = 0.5 * x
+    log_t = math.log(t)
+    if t < a + 1.0:
+        # P(a, t) = t^a e^-t / Gamma(a + 1) * sum_n t^n / ((a + 1) ... (a + n))
+        term = 1.0
+        total = 1.0
+        n = 0
+        while term > 1e-17 * total and n < 10_000:
+            n += 1
+            term *= t / (a + n)
+            total += term
+        p = math.exp(a * log_t - t - math.lgamma(a + 1.0)) * total
+        p = min(1.0, p)
+        return p, 1.0 - p
     if dof % 2:
-        a = 0.5
-        p = math.erf(math.sqrt(t))
+        b = 0.5
         q = math.erfc(math.sqrt(t))
     else:
-        a = 1.0
+        b = 1.0
         q = math.exp(-t)
-        p = -math.expm1(-t)
-    log_t = math.log(t)
-    while a < 0.5 * dof:
-        term = math.exp(a * log_t - t - math.lgamma(a + 1.0))
-        p -= term
-        q += term
-        a += 1.0
-    return min(1.0, max(0.0, p)), min(1.0, max(0.0, q))
+    while b < a:
+        q += math.exp(b * log_t - t - math.lgamma(b + 1.0))
+        b += 1.0
+    q = min(1.0, q)
+    return 1.0 - q, q
 
 
 def chi2_cdf(x: float, dof: int) -> float:
