@@ -34,6 +34,18 @@ def main(argv=None):
 '''
 
 
+PLAIN = '''
+import argparse, json
+
+def main(argv=None):
+    p = argparse.ArgumentParser()
+    p.add_argument("--json", action="store_true")
+    a = p.parse_args(argv)
+    print(json.dumps({"area": "plain", "ok": True}) if a.json else "plain table")
+    return 0
+'''
+
+
 def _parse(*argv: str) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="mssr")
     bench.register(parser.add_subparsers())
@@ -44,6 +56,8 @@ def _parse(*argv: str) -> argparse.Namespace:
 def bench_dir(tmp_path: Path) -> Path:
     (tmp_path / "bench_toy.py").write_text(TOY)
     (tmp_path / "bench_broken.py").write_text("def main(argv=None):\n    return 3\n")
+    (tmp_path / "bench_raises.py").write_text("def main(argv=None):\n    raise RuntimeError('x')\n")
+    (tmp_path / "bench_plain.py").write_text(PLAIN)
     (tmp_path / "helper.py").write_text("")  # not a benchmark
     return tmp_path
 
@@ -55,7 +69,7 @@ def test_finds_the_repository_benchmarks() -> None:
 
 
 def test_discovery_and_list(bench_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert list(bench.find_benchmarks(bench_dir)) == ["broken", "toy"]
+    assert list(bench.find_benchmarks(bench_dir)) == ["broken", "plain", "raises", "toy"]
     args = _parse("--dir", str(bench_dir), "--list")
     assert args.func(args) == 0
     assert "toy" in capsys.readouterr().out
@@ -73,15 +87,28 @@ def test_runs_one_by_name_as_text(bench_dir: Path, capsys: pytest.CaptureFixture
 
 def test_json_combines_every_benchmark(bench_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
     args = _parse("--dir", str(bench_dir), "--json")
-    assert args.func(args) == 1  # bench_broken returned 3
-    out = json.loads(capsys.readouterr().out)
+    assert args.func(args) == 1  # bench_broken returned 3, bench_raises raised
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
     assert out["toy"]["total"] == 49995000
-    assert out["failed"] == ["broken"]
+    assert out["plain"] == {"area": "plain", "ok": True}
+    assert out["failed"] == ["broken", "raises"]
+    assert "benchmark raises failed: RuntimeError" in captured.err
+
+
+def test_quick_is_dropped_for_benchmarks_without_it(
+    bench_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = _parse("plain", "toy", "--dir", str(bench_dir), "--quick", "--json")
+    assert args.func(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["plain"]["ok"] is True
+    assert out["toy"]["n"] == 1000  # toy knows --quick
 
 
 def test_unknown_name(bench_dir: Path) -> None:
     args = _parse("nope", "--dir", str(bench_dir))
-    with pytest.raises(ConfigurationError, match=r"'nope'.*have: broken, toy"):
+    with pytest.raises(ConfigurationError, match=r"'nope'.*have: broken, plain, raises, toy"):
         args.func(args)
 
 

@@ -5,7 +5,9 @@ each with ``main(argv=None) -> int`` that prints a table (or, with ``--json``, o
 object). The directory is found next to the source tree (``<repo>/src/mssr`` ->
 ``<repo>/benchmarks``), else in the current directory, or given with ``--dir``.
 ``mssr bench`` runs every one; ``mssr bench fusion`` only ``bench_fusion.py``. With
-``--json`` the output is one object mapping each area to its benchmark's JSON.
+``--json`` the output is one object mapping each area to its benchmark's JSON (plus
+``"failed"``: the areas that exited non-zero or raised). ``--quick`` is passed on to the
+benchmarks that accept it. One failing benchmark does not stop the others.
 """
 
 from __future__ import annotations
@@ -78,6 +80,33 @@ def _load(area: str, path: Path) -> Any:
     return module
 
 
+def _main(module: Any, argv: list[str], capture: io.StringIO | None) -> int:
+    """``module.main(argv)``; an argparse exit becomes its status."""
+    try:
+        if capture is None:
+            return int(module.main(argv) or 0)
+        with contextlib.redirect_stdout(capture):
+            return int(module.main(argv) or 0)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else 1
+
+
+def _call(module: Any, argv: list[str], *, quick: bool, capture: io.StringIO | None) -> int:
+    """Run a benchmark; ``--quick`` is passed when asked, and dropped for a benchmark whose
+    command line does not know it (argparse usage error, status 2)."""
+    if quick:
+        probe = io.StringIO()
+        with contextlib.redirect_stderr(probe):
+            rc = _main(module, [*argv, "--quick"], capture)
+        if rc != 2 or "--quick" not in probe.getvalue():
+            sys.stderr.write(probe.getvalue())
+            return rc
+        if capture is not None:
+            capture.seek(0)
+            capture.truncate()
+    return _main(module, argv, capture)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the selected benchmarks; returns 0, or 1 when one failed."""
     directory = find_benchmarks_dir(args.dir)
@@ -93,36 +122,40 @@ def run(args: argparse.Namespace) -> int:
             f"no benchmark named {', '.join(map(repr, unknown))} in {directory} "
             f"(have: {', '.join(available) or 'none'})"
         )
-    bench_argv = (["--json"] if args.json else []) + (["--quick"] if args.quick else [])
+    base_argv = ["--json"] if args.json else []
     combined: dict[str, Any] = {}
-    status = 0
+    failed: list[str] = []
     # Benchmarks import sibling helpers by plain name, as when run as scripts.
     sys.path.insert(0, os.fspath(directory))
     try:
         for area in names:
-            module = _load(area, available[area])
-            if args.json:
-                buf = io.StringIO()
-                with contextlib.redirect_stdout(buf):
-                    rc = int(module.main(bench_argv))
+            if not args.json:
+                print(f"== {area} ({available[area].name})", flush=True)
+            buf = io.StringIO() if args.json else None
+            try:
+                module = _load(area, available[area])
+                rc = _call(module, base_argv, quick=args.quick, capture=buf)
+            except Exception as exc:  # one broken benchmark must not stop the others
+                rc = 1
+                print(f"benchmark {area} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+            if buf is not None:
                 text = buf.getvalue().strip()
                 try:
                     combined[area] = json.loads(text.splitlines()[-1]) if text else None
                 except json.JSONDecodeError:
                     combined[area] = {"unparsed_output": text}
             else:
-                print(f"== {area} ({available[area].name})", flush=True)
-                rc = int(module.main(bench_argv))
                 print(flush=True)
             if rc != 0:
-                status = 1
-                if args.json:
-                    combined.setdefault("failed", []).append(area)
-                else:
+                failed.append(area)
+                if not args.json:
                     print(f"benchmark {area} exited with status {rc}", file=sys.stderr)
     finally:
         with contextlib.suppress(ValueError):
             sys.path.remove(os.fspath(directory))
+    if failed and args.json:
+        combined["failed"] = failed
+    status = 1 if failed else 0
     if args.json:
         print(json.dumps(combined))
     return status
