@@ -505,20 +505,22 @@ class SimulatedBoard:
             self._fill(registers, start, self._motor_holdings(dev_id))
             return None
         if fc in (1, 5, 15):
-            if values is not None:
-                for i, v in enumerate(values):
-                    coil = address + i
-                    if coil == rm.MotorCoil.DRIVE_ENABLE:
-                        if v and m.faults & ~rm.MotorFault.WATCHDOG:
-                            return ExcCodes.DEVICE_FAILURE
-                        m.enabled = bool(v)
-                    elif coil == rm.MotorCoil.FAULT_RESET:
-                        if v:
-                            m.faults = rm.MotorFault(0)
-                            m.tripped = False
-                    else:
-                        return ExcCodes.ILLEGAL_ADDRESS
-            registers[0] = int(m.enabled) << rm.MotorCoil.DRIVE_ENABLE  # FAULT_RESET reads 0
+            if values is None:
+                if fc != 1:
+                    return None  # pymodbus reads a written coil back: echo what was written
+                registers[0] = int(m.enabled) << rm.MotorCoil.DRIVE_ENABLE  # FAULT_RESET reads 0
+                return None
+            coils = {address + i: bool(v) for i, v in enumerate(values)}
+            if any(c not in (rm.MotorCoil.DRIVE_ENABLE, rm.MotorCoil.FAULT_RESET) for c in coils):
+                return ExcCodes.ILLEGAL_ADDRESS
+            if coils.get(rm.MotorCoil.FAULT_RESET):
+                m.faults = rm.MotorFault(0)
+                m.tripped = False
+            if rm.MotorCoil.DRIVE_ENABLE in coils:
+                on = coils[rm.MotorCoil.DRIVE_ENABLE]
+                if on and m.faults & ~rm.MotorFault.WATCHDOG:
+                    return ExcCodes.DEVICE_FAILURE
+                m.enabled = on
             return None
         return ExcCodes.ILLEGAL_FUNCTION
 
