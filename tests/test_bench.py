@@ -41,7 +41,7 @@ def main(argv=None):
     p = argparse.ArgumentParser()
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
-    print(json.dumps({"area": "plain", "ok": True}) if a.json else "plain table")
+    print(json.dumps({"area": "plain", "ok": True}, indent=2) if a.json else "plain table")
     return 0
 '''
 

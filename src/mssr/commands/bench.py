@@ -80,6 +80,20 @@ def _load(area: str, path: Path) -> Any:
     return module
 
 
+def _parse_json(text: str) -> Any:
+    """A benchmark's JSON output: the whole text (pretty-printed or not), else its last line
+    (after progress lines); ``{"unparsed_output": text}`` when neither is JSON."""
+    text = text.strip()
+    if not text:
+        return None
+    for candidate in (text, text.splitlines()[-1]):
+        try:
+            return json.loads(candidate)
+        except json.JSONDecodeError:
+            continue
+    return {"unparsed_output": text}
+
+
 def _main(module: Any, argv: list[str], capture: io.StringIO | None) -> int:
     """``module.main(argv)``; an argparse exit becomes its status."""
     try:
@@ -139,11 +153,7 @@ def run(args: argparse.Namespace) -> int:
                 rc = 1
                 print(f"benchmark {area} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
             if buf is not None:
-                text = buf.getvalue().strip()
-                try:
-                    combined[area] = json.loads(text.splitlines()[-1]) if text else None
-                except json.JSONDecodeError:
-                    combined[area] = {"unparsed_output": text}
+                combined[area] = _parse_json(buf.getvalue())
             else:
                 print(flush=True)
             if rc != 0:
