@@ -14,7 +14,7 @@ synthetic 1920x1080 frame when it is absent), panorama 2048 x 305 (ring r = 235 
 Every time is the best of several repeats (the least disturbed by other processes).
 Ratios are baseline time / measured time (higher is faster).
 
-Run: ``python benchmarks/bench_omni.py [--json] [--repeat N]``.
+Run: ``python benchmarks/bench_omni.py [--json] [--repeat N] [--quick]`` or ``mssr bench omni``.
 """
 
 from __future__ import annotations
@@ -126,8 +126,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="omnidirectional camera benchmarks")
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument("--repeat", type=int, default=10, help="repeats per measurement")
+    parser.add_argument("--quick", action="store_true", help="3 repeats (a smoke run)")
     args = parser.parse_args(argv)
-    res = measure(max(1, args.repeat))
+    res = measure(3 if args.quick else max(1, args.repeat))
     if args.json:
         print(json.dumps(res, indent=2))
         return 0
