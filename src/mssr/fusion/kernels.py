@@ -65,9 +65,10 @@ ERR_S_SINGULAR = -6.0  # H P H^T + R not invertible (cannot happen for PD R and 
 ERR_SHAPE = -7.0  # z or R has the wrong length / shape
 ERR_U_INVALID = -8.0  # wheel increments (or Q) not finite
 
-# Explicit signatures of the kernels Python calls step by step: calling them with anything
-# else raises TypeError at once (the wrapper then converts and validates), and their machine
-# code is loaded from the cache at import.
+# Explicit signatures of the hot kernels Python calls step by step (predict, pose update):
+# calling them with anything else raises TypeError at once (the wrapper then converts and
+# validates), and their machine code is loaded from the cache at import. The other kernels
+# are called with arrays the wrapper already converted, and load lazily.
 _S = "float64[::1]"
 _V = "Array(float64, 1, 'C', readonly=True)"
 _M = "Array(float64, 2, 'C', readonly=True)"
@@ -167,7 +168,7 @@ def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
     return 0.0
 
 
-@njit("float64(" + _S + ", float64, float64, float64, float64, float64)", cache=True)
+@njit(cache=True)
 def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
     """Predict with an explicit 2x2 input covariance [[q00, q01], [q01, q11]] (m^2).
 
@@ -467,7 +468,7 @@ def _scalar_r(variance: float) -> tuple[float, Mat3]:
     return 0.0, (variance, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
-@njit("float64(" + _S + ", float64, float64, float64)", cache=True)
+@njit(cache=True)
 def heading_update(s: FloatArray, theta: float, variance: float, gate2: float) -> float:
     """Heading (compass) measurement theta, rad, with its variance, rad^2; H = [0 0 1]."""
     if not np.isfinite(theta):
@@ -479,7 +480,7 @@ def heading_update(s: FloatArray, theta: float, variance: float, gate2: float) -
     return _update(s, y, (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), Rt, gate2)
 
 
-@njit("float64(" + _S + ", " + _V + ", " + _M + ", float64)", cache=True)
+@njit(cache=True)
 def position_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -> float:
     """Position measurement z = (x, y), m, in the filter's frame (e.g. local ENU), R 2x2, m^2."""
     if z.shape[0] != 2 or R.shape[0] != 2 or R.shape[1] != 2:
@@ -493,7 +494,7 @@ def position_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -
     return _update(s, y, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0), Rt, gate2)
 
 
-@njit("float64(" + _S + ", " + _V + ", " + _M + ", float64, float64, float64)", cache=True)
+@njit(cache=True)
 def landmark_update(
     s: FloatArray, z: FloatArray, R: FloatArray, lx: float, ly: float, gate2: float
 ) -> float:
@@ -522,7 +523,7 @@ def landmark_update(
     return _update(s, y, H, Rt, gate2)
 
 
-@njit("float64(" + _S + ", float64, float64, float64, float64, float64)", cache=True)
+@njit(cache=True)
 def bearing_update(
     s: FloatArray, bearing: float, variance: float, lx: float, ly: float, gate2: float
 ) -> float:
