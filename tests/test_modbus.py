@@ -410,6 +410,11 @@ def test_missing_port_is_a_device_error() -> None:
         ModbusRtuMaster("/dev/does-not-exist")
 
 
+def test_one_master_per_port(pair: VirtualSerialPair) -> None:
+    with ModbusRtuMaster(pair.b), pytest.raises(DeviceError, match=pair.b):
+        ModbusRtuMaster(pair.b)
+
+
 def test_close_is_idempotent_and_final(pair: VirtualSerialPair) -> None:
     m = ModbusRtuMaster(pair.b)
     m.close()

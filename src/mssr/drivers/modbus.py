@@ -311,6 +311,7 @@ class ModbusRtuMaster:
                 bytesize=bytesize,
                 parity=parity,
                 stopbits=stopbits,
+                exclusive=True,  # one master per line
             )
         except termios.error as exc:  # pyserial lets this through when a setting is refused
             raise DeviceError(f"cannot configure serial port {port!r}: {exc}") from exc
