@@ -21,6 +21,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     "mssr.commands.board",
     "mssr.commands.lms",
     "mssr.commands.gps",
+    "mssr.commands.omni",
     "mssr.commands.bench",
     "mssr.commands.vserial",
 )
