@@ -415,6 +415,17 @@ def test_one_master_per_port(pair: VirtualSerialPair) -> None:
         ModbusRtuMaster(pair.b)
 
 
+def test_unclosed_master_warns(pair: VirtualSerialPair) -> None:
+    import gc
+
+    def forget() -> None:
+        ModbusRtuMaster(pair.b)  # dropped without close()
+        gc.collect()
+
+    with pytest.warns(ResourceWarning, match="never closed"):
+        forget()
+
+
 def test_close_is_idempotent_and_final(pair: VirtualSerialPair) -> None:
     m = ModbusRtuMaster(pair.b)
     m.close()

@@ -33,11 +33,13 @@ with the **high word first** (big-endian word order, "ABCD"), see :func:`to_u32`
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import termios
 import threading
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
@@ -281,7 +283,7 @@ class ModbusRtuMaster:
         self.retries = retries
         self.stats = MasterStats()
         self._lock = threading.RLock()
-        self._closed = False
+        self._closed = True  # until the line is open
         self._idle_since = 0.0
         #: one character time on the line (start + data + parity + stop bits), s
         self.char_time = (1 + bytesize + (parity != "N") + stopbits) / baudrate
@@ -317,6 +319,7 @@ class ModbusRtuMaster:
             raise DeviceError(f"cannot configure serial port {port!r}: {exc}") from exc
         link.inter_byte_timeout = self._client.inter_byte_timeout or None
         self._client.socket = cast(serial.Serial, link)
+        self._closed = False
 
     # -- plumbing ------------------------------------------------------------------------
     @property
@@ -510,6 +513,17 @@ class ModbusRtuMaster:
                 return
             self._closed = True
             self._client.close()  # type: ignore[no-untyped-call]
+
+    def __del__(self) -> None:
+        if self.__dict__.get("_closed") is False:
+            warnings.warn(
+                f"ModbusRtuMaster on {self.port!r} was never closed",
+                ResourceWarning,
+                stacklevel=2,
+                source=self,
+            )
+            with contextlib.suppress(Exception):
+                self.close()
 
     def __enter__(self) -> Self:
         return self
