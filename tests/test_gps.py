@@ -192,3 +192,28 @@ def test_cli_read_sim(capsys: pytest.CaptureFixture[str]) -> None:
     rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
     assert len(rows) == 2
     assert rows[0]["status"] == "STATUS_FIX"
+
+
+def test_gps_and_compass_feed_the_ekf(pair: VirtualSerialPair) -> None:
+    import numpy as np
+
+    from mssr.drivers.cmps03 import Cmps03
+    from mssr.drivers.i2c import RegisterFileBus
+    from mssr.fusion import DiffDriveEKF
+    from mssr.sim.cmps03 import SimulatedCmps03
+
+    robot = SimulatedRobot(pose=(20.0, 10.0, 0.7))
+    ekf = DiffDriveEKF(x0=[0.0, 0.0, 0.0], P0=np.diag([400.0, 400.0, 1.0]))
+    with SimulatedGps(pair.a, robot, datum=DATUM, clock_driven=True, noise_std=0.0,
+                      vertical_noise_std=0.0, hdop=0.2) as sim, GpsReceiver(
+        pair.b, datum=DATUM, uere=1.0
+    ) as rx, Cmps03(RegisterFileBus({0x60: SimulatedCmps03(robot, noise_std_deg=0.0)}),
+                    variance=1e-4) as compass:
+        sim.tick(0.0)
+        z, R = rx.position_update(rx.read(3.0))
+        ekf.update_position(z, R)
+        h = compass.read()
+        ekf.update_heading(h.yaw, h.variance)
+    assert ekf.x[:2] == pytest.approx([20.0, 10.0], abs=0.05)
+    assert ekf.x[2] == pytest.approx(0.7, abs=0.02)
+    assert ekf.P[0, 0] < 0.05
