@@ -62,14 +62,35 @@ def _inputs(n: int, seed: int = 0) -> tuple[FloatArray, FloatArray, FloatArray, 
     return d_right, d_left, z, r
 
 
-def _best(fn: Callable[[], object], repeats: int) -> float:
-    """Best wall time of ``repeats`` calls, s."""
-    best = math.inf
+def _best2(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Best wall time and best CPU time of this thread over ``repeats`` calls, s.
+
+    The CPU time (``time.thread_time``) leaves out the time other processes held the core,
+    so on a shared machine it is the steadier figure for single-threaded code.
+    """
+    wall = cpu = math.inf
     for _ in range(repeats):
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.thread_time() - c0)
+    return wall, cpu
+
+
+def _best(fn: Callable[[], object], repeats: int) -> float:
+    """Best wall time of ``repeats`` calls, s."""
+    return _best2(fn, repeats)[0]
+
+
+def _timed(
+    res: dict[str, Any], key: str, fn: Callable[[], object], repeats: int, scale: float
+) -> None:
+    """Store the best wall time as ``res[key]`` and the CPU time as ``res[key + '_cpu']``,
+    both multiplied by ``scale`` (e.g. 1e9 / steps for ns per step)."""
+    wall, cpu = _best2(fn, repeats)
+    res[key] = wall * scale
+    res[key + "_cpu"] = cpu * scale
 
 
 # ----------------------------------------------------------------------------- baselines
@@ -227,8 +248,14 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
 
     # run_ekf over the whole sequence in one jitted call (compile first, then time).
     run_ekf(x0, P0, dr[:10], dl[:10], z[:10], r[:10], wheelbase=WHEELBASE, delta=DELTA)
-    t = _best(lambda: run_ekf(x0, P0, dr, dl, z, r, wheelbase=WHEELBASE, delta=DELTA), reps)
-    res["run_ekf_ns_per_step"] = t / n_big * 1e9
+    _timed(res, "run_ekf_ns_per_step",
+           lambda: run_ekf(x0, P0, dr, dl, z, r, wheelbase=WHEELBASE, delta=DELTA), reps,
+           1e9 / n_big)
+    buffers = (np.empty((n_big, 3)), np.empty((n_big, 3, 3)))
+    _timed(res, "run_ekf_out_ns_per_step",
+           lambda: run_ekf(x0, P0, dr, dl, z, r, wheelbase=WHEELBASE, delta=DELTA,
+                           out=buffers),
+           reps, 1e9 / n_big)
 
     # One predict + update_pose cycle from Python.
     ekf = DiffDriveEKF(wheelbase=WHEELBASE, delta=DELTA, x0=x0, P0=P0)
@@ -243,13 +270,13 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
             ekf.update_pose(zs[k], Rm[k])
 
     cycles()
-    res["python_cycle_us"] = _best(cycles, reps) / n_py * 1e6
+    _timed(res, "python_cycle_us", cycles, reps, 1e6 / n_py)
 
     def predicts() -> None:
         for k in range(n_py):
             ekf.predict(drl[k], dll[k])
 
-    res["python_predict_us"] = _best(predicts, reps) / n_py * 1e6
+    _timed(res, "python_predict_us", predicts, reps, 1e6 / n_py)
 
     # Baselines: plain numpy and FilterPy, per step, on the same inputs.
     base = NumpyEKF(x0, P0)
@@ -259,7 +286,7 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
             base.predict(drl[k], dll[k])
             base.update_pose(zs[k], Rm[k])
 
-    res["numpy_cycle_us"] = _best(numpy_cycles, max(1, reps - 2)) / n_base * 1e6
+    _timed(res, "numpy_cycle_us", numpy_cycles, max(1, reps - 2), 1e6 / n_base)
     fp = _filterpy_ekf(x0, P0)
     if fp is not None:
 
@@ -268,7 +295,7 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
                 fp.predict_diffdrive(drl[k], dll[k])
                 _filterpy_update(fp, zs[k], Rm[k])
 
-        res["filterpy_cycle_us"] = _best(filterpy_cycles, max(1, reps - 2)) / n_base * 1e6
+        _timed(res, "filterpy_cycle_us", filterpy_cycles, max(1, reps - 2), 1e6 / n_base)
 
     # Parity on the same inputs: the three implementations agree.
     m = 2_000
@@ -287,10 +314,10 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
 
     # Odometry.
     integrate_odometry(x0, dr[:10], dl[:10], wheelbase=WHEELBASE)
-    t = _best(lambda: integrate_odometry(x0, dr, dl, wheelbase=WHEELBASE), reps)
-    res["odometry_ns_per_step"] = t / n_big * 1e9
-    t = _best(lambda: _numpy_odometry(x0, dr, dl), reps)
-    res["numpy_odometry_ns_per_step"] = t / n_big * 1e9
+    _timed(res, "odometry_ns_per_step",
+           lambda: integrate_odometry(x0, dr, dl, wheelbase=WHEELBASE), reps, 1e9 / n_big)
+    _timed(res, "numpy_odometry_ns_per_step", lambda: _numpy_odometry(x0, dr, dl), reps,
+           1e9 / n_big)
 
     # Many filters in parallel: thread scaling.
     n_filters = 64 if quick else 128
@@ -327,35 +354,51 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
 
 
 def table(res: dict[str, Any]) -> list[dict[str, Any]]:
-    """Rows of (name, value, unit, target, baseline, ratio) from :func:`measure`'s results."""
+    """Rows from :func:`measure`'s results.
+
+    Each row: ``name``, ``value`` (best wall time), ``cpu`` (best CPU time of the calling
+    thread, None where it does not apply), ``unit``, ``target``, ``meets_target`` (wall),
+    ``meets_target_cpu``, ``baseline`` (the key compared with) and ``speedup_vs_baseline``
+    (baseline / value, on CPU times when both have them, else wall times).
+    """
+    res = dict(res)
+    for k in ("numpy_cycle_us", "filterpy_cycle_us"):  # per cycle in us -> ns per step
+        for suffix in ("", "_cpu"):
+            if k + suffix in res:
+                res[k.replace("_us", "_ns") + suffix] = res[k + suffix] * 1e3
     rows: list[dict[str, Any]] = []
 
     def row(name: str, key: str, unit: str, baseline_key: str | None = None) -> None:
         if key not in res:
             return
         value = float(res[key])
+        cpu = res.get(key + "_cpu")
         target = TARGETS.get(key)
-        base = float(res[baseline_key]) if baseline_key and baseline_key in res else None
+        speedup = None
+        if baseline_key and baseline_key in res:
+            bcpu = res.get(baseline_key + "_cpu")
+            if cpu is not None and bcpu is not None:
+                speedup = float(bcpu) / float(cpu)
+            else:
+                speedup = float(res[baseline_key]) / value
         rows.append(
             {
                 "name": name,
                 "value": value,
+                "cpu": None if cpu is None else float(cpu),
                 "unit": unit,
                 "target": target,
                 "meets_target": None if target is None else value <= target,
+                "meets_target_cpu": None if target is None or cpu is None else cpu <= target,
                 "baseline": baseline_key,
-                "speedup_vs_baseline": None if base is None else base / value,
+                "speedup_vs_baseline": speedup,
             }
         )
 
-    scale = {"us": 1e3}  # baselines are per cycle in us; compare per-step ns with us * 1e3
-    res = dict(res)
-    for k in ("numpy_cycle_us", "filterpy_cycle_us"):
-        if k in res:
-            res[k.replace("_us", "_ns")] = res[k] * scale["us"]
-    row("run_ekf per step (predict+pose update)", "run_ekf_ns_per_step", "ns",
-        "numpy_cycle_ns")
+    row("run_ekf per step (predict+pose update)", "run_ekf_ns_per_step", "ns", "numpy_cycle_ns")
     row("run_ekf per step vs FilterPy", "run_ekf_ns_per_step", "ns", "filterpy_cycle_ns")
+    row("run_ekf with out= (no output allocation)", "run_ekf_out_ns_per_step", "ns",
+        "run_ekf_ns_per_step")
     row("Python predict+update_pose cycle", "python_cycle_us", "us", "numpy_cycle_us")
     row("Python cycle vs FilterPy", "python_cycle_us", "us", "filterpy_cycle_us")
     row("Python predict alone", "python_predict_us", "us")
@@ -371,9 +414,11 @@ def table(res: dict[str, Any]) -> list[dict[str, Any]]:
             {
                 "name": f"run_ekf_many, {nt} thread(s), per filter-step",
                 "value": v,
+                "cpu": None,
                 "unit": "ns",
                 "target": None,
                 "meets_target": None,
+                "meets_target_cpu": None,
                 "baseline": "run_ekf_many 1 thread",
                 "speedup_vs_baseline": None if one is None else one / v,
             }
@@ -383,17 +428,17 @@ def table(res: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def format_table(rows: Sequence[dict[str, Any]], res: dict[str, Any]) -> str:
-    """The rows as an aligned text table, with parity figures underneath."""
-    out = [f"{'benchmark':50s}{'value':>12s} {'unit':4s}{'target':>9s}  {'ok':3s}{'x base':>9s}"]
-    for r in rows:
-        tgt = "" if r["target"] is None else f"{r['target']:g}"
-        ok = "" if r["meets_target"] is None else ("yes" if r["meets_target"] else "NO")
-        sp = "" if r["speedup_vs_baseline"] is None else f"{r['speedup_vs_baseline']:.1f}"
-        out.append(f"{r['name']:50s}{r['value']:12.3f} {r['unit']:4s}{tgt:>9s}  {ok:3s}{sp:>9s}")
-    out.append(
-        "x base: how many times faster than the baseline named in the row (same run, same inputs)."
-    )
+def _ok(r: dict[str, Any]) -> str:
+    if r["meets_target"] is None:
+        return ""
+    wall = "yes" if r["meets_target"] else "NO"
+    if r["meets_target_cpu"] is None:
+        return wall
+    return f"{wall}/{'yes' if r['meets_target_cpu'] else 'NO'}"
+
+
+def _footer(res: dict[str, Any]) -> list[str]:
+    out = []
     for k in ("parity_numpy_max_abs", "parity_filterpy_max_abs"):
         if k in res:
             out.append(f"{k}: {res[k]:.3g} (final state after 2000 steps)")
@@ -404,6 +449,49 @@ def format_table(rows: Sequence[dict[str, Any]], res: dict[str, Any]) -> str:
             "(other processes share the machine: thread scaling needs an idle core); "
             f"numba {m['numba']}, numpy {m['numpy']}, Python {m['python']}"
         )
+    return out
+
+
+def format_table(rows: Sequence[dict[str, Any]], res: dict[str, Any]) -> str:
+    """The rows as an aligned text table, with parity figures underneath."""
+    out = [
+        f"{'benchmark':48s}{'wall':>10s}{'cpu':>10s} {'unit':4s}{'target':>7s} "
+        f"{'ok':8s}{'x base':>7s}"
+    ]
+    for r in rows:
+        tgt = "" if r["target"] is None else f"{r['target']:g}"
+        cpu = "" if r["cpu"] is None else f"{r['cpu']:10.3f}"
+        sp = "" if r["speedup_vs_baseline"] is None else f"{r['speedup_vs_baseline']:.1f}"
+        out.append(
+            f"{r['name']:48s}{r['value']:10.3f}{cpu:>10s} {r['unit']:4s}{tgt:>7s} "
+            f"{_ok(r):8s}{sp:>7s}"
+        )
+    out.append(
+        "wall: best elapsed time; cpu: best CPU time of the thread (leaves out time other "
+        "processes took);\nok: target met on wall/cpu; x base: times faster than the row's "
+        "baseline (same run, same inputs, on cpu times where both have them)."
+    )
+    return "\n".join(out + _footer(res))
+
+
+def markdown_table(rows: Sequence[dict[str, Any]], res: dict[str, Any]) -> str:
+    """The rows as a Markdown table (for docs/perf/fusion.md)."""
+    out = [
+        "| benchmark | wall | cpu | target | met (wall/cpu) | x faster than baseline |",
+        "|---|---:|---:|---:|:---:|---:|",
+    ]
+    for r in rows:
+        u = r["unit"]
+        tgt = "" if r["target"] is None else f"{r['target']:g} {u}"
+        cpu = "" if r["cpu"] is None else f"{r['cpu']:.3f} {u}"
+        sp = "" if r["speedup_vs_baseline"] is None else f"{r['speedup_vs_baseline']:.1f}"
+        base = f" (vs {r['baseline']})" if r["baseline"] and sp else ""
+        out.append(
+            f"| {r['name'].strip()} | {r['value']:.3f} {u} | {cpu} | {tgt} | {_ok(r)} | "
+            f"{sp}{base} |"
+        )
+    out.append("")
+    out.extend(_footer(res))
     return "\n".join(out)
 
 
@@ -412,11 +500,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench_fusion", description=__doc__.splitlines()[0])
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true", help="fewer steps and repeats")
+    p.add_argument("--markdown", action="store_true", help="print a Markdown table")
     args = p.parse_args(argv)
     res = measure(quick=args.quick)
     rows = table(res)
     if args.json:
         print(json.dumps({"area": AREA, "rows": rows, "raw": res}))
+    elif args.markdown:
+        print(markdown_table(rows, res))
     else:
         print(format_table(rows, res))
     return 0
