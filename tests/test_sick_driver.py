@@ -20,6 +20,7 @@ from mssr.drivers.sick_lms import (
     baud_request,
     build_telegram,
     decode_telegram,
+    encode_measured_values,
     mode_request,
     status_request,
 )
@@ -288,6 +289,15 @@ def test_only_mssr_errors_escape_when_the_link_dies(rig: Callable[..., Rig]) -> 
     lms = r.driver(stream=True)
     assert len(lms.read()) == 361
     r.sim.close()
+    # Drain what the simulator sent last, so the relay is idle when the pair goes away.
+    drained = False
+    for _ in range(10):
+        try:
+            lms.read(timeout=0.1)
+        except MssrTimeoutError:
+            drained = True
+            break
+    assert drained
     r.pair.close()
     errors: list[BaseException] = []
     for _ in range(5):
@@ -371,3 +381,43 @@ def test_simulator_arguments_and_counts(rig: Callable[..., Rig]) -> None:
             assert np.all(counts <= 8182)
             with pytest.raises(ValueError, match="bogus"):
                 sim.inject("bogus")
+
+
+def test_garbage_before_every_reply_is_survived(rig: Callable[..., Rig]) -> None:
+    r = rig()
+    r.sim.inject(Fault.GARBAGE, 40)
+    lms = r.driver(variant=(100, 1.0), units="cm", stream=False)
+    assert len(lms.request_scan()) == 101
+    assert lms.stats["bytes_skipped"] >= 16 * 5
+
+
+def test_a_url_with_nothing_behind_it_times_out() -> None:
+    # pyserial's loop:// echoes the driver's own requests: never a reply.
+    with pytest.raises(MssrTimeoutError, match="loop://"):
+        Lms2xx("loop://", probe_timeout=0.05)
+
+
+def test_random_bytes_from_the_line_raise_only_mssr_errors(rig: Callable[..., Rig]) -> None:
+    r = rig()
+    lms = r.driver(baudrate=38400, stream=True)
+    r.sim.silent = True  # the simulator stays on the line but says nothing
+    rng = np.random.default_rng(11)
+    good = encode_measured_values(rng.integers(0, 8000, 361))
+    scans = 0
+    with contextlib.closing(_raw_port(r.pair.a, 38400)) as line:
+        for k in range(30):
+            junk = rng.integers(0, 256, int(rng.integers(0, 600))).astype(np.uint8).tobytes()
+            if k % 3 == 0:
+                junk += good  # a valid scan after the junk must come through
+            elif k % 3 == 1:
+                bad = bytearray(good)
+                bad[int(rng.integers(0, len(bad)))] ^= 0xFF
+                junk += bytes(bad)
+            line.write(junk)
+            try:
+                scan = lms.read(timeout=0.15)
+            except MssrError:
+                continue
+            assert len(scan) == 361
+            scans += 1
+    assert scans >= 10
