@@ -395,6 +395,16 @@ def test_epoch_boundaries_follow_time_of_day() -> None:
     assert all(e.sentences == ["RMC", "GGA", "GSA"] for e in epochs)
 
 
+def test_date_carries_over_midnight() -> None:
+    epochs = _epochs([
+        s("GPRMC,235959,A,4807.038,N,01131.000,E,0,0,311224,,"),
+        s("GPGGA,000000,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
+        s("GPGGA,000001,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,"),
+    ])
+    assert [e.date for e in epochs] == [dt.date(2024, 12, 31), dt.date(2025, 1, 1),
+                                        dt.date(2025, 1, 1)]
+
+
 def test_no_fix_epoch_has_no_position() -> None:
     (e,) = _epochs([s("GPGGA,120000,4807.038,N,01131.000,E,0,00,,,M,,M,,"),
                     s("GPRMC,120000,V,4807.038,N,01131.000,E,,,010124,,,N")])

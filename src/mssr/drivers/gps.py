@@ -107,7 +107,8 @@ class GpsReceiver(SensorBase[NavSatFix]):
         self._pending_position = False
         self._flushed_time: float | None = None
         self._serial: serial.SerialBase = self._own(
-            open_serial(port, baudrate=baudrate, timeout=0.02, **serial_kwargs)
+            open_serial(port, baudrate=baudrate, timeout=min(self.epoch_gap, 0.05),
+                        **serial_kwargs)
         )
 
     @property
@@ -154,8 +155,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
                 )
             try:
                 waiting = int(getattr(self._serial, "in_waiting", 0))
-                self._serial.timeout = min(self.epoch_gap, max(0.001, deadline - now))
-                data = self._serial.read(max(1, min(waiting, 4096)))
+                data = self._serial.read(max(1, min(waiting, 4096)))  # port timeout <= gap
             except (serial.SerialException, OSError) as exc:
                 raise DeviceError(f"GPS port failed: {exc}") from exc
             if data:

@@ -50,6 +50,7 @@ __all__ = [
     "ChecksumError",
     "Epoch",
     "FixAssembler",
+    "NmeaSentence",
     "NmeaStreamDecoder",
     "RawSentence",
     "SatelliteInView",
@@ -59,6 +60,7 @@ __all__ = [
     "decode_capture",
     "format_sentence",
     "format_time_of_day",
+    "frame_candidates",
     "gpsd_delay_cookie",
     "parse",
     "status_from_quality",
@@ -1180,6 +1182,7 @@ class FixAssembler:
         self.sky_version = 0
         """Incremented each time a complete GSV set arrives."""
         self._last_date: _dt.date | None = None
+        self._last_date_tod: float | None = None
 
     def add(self, s: Sentence) -> Epoch | None:
         """Take one sentence; return the epoch it closed, if any."""
@@ -1219,7 +1222,13 @@ class FixAssembler:
 
     def _finish(self, e: Epoch) -> Epoch:
         if e.date is None and self._last_date is not None:
+            # An epoch without RMC/ZDA takes the last date, a day later if midnight passed.
             e.date = self._last_date
+            if (e.time is not None and self._last_date_tod is not None
+                    and e.time < self._last_date_tod - 43200.0):
+                e.date = self._last_date + _dt.timedelta(days=1)
+        elif e.date is not None:
+            self._last_date, self._last_date_tod = e.date, e.time
         if e.status == NavSatStatus.STATUS_NO_FIX:
             e.latitude = e.longitude = None
             e.positions.clear()
@@ -1280,7 +1289,7 @@ class FixAssembler:
             date, speed, course, valid = s.date, s.speed, s.course, s.valid
             lat, lon = (s.latitude, s.longitude) if valid else (None, None)
             if date is not None:
-                e.date = self._last_date = date
+                e.date = date
             if speed is not None:
                 e.speed = speed
             if course is not None:
@@ -1334,7 +1343,7 @@ class FixAssembler:
         elif isinstance(s, ZDA):
             d = s.date
             if d is not None:
-                e.date = self._last_date = d
+                e.date = d
         elif isinstance(s, GST):
             errs = (s.latitude_error, s.longitude_error, s.altitude_error)
             e.latitude_error, e.longitude_error, e.altitude_error = errs
