@@ -348,3 +348,31 @@ def test_load_rejects_a_bare_npy(tmp_path: FsPath) -> None:
     np.save(f, np.arange(3.0))
     with pytest.raises(ConfigurationError, match=r"not an \.npz archive"):
         Recording.load(f)
+
+
+def test_room_size_and_landmarks_are_configurable() -> None:
+    cfg = dataclasses.replace(FAST, room=(6.0, 5.0), landmarks=False, laser_every=5)
+    assert cfg.world().landmarks == ()
+    assert cfg.world().bounds == (0.0, 0.0, 6.0, 5.0)
+    path = cfg.default_path()
+    assert path.points[:, 0].min() == pytest.approx(1.5)
+    assert path.points[:, 1].max() == pytest.approx(3.75)
+    res = run_experiment(cfg)
+    pts = laser_map_points(res.recording, res.recording.truth)
+    # Without poles every return lies on one of the four walls of the 6 x 5 m room.
+    d = np.min(np.abs(np.column_stack([pts[:, 0], 6.0 - pts[:, 0], pts[:, 1], 5.0 - pts[:, 1]])),
+               axis=1)
+    assert np.all(d < 1e-6)
+    with pytest.raises(ConfigurationError, match="room"):
+        ExperimentConfig(room=(0.0, 5.0))
+    with pytest.raises(ConfigurationError, match="realtime_factor"):
+        ExperimentConfig(realtime_factor=-1.0)
+
+
+def test_realtime_factor_reaches_the_clock() -> None:
+    src = InProcessSource(dataclasses.replace(FAST, realtime_factor=1e6), (1.0, 1.0, 0.0),
+                          World.rectangle())
+    assert src.clock.realtime_factor == 1e6
+    src.reset()
+    assert src.step(0.3, 0.3).t == pytest.approx(0.1)
+    src.close()

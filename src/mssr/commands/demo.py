@@ -44,6 +44,22 @@ def register(sub: Any) -> None:
         help="follow this curve instead of the rounded rectangle (CSV of x,y waypoints in m)",
     )
     p.add_argument("--closed", action="store_true", help="treat the --path curve as a loop")
+    p.add_argument(
+        "--room",
+        nargs=2,
+        type=float,
+        metavar=("W", "H"),
+        default=(8.0, 6.0),
+        help="size of the rectangular room, m (default 8 6)",
+    )
+    p.add_argument("--no-landmarks", action="store_true", help="no poles in the room")
+    p.add_argument(
+        "--realtime",
+        type=float,
+        default=0.0,
+        metavar="FACTOR",
+        help="pace simulated time: 1 = real time, 2 = twice as fast (default 0: flat out)",
+    )
     p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")
     p.add_argument("--record", metavar="FILE", help="save the measurements (.npz) for replay")
     p.add_argument(
@@ -77,8 +93,14 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     """Run the experiment and print the table (or JSON); returns 0."""
-    config = ExperimentConfig(seed=args.seed, laps=args.laps)
-    path = Path.from_csv(args.path, closed=args.closed) if args.path else Path.rounded_rectangle()
+    config = ExperimentConfig(
+        seed=args.seed,
+        laps=args.laps,
+        room=(args.room[0], args.room[1]),
+        landmarks=not args.no_landmarks,
+        realtime_factor=args.realtime,
+    )
+    path = Path.from_csv(args.path, closed=args.closed) if args.path else config.default_path()
     laps = config.laps if path.closed else 1
     guess = int(path.length * laps / 0.3 / config.dt * 1.15)
     progress = None if args.quiet else _Progress(guess)

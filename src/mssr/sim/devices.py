@@ -45,7 +45,7 @@ from mssr.sim.cmps03 import SimulatedCmps03
 from mssr.sim.experiment import ExperimentConfig, Reading
 from mssr.sim.gps import SimulatedGps
 from mssr.sim.lms import SimulatedLms
-from mssr.sim.robot import SimulatedRobot
+from mssr.sim.robot import SimClock, SimulatedRobot
 from mssr.sim.world import World
 from mssr.transport import virtual_serial_pair
 
@@ -124,6 +124,7 @@ class DeviceSource:
         )
         self.t = 0.0
         self._step = 0
+        self.clock = SimClock(config.dt, realtime_factor=config.realtime_factor)
         self.laser_angles: FloatArray | None = None
         self.lms: Lms2xx | None = None
         self.gps: GpsReceiver | None = None
@@ -255,7 +256,7 @@ class DeviceSource:
             self.stats["commands_sent"] += 1
         self.board_sim.step(self.config.dt)
         self._step += 1
-        self.t = self._step * self.config.dt
+        self.t = self.clock.tick()
         return self._read()
 
     def __enter__(self) -> Self:

@@ -96,7 +96,10 @@ class ExperimentConfig:
         gps_variance: variance of each GPS coordinate for the EKF's position update, m^2;
             None records GPS fixes without fusing them (the default: indoors, and GPS errors
             are correlated over tens of seconds, which a white-noise update misjudges).
-        room: (width, height) of the rectangular room, m.
+        room: (width, height) of the rectangular flat-walled room, m (origin at a corner).
+        landmarks: put the four coloured poles of :meth:`World.default_landmarks` in it.
+        realtime_factor: 0 runs as fast as possible; 1.0 paces the steps to the wall clock
+            (:class:`~mssr.sim.robot.SimClock`); 2.0 twice as fast as real time.
         laser_every: steps between laser scans (0: no laser).
         laser_beams: beams per scan over 180 deg.
         laser_max_range: laser range limit, m.
@@ -122,6 +125,8 @@ class ExperimentConfig:
     p0_std: tuple[float, float, float] = (0.001, 0.001, math.radians(0.1))
     gps_variance: float | None = None
     room: tuple[float, float] = (8.0, 6.0)
+    landmarks: bool = True
+    realtime_factor: float = 0.0
     laser_every: int = 5
     laser_beams: int = 181
     laser_max_range: float = 8.0
@@ -157,6 +162,12 @@ class ExperimentConfig:
             self.gps_variance > 0 and math.isfinite(self.gps_variance)
         ):
             raise ConfigurationError(f"gps_variance must be positive, got {self.gps_variance!r}")
+        if len(self.room) != 2 or not all(v > 0 and math.isfinite(v) for v in self.room):
+            raise ConfigurationError(f"room must be (width, height) > 0 m, got {self.room!r}")
+        if not (self.realtime_factor >= 0 and math.isfinite(self.realtime_factor)):
+            raise ConfigurationError(
+                f"realtime_factor must be >= 0, got {self.realtime_factor!r}"
+            )
         if self.max_time is not None and not self.max_time > 0:
             raise ConfigurationError(f"max_time must be positive, got {self.max_time!r}")
 
@@ -169,6 +180,18 @@ class ExperimentConfig:
             ticks_per_rev=self.ticks_per_rev,
             gear_ratio=self.gear_ratio,
         )
+
+    def world(self) -> World:
+        """The room: four walls, with the default landmarks when ``landmarks``."""
+        w, h = self.room
+        return World.rectangle(w, h, landmarks=World.default_landmarks(w, h) if self.landmarks
+                               else ())
+
+    def default_path(self) -> Path:
+        """The paper's rounded rectangle, centred in the room, 1.5 m (sides) and 1.25 m (ends)
+        in from the walls (5 x 3.5 m in the default 8 x 6 m room)."""
+        w, h = self.room
+        return Path.rounded_rectangle(w - 3.0, h - 2.5, center=(w / 2, h / 2))
 
     @property
     def r33_floor(self) -> float:
@@ -266,7 +289,7 @@ class InProcessSource:
             slip_std=config.slip_std,
             seed=config.seed,
         )
-        self.clock = SimClock(config.dt)
+        self.clock = SimClock(config.dt, realtime_factor=config.realtime_factor)
         self._geometry = config.geometry
         self._step = 0
         if config.laser_every:
@@ -666,14 +689,14 @@ def run_experiment(
 
     Args:
         config: the settings (default :class:`ExperimentConfig`).
-        path: the path to follow.
+        path: the path to follow (default :meth:`ExperimentConfig.default_path`).
         source_factory: ``(config, pose0, world) -> MeasurementSource``
             (default :class:`InProcessSource`).
         progress: called after every step with (step, reading, fusion step).
     """
     cfg = config or ExperimentConfig()
-    base = path if path is not None else Path.rounded_rectangle()
-    world = World.rectangle(*cfg.room, landmarks=World.default_landmarks(*cfg.room))
+    base = path if path is not None else cfg.default_path()
+    world = cfg.world()
     route = base.repeated(cfg.laps)
     pose0 = route.start_pose
     follower = PathFollower(route, wheelbase=cfg.wheelbase)
