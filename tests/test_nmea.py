@@ -301,6 +301,15 @@ def test_stream_glued_sentences_cr_only_and_final_flush() -> None:
     assert not tail[0].checksum_present
 
 
+def test_stream_encapsulation_sentences() -> None:
+    body = "AIVDM,1,1,,A,13aEOK?P00PD2wVMdLDRhgvL289?,0"
+    ais = f"!{body}*{nmea.checksum(body):02X}"
+    out = nmea.NmeaStreamDecoder().decode(f"{ais}\r\n{GGA}\r\n".encode())
+    assert _types(out) == ["AIVDM", "GPGGA"]
+    assert isinstance(out[0], nmea.RawSentence)
+    assert nmea.parse(ais) == out[0]
+
+
 def test_stream_byte_by_byte_equals_whole() -> None:
     data = (FIXTURES / "gp-320fw-2019-04-07-coldboot.log").read_bytes()
     whole = nmea.NmeaStreamDecoder()

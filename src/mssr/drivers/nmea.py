@@ -771,7 +771,7 @@ def _frame_kernel(
     cap = starts.shape[0]
     while i < n:
         c = buf[i]
-        if c != 36:  # not '$'
+        if c != 36 and c != 33:  # neither '$' nor '!' (encapsulation, e.g. AIS)
             if c != 10 and c != 13:
                 skipped += 1
             i += 1
@@ -807,7 +807,7 @@ def _frame_kernel(
                 flag = _NO_CHECKSUM
                 nxt = j
                 break
-            if d == 36 or d < 32 or d > 126:
+            if d == 36 or d == 33 or d < 32 or d > 126:
                 end = j
                 flag = _TRUNCATED
                 nxt = j
@@ -850,7 +850,7 @@ def frame_candidates(
     if not isinstance(buf, (bytes, bytearray)):
         raise ConfigurationError(f"buf must be bytes, got {type(buf).__name__}")
     arr = np.frombuffer(buf, dtype=np.uint8)
-    cap = buf.count(b"$") + 1
+    cap = buf.count(b"$") + buf.count(b"!") + 1
     starts = np.empty(cap, dtype=np.int64)
     ends = np.empty(cap, dtype=np.int64)
     flags = np.empty(cap, dtype=np.int64)
