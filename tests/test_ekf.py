@@ -8,6 +8,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mssr.errors import ConfigurationError
 from mssr.fusion import DiffDriveEKF, UpdateResult, chi2_quantile, kernels
@@ -572,3 +574,57 @@ def test_zero_increment_predict_is_identity_and_delta_model_scales() -> None:
     b.predict(0.03, 0.01, Q=np.diag([0.02 * 0.03**2, 0.02 * 0.01**2]))
     np.testing.assert_allclose(a.P, b.P, atol=1e-15)
     np.testing.assert_array_equal(a.x, b.x)
+
+
+# ------------------------------------------------------------------ properties
+
+_finite = st.floats(min_value=-50.0, max_value=50.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    z=st.tuples(_finite, _finite, st.floats(min_value=-10.0, max_value=10.0)),
+    p_scale=st.floats(min_value=1e-6, max_value=10.0),
+    r_scale=st.floats(min_value=1e-6, max_value=10.0),
+)
+def test_pose_update_keeps_P_spd_and_never_increases_it(
+    seed: int, z: tuple[float, float, float], p_scale: float, r_scale: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    P0 = random_spd(rng, 3, p_scale)
+    R = random_spd(rng, 3, r_scale)
+    e = DiffDriveEKF(x0=rng.uniform(-3, 3, 3), P0=P0)
+    res = e.update_pose(np.array(z), R)
+    P = e.P
+    assert res.nis >= 0.0
+    assert np.all(np.isfinite(e.x))
+    assert -PI < e.x[2] <= PI
+    assert np.array_equal(P, P.T)
+    scale = np.abs(P0).max()
+    assert np.linalg.eigvalsh(P).min() > -1e-12 * scale
+    # a measurement only adds information: P0 - P is positive semi-definite
+    assert np.linalg.eigvalsh(P0 - P).min() > -1e-9 * scale
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    dr=st.floats(min_value=-1.0, max_value=1.0),
+    dl=st.floats(min_value=-1.0, max_value=1.0),
+)
+def test_predict_only_adds_uncertainty(seed: int, dr: float, dl: float) -> None:
+    rng = np.random.default_rng(seed)
+    P0 = random_spd(rng, 3, 0.01)
+    x0 = rng.uniform(-3, 3, 3)
+    e = DiffDriveEKF(x0=x0, P0=P0)
+    e.predict(dr, dl)
+    A, W = analytic_AW(x0, np.array([dr, dl]))
+    APA = A @ P0 @ A.T
+    P = e.P
+    assert np.array_equal(P, P.T)
+    # P - A P0 A^T = W Q W^T, positive semi-definite
+    WQW = W @ np.diag([DELTA * dr**2, DELTA * dl**2]) @ W.T
+    np.testing.assert_allclose(P - APA, WQW, rtol=0, atol=1e-12 * max(1.0, np.abs(APA).max()))
+    assert np.linalg.eigvalsh(P - APA).min() > -1e-12 * max(1.0, np.abs(APA).max())
+    assert -PI < e.x[2] <= PI
