@@ -109,7 +109,9 @@ def _wait_new(poll: Callable[[], _T | None], timeout: float, period: float) -> _
 class WheelEncoders(SensorBase[WheelTicks]):
     """Both wheels' encoder counters (a Sensor of WheelTicks, ``bits=32``).
 
-    Each read takes two transactions (right, then left); the stamp is their midpoint.
+    Each read takes two transactions (right, then left); the stamp is their midpoint. A
+    read is bounded by the master's ``timeout * (retries + 1)`` per transaction (the
+    ``timeout`` argument of :meth:`read` is not used: the counters are always current).
     The measured wheel speeds and status words of the same poll are kept in
     :attr:`last_right` and :attr:`last_left`.
 
