@@ -186,7 +186,7 @@ def run_ekf(
                 raise ConfigurationError(
                     f"{name} must be a writeable C-contiguous float64 array of shape {shape}"
                 )
-    nis = np.empty(n, dtype=np.float64)
+    nis = np.empty(n if return_nis else 0, dtype=np.float64)
     _k.run_sequence(s, dr, dl, za, ra, 1.0 / L, d, gate2, xs, Ps, nis)
     if return_nis:
         return xs, Ps, nis

@@ -565,21 +565,25 @@ def run_sequence(
     z (N, 3): a row holding any NaN is a step without measurement (predict only);
     r (N, 3): the diagonal of R per step. xs (N, 3) and Ps (N, 3, 3) receive the state after
     each step, nis (N,) the NIS of the step's update (NaN when there was none; an update with
-    NIS > gate2 was rejected). If Ps has a single row only the final covariance is kept.
+    NIS > gate2 was rejected). If Ps has a single row only the final covariance is kept; if
+    nis is empty, NIS values are not stored.
     Inputs were validated by the caller.
     """
     n = d_right.shape[0]
     all_p = Ps.shape[0] == n
+    keep_nis = nis.shape[0] == n
     for k in range(n):
         _predict_delta(s, d_right[k], d_left[k], inv_L, delta)
         z0 = z[k, 0]
         z1 = z[k, 1]
         z2 = z[k, 2]
         if np.isnan(z0) or np.isnan(z1) or np.isnan(z2):
-            nis[k] = np.nan
+            v = np.nan
         else:
             R = (r[k, 0], 0.0, 0.0, 0.0, r[k, 1], 0.0, 0.0, 0.0, r[k, 2])
-            nis[k] = _pose_core(s, z0, z1, z2, R, gate2)
+            v = _pose_core(s, z0, z1, z2, R, gate2)
+        if keep_nis:
+            nis[k] = v
         xs[k, 0] = s[0]
         xs[k, 1] = s[1]
         xs[k, 2] = s[2]
