@@ -333,9 +333,18 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
     max_threads = min(2, numba.config.NUMBA_NUM_THREADS)
     scaling: dict[str, float] = {}
     many(1, deltas[:2])  # compile
+    cpu_scaling: dict[str, float] = {}
     for nt in range(1, max_threads + 1):
-        t = _best(lambda nt=nt: many(nt), reps)  # type: ignore[misc]
-        scaling[str(nt)] = t / (n_filters * n_steps) * 1e9
+        wall = cpu = math.inf
+        for _ in range(reps):
+            c0 = time.process_time()  # CPU time of every thread of the process
+            t0 = time.perf_counter()
+            many(nt)
+            wall = min(wall, time.perf_counter() - t0)
+            cpu = min(cpu, time.process_time() - c0)
+        scaling[str(nt)] = wall / (n_filters * n_steps) * 1e9
+        cpu_scaling[str(nt)] = cpu / (n_filters * n_steps) * 1e9
+    res["run_ekf_many_cpu_ns_per_filter_step"] = cpu_scaling
     res["run_ekf_many_ns_per_filter_step"] = scaling
     res["run_ekf_many_filters"] = n_filters
     res["run_ekf_many_steps"] = n_steps
@@ -408,13 +417,14 @@ def table(res: dict[str, Any]) -> list[dict[str, Any]]:
         "numpy_odometry_ns_per_step")
     row("vectorised numpy odometry (baseline)", "numpy_odometry_ns_per_step", "ns")
     scaling = res.get("run_ekf_many_ns_per_filter_step", {})
+    cpu_scaling = res.get("run_ekf_many_cpu_ns_per_filter_step", {})
     one = scaling.get("1")
     for nt, v in scaling.items():
         rows.append(
             {
                 "name": f"run_ekf_many, {nt} thread(s), per filter-step",
                 "value": v,
-                "cpu": None,
+                "cpu": cpu_scaling.get(nt),
                 "unit": "ns",
                 "target": None,
                 "meets_target": None,
@@ -467,9 +477,10 @@ def format_table(rows: Sequence[dict[str, Any]], res: dict[str, Any]) -> str:
             f"{_ok(r):8s}{sp:>7s}"
         )
     out.append(
-        "wall: best elapsed time; cpu: best CPU time of the thread (leaves out time other "
-        "processes took);\nok: target met on wall/cpu; x base: times faster than the row's "
-        "baseline (same run, same inputs, on cpu times where both have them)."
+        "wall: best elapsed time; cpu: best CPU time of the thread (run_ekf_many: of all its "
+        "threads),\nwhich leaves out the time other processes took; ok: target met on "
+        "wall/cpu;\nx base: times faster than the row's baseline (same run, same inputs, on "
+        "cpu times where both have them)."
     )
     return "\n".join(out + _footer(res))
 
