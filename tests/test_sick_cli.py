@@ -168,3 +168,17 @@ def test_scan_sim_text_on_request_with_variant(capsys: pytest.CaptureFixture[str
 def test_lms_without_action_prints_help(capsys: pytest.CaptureFixture[str]) -> None:
     assert _run(["lms"]) == 2
     assert "decode" in capsys.readouterr().out
+
+
+def test_sweep_sim_writes_a_ply(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "sweep.ply"
+    assert _run(["lms", "sweep", "--sim", "--ply", str(path), "--period", "1.0",
+                 "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["span_deg"] >= 24.0
+    data = path.read_bytes()
+    assert data.startswith(b"ply\nformat binary_little_endian 1.0\n")
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    assert len(data) - end == 12 * summary["points"]
+    with pytest.raises(ConfigurationError, match="sweep-deg"):
+        _run(["lms", "sweep", "--sim", "--ply", str(path), "--sweep-deg", "0"])

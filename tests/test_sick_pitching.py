@@ -127,7 +127,7 @@ def _scan(stamp_ns: int, ranges: np.ndarray) -> LaserScan:
 
 def test_accumulator_collects_a_25_degree_sweep() -> None:
     profile = SweepProfile(period=2.0)  # -12.5 .. +12.5 deg in 1 s
-    acc = SweepAccumulator(profile, geometry=MountGeometry(dz=0.1))
+    acc = SweepAccumulator(profile, geometry=MountGeometry(dz=0.1), tolerance=0.0)
     assert acc.cloud().points.shape == (0, 3)
     ranges = np.full(181, 2.0)
     ranges[0] = math.inf
@@ -165,6 +165,8 @@ def test_accumulator_checks_its_input() -> None:
         SweepAccumulator(object())  # type: ignore[arg-type]
     with pytest.raises(ConfigurationError, match="sweep"):
         SweepAccumulator(sweep=0.0)
+    with pytest.raises(ConfigurationError, match="tolerance"):
+        SweepAccumulator(sweep=0.1, tolerance=0.2)
 
 
 def _read_ply(path: Path) -> tuple[list[str], np.ndarray]:
@@ -204,3 +206,74 @@ def test_write_ply_of_a_sweep_and_errors(tmp_path: Path) -> None:
         write_ply(tmp_path, acc.cloud())
     with pytest.raises(ConfigurationError, match="PointCloud"):
         write_ply(path, "points")  # type: ignore[arg-type]
+
+
+class _ManualPitch:
+    """A pitch source the test sets by hand (an external drive)."""
+
+    def __init__(self) -> None:
+        self.alpha = 0.0
+
+    def pitch_at(self, stamp_ns: int) -> float:
+        return self.alpha
+
+
+def test_pitching_simulator_through_the_driver_into_a_cloud(tmp_path: Path) -> None:
+    from mssr.drivers.sick_lms import Lms2xx
+    from mssr.sim.lms import SimulatedLms
+    from mssr.sim.robot import SimulatedRobot
+    from mssr.sim.world import World
+    from mssr.transport import virtual_serial_pair
+
+    mount = _ManualPitch()
+    acc = SweepAccumulator()
+    with virtual_serial_pair() as pair:
+        robot = SimulatedRobot(World.rectangle(8.0, 6.0), pose=(4.0, 3.0, 0.0))
+        with SimulatedLms(pair.a, robot, pitch=mount, clock_driven=True, height=0.5,
+                          ceiling=2.5) as sim, \
+                Lms2xx(pair.b, variant=(180, 1.0), baud_settle=0.02) as lms:
+            for deg in np.linspace(-12.5, 12.5, 11):
+                mount.alpha = D(float(deg))
+                assert sim.tick()
+                scan = lms.read(timeout=2.0)
+                acc.add(scan, alpha=sim.last_alpha)
+    assert acc.complete
+    pts = acc.cloud().points.astype(np.float64)
+    assert pts.shape == (11 * 181, 3)
+    # Everything lies in the room: walls 4 m ahead, 3 m to each side, floor 0.5 m below,
+    # ceiling 2 m above (1 mm range steps).
+    assert pts[:, 0].max() == pytest.approx(4.0, abs=0.01)
+    assert pts[:, 1].min() == pytest.approx(-3.0, abs=0.01)
+    assert pts[:, 1].max() == pytest.approx(3.0, abs=0.01)
+    assert pts[:, 2].min() == pytest.approx(-0.5, abs=0.002)
+    assert pts[:, 2].max() < 2.0
+    on_floor = np.abs(pts[:, 2] + 0.5) < 0.002
+    assert on_floor.sum() > 50  # pitched down, the near floor is seen
+    level = pts[5 * 181 : 6 * 181]  # alpha = 0: the 2D scan
+    np.testing.assert_allclose(level[:, 2], 0.0, atol=1e-9)
+    assert level[90] == pytest.approx((4.0, 0.0, 0.0), abs=0.001)
+    n = write_ply(tmp_path / "room.ply", acc.cloud())
+    _, body = _read_ply(tmp_path / "room.ply")
+    assert body.shape == (n, 3)
+
+
+def test_pitching_simulator_arguments() -> None:
+    from mssr.sim.lms import SimulatedLms
+    from mssr.sim.robot import SimulatedRobot
+    from mssr.sim.world import World
+    from mssr.transport import virtual_serial_pair
+
+    robot = SimulatedRobot(World.rectangle(8.0, 6.0), pose=(4.0, 3.0, 0.0))
+    with virtual_serial_pair() as pair:
+        with pytest.raises(ConfigurationError, match="pitch_at"):
+            SimulatedLms(pair.a, pitch=3.0)  # type: ignore[arg-type]
+        with pytest.raises(ConfigurationError, match="height"):
+            SimulatedLms(pair.a, height=0.0)
+        with pytest.raises(ConfigurationError, match="ceiling"):
+            SimulatedLms(pair.a, height=1.0, ceiling=0.5)
+        with SimulatedLms(pair.a, robot, start=False, ceiling=None) as sim:
+            down = sim.scan_counts(D(20.0))  # positive alpha: tilted down, the floor
+            assert down[180] == round(0.5 / math.sin(D(20.0)) * 1000)
+            up = sim.scan_counts(D(-20.0))  # up, no ceiling: the wall 4 m ahead
+            assert up[180] == round(4.0 / math.cos(D(20.0)) * 1000)
+            assert sim.last_alpha == D(-20.0)

@@ -8,6 +8,8 @@
   followed from the capture's configuration and status telegrams unless given.
 * ``mssr lms scan --port URL`` reads scans from a scanner; ``mssr lms scan --sim`` runs
   the driver against a simulated LMS 221 in a simulated room.
+* ``mssr lms sweep (--port URL | --sim) --ply FILE`` records one vertical sweep of the
+  pitching 3D scanner (a known triangular sweep profile gives alpha) into a PLY file.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from mssr.drivers.sick_lms.codec import (
     TypeReply,
     VariantReply,
 )
-from mssr.errors import ConfigurationError, DeviceError, FrameError
+from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
 from mssr.messages import LaserScan
 
 __all__ = ["decode_capture", "read_capture", "register", "run"]
@@ -69,6 +71,19 @@ def register(sub: Any) -> None:
     s.add_argument("--json", action="store_true", help="one JSON object per scan")
     s.add_argument("--on-request", action="store_true",
                    help="request each scan instead of streaming")
+    w = lsub.add_parser("sweep", help="record one vertical sweep of the pitching 3D scanner")
+    wsrc = w.add_mutually_exclusive_group(required=True)
+    wsrc.add_argument("--port", help="device path or pyserial URL of the scanner")
+    wsrc.add_argument("--sim", action="store_true", help="use a simulated pitching LMS 221")
+    w.add_argument("--ply", required=True, help="write the point cloud to this PLY file")
+    w.add_argument("--baud", type=int, default=38400, help="session rate (default 38400)")
+    w.add_argument("--period", type=float, default=2.0,
+                   help="period of the triangular pitch sweep, s (default 2)")
+    w.add_argument("--sweep-deg", type=float, default=25.0,
+                   help="vertical sweep, deg, centred on level (default 25)")
+    w.add_argument("--dz", type=float, default=0.0,
+                   help="mirror centre above the pitch axis, m (default 0)")
+    w.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run, lms_parser=p)
 
 
@@ -79,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_decode(args)
     if action == "scan":
         return _run_scan(args)
+    if action == "sweep":
+        return _run_sweep(args)
     args.lms_parser.print_help()
     return 2
 
@@ -328,6 +345,60 @@ def _run_scan(args: argparse.Namespace) -> int:
                 print(json.dumps(_scan_dict(i, scan), allow_nan=False), flush=True)
             else:
                 print(_scan_text(i, scan), flush=True)
+    return 0
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    import time
+
+    from mssr.drivers.sick_lms.cloud import write_ply
+    from mssr.drivers.sick_lms.driver import Lms2xx
+    from mssr.drivers.sick_lms.pitching import MountGeometry, SweepAccumulator, SweepProfile
+
+    if not (0.0 < args.sweep_deg < 180.0):
+        raise ConfigurationError(f"--sweep-deg must be in (0, 180), got {args.sweep_deg!r}")
+    half = math.radians(args.sweep_deg) / 2.0
+    # The mount is assumed to start at the bottom of its sweep when the command starts
+    # (for hardware: start the external drive together with this command).
+    profile = SweepProfile(alpha_min=-half, alpha_max=half, period=args.period,
+                           t0_ns=time.monotonic_ns())
+    acc = SweepAccumulator(profile, geometry=MountGeometry(dz=args.dz),
+                           sweep=2.0 * half)
+    with contextlib.ExitStack() as stack:
+        port = args.port
+        settle = 0.25
+        if args.sim:
+            from mssr.sim.lms import SimulatedLms
+            from mssr.sim.robot import SimulatedRobot
+            from mssr.sim.world import World
+            from mssr.transport import virtual_serial_pair
+
+            pair = stack.enter_context(virtual_serial_pair())
+            world = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
+            robot = SimulatedRobot(world, pose=(3.0, 2.5, 0.3))
+            stack.enter_context(SimulatedLms(pair.a, robot, pitch=profile, height=0.5))
+            port = pair.b
+            settle = 0.05
+        lms = stack.enter_context(
+            Lms2xx(port, baudrate=args.baud, variant=(180, 1.0), stream=True,
+                   baud_settle=settle)
+        )
+        deadline = time.monotonic() + 2.0 * args.period + 5.0
+        while not acc.complete:
+            if time.monotonic() > deadline:
+                raise MssrTimeoutError(
+                    f"the sweep did not cover {args.sweep_deg} deg within "
+                    f"{2.0 * args.period + 5.0:g} s"
+                )
+            acc.add(lms.read())
+    cloud = acc.cloud()
+    n = write_ply(args.ply, cloud)
+    summary = {"scans": len(acc), "points": n, "span_deg": math.degrees(acc.span),
+               "ply": str(args.ply)}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"{len(acc)} scans over {summary['span_deg']:.1f} deg: {n} points -> {args.ply}")
     return 0
 
 

@@ -15,9 +15,11 @@ codec as the driver (:mod:`mssr.drivers.sick_lms.codec`):
   for a request with a bad CRC.
 
 Scans are ray-cast in the :class:`~mssr.sim.world.World` from the robot's true pose plus
-the laser's ``mount`` (x, y, yaw on the robot). In continuous output a scan goes out every
-``scan_time`` seconds of wall clock, or, with ``clock_driven=True``, once per
-:meth:`SimulatedLms.tick`. Faults are injected on request with :meth:`SimulatedLms.inject`.
+the laser's ``mount`` (x, y, yaw on the robot); with a ``pitch`` source the scan plane is
+pitched (the paper's 3D scanner) and beams meet walls, floor or ceiling. In continuous
+output a scan goes out every ``scan_time`` seconds of wall clock, or, with
+``clock_driven=True``, once per :meth:`SimulatedLms.tick`. Faults are injected on request
+with :meth:`SimulatedLms.inject`.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ from mssr.drivers.sick_lms.codec import (
     TelegramDecoder,
     Unit,
 )
+from mssr.drivers.sick_lms.pitching import PitchSource
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
@@ -84,6 +87,10 @@ class SimulatedLms:
         address: the scanner address (replies carry 0x80 + address).
         status_byte: the status byte of every reply.
         baud_switch_delay: seconds between the reply to a baud-rate change and the switch.
+        pitch: a pitching mount: each scan's plane is pitched by ``pitch.pitch_at(now)``
+            (mirror centre on the pitch axis); None keeps the plane level.
+        height: scanner height above the floor, m (pitched beams may hit the floor).
+        ceiling: ceiling height above the floor, m (None: no ceiling).
         baudrate: the rate the simulated scanner starts at (9600 after power-on; another
             rate stands for a scanner left at it by an earlier session).
         start: start the thread at once.
@@ -106,8 +113,19 @@ class SimulatedLms:
         status_byte: int = 0x10,
         baud_switch_delay: float = 0.01,
         baudrate: int = 9600,
+        pitch: PitchSource | None = None,
+        height: float = 0.5,
+        ceiling: float | None = 2.5,
         start: bool = True,
     ) -> None:
+        if pitch is not None and not isinstance(pitch, PitchSource):
+            raise ConfigurationError(f"pitch {pitch!r} has no pitch_at(stamp_ns) method")
+        if not (height > 0 and math.isfinite(height)):
+            raise ConfigurationError(f"height must be > 0 m, got {height!r}")
+        if ceiling is not None and not (ceiling > height and math.isfinite(ceiling)):
+            raise ConfigurationError(
+                f"ceiling must be above the scanner height {height!r} m, got {ceiling!r}"
+            )
         if baudrate not in BAUD_CODES:
             raise ConfigurationError(
                 f"baudrate {baudrate!r} is not an LMS 2xx rate; expected one of "
@@ -132,6 +150,11 @@ class SimulatedLms:
         self.address = address
         self.status_byte = status_byte
         self.baud_switch_delay = float(baud_switch_delay)
+        self.pitch = pitch
+        self.height = float(height)
+        self.ceiling = None if ceiling is None else float(ceiling)
+        #: Pitch of the last scan built, rad.
+        self.last_alpha = 0.0
         self._rng = np.random.default_rng(seed)
         # Device state.
         self.baudrate = baudrate
@@ -206,8 +229,15 @@ class SimulatedLms:
         self._send_scan()
         return True
 
-    def scan_counts(self) -> np.ndarray:
-        """Distance counts of a scan from the current true pose (no faults applied)."""
+    def scan_counts(self, alpha: float | None = None) -> np.ndarray:
+        """Distance counts of a scan from the current true pose (no faults applied).
+
+        Args:
+            alpha: pitch of the scan plane, rad (positive tilts it down); None uses the
+                ``pitch`` source at the current time, or a level plane without one. A
+                pitched beam meets the walls (taken as infinitely high), the floor
+                ``height`` m below the scanner or the ceiling, whichever comes first.
+        """
         pose = self.robot.pose if self.robot is not None else (0.0, 0.0, 0.0)
         x, y, th = pose
         mx, my, myaw = self.mount
@@ -219,13 +249,39 @@ class SimulatedLms:
         mode = codec.measuring_mode(self.measuring_mode)
         scale = self.units.metres
         max_range = mode.max_valid * scale
-        r = self.world.raycast(lx, ly, lyaw + beams, max_range)
+        if alpha is None and self.pitch is not None:
+            alpha = self.pitch.pitch_at(time.monotonic_ns())
+        self.last_alpha = 0.0 if alpha is None else float(alpha)
+        if not self.last_alpha:
+            r = self.world.raycast(lx, ly, lyaw + beams, max_range)
+        else:
+            r = self._pitched_ranges(lx, ly, lyaw, beams, self.last_alpha, max_range)
         if self.range_noise:
             r = r + self._rng.normal(0.0, self.range_noise, n)
         counts = np.full(n, mode.full_scale - 8, dtype=np.int64)  # "no return" code
         hit = np.isfinite(r)
         counts[hit] = np.clip(np.rint(r[hit] / scale), 0, mode.max_valid).astype(np.int64)
         return counts
+
+    def _pitched_ranges(
+        self, lx: float, ly: float, lyaw: float, beams: np.ndarray, alpha: float,
+        max_range: float,
+    ) -> np.ndarray:
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        cb, sb = np.cos(beams), np.sin(beams)
+        hx, hy, vz = ca * cb, sb, -sa * cb  # beam direction in the level laser frame
+        h = np.hypot(hx, hy)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wall = self.world.raycast(lx, ly, lyaw + np.arctan2(hy, hx)) / h
+            floor = np.where(vz < 0, self.height / -vz, np.inf)
+            ceiling = (
+                np.where(vz > 0, (self.ceiling - self.height) / vz, np.inf)
+                if self.ceiling is not None
+                else np.full(beams.shape, np.inf)
+            )
+        r = np.minimum(np.minimum(np.where(h > 0, wall, np.inf), floor), ceiling)
+        r[r > max_range] = np.inf
+        return r
 
     # -- lifetime --------------------------------------------------------------------
     def close(self) -> None:

@@ -160,6 +160,8 @@ class SweepAccumulator:
         pitch_source: gives alpha at each scan's stamp when :meth:`add` gets no alpha.
         geometry: the mount geometry.
         sweep: the vertical span that completes a sweep, rad (default 25 deg).
+        tolerance: how much of ``sweep`` may be missing, rad (default 1 deg): scans sample
+            the pitch discretely and rarely land exactly on the turning points.
         frame_id: frame of the clouds (the mount frame).
     """
 
@@ -169,12 +171,18 @@ class SweepAccumulator:
         *,
         geometry: MountGeometry | None = None,
         sweep: float = PAPER_SWEEP,
+        tolerance: float = math.radians(1.0),
         frame_id: str = "laser_mount",
     ) -> None:
         if pitch_source is not None and not isinstance(pitch_source, PitchSource):
             raise ConfigurationError(f"{pitch_source!r} has no pitch_at(stamp_ns) method")
         if not (sweep > 0 and math.isfinite(sweep)):
             raise ConfigurationError(f"sweep must be > 0 rad, got {sweep!r}")
+        if not (0.0 <= tolerance < sweep):
+            raise ConfigurationError(
+                f"tolerance must be >= 0 and below the sweep {sweep!r} rad, got {tolerance!r}"
+            )
+        self.tolerance = float(tolerance)
         self.pitch_source = pitch_source
         self.geometry = MountGeometry() if geometry is None else geometry
         self.sweep = float(sweep)
@@ -195,8 +203,8 @@ class SweepAccumulator:
 
     @property
     def complete(self) -> bool:
-        """True once the scans cover ``sweep`` (within 1e-9 rad)."""
-        return self.span >= self.sweep - 1e-9
+        """True once the scans cover ``sweep`` less ``tolerance``."""
+        return self.span >= self.sweep - self.tolerance - 1e-12
 
     def add(self, scan: LaserScan, alpha: float | None = None) -> bool:
         """Add a scan taken at pitch ``alpha`` (rad; default: the pitch source at the
