@@ -76,7 +76,8 @@ def open_serial(
         )
     except ValueError as exc:
         raise ConfigurationError(f"cannot open {port!r}: {exc}") from exc
-    except (serial.SerialException, OSError) as exc:
+    except (serial.SerialException, OSError, termios.error) as exc:
+        # termios.error: the port exists but refuses a setting (e.g. parity on a pty).
         raise DeviceError(f"cannot open serial port {port!r}: {exc}") from exc
 
 
