@@ -370,7 +370,6 @@ class TelegramDecoder:
         self._skip(0, len(self._buf))
         self._buf.clear()
 
-
     def _skip(self, start: int, stop: int) -> None:
         if stop <= start:
             return
