@@ -128,6 +128,10 @@ def test_read_capture_tells_hex_from_raw(tmp_path: Path) -> None:
     p = tmp_path / "h.txt"
     p.write_text("0x02 0x00\n01 00 31 15 12\n")
     assert lms_cmd.read_capture(p) == status_request()
+    p.write_text("0x02, 0x00, 0x01, 0x00,\r\n0x31, 0x15, 0x12")
+    assert lms_cmd.read_capture(p) == status_request()
+    p.write_text("020001003115 12")
+    assert lms_cmd.read_capture(p) == status_request()
     p.write_bytes(b"\x02\x00\x01")
     assert lms_cmd.read_capture(p) == b"\x02\x00\x01"
     p.write_text("not hex at all")

@@ -102,8 +102,8 @@ def run(args: argparse.Namespace) -> int:
 
 # -- decode ----------------------------------------------------------------------------
 def read_capture(path: str | os.PathLike[str]) -> bytes:
-    """The bytes of a capture: hex text (any whitespace, optional ``0x`` prefixes) is
-    converted, anything else is taken as raw bytes.
+    """The bytes of a capture: hex text (any whitespace or commas between bytes, optional
+    ``0x`` prefixes) is converted, anything else is taken as raw bytes.
 
     Raises:
         DeviceError: the file cannot be read.
@@ -117,7 +117,7 @@ def read_capture(path: str | os.PathLike[str]) -> bytes:
         text = data.decode("ascii")
     except UnicodeDecodeError:
         return data
-    words = text.split()
+    words = text.replace(",", " ").split()
     if not words:
         return data
     words = [w[2:] if w[:2].lower() == "0x" else w for w in words]
