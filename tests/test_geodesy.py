@@ -42,6 +42,33 @@ def test_closed_form_reference_points(lla: tuple[float, float, float],
     assert back[2] == pytest.approx(lla[2], abs=MM)
 
 
+def test_epsg_guidance_note_7_2_geocentric_example() -> None:
+    # IOGP/EPSG Guidance Note 7-2, method 9602 worked example (WGS 84):
+    # 53 deg 48' 33.820" N, 2 deg 07' 46.380" E, h = 73.000 m
+    # -> X = 3771793.968 m, Y = 140253.342 m, Z = 5124304.349 m.
+    lat = 53 + 48 / 60 + 33.820 / 3600
+    lon = 2 + 7 / 60 + 46.380 / 3600
+    x, y, z = g.geodetic_to_ecef(lat, lon, 73.0)
+    assert (x, y, z) == pytest.approx((3771793.968, 140253.342, 5124304.349), abs=MM)
+    lat2, lon2, h2 = g.ecef_to_geodetic(3771793.968, 140253.342, 5124304.349)
+    assert lat2 == pytest.approx(lat, abs=1e-8)  # 1e-8 deg ~ 1 mm
+    assert lon2 == pytest.approx(lon, abs=1e-8)
+    assert h2 == pytest.approx(73.0, abs=MM)
+
+
+def test_epsg_guidance_note_7_2_topocentric_example() -> None:
+    # EPSG method 9836 worked example: topocentric origin 55 N, 5 E, h0 = 200 m
+    # (geocentric 3652755.3058, 319574.6799, 5201547.3536); the point above is at
+    # U = -189013.869, V = -128642.040, W = -4220.171 m (east, north, up).
+    plane = g.LocalTangentPlane(55.0, 5.0, 200.0)
+    assert plane.origin_ecef == pytest.approx((3652755.3058, 319574.6799, 5201547.3536),
+                                              abs=MM)
+    enu = plane.ecef_to_enu(3771793.968, 140253.342, 5124304.349)
+    assert enu == pytest.approx((-189013.869, -128642.040, -4220.171), abs=MM)
+    back = plane.enu_to_ecef(*enu)
+    assert back == pytest.approx((3771793.968, 140253.342, 5124304.349), abs=MM)
+
+
 def test_vallado_site_reference() -> None:
     # Vallado, Fundamentals of Astrodynamics and Applications: site at 39.007 deg N,
     # 104.883 deg W, 2187 m above the WGS84 ellipsoid -> ECEF
