@@ -20,7 +20,6 @@ import json
 import math
 import os
 import string
-import sys
 from collections.abc import Iterator
 from typing import Any
 
@@ -401,8 +400,3 @@ def _run_sweep(args: argparse.Namespace) -> int:
         print(f"{len(acc)} scans over {summary['span_deg']:.1f} deg: {n} points -> {args.ply}")
     return 0
 
-
-if __name__ == "__main__":  # pragma: no cover
-    from mssr.cli import main
-
-    sys.exit(main(["lms", *sys.argv[1:]]))
