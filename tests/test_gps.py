@@ -217,3 +217,22 @@ def test_gps_and_compass_feed_the_ekf(pair: VirtualSerialPair) -> None:
     assert ekf.x[:2] == pytest.approx([20.0, 10.0], abs=0.05)
     assert ekf.x[2] == pytest.approx(0.7, abs=0.02)
     assert ekf.P[0, 0] < 0.05
+
+
+def test_simulator_sentences_are_valid_nmea() -> None:
+    from mssr.drivers import nmea
+
+    sim = SimulatedGps("loop://", SimulatedRobot(), clock_driven=True, outages=[(5.0, 6.0)],
+                       talker="GN")
+    try:
+        for t in (0.0, 5.0):
+            bodies = sim.epoch_sentences(t)
+            parsed = [nmea.parse(nmea.format_sentence(b)).validate() for b in bodies]
+            assert [p.sentence_type for p in parsed] == ["GGA", "RMC", "GSA", "GSV", "GSV",
+                                                         "GSV"]
+            assert all(p.talker == "GN" for p in parsed)
+            gga = parsed[0]
+            assert isinstance(gga, nmea.GGA)
+            assert (gga.quality == 0) == (t == 5.0)
+    finally:
+        sim.close()
