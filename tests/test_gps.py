@@ -236,3 +236,21 @@ def test_simulator_sentences_are_valid_nmea() -> None:
             assert (gga.quality == 0) == (t == 5.0)
     finally:
         sim.close()
+
+
+def test_cli_usage_and_stdin(capsys: pytest.CaptureFixture[str],
+                             monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+    import sys
+
+    parser = argparse.ArgumentParser()
+    gps_cmd.register(parser.add_subparsers())
+    args = parser.parse_args(["gps"])
+    assert args.func(args) == 2
+    data = (FIXTURES / "hp58534a.log").read_bytes()
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
+    args = parser.parse_args(["gps", "decode", "-", "--json", "--strict"])
+    assert args.func(args) == 0
+    summary = json.loads(capsys.readouterr().out.splitlines()[-1])["summary"]
+    assert summary["sentences"] == 0  # every sentence lacks a checksum: strict rejects them
+    assert summary["checksum_failures"] > 0

@@ -11,9 +11,11 @@ command, the corpus check and the fuzz tests all share them):
   (upper- or lowercase hex); a missing checksum is accepted and marked
   (``checksum_present=False``) unless ``strict=True``. Empty fields become ``None``.
   :func:`format_sentence` is the inverse framing helper (adds ``$``, ``*HH`` and CRLF).
+  Sentences are tuples underneath; their typed fields decode lazily, when read.
 * :class:`NmeaStreamDecoder` takes raw bytes in chunks of any size and yields every valid
   sentence. It skips and counts garbage (NUL bytes, binary protocols, comments, truncated or
   overlong sentences, bad checksums) and never loses a valid sentence that follows garbage.
+  Framing and checksums run in one numba kernel pass per chunk (:func:`frame_candidates`).
 * :class:`FixAssembler` merges the sentences of one epoch (same time of day) into an
   :class:`Epoch`, which converts to a :class:`~mssr.messages.NavSatFix`.
 
@@ -645,7 +647,6 @@ _TYPES: dict[str, type[NmeaSentence]] = {
 }
 
 _HEX = frozenset("0123456789ABCDEFabcdef")
-_ADDRESS_CHARS = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789abcdefghijklmnopqrstuvwxyz")
 
 
 def _build(body: str, present: bool) -> NmeaSentence:
