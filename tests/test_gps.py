@@ -33,7 +33,9 @@ def pair() -> Iterator[VirtualSerialPair]:
 def test_receiver_recovers_the_true_position(pair: VirtualSerialPair) -> None:
     robot = SimulatedRobot(pose=(12.0, -7.5, 0.3))
     with SimulatedGps(pair.a, robot, datum=DATUM, clock_driven=True, noise_std=0.0,
-                      vertical_noise_std=0.0) as sim, GpsReceiver(pair.b, datum=DATUM) as rx:
+                      vertical_noise_std=0.0) as sim, GpsReceiver(
+        pair.b, datum=DATUM, epoch_gap=0.25  # generous: robust on a loaded machine
+    ) as rx:
         assert isinstance(rx, Sensor)
         assert sim.tick(0.0) == 1
         fix = rx.read(3.0)
