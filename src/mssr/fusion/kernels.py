@@ -14,6 +14,10 @@ Buffers:
 Update kernels return the innovation's NIS (squared Mahalanobis distance y^T S^-1 y >= 0;
 the update was applied iff NIS <= gate2) or a negative status code (nothing was changed):
 see the ``ERR_*`` constants.
+
+Caching caveat: numba's on-disk cache is keyed on this file only. The kernels inline
+:func:`mssr.kinematics.geometry.wrap_angle_nb`; after editing that function, delete
+``src/mssr/fusion/__pycache__/*.nb[ic]`` (or touch this file) so the cache is rebuilt.
 """
 
 from __future__ import annotations
