@@ -132,6 +132,13 @@ def test_noise_anomaly_and_calibration() -> None:
         assert sum(yaws) / len(yaws) == pytest.approx(0.0, abs=0.5)
 
 
+def test_disturbance_function() -> None:
+    robot = SimulatedRobot(pose=(3.0, 0.0, 0.0))
+    sim = SimulatedCmps03(robot, noise_std_deg=0.0, disturbance=lambda x, y: 2.0 * x)
+    with Cmps03(i2c.RegisterFileBus({0x60: sim})) as c:
+        assert math.degrees(c.read().yaw) == pytest.approx(-6.0, abs=0.06)
+
+
 def test_simulator_arguments() -> None:
     with pytest.raises(ConfigurationError, match="noise_std_deg"):
         SimulatedCmps03(SimulatedRobot(), noise_std_deg=-1.0)

@@ -5,7 +5,8 @@
 the robot and refreshes registers 1-3 (so registers 2 and 3 read in one transaction always
 belong together, as on the real module). The magnetic bearing it reports is
 
-    bearing = true bearing - declination + noise + disturbance(x, y) + deviation(bearing)
+    bearing = true bearing - declination + noise + anomalies(x, y) + disturbance(x, y)
+              + deviation(bearing)
 
 with the true bearing ``pi/2 - theta`` (clockwise from north; the robot's world frame is ENU),
 Gaussian ``noise_std_deg``, local magnetic ``anomalies`` (steel, motors: an offset that
@@ -16,7 +17,7 @@ a heading-dependent ``deviation_deg * sin(bearing + 30 deg)`` (uncalibrated hard
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,7 +57,10 @@ class SimulatedCmps03(RegisterFile):
         robot: the ground truth.
         declination: magnetic declination, rad, east positive.
         noise_std_deg: bearing noise, 1 sigma, degrees.
-        anomalies: local magnetic disturbances.
+        anomalies: local magnetic disturbances (:class:`MagneticAnomaly`).
+        disturbance: any further disturbance, a function of the robot's (x, y) in m
+            returning a bearing offset in degrees (e.g. a motor's field that depends on where
+            the robot is, or a slowly drifting offset read from a shared clock).
         deviation_deg: amplitude of the uncalibrated heading-dependent error, degrees
             (removed by the calibration procedure).
         revision: value of register 0.
@@ -72,6 +76,7 @@ class SimulatedCmps03(RegisterFile):
         declination: float = 0.0,
         noise_std_deg: float = 0.5,
         anomalies: Sequence[MagneticAnomaly] = (),
+        disturbance: Callable[[float, float], float] | None = None,
         deviation_deg: float = 0.0,
         revision: int = 14,
         seed: int = 0,
@@ -91,6 +96,7 @@ class SimulatedCmps03(RegisterFile):
         self.declination = float(declination)
         self.noise_std_deg = float(noise_std_deg)
         self.anomalies = tuple(anomalies)
+        self.disturbance = disturbance
         self.deviation_deg = float(deviation_deg)
         self.calibration_points = 0
         self.busy_every = busy_every
@@ -114,6 +120,8 @@ class SimulatedCmps03(RegisterFile):
         x, y, _ = self.robot.pose
         b = self.true_bearing_deg() - math.degrees(self.declination)
         b += sum(a.offset_deg(x, y) for a in self.anomalies)
+        if self.disturbance is not None:
+            b += float(self.disturbance(x, y))
         if not self.calibrated and self.deviation_deg:
             b += self.deviation_deg * math.sin(math.radians(b + 30.0))
         if self.noise_std_deg:
