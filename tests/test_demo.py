@@ -96,11 +96,14 @@ def test_demo_and_replay_write_figures(capsys: pytest.CaptureFixture[str], tmp_p
                "--plot-dir", str(tmp_path / "live"))
     assert f"measurements recorded to {rec}" in out
     names = {p.name for p in (tmp_path / "live").iterdir()}
-    assert names == {"paths.png", "deviation.png", "r33.png", "laser_map.png"}
+    assert names == {"paths.png", "deviation.png", "r33.png", "laser_map.png",
+                     "laser_map.pgm", "laser_map.yaml"}
     out = _run(capsys, "replay", str(rec), "--plot-dir", str(tmp_path / "again"))
     assert "wrote" in out
+    magic = {".png": b"\x89PNG", ".pgm": b"P5\n", ".yaml": b"image: laser_map.pgm"}
     for name in names:
-        assert (tmp_path / "again" / name).read_bytes()[:4] == b"\x89PNG"
+        data = (tmp_path / "again" / name).read_bytes()
+        assert data.startswith(magic[Path(name).suffix])
 
 
 def test_demo_through_the_device_stack(

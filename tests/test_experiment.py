@@ -21,9 +21,11 @@ from mssr.sim.experiment import (
     Recording,
     fuse,
     laser_map_points,
+    laser_occupancy_grid,
     replay,
     run_experiment,
     write_figures,
+    write_laser_map,
 )
 from mssr.sim.paths import Path, PathFollower, min_turn_radius
 from mssr.sim.robot import SimulatedRobot
@@ -376,3 +378,28 @@ def test_realtime_factor_reaches_the_clock() -> None:
     src.reset()
     assert src.step(0.3, 0.3).t == pytest.approx(0.1)
     src.close()
+
+
+def test_occupancy_grid_from_true_poses(one_lap: ExperimentResult, tmp_path: FsPath) -> None:
+    rec = one_lap.recording
+    grid, (ox, oy) = laser_occupancy_grid(rec, rec.truth, resolution=0.1)
+    assert (ox, oy) == (-0.5, -0.5)
+    assert grid.shape == (70, 90)  # (6 + 1) m by (8 + 1) m at 0.1 m
+
+    def cell(x: float, y: float) -> int:
+        return int(grid[int((y - oy) / 0.1), int((x - ox) / 0.1)])
+
+    # Each wall is drawn occupied in one of the two cells on either side of its line.
+    assert min(cell(-0.05, 3.0), cell(0.05, 3.0)) == 0  # west
+    assert min(cell(7.95, 2.0), cell(8.05, 2.0)) == 0  # east
+    assert min(cell(4.0, 5.95), cell(4.0, 6.05)) == 0  # north
+    assert min(cell(3.0, -0.05), cell(3.0, 0.05)) == 0  # south
+    assert cell(4.0, 3.0) == 254  # the middle of the room: seen free
+    assert cell(-0.3, 3.0) == 205  # behind a wall: never seen
+    with pytest.raises(ConfigurationError, match="poses"):
+        laser_occupancy_grid(rec, rec.truth[:10])
+    files = write_laser_map(one_lap, tmp_path)
+    pgm = FsPath(files[0]).read_bytes()
+    assert pgm.startswith(b"P5\n180 140\n255\n")  # 0.05 m cells
+    assert len(pgm) == len(b"P5\n180 140\n255\n") + 180 * 140
+    assert "resolution: 0.05" in FsPath(files[1]).read_text()

@@ -19,12 +19,15 @@ import json
 import sys
 from typing import Any
 
+from mssr.errors import ConfigurationError
 from mssr.sim.experiment import (
     ExperimentConfig,
+    ExperimentResult,
     FusionStep,
     Reading,
     run_experiment,
     write_figures,
+    write_laser_map,
 )
 from mssr.sim.paths import Path
 
@@ -91,6 +94,16 @@ class _Progress:
             )
 
 
+def _outputs(result: ExperimentResult, directory: str) -> list[str]:
+    """The occupancy map (always) and the figures (when matplotlib is installed)."""
+    written = write_laser_map(result, directory)
+    try:
+        written += write_figures(result, directory)
+    except ConfigurationError as exc:  # matplotlib missing: the map and tables still stand
+        print(f"mssr: figures skipped: {exc}", file=sys.stderr)
+    return written
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the experiment and print the table (or JSON); returns 0."""
     config = ExperimentConfig(
@@ -114,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     result = run_experiment(config, path=path, source_factory=factory, progress=progress)
     if args.record:
         result.recording.save(args.record)
-    figures = write_figures(result, args.plot_dir) if args.plot_dir else []
+    figures = _outputs(result, args.plot_dir) if args.plot_dir else []
     if args.json:
         print(json.dumps(result.to_json_dict()))
     else:

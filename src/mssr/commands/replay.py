@@ -10,7 +10,8 @@ import argparse
 import json
 from typing import Any
 
-from mssr.sim.experiment import Recording, replay, write_figures
+from mssr.commands import demo
+from mssr.sim.experiment import Recording, replay
 
 
 def register(sub: Any) -> None:
@@ -27,7 +28,7 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Replay ``args.file`` and print the table (or JSON); returns 0."""
     result = replay(Recording.load(args.file))
-    figures = write_figures(result, args.plot_dir) if args.plot_dir else []
+    figures = demo._outputs(result, args.plot_dir) if args.plot_dir else []
     if args.json:
         print(json.dumps(result.to_json_dict()))
     else:
