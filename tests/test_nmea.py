@@ -460,6 +460,11 @@ def test_assembler_collects_satellites_and_drops_malformed() -> None:
                  s("GPGSV,2,2,05,05,50,050,34")]:
         asm.add(nmea.parse(line))
     assert [x.prn for x in asm.satellites] == [1, 2, 3, 4, 5]
+    asm.add(nmea.parse(s("GLGSV,1,1,01,65,10,100,30")))
+    assert [(x.talker, x.prn) for x in asm.satellites][-2:] == [("GP", 5), ("GL", 65)]
+    asm.add(nmea.parse(s("GPGSV,1,1,01,07,10,100,30")))  # a new GPS sky replaces the old
+    assert [(x.talker, x.prn) for x in asm.satellites] == [("GP", 7), ("GL", 65)]
+    asm = nmea.FixAssembler()
     assert asm.add(nmea.parse(s("GPGGA,12x000,,,,,0,,,,M,,M,,"))) is None
     assert asm.malformed == 1
     asm.flush()

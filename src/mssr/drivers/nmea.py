@@ -454,12 +454,14 @@ class GSA(NmeaSentence):
 
 class SatelliteInView(NamedTuple):
     """One satellite of a GSV sentence: elevation and azimuth (clockwise from true north) in
-    rad, SNR in dB-Hz; None when not given."""
+    rad, SNR in dB-Hz; None when not given. ``talker`` is the GSV's talker (GP GPS,
+    GL GLONASS, GA Galileo, GB/BD BeiDou, ...), since PRN numbers repeat across systems."""
 
     prn: int
     elevation: float | None
     azimuth: float | None
     snr: float | None
+    talker: str = ""
 
 
 class GSV(NmeaSentence):
@@ -492,7 +494,8 @@ class GSV(NmeaSentence):
                 if not g[0]:
                     continue
                 g += [""] * (4 - len(g))
-                sats.append(SatelliteInView(int(g[0]), _degrad(g[1]), _degrad(g[2]), _f(g[3])))
+                sats.append(SatelliteInView(int(g[0]), _degrad(g[1]), _degrad(g[2]), _f(g[3]),
+                                            self[0]))
         except ValueError as exc:
             raise FrameError(f"bad satellite in {self.talker}GSV: {exc}") from None
         return tuple(sats)
@@ -1177,8 +1180,8 @@ class FixAssembler:
     def __init__(self) -> None:
         self.malformed = 0
         self._cur: Epoch | None = None
-        self._sky: list[GSV] = []
-        self._sky_done: tuple[GSV, ...] = ()
+        self._sky: dict[tuple[str, str | None], list[GSV]] = {}
+        self._sky_done: dict[tuple[str, str | None], tuple[GSV, ...]] = {}
         self._sky_cache: tuple[SatelliteInView, ...] | None = ()
         self.sky_version = 0
         """Incremented each time a complete GSV set arrives."""
@@ -1237,26 +1240,30 @@ class FixAssembler:
         return e
 
     def _gsv(self, s: GSV) -> None:
+        # One sky per talker and signal (multi-GNSS receivers send a GSV set for each).
         number, count = s.message_number, s.message_count
-        if number in (None, 1):
-            self._sky = []
-        self._sky.append(s)
+        key = (s.talker, s.signal_id)
+        if number in (None, 1) or key not in self._sky:
+            self._sky[key] = []
+        self._sky[key].append(s)
         if number is None or number == count:
-            self._sky_done = tuple(self._sky)
+            self._sky_done[key] = tuple(self._sky[key])
             self._sky_cache = None
             self.sky_version += 1
 
     @property
     def satellites(self) -> tuple[SatelliteInView, ...]:
-        """The satellites of the last complete GSV set (decoded on first access; a GSV with
-        an undecodable satellite is left out and counted in :attr:`malformed`)."""
+        """The satellites of the last complete GSV set of each talker (and signal), decoded
+        on first access; a GSV with an undecodable satellite is left out and counted in
+        :attr:`malformed`."""
         if self._sky_cache is None:
             sats: list[SatelliteInView] = []
-            for msg in self._sky_done:
-                try:
-                    sats.extend(msg.satellites)
-                except FrameError:
-                    self.malformed += 1
+            for msgs in self._sky_done.values():
+                for msg in msgs:
+                    try:
+                        sats.extend(msg.satellites)
+                    except FrameError:
+                        self.malformed += 1
             self._sky_cache = tuple(sats)
         return self._sky_cache
 
