@@ -35,7 +35,7 @@ import threading
 import time
 import tty
 from types import TracebackType
-from typing import Any, Literal, Self
+from typing import Any, Literal, Self, cast
 
 import serial
 
@@ -51,7 +51,7 @@ def open_serial(
     timeout: float | None = 0.1,
     write_timeout: float | None = 1.0,
     **kwargs: Any,
-) -> serial.SerialBase:
+) -> serial.Serial:
     """Open a serial link by device path or pyserial URL.
 
     Args:
@@ -62,6 +62,11 @@ def open_serial(
         write_timeout: write timeout in seconds.
         **kwargs: further pyserial settings (``parity``, ``stopbits``, ``bytesize``, ...).
 
+    Returns:
+        An open port. For URLs pyserial returns its handler's class, which implements
+        the same interface as :class:`serial.Serial` (``read``, ``write``, ``in_waiting``,
+        ``baudrate``, ...); it is typed as ``serial.Serial`` for that reason.
+
     Raises:
         ConfigurationError: a bad argument (names it).
         DeviceError: the port does not exist or cannot be opened.
@@ -71,9 +76,10 @@ def open_serial(
     if not isinstance(baudrate, int) or isinstance(baudrate, bool) or baudrate <= 0:
         raise ConfigurationError(f"baudrate must be a positive int, got {baudrate!r}")
     try:
-        return serial.serial_for_url(
+        link = serial.serial_for_url(
             port, baudrate=baudrate, timeout=timeout, write_timeout=write_timeout, **kwargs
         )
+        return cast(serial.Serial, link)
     except ValueError as exc:
         raise ConfigurationError(f"cannot open {port!r}: {exc}") from exc
     except (serial.SerialException, OSError, termios.error) as exc:
