@@ -35,7 +35,7 @@ import threading
 import time
 import tty
 from types import TracebackType
-from typing import Any, Literal, Self, cast
+from typing import Any, Literal, Self
 
 import serial
 
@@ -76,10 +76,9 @@ def open_serial(
     if not isinstance(baudrate, int) or isinstance(baudrate, bool) or baudrate <= 0:
         raise ConfigurationError(f"baudrate must be a positive int, got {baudrate!r}")
     try:
-        link = serial.serial_for_url(
+        return serial.serial_for_url(
             port, baudrate=baudrate, timeout=timeout, write_timeout=write_timeout, **kwargs
         )
-        return cast(serial.Serial, link)
     except ValueError as exc:
         raise ConfigurationError(f"cannot open {port!r}: {exc}") from exc
     except (serial.SerialException, OSError, termios.error) as exc:

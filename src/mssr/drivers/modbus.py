@@ -43,9 +43,8 @@ import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Any, Self, cast
+from typing import Any, Self
 
-import serial
 from pymodbus.client import ModbusSerialClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
 from pymodbus.framer import FramerRTU, FramerType
@@ -318,7 +317,7 @@ class ModbusRtuMaster:
         except termios.error as exc:  # pyserial lets this through when a setting is refused
             raise DeviceError(f"cannot configure serial port {port!r}: {exc}") from exc
         link.inter_byte_timeout = self._client.inter_byte_timeout or None
-        self._client.socket = cast(serial.Serial, link)
+        self._client.socket = link
         self._closed = False
 
     # -- plumbing ------------------------------------------------------------------------

@@ -31,7 +31,7 @@ import time
 from collections import deque
 from enum import Enum
 from types import TracebackType
-from typing import Self, cast
+from typing import Self
 
 import numpy as np
 import serial
@@ -172,7 +172,7 @@ class SimulatedLms:
         self._stop = threading.Event()
         self._decoder = TelegramDecoder()
         self._closed = False
-        self._ser = cast(serial.Serial, open_serial(port, baudrate=baudrate, timeout=0.02))
+        self._ser = open_serial(port, baudrate=baudrate, timeout=0.02)
         self._thread = threading.Thread(target=self._run, name="mssr-sim-lms", daemon=True)
         self._next_scan = time.monotonic()
         self.exception: BaseException | None = None

@@ -18,7 +18,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Sequence
-from typing import Any, cast
+from typing import Any
 
 import serial
 
@@ -213,9 +213,8 @@ class Lms2xx(SensorBase[LaserScan]):
     def _open(self, baudrate: int) -> None:
         if self._ser is not None:
             self._close_port()
-        self._ser = cast(
-            serial.Serial,
-            open_serial(self.port, baudrate=baudrate, timeout=0.05, **self._serial_kwargs),
+        self._ser = open_serial(
+            self.port, baudrate=baudrate, timeout=0.05, **self._serial_kwargs
         )
         self._baudrate = baudrate
         self._decoder.reset()
