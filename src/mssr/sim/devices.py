@@ -42,14 +42,14 @@ from mssr.errors import ConfigurationError, MssrError, MssrTimeoutError
 from mssr.messages import NavSatStatus
 from mssr.sim.board import SimulatedBoard
 from mssr.sim.cmps03 import SimulatedCmps03
-from mssr.sim.experiment import ExperimentConfig, Reading
+from mssr.sim.experiment import ExperimentConfig, Reading, SourceFactory
 from mssr.sim.gps import SimulatedGps
 from mssr.sim.lms import SimulatedLms
 from mssr.sim.robot import SimClock, SimulatedRobot
 from mssr.sim.world import World
 from mssr.transport import virtual_serial_pair
 
-__all__ = ["GPS_DATUM", "DeviceSource"]
+__all__ = ["GPS_DATUM", "DeviceSource", "device_source_factory"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -273,10 +273,13 @@ class DeviceSource:
         self._stack.close()
 
 
-def device_source_factory(**kwargs: Any) -> Any:
-    """A ``source_factory`` for :func:`~mssr.sim.experiment.run_experiment` with options."""
+def device_source_factory(**kwargs: Any) -> SourceFactory:
+    """A ``source_factory`` for :func:`~mssr.sim.experiment.run_experiment`: a
+    :class:`DeviceSource` with the given keyword options."""
 
-    def make(config: ExperimentConfig, pose0: tuple[float, float, float], world: World) -> Any:
+    def make(
+        config: ExperimentConfig, pose0: tuple[float, float, float], world: World
+    ) -> DeviceSource:
         return DeviceSource(config, pose0, world, **kwargs)
 
     return make

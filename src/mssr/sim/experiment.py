@@ -56,6 +56,7 @@ __all__ = [
     "Metrics",
     "Reading",
     "Recording",
+    "SourceFactory",
     "fuse",
     "laser_map_points",
     "laser_occupancy_grid",
@@ -673,14 +674,15 @@ class ExperimentResult:
 
 
 ProgressCallback = Callable[[int, Reading, FusionStep], None]
+#: ``(config, pose0, world) -> MeasurementSource``: how :func:`run_experiment` gets its source.
+SourceFactory = Callable[[ExperimentConfig, tuple[float, float, float], World], MeasurementSource]
 
 
 def run_experiment(
     config: ExperimentConfig | None = None,
     *,
     path: Path | None = None,
-    source_factory: Callable[[ExperimentConfig, tuple[float, float, float], World], Any]
-    | None = None,
+    source_factory: SourceFactory | None = None,
     progress: ProgressCallback | None = None,
 ) -> ExperimentResult:
     """Drive ``path`` (default: the rounded rectangle) and score odometry against the EKF.
@@ -706,7 +708,7 @@ def run_experiment(
     if max_time is None:
         max_time = 3.0 * route.length / (0.5 * (follower.cruise_speed + follower.inner_speed)) + 10
     max_steps = math.ceil(max_time / cfg.dt)
-    factory = source_factory or InProcessSource
+    factory: SourceFactory = source_factory or InProcessSource
     geo = cfg.geometry
     fusion = Fusion(
         pose0,
