@@ -403,3 +403,22 @@ def test_occupancy_grid_from_true_poses(one_lap: ExperimentResult, tmp_path: FsP
     assert pgm.startswith(b"P5\n180 140\n255\n")  # 0.05 m cells
     assert len(pgm) == len(b"P5\n180 140\n255\n") + 180 * 140
     assert "resolution: 0.05" in FsPath(files[1]).read_text()
+
+
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_ekf_beats_odometry_for_other_seeds(seed: int) -> None:
+    res = run_experiment(dataclasses.replace(FAST, seed=seed, laser_every=0))
+    assert res.ekf.position_rmse_m < 0.3 * res.odometry.position_rmse_m
+    assert res.ekf.heading_rmse_rad < 0.3 * res.odometry.heading_rmse_rad
+
+
+def test_closed_csv_path_is_driven_for_every_lap(tmp_path: FsPath) -> None:
+    f = tmp_path / "triangle.csv"
+    f.write_text("2,1.5\n6,1.5\n4,4.5\n")
+    loop = Path.from_csv(f, closed=True).resampled(0.05)
+    assert loop.closed
+    assert loop.length == pytest.approx(4 + 2 * math.hypot(2, 3), rel=1e-2)  # corners cut
+    one = run_experiment(dataclasses.replace(FAST, laps=1, laser_every=0), path=loop)
+    two = run_experiment(dataclasses.replace(FAST, laps=2, laser_every=0), path=loop)
+    assert 1.8 < (len(two.recording) - 1) / (len(one.recording) - 1) < 2.2
+    assert math.hypot(*(two.recording.truth[-1, :2] - (2.0, 1.5))) < 0.3
