@@ -66,6 +66,16 @@ def test_demo_follows_a_csv_path(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert 150 < out["steps"] < 300  # ~6 m of curve at 0.2-0.3 m/s
 
 
+def test_demo_filter_options(capsys: pytest.CaptureFixture[str]) -> None:
+    paper = json.loads(_run(capsys, "demo", "--laps", "1", "--json", "--quiet"))
+    pred = json.loads(_run(capsys, "demo", "--laps", "1", "--json", "--quiet",
+                           "--r33-reference", "prediction"))
+    assert pred["ekf"] != paper["ekf"]
+    args = _parse("demo", "--fuse-gps", "-1", "--quiet")
+    with pytest.raises(ConfigurationError, match="gps_variance"):
+        args.func(args)
+
+
 def test_demo_bad_path_file(tmp_path: Path) -> None:
     args = _parse("demo", "--path", str(tmp_path / "nope.csv"), "--quiet")
     with pytest.raises(ConfigurationError, match="nope"):

@@ -57,6 +57,19 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--no-landmarks", action="store_true", help="no poles in the room")
     p.add_argument(
+        "--r33-reference",
+        choices=("odometry", "prediction"),
+        default="odometry",
+        help="heading the compass is compared with in eq. (13): the encoders' (the paper, "
+        "default) or the EKF's prediction",
+    )
+    p.add_argument(
+        "--fuse-gps",
+        type=float,
+        metavar="VAR",
+        help="fuse GPS fixes with this variance per axis, m^2 (default: record, not fuse)",
+    )
+    p.add_argument(
         "--realtime",
         type=float,
         default=0.0,
@@ -112,6 +125,8 @@ def run(args: argparse.Namespace) -> int:
         room=(args.room[0], args.room[1]),
         landmarks=not args.no_landmarks,
         realtime_factor=args.realtime,
+        r33_reference=args.r33_reference,
+        gps_variance=args.fuse_gps,
     )
     path = Path.from_csv(args.path, closed=args.closed) if args.path else config.default_path()
     laps = config.laps if path.closed else 1
