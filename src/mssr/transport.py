@@ -206,7 +206,7 @@ class VirtualSerialPair:
             raise
         if not data:
             return
-        if self.match_speeds and self.line_speed("a") != self.line_speed("b"):
+        if self.match_speeds and _speed_of(self._sa) != _speed_of(self._sb):
             data = bytes((b * 37 + 0x5A) & 0xFF for b in data)  # a line at the wrong rate
             self.bytes_garbled += len(data)
         if self.baudrate:
