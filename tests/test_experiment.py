@@ -218,7 +218,7 @@ def test_ekf_beats_odometry(one_lap: ExperimentResult) -> None:
     # One lap of ~16.3 m at 0.175..0.3 m/s: about a minute at dT = 100 ms.
     assert 500 < len(rec) < 700
     np.testing.assert_allclose(np.diff(rec.t), 0.1, atol=1e-9)
-    assert rec.meta == {"source": "inprocess", "path": "rounded-rectangle"}
+    assert rec.meta == {"source": "inprocess", "path": "rounded-rectangle", "completed": True}
     # The truth goes round the loop and comes back near the start.
     assert math.hypot(*(rec.truth[-1, :2] - rec.truth[0, :2])) < 0.3
     d = res.to_json_dict()
@@ -422,3 +422,10 @@ def test_closed_csv_path_is_driven_for_every_lap(tmp_path: FsPath) -> None:
     two = run_experiment(dataclasses.replace(FAST, laps=2, laser_every=0), path=loop)
     assert 1.8 < (len(two.recording) - 1) / (len(one.recording) - 1) < 2.2
     assert math.hypot(*(two.recording.truth[-1, :2] - (2.0, 1.5))) < 0.3
+
+
+def test_a_run_cut_short_says_so() -> None:
+    res = run_experiment(dataclasses.replace(FAST, max_time=5.0, laser_every=0))
+    assert len(res.recording) == 51
+    assert res.recording.meta["completed"] is False
+    assert res.to_json_dict()["completed"] is False

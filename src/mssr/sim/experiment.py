@@ -445,7 +445,8 @@ class Recording:
         laser_ranges: (K, B) ranges, m.
         laser_angles: (B,) beam angles in the robot frame, rad.
         sonar: (N+1, S) sonar ranges, m (S = 0 when the source has no sonars).
-        meta: free-form JSON-able information (source, path name, ...).
+        meta: free-form JSON-able information: ``source``, ``path`` (its name),
+            ``completed`` (False when the run hit ``max_time`` before the end of the path).
     """
 
     config: ExperimentConfig
@@ -643,6 +644,7 @@ class ExperimentResult:
             "simulated_time_s": float(rec.t[-1] - rec.t[0]),
             "source": rec.meta.get("source", "unknown"),
             "path": rec.meta.get("path", "unknown"),
+            "completed": bool(rec.meta.get("completed", True)),
             "seed": rec.config.seed,
         }
 
@@ -750,7 +752,8 @@ def run_experiment(
         source_name = str(source.name)
     finally:
         source.close()
-    rec = _recording(cfg, pose0, readings, laser_angles, {"source": source_name, "path": base.name})
+    meta = {"source": source_name, "path": base.name, "completed": bool(follower.done)}
+    rec = _recording(cfg, pose0, readings, laser_angles, meta)
     n = len(readings)
     odo = np.empty((n, 3))
     ekf = np.empty((n, 3))

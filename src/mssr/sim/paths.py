@@ -246,7 +246,7 @@ class PathFollower:
     @property
     def done(self) -> bool:
         """True once the end of the path is reached."""
-        return self.progress >= self.length - self.goal_tolerance
+        return bool(self.progress >= self.length - self.goal_tolerance)
 
     def _point_at(self, s: float) -> tuple[float, float]:
         s = min(max(s, 0.0), self.length)
