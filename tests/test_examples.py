@@ -1,0 +1,105 @@
+"""Every script in examples/ runs, against the simulators, with a short duration.
+
+Each example is run as a user runs it, in a subprocess (``python examples/X.py ...``), so
+its imports, argument parsing and exit status are exercised exactly as on the command line.
+"""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+FIXTURES = ROOT / "tests" / "fixtures"
+
+
+def run(script: str, *args: str, cwd: Path) -> str:
+    proc = subprocess.run(
+        [sys.executable, str(EXAMPLES / script), *args],
+        capture_output=True, text=True, timeout=120, cwd=cwd,
+    )
+    assert proc.returncode == 0, f"{script} failed:\n{proc.stdout}\n{proc.stderr}"
+    return proc.stdout
+
+
+def test_every_example_is_covered_here() -> None:
+    scripts = {p.name for p in EXAMPLES.glob("*.py")}
+    covered = {
+        "odometry.py", "ekf_compass.py", "laser_scan.py", "sweep_ply.py", "gps_enu.py",
+        "sonar_stop.py", "mrclam.py", "omni_panorama.py",
+    }
+    assert scripts == covered
+
+
+def test_odometry(tmp_path: Path) -> None:
+    out = run("odometry.py", "--duration", "6", cwd=tmp_path)
+    assert "position error vs ground truth" in out
+    final = float(out.split("final ")[1].split(" m")[0])
+    assert final < 0.2  # 6 s of driving: dead reckoning has not drifted far yet
+
+
+def test_ekf_compass_beats_odometry(tmp_path: Path) -> None:
+    out = run("ekf_compass.py", "--duration", "12", cwd=tmp_path)
+    lines = {ln.split(":")[0].strip(): ln for ln in out.splitlines() if "heading RMSE" in ln}
+    def rmse(name: str) -> float:
+        return float(lines[name].split("heading RMSE ")[1].split(" deg")[0])
+    assert rmse("EKF + compass") < rmse("odometry")
+
+
+def test_laser_scan_writes_csv(tmp_path: Path) -> None:
+    out = run("laser_scan.py", "--out", "scan.csv", cwd=tmp_path)
+    assert "361 beams" in out
+    rows = (tmp_path / "scan.csv").read_text().splitlines()
+    assert rows[0] == "angle_rad,range_m,flags"
+    assert len(rows) == 362
+
+
+def test_sweep_writes_a_ply_point_cloud(tmp_path: Path) -> None:
+    run("sweep_ply.py", "--period", "0.5", "--out", "sweep.ply", cwd=tmp_path)
+    data = (tmp_path / "sweep.ply").read_bytes()
+    header, _, body = data.partition(b"end_header\n")
+    assert b"format binary_little_endian 1.0" in header
+    n = int(header.split(b"element vertex ")[1].split(b"\n")[0])
+    assert n > 1000
+    assert len(body) == n * 3 * 4  # float32 x, y, z
+    x, y, z = struct.unpack_from("<3f", body)
+    assert all(abs(v) < 20 for v in (x, y, z))
+
+
+def test_gps_track_from_a_capture_and_from_the_simulator(tmp_path: Path) -> None:
+    capture = FIXTURES / "gpsd"
+    logs = sorted(capture.glob("*.log"))
+    assert logs
+    out = run("gps_enu.py", str(logs[0]), "--out", "track.csv", cwd=tmp_path)
+    assert "fixes" in out or "no valid fix" in out
+    out = run("gps_enu.py", "--duration", "4", "--out", "sim.csv", cwd=tmp_path)
+    assert out.startswith("4 fixes")
+    assert len((tmp_path / "sim.csv").read_text().splitlines()) == 5
+
+
+def test_sonar_stop_stops_before_the_wall(tmp_path: Path) -> None:
+    out = run("sonar_stop.py", cwd=tmp_path)
+    assert "stopped" in out
+    gap = float(out.split("to the wall: ")[1].split(" m")[0])
+    assert 0.3 < gap < 0.7
+
+
+def test_mrclam_replay_on_the_fixture(tmp_path: Path) -> None:
+    out = run("mrclam.py", str(FIXTURES / "mrclam"), "--robot", "3", "--duration", "20",
+              "--json", cwd=tmp_path)
+    import json
+
+    result = json.loads(out)
+    assert result["ekf"]["position_rmse_m"] < result["dead_reckoning"]["position_rmse_m"]
+    assert 0.0 < result["accepted_fraction"] <= 1.0
+
+
+@pytest.mark.parametrize("image", sorted((FIXTURES / "omni").glob("*.jpg")))
+def test_omni_panorama(tmp_path: Path, image: Path) -> None:
+    run("omni_panorama.py", str(image), "--out", "pano.png", "--width", "720", cwd=tmp_path)
+    assert (tmp_path / "pano.png").stat().st_size > 1000
