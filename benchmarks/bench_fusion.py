@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mssr.kinematics import wrap_angle, wrap_angles
+
 FloatArray = npt.NDArray[np.float64]
 
 AREA = "fusion"
@@ -96,10 +98,6 @@ def _timed(
 # ----------------------------------------------------------------------------- baselines
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 class NumpyEKF:
     """The same EKF written the obvious way with numpy matrices (the baseline)."""
 
@@ -123,16 +121,16 @@ class NumpyEKF:
             ]
         )
         Q = np.diag([DELTA * dr * dr, DELTA * dl * dl])
-        self.x = np.array([self.x[0] + ds * c, self.x[1] + ds * s, _wrap(self.x[2] + dth)])
+        self.x = np.array([self.x[0] + ds * c, self.x[1] + ds * s, wrap_angle(self.x[2] + dth)])
         self.P = A @ self.P @ A.T + W @ Q @ W.T
 
     def update_pose(self, z: FloatArray, R: FloatArray) -> None:
         y = z - self.x
-        y[2] = _wrap(y[2])
+        y[2] = wrap_angle(y[2])
         S = self.P + R
         K = self.P @ np.linalg.inv(S)
         self.x = self.x + K @ y
-        self.x[2] = _wrap(self.x[2])
+        self.x[2] = wrap_angle(self.x[2])
         IK = self.eye - K
         self.P = IK @ self.P @ IK.T + K @ R @ K.T
 
@@ -166,7 +164,7 @@ def _filterpy_ekf(x0: FloatArray, P0: FloatArray) -> Any:
         def predict_x(self, u: Any = 0) -> None:
             dx, dy, dth = self._u
             self.x = np.array([[self.x[0, 0] + dx], [self.x[1, 0] + dy],
-                               [_wrap(self.x[2, 0] + dth)]])
+                               [wrap_angle(self.x[2, 0] + dth)]])
 
     f = DiffDriveFilterPy(dim_x=3, dim_z=3)
     f.x = np.array(x0, dtype=np.float64).reshape(3, 1)
@@ -179,11 +177,11 @@ def _filterpy_update(f: Any, z: FloatArray, R: FloatArray) -> None:
 
     def residual(a: FloatArray, b: FloatArray) -> FloatArray:
         y = a - b
-        y[2, 0] = _wrap(float(y[2, 0]))
+        y[2, 0] = wrap_angle(float(y[2, 0]))
         return y
 
     f.update(z.reshape(3, 1), lambda x: eye, lambda x: x, R=R, residual=residual)
-    f.x[2, 0] = _wrap(float(f.x[2, 0]))
+    f.x[2, 0] = wrap_angle(float(f.x[2, 0]))
 
 
 def _numpy_odometry(pose0: FloatArray, dr: FloatArray, dl: FloatArray) -> FloatArray:
@@ -195,7 +193,7 @@ def _numpy_odometry(pose0: FloatArray, dr: FloatArray, dl: FloatArray) -> FloatA
     out = np.empty((dr.shape[0], 3))
     out[:, 0] = pose0[0] + np.cumsum(ds * np.cos(phi))
     out[:, 1] = pose0[1] + np.cumsum(ds * np.sin(phi))
-    out[:, 2] = (th_after + math.pi) % (2 * math.pi) - math.pi
+    out[:, 2] = wrap_angles(th_after)
     return out
 
 
