@@ -76,6 +76,19 @@ def test_demo_filter_options(capsys: pytest.CaptureFixture[str]) -> None:
         args.func(args)
 
 
+@pytest.mark.usefixtures("matplotlib_warm")
+def test_demo_compare_steering(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = json.loads(_run(capsys, "demo", "--laps", "1", "--quiet", "--json",
+                          "--compare-steering", "--plot-dir", str(tmp_path)))
+    other = out["steered_by_odometry"]
+    assert out["steer_by"] == "ekf"
+    assert other["steer_by"] == "odometry"
+    assert other["path_tracking"]["rmse_m"] > out["path_tracking"]["rmse_m"]
+    assert (tmp_path / "trajectories.png").read_bytes()[:4] == b"\x89PNG"
+    text = _run(capsys, "demo", "--laps", "1", "--quiet", "--compare-steering")
+    assert "Fig. 11: true trajectory off the path" in text
+
+
 def test_demo_bad_path_file(tmp_path: Path) -> None:
     args = _parse("demo", "--path", str(tmp_path / "nope.csv"), "--quiet")
     with pytest.raises(ConfigurationError, match="nope"):

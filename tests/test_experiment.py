@@ -19,6 +19,7 @@ from mssr.sim.experiment import (
     MeasurementSource,
     Metrics,
     Recording,
+    distance_to_path,
     fuse,
     laser_map_points,
     laser_occupancy_grid,
@@ -218,7 +219,13 @@ def test_ekf_beats_odometry(one_lap: ExperimentResult) -> None:
     # One lap of ~16.3 m at 0.175..0.3 m/s: about a minute at dT = 100 ms.
     assert 500 < len(rec) < 700
     np.testing.assert_allclose(np.diff(rec.t), 0.1, atol=1e-9)
-    assert rec.meta == {"source": "inprocess", "path": "rounded-rectangle", "completed": True}
+    assert rec.meta == {
+        "source": "inprocess",
+        "path": "rounded-rectangle",
+        "path_closed": True,
+        "completed": True,
+    }
+    np.testing.assert_array_equal(rec.path_points, FAST.default_path().points)
     # The truth goes round the loop and comes back near the start.
     assert math.hypot(*(rec.truth[-1, :2] - rec.truth[0, :2])) < 0.3
     d = res.to_json_dict()
@@ -429,3 +436,28 @@ def test_a_run_cut_short_says_so() -> None:
     assert len(res.recording) == 51
     assert res.recording.meta["completed"] is False
     assert res.to_json_dict()["completed"] is False
+
+
+def test_distance_to_path_hand_values() -> None:
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    xy = np.array([[1.0, 0.5], [1.0, 1.0], [-1.0, 1.0], [3.0, 3.0], [1.0, 2.0]])
+    np.testing.assert_allclose(
+        distance_to_path(xy, square, closed=True), [0.5, 1.0, 1.0, math.sqrt(2), 0.0]
+    )
+    # Open: no closing edge from (0, 2) back to (0, 0).
+    assert distance_to_path(np.array([[-1.0, 1.0]]), square, closed=False)[0] == pytest.approx(
+        math.sqrt(2)
+    )
+
+
+def test_steering_without_the_ekf_strays_from_the_path() -> None:
+    with_ekf = run_experiment(dataclasses.replace(FAST, laser_every=0))
+    without = run_experiment(dataclasses.replace(FAST, laser_every=0, steer_by="odometry"))
+    assert without.recording.config.steer_by == "odometry"
+    assert with_ekf.tracking.rmse_m < 0.1
+    assert without.tracking.rmse_m > 2 * with_ekf.tracking.rmse_m
+    d = without.to_json_dict()
+    assert d["steer_by"] == "odometry"
+    assert d["path_tracking"]["rmse_m"] == without.tracking.rmse_m
+    with pytest.raises(ConfigurationError, match="steer_by"):
+        ExperimentConfig(steer_by="compass")

@@ -44,7 +44,7 @@ def test_cmps03_on_the_register_file_bus() -> None:
 def test_every_device_is_read(device_run: ExperimentResult) -> None:
     rec = device_run.recording
     n = len(rec)
-    assert rec.meta == {"source": "devices", "path": "L", "completed": True}
+    assert rec.meta == {"source": "devices", "path": "L", "path_closed": False, "completed": True}
     assert rec.config.encoder_bits == 32  # the board's counters, stated in the recording
     assert 130 < n < 200
     # Encoders: counts grow as the wheels turn forward (0.5 m/s max: < 160 ticks a step).

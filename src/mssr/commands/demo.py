@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from typing import Any
 
 from mssr.errors import ConfigurationError
@@ -28,6 +29,7 @@ from mssr.sim.experiment import (
     run_experiment,
     write_figures,
     write_laser_map,
+    write_trajectory_comparison,
 )
 from mssr.sim.paths import Path
 
@@ -85,6 +87,12 @@ def register(sub: Any) -> None:
         help="devices: real drivers talking to device simulators on virtual serial pairs "
         "(default); inprocess: sensors simulated directly",
     )
+    p.add_argument(
+        "--compare-steering",
+        action="store_true",
+        help="drive the path a second time steered by odometry alone (the paper's Fig. 11: "
+        "with and without EKF); doubles the run time",
+    )
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)
@@ -140,13 +148,36 @@ def run(args: argparse.Namespace) -> int:
 
         factory = device_source_factory()
     result = run_experiment(config, path=path, source_factory=factory, progress=progress)
+    without = None
+    if args.compare_steering:
+        if progress is not None:
+            print("mssr demo: again, steered by odometry alone", file=sys.stderr)
+        without = run_experiment(
+            replace(config, steer_by="odometry"), path=path, source_factory=factory,
+            progress=progress,
+        )
     if args.record:
         result.recording.save(args.record)
     figures = _outputs(result, args.plot_dir) if args.plot_dir else []
+    if without is not None and args.plot_dir:
+        try:
+            figures.append(write_trajectory_comparison(result, without, args.plot_dir))
+        except ConfigurationError as exc:
+            print(f"mssr: figures skipped: {exc}", file=sys.stderr)
     if args.json:
-        print(json.dumps(result.to_json_dict()))
+        out = result.to_json_dict()
+        if without is not None:
+            out["steered_by_odometry"] = without.to_json_dict()
+        print(json.dumps(out))
     else:
         print(result.table())
+        if without is not None:
+            tr, tw = result.tracking, without.tracking
+            print(
+                f"Fig. 11: true trajectory off the path, RMS / max: with EKF "
+                f"{tr.rmse_m:.3f} / {tr.max_m:.3f} m, without EKF {tw.rmse_m:.3f} / "
+                f"{tw.max_m:.3f} m"
+            )
         if args.record:
             print(f"measurements recorded to {args.record}")
         for f in figures:

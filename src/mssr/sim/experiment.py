@@ -57,6 +57,8 @@ __all__ = [
     "Reading",
     "Recording",
     "SourceFactory",
+    "Tracking",
+    "distance_to_path",
     "fuse",
     "laser_map_points",
     "laser_occupancy_grid",
@@ -64,6 +66,7 @@ __all__ = [
     "run_experiment",
     "write_figures",
     "write_laser_map",
+    "write_trajectory_comparison",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -92,6 +95,8 @@ class ExperimentConfig:
         compass_sigma: the filter's assumed compass accuracy, rad: the floor of r33.
         delta: the factor of the input-noise covariance Q, eq. (12).
         r33_window: samples N in the mean of eq. (13).
+        steer_by: the estimate the path follower steers by: ``"ekf"`` (the paper's robot with
+            the EKF) or ``"odometry"`` (without it: Fig. 11's other trajectory).
         r33_reference: the heading theta^E the compass is compared with in eq. (13):
             ``"odometry"`` (the paper: the encoders' dead-reckoned heading) or
             ``"prediction"`` (the EKF's predicted heading, an innovation-based variant).
@@ -125,6 +130,7 @@ class ExperimentConfig:
     delta: float = 0.01
     r33_window: int = 10
     r33_reference: str = "odometry"
+    steer_by: str = "ekf"
     p0_std: tuple[float, float, float] = (0.001, 0.001, math.radians(0.1))
     gps_variance: float | None = None
     room: tuple[float, float] = (8.0, 6.0)
@@ -151,6 +157,8 @@ class ExperimentConfig:
             raise ConfigurationError(
                 f"r33_reference must be 'odometry' or 'prediction', got {self.r33_reference!r}"
             )
+        if self.steer_by not in ("ekf", "odometry"):
+            raise ConfigurationError(f"steer_by must be 'ekf' or 'odometry', got {self.steer_by!r}")
         if self.encoder_bits not in (16, 32):
             raise ConfigurationError(f"encoder_bits must be 16 or 32, got {self.encoder_bits!r}")
         for name in ("speed_noise", "slip_std", "compass_noise_std"):
@@ -445,6 +453,8 @@ class Recording:
         laser_ranges: (K, B) ranges, m.
         laser_angles: (B,) beam angles in the robot frame, rad.
         sonar: (N+1, S) sonar ranges, m (S = 0 when the source has no sonars).
+        path_points: (M, 2) waypoints of the path driven (one lap), m; ``meta["path_closed"]``
+            tells whether it is a loop.
         meta: free-form JSON-able information: ``source``, ``path`` (its name),
             ``completed`` (False when the run hit ``max_time`` before the end of the path).
     """
@@ -461,6 +471,7 @@ class Recording:
     laser_ranges: FloatArray
     laser_angles: FloatArray
     sonar: FloatArray
+    path_points: FloatArray
     meta: dict[str, Any] = field(default_factory=dict)
 
     _ARRAYS = (
@@ -474,6 +485,7 @@ class Recording:
         "laser_ranges",
         "laser_angles",
         "sonar",
+        "path_points",
     )
 
     def __len__(self) -> int:
@@ -566,6 +578,37 @@ def fuse(rec: Recording, *, progress: Callable[[int, FusionStep], None] | None =
     return Estimates(odo, ekf, r33, acc)
 
 
+def distance_to_path(xy: FloatArray, points: FloatArray, *, closed: bool) -> FloatArray:
+    """Distance of each of the (N, 2) positions to the polyline ``points`` (M, 2), m."""
+    p = np.vstack([points, points[:1]]) if closed else points
+    a = p[:-1]
+    e = p[1:] - a
+    len2 = np.sum(e * e, axis=1)
+    best = np.full(xy.shape[0], np.inf)
+    for start in range(0, xy.shape[0], 512):  # chunks bound the (chunk, M) temporaries
+        q = xy[start : start + 512, None, :] - a[None, :, :]
+        f = np.clip(np.sum(q * e[None], axis=2) / len2[None, :], 0.0, 1.0)
+        d = q - f[:, :, None] * e[None]
+        best[start : start + 512] = np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
+    return best
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """How closely the robot's true trajectory followed the path (Fig. 11), m."""
+
+    rmse_m: float
+    max_m: float
+
+    @classmethod
+    def compute(cls, rec: Recording) -> Tracking:
+        """From the recording's truth and path."""
+        d = distance_to_path(
+            rec.truth[:, :2], rec.path_points, closed=bool(rec.meta.get("path_closed", False))
+        )
+        return cls(float(np.sqrt(np.mean(d * d))), float(np.max(d)))
+
+
 @dataclass(frozen=True)
 class Metrics:
     """Errors of one estimator against the truth (rows 1..N).
@@ -621,6 +664,11 @@ class ExperimentResult:
     ekf: Metrics
     wall_time_s: float = 0.0
 
+    @property
+    def tracking(self) -> Tracking:
+        """How well the true trajectory followed the path."""
+        return Tracking.compute(self.recording)
+
     @classmethod
     def from_estimates(
         cls, rec: Recording, est: Estimates, wall_time_s: float = 0.0
@@ -645,6 +693,8 @@ class ExperimentResult:
             "source": rec.meta.get("source", "unknown"),
             "path": rec.meta.get("path", "unknown"),
             "completed": bool(rec.meta.get("completed", True)),
+            "steer_by": rec.config.steer_by,
+            "path_tracking": asdict(self.tracking),
             "seed": rec.config.seed,
         }
 
@@ -667,6 +717,11 @@ class ExperimentResult:
             ratio = f"{abs(b) / abs(a):10.3f}" if a != 0 else f"{'-':>10s}"
             out.append(f"{label:28s}{a:12.4f}{b:12.4f}{ratio}")
         rec = self.recording
+        tr = self.tracking
+        out.append(
+            f"true path vs planned (steered by {rec.config.steer_by}): RMS {tr.rmse_m:.4f} m, "
+            f"max {tr.max_m:.4f} m"
+        )
         out.append(
             f"{len(rec) - 1} steps of {rec.config.dt * 1e3:.0f} ms "
             f"({rec.t[-1] - rec.t[0]:.1f} s simulated, source {rec.meta.get('source', '?')}, "
@@ -744,7 +799,7 @@ def run_experiment(
             st = fusion.step(d_right, d_left, r.compass_yaw, r.gps_xy)
             readings.append(r)
             steps.append(st)
-            est = st.ekf
+            est = st.ekf if cfg.steer_by == "ekf" else st.odometry
             prev = r
             if progress is not None:
                 progress(k, r, st)
@@ -752,8 +807,13 @@ def run_experiment(
         source_name = str(source.name)
     finally:
         source.close()
-    meta = {"source": source_name, "path": base.name, "completed": bool(follower.done)}
-    rec = _recording(cfg, pose0, readings, laser_angles, meta)
+    meta = {
+        "source": source_name,
+        "path": base.name,
+        "path_closed": base.closed,
+        "completed": bool(follower.done),
+    }
+    rec = _recording(cfg, pose0, readings, laser_angles, meta, base.points)
     n = len(readings)
     odo = np.empty((n, 3))
     ekf = np.empty((n, 3))
@@ -773,6 +833,7 @@ def _recording(
     readings: list[Reading],
     laser_angles: FloatArray | None,
     meta: dict[str, Any],
+    path_points: FloatArray,
 ) -> Recording:
     scans = [(k, r.laser) for k, r in enumerate(readings) if r.laser is not None]
     beams = 0 if laser_angles is None else int(laser_angles.shape[0])
@@ -796,6 +857,7 @@ def _recording(
         sonar=np.array(
             [r.sonar if r.sonar is not None else () for r in readings], dtype=np.float64
         ).reshape(len(readings), -1),
+        path_points=np.array(path_points, dtype=np.float64),
         meta=meta,
     )
 
@@ -1011,3 +1073,51 @@ def write_figures(result: ExperimentResult, directory: str | os.PathLike[str]) -
         save(fig, "laser_map.png")
     return written
 
+
+def write_trajectory_comparison(
+    with_ekf: ExperimentResult,
+    without_ekf: ExperimentResult,
+    directory: str | os.PathLike[str],
+) -> str:
+    """Fig. 11: the true trajectories of the robot steered with and without the EKF.
+
+    ``with_ekf`` and ``without_ekf`` are runs of the same path with ``steer_by="ekf"`` and
+    ``"odometry"``. Writes ``trajectories.png`` (dots: without the EKF; pluses: with it, as in
+    the paper) and returns its path. Needs matplotlib.
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise ConfigurationError(
+            "writing figures needs matplotlib: pip install 'mssr[plot]'"
+        ) from exc
+    out_dir = os.fspath(directory)
+    os.makedirs(out_dir, exist_ok=True)
+    rec = with_ekf.recording
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    xmin, ymin, xmax, ymax = World.rectangle(*rec.config.room).bounds
+    ax.plot([xmin, xmax, xmax, xmin, xmin], [ymin, ymin, ymax, ymax, ymin], "k-", lw=1.5)
+    p = rec.path_points
+    if rec.meta.get("path_closed", False):
+        p = np.vstack([p, p[:1]])
+    ax.plot(p[:, 0], p[:, 1], "k--", lw=1.0, label="predefined path")
+    for res, marker, colour, label in (
+        (without_ekf, ".", "tab:red", "without EKF"),
+        (with_ekf, "+", "tab:blue", "with EKF"),
+    ):
+        tr = res.tracking
+        t = res.recording.truth
+        ax.plot(t[:, 0], t[:, 1], marker, ms=3, color=colour,
+                label=f"{label} (RMS off path {tr.rmse_m:.3f} m)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Trajectories along a predefined path with and without EKF (Fig. 11)")
+    ax.legend(loc="upper right", fontsize=8)
+    path = os.path.join(out_dir, "trajectories.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
