@@ -83,7 +83,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mssr.errors import ConfigurationError, MssrError
-from mssr.fusion import DiffDriveEKF
+from mssr.fusion import DiffDriveEKF, gate_threshold
 from mssr.kinematics import integrate_velocity, wrap_angle, wrap_angles
 
 FloatArray = NDArray[np.float64]
@@ -106,6 +106,21 @@ class NoiseModel:
         range_std_fraction: range standard deviation as a fraction of the range.
         bearing_std: bearing standard deviation, rad.
         gate_probability: chi-square gate of the landmark update (None: no gate).
+        response_delay_s: dead time between a command's timestamp and the robot starting
+            to follow it, s.
+        response_time_constant_s: time constant of the robot's first-order approach to a
+            commanded twist, s (0: it follows instantly).
+        calibrate: estimate the odometry's distance scale, yaw-rate scale and heading drift
+            per metre online (the 6-state filter); False: the 3-state
+            :class:`~mssr.fusion.DiffDriveEKF` on the nominal commands.
+        scale_prior_std: prior standard deviation of the distance scale (mean 1).
+        yaw_scale_prior_std: prior standard deviation of the yaw-rate scale (mean 1).
+        drift_prior_std: prior standard deviation of the heading drift, rad/m (mean 0).
+        scale_walk_var_per_m: random-walk variance of the distance scale per metre, 1/m.
+        yaw_scale_walk_var_per_rad: random-walk variance of the yaw-rate scale per radian
+            turned, 1/rad.
+        drift_walk_var_per_m: random-walk variance of the heading drift per metre,
+            rad^2/m^3.
     """
 
     dist_var_per_m: float = 0.05**2
@@ -114,18 +129,36 @@ class NoiseModel:
     range_std_fraction: float = 0.10
     bearing_std: float = 0.02
     gate_probability: float | None = 0.99
+    response_delay_s: float = 0.10
+    response_time_constant_s: float = 0.15
+    calibrate: bool = True
+    scale_prior_std: float = 0.10
+    yaw_scale_prior_std: float = 0.10
+    drift_prior_std: float = 0.10
+    scale_walk_var_per_m: float = 0.01**2
+    yaw_scale_walk_var_per_rad: float = 0.01**2
+    drift_walk_var_per_m: float = 0.01**2
+    log_gap_s: float = 0.1
+    gap_speed_std: float = 0.02
+    gap_yaw_rate_std: float = 0.1
 
     def step(self, v: float, omega: float, dt: float, L: float) -> tuple[float, float, FloatArray]:
         """Wheel increments dR, dL (m) and their 2x2 covariance (m^2) for a twist held dt s."""
         ds = v * dt
         dth = omega * dt
-        var_s = self.dist_var_per_m * abs(ds)
-        var_th = self.heading_var_per_rad * abs(dth) + self.heading_var_per_m * abs(ds)
+        var_s, var_th = self.twist_covariance(ds, dth)
         # (dR, dL) = J (ds, dth) with J = [[1, L/2], [1, -L/2]];  Q = J diag(var_s, var_th) J^T
         half = 0.5 * L
         a = var_th * half * half
         Q = np.array([[var_s + a, var_s - a], [var_s - a, var_s + a]])
         return ds + half * dth, ds - half * dth, Q
+
+    def twist_covariance(self, ds: float, dth: float) -> tuple[float, float]:
+        """Variances of a distance increment ds (m^2) and a heading increment dth (rad^2)."""
+        return (
+            self.dist_var_per_m * abs(ds),
+            self.heading_var_per_rad * abs(dth) + self.heading_var_per_m * abs(ds),
+        )
 
     def measurement_covariance(self, rng: float) -> FloatArray:
         """R of a (range m, bearing rad) measurement, m^2 and rad^2."""
@@ -327,6 +360,172 @@ def _count_between(t: FloatArray, start: float, end: float) -> int:
     return int(np.count_nonzero((t >= start) & (t < end)))
 
 
+def robot_response(
+    times: FloatArray,
+    v: FloatArray,
+    omega: FloatArray,
+    delay: float,
+    time_constant: float,
+    *,
+    max_step: float = 0.05,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The twist the robot executes when it follows commands with a lag.
+
+    The robot is parked before the first command. It starts following a command ``delay``
+    seconds after its timestamp and approaches it as a first-order system with
+    ``time_constant``: d(u)/dt = (command - u) / time_constant. Each returned interval holds
+    the exact *mean* of u over it, so integrating the result gives exactly the distance and
+    the heading change of the lagged response. Intervals longer than ``max_step`` are split
+    so the held mean stays close to the changing response.
+
+    Args:
+        times: (n+1,) command knot times, s (strictly increasing).
+        v, omega: (n,) commanded twist on each interval, m/s and rad/s.
+        delay: dead time, s (>= 0).
+        time_constant: first-order time constant, s (>= 0; 0 follows instantly).
+        max_step: longest output interval, s.
+
+    Returns:
+        (knots, v, omega) over the same span [times[0], times[-1]].
+    """
+    if not (delay >= 0 and time_constant >= 0):
+        raise ConfigurationError(
+            f"response delay and time constant must be >= 0, got {delay!r} s, {time_constant!r} s"
+        )
+    if delay == 0 and time_constant == 0:
+        return times, v, omega
+    start, end = float(times[0]), float(times[-1])
+    shifted = times + delay
+    # Zero command from the start until the first (delayed) command takes effect.
+    knots_in = np.concatenate(([start], shifted)) if delay > 0 else shifted
+    v_in = np.concatenate(([0.0], v)) if delay > 0 else v
+    w_in = np.concatenate(([0.0], omega)) if delay > 0 else omega
+    n_in = int(np.searchsorted(knots_in, end, side="left"))  # knots strictly before the end
+    knots_in = np.append(knots_in[:n_in], end)
+    v_in, w_in = v_in[:n_in], w_in[:n_in]
+    out_t = [start]
+    out_v: list[float] = []
+    out_w: list[float] = []
+    uv = uw = 0.0
+    tau = time_constant
+    for k in range(n_in):
+        a, b = float(knots_in[k]), float(knots_in[k + 1])
+        pieces = max(1, math.ceil((b - a) / max_step))
+        h = (b - a) / pieces
+        cv, cw = float(v_in[k]), float(w_in[k])
+        if tau > 0:
+            decay = math.exp(-h / tau)
+            mean_gain = tau / h * (1.0 - decay)  # mean of exp(-s/tau) over [0, h]
+        for i in range(pieces):
+            if tau > 0:
+                out_v.append(cv + (uv - cv) * mean_gain)
+                out_w.append(cw + (uw - cw) * mean_gain)
+                uv = cv + (uv - cv) * decay
+                uw = cw + (uw - cw) * decay
+            else:
+                out_v.append(cv)
+                out_w.append(cw)
+            out_t.append(b if i == pieces - 1 else a + (i + 1) * h)
+    return np.array(out_t), np.array(out_v), np.array(out_w)
+
+
+class CalibratingEKF:
+    """EKF over the pose and three odometry calibration states, in numpy.
+
+    State (x m, y m, theta rad, s, w, k): the robot's pose, the ratio of the distance it
+    covers to the commanded distance (s), the ratio of its turn to the commanded turn (w),
+    and a heading drift per commanded metre (k, rad/m; unequal wheel diameters make a robot
+    curve while told to drive straight). A commanded step (ds, dth) moves the robot by
+    s ds along theta + (w dth + k ds)/2 and turns it by w dth + k ds. The calibration
+    states are random walks driven by the distance driven and the angle turned, so they can
+    follow slow changes (floor, battery); they are observable because landmark sightings
+    keep correcting the pose the odometry predicts. The landmark update (range, bearing),
+    its gate and the Joseph-form covariance update are the same as
+    :meth:`mssr.fusion.DiffDriveEKF.update_landmark`'s.
+    """
+
+    def __init__(self, pose0: FloatArray, model: NoiseModel) -> None:
+        self.x = np.array([pose0[0], pose0[1], pose0[2], 1.0, 1.0, 0.0])
+        self.P = np.diag(
+            [
+                0.0,
+                0.0,
+                0.0,
+                model.scale_prior_std**2,
+                model.yaw_scale_prior_std**2,
+                model.drift_prior_std**2,
+            ]
+        )
+        self.model = model
+        self.gate2 = gate_threshold(2, model.gate_probability, None)
+        self._F = np.eye(6)
+        self._G = np.zeros((6, 2))
+        self._I = np.eye(6)
+
+    def predict(
+        self, ds_cmd: float, dth_cmd: float, extra_var: tuple[float, float] = (0.0, 0.0)
+    ) -> None:
+        """Time update with one commanded step (ds m, dtheta rad); ``extra_var`` adds to the
+        variances of ds (m^2) and dtheta (rad^2), e.g. for a command held over a log gap."""
+        if ds_cmd == 0.0 and dth_cmd == 0.0:
+            return  # a parked robot does not move
+        x = self.x
+        s, w, k = x[3], x[4], x[5]
+        ds = s * ds_cmd
+        dth = w * dth_cmd + k * ds_cmd
+        phi = x[2] + 0.5 * dth
+        c, sn = math.cos(phi), math.sin(phi)
+        F, G = self._F, self._G
+        F[0, 2], F[1, 2] = -ds * sn, ds * c
+        F[0, 3], F[1, 3] = ds_cmd * c, ds_cmd * sn
+        F[0, 4], F[1, 4], F[2, 4] = -0.5 * ds * sn * dth_cmd, 0.5 * ds * c * dth_cmd, dth_cmd
+        F[0, 5], F[1, 5], F[2, 5] = -0.5 * ds * sn * ds_cmd, 0.5 * ds * c * ds_cmd, ds_cmd
+        # Jacobian of the motion with respect to the commanded step (its noise).
+        G[0, 0], G[0, 1] = s * c - 0.5 * ds * sn * k, -0.5 * ds * sn * w
+        G[1, 0], G[1, 1] = s * sn + 0.5 * ds * c * k, 0.5 * ds * c * w
+        G[2, 0], G[2, 1] = k, w
+        var_s, var_th = self.model.twist_covariance(ds_cmd, dth_cmd)
+        var_s += extra_var[0]
+        var_th += extra_var[1]
+        x[0] += ds * c
+        x[1] += ds * sn
+        x[2] = wrap_angle(x[2] + dth)
+        P = F @ self.P @ F.T + (G * (var_s, var_th)) @ G.T
+        m = self.model
+        P[3, 3] += m.scale_walk_var_per_m * abs(ds_cmd)
+        P[4, 4] += m.yaw_scale_walk_var_per_rad * abs(dth_cmd)
+        P[5, 5] += m.drift_walk_var_per_m * abs(ds_cmd)
+        self.P = P
+
+    def update_landmark(
+        self, rng: float, bearing: float, landmark: tuple[float, float]
+    ) -> tuple[bool, float]:
+        """Range (m) and bearing (rad) to a landmark at (x, y) m; returns (accepted, NIS)."""
+        x = self.x
+        dx, dy = landmark[0] - x[0], landmark[1] - x[1]
+        q = dx * dx + dy * dy
+        r = math.sqrt(q)
+        if r == 0.0:
+            raise ConfigurationError(f"the robot is at the landmark {landmark}")
+        H = np.zeros((2, 6))
+        H[0, 0], H[0, 1] = -dx / r, -dy / r
+        H[1, 0], H[1, 1], H[1, 2] = dy / q, -dx / q, -1.0
+        innovation = np.array([rng - r, wrap_angle(bearing - math.atan2(dy, dx) + x[2])])
+        R = self.model.measurement_covariance(rng)
+        PHt = self.P @ H.T
+        S = H @ PHt + R
+        S_inv = np.linalg.inv(S)
+        nis = float(innovation @ S_inv @ innovation)
+        if not nis <= self.gate2:
+            return False, nis
+        K = PHt @ S_inv
+        x += K @ innovation
+        x[2] = wrap_angle(x[2])
+        A = self._I - K @ H
+        self.P = A @ self.P @ A.T + K @ R @ K.T
+        return True, nis
+
+
 @dataclass(frozen=True)
 class Trace:
     """What a replay estimated.
@@ -338,6 +537,8 @@ class Trace:
         measurements: (M, 4) the landmark measurements offered to the filter, in time order.
         nis: (M,) their normalised innovation squared (before the update).
         accepted: (M,) whether each passed the gate.
+        calibration: (n+1, 3) the odometry calibration estimated at each knot: distance
+            scale, yaw-rate scale, heading drift (rad/m); (1, 1, 0) without calibration.
     """
 
     times: FloatArray
@@ -346,6 +547,7 @@ class Trace:
     measurements: FloatArray
     nis: FloatArray
     accepted: NDArray[np.bool_]
+    calibration: FloatArray
 
 
 def replay(
@@ -369,42 +571,83 @@ def replay(
     model = model or NoiseModel()
     if duration is not None and not duration > 0:
         raise ConfigurationError(f"duration must be positive, got {duration!r} s")
-    times, v, omega = command_intervals(log.odometry, duration)
+    logged, v, omega = command_intervals(log.odometry, duration)
+    times, v, omega = robot_response(
+        logged, v, omega, model.response_delay_s, model.response_time_constant_s
+    )
+    # How long the logged command behind each interval was held (s): a long hold is a gap
+    # in the odometry log, over which the command actually sent is not known.
+    source = np.searchsorted(logged, times[:-1] - model.response_delay_s + 1e-9, "right") - 1
+    held = np.where(source >= 0, np.diff(logged)[np.clip(source, 0, len(logged) - 2)], 0.0)
+    held = np.where(held > model.log_gap_s, held, 0.0)
     t0, t_end = float(times[0]), float(times[-1])
     pose0 = start_pose(log.ground_truth, t0)
 
     dead_reckoning = np.vstack([pose0, integrate_velocity(pose0, v, omega, np.diff(times))])
 
-    ekf = DiffDriveEKF(wheelbase=wheelbase, x0=pose0, P0=np.zeros((3, 3)))
     in_window = (log.measurements[:, 0] >= t0) & (log.measurements[:, 0] < t_end)
     meas = log.measurements[in_window]
     estimates = np.empty((len(times), 3))
     estimates[0] = pose0
+    calibration = np.empty((len(times), 3))
+    calibration[0] = (1.0, 1.0, 0.0)
     nis = np.empty(len(meas))
     accepted = np.zeros(len(meas), dtype=bool)
-    j = 0
-    t = t0
-    for k in range(len(v)):
-        t_next = float(times[k + 1])
-        while j < len(meas) and meas[j, 0] < t_next:
-            t_meas, subject, rng, bearing = meas[j]
-            if t_meas > t:  # predict up to the measurement's time
-                d_right, d_left, Q = model.step(v[k], omega[k], t_meas - t, wheelbase)
-                ekf.predict(d_right, d_left, Q=Q)
-                t = float(t_meas)
-            update = ekf.update_landmark(
+
+    if model.calibrate:
+        cal = CalibratingEKF(pose0, model)
+
+        def predict(k: int, dt: float) -> None:
+            if held[k] > 0.0:
+                extra = (
+                    model.gap_speed_std**2 * held[k] * dt,
+                    model.gap_yaw_rate_std**2 * held[k] * dt,
+                )
+                cal.predict(v[k] * dt, omega[k] * dt, extra)
+            else:
+                cal.predict(v[k] * dt, omega[k] * dt)
+
+        def update(j: int) -> None:
+            _, subject, rng, bearing = meas[j]
+            accepted[j], nis[j] = cal.update_landmark(rng, bearing, log.landmarks[int(subject)])
+
+        def state() -> tuple[FloatArray, FloatArray]:
+            return cal.x[:3], cal.x[3:]
+    else:
+        ekf = DiffDriveEKF(wheelbase=wheelbase, x0=pose0, P0=np.zeros((3, 3)))
+        nominal = np.array([1.0, 1.0, 0.0])
+
+        def predict(k: int, dt: float) -> None:
+            d_right, d_left, Q = model.step(v[k], omega[k], dt, wheelbase)
+            ekf.predict(d_right, d_left, Q=Q)
+
+        def update(j: int) -> None:
+            _, subject, rng, bearing = meas[j]
+            result = ekf.update_landmark(
                 (rng, bearing),
                 model.measurement_covariance(rng),
                 log.landmarks[int(subject)],
                 gate_probability=model.gate_probability,
             )
-            nis[j] = update.nis
-            accepted[j] = update.accepted
+            nis[j], accepted[j] = result.nis, result.accepted
+
+        def state() -> tuple[FloatArray, FloatArray]:
+            return ekf.x, nominal
+
+    j = 0
+    t = t0
+    for k in range(len(v)):
+        t_next = float(times[k + 1])
+        while j < len(meas) and meas[j, 0] < t_next:
+            t_meas = float(meas[j, 0])
+            if t_meas > t:  # predict up to the measurement's time
+                predict(k, t_meas - t)
+                t = t_meas
+            update(j)
             j += 1
-        d_right, d_left, Q = model.step(v[k], omega[k], t_next - t, wheelbase)
-        ekf.predict(d_right, d_left, Q=Q)
+        predict(k, t_next - t)
         t = t_next
-        estimates[k + 1] = ekf.x
+        estimates[k + 1], calibration[k + 1] = state()
 
     result = ReplayResult(
         robot=log.robot,
@@ -416,7 +659,7 @@ def replay(
         robot_sightings=_count_between(log.robot_sightings[:, 0], t0, t_end),
         unknown_barcodes=_count_between(log.unknown_barcodes[:, 0], t0, t_end),
     )
-    return result, Trace(times, dead_reckoning, estimates, meas, nis, accepted)
+    return result, Trace(times, dead_reckoning, estimates, meas, nis, accepted, calibration)
 
 
 # --------------------------------------------------------------------------- command line

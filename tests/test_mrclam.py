@@ -66,6 +66,12 @@ def _synthetic_dataset(directory: Path, measurements: list[tuple[float, ...]]) -
     _write(directory / "Robot1_Measurement.dat", measurements)
 
 
+def _instant(mrclam: ModuleType, **kw: object) -> object:
+    """The default model, but the robot follows commands instantly (the synthetic ground
+    truth is the commanded motion itself)."""
+    return mrclam.NoiseModel(response_delay_s=0.0, response_time_constant_s=0.0, **kw)
+
+
 def _exact(t: float, barcode: int) -> tuple[float, float, float, float]:
     """A perfect (range, bearing) row at time t (s) for the synthetic straight drive."""
     lx, ly = {63: (5.0, 0.0), 81: (2.0, 3.0)}[barcode]
@@ -135,6 +141,8 @@ def test_without_measurements_the_ekf_is_dead_reckoning(mrclam: ModuleType) -> N
     log = mrclam.load_robot(FIXTURE, 3)
     blind = replace(log, measurements=log.measurements[:0])
     result, trace = mrclam.replay(blind)
+    # Nothing observes the calibration: it stays at its prior mean (nominal odometry).
+    np.testing.assert_allclose(trace.calibration, [[1.0, 1.0, 0.0]] * len(trace.times))
     np.testing.assert_allclose(trace.ekf[:, :2], trace.dead_reckoning[:, :2], atol=1e-9)
     np.testing.assert_allclose(
         mrclam.wrap_angles(trace.ekf[:, 2] - trace.dead_reckoning[:, 2]), 0.0, atol=1e-9
@@ -157,8 +165,9 @@ def test_start_pose_is_the_ground_truth(mrclam: ModuleType) -> None:
 
 def test_result_does_not_depend_on_the_wheelbase(mrclam: ModuleType) -> None:
     log = mrclam.load_robot(FIXTURE, 3)
-    a, trace_a = mrclam.replay(log, duration=40.0, wheelbase=0.26)
-    b, trace_b = mrclam.replay(log, duration=40.0, wheelbase=0.6)
+    model = mrclam.NoiseModel(calibrate=False)  # the 3-state DiffDriveEKF on wheel increments
+    a, trace_a = mrclam.replay(log, model, duration=40.0, wheelbase=0.26)
+    b, trace_b = mrclam.replay(log, model, duration=40.0, wheelbase=0.6)
     np.testing.assert_allclose(trace_a.ekf, trace_b.ekf, atol=1e-7)
     np.testing.assert_allclose(trace_a.nis, trace_b.nis, rtol=1e-6, atol=1e-9)
     assert a.accepted == b.accepted
@@ -202,13 +211,15 @@ def test_measurements_are_applied_at_their_own_time(mrclam: ModuleType, tmp_path
     rows = [_exact(t, 63) for t in (100.5, 101.25, 103.9)] + [_exact(104.0, 81)]
     _synthetic_dataset(tmp_path, rows)
     log = mrclam.load_robot(tmp_path, 1)
-    result, trace = mrclam.replay(log)
-    assert result.landmark_measurements == 4
-    assert result.accepted == 4
-    np.testing.assert_allclose(trace.nis, 0.0, atol=1e-18)
-    assert result.ekf[0] == pytest.approx(0.0, abs=1e-9)
-    assert result.dead_reckoning[0] == pytest.approx(0.0, abs=1e-9)
-    np.testing.assert_allclose(trace.ekf[-1], [1.0, 0.0, 0.0], atol=1e-9)
+    for calibrate in (True, False):
+        result, trace = mrclam.replay(log, _instant(mrclam, calibrate=calibrate))
+        assert result.landmark_measurements == 4
+        assert result.accepted == 4
+        np.testing.assert_allclose(trace.nis, 0.0, atol=1e-18)
+        assert result.ekf[0] == pytest.approx(0.0, abs=1e-9)
+        assert result.dead_reckoning[0] == pytest.approx(0.0, abs=1e-9)
+        np.testing.assert_allclose(trace.ekf[-1], [1.0, 0.0, 0.0], atol=1e-9)
+        np.testing.assert_allclose(trace.calibration[-1], [1.0, 1.0, 0.0], atol=1e-9)
 
 
 def test_file_order_does_not_matter(mrclam: ModuleType, tmp_path: Path) -> None:
@@ -248,7 +259,7 @@ def test_gate_rejects_a_wrong_landmark(mrclam: ModuleType, tmp_path: Path) -> No
     # Landmark 7 reported 2 m too far and 0.5 rad off: far outside the 99 % gate.
     t, code, rng, bearing = _exact(104.1, 81)
     _synthetic_dataset(tmp_path, [*good, (t, code, rng + 2.0, bearing + 0.5)])
-    result, trace = mrclam.replay(mrclam.load_robot(tmp_path, 1))
+    result, trace = mrclam.replay(mrclam.load_robot(tmp_path, 1), _instant(mrclam))
     assert trace.accepted.tolist() == [True] * 7 + [False]
     assert trace.nis[-1] > 9.21
     assert result.accepted_fraction == pytest.approx(7 / 8)
@@ -282,6 +293,67 @@ def test_command_intervals_keep_the_last_of_equal_times(mrclam: ModuleType) -> N
     times, v, _ = mrclam.command_intervals(odometry, 1.5)
     assert times.tolist() == [0.0, 1.0, 1.5]
     assert v.tolist() == [0.1, 0.2]
+
+
+def test_robot_response_is_a_delayed_first_order_lag(mrclam: ModuleType) -> None:
+    # A 0.1 m/s step commanded at t = 0 and held for 10 s, logged at 1 Hz.
+    times = np.arange(11.0)
+    v = np.full(10, 0.1)
+    omega = np.full(10, -0.2)
+    delay, tau = 0.1, 0.15
+    knots, rv, rw = mrclam.robot_response(times, v, omega, delay, tau)
+    assert knots[0] == 0.0
+    assert knots[-1] == 10.0
+    assert np.all(np.diff(knots) > 0)
+    assert np.all(np.diff(knots) <= 0.05 + 1e-12)
+    assert np.all(rv[knots[:-1] < delay - 1e-12] == 0.0)  # dead time: still parked
+    # Exact distance and turn of u(t) = c (1 - exp(-(t - delay) / tau)) for t > delay.
+    lag = 10.0 - delay - tau * (1 - math.exp(-(10.0 - delay) / tau))
+    assert float(np.sum(rv * np.diff(knots))) == pytest.approx(0.1 * lag, rel=1e-12)
+    assert float(np.sum(rw * np.diff(knots))) == pytest.approx(-0.2 * lag, rel=1e-12)
+    assert rv[-1] == pytest.approx(0.1, rel=1e-9)  # settled
+    # No lag: the commands themselves.
+    same = mrclam.robot_response(times, v, omega, 0.0, 0.0)
+    assert same[0] is times
+    with pytest.raises(mrclam.ConfigurationError, match=r"-0\.1"):
+        mrclam.robot_response(times, v, omega, -0.1, tau)
+
+
+def test_calibration_learns_the_odometry_scale(mrclam: ModuleType, tmp_path: Path) -> None:
+    # The robot is told 0.1 m/s but covers 0.09 m/s (wheels 10 % smaller than assumed).
+    # Landmarks are seen for the first 40 s, then not for 40 s.
+    landmarks = {63: (9.0, 0.5), 81: (2.0, 3.0)}
+    _write(
+        tmp_path / "Barcodes.dat", [(1, 5), (2, 14), (3, 41), (4, 32), (5, 23), (6, 63), (7, 81)]
+    )
+    _write(
+        tmp_path / "Landmark_Groundtruth.dat",
+        [(6, *landmarks[63], 0.0, 0.0), (7, *landmarks[81], 0.0, 0.0)],
+    )
+    _write(tmp_path / "Robot1_Odometry.dat", [(100.0 + k, 0.1, 0.0) for k in range(81)])
+    _write(
+        tmp_path / "Robot1_Groundtruth.dat",
+        [(100.0 + 0.25 * k, 0.0225 * k, 0.0, 0.0) for k in range(321)],
+    )
+    rows = []
+    for k in range(1, 80):
+        t = 100.0 + 0.5 * k
+        x = 0.09 * (t - 100.0)
+        for code, (lx, ly) in landmarks.items():
+            rows.append((t, float(code), math.hypot(lx - x, ly), math.atan2(ly, lx - x)))
+    _write(tmp_path / "Robot1_Measurement.dat", rows)
+    log = mrclam.load_robot(tmp_path, 1)
+    calibrated, trace = mrclam.replay(log, _instant(mrclam))
+    plain, plain_trace = mrclam.replay(log, _instant(mrclam, calibrate=False))
+    assert calibrated.accepted == calibrated.landmark_measurements == len(rows)
+    assert trace.calibration[-1, 0] == pytest.approx(0.9, abs=0.02)  # from 1 +- 0.1
+    assert trace.calibration[-1, 1] == pytest.approx(1.0, abs=1e-6)  # never turned: prior
+    assert trace.calibration[-1, 2] == pytest.approx(0.0, abs=1e-3)
+    # Over the blind 40 s the calibrated odometry keeps the pose; the nominal drifts 0.4 m.
+    end_error = abs(trace.ekf[-1, 0] - 7.2)
+    assert end_error < 0.1
+    assert abs(plain_trace.ekf[-1, 0] - 7.2) > 0.3
+    assert calibrated.ekf[0] < plain.ekf[0] / 3
 
 
 # --------------------------------------------------------------------------- bad input
@@ -341,8 +413,9 @@ def test_dataset6_every_robot(mrclam: ModuleType, capsys: pytest.CaptureFixture[
     for r in robots:
         dr, ekf = r["dead_reckoning"]["position_rmse_m"], r["ekf"]["position_rmse_m"]
         assert ekf * 5 <= dr, r
-        # <= 0.20 m for robots 1, 2, 3, 5; robot 4 has a 75 s stretch without any landmark
-        # sighting (docs/validation-mrclam.md) and ends near 0.27 m.
-        assert ekf <= (0.30 if r["robot"] == 4 else 0.20), r
-        assert r["accepted_fraction"] > 0.9
+        # <= 0.20 m for robots 1, 2, 3, 5; robot 4 has a 78 s stretch without any landmark
+        # sighting and 21 % of its run in odometry-log gaps (docs/validation-mrclam.md) and
+        # ends near 0.24 m.
+        assert ekf <= (0.25 if r["robot"] == 4 else 0.20), r
+        assert r["accepted_fraction"] > 0.99
         assert r["run_time_s"] < 30
