@@ -22,26 +22,44 @@ The replay
 Time starts at the first odometry sample (the robot is parked until its first command) and
 both estimators start from the ground-truth pose at that instant, the usual practice for this
 dataset. Each odometry row is a command held until the next row (rows sharing a timestamp:
-the last one counts). Odometry and measurements are merged in time order: before each
-measurement the EKF predicts exactly up to the measurement's time with the command then in
-force, then applies the landmark update with a chi-square gate.
+the last one counts; over a gap in the log the last command stays in force, as the Create
+keeps executing its last drive command).
 
-- Dead reckoning: :func:`mssr.kinematics.integrate_velocity` over the commands.
-- EKF: :class:`mssr.fusion.DiffDriveEKF`. A twist (v, omega) held for dt is fed to
-  ``predict`` as wheel increments dR = (v + omega L/2) dt, dL = (v - omega L/2) dt with the
-  covariance of (ds, dtheta) mapped through the same linear map, so the result does not depend
-  on the wheelbase L chosen for the conversion.
+- The robot's response: it follows a command ``response_delay_s`` = 0.1 s after the
+  command's timestamp and approaches it as a first-order system with
+  ``response_time_constant_s`` = 0.15 s (:func:`robot_response`), i.e. it is about 0.25 s
+  behind its commands. Without this the predicted heading runs ahead of the robot by
+  omega * 0.25 s (0.1 rad in a 0.4 rad/s turn) and good sightings fail the gate after turns.
+- Dead reckoning: :func:`mssr.kinematics.integrate_velocity` over that response.
+- EKF (default): :class:`CalibratingEKF`, the pose plus three odometry calibration states
+  estimated online: distance scale s, yaw-rate scale w and heading drift per metre k (priors
+  1 +- 0.1, 1 +- 0.1, 0 +- 0.1 rad/m; random walks of 0.01 per sqrt(m) or sqrt(rad)). Every
+  Create covers less than it is told (s 0.93-0.97 on dataset 6) and curves slightly
+  (k -0.03 to -0.07 rad/m); the filter learns this while it sees landmarks and carries it
+  through the stretches where it sees none.
+- EKF with ``calibrate=False``: :class:`mssr.fusion.DiffDriveEKF` on the nominal response. A
+  twist (v, omega) held for dt is fed to ``predict`` as wheel increments
+  dR = (v + omega L/2) dt, dL = (v - omega L/2) dt with the covariance of (ds, dtheta) mapped
+  through the same linear map, so the result does not depend on the wheelbase L.
+- Odometry and measurements are merged in time order: before each measurement the filter
+  predicts exactly up to the measurement's time, then applies the landmark update with a
+  chi-square gate.
 
 The noise model (from the physics, not fitted to any dataset)
 -----------------------------------------------------------
-- Odometry: the Create follows commands only approximately (acceleration limits, its own
-  wheel-speed loop, slip), so errors grow with the distance driven and the angle turned.
-  Each is modelled as a random walk: the variance of a step's distance increment ds and
-  heading increment dtheta is *proportional to the increment* (not to its square), so the
-  accumulated uncertainty depends on how far the robot moved, not on the logging rate:
+- Odometry: beyond the calibration, the Create follows commands only approximately
+  (acceleration limits, its own wheel-speed loop, slip), so errors grow with the distance
+  driven and the angle turned. Each is modelled as a random walk: the variance of a step's
+  distance increment ds and heading increment dtheta is *proportional to the increment*
+  (not to its square), so the accumulated uncertainty depends on how far the robot moved,
+  not on the logging rate:
   var(ds) = 0.05^2 m * |ds|  (5 cm, 1 sigma, after 1 m),
   var(dtheta) = 0.1^2 rad * |dtheta| + 0.05^2 rad^2/m * |ds|  (0.1 rad after turning 1 rad,
   0.05 rad after driving 1 m straight). A parked robot (zero command) does not move.
+- Odometry-log gaps: a command held longer than 0.1 s covers a gap in the log (the logs run
+  at 67-100 Hz), during which commands may have been sent that were not recorded; the
+  speed and yaw rate then get 0.02 m/s and 0.1 rad/s (1 sigma) of extra uncertainty,
+  accumulated as sigma^2 * gap * dt.
 - Camera, one frame: the range is estimated from the apparent size of a barcode of known
   dimensions, so its error is proportional to the range, about 5 %; the bearing comes from
   the barcode's image column on a 960-pixel-wide camera with a ~70 deg field of view (about
