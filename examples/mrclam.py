@@ -31,16 +31,20 @@ keeps executing its last drive command).
   behind its commands. Without this the predicted heading runs ahead of the robot by
   omega * 0.25 s (0.1 rad in a 0.4 rad/s turn) and good sightings fail the gate after turns.
 - Dead reckoning: :func:`mssr.kinematics.integrate_velocity` over that response.
-- EKF (default): :class:`CalibratingEKF`, the pose plus three odometry calibration states
+- EKF (default): :class:`mssr.fusion.DiffDriveEKF`, the library's filter, on the robot's
+  response to the commands. A twist (v, omega) held for dt is fed to ``predict`` as wheel
+  increments dR = (v + omega L/2) dt, dL = (v - omega L/2) dt with the covariance of
+  (ds, dtheta) mapped through the same linear map, so the result does not depend on the
+  wheelbase L; landmark rows go through ``update_landmark`` with its chi-square gate.
+- EKF with ``--calibrate``: :class:`CalibratingEKF`, the pose plus three odometry calibration states
   estimated online: distance scale s, yaw-rate scale w and heading drift per metre k (priors
   1 +- 0.1, 1 +- 0.1, 0 +- 0.1 rad/m; random walks of 0.01 per sqrt(m) or sqrt(rad)). Every
   Create covers less than it is told (s 0.93-0.97 on dataset 6) and curves slightly
   (k -0.03 to -0.07 rad/m); the filter learns this while it sees landmarks and carries it
   through the stretches where it sees none.
-- EKF with ``calibrate=False``: :class:`mssr.fusion.DiffDriveEKF` on the nominal response. A
-  twist (v, omega) held for dt is fed to ``predict`` as wheel increments
-  dR = (v + omega L/2) dt, dL = (v - omega L/2) dt with the covariance of (ds, dtheta) mapped
-  through the same linear map, so the result does not depend on the wheelbase L.
+  It is written in numpy in this script because the 3-state library filter cannot hold the
+  pose-calibration cross-covariance; it shows what online calibration buys (robot 4 of
+  dataset 6: 0.236 m instead of 0.270 m), while the default validates the library's EKF.
 - Odometry and measurements are merged in time order: before each measurement the filter
   predicts exactly up to the measurement's time, then applies the landmark update with a
   chi-square gate.
@@ -129,8 +133,8 @@ class NoiseModel:
         response_time_constant_s: time constant of the robot's first-order approach to a
             commanded twist, s (0: it follows instantly).
         calibrate: estimate the odometry's distance scale, yaw-rate scale and heading drift
-            per metre online (the 6-state filter); False: the 3-state
-            :class:`~mssr.fusion.DiffDriveEKF` on the nominal commands.
+            per metre online (the 6-state filter of this script); False (default): the
+            library's 3-state :class:`~mssr.fusion.DiffDriveEKF`.
         scale_prior_std: prior standard deviation of the distance scale (mean 1).
         yaw_scale_prior_std: prior standard deviation of the yaw-rate scale (mean 1).
         drift_prior_std: prior standard deviation of the heading drift, rad/m (mean 0).
@@ -149,7 +153,7 @@ class NoiseModel:
     gate_probability: float | None = 0.99
     response_delay_s: float = 0.10
     response_time_constant_s: float = 0.15
-    calibrate: bool = True
+    calibrate: bool = False
     scale_prior_std: float = 0.10
     yaw_scale_prior_std: float = 0.10
     drift_prior_std: float = 0.10
@@ -736,11 +740,18 @@ def main(argv: list[str] | None = None) -> int:
         help="replay only the first S seconds (default: everything)",
     )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="estimate odometry scale, yaw-rate scale and heading drift online "
+        "(a 6-state filter in this script instead of mssr.fusion.DiffDriveEKF)",
+    )
     args = parser.parse_args(argv)
+    model = NoiseModel(calibrate=args.calibrate)
 
     robots = list(ROBOTS) if args.all else [args.robot]
     try:
-        results = [run_robot(args.dataset, n, args.duration, NoiseModel()) for n in robots]
+        results = [run_robot(args.dataset, n, args.duration, model) for n in robots]
     except MssrError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
