@@ -82,72 +82,91 @@ _SYM_RTOL = 1e-9
 
 
 # --------------------------------------------------------------------------- predict (7), (8)
+#
+# The step kernels work on the filter state as a tuple of values (numba keeps it in
+# registers): ``State`` = (x, y, theta, p00, p01, p02, p11, p12, p22), the pose and the upper
+# triangle of the symmetric P. The Python-facing kernels load it from ``s`` and store it
+# back; the batch runners keep it in registers for a whole sequence.
+
+State = tuple[float, float, float, float, float, float, float, float, float]
 
 
 @njit(cache=True, inline="always")
-def _predict(
-    s: FloatArray, dr: float, dl: float, inv_L: float, q00: float, q01: float, q11: float
-) -> None:
-    """x = f(x, u) (eq 7) and P = A P A^T + W Q W^T (eq 8, corrected), in place.
+def _load(s: FloatArray) -> State:
+    """The state tuple from a state buffer (P's upper triangle)."""
+    return (s[0], s[1], s[2], s[3], s[4], s[5], s[7], s[8], s[11])
 
-    u = (dr, dl) wheel increments, m; Q = [[q00, q01], [q01, q11]] their covariance, m^2.
+
+@njit(cache=True, inline="always")
+def _store(s: FloatArray, st: State) -> None:
+    """Write a state tuple into a state buffer, P mirrored into the full 3x3."""
+    s[0] = st[0]
+    s[1] = st[1]
+    s[2] = st[2]
+    s[3] = st[3]
+    s[4] = st[4]
+    s[5] = st[5]
+    s[6] = st[4]
+    s[7] = st[6]
+    s[8] = st[7]
+    s[9] = st[5]
+    s[10] = st[7]
+    s[11] = st[8]
+
+
+@njit(cache=True, inline="always")
+def _predict(st: State, dr: float, dl: float, inv_L: float, v: Vec3) -> State:
+    """x = f(x, u) (eq 7) and P = A P A^T + W Q W^T (eq 8, corrected); returns the new state.
+
+    u = (dr, dl) wheel increments, m. The input noise comes as v = (vss, vst, vtt), the
+    covariance V = T Q T^T of (ds, dth) = T u (see :func:`_v_of_q`), so that W = J T with
+    J = df/d(ds, dth) and W Q W^T = J V J^T (fewer flops than forming W).
     """
+    x, y, th, p00, p01, p02, p11, p12, p22 = st
+    vss, vst, vtt = v
     ds = 0.5 * (dr + dl)
     dth = (dr - dl) * inv_L
-    phi = s[2] + 0.5 * dth
+    phi = th + 0.5 * dth
     c = math.cos(phi)
     sn = math.sin(phi)
-    s[0] += ds * c
-    s[1] += ds * sn
-    s[2] = wrap_angle_nb(s[2] + dth)
+    # A = df/dx = I + a e3^T with a = (a0, a1, 0):
+    # A P A^T = P + a p3^T + p3 a^T + p22 a a^T = P + a b^T + b a^T (+ a p22 in column 3),
+    # b = p3 + a p22 / 2 (p3 = P's third column)
+    a0 = -ds * sn
+    a1 = ds * c
+    hp = 0.5 * p22
+    b0 = p02 + a0 * hp
+    b1 = p12 + a1 * hp
+    # J = [[c, h0], [sn, h1], [0, 1]] with h = a / 2; J V J^T by columns:
+    # (i, 2) = e_i = c_i vst + h_i vtt, (i, j < 2) = c_i g_j + h_i e_j, g_j = c_j vss + h_j vst
+    h0 = 0.5 * a0
+    h1 = 0.5 * a1
+    e0 = c * vst + h0 * vtt
+    e1 = sn * vst + h1 * vtt
+    g0 = c * vss + h0 * vst
+    g1 = sn * vss + h1 * vst
+    return (
+        x + ds * c,
+        y + ds * sn,
+        wrap_angle_nb(th + dth),
+        p00 + 2.0 * a0 * b0 + (c * g0 + h0 * e0),
+        p01 + (a0 * b1 + a1 * b0) + (c * g1 + h0 * e1),
+        p02 + a0 * p22 + e0,
+        p11 + 2.0 * a1 * b1 + (sn * g1 + h1 * e1),
+        p12 + a1 * p22 + e1,
+        p22 + vtt,
+    )
 
-    # A = df/dx = [[1, 0, a02], [0, 1, a12], [0, 0, 1]]
-    a02 = -ds * sn
-    a12 = ds * c
-    p00 = s[3]
-    p01 = s[4]
-    p02 = s[5]
-    p11 = s[7]
-    p12 = s[8]
-    p22 = s[11]
-    n00 = p00 + 2.0 * a02 * p02 + a02 * a02 * p22
-    n01 = p01 + a02 * p12 + a12 * p02 + a02 * a12 * p22
-    n02 = p02 + a02 * p22
-    n11 = p11 + 2.0 * a12 * p12 + a12 * a12 * p22
-    n12 = p12 + a12 * p22
-    n22 = p22
 
-    # W = df/d(dr, dl)
-    k = 0.5 * ds * inv_L
-    w00 = 0.5 * c - k * sn
-    w01 = 0.5 * c + k * sn
-    w10 = 0.5 * sn + k * c
-    w11 = 0.5 * sn - k * c
-    w20 = inv_L
-    w21 = -inv_L
-    # G = W Q, then W Q W^T = G W^T
-    g00 = w00 * q00 + w01 * q01
-    g01 = w00 * q01 + w01 * q11
-    g10 = w10 * q00 + w11 * q01
-    g11 = w10 * q01 + w11 * q11
-    g20 = w20 * q00 + w21 * q01
-    g21 = w20 * q01 + w21 * q11
-    n00 += g00 * w00 + g01 * w01
-    n01 += g00 * w10 + g01 * w11
-    n02 += g00 * w20 + g01 * w21
-    n11 += g10 * w10 + g11 * w11
-    n12 += g10 * w20 + g11 * w21
-    n22 += g20 * w20 + g21 * w21
-
-    s[3] = n00
-    s[4] = n01
-    s[5] = n02
-    s[6] = n01
-    s[7] = n11
-    s[8] = n12
-    s[9] = n02
-    s[10] = n12
-    s[11] = n22
+@njit(cache=True, inline="always")
+def _v_of_q(q00: float, q01: float, q11: float, inv_L: float) -> Vec3:
+    """V = T Q T^T, T = [[1/2, 1/2], [1/L, -1/L]]: the covariance of (ds m, dth rad) from
+    Q = [[q00, q01], [q01, q11]] of (dr, dl), m^2. Returns (vss m^2, vst m rad, vtt rad^2)."""
+    return (
+        0.25 * (q00 + 2.0 * q01 + q11),
+        0.5 * inv_L * (q00 - q11),
+        inv_L * inv_L * (q00 - 2.0 * q01 + q11),
+    )
 
 
 @njit(cache=True, inline="always")
@@ -157,10 +176,11 @@ def _delta_q(dr: float, dl: float, delta: float) -> tuple[float, float, float]:
 
 
 @njit(cache=True, inline="always")
-def _predict_delta(s: FloatArray, dr: float, dl: float, inv_L: float, delta: float) -> None:
-    """Predict with the paper's input-noise model Q = diag(delta dR^2, delta dL^2)."""
-    q00, q01, q11 = _delta_q(dr, dl, delta)
-    _predict(s, dr, dl, inv_L, q00, q01, q11)
+def _v_delta(dr: float, dl: float, inv_L: float, delta: float) -> Vec3:
+    """:func:`_v_of_q` of :func:`_delta_q` (Q diagonal: its zero q01 terms left out)."""
+    qr, _, ql = _delta_q(dr, dl, delta)
+    qs = qr + ql
+    return 0.25 * qs, 0.5 * inv_L * (qr - ql), inv_L * inv_L * qs
 
 
 @njit("float64(" + _S + ", float64, float64)", cache=True)
@@ -168,7 +188,8 @@ def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
     """Predict with the delta model, 1/L and delta taken from s; 0.0 or ERR_U_INVALID."""
     if not (np.isfinite(dr) and np.isfinite(dl)):
         return ERR_U_INVALID
-    _predict_delta(s, dr, dl, s[I_INV_L], s[I_DELTA])
+    inv_L = s[I_INV_L]
+    _store(s, _predict(_load(s), dr, dl, inv_L, _v_delta(dr, dl, inv_L, s[I_DELTA])))
     return 0.0
 
 
@@ -180,7 +201,8 @@ def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: 
     """
     if not (np.isfinite(dr) and np.isfinite(dl)):
         return ERR_U_INVALID
-    _predict(s, dr, dl, s[I_INV_L], q00, q01, q11)
+    inv_L = s[I_INV_L]
+    _store(s, _predict(_load(s), dr, dl, inv_L, _v_of_q(q00, q01, q11, inv_L)))
     return 0.0
 
 
@@ -194,6 +216,7 @@ def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: 
 
 Mat3 = tuple[float, float, float, float, float, float, float, float, float]
 Vec3 = tuple[float, float, float]
+Sym3 = tuple[float, float, float, float, float, float]  # upper triangle 00 01 02 11 12 22
 
 
 @njit(cache=True, inline="always")
@@ -372,61 +395,117 @@ def _sym_r(R: FloatArray, m: int) -> tuple[float, Mat3]:
 
 
 @njit(cache=True, inline="always")
-def _pose_core(s: FloatArray, z0: float, z1: float, z2: float, R: Mat3, gate2: float) -> float:
+def _pose_core(
+    st: State, z0: float, z1: float, z2: float, r: Sym3, gate2: float
+) -> tuple[float, bool, State, Vec3]:
     """Pose update, h(x) = x and H = I: :func:`_update` specialised (same maths, fewer flops).
 
-    z = (x m, y m, theta rad); theta innovation wrapped; R the symmetric PD 3x3 (m^2, rad^2).
+    z = (x m, y m, theta rad); theta innovation wrapped; r = (r00, r01, r02, r11, r12, r22),
+    the upper triangle of the symmetric PD R (m^2, m rad, rad^2). Returns (NIS or
+    ERR_S_SINGULAR, accepted, the new state (st itself unless accepted), the innovation).
     """
-    y0 = z0 - s[0]
-    y1 = z1 - s[1]
-    y2 = wrap_angle_nb(z2 - s[2])
-    s[12] = y0
-    s[13] = y1
-    s[14] = y2
+    x, y, th, p00, p01, p02, p11, p12, p22 = st
+    r00, r01, r02, r11, r12, r22 = r
+    y0 = z0 - x
+    y1 = z1 - y
+    y2 = wrap_angle_nb(z2 - th)
+    inn = (y0, y1, y2)
     # S = P + R (eq 9 with H = V = I) and its inverse by cofactors
-    p00 = s[3]
-    p01 = s[4]
-    p02 = s[5]
-    p11 = s[7]
-    p12 = s[8]
-    p22 = s[11]
-    s00 = p00 + R[0]
-    s01 = p01 + 0.5 * (R[1] + R[3])
-    s02 = p02 + 0.5 * (R[2] + R[6])
-    s11 = p11 + R[4]
-    s12 = p12 + 0.5 * (R[5] + R[7])
-    s22 = p22 + R[8]
-    c00 = s11 * s22 - s12 * s12
+    s00 = p00 + r00
+    s01 = p01 + r01
+    s02 = p02 + r02
+    s11 = p11 + r11
+    s12 = p12 + r12
+    s22 = p22 + r22
+    c00 = s11 * s22 - s12 * s12  # C = adj(S) (symmetric), S^-1 = C / det
     c01 = s02 * s12 - s01 * s22
     c02 = s01 * s12 - s02 * s11
+    c11 = s00 * s22 - s02 * s02
+    c12 = s01 * s02 - s00 * s12
+    c22 = s00 * s11 - s01 * s01
     det = s00 * c00 + s01 * c01 + s02 * c02
     if not (det != 0.0 and np.isfinite(det)):
-        return ERR_S_SINGULAR
+        return ERR_S_SINGULAR, False, st, inn
     d = 1.0 / det
-    i00 = c00 * d
-    i01 = c01 * d
-    i02 = c02 * d
-    i11 = (s00 * s22 - s02 * s02) * d
-    i12 = (s01 * s02 - s00 * s12) * d
-    i22 = (s00 * s11 - s01 * s01) * d
-    t0 = i00 * y0 + i01 * y1 + i02 * y2
-    t1 = i01 * y0 + i11 * y1 + i12 * y2
-    t2 = i02 * y0 + i12 * y1 + i22 * y2
-    nis: float = y0 * t0 + y1 * t1 + y2 * t2
+    # u = C y = det S^-1 y: NIS = y^T S^-1 y = (y^T u) / det and K y = P S^-1 y = (P u) / det.
+    # Scaling by 1/det last keeps the division off the path to u (shorter step latency).
+    u0 = c00 * y0 + c01 * y1 + c02 * y2
+    u1 = c01 * y0 + c11 * y1 + c12 * y2
+    u2 = c02 * y0 + c12 * y1 + c22 * y2
+    nis: float = (y0 * u0 + y1 * u1 + y2 * u2) * d
     if not nis <= gate2:
-        return nis
-    # K = P S^-1 (eq 9); x += K y (eq 10); Joseph form of (11) with A = I - K
-    P = (p00, p01, p02, p01, p11, p12, p02, p12, p22)
-    Si = (i00, i01, i02, i01, i11, i12, i02, i12, i22)
-    K = _mul(P, Si)
-    s[0] += K[0] * y0 + K[1] * y1 + K[2] * y2
-    s[1] += K[3] * y0 + K[4] * y1 + K[5] * y2
-    s[2] = wrap_angle_nb(s[2] + K[6] * y0 + K[7] * y1 + K[8] * y2)
-    A = (1.0 - K[0], -K[1], -K[2], -K[3], 1.0 - K[4], -K[5], -K[6], -K[7], 1.0 - K[8])
-    j1 = _mul_bt_sym(_mul(A, P), A)
-    j2 = _mul_bt_sym(_mul(K, R), K)
-    _store_p(s, j1, j2)
-    return nis
+        return nis, False, st, inn
+    # K = P S^-1 (eq 9) = (P C) / det, P C formed while the division runs
+    k00 = (p00 * c00 + p01 * c01 + p02 * c02) * d
+    k01 = (p00 * c01 + p01 * c11 + p02 * c12) * d
+    k02 = (p00 * c02 + p01 * c12 + p02 * c22) * d
+    k10 = (p01 * c00 + p11 * c01 + p12 * c02) * d
+    k11 = (p01 * c01 + p11 * c11 + p12 * c12) * d
+    k12 = (p01 * c02 + p11 * c12 + p12 * c22) * d
+    k20 = (p02 * c00 + p12 * c01 + p22 * c02) * d
+    k21 = (p02 * c01 + p12 * c11 + p22 * c12) * d
+    k22 = (p02 * c02 + p12 * c12 + p22 * c22) * d
+    # Joseph form of (11): P = (A P) A^T + (K R) K^T with A = I - K, the products in the
+    # order of :func:`_mul` / :func:`_mul_bt_sym` (A's off-diagonal -k as subtractions).
+    a00 = 1.0 - k00
+    a11 = 1.0 - k11
+    a22 = 1.0 - k22
+    m00 = a00 * p00 - k01 * p01 - k02 * p02
+    m01 = a00 * p01 - k01 * p11 - k02 * p12
+    m02 = a00 * p02 - k01 * p12 - k02 * p22
+    m10 = a11 * p01 - k10 * p00 - k12 * p02
+    m11 = a11 * p11 - k10 * p01 - k12 * p12
+    m12 = a11 * p12 - k10 * p02 - k12 * p22
+    m20 = a22 * p02 - (k20 * p00 + k21 * p01)
+    m21 = a22 * p12 - (k20 * p01 + k21 * p11)
+    m22 = a22 * p22 - (k20 * p02 + k21 * p12)
+    # K R (R's off-diagonal terms only when it has any: the batch runner's R is diagonal)
+    q00 = k00 * r00
+    q01 = k01 * r11
+    q02 = k02 * r22
+    q10 = k10 * r00
+    q11 = k11 * r11
+    q12 = k12 * r22
+    q20 = k20 * r00
+    q21 = k21 * r11
+    q22 = k22 * r22
+    if r01 != 0.0 or r02 != 0.0 or r12 != 0.0:
+        q00 += k01 * r01 + k02 * r02
+        q01 += k00 * r01 + k02 * r12
+        q02 += k00 * r02 + k01 * r12
+        q10 += k11 * r01 + k12 * r02
+        q11 += k10 * r01 + k12 * r12
+        q12 += k10 * r02 + k11 * r12
+        q20 += k21 * r01 + k22 * r02
+        q21 += k20 * r01 + k22 * r12
+        q22 += k20 * r02 + k21 * r12
+    new = (
+        # x += K y (eq 10) = (P u) / det; theta wrapped
+        x + (p00 * u0 + p01 * u1 + p02 * u2) * d,
+        y + (p01 * u0 + p11 * u1 + p12 * u2) * d,
+        wrap_angle_nb(th + (p02 * u0 + p12 * u1 + p22 * u2) * d),
+        (m00 * a00 - m01 * k01 - m02 * k02) + (q00 * k00 + q01 * k01 + q02 * k02),
+        (m01 * a11 - m00 * k10 - m02 * k12) + (q00 * k10 + q01 * k11 + q02 * k12),
+        (m02 * a22 - (m00 * k20 + m01 * k21)) + (q00 * k20 + q01 * k21 + q02 * k22),
+        (m11 * a11 - m10 * k10 - m12 * k12) + (q10 * k10 + q11 * k11 + q12 * k12),
+        (m12 * a22 - (m10 * k20 + m11 * k21)) + (q10 * k20 + q11 * k21 + q12 * k22),
+        (m22 * a22 - (m20 * k20 + m21 * k21)) + (q20 * k20 + q21 * k21 + q22 * k22),
+    )
+    return nis, True, new, inn
+
+
+@njit(cache=True, inline="always")
+def _pose_apply(s: FloatArray, st: State, z: FloatArray, R: Mat3, gate2: float) -> float:
+    """:func:`_pose_core` on the state st (held in s), the result written into s."""
+    v, accepted, new, inn = _pose_core(
+        st, z[0], z[1], z[2], (R[0], R[1], R[2], R[4], R[5], R[8]), gate2
+    )
+    s[12] = inn[0]
+    s[13] = inn[1]
+    s[14] = inn[2]
+    if accepted:
+        _store(s, new)
+    return v
 
 
 @njit("float64(" + _S + ", " + _V + ", " + _M + ", float64)", cache=True)
@@ -439,7 +518,7 @@ def pose_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -> fl
     err, Rt = _sym_r(R, 3)
     if err < 0.0:
         return err
-    return _pose_core(s, z[0], z[1], z[2], Rt, gate2)
+    return _pose_apply(s, _load(s), z, Rt, gate2)
 
 
 @njit(
@@ -458,8 +537,10 @@ def predict_pose_update(
     err, Rt = _sym_r(R, 3)
     if err < 0.0:
         return err
-    _predict_delta(s, dr, dl, s[I_INV_L], s[I_DELTA])
-    return _pose_core(s, z[0], z[1], z[2], Rt, gate2)
+    inv_L = s[I_INV_L]
+    st = _predict(_load(s), dr, dl, inv_L, _v_delta(dr, dl, inv_L, s[I_DELTA]))
+    _store(s, st)
+    return _pose_apply(s, st, z, Rt, gate2)
 
 
 @njit(cache=True)
@@ -570,31 +651,56 @@ def run_sequence(
     r (N, 3): the diagonal of R per step. xs (N, 3) and Ps (N, 3, 3) receive the state after
     each step, nis (N,) the NIS of the step's update (NaN when there was none; an update with
     NIS > gate2 was rejected). If Ps has a single row only the final covariance is kept; if
-    nis is empty, NIS values are not stored.
-    Inputs were validated by the caller.
+    nis is empty, NIS values are not stored. s holds the final state (and the last update's
+    innovation) afterwards. Inputs were validated by the caller.
     """
     n = d_right.shape[0]
     all_p = Ps.shape[0] == n
     keep_nis = nis.shape[0] == n
+    xo = xs.reshape(xs.size)
+    po = Ps.reshape(Ps.size)
+    st = _load(s)  # the state stays in registers through the loop
+    inn = (s[12], s[13], s[14])
     for k in range(n):
-        _predict_delta(s, d_right[k], d_left[k], inv_L, delta)
+        dr = d_right[k]
+        dl = d_left[k]
+        st = _predict(st, dr, dl, inv_L, _v_delta(dr, dl, inv_L, delta))
         z0 = z[k, 0]
         z1 = z[k, 1]
         z2 = z[k, 2]
         if np.isnan(z0) or np.isnan(z1) or np.isnan(z2):
             v = np.nan
         else:
-            R = (r[k, 0], 0.0, 0.0, 0.0, r[k, 1], 0.0, 0.0, 0.0, r[k, 2])
-            v = _pose_core(s, z0, z1, z2, R, gate2)
+            v, _, st, inn = _pose_core(
+                st, z0, z1, z2, (r[k, 0], 0.0, 0.0, r[k, 1], 0.0, r[k, 2]), gate2
+            )
         if keep_nis:
             nis[k] = v
-        xs[k, 0] = s[0]
-        xs[k, 1] = s[1]
-        xs[k, 2] = s[2]
-        kp = k if all_p else 0
-        for i in range(3):
-            for j in range(3):
-                Ps[kp, i, j] = s[3 + 3 * i + j]
+        xo[3 * k] = st[0]
+        xo[3 * k + 1] = st[1]
+        xo[3 * k + 2] = st[2]
+        if all_p:
+            _put_p(po, 9 * k, st)
+    if n > 0 and not all_p:
+        _put_p(po, 0, st)
+    _store(s, st)
+    s[12] = inn[0]
+    s[13] = inn[1]
+    s[14] = inn[2]
+
+
+@njit(cache=True, inline="always")
+def _put_p(po: FloatArray, i: int, st: State) -> None:
+    """Write the state's P as a full row-major 3x3 at po[i:i + 9]."""
+    po[i] = st[3]
+    po[i + 1] = st[4]
+    po[i + 2] = st[5]
+    po[i + 3] = st[4]
+    po[i + 4] = st[6]
+    po[i + 5] = st[7]
+    po[i + 6] = st[5]
+    po[i + 7] = st[7]
+    po[i + 8] = st[8]
 
 
 @njit(cache=True, parallel=True)

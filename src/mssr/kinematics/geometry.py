@@ -60,17 +60,29 @@ def wrap_angle(a: float) -> float:
 
 @njit(cache=True)
 def wrap_angle_nb(a: float) -> float:
-    """Jitted :func:`wrap_angle` for use inside kernels: wrap ``a`` (rad) into (-pi, pi]."""
-    if -np.pi < a <= np.pi:
-        return a
+    """Jitted :func:`wrap_angle` for use inside kernels: wrap ``a`` (rad) into (-pi, pi].
+
+    Bit-identical to :func:`wrap_angle`. For -3 pi < a < 3 pi (any sum or difference of two
+    wrapped angles) the fmod reduces to adding or subtracting 2 pi, which is exact
+    (Sterbenz), so both candidates are formed without a call and selected (no branch on the
+    data, which a kernel fed measurement innovations could not predict).
+    """
+    t = a + _PI
+    hi = (t - _TWO_PI) - _PI  # fmod(t, 2 pi) = t - 2 pi for 2 pi <= t < 4 pi
+    lo = (t + _TWO_PI) - _PI  # fmod(t, 2 pi) = t <= 0 for -2 pi < t <= 0, then + 2 pi
+    w = hi if a > _PI else lo
+    w = _PI if w <= -_PI else w
+    w = a if -_PI < a <= _PI else w
+    if -_TWO_PI < t < 2.0 * _TWO_PI:
+        return w
     if not np.isfinite(a):
         return np.nan
-    w = float(np.fmod(a + np.pi, 2.0 * np.pi))
+    w = float(np.fmod(t, _TWO_PI))
     if w <= 0.0:
-        w += 2.0 * np.pi
-    w -= np.pi
-    if w <= -np.pi:
-        w = np.pi
+        w += _TWO_PI
+    w -= _PI
+    if w <= -_PI:
+        w = _PI
     return w
 
 
