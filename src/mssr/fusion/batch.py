@@ -162,7 +162,6 @@ def run_ekf(
     dl = _array("d_left", d_left, ((n,),))
     za = _array("z", z, ((n, 3),))
     ra = _array("r", r, ((n, 3),))
-    _check_sequences(dr[None], dl[None], za[None], ra[None])
     L = _positive("wheelbase", wheelbase)
     d = float(delta)
     if not (d >= 0 and math.isfinite(d)):
@@ -186,8 +185,14 @@ def run_ekf(
                 raise ConfigurationError(
                     f"{name} must be a writeable C-contiguous float64 array of shape {shape}"
                 )
+        # the caller's buffers stay untouched on bad input: check before running
+        _check_sequences(dr[None], dl[None], za[None], ra[None])
     nis = np.empty(n if return_nis else 0, dtype=np.float64)
-    _k.run_sequence(s, dr, dl, za, ra, 1.0 / L, d, gate2, xs, Ps, nis)
+    # Fresh outputs: the kernel checks the inputs as it reads them (cheaper than a pass of
+    # its own) and stops at the first bad step; the outputs are then dropped.
+    if _k.run_sequence(s, dr, dl, za, ra, 1.0 / L, d, gate2, xs, Ps, nis) >= 0:
+        _check_sequences(dr[None], dl[None], za[None], ra[None])  # raises, naming the value
+        raise AssertionError("run_sequence stopped on input that first_invalid accepts")
     if return_nis:
         return xs, Ps, nis
     return xs, Ps

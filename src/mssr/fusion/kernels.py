@@ -644,7 +644,7 @@ def run_sequence(
     xs: FloatArray,
     Ps: FloatArray,
     nis: FloatArray,
-) -> None:
+) -> int:
     """Predict + pose update for every step of a sequence, in one call.
 
     z (N, 3): a row holding any NaN is a step without measurement (predict only);
@@ -652,7 +652,12 @@ def run_sequence(
     each step, nis (N,) the NIS of the step's update (NaN when there was none; an update with
     NIS > gate2 was rejected). If Ps has a single row only the final covariance is kept; if
     nis is empty, NIS values are not stored. s holds the final state (and the last update's
-    innovation) afterwards. Inputs were validated by the caller.
+    innovation) afterwards.
+
+    The inputs are checked on the way (the loop reads them anyway; a separate pass over them
+    costs more than the check): returns -1, or the first step k whose d_right, d_left, or
+    (on a row with a measurement) z or r is invalid (see :func:`first_invalid`); then the
+    sequence stopped there, before step k changed anything but the outputs before row k.
     """
     n = d_right.shape[0]
     all_p = Ps.shape[0] == n
@@ -661,18 +666,35 @@ def run_sequence(
     po = Ps.reshape(Ps.size)
     st = _load(s)  # the state stays in registers through the loop
     inn = (s[12], s[13], s[14])
+    bad = -1
     for k in range(n):
         dr = d_right[k]
         dl = d_left[k]
-        st = _predict(st, dr, dl, inv_L, _v_delta(dr, dl, inv_L, delta))
         z0 = z[k, 0]
         z1 = z[k, 1]
         z2 = z[k, 2]
-        if np.isnan(z0) or np.isnan(z1) or np.isnan(z2):
+        # x - x is 0 exactly for finite x, else NaN: e == 0 iff z is finite; a z with a NaN
+        # is a step without measurement, one with an infinity (and no NaN) is bad input
+        u = (dr - dr) + (dl - dl)
+        e = (z0 - z0) + (z1 - z1) + (z2 - z2)
+        measured = e == 0.0
+        if measured:
+            r0 = r[k, 0]
+            r1 = r[k, 1]
+            r2 = r[k, 2]
+            ok = (u == 0.0) & (r0 > 0.0) & (r1 > 0.0) & (r2 > 0.0)
+            ok &= (r0 < np.inf) & (r1 < np.inf) & (r2 < np.inf)
+        else:
+            ok = (u == 0.0) & (np.isnan(z0) | np.isnan(z1) | np.isnan(z2))
+        if not ok:
+            bad = k
+            break
+        st = _predict(st, dr, dl, inv_L, _v_delta(dr, dl, inv_L, delta))
+        if not measured:
             v = np.nan
         else:
             v, _, st, inn = _pose_core(
-                st, z0, z1, z2, (r[k, 0], 0.0, 0.0, r[k, 1], 0.0, r[k, 2]), gate2
+                st, z0, z1, z2, (r0, 0.0, 0.0, r1, 0.0, r2), gate2
             )
         if keep_nis:
             nis[k] = v
@@ -687,6 +709,7 @@ def run_sequence(
     s[12] = inn[0]
     s[13] = inn[1]
     s[14] = inn[2]
+    return bad
 
 
 @njit(cache=True, inline="always")
@@ -777,3 +800,4 @@ def first_invalid(
                 if not (v > 0.0 and np.isfinite(v)):
                     return 4, f % r.shape[0], k
     return 0, 0, 0
+
