@@ -22,17 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mssr.errors import ConfigurationError
+from mssr.kinematics.geometry import wrap_angle
 from mssr.sim.world import World
 
 __all__ = ["RobotState", "SimClock", "SimulatedRobot"]
-
-
-def _wrap(a: float) -> float:
-    """Wrap an angle into (-pi, pi]."""
-    w = math.fmod(a + math.pi, 2.0 * math.pi)
-    if w <= 0.0:
-        w += 2.0 * math.pi
-    return w - math.pi
 
 
 class SimClock:
@@ -143,7 +136,7 @@ class SimulatedRobot:
         self.slip_std = float(slip_std)
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
-        self._x, self._y, self._theta = float(pose[0]), float(pose[1]), _wrap(float(pose[2]))
+        self._x, self._y, self._theta = float(pose[0]), float(pose[1]), wrap_angle(float(pose[2]))
         self._phi_r = self._phi_l = 0.0
         self._w_r = self._w_l = 0.0
         self._t = 0.0
@@ -176,7 +169,7 @@ class SimulatedRobot:
             else:
                 self._x += ds * math.cos(self._theta)
                 self._y += ds * math.sin(self._theta)
-            self._theta = _wrap(self._theta + dth)
+            self._theta = wrap_angle(self._theta + dth)
             self._phi_r += dphi_r
             self._phi_l += dphi_l
             self._t += dt
