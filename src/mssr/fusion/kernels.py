@@ -81,6 +81,54 @@ _M = "Array(float64, 2, 'C', readonly=True)"
 _SYM_RTOL = 1e-9
 
 
+# --------------------------------------------------------------------------- sin and cos
+
+# sin and cos of the heading in one inline function. libm's sincos is a call (every live
+# value spills around it) of ~110 instructions and costs as much as the rest of a predict.
+# Here: reduction by pi/2 (Cody-Waite; pi/2 as a 33-bit head and a tail, so n * head is
+# exact; n rounded to nearest by adding and subtracting 1.5 * 2^52) and the classic minimax
+# polynomials on [-pi/4, pi/4] (the coefficients of fdlibm's __kernel_sin/__kernel_cos),
+# evaluated by Estrin's scheme (short dependency chains). Within 2 ulp of libm for
+# |a| < 64; absolute error below 3e-16 everywhere (near a zero of sin or cos, < 1e-25).
+_PIO2_HI = 1.57079632673412561417e00
+_PIO2_LO = 6.07710050650619224932e-11
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_ROUND = 6755399441055744.0  # 1.5 * 2^52: (v + _ROUND) - _ROUND = v rounded to an integer
+_SC_MAX = 64.0  # |a| beyond this (never a wrapped heading plus half a step's turn): libm
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+
+
+@njit(cache=True, inline="always")
+def _sincos(a: float) -> tuple[float, float]:
+    """(sin a, cos a), a in rad."""
+    if not abs(a) < _SC_MAX:
+        return math.sin(a), math.cos(a)
+    n = (a * _TWO_OVER_PI + _ROUND) - _ROUND
+    r = (a - n * _PIO2_HI) - n * _PIO2_LO  # a = n pi/2 + r, |r| <= pi/4
+    z = r * r
+    z2 = z * z
+    z4 = z2 * z2
+    ps = (_S1 + _S2 * z) + z2 * (_S3 + _S4 * z) + z4 * (_S5 + _S6 * z)
+    pc = (_C1 + _C2 * z) + z2 * (_C3 + _C4 * z) + z4 * (_C5 + _C6 * z)
+    s = r + (r * z) * ps
+    c = (1.0 - 0.5 * z) + z2 * pc
+    q = int(n) & 3  # the quadrant
+    sa = c if q & 1 else s
+    ca = s if q & 1 else c
+    return (-sa if q & 2 else sa), (-ca if (q + 1) & 2 else ca)
+
+
 # --------------------------------------------------------------------------- predict (7), (8)
 #
 # The step kernels work on the filter state as a tuple of values (numba keeps it in
@@ -127,8 +175,7 @@ def _predict(st: State, dr: float, dl: float, inv_L: float, v: Vec3) -> State:
     ds = 0.5 * (dr + dl)
     dth = (dr - dl) * inv_L
     phi = th + 0.5 * dth
-    c = math.cos(phi)
-    sn = math.sin(phi)
+    sn, c = _sincos(phi)
     # A = df/dx = I + a e3^T with a = (a0, a1, 0):
     # A P A^T = P + a p3^T + p3 a^T + p22 a a^T = P + a b^T + b a^T (+ a p22 in column 3),
     # b = p3 + a p22 / 2 (p3 = P's third column)
