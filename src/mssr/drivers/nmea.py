@@ -148,40 +148,33 @@ def _tod(s: str) -> float | None:
     return hh * 3600 + mm * 60 + ss
 
 
-def _lat(v: str, h: str) -> float | None:
+def _coordinate(
+    v: str, h: str, limit: int, positive: str, negative: str, name: str
+) -> float | None:
+    """``(d)ddmm.mmmm`` plus a hemisphere letter -> signed degrees (None when empty)."""
     if not v:
         return None
     x = float(v)
     d = int(x // 100.0)
     m = x - 100.0 * d
-    if not (0.0 <= m <= 60.0 and d <= 90):
-        raise ValueError(f"bad latitude {v!r}")
-    lat = d + m / 60.0
-    if lat > 90.0:
-        raise ValueError(f"latitude {v!r} is beyond 90 degrees")
-    if h == "S":
-        return -lat
-    if h == "N" or h == "":
-        return lat
-    raise ValueError(f"bad latitude hemisphere {h!r}")
+    if not (0.0 <= m <= 60.0 and d <= limit):
+        raise ValueError(f"bad {name} {v!r}")
+    deg = d + m / 60.0
+    if deg > limit:
+        raise ValueError(f"{name} {v!r} is beyond {limit} degrees")
+    if h == negative:
+        return -deg
+    if h == positive or h == "":
+        return deg
+    raise ValueError(f"bad {name} hemisphere {h!r}")
+
+
+def _lat(v: str, h: str) -> float | None:
+    return _coordinate(v, h, 90, "N", "S", "latitude")
 
 
 def _lon(v: str, h: str) -> float | None:
-    if not v:
-        return None
-    x = float(v)
-    d = int(x // 100.0)
-    m = x - 100.0 * d
-    if not (0.0 <= m <= 60.0 and d <= 180):
-        raise ValueError(f"bad longitude {v!r}")
-    lon = d + m / 60.0
-    if lon > 180.0:
-        raise ValueError(f"longitude {v!r} is beyond 180 degrees")
-    if h == "W":
-        return -lon
-    if h == "E" or h == "":
-        return lon
-    raise ValueError(f"bad longitude hemisphere {h!r}")
+    return _coordinate(v, h, 180, "E", "W", "longitude")
 
 
 def _date(s: str) -> _dt.date | None:
