@@ -106,7 +106,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
         self._sky_version = 0
         self._pending_position = False
         self._flushed_time: float | None = None
-        self._serial: serial.SerialBase = self._own(
+        self._serial: serial.Serial = self._own(
             open_serial(port, baudrate=baudrate, timeout=min(self.epoch_gap, 0.05),
                         **serial_kwargs)
         )
@@ -154,7 +154,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
                     f"({self.decoder.stats.sentences} sentences so far)"
                 )
             try:
-                waiting = int(getattr(self._serial, "in_waiting", 0))
+                waiting = self._serial.in_waiting
                 data = self._serial.read(max(1, min(waiting, 4096)))  # port timeout <= gap
             except (serial.SerialException, OSError) as exc:
                 raise DeviceError(f"GPS port failed: {exc}") from exc

@@ -156,7 +156,7 @@ class SimulatedGps:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._closed = False
-        self._serial: serial.SerialBase = open_serial(port, baudrate=baudrate, timeout=0.1)
+        self._serial: serial.Serial = open_serial(port, baudrate=baudrate, timeout=0.1)
         self._thread: threading.Thread | None = None
         self._t0 = time.monotonic()
         if not clock_driven:
