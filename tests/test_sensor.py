@@ -16,7 +16,13 @@ from collections.abc import Iterator
 import pytest
 import serial
 
-from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
+from mssr.errors import (
+    ConfigurationError,
+    DeviceError,
+    FrameError,
+    MssrError,
+    MssrTimeoutError,
+)
 from mssr.sensor import BackgroundReader, Sensor, SensorBase
 from mssr.transport import VirtualSerialPair, open_serial, virtual_serial_pair
 
@@ -183,7 +189,7 @@ def test_background_reader_get_after_failure_names_the_cause(
         reader = BackgroundReader(s, poll=0.02)
         device.write(b"bad\n")
         reader._thread.join(2.0)
-        with pytest.raises(Exception, match="bad"):
+        with pytest.raises(MssrError, match="bad"):
             reader.get()
         with pytest.raises(FrameError):
             reader.stop()
@@ -192,3 +198,26 @@ def test_background_reader_get_after_failure_names_the_cause(
 def test_background_reader_rejects_non_sensor() -> None:
     with pytest.raises(ConfigurationError, match="Sensor protocol"):
         BackgroundReader(object())  # type: ignore[arg-type]
+
+
+def test_a_failing_error_callback_warns_instead_of_hiding_the_error(
+    pair: VirtualSerialPair, device: serial.Serial
+) -> None:
+    def broken(exc: BaseException) -> None:
+        raise RuntimeError("callback bug")
+
+    # The warning is raised in the reader thread; the warnings machinery is process-wide.
+    with LineSensor(pair.b) as s, pytest.warns(RuntimeWarning, match="callback bug"):  # noqa: PT031
+        reader = BackgroundReader(s, on_error=[broken], poll=0.02)
+        device.write(b"junk\n")
+        reader._thread.join(2.0)
+    with pytest.raises(FrameError, match="junk"):
+        reader.stop()
+
+
+def test_stop_needs_a_finite_timeout(pair: VirtualSerialPair) -> None:
+    with LineSensor(pair.b) as s:
+        reader = BackgroundReader(s, poll=0.02)
+        with pytest.raises(ConfigurationError, match="timeout"):
+            reader.stop(None)  # type: ignore[arg-type]
+        reader.stop()

@@ -303,8 +303,15 @@ class BackgroundReader(Generic[T]):
     def _fail(self, exc: BaseException) -> None:
         self.exception = exc
         for cb in self.on_error:
-            with contextlib.suppress(Exception):
+            try:
                 cb(exc)
+            except Exception as cb_exc:  # a broken error callback must not hide the error
+                warnings.warn(
+                    f"on_error callback {cb!r} of the reader of {self.sensor.frame_id!r} "
+                    f"raised {cb_exc!r} while reporting {exc!r}",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
 
     def get(self, timeout: float | None = None) -> T:
         """Take the next measurement from the queue.
@@ -330,11 +337,19 @@ class BackgroundReader(Generic[T]):
                 f"no measurement from {self.sensor.frame_id!r} within {t} s"
             ) from None
 
-    def stop(self, timeout: float | None = 5.0) -> None:
-        """Stop the thread, wait for it, and re-raise the error that stopped it, if any."""
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop the thread, wait for it up to ``timeout`` s, and re-raise the error that
+        stopped it, if any.
+
+        Raises:
+            MssrTimeoutError: the thread did not stop in time.
+        """
+        t = check_timeout(timeout)
+        if t is None:
+            raise ConfigurationError("stop() needs a finite timeout in seconds, got None")
         self._stop.set()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
-            self._thread.join(timeout)
+            self._thread.join(t)
             if self._thread.is_alive():
                 raise MssrTimeoutError(
                     f"reader of {self.sensor.frame_id!r} did not stop within {timeout} s"
@@ -355,6 +370,7 @@ class BackgroundReader(Generic[T]):
         if exc_type is None:
             self.stop()
         else:
-            with contextlib.suppress(BaseException):
+            # The block's own exception propagates; the reader's error is secondary.
+            with contextlib.suppress(Exception):
                 self.stop()
 

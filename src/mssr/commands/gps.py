@@ -18,6 +18,7 @@ import sys
 from typing import Any
 
 from mssr.drivers.nmea import decode_capture
+from mssr.errors import ConfigurationError
 
 
 def register(sub: Any) -> None:
@@ -91,8 +92,11 @@ def run_read(args: argparse.Namespace) -> int:
     from mssr.drivers.gps import GpsReceiver
     from mssr.errors import MssrTimeoutError
 
+    if args.count < 1:
+        raise ConfigurationError(f"--count must be >= 1, got {args.count!r}")
+
     def show(rx: GpsReceiver) -> int:
-        for _ in range(max(0, args.count)):
+        for _ in range(args.count):
             try:
                 fix = rx.read(args.timeout)
             except MssrTimeoutError as exc:

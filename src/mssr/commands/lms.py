@@ -169,7 +169,7 @@ def _describe_reply(reply: codec.Reply) -> dict[str, Any]:
         return {"type": "type", "type_string": reply.type_string, "status": reply.status}
     if isinstance(reply, NotAcknowledged):
         return {"type": "not_acknowledged", "code": reply.code, "status": reply.status}
-    assert isinstance(reply, GenericReply)
+    reply = codec.expect_reply(reply, GenericReply)
     return {"type": "other", "data": reply.data.hex(), "status": reply.status}
 
 

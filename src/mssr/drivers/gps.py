@@ -44,7 +44,7 @@ from mssr.drivers.nmea import (
 from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
 from mssr.fusion.geodesy import GpsPositionConverter
 from mssr.messages import NavSatFix
-from mssr.sensor import SensorBase
+from mssr.sensor import SensorBase, check_timeout
 from mssr.transport import open_serial
 
 __all__ = ["GpsReceiver"]
@@ -138,7 +138,8 @@ class GpsReceiver(SensorBase[NavSatFix]):
 
     def read_epoch(self, timeout: float | None = None) -> Epoch:
         """The next complete epoch (everything its sentences said), within ``timeout`` s."""
-        t = self.default_timeout if timeout is None else float(timeout)
+        checked = check_timeout(timeout)
+        t = self.default_timeout if checked is None else checked
         if self.closed:
             raise DeviceError(f"GpsReceiver ({self.frame_id!r}) is closed")
         deadline = time.monotonic() + t

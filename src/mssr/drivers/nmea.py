@@ -582,7 +582,7 @@ class ZDA(NmeaSentence):
             return None
         try:
             return _dt.date(y, m, d)
-        except ValueError:
+        except (ValueError, OverflowError):  # e.g. a year of 11 digits
             return None
 
 

@@ -16,7 +16,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mssr.errors import ConfigurationError
+from mssr.errors import ConfigurationError, MssrError
 from mssr.fusion import kernels as _k
 from mssr.fusion.ekf import check_covariance
 from mssr.fusion.noise import gate_threshold
@@ -192,7 +192,7 @@ def run_ekf(
     # its own) and stops at the first bad step; the outputs are then dropped.
     if _k.run_sequence(s, dr, dl, za, ra, 1.0 / L, d, gate2, xs, Ps, nis) >= 0:
         _check_sequences(dr[None], dl[None], za[None], ra[None])  # raises, naming the value
-        raise AssertionError("run_sequence stopped on input that first_invalid accepts")
+        raise MssrError("run_sequence stopped on input that first_invalid accepts (a bug)")
     if return_nis:
         return xs, Ps, nis
     return xs, Ps

@@ -33,7 +33,7 @@ from mssr.drivers.modbus import ModbusRtuMaster
 from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
 from mssr.kinematics import DiffDriveGeometry
 from mssr.messages import Header, Heading, RadiationType, Range, WheelTicks, now_ns
-from mssr.sensor import SensorBase
+from mssr.sensor import SensorBase, check_timeout
 
 __all__ = [
     "BoardCompass",
@@ -92,7 +92,8 @@ def _check_id(value: int, name: str) -> int:
 
 def _wait_new(poll: Callable[[], _T | None], timeout: float, period: float) -> _T | None:
     """Call ``poll()`` until it returns non-None or ``timeout`` s pass (returns None then)."""
-    deadline = time.monotonic() + timeout
+    checked = check_timeout(timeout)
+    deadline = time.monotonic() + (0.0 if checked is None else checked)
     while True:
         got = poll()
         if got is not None:

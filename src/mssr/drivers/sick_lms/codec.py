@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Final
+from typing import Final, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -859,6 +859,16 @@ def decode_measured_values(
 
 _MODE_CACHE: Final[dict[int, MeasuringMode]] = dict(MEASURING_MODES)
 _UNITS: Final = (Unit.CM, Unit.MM)
+
+
+_ReplyT = TypeVar("_ReplyT")
+
+
+def expect_reply(reply: object, kind: type[_ReplyT]) -> _ReplyT:
+    """``reply`` if it is a ``kind``; otherwise FrameError naming what came instead."""
+    if not isinstance(reply, kind):
+        raise FrameError(f"expected a {kind.__name__} reply, got {reply!r}")
+    return reply
 
 
 def parse_reply(telegram: Telegram, measuring_mode_code: int | MeasuringMode = 0) -> Reply:

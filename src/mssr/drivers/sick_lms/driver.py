@@ -315,7 +315,7 @@ class Lms2xx(SensorBase[LaserScan]):
         req = codec.mode_request(mode, password, self.address)
         tg = self._transact(req, ReplyCode.MODE, timeout or self.mode_timeout, tries)
         reply = codec.parse_reply(tg)
-        assert isinstance(reply, ModeReply)
+        reply = codec.expect_reply(reply, ModeReply)
         if not reply.accepted:
             hint = " (wrong password?)" if mode == Mode.INSTALLATION else ""
             raise DeviceError(
@@ -357,7 +357,7 @@ class Lms2xx(SensorBase[LaserScan]):
                 self.stop_streaming()
             tg = self._transact(req, ReplyCode.MODE, self.mode_timeout)
             reply = codec.parse_reply(tg)
-            assert isinstance(reply, ModeReply)
+            reply = codec.expect_reply(reply, ModeReply)
             if not reply.accepted:
                 raise DeviceError(
                     f"LMS on {self.port!r} refused {codec.describe(req)} [{req.hex(' ')}]: "
@@ -387,7 +387,7 @@ class Lms2xx(SensorBase[LaserScan]):
                 self.stop_streaming()
             tg = self._transact(req, ReplyCode.VARIANT, self.mode_timeout)
             reply = codec.parse_reply(tg)
-            assert isinstance(reply, VariantReply)
+            reply = codec.expect_reply(reply, VariantReply)
             if not reply.accepted:
                 raise DeviceError(
                     f"LMS on {self.port!r} refused variant {angle_deg} deg / "
@@ -402,8 +402,9 @@ class Lms2xx(SensorBase[LaserScan]):
         tg = self._transact(codec.read_config_request(self.address), ReplyCode.CONFIG,
                             self.message_timeout)
         reply = codec.parse_reply(tg)
-        assert isinstance(reply, ConfigReply)
-        assert reply.config is not None
+        reply = codec.expect_reply(reply, ConfigReply)
+        if reply.config is None:
+            raise FrameError(f"LMS on {self.port!r} sent a configuration reply without a block")
         return reply.config
 
     def configure(
@@ -429,7 +430,7 @@ class Lms2xx(SensorBase[LaserScan]):
                 try:
                     tg = self._transact(req, ReplyCode.CONFIGURED, self.config_timeout)
                     reply = codec.parse_reply(tg)
-                    assert isinstance(reply, ConfigReply)
+                    reply = codec.expect_reply(reply, ConfigReply)
                     # Some firmware answers 0x00 on success (UNCONFIRMED): check.
                     if not reply.accepted and self.read_config().raw[:7] != new.raw[:7]:
                         raise DeviceError(
@@ -463,7 +464,7 @@ class Lms2xx(SensorBase[LaserScan]):
         tg = self._transact(codec.status_request(self.address), ReplyCode.STATUS,
                             self.message_timeout)
         reply = codec.parse_reply(tg)
-        assert isinstance(reply, StatusReply)
+        reply = codec.expect_reply(reply, StatusReply)
         return reply
 
     def device_type(self) -> str:
@@ -471,7 +472,7 @@ class Lms2xx(SensorBase[LaserScan]):
         tg = self._transact(codec.type_request(self.address), ReplyCode.TYPE,
                             self.message_timeout)
         reply = codec.parse_reply(tg)
-        assert isinstance(reply, TypeReply)
+        reply = codec.expect_reply(reply, TypeReply)
         return reply.type_string
 
     def request_scan(self, timeout: float | None = None) -> LaserScan:
@@ -490,7 +491,7 @@ class Lms2xx(SensorBase[LaserScan]):
     def _to_scan(self, stamp_ns: int, tg: Telegram) -> LaserScan | None:
         try:
             values = codec.parse_reply(tg, self._measuring_mode)
-            assert isinstance(values, MeasuredValues)
+            values = codec.expect_reply(values, MeasuredValues)
             return codec.to_laser_scan(
                 values,
                 header=Header(stamp_ns, self.frame_id),
