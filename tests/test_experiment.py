@@ -461,3 +461,37 @@ def test_steering_without_the_ekf_strays_from_the_path() -> None:
     assert d["path_tracking"]["rmse_m"] == without.tracking.rmse_m
     with pytest.raises(ConfigurationError, match="steer_by"):
         ExperimentConfig(steer_by="compass")
+
+
+def _rewrite(src: FsPath, dst: FsPath, *, header: object = None, **arrays: np.ndarray) -> None:
+    """Copy a recording, replacing its header and/or some arrays."""
+    import json
+
+    with np.load(src, allow_pickle=False) as z:
+        content = {k: np.array(z[k]) for k in z.files}
+    if header is not None:
+        content["header"] = np.array(json.dumps(header))
+    content.update(arrays)
+    np.savez(dst, **content)
+
+
+def test_malformed_recordings_are_configuration_errors(tmp_path: FsPath) -> None:
+    import json
+
+    good = tmp_path / "good.npz"
+    run_experiment(dataclasses.replace(FAST, max_time=2.0)).recording.save(good)
+    with np.load(good, allow_pickle=False) as z:
+        header = json.loads(str(z["header"]))
+    bad = tmp_path / "bad.npz"
+    no_pose = {k: v for k, v in header.items() if k != "pose0"}
+    cases: list[tuple[dict[str, object], str]] = [
+        ({"header": no_pose}, "pose0"),
+        ({"header": [1, 2, 3]}, "JSON object"),
+        ({"header": {**header, "pose0": [1.0]}}, "header"),
+        ({"truth": np.zeros((3,))}, "truth"),
+        ({"t": np.zeros(0)}, "no rows"),
+    ]
+    for change, message in cases:
+        _rewrite(good, bad, **change)  # type: ignore[arg-type]
+        with pytest.raises(ConfigurationError, match=message):
+            Recording.load(bad)

@@ -518,17 +518,49 @@ class Recording:
             raise ConfigurationError(
                 f"{os.fspath(file)!r} is not an mssr recording: {exc}"
             ) from exc
+        name = os.fspath(file)
+        if not isinstance(header, dict):
+            raise ConfigurationError(f"{name!r}: the recording header is not a JSON object")
         if header.get("version") != RECORDING_VERSION:
             raise ConfigurationError(
-                f"{os.fspath(file)!r}: unsupported recording version {header.get('version')!r}"
+                f"{name!r}: unsupported recording version {header.get('version')!r}"
             )
+        for key in ("pose0", "config"):
+            if key not in header:
+                raise ConfigurationError(f"{name!r}: the recording header has no {key!r}")
         p = header["pose0"]
-        return cls(
-            config=ExperimentConfig.from_dict(header["config"]),
-            pose0=(float(p[0]), float(p[1]), float(p[2])),
-            meta=dict(header.get("meta", {})),
-            **arrays,
-        )
+        try:
+            pose0 = (float(p[0]), float(p[1]), float(p[2]))
+            config = ExperimentConfig.from_dict(header["config"])
+            meta = dict(header.get("meta", {}))
+        except (TypeError, ValueError, KeyError, IndexError) as exc:
+            raise ConfigurationError(f"{name!r}: bad recording header: {exc!r}") from exc
+        cls._check_shapes(name, arrays)
+        return cls(config=config, pose0=pose0, meta=meta, **arrays)
+
+    @staticmethod
+    def _check_shapes(name: str, a: dict[str, np.ndarray]) -> None:
+        """ConfigurationError naming the first array whose shape does not fit the others."""
+        n = a["t"].shape[0] if a["t"].ndim == 1 else -1
+        k = a["laser_steps"].shape[0] if a["laser_steps"].ndim == 1 else -1
+        b = a["laser_angles"].shape[0] if a["laser_angles"].ndim == 1 else -1
+        expected: dict[str, tuple[int | None, ...]] = {
+            "t": (n,), "ticks_left": (n,), "ticks_right": (n,), "compass_yaw": (n,),
+            "gps_xy": (n, 2), "truth": (n, 3), "laser_steps": (k,),
+            "laser_ranges": (k, b), "laser_angles": (b,), "sonar": (n, None),
+            "path_points": (None, 2),
+        }
+        if n < 1:
+            raise ConfigurationError(f"{name!r}: the recording has no rows (t has shape "
+                                     f"{a['t'].shape})")
+        for key, shape in expected.items():
+            got = a[key].shape
+            if len(got) != len(shape) or any(e is not None and g != e
+                                             for g, e in zip(got, shape, strict=True)):
+                want = tuple("any" if e is None else e for e in shape)
+                raise ConfigurationError(
+                    f"{name!r}: array {key!r} has shape {got}, expected {want}"
+                )
 
 
 @dataclass(frozen=True)
