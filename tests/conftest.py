@@ -9,6 +9,11 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from hypothesis import settings
+
+# Deterministic property tests: the same examples on every run, no example database.
+settings.register_profile("mssr", derandomize=True, database=None)
+settings.load_profile("mssr")
 
 
 def _open_fds() -> dict[int, str]:
