@@ -28,6 +28,7 @@ import contextlib
 import math
 import threading
 import time
+import warnings
 from collections import deque
 from enum import Enum
 from types import TracebackType
@@ -471,3 +472,6 @@ class SimulatedLms:
                         self._next_scan = max(now, self._next_scan + self.scan_time)
         except BaseException as exc:  # kept for tests; the thread must not die silently
             self.exception = exc
+            if not self._stop.is_set():
+                warnings.warn(f"simulated LMS on {self._ser.port!r} stopped: {exc!r}",
+                              RuntimeWarning, stacklevel=1)
