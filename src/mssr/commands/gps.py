@@ -56,7 +56,7 @@ def run_decode(args: argparse.Namespace) -> int:
             with open(args.file, "rb") as fh:
                 data = fh.read()
     except OSError as exc:
-        print(f"mssr gps decode: cannot read {args.file!r}: {exc}", file=sys.stderr)
+        print(f"mssr gps decode: error: cannot read {args.file!r}: {exc}", file=sys.stderr)
         return 1
     epochs, dec = decode_capture(data, strict=args.strict)
     st = dec.stats

@@ -315,6 +315,12 @@ class DiffDriveEKF:
     ) -> UpdateResult:
         """:meth:`predict` (delta model) then :meth:`update_pose`, in one kernel call.
 
+        Args:
+            d_right, d_left: wheel increments of this step, m.
+            z: measured pose [x, y, theta], m and rad.
+            R: its (3, 3) covariance, m^2, m*rad, rad^2.
+            gate_probability, gate_distance: as for :meth:`update_pose`.
+
         Everything is validated first: on error neither step happens.
         """
         if gate_probability is None and gate_distance is None:

@@ -252,7 +252,8 @@ class DiffDriveGeometry:
     ) -> tuple[float | FloatArray, float | FloatArray]:
         """Wheel ground speeds ``(v_right, v_left)``, m/s, for a twist ``v`` m/s, ``omega`` rad/s.
 
-        Accepts scalars or arrays (elementwise).
+        Accepts scalars or arrays (elementwise). A pure conversion: NaN and inf pass through
+        (drivers that command motors, e.g. ``DifferentialDrive``, reject them).
         """
         half = 0.5 * self.wheelbase
         return v + omega * half, v - omega * half
@@ -266,7 +267,8 @@ class DiffDriveGeometry:
     ) -> tuple[float | FloatArray, float | FloatArray]:
         """Twist ``(v, omega)`` (m/s, rad/s) from wheel ground speeds, eq. (2) corrected.
 
-        Also maps increments (m) to ``(ds, dtheta)`` (m, rad), eq. (4). Scalars or arrays.
+        Also maps increments (m) to ``(ds, dtheta)`` (m, rad), eq. (4). Scalars or arrays;
+        NaN and inf pass through.
         """
         return 0.5 * (v_right + v_left), (v_right - v_left) / self.wheelbase
 

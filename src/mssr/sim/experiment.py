@@ -515,8 +515,10 @@ class Recording:
                     header = json.loads(str(z["header"]))
                     arrays = {name: np.array(z[name]) for name in cls._ARRAYS}
         except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+            # numpy's own wording suggests loading pickles: name the problem, not that advice
+            reason = "it holds pickled objects" if "allow_pickle" in str(exc) else str(exc)
             raise ConfigurationError(
-                f"{os.fspath(file)!r} is not an mssr recording: {exc}"
+                f"{os.fspath(file)!r} is not an mssr recording: {reason}"
             ) from exc
         name = os.fspath(file)
         if not isinstance(header, dict):

@@ -510,7 +510,8 @@ class Srf05Array(SensorBase[SonarSweep]):
         return got
 
     def read_sensor(self, index: int, timeout: float | None = None) -> Range:
-        """The next reading of sonar ``index`` (0..7) alone."""
+        """The next reading of sonar ``index`` (0..7) alone: a Range in metres (REP-117),
+        waiting at most ``timeout`` s (``None``: ``default_timeout``)."""
         if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < rm.SONAR_COUNT:
             raise ConfigurationError(f"sonar index must be 0..{rm.SONAR_COUNT - 1}, got {index!r}")
         return self.read(timeout).ranges[index]
