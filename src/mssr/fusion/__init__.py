@@ -1,6 +1,8 @@
 """Sensor fusion: the paper's EKF (numba kernels and typed wrappers), noise models, runners.
 
 - :class:`DiffDriveEKF` (step by step, from Python) and :class:`UpdateResult`.
+- :class:`CalibratingDiffDriveEKF`: the same EKF that also estimates the odometry calibration
+  (distance scale, turn scale, heading drift per metre) online.
 - :func:`run_ekf` (a whole sequence in one jitted call) and :func:`run_ekf_many`
   (M independent filters in parallel).
 - Noise: :func:`delta_input_covariance` (eq 12), :func:`adaptive_r33` /
@@ -10,6 +12,7 @@
 from __future__ import annotations
 
 from mssr.fusion.batch import run_ekf, run_ekf_many
+from mssr.fusion.calibrating import CalibratingDiffDriveEKF
 from mssr.fusion.ekf import DiffDriveEKF, UpdateResult
 from mssr.fusion.noise import (
     AdaptiveR33,
@@ -22,6 +25,7 @@ from mssr.fusion.noise import (
 
 __all__ = [
     "AdaptiveR33",
+    "CalibratingDiffDriveEKF",
     "DiffDriveEKF",
     "UpdateResult",
     "adaptive_r33",
