@@ -347,6 +347,28 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
     res["run_ekf_many_filters"] = n_filters
     res["run_ekf_many_steps"] = n_steps
 
+    # The odometry-calibrating 6-state filter against DiffDriveEKF: predict + landmark update
+    # from Python (measured after everything above, so the rows above are unaffected).
+    from mssr.fusion import CalibratingDiffDriveEKF as CalEKF
+
+    n_lm = 20_000 if quick else 50_000
+    z_lm = np.array([5.0, 0.1])
+    r_lm = np.diag([0.01, 0.002])
+    xy_lm = np.array([5.0, 1.0])
+    for key, make in (
+        ("python_landmark_cycle_us", lambda: DiffDriveEKF(WHEELBASE, DELTA, x0, P0)),
+        ("calibrating_landmark_cycle_us", lambda: CalEKF(WHEELBASE, DELTA, x0, P0)),
+    ):
+        filt = make()
+
+        def lm_cycles(f: Any = filt) -> None:
+            for k in range(n_lm):
+                f.predict(drl[k], dll[k])
+                f.update_landmark(z_lm, r_lm, xy_lm)
+
+        lm_cycles()
+        _timed(res, key, lm_cycles, reps, 1e6 / n_lm)
+
     inner, outer = _fresh_import(2 if quick else 3)
     res["warm_import_first_step_s"] = inner
     res["warm_interpreter_import_first_step_s"] = outer
@@ -433,6 +455,9 @@ def table(res: dict[str, Any]) -> list[dict[str, Any]]:
         )
     row("warm-cache import + first EKF step (in process)", "warm_import_first_step_s", "s")
     row("  same, whole fresh interpreter", "warm_interpreter_import_first_step_s", "s")
+    row("Python predict+update_landmark cycle", "python_landmark_cycle_us", "us")
+    row("CalibratingDiffDriveEKF predict+update_landmark", "calibrating_landmark_cycle_us", "us",
+        "python_landmark_cycle_us")
     return rows
 
 
