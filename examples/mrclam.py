@@ -31,20 +31,18 @@ keeps executing its last drive command).
   behind its commands. Without this the predicted heading runs ahead of the robot by
   omega * 0.25 s (0.1 rad in a 0.4 rad/s turn) and good sightings fail the gate after turns.
 - Dead reckoning: :func:`mssr.kinematics.integrate_velocity` over that response.
-- EKF (default): :class:`mssr.fusion.DiffDriveEKF`, the library's filter, on the robot's
-  response to the commands. A twist (v, omega) held for dt is fed to ``predict`` as wheel
-  increments dR = (v + omega L/2) dt, dL = (v - omega L/2) dt with the covariance of
-  (ds, dtheta) mapped through the same linear map, so the result does not depend on the
-  wheelbase L; landmark rows go through ``update_landmark`` with its chi-square gate.
-- EKF with ``--calibrate``: :class:`CalibratingEKF`, the pose plus three odometry calibration states
-  estimated online: distance scale s, yaw-rate scale w and heading drift per metre k (priors
-  1 +- 0.1, 1 +- 0.1, 0 +- 0.1 rad/m; random walks of 0.01 per sqrt(m) or sqrt(rad)). Every
-  Create covers less than it is told (s 0.93-0.97 on dataset 6) and curves slightly
-  (k -0.03 to -0.07 rad/m); the filter learns this while it sees landmarks and carries it
-  through the stretches where it sees none.
-  It is written in numpy in this script because the 3-state library filter cannot hold the
-  pose-calibration cross-covariance; it shows what online calibration buys (robot 4 of
-  dataset 6: 0.236 m instead of 0.270 m), while the default validates the library's EKF.
+- EKF (default): :class:`mssr.fusion.CalibratingDiffDriveEKF`, the library's EKF with three
+  odometry calibration states estimated online beside the pose: distance scale s, turn scale
+  w and heading drift per metre k (priors 1 +- 0.1, 1 +- 0.1, 0 +- 0.1 rad/m; random walks of
+  0.01 per sqrt(m) or sqrt(rad)). Every Create covers less than it is told (s 0.93-0.97 on
+  dataset 6) and curves slightly (k -0.03 to -0.07 rad/m); the filter learns this while it
+  sees landmarks and carries it through the stretches where it sees none.
+- EKF with ``--no-calibration``: :class:`mssr.fusion.DiffDriveEKF`, the paper's 3-state
+  filter, on the same inputs.
+- Both filters take a twist (v, omega) held for dt as wheel increments
+  dR = (v + omega L/2) dt, dL = (v - omega L/2) dt, with the covariance of (ds, dtheta)
+  mapped through the same linear map, so the result does not depend on the wheelbase L;
+  landmark rows go through ``update_landmark`` with its chi-square gate.
 - Odometry and measurements are merged in time order: before each measurement the filter
   predicts exactly up to the measurement's time, then applies the landmark update with a
   chi-square gate.
@@ -105,7 +103,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mssr.errors import ConfigurationError, MssrError
-from mssr.fusion import DiffDriveEKF, gate_threshold
+from mssr.fusion import CalibratingDiffDriveEKF, DiffDriveEKF
 from mssr.kinematics import integrate_velocity, wrap_angle, wrap_angles
 
 FloatArray = NDArray[np.float64]
@@ -133,8 +131,8 @@ class NoiseModel:
         response_time_constant_s: time constant of the robot's first-order approach to a
             commanded twist, s (0: it follows instantly).
         calibrate: estimate the odometry's distance scale, yaw-rate scale and heading drift
-            per metre online (the 6-state filter of this script); False (default): the
-            library's 3-state :class:`~mssr.fusion.DiffDriveEKF`.
+            per metre online (default, :class:`~mssr.fusion.CalibratingDiffDriveEKF`); False:
+            the paper's 3-state :class:`~mssr.fusion.DiffDriveEKF`.
         scale_prior_std: prior standard deviation of the distance scale (mean 1).
         yaw_scale_prior_std: prior standard deviation of the yaw-rate scale (mean 1).
         drift_prior_std: prior standard deviation of the heading drift, rad/m (mean 0).
@@ -153,7 +151,7 @@ class NoiseModel:
     gate_probability: float | None = 0.99
     response_delay_s: float = 0.10
     response_time_constant_s: float = 0.15
-    calibrate: bool = False
+    calibrate: bool = True
     scale_prior_std: float = 0.10
     yaw_scale_prior_std: float = 0.10
     drift_prior_std: float = 0.10
@@ -164,11 +162,22 @@ class NoiseModel:
     gap_speed_std: float = 0.02
     gap_yaw_rate_std: float = 0.1
 
-    def step(self, v: float, omega: float, dt: float, L: float) -> tuple[float, float, FloatArray]:
-        """Wheel increments dR, dL (m) and their 2x2 covariance (m^2) for a twist held dt s."""
+    def step(
+        self,
+        v: float,
+        omega: float,
+        dt: float,
+        L: float,
+        extra: tuple[float, float] = (0.0, 0.0),
+    ) -> tuple[float, float, FloatArray]:
+        """Wheel increments dR, dL (m) and their 2x2 covariance (m^2) for a twist (m/s, rad/s)
+        held dt s on a wheelbase L m; ``extra`` adds to the variances of the distance (m^2)
+        and of the heading change (rad^2), e.g. over a gap in the log."""
         ds = v * dt
         dth = omega * dt
         var_s, var_th = self.twist_covariance(ds, dth)
+        var_s += extra[0]
+        var_th += extra[1]
         # (dR, dL) = J (ds, dth) with J = [[1, L/2], [1, -L/2]];  Q = J diag(var_s, var_th) J^T
         half = 0.5 * L
         a = var_th * half * half
@@ -451,103 +460,6 @@ def robot_response(
     return np.array(out_t), np.array(out_v), np.array(out_w)
 
 
-class CalibratingEKF:
-    """EKF over the pose and three odometry calibration states, in numpy.
-
-    State (x m, y m, theta rad, s, w, k): the robot's pose, the ratio of the distance it
-    covers to the commanded distance (s), the ratio of its turn to the commanded turn (w),
-    and a heading drift per commanded metre (k, rad/m; unequal wheel diameters make a robot
-    curve while told to drive straight). A commanded step (ds, dth) moves the robot by
-    s ds along theta + (w dth + k ds)/2 and turns it by w dth + k ds. The calibration
-    states are random walks driven by the distance driven and the angle turned, so they can
-    follow slow changes (floor, battery); they are observable because landmark sightings
-    keep correcting the pose the odometry predicts. The landmark update (range, bearing),
-    its gate and the Joseph-form covariance update are the same as
-    :meth:`mssr.fusion.DiffDriveEKF.update_landmark`'s.
-    """
-
-    def __init__(self, pose0: FloatArray, model: NoiseModel) -> None:
-        self.x = np.array([pose0[0], pose0[1], pose0[2], 1.0, 1.0, 0.0])
-        self.P = np.diag(
-            [
-                0.0,
-                0.0,
-                0.0,
-                model.scale_prior_std**2,
-                model.yaw_scale_prior_std**2,
-                model.drift_prior_std**2,
-            ]
-        )
-        self.model = model
-        self.gate2 = gate_threshold(2, model.gate_probability, None)
-        self._F = np.eye(6)
-        self._G = np.zeros((6, 2))
-        self._I = np.eye(6)
-
-    def predict(
-        self, ds_cmd: float, dth_cmd: float, extra_var: tuple[float, float] = (0.0, 0.0)
-    ) -> None:
-        """Time update with one commanded step (ds m, dtheta rad); ``extra_var`` adds to the
-        variances of ds (m^2) and dtheta (rad^2), e.g. for a command held over a log gap."""
-        if ds_cmd == 0.0 and dth_cmd == 0.0:
-            return  # a parked robot does not move
-        x = self.x
-        s, w, k = x[3], x[4], x[5]
-        ds = s * ds_cmd
-        dth = w * dth_cmd + k * ds_cmd
-        phi = x[2] + 0.5 * dth
-        c, sn = math.cos(phi), math.sin(phi)
-        F, G = self._F, self._G
-        F[0, 2], F[1, 2] = -ds * sn, ds * c
-        F[0, 3], F[1, 3] = ds_cmd * c, ds_cmd * sn
-        F[0, 4], F[1, 4], F[2, 4] = -0.5 * ds * sn * dth_cmd, 0.5 * ds * c * dth_cmd, dth_cmd
-        F[0, 5], F[1, 5], F[2, 5] = -0.5 * ds * sn * ds_cmd, 0.5 * ds * c * ds_cmd, ds_cmd
-        # Jacobian of the motion with respect to the commanded step (its noise).
-        G[0, 0], G[0, 1] = s * c - 0.5 * ds * sn * k, -0.5 * ds * sn * w
-        G[1, 0], G[1, 1] = s * sn + 0.5 * ds * c * k, 0.5 * ds * c * w
-        G[2, 0], G[2, 1] = k, w
-        var_s, var_th = self.model.twist_covariance(ds_cmd, dth_cmd)
-        var_s += extra_var[0]
-        var_th += extra_var[1]
-        x[0] += ds * c
-        x[1] += ds * sn
-        x[2] = wrap_angle(x[2] + dth)
-        P = F @ self.P @ F.T + (G * (var_s, var_th)) @ G.T
-        m = self.model
-        P[3, 3] += m.scale_walk_var_per_m * abs(ds_cmd)
-        P[4, 4] += m.yaw_scale_walk_var_per_rad * abs(dth_cmd)
-        P[5, 5] += m.drift_walk_var_per_m * abs(ds_cmd)
-        self.P = P
-
-    def update_landmark(
-        self, rng: float, bearing: float, landmark: tuple[float, float]
-    ) -> tuple[bool, float]:
-        """Range (m) and bearing (rad) to a landmark at (x, y) m; returns (accepted, NIS)."""
-        x = self.x
-        dx, dy = landmark[0] - x[0], landmark[1] - x[1]
-        q = dx * dx + dy * dy
-        r = math.sqrt(q)
-        if r == 0.0:
-            raise ConfigurationError(f"the robot is at the landmark {landmark}")
-        H = np.zeros((2, 6))
-        H[0, 0], H[0, 1] = -dx / r, -dy / r
-        H[1, 0], H[1, 1], H[1, 2] = dy / q, -dx / q, -1.0
-        innovation = np.array([rng - r, wrap_angle(bearing - math.atan2(dy, dx) + x[2])])
-        R = self.model.measurement_covariance(rng)
-        PHt = self.P @ H.T
-        S = H @ PHt + R
-        S_inv = np.linalg.inv(S)
-        nis = float(innovation @ S_inv @ innovation)
-        if not nis <= self.gate2:
-            return False, nis
-        K = PHt @ S_inv
-        x += K @ innovation
-        x[2] = wrap_angle(x[2])
-        A = self._I - K @ H
-        self.P = A @ self.P @ A.T + K @ R @ K.T
-        return True, nis
-
-
 @dataclass(frozen=True)
 class Trace:
     """What a replay estimated.
@@ -616,45 +528,51 @@ def replay(
     nis = np.empty(len(meas))
     accepted = np.zeros(len(meas), dtype=bool)
 
+    ekf: CalibratingDiffDriveEKF | DiffDriveEKF
     if model.calibrate:
-        cal = CalibratingEKF(pose0, model)
-
-        def predict(k: int, dt: float) -> None:
-            if held[k] > 0.0:
-                extra = (
-                    model.gap_speed_std**2 * held[k] * dt,
-                    model.gap_yaw_rate_std**2 * held[k] * dt,
-                )
-                cal.predict(v[k] * dt, omega[k] * dt, extra)
-            else:
-                cal.predict(v[k] * dt, omega[k] * dt)
-
-        def update(j: int) -> None:
-            _, subject, rng, bearing = meas[j]
-            accepted[j], nis[j] = cal.update_landmark(rng, bearing, log.landmarks[int(subject)])
-
-        def state() -> tuple[FloatArray, FloatArray]:
-            return cal.x[:3], cal.x[3:]
+        ekf = CalibratingDiffDriveEKF(
+            wheelbase=wheelbase,
+            x0=pose0,
+            P0=np.zeros((3, 3)),
+            calibration_std=(
+                model.scale_prior_std,
+                model.yaw_scale_prior_std,
+                model.drift_prior_std,
+            ),
+            random_walk=(
+                model.scale_walk_var_per_m,
+                model.yaw_scale_walk_var_per_rad,
+                model.drift_walk_var_per_m,
+            ),
+        )
     else:
         ekf = DiffDriveEKF(wheelbase=wheelbase, x0=pose0, P0=np.zeros((3, 3)))
-        nominal = np.array([1.0, 1.0, 0.0])
+    nominal = np.array([1.0, 1.0, 0.0])
 
-        def predict(k: int, dt: float) -> None:
-            d_right, d_left, Q = model.step(v[k], omega[k], dt, wheelbase)
-            ekf.predict(d_right, d_left, Q=Q)
-
-        def update(j: int) -> None:
-            _, subject, rng, bearing = meas[j]
-            result = ekf.update_landmark(
-                (rng, bearing),
-                model.measurement_covariance(rng),
-                log.landmarks[int(subject)],
-                gate_probability=model.gate_probability,
+    def predict(k: int, dt: float) -> None:
+        extra = (0.0, 0.0)
+        if held[k] > 0.0:  # the command was held over a gap in the log
+            extra = (
+                model.gap_speed_std**2 * held[k] * dt,
+                model.gap_yaw_rate_std**2 * held[k] * dt,
             )
-            nis[j], accepted[j] = result.nis, result.accepted
+        d_right, d_left, Q = model.step(v[k], omega[k], dt, wheelbase, extra)
+        ekf.predict(d_right, d_left, Q=Q)
 
-        def state() -> tuple[FloatArray, FloatArray]:
-            return ekf.x, nominal
+    def update(j: int) -> None:
+        _, subject, rng, bearing = meas[j]
+        result = ekf.update_landmark(
+            (rng, bearing),
+            model.measurement_covariance(rng),
+            log.landmarks[int(subject)],
+            gate_probability=model.gate_probability,
+        )
+        nis[j], accepted[j] = result.nis, result.accepted
+
+    def state() -> tuple[FloatArray, FloatArray]:
+        if isinstance(ekf, CalibratingDiffDriveEKF):
+            return ekf.x, ekf.calibration
+        return ekf.x, nominal
 
     j = 0
     t = t0
@@ -741,13 +659,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument(
-        "--calibrate",
+        "--no-calibration",
         action="store_true",
-        help="estimate odometry scale, yaw-rate scale and heading drift online "
-        "(a 6-state filter in this script instead of mssr.fusion.DiffDriveEKF)",
+        help="run the paper's 3-state mssr.fusion.DiffDriveEKF instead of the default "
+        "mssr.fusion.CalibratingDiffDriveEKF (which also estimates the odometry's distance "
+        "scale, turn scale and heading drift online)",
     )
     args = parser.parse_args(argv)
-    model = NoiseModel(calibrate=args.calibrate)
+    model = NoiseModel(calibrate=not args.no_calibration)
 
     robots = list(ROBOTS) if args.all else [args.robot]
     try:

@@ -415,20 +415,20 @@ def test_dataset6_every_robot(mrclam: ModuleType, capsys: pytest.CaptureFixture[
         assert ekf * 5 <= dr, r
         # <= 0.20 m for robots 1, 2, 3, 5; robot 4 has a 78 s stretch without any landmark
         # sighting and 21 % of its run in odometry-log gaps (docs/validation-mrclam.md) and
-        # ends near 0.27 m (0.24 m with --calibrate).
-        assert ekf <= (0.28 if r["robot"] == 4 else 0.20), r
+        # ends near 0.24 m (0.27 m without the calibration states).
+        assert ekf <= (0.25 if r["robot"] == 4 else 0.20), r
         assert r["accepted_fraction"] > 0.99
         assert r["run_time_s"] < 30
 
 
 @pytest.mark.slow
 @pytest.mark.skipif(not DATASET6.is_dir(), reason="MRCLAM dataset 6 is not on this machine")
-def test_dataset6_online_calibration(
+def test_dataset6_without_calibration(
     mrclam: ModuleType, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert mrclam.main([str(DATASET6), "--all", "--json", "--calibrate"]) == 0
+    assert mrclam.main([str(DATASET6), "--all", "--json", "--no-calibration"]) == 0
     robots = json.loads(capsys.readouterr().out)["robots"]
     for r in robots:
         dr, ekf = r["dead_reckoning"]["position_rmse_m"], r["ekf"]["position_rmse_m"]
         assert ekf * 5 <= dr, r
-        assert ekf <= (0.25 if r["robot"] == 4 else 0.20), r
+        assert ekf <= (0.28 if r["robot"] == 4 else 0.20), r
