@@ -77,9 +77,8 @@ class CalibratingDiffDriveEKF:
 
     The initial 6x6 covariance is block-diagonal: P0 and diag(calibration_std^2). Every
     method validates its inputs before it changes anything: on ConfigurationError (a
-    ValueError) the state and covariance are untouched. Not thread-safe.
-
-    Fast path: pass z and R as float64 C-contiguous arrays (others are converted per call).
+    ValueError) the state and covariance are untouched. Not thread-safe: one filter belongs
+    to one thread.
     """
 
     __slots__ = ("_L", "_P_view", "_delta", "_innov", "_s", "_x_view")
