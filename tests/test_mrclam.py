@@ -165,12 +165,14 @@ def test_start_pose_is_the_ground_truth(mrclam: ModuleType) -> None:
 
 def test_result_does_not_depend_on_the_wheelbase(mrclam: ModuleType) -> None:
     log = mrclam.load_robot(FIXTURE, 3)
-    model = mrclam.NoiseModel(calibrate=False)  # the 3-state DiffDriveEKF on wheel increments
-    a, trace_a = mrclam.replay(log, model, duration=40.0, wheelbase=0.26)
-    b, trace_b = mrclam.replay(log, model, duration=40.0, wheelbase=0.6)
-    np.testing.assert_allclose(trace_a.ekf, trace_b.ekf, atol=1e-7)
-    np.testing.assert_allclose(trace_a.nis, trace_b.nis, rtol=1e-6, atol=1e-9)
-    assert a.accepted == b.accepted
+    for calibrate in (True, False):  # both filters take the twist as wheel increments
+        model = mrclam.NoiseModel(calibrate=calibrate)
+        a, trace_a = mrclam.replay(log, model, duration=40.0, wheelbase=0.26)
+        b, trace_b = mrclam.replay(log, model, duration=40.0, wheelbase=0.6)
+        np.testing.assert_allclose(trace_a.ekf, trace_b.ekf, atol=1e-7)
+        np.testing.assert_allclose(trace_a.calibration, trace_b.calibration, atol=1e-7)
+        np.testing.assert_allclose(trace_a.nis, trace_b.nis, rtol=1e-6, atol=1e-9)
+        assert a.accepted == b.accepted
 
 
 def test_twist_covariance_maps_through_the_wheel_jacobian(mrclam: ModuleType) -> None:
