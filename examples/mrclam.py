@@ -21,9 +21,10 @@ The replay
 ----------
 Time starts at the first odometry sample (the robot is parked until its first command) and
 both estimators start from the ground-truth pose at that instant, the usual practice for this
-dataset. Each odometry row is a command held until the next row (rows sharing a timestamp:
-the last one counts; over a gap in the log the last command stays in force, as the Create
-keeps executing its last drive command).
+dataset (should the Vicon track begin later, the replay starts where it begins, with the
+command then in force). Each odometry row is a command held until the next row (rows
+sharing a timestamp: the last one counts; over a gap in the log the last command stays in
+force, as the Create keeps executing its last drive command).
 
 - The robot's response: it follows a command ``response_delay_s`` = 0.1 s after the
   command's timestamp and approaches it as a first-order system with
@@ -387,6 +388,37 @@ def rmse_against_truth(
     return position, heading
 
 
+def _known_start(log: RobotLog) -> FloatArray:
+    """The odometry from the first instant whose pose the ground truth gives.
+
+    Normally the Vicon track begins before the first command and this is the whole log. If it
+    begins later, the replay starts at its first time with the command then in force (the
+    last row at or before it, re-stamped to it).
+
+    Raises:
+        ConfigurationError: the ground truth ends before the odometry begins, or leaves fewer
+            than two odometry rows.
+    """
+    odometry = log.odometry
+    gt_start, gt_end = float(log.ground_truth[0, 0]), float(log.ground_truth[-1, 0])
+    if gt_end < odometry[0, 0]:
+        raise ConfigurationError(
+            f"robot {log.robot}: the ground truth ends at {gt_end!r} s, before the first "
+            f"odometry row at {float(odometry[0, 0])!r} s"
+        )
+    if gt_start <= odometry[0, 0]:
+        return odometry
+    k = int(np.searchsorted(odometry[:, 0], gt_start, side="right")) - 1
+    trimmed = odometry[k:].copy()
+    trimmed[0, 0] = gt_start
+    if len(trimmed) < 2:
+        raise ConfigurationError(
+            f"robot {log.robot}: fewer than 2 odometry rows after the ground truth begins "
+            f"at {gt_start!r} s"
+        )
+    return trimmed
+
+
 def _count_between(t: FloatArray, start: float, end: float) -> int:
     return int(np.count_nonzero((t >= start) & (t < end)))
 
@@ -505,7 +537,7 @@ def replay(
     model = model or NoiseModel()
     if duration is not None and not duration > 0:
         raise ConfigurationError(f"duration must be positive, got {duration!r} s")
-    logged, v, omega = command_intervals(log.odometry, duration)
+    logged, v, omega = command_intervals(_known_start(log), duration)
     times, v, omega = robot_response(
         logged, v, omega, model.response_delay_s, model.response_time_constant_s
     )

@@ -224,6 +224,26 @@ def test_measurements_are_applied_at_their_own_time(mrclam: ModuleType, tmp_path
         np.testing.assert_allclose(trace.calibration[-1], [1.0, 1.0, 0.0], atol=1e-9)
 
 
+def test_replay_starts_where_the_ground_truth_begins(mrclam: ModuleType, tmp_path: Path) -> None:
+    _synthetic_dataset(tmp_path, [_exact(t, 63) for t in (104.5, 106.0)])
+    # The Vicon track begins 3.1 s after the first command.
+    _write(
+        tmp_path / "Robot1_Groundtruth.dat",
+        [(103.1 + 0.1 * k, 0.31 + 0.01 * k, 0.0, 0.0) for k in range(70)],
+    )
+    log = mrclam.load_robot(tmp_path, 1)
+    result, trace = mrclam.replay(log, _instant(mrclam))
+    assert trace.times[0] == pytest.approx(103.1)
+    np.testing.assert_allclose(trace.ekf[0], [0.31, 0.0, 0.0], atol=1e-12)
+    assert result.duration_s == pytest.approx(110.0 - 103.1)
+    assert result.ekf[0] == pytest.approx(0.0, abs=1e-9)
+    assert result.accepted == result.landmark_measurements == 2
+    # A track that ends before the odometry begins cannot give a start pose.
+    _write(tmp_path / "Robot1_Groundtruth.dat", [(90.0, 0.0, 0.0, 0.0), (95.0, 0.0, 0.0, 0.0)])
+    with pytest.raises(mrclam.ConfigurationError, match=r"ground truth ends at 95\.0"):
+        mrclam.replay(mrclam.load_robot(tmp_path, 1))
+
+
 def test_file_order_does_not_matter(mrclam: ModuleType, tmp_path: Path) -> None:
     rows = [_exact(t, 63) for t in (100.5, 102.25, 103.9, 106.1)]
     _synthetic_dataset(tmp_path, rows[::-1])
