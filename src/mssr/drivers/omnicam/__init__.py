@@ -5,7 +5,10 @@
   installed OpenCV can open.
 * :class:`OmniGeometry`: the catadioptric model (centre, ring, mounting yaw, handedness,
   elevation range) shared by the unwarper and the simulated camera.
-* :class:`Unwarper`: panorama by ``cv2.remap`` with maps built once; column <-> bearing.
+* :class:`Unwarper`: panorama by ``cv2.remap`` with maps built once; column <-> bearing;
+  :meth:`Unwarper.from_ocam` for rows of fixed elevation from an OCamCalib calibration.
+* :class:`OcamModel`: Scaramuzza's OCamCalib model read from ``calib_results.txt``
+  (``cam2world`` / ``world2cam``).
 * :func:`find_mirror`: mirror centre and usable ring from an image (circle fits).
 * :class:`LandmarkDetector`: coloured blobs in a panorama -> bearings with variances.
 
@@ -21,6 +24,7 @@ from mssr.drivers.omnicam.landmarks import (
     LandmarkDetector,
     hsv_range_for_bgr,
 )
+from mssr.drivers.omnicam.ocam import OcamModel
 from mssr.drivers.omnicam.unwarp import Unwarper
 
 __all__ = [
@@ -29,6 +33,7 @@ __all__ = [
     "LandmarkBearing",
     "LandmarkDetector",
     "MirrorCalibration",
+    "OcamModel",
     "OmniCamera",
     "OmniGeometry",
     "StreamEndedError",

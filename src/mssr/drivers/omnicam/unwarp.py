@@ -2,10 +2,18 @@
 
 Panorama layout (``W`` columns, ``H`` rows):
 
-* row ``v`` samples the image circle of radius
-  ``r(v) = r_outer - (r_outer - r_inner) * v / (H - 1)``: the top row is the outer edge of the
-  ring, the bottom row the inner edge, so a camera below its mirror gives an upright panorama
-  (sky up, floor down);
+* row ``v`` has the elevation
+  ``e(v) = elevation_outer - (elevation_outer - elevation_inner) * v / (H - 1)`` and samples
+  the image circle of radius ``r(v)``: the top row is the outer edge of the ring, the bottom
+  row the inner edge, so a camera below its mirror gives an upright panorama (sky up, floor
+  down). Two radial models:
+
+  - linear (the constructor): ``r(v) = r_outer - (r_outer - r_inner) * v / (H - 1)``, i.e.
+    radius assumed linear in elevation;
+  - OCamCalib (:meth:`Unwarper.from_ocam`): ``r(v)`` is the calibrated model's radius of
+    elevation ``e(v)``, so every row is one fixed elevation, and the circle is taken through
+    the model's affine sensor-to-pixel map (an ellipse in pixels when the affine part is not
+    the identity);
 * column ``u`` samples the image angle ``alpha(u) = theta0 + handedness * 2 pi u / W``, so
   robot-frame bearing falls by ``2 pi / W`` per column from left to right whatever the
   handedness: the panorama is never mirrored, it reads like an ordinary camera's view.
@@ -23,6 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mssr.drivers.omnicam.geometry import OmniGeometry, _finite
+from mssr.drivers.omnicam.ocam import OcamModel
 from mssr.errors import ConfigurationError
 from mssr.kinematics.geometry import wrap_angle, wrap_angles
 from mssr.messages import Image
@@ -43,6 +52,9 @@ _INTERPOLATIONS = {
 class Unwarper:
     """Unwarp catadioptric images into panoramas and convert columns to bearings.
 
+    The constructor takes radius as linear in elevation; :meth:`from_ocam` builds the maps
+    from an OCamCalib calibration so that each row is one elevation.
+
     Args:
         center: mirror centre (cx, cy), px.
         r_inner: inner ring radius (bottom panorama row), px.
@@ -56,7 +68,8 @@ class Unwarper:
         handedness: +1 image seen as from above, -1 mirrored image (see
             :class:`~mssr.drivers.omnicam.geometry.OmniGeometry`).
         elevation_inner, elevation_outer: elevations of the inner and outer ring, rad; only
-            used by :meth:`elevation_of_row`.
+            used by :meth:`elevation_of_row` and :meth:`row_of_elevation` (this model assumes
+            elevation linear in radius; :meth:`from_ocam` uses a calibrated one).
         interpolation: an OpenCV interpolation flag (default bilinear).
         fixed_point: convert the maps to OpenCV's 16-bit fixed-point form (1/32 px
             resolution), which remaps about twice as fast as float maps.
@@ -107,6 +120,72 @@ class Unwarper:
         self._init(geometry, width, theta0, height, interpolation, fixed_point)
         return self
 
+    @classmethod
+    def from_ocam(
+        cls,
+        model: OcamModel,
+        width: int,
+        theta0: float = 0.0,
+        *,
+        height: int | None = None,
+        elevation_range: tuple[float, float] | None = None,
+        mounting_yaw: float = 0.0,
+        handedness: int = 1,
+        interpolation: int = cv2.INTER_LINEAR,
+        fixed_point: bool = True,
+    ) -> Unwarper:
+        """An elevation-correct unwarper for an OCamCalib model: row ``v`` is elevation
+        ``e(v)``, linear from ``elevation_range[1]`` (top row) to ``elevation_range[0]``
+        (bottom row); columns and bearings exactly as for the constructor.
+
+        Args:
+            model: the camera, in the pixel coordinates of the frames to unwarp (see
+                :meth:`OcamModel.for_image_size`).
+            width, theta0, mounting_yaw, handedness, interpolation, fixed_point: as for the
+                constructor; image angles are measured in the model's sensor plane.
+            height: panorama rows (>= 2); default one row per radial pixel of the ring.
+            elevation_range: ``(lowest, highest)`` elevation, rad, with lowest < highest,
+                both in (-pi/2, pi/2); default the elevations of the model's ROI radii.
+
+        Raises:
+            ConfigurationError: a value is out of range, or the model has no ROI radii and no
+                ``elevation_range`` is given; the message names the value.
+        """
+        if not isinstance(model, OcamModel):
+            raise ConfigurationError(f"model must be an OcamModel, got {model!r}")
+        if elevation_range is None:
+            if model.roi is None:
+                raise ConfigurationError(
+                    f"elevation_range is needed: {model.source} gives no ROI radii"
+                )
+            e_lo, e_hi = (float(x) for x in model.elevation_of_radius(model.roi))
+        else:
+            try:
+                lo, hi = elevation_range
+            except (TypeError, ValueError):
+                raise ConfigurationError(
+                    f"elevation_range must be a pair (lowest, highest) in rad, got "
+                    f"{elevation_range!r}"
+                ) from None
+            e_lo = _finite("elevation_range[0]", lo)
+            e_hi = _finite("elevation_range[1]", hi)
+            if not -math.pi / 2 < e_lo < e_hi < math.pi / 2:
+                raise ConfigurationError(
+                    f"elevation_range must satisfy -pi/2 < lowest < highest < pi/2 rad, got "
+                    f"{elevation_range!r}"
+                )
+        r_in, r_out = (float(x) for x in model.radius_of_elevation([e_lo, e_hi]))
+        if not (math.isfinite(r_in) and math.isfinite(r_out)):
+            raise ConfigurationError(
+                f"elevation_range {(e_lo, e_hi)!r} rad leaves the field of view of "
+                f"{model.source}"
+            )
+        cu, cv = model.center
+        geometry = OmniGeometry(cu, cv, r_in, r_out, mounting_yaw, handedness, e_lo, e_hi)
+        self = cls.__new__(cls)
+        self._init(geometry, width, theta0, height, interpolation, fixed_point, model)
+        return self
+
     def _init(
         self,
         geometry: OmniGeometry,
@@ -115,6 +194,7 @@ class Unwarper:
         height: int | None,
         interpolation: int,
         fixed_point: bool,
+        ocam: OcamModel | None = None,
     ) -> None:
         if not isinstance(geometry, OmniGeometry):
             raise ConfigurationError(f"geometry must be an OmniGeometry, got {geometry!r}")
@@ -130,6 +210,8 @@ class Unwarper:
                 f"got {interpolation!r}"
             )
         self.geometry = geometry
+        #: The OCamCalib model of an elevation-correct unwarper, else None (linear radii).
+        self.ocam: OcamModel | None = ocam
         self.width = int(width)
         self.height = int(height)
         self.theta0 = _finite("theta0", theta0)
@@ -151,8 +233,20 @@ class Unwarper:
         out: FloatArray = self.theta0 + self.geometry.handedness * _TWO_PI * u / self.width
         return out
 
+    def row_elevations(self) -> FloatArray:
+        """Elevation of every row, rad (elevation_outer at row 0 down to elevation_inner)."""
+        g = self.geometry
+        v = np.arange(self.height, dtype=np.float64)
+        out: FloatArray = g.elevation_outer - (g.elevation_outer - g.elevation_inner) * v / (
+            self.height - 1
+        )
+        return out
+
     def row_radii(self) -> FloatArray:
-        """Image radius of every row, px (r_outer at row 0 down to r_inner)."""
+        """Image radius of every row, px (r_outer at row 0 down to r_inner); for an OCamCalib
+        unwarper the sensor-plane radius of each row's elevation."""
+        if self.ocam is not None:
+            return self.ocam.radius_of_elevation(self.row_elevations())
         g = self.geometry
         v = np.arange(self.height, dtype=np.float64)
         out: FloatArray = g.r_outer - (g.r_outer - g.r_inner) * v / (self.height - 1)
@@ -161,9 +255,13 @@ class Unwarper:
     def _build_maps(self) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
         a = self.column_angles()
         r = self.row_radii()
-        map_x = (self.geometry.cx + r[:, None] * np.cos(a)[None, :]).astype(np.float32)
-        map_y = (self.geometry.cy + r[:, None] * np.sin(a)[None, :]).astype(np.float32)
-        return map_x, map_y
+        su = r[:, None] * np.cos(a)[None, :]
+        sv = r[:, None] * np.sin(a)[None, :]
+        if self.ocam is not None:
+            x, y = self.ocam.sensor_to_pixel(su, sv)
+        else:
+            x, y = self.geometry.cx + su, self.geometry.cy + sv
+        return x.astype(np.float32), y.astype(np.float32)
 
     # -- per frame -------------------------------------------------------------------
     def unwarp(self, image: np.ndarray | Image) -> np.ndarray:
@@ -215,21 +313,49 @@ class Unwarper:
         return float(u) if u < self.width else 0.0
 
     def radius_of_row(self, v: float) -> float:
-        """Image radius (px) sampled by the (fractional) row ``v``."""
+        """Image radius (px) sampled by the (fractional) row ``v`` (sensor-plane radius for an
+        OCamCalib unwarper)."""
+        if self.ocam is not None:
+            return float(self.ocam.radius_of_elevation(self.elevation_of_row(v)))
         g = self.geometry
         return g.r_outer - (g.r_outer - g.r_inner) * float(v) / (self.height - 1)
 
     def row_of_radius(self, radius: float) -> float:
         """The fractional row sampling image radius ``radius`` (px)."""
+        if self.ocam is not None:
+            return self.row_of_elevation(float(self.ocam.elevation_of_radius(float(radius))))
         g = self.geometry
         return (g.r_outer - float(radius)) / (g.r_outer - g.r_inner) * (self.height - 1)
 
     def elevation_of_row(self, v: float) -> float:
-        """Elevation (rad) of the scene points in the (fractional) row ``v``."""
-        return float(self.geometry.elevation_of_radius(self.radius_of_row(v)))
+        """Elevation (rad) of the scene points in the (fractional) row ``v``.
+
+        Linear in ``v`` from ``elevation_outer`` (row 0) to ``elevation_inner`` (last row);
+        exact for an OCamCalib unwarper, the linear model's assumption otherwise.
+        """
+        g = self.geometry
+        return g.elevation_outer - (g.elevation_outer - g.elevation_inner) * float(v) / (
+            self.height - 1
+        )
+
+    def row_of_elevation(self, elevation: float) -> float:
+        """The fractional row at which scene points of ``elevation`` (rad) appear (may lie
+        outside ``[0, height - 1]``)."""
+        e = _finite("elevation", elevation)
+        g = self.geometry
+        return (g.elevation_outer - e) / (g.elevation_outer - g.elevation_inner) * (
+            self.height - 1
+        )
 
     def __repr__(self) -> str:
         g = self.geometry
+        if self.ocam is not None:
+            return (
+                f"Unwarper.from_ocam({self.ocam.source!r}, width={self.width}, "
+                f"theta0={self.theta0:g}, height={self.height}, elevation_range="
+                f"({g.elevation_inner:g}, {g.elevation_outer:g}), "
+                f"mounting_yaw={g.mounting_yaw:g}, handedness={g.handedness})"
+            )
         return (
             f"Unwarper(center=({g.cx:g}, {g.cy:g}), r_inner={g.r_inner:g}, "
             f"r_outer={g.r_outer:g}, width={self.width}, theta0={self.theta0:g}, "
