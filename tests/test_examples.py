@@ -31,7 +31,7 @@ def test_every_example_is_covered_here() -> None:
     scripts = {p.name for p in EXAMPLES.glob("*.py")}
     covered = {
         "odometry.py", "ekf_compass.py", "laser_scan.py", "sweep_ply.py", "gps_enu.py",
-        "sonar_stop.py", "mrclam.py", "omni_panorama.py",
+        "sonar_stop.py", "mrclam.py", "omni_panorama.py", "omni_ocam.py",
     }
     assert scripts == covered
 

@@ -1,7 +1,9 @@
 """``mssr omni``: unwarp catadioptric images, find landmark bearings, calibrate the mirror.
 
     mssr omni unwarp IMAGE --center CX,CY --radii RIN,ROUT [--width W] -o OUT.png
+    mssr omni unwarp IMAGE --ocam calib_results.txt [--elevations LO,HI] -o OUT.png
     mssr omni bearings IMAGE --center CX,CY --radii RIN,ROUT [--json]
+    mssr omni bearings IMAGE --ocam calib_results.txt [--json]
     mssr omni calibrate IMAGE [--json]
     mssr omni backends [--json]
 """
@@ -20,6 +22,7 @@ import numpy as np
 from mssr.drivers.omnicam import (
     HsvRange,
     LandmarkDetector,
+    OcamModel,
     Unwarper,
     find_mirror,
     hsv_range_for_bgr,
@@ -70,10 +73,17 @@ def register(sub: Any) -> None:
 
     def ring(q: argparse.ArgumentParser) -> None:
         q.add_argument("image", type=Path, help="catadioptric image file")
-        q.add_argument("--center", type=_pair, required=True, metavar="CX,CY",
-                       help="mirror centre, px")
-        q.add_argument("--radii", type=_pair, required=True, metavar="RIN,ROUT",
+        q.add_argument("--center", type=_pair, default=None, metavar="CX,CY",
+                       help="mirror centre, px (with --radii; or give --ocam)")
+        q.add_argument("--radii", type=_pair, default=None, metavar="RIN,ROUT",
                        help="inner and outer ring radius, px")
+        q.add_argument("--ocam", type=Path, default=None, metavar="FILE",
+                       help="an OCamCalib calib_results.txt instead of --center/--radii: "
+                            "rows of fixed elevation (the model is scaled to the image size)")
+        q.add_argument("--elevations", type=_pair, default=None, metavar="LO,HI",
+                       help="with --ocam: lowest and highest elevation, deg (default: the "
+                            "file's ROI radii)")
+        q.set_defaults(parser=q)
         q.add_argument("--width", type=int, default=None,
                        help="panorama columns (default: the outer ring's circumference)")
         q.add_argument("--height", type=int, default=None, help="panorama rows")
@@ -117,7 +127,32 @@ def _read_image(path: Path) -> np.ndarray:
     return img
 
 
-def _unwarper(args: argparse.Namespace) -> Unwarper:
+def _unwarper(args: argparse.Namespace, image: np.ndarray) -> Unwarper:
+    parser: argparse.ArgumentParser = args.parser
+    if args.ocam is not None:
+        if args.center is not None or args.radii is not None:
+            parser.error("give either --ocam or --center and --radii, not both")
+        model = OcamModel.from_file(args.ocam).for_image_size(image.shape[1], image.shape[0])
+        elevations = (
+            None if args.elevations is None
+            else (math.radians(args.elevations[0]), math.radians(args.elevations[1]))
+        )
+        def build(width: int) -> Unwarper:
+            return Unwarper.from_ocam(
+                model, width, math.radians(args.theta0), height=args.height,
+                elevation_range=elevations, mounting_yaw=math.radians(args.mounting_yaw),
+                handedness=args.handedness,
+            )
+
+        if args.width is not None:
+            return build(args.width)
+        # Default width: the outer ring's circumference, as for --radii (a narrow first
+        # build resolves the elevation range to the ring's radii).
+        return build(max(8, round(2 * math.pi * build(8).geometry.r_outer)))
+    if args.elevations is not None:
+        parser.error("--elevations needs --ocam")
+    if args.center is None or args.radii is None:
+        parser.error("give --center and --radii, or --ocam FILE")
     r_in, r_out = args.radii
     width = args.width if args.width is not None else max(8, round(2 * math.pi * r_out))
     return Unwarper(
@@ -129,7 +164,7 @@ def _unwarper(args: argparse.Namespace) -> Unwarper:
 def run_unwarp(args: argparse.Namespace) -> int:
     """Write the panorama; print its size."""
     img = _read_image(args.image)
-    uw = _unwarper(args)
+    uw = _unwarper(args, img)
     pano = uw.unwarp(img)
     if not cv2.imwrite(str(args.out), pano):
         raise DeviceError(f"cannot write {str(args.out)!r} (unknown extension or bad path)")
@@ -140,7 +175,7 @@ def run_unwarp(args: argparse.Namespace) -> int:
 def run_bearings(args: argparse.Namespace) -> int:
     """Print each landmark's bearing (deg) and standard deviation (deg)."""
     img = _read_image(args.image)
-    uw = _unwarper(args)
+    uw = _unwarper(args, img)
     ranges = (
         dict(args.color) if args.color
         else {k: hsv_range_for_bgr(v) for k, v in DEFAULT_COLOURS.items()}
