@@ -687,7 +687,9 @@ def bearing_update(
 # --------------------------------------------------------------------------- batch sequences
 
 
-@njit(cache=True, fastmath=_FM)
+# nogil: the GIL is released while a sequence runs, so that batch.run_ekf's helper thread
+# can pre-fault the fresh output pages on the other core meanwhile.
+@njit(cache=True, nogil=True, fastmath=_FM)
 def run_sequence(
     s: FloatArray,
     d_right: FloatArray,
@@ -821,6 +823,48 @@ def run_many(
 
 
 @njit(cache=True)
+def _all_valid(d_right: FloatArray, d_left: FloatArray, z: FloatArray, r: FloatArray) -> bool:
+    """True iff :func:`first_invalid` finds nothing: the same conditions, branch-free.
+
+    No early exit and no data-dependent branch (x - x is 0 for finite x, NaN otherwise;
+    four accumulators so the additions do not wait on each other): ~4x faster than the
+    scan that names the offending value, which only runs when this says False.
+    """
+    a0 = a1 = a2 = a3 = 0.0
+    for w in (d_right, d_left):
+        for f in range(w.shape[0]):
+            n = w.shape[1]
+            k = 0
+            while k + 4 <= n:
+                a0 += w[f, k] - w[f, k]
+                a1 += w[f, k + 1] - w[f, k + 1]
+                a2 += w[f, k + 2] - w[f, k + 2]
+                a3 += w[f, k + 3] - w[f, k + 3]
+                k += 4
+            while k < n:
+                a0 += w[f, k] - w[f, k]
+                k += 1
+    if (a0 + a1) + (a2 + a3) != 0.0:  # NaN != 0.0 too
+        return False
+    n_bad = 0
+    for f in range(max(z.shape[0], r.shape[0])):
+        zf = z[f % z.shape[0]].reshape(-1)
+        rf = r[f % r.shape[0]].reshape(-1)
+        for i in range(0, zf.shape[0], 3):
+            z0 = zf[i]
+            z1 = zf[i + 1]
+            z2 = zf[i + 2]
+            r0 = rf[i]
+            r1 = rf[i + 1]
+            r2 = rf[i + 2]
+            finite = ((z0 - z0) + (z1 - z1) + (z2 - z2)) == 0.0
+            has_nan = (z0 != z0) | (z1 != z1) | (z2 != z2)
+            r_ok = (((r0 - r0) + (r1 - r1) + (r2 - r2)) == 0.0) & (min(min(r0, r1), r2) > 0.0)
+            n_bad += int(finite & (r_ok ^ True)) + int((finite | has_nan) ^ True)
+    return n_bad == 0
+
+
+@njit(cache=True)
 def first_invalid(
     d_right: FloatArray, d_left: FloatArray, z: FloatArray, r: FloatArray
 ) -> tuple[int, int, int]:
@@ -831,6 +875,8 @@ def first_invalid(
     2 = d_left not finite, 3 = z has an infinite value on a row with a measurement,
     4 = r not a positive finite variance on a row with a measurement.
     """
+    if _all_valid(d_right, d_left, z, r):
+        return 0, 0, 0
     for f in range(d_right.shape[0]):
         for k in range(d_right.shape[1]):
             if not np.isfinite(d_right[f, k]):
