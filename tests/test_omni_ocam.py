@@ -123,6 +123,7 @@ _BAD = [
     ("600 235", "235 600", "ROI radii.*max=235.0"),
     ("300 320", "-300 320", "cropped pixels.*left=-300"),
     ("300 320", "300 320\n7 7", "line 28: unexpected extra data '7 7'"),
+    ("300 320", "300 320\n#ROI again\n500 200", r"line 29: a second ROI .* line 23\)"),
     ("\n545.872616 674.318875\n", "\n", r"centre \(row, column\) line is missing"),
 ]
 
@@ -149,6 +150,10 @@ def test_missing_empty_and_unreadable_files(tmp_path: Path) -> None:
         OcamModel.from_file(tmp_path / "bin.txt")
     with pytest.raises(ConfigurationError, match="crop_offset"):
         OcamModel.parse(REAL, crop_offset=(1.0,))  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match="frame_size height must be an integer"):
+        OcamModel.parse(REAL, frame_size=(1920, 10.5))  # type: ignore[arg-type]
+    assert OcamModel.parse(REAL, crop_offset=(300, 0), frame_size=(2000, 1100)).frame_size == (
+        2000, 1100)
 
 
 # -- the model -----------------------------------------------------------------------------
@@ -255,7 +260,7 @@ def test_bad_points_and_rays_are_refused(model: OcamModel) -> None:
     with pytest.raises(ConfigurationError, match=r"rays\[0\] is the zero vector"):
         model.world2cam([[0.0, 0.0, 0.0]])
     with pytest.raises(ConfigurationError, match="rays must be numbers"):
-        model.world2cam("abc")  # type: ignore[arg-type]
+        model.world2cam("abc")
 
 
 # -- elevation-correct unwarping ------------------------------------------------------------
@@ -276,12 +281,14 @@ SPOKES = {20.0: (0, 0, 255), 110.0: (0, 255, 0), 250.0: (255, 0, 0)}  # image an
 
 def _ring_rows(pano: np.ndarray) -> np.ndarray:
     grey = pano.min(axis=2).astype(float)
-    return np.argmax(grey, axis=0)
+    rows: np.ndarray = np.argmax(grey, axis=0)
+    return rows
 
 
 @pytest.mark.parametrize("skew", [False, True])
 def test_a_ring_at_one_elevation_lands_in_one_row(model: OcamModel, skew: bool) -> None:
     m = _skewed(model) if skew else model.scaled(1 / 3)
+    assert m.frame_size is not None
     w, h = m.frame_size
     img = np.zeros((h, w, 3), np.uint8)
     phi = np.linspace(0, 2 * math.pi, 3000, endpoint=False)
@@ -309,6 +316,7 @@ def test_spokes_land_in_the_columns_of_their_bearing(
     model: OcamModel, handedness: int, theta0: float, yaw: float
 ) -> None:
     m = _skewed(model)
+    assert m.frame_size is not None
     w, h = m.frame_size
     img = np.zeros((h, w, 3), np.uint8)
     elev = np.linspace(-0.65, 0.45, 200)
@@ -356,11 +364,12 @@ def test_rows_elevations_and_radii(model: OcamModel) -> None:
         assert uw.row_of_elevation(uw.elevation_of_row(v)) == pytest.approx(v, abs=1e-9)
         assert uw.row_of_radius(uw.radius_of_row(v)) == pytest.approx(v, abs=1e-6)
     # Every map pixel's ray has its row's elevation.
-    v = np.arange(0, uw.height, 23)
-    u = np.arange(0, uw.width, 37)
-    px = np.column_stack([uw.map_x[np.ix_(v, u)].ravel(), uw.map_y[np.ix_(v, u)].ravel()])
-    e = np.arcsin(-model.cam2world(px)[:, 2]).reshape(v.size, u.size)
-    np.testing.assert_allclose(e, uw.row_elevations()[v][:, None] + 0 * u, atol=2e-4)
+    rows = np.arange(0, uw.height, 23)
+    cols = np.arange(0, uw.width, 37)
+    px = np.column_stack([uw.map_x[np.ix_(rows, cols)].ravel(),
+                          uw.map_y[np.ix_(rows, cols)].ravel()])
+    e = np.arcsin(-model.cam2world(px)[:, 2]).reshape(rows.size, cols.size)
+    np.testing.assert_allclose(e, uw.row_elevations()[rows][:, None] + 0 * cols, atol=2e-4)
     # An explicit range.
     uw2 = Unwarper.from_ocam(model, 512, height=101, elevation_range=(-0.5, 0.25))
     assert uw2.row_of_elevation(0.0) == pytest.approx(100 / 3)
@@ -407,8 +416,7 @@ def _assert_upright(pano: np.ndarray) -> None:
 
 
 def _real(path: Path, model: OcamModel, width: int) -> tuple[Unwarper, np.ndarray]:
-    img = cv2.imread(str(path))
-    assert img is not None
+    img = _imread(path)
     m = model.for_image_size(img.shape[1], img.shape[0])
     uw = Unwarper.from_ocam(m, width)
     return uw, uw.unwarp(img)
@@ -435,6 +443,12 @@ def test_full_resolution_real_image(model: OcamModel) -> None:
 
 
 # -- command line and example ----------------------------------------------------------------
+def _imread(path: Path) -> np.ndarray:
+    img = cv2.imread(str(path))
+    assert img is not None, f"cannot read {path}"
+    return img
+
+
 def _cli(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="mssr")
     omni.register(parser.add_subparsers(dest="command"))
@@ -448,11 +462,11 @@ def test_cli_unwarp_with_ocam(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     out = tmp_path / "pano.png"
     assert _cli(["omni", "unwarp", str(FIXTURE), "--ocam", str(calib), "--width", "1024",
                  "-o", str(out)]) == 0
-    assert cv2.imread(str(out)).shape == (182, 1024, 3)
+    assert _imread(out).shape == (182, 1024, 3)
     assert "1024x182" in capsys.readouterr().out
     assert _cli(["omni", "unwarp", str(FIXTURE), "--ocam", str(calib), "--elevations=-30,20",
                  "--height", "100", "-o", str(out)]) == 0
-    pano = cv2.imread(str(out))
+    pano = _imread(out)
     # Default width: the circumference of the top row's ring (20 deg at half size).
     r_top = float(model_for(calib).radius_of_elevation(math.radians(20.0)))
     assert pano.shape == (100, round(2 * math.pi * r_top), 3)
@@ -495,13 +509,13 @@ def test_example_writes_the_real_panorama(tmp_path: Path) -> None:
                    "--width", "1024")
     assert "scaling the model" in out
     assert "horizon at row" in out
-    pano = cv2.imread(str(tmp_path / "pano.png"))
+    pano = _imread(tmp_path / "pano.png")
     assert pano.shape == (182, 1024, 3)
     _assert_upright(pano)
     if (SHARED / "example.jpg").exists():
         _example(tmp_path, str(SHARED / "example.jpg"), "calib_results.txt", "--out",
                  "full.png")
-        assert cv2.imread(str(tmp_path / "full.png")).shape == (365, 2048, 3)
+        assert _imread(tmp_path / "full.png").shape == (365, 2048, 3)
     proc = subprocess.run([sys.executable, str(EXAMPLE), str(FIXTURE), "missing.txt",
                            "--out", "x.png"], capture_output=True, text=True, timeout=120,
                           cwd=tmp_path)

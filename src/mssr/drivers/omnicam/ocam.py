@@ -119,7 +119,7 @@ class OcamModel:
             ones; :meth:`from_file` uses ``(left, 0)`` from the crop line by default.
         frame_size: ``(width, height)`` px of the frame the (u, v) coordinates refer to;
             default: the calibrated image placed at ``crop_offset``, plus the file's right crop
-            when the offset is the file's own.
+            when the offset is the file's own. Never None once constructed.
         source: where the model came from (named in error messages).
 
     Raises:
@@ -211,7 +211,15 @@ class OcamModel:
             size = (round(ou + self.width + extra), round(ov + self.height))
             object.__setattr__(self, "frame_size", size)
         else:
-            fw, fh = self.frame_size
+            try:
+                fw, fh = self.frame_size
+            except (TypeError, ValueError):
+                raise _err(
+                    src, f"frame_size must be a pair (width, height), got {self.frame_size!r}"
+                ) from None
+            for name, v in (("width", fw), ("height", fh)):
+                if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 2:
+                    raise _err(src, f"frame_size {name} must be an integer >= 2 px, got {v!r}")
             object.__setattr__(self, "frame_size", (int(fw), int(fh)))
         object.__setattr__(self, "_dss", tuple(npoly.polyder(np.asarray(self.ss))) or (0.0,))
         self._check_invpol()
@@ -292,7 +300,12 @@ class OcamModel:
                 pending = next((s for k, s in _SECTION_KEYWORDS if k in low), None)
                 continue
             name = pending
-            if name is None or name in sections:
+            if name is not None and name in sections:
+                raise _err(
+                    source, f"a second {_TITLES[name]} line (the first is line "
+                    f"{sections[name][0]})", lineno
+                )
+            if name is None:
                 name = next((s for s in _ORDER if s not in sections), None)
                 if name is None:
                     raise _err(source, f"unexpected extra data {line!r}", lineno)
