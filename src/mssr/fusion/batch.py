@@ -125,7 +125,10 @@ def _prefault(arrays: Sequence[FloatArray]) -> threading.Thread | None:
     if _madvise is None or sum(a.nbytes for a in arrays) < _PREFAULT_MIN_BYTES:
         return None
     t = threading.Thread(target=_populate, args=(arrays,), name="mssr-prefault", daemon=True)
-    t.start()
+    try:
+        t.start()
+    except RuntimeError:  # no thread to be had: the kernel takes the faults itself
+        return None
     return t
 
 
@@ -212,6 +215,10 @@ def run_ekf(
     Returns:
         xs (N, 3) and Ps (N, 3, 3): the state and covariance after each step
         [, nis (N,)].
+
+    On Linux, when the fresh outputs reach 8 MiB (~87 000 steps), a helper thread faults
+    their pages in on another core while the filter runs (it writes nothing into them); the
+    call returns after it has finished. With ``out=`` no thread is started for xs and Ps.
 
     Raises:
         ConfigurationError: bad shapes or values (nothing is run).
