@@ -64,23 +64,19 @@ def _inputs(n: int, seed: int = 0) -> tuple[FloatArray, FloatArray, FloatArray, 
     return d_right, d_left, z, r
 
 
-def _best2(
-    fn: Callable[[], object], repeats: int, clock: Callable[[], float] = time.thread_time
-) -> tuple[float, float]:
+def _best2(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
     """Best wall time and best CPU time of this thread over ``repeats`` calls, s.
 
     The CPU time (``time.thread_time``) leaves out the time other processes held the core,
-    so on a shared machine it is the steadier figure for single-threaded code. Code that
-    starts threads of its own is measured with ``clock=time.process_time`` (every thread of
-    the process), else their work would be left out.
+    so on a shared machine it is the steadier figure for single-threaded code.
     """
     wall = cpu = math.inf
     for _ in range(repeats):
-        c0 = clock()
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         fn()
         wall = min(wall, time.perf_counter() - t0)
-        cpu = min(cpu, clock() - c0)
+        cpu = min(cpu, time.thread_time() - c0)
     return wall, cpu
 
 
@@ -90,16 +86,11 @@ def _best(fn: Callable[[], object], repeats: int) -> float:
 
 
 def _timed(
-    res: dict[str, Any],
-    key: str,
-    fn: Callable[[], object],
-    repeats: int,
-    scale: float,
-    clock: Callable[[], float] = time.thread_time,
+    res: dict[str, Any], key: str, fn: Callable[[], object], repeats: int, scale: float
 ) -> None:
     """Store the best wall time as ``res[key]`` and the CPU time as ``res[key + '_cpu']``,
     both multiplied by ``scale`` (e.g. 1e9 / steps for ns per step)."""
-    wall, cpu = _best2(fn, repeats, clock)
+    wall, cpu = _best2(fn, repeats)
     res[key] = wall * scale
     res[key + "_cpu"] = cpu * scale
 
@@ -253,17 +244,16 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
     P0 = np.diag([1e-4, 1e-4, 1e-4])
     dr, dl, z, r = _inputs(n_big)
 
-    # run_ekf over the whole sequence in one jitted call (compile first, then time). Its CPU
-    # time is the process's: run_ekf pre-faults fresh outputs in a helper thread.
+    # run_ekf over the whole sequence in one jitted call (compile first, then time).
     run_ekf(x0, P0, dr[:10], dl[:10], z[:10], r[:10], wheelbase=WHEELBASE, delta=DELTA)
     _timed(res, "run_ekf_ns_per_step",
            lambda: run_ekf(x0, P0, dr, dl, z, r, wheelbase=WHEELBASE, delta=DELTA), reps,
-           1e9 / n_big, time.process_time)
+           1e9 / n_big)
     buffers = (np.empty((n_big, 3)), np.empty((n_big, 3, 3)))
     _timed(res, "run_ekf_out_ns_per_step",
            lambda: run_ekf(x0, P0, dr, dl, z, r, wheelbase=WHEELBASE, delta=DELTA,
                            out=buffers),
-           reps, 1e9 / n_big, time.process_time)
+           reps, 1e9 / n_big)
 
     # One predict + update_pose cycle from Python.
     ekf = DiffDriveEKF(wheelbase=WHEELBASE, delta=DELTA, x0=x0, P0=P0)
@@ -510,9 +500,8 @@ def format_table(rows: Sequence[dict[str, Any]], res: dict[str, Any]) -> str:
             f"{_ok(r):8s}{sp:>7s}"
         )
     out.append(
-        "wall: best elapsed time; cpu: best CPU time of the thread (run_ekf, run_ekf_many: "
-        "of all the\nprocess's threads), which leaves out the time other processes took; "
-        "ok: target met on "
+        "wall: best elapsed time; cpu: best CPU time of the thread (run_ekf_many: of all its "
+        "threads),\nwhich leaves out the time other processes took; ok: target met on "
         "wall/cpu;\nx base: times faster than the row's baseline (same run, same inputs, on "
         "cpu times where both have them)."
     )

@@ -9,11 +9,7 @@ Monte-Carlo sweep over delta and R. Both call the same step kernels as
 
 from __future__ import annotations
 
-import ctypes
 import math
-import sys
-import threading
-from collections.abc import Callable, Sequence
 from typing import Literal, overload
 
 import numba
@@ -69,67 +65,6 @@ def _check_sequences(dr: FloatArray, dl: FloatArray, z: FloatArray, r: FloatArra
         f"r{where} must be positive finite variances where z has a measurement, "
         f"got {r[f, k].tolist()!r}"
     )
-
-
-# Pre-faulting fresh outputs on the other core. A freshly allocated 1e6-step output (96 MB)
-# is not backed by memory yet: the first write to each page traps into the kernel, which
-# zeroes the page (numpy asks for 2 MiB transparent huge pages, so ~48 traps of ~0.2 ms each)
-# while the filter waits: ~9 ns of run_ekf's ~60 ns per step. run_ekf therefore hands the
-# pages to a helper thread that faults them in with madvise(MADV_POPULATE_WRITE) (Linux >=
-# 5.14: the pages are mapped writeable and zeroed, their contents are not touched) while the
-# kernel, which releases the GIL, computes from the first row on. Either thread may take a
-# page's fault first; the result is the same. Without a free core the helper only competes
-# for it and the time is what it was without the helper. CPU time is not saved, it moves.
-_MADV_POPULATE_WRITE = 23
-_PREFAULT_MIN_BYTES = 1 << 23  # below 8 MiB of output the thread costs more than it saves
-_PREFAULT_CHUNKS = 32  # per array; interleaved so that rows are faulted in order
-_PAGE = 4096
-
-
-def _load_madvise() -> Callable[[int, int, int], int] | None:
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        fn = ctypes.CDLL(None, use_errno=True).madvise
-    except (OSError, AttributeError):
-        return None
-    fn.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int]
-    fn.restype = ctypes.c_int
-    madvise: Callable[[int, int, int], int] = fn
-    return madvise
-
-
-_madvise = _load_madvise()
-
-
-def _populate(arrays: Sequence[FloatArray]) -> None:
-    """Fault in the pages of ``arrays`` chunk by chunk (row order); stops at the first error
-    (e.g. a kernel older than 5.14: the kernel then takes the faults itself, as before)."""
-    assert _madvise is not None
-    regions = []
-    for a in arrays:
-        lo = (a.ctypes.data + _PAGE - 1) // _PAGE * _PAGE
-        hi = (a.ctypes.data + a.nbytes) // _PAGE * _PAGE
-        step = ((hi - lo) // _PREFAULT_CHUNKS + _PAGE) // _PAGE * _PAGE
-        regions.append((lo, hi, step))
-    for i in range(_PREFAULT_CHUNKS):
-        for lo, hi, step in regions:
-            start = lo + i * step
-            end = min(hi, start + step)
-            if start < end and _madvise(start, end - start, _MADV_POPULATE_WRITE) != 0:
-                return
-
-
-def _prefault(arrays: Sequence[FloatArray]) -> threading.Thread | None:
-    """Start pre-faulting fresh ``arrays`` in a helper thread (None when not worthwhile)."""
-    if _madvise is None or sum(a.nbytes for a in arrays) < _PREFAULT_MIN_BYTES:
-        return None
-    t = threading.Thread(target=_populate, args=(arrays,), name="mssr-prefault", daemon=True)
-    try:
-        t.start()
-    except RuntimeError:  # no thread to be had: the kernel takes the faults itself
-        return None
-    return t
 
 
 def _initial_state(x0: FloatArray, P0: FloatArray) -> FloatArray:
@@ -216,10 +151,6 @@ def run_ekf(
         xs (N, 3) and Ps (N, 3, 3): the state and covariance after each step
         [, nis (N,)].
 
-    On Linux, when the fresh outputs reach 8 MiB (~87 000 steps), a helper thread faults
-    their pages in on another core while the filter runs (it writes nothing into them); the
-    call returns after it has finished. With ``out=`` no thread is started for xs and Ps.
-
     Raises:
         ConfigurationError: bad shapes or values (nothing is run).
     """
@@ -259,13 +190,7 @@ def run_ekf(
     nis = np.empty(n if return_nis else 0, dtype=np.float64)
     # Fresh outputs: the kernel checks the inputs as it reads them (cheaper than a pass of
     # its own) and stops at the first bad step; the outputs are then dropped.
-    helper = _prefault((xs, Ps, nis) if out is None else (nis,))
-    try:
-        bad = _k.run_sequence(s, dr, dl, za, ra, 1.0 / L, d, gate2, xs, Ps, nis)
-    finally:
-        if helper is not None:
-            helper.join()
-    if bad >= 0:
+    if _k.run_sequence(s, dr, dl, za, ra, 1.0 / L, d, gate2, xs, Ps, nis) >= 0:
         _check_sequences(dr[None], dl[None], za[None], ra[None])  # raises, naming the value
         raise MssrError("run_sequence stopped on input that first_invalid accepts (a bug)")
     if return_nis:

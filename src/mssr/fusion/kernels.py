@@ -687,8 +687,8 @@ def bearing_update(
 # --------------------------------------------------------------------------- batch sequences
 
 
-# nogil: the GIL is released while a sequence runs, so that batch.run_ekf's helper thread
-# can pre-fault the fresh output pages on the other core meanwhile.
+# nogil: the GIL is released while a sequence runs (other Python threads keep running
+# during a long batch).
 @njit(cache=True, nogil=True, fastmath=_FM)
 def run_sequence(
     s: FloatArray,
