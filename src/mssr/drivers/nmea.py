@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Generic, NamedTuple, Self, TypeVar, cast, overload
@@ -666,6 +667,52 @@ def _build(body: str, present: bool) -> NmeaSentence:
     return _tuple_new(RawSentence, (head[:2], head[2:], fields, present))
 
 
+# What an address field ("GPGGA", "PGRME", ...) decodes to: (class, talker, sentence type,
+# fewest fields). Only address fields whose outcome in _build does not depend on the checksum
+# being present are kept; the table learns them as they arrive (bounded, so garbage cannot
+# grow it without limit).
+_HeadInfo = tuple[type[NmeaSentence], str, str, int]
+_HEADS: dict[str, _HeadInfo] = {}
+_HEADS_MAX = 1024
+_UNSEEN: _HeadInfo = (RawSentence, "", "", sys.maxsize)  # default: fails any field count
+
+
+def _learn_head(head: str) -> _HeadInfo | None:
+    """The table entry for ``head`` (same rules as :func:`_build`); None for address fields
+    that :func:`_build` rejects or treats by checksum presence (left to it)."""
+    stype = head[2:]
+    cls = _TYPES.get(stype)
+    info: _HeadInfo
+    if cls is not None and head.isalnum():
+        info = (cls, head[:2], stype, cls.MIN_FIELDS)
+    elif head[0:1] == "P":
+        if not head.isalnum():
+            return None
+        info = (RawSentence, "P", head[1:], 0)
+    elif len(head) < 3 or not head.isalnum() or not head.isascii():
+        return None
+    else:
+        info = (RawSentence, head[:2], stype, 0)
+    if len(_HEADS) < _HEADS_MAX:
+        _HEADS[head] = info
+    return info
+
+
+def _make(body: str, present: bool) -> NmeaSentence:
+    """:func:`_build` by table: one ``str.split`` and one dictionary look-up per sentence.
+
+    Learns address fields it has not seen; falls back to :func:`_build` (which raises its
+    FrameError) for anything unusual. :func:`parse` and the stream decoder inline the case
+    of a known address field with enough fields.
+    """
+    parts = body.split(",")
+    info = _HEADS.get(parts[0]) or _learn_head(parts[0])
+    if info is None or len(parts) <= info[3]:
+        return _build(body, present)  # a bad address field or too few fields: its error
+    del parts[0]  # the fields after the address field, as body.partition + split gives them
+    return _tuple_new(info[0], (info[1], info[2], parts, present))
+
+
 def _parse_text(text: str, strict: bool) -> NmeaSentence:
     if not text or (text[0] != "$" and text[0] != "!"):
         raise FrameError(f"an NMEA sentence starts with '$' or '!', got {text[:20]!r}")
@@ -713,15 +760,36 @@ def parse(
         FrameError: not a sentence, a bad address field, or too few fields.
     """
     if isinstance(sentence, str):
-        text = sentence
+        text = sentence.strip()
     elif isinstance(sentence, (bytes, bytearray, memoryview)):
         try:
-            text = bytes(sentence).decode("ascii")
+            text = bytes(sentence).decode("ascii").strip()
         except UnicodeDecodeError:
             raise FrameError(f"non-ASCII NMEA sentence {bytes(sentence)[:40]!r}") from None
     else:
         raise FrameError(f"an NMEA sentence is str or bytes, got {type(sentence).__name__}")
-    return _parse_text(text.strip(), strict)
+    if not text.isascii():  # (constant time) _parse_text says why
+        return _parse_text(text, strict)
+    # Fast path: one compiled pass checks the framing, the characters and the checksum.
+    # Anything it does not accept as is goes through _parse_text, which raises its error.
+    star = int(_line_kernel(text.encode("ascii")))
+    if star > 0:
+        body = text[1:star]
+        present = True
+    elif star == _LINE_NO_STAR and not strict:
+        body = text[1:]
+        present = False
+    else:
+        return _parse_text(text, strict)
+    parts = body.split(",")  # _make inlined for a known address field
+    cls, talker, stype, least = _HEADS.get(parts[0], _UNSEEN)
+    if len(parts) > least:
+        del parts[0]
+        return _tuple_new(cls, (talker, stype, parts, present))
+    try:
+        return _make(body, present)
+    except FrameError as exc:
+        raise FrameError(f"{exc} in {text!r}") from None
 
 
 # --------------------------------------------------------------------------- stream framing
@@ -744,6 +812,43 @@ def _hexval(c: int) -> int:
 
 
 _hexval_jit = njit(cache=True)(_hexval)
+
+
+_LINE_NO_STAR = -2  # _line_kernel: a well-formed line without '*'
+
+
+@njit(cache=True)
+def _line_kernel(line: bytes) -> int:
+    """Check one stripped sentence for :func:`parse`'s fast path.
+
+    Returns the index of its ``*`` when the line starts with ``$`` or ``!``, holds only
+    printable ASCII (32..126), ends ``*HH`` at its only-or-last ``*`` and the checksum
+    matches; ``_LINE_NO_STAR`` when it is such a line without any ``*``; -1 otherwise
+    (anything else, including every error, is left to the general path).
+    """
+    n = len(line)
+    if n == 0 or (line[0] != 36 and line[0] != 33):
+        return -1
+    x = 0
+    star = -1
+    at_star = 0
+    for i in range(1, n):
+        c = line[i]
+        if c < 32 or c > 126:
+            return -1
+        if c == 42:  # '*': the last one counts, as in str.rfind
+            star = i
+            at_star = x
+        x ^= c
+    if star < 0:
+        return _LINE_NO_STAR
+    if star != n - 3:
+        return -1
+    h1 = _hexval_jit(line[n - 2])
+    h2 = _hexval_jit(line[n - 1])
+    if h1 < 0 or h2 < 0 or h1 * 16 + h2 != at_star:
+        return -1
+    return star
 
 
 @njit(cache=True)
@@ -947,14 +1052,26 @@ class NmeaStreamDecoder:
         )
         stats.bytes_skipped += skipped
         out: list[NmeaSentence] = []
+        append = out.append
         strict = self.strict
-        build = _build
+        build = _make
+        heads = _HEADS
+        unseen = _UNSEEN
+        new = _tuple_new
         text = buf.decode("latin-1")  # candidates hold only bytes 32..126 (kernel-checked)
         n_ok = 0
         for s, e, fl in zip(starts.tolist(), ends.tolist(), flags.tolist(), strict=True):
             if fl == 0:  # _OK, the common case
+                # _make inlined for a known address field with enough fields
+                parts = text[s + 1 : e].split(",")
+                cls, talker, stype, least = heads.get(parts[0], unseen)
+                if len(parts) > least:
+                    del parts[0]
+                    append(new(cls, (talker, stype, parts, True)))
+                    n_ok += 1
+                    continue
                 try:
-                    out.append(build(text[s + 1 : e], True))
+                    append(build(text[s + 1 : e], True))
                     n_ok += 1
                     continue
                 except FrameError as exc:
