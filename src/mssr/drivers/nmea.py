@@ -856,21 +856,24 @@ def _frame_kernel(
     buf: npt.NDArray[np.uint8],
     final: bool,
     max_length: int,
-    starts: npt.NDArray[np.int64],
-    ends: npt.NDArray[np.int64],
-    flags: npt.NDArray[np.int64],
-) -> tuple[int, int, int]:
+    rec: npt.NDArray[np.int64],
+    lines: npt.NDArray[np.uint8],
+) -> tuple[int, int, int, int]:
     """Find sentence candidates in ``buf``.
 
-    Writes (start of '$', end of body (index of '*' or line end), flag) per candidate and
-    returns (candidates, consumed bytes, skipped bytes outside candidates, not counting
-    CR/LF). Bytes from ``consumed`` on are an unterminated candidate to keep for later.
+    Writes per candidate a record of three values into ``rec`` (the index of its ``$``; the
+    end of its body, i.e. the index of ``*`` or of the line end; its flag) and one line into
+    ``lines``: the body when the checksum matched (flag ``_OK``), else ``#``, each line ended
+    by LF. Returns (candidates, consumed bytes, skipped bytes outside candidates, not
+    counting CR/LF, bytes written to ``lines``). Bytes from ``consumed`` on are an
+    unterminated candidate to keep for later.
     """
     n = buf.shape[0]
     k = 0
     i = 0
+    w = 0  # write position in lines
     skipped = 0
-    cap = starts.shape[0]
+    cap = rec.shape[0] // 3
     while i < n:
         c = buf[i]
         if c != 36 and c != 33:  # neither '$' nor '!' (encapsulation, e.g. AIS)
@@ -879,6 +882,7 @@ def _frame_kernel(
             i += 1
             continue
         start = i
+        line = w  # the body is copied as it is scanned; replaced by '#' unless it is _OK
         x = 0
         j = i + 1
         end = -1
@@ -889,7 +893,7 @@ def _frame_kernel(
             if d == 42:  # '*'
                 if j + 2 >= n:  # the checksum digits have not arrived yet
                     if not final:
-                        return k, start, skipped
+                        return k, start, skipped, line
                     end = j
                     flag = _TRUNCATED
                     nxt = n
@@ -915,6 +919,8 @@ def _frame_kernel(
                 nxt = j
                 break
             x ^= d
+            lines[w] = d
+            w += 1
             j += 1
             if j - start > max_length:
                 end = j
@@ -927,16 +933,42 @@ def _frame_kernel(
                 flag = _NO_CHECKSUM
                 nxt = n
             else:
-                return k, start, skipped  # wait for more bytes
+                return k, start, skipped, line  # wait for more bytes
         if end - start > max_length:
             flag = _OVERLONG
         if k < cap:
-            starts[k] = start
-            ends[k] = end
-            flags[k] = flag
+            rec[3 * k] = start
+            rec[3 * k + 1] = end
+            rec[3 * k + 2] = flag
             k += 1
+            if flag != _OK:
+                w = line
+                lines[w] = 35  # '#'
+                w += 1
+            lines[w] = 10
+            w += 1
+        else:
+            w = line
         i = nxt
-    return k, n, skipped
+    return k, n, skipped, w
+
+
+def _frame(
+    buf: bytes | bytearray, final: bool, max_length: int
+) -> tuple[npt.NDArray[np.int64], list[str], int, int]:
+    """Run the framing kernel over ``buf``.
+
+    Returns (records: start, body end and flag per candidate, flattened; one text line per
+    candidate: its body when its checksum matched, else ``"#"``; consumed; skipped).
+    """
+    cap = buf.count(b"$") + buf.count(b"!") + 1
+    rec = np.empty(3 * cap, dtype=np.int64)
+    lines = np.empty(len(buf) + 2 * cap, dtype=np.uint8)
+    k, consumed, skipped, w = _frame_kernel(np.frombuffer(buf, dtype=np.uint8), final,
+                                            max_length, rec, lines)
+    text = lines[:w].tobytes().decode("latin-1").split("\n")
+    del text[-1]  # after the last LF
+    return rec[: 3 * k], text, int(consumed), int(skipped)
 
 
 def frame_candidates(
@@ -951,13 +983,8 @@ def frame_candidates(
     """
     if not isinstance(buf, (bytes, bytearray)):
         raise ConfigurationError(f"buf must be bytes, got {type(buf).__name__}")
-    arr = np.frombuffer(buf, dtype=np.uint8)
-    cap = buf.count(b"$") + buf.count(b"!") + 1
-    starts = np.empty(cap, dtype=np.int64)
-    ends = np.empty(cap, dtype=np.int64)
-    flags = np.empty(cap, dtype=np.int64)
-    k, consumed, skipped = _frame_kernel(arr, final, int(max_length), starts, ends, flags)
-    return starts[:k], ends[:k], flags[:k], int(consumed), int(skipped)
+    rec, _, consumed, skipped = _frame(buf, final, int(max_length))
+    return rec[0::3].copy(), rec[1::3].copy(), rec[2::3].copy(), consumed, skipped
 
 
 # --------------------------------------------------------------------------- stream decoder
@@ -1047,9 +1074,7 @@ class NmeaStreamDecoder:
 
     def _run(self, buf: bytes, final: bool) -> list[NmeaSentence]:
         stats = self.stats
-        starts, ends, flags, consumed, skipped = frame_candidates(
-            buf, final=final, max_length=self.max_length
-        )
+        rec, lines, consumed, skipped = _frame(buf, final, self.max_length)
         stats.bytes_skipped += skipped
         out: list[NmeaSentence] = []
         append = out.append
@@ -1058,18 +1083,24 @@ class NmeaStreamDecoder:
         heads = _HEADS
         unseen = _UNSEEN
         new = _tuple_new
-        text = buf.decode("latin-1")  # candidates hold only bytes 32..126 (kernel-checked)
+        text = ""
+        recs: list[int] = []
         n_ok = 0
-        for s, e, fl in zip(starts.tolist(), ends.tolist(), flags.tolist(), strict=True):
-            if fl == 0:  # _OK, the common case
-                # _make inlined for a known address field with enough fields
-                parts = text[s + 1 : e].split(",")
-                cls, talker, stype, least = heads.get(parts[0], unseen)
-                if len(parts) > least:
-                    del parts[0]
-                    append(new(cls, (talker, stype, parts, True)))
-                    n_ok += 1
-                    continue
+        for i, line in enumerate(lines):
+            # The common case, _make inlined: the checksum matched (else the line is "#", no
+            # address field), the address field is known and there are enough fields.
+            parts = line.split(",")
+            cls, talker, stype, least = heads.get(parts[0], unseen)
+            if len(parts) > least:
+                del parts[0]
+                append(new(cls, (talker, stype, parts, True)))
+                n_ok += 1
+                continue
+            if not recs:  # the first candidate of this chunk that needs a closer look
+                recs = rec.tolist()
+                text = buf.decode("latin-1")  # candidates hold only bytes 32..126
+            s, e, fl = recs[3 * i : 3 * i + 3]
+            if fl == 0:  # _OK
                 try:
                     append(build(text[s + 1 : e], True))
                     n_ok += 1
