@@ -851,6 +851,18 @@ def _line_kernel(line: bytes) -> int:
     return star
 
 
+# What each byte does to a candidate in the framing kernel.
+_PLAIN = 0  # printable text, part of the body
+_STAR = 1  # '*', the checksum follows
+_EOL = 2  # CR or LF, the end of a sentence without checksum
+_CUT = 3  # '$' or '!' (a new candidate) or a non-text byte: truncates the candidate
+_BYTE_KIND = np.full(256, _CUT, dtype=np.uint8)
+_BYTE_KIND[32:127] = _PLAIN
+_BYTE_KIND[ord("*")] = _STAR
+_BYTE_KIND[[10, 13]] = _EOL
+_BYTE_KIND[[ord("$"), ord("!")]] = _CUT
+
+
 @njit(cache=True)
 def _frame_kernel(
     buf: npt.NDArray[np.uint8],
@@ -863,12 +875,16 @@ def _frame_kernel(
 
     Writes per candidate a record of three values into ``rec`` (the index of its ``$``; the
     end of its body, i.e. the index of ``*`` or of the line end; its flag) and one line into
-    ``lines``: the body when the checksum matched (flag ``_OK``), else ``#``, each line ended
-    by LF. Returns (candidates, consumed bytes, skipped bytes outside candidates, not
-    counting CR/LF, bytes written to ``lines``). Bytes from ``consumed`` on are an
-    unterminated candidate to keep for later.
+    ``lines``, ended by LF: the body (the text between ``$`` and ``*``) when the checksum
+    matched (flag ``_OK``), else ``#`` and the candidate's number in decimal. ``lines`` needs
+    room for ``len(buf) + 22 * (len(rec) // 3)`` bytes.
+
+    Returns (candidates, consumed bytes, skipped bytes outside candidates, not counting
+    CR/LF, bytes written to ``lines``); candidates is -1 when ``rec`` is too short. Bytes
+    from ``consumed`` on are an unterminated candidate to keep for later.
     """
     n = buf.shape[0]
+    kind = _BYTE_KIND
     k = 0
     i = 0
     w = 0  # write position in lines
@@ -881,16 +897,31 @@ def _frame_kernel(
                 skipped += 1
             i += 1
             continue
+        if k == cap:
+            return -1, 0, 0, 0
         start = i
-        line = w  # the body is copied as it is scanned; replaced by '#' unless it is _OK
+        line = w  # the body is copied as it is scanned, and replaced unless it is _OK
         x = 0
         j = i + 1
         end = -1
         flag = _TRUNCATED
         nxt = -1  # where scanning resumes
+        limit = start + max_length
         while j < n:
             d = buf[j]
-            if d == 42:  # '*'
+            kd = kind[d]
+            if kd == _PLAIN:
+                x ^= d
+                lines[w] = d
+                w += 1
+                j += 1
+                if j > limit:
+                    end = j
+                    flag = _OVERLONG
+                    nxt = j
+                    break
+                continue
+            if kd == _STAR:
                 if j + 2 >= n:  # the checksum digits have not arrived yet
                     if not final:
                         return k, start, skipped, line
@@ -908,25 +939,10 @@ def _frame_kernel(
                     flag = _OK if (h1 * 16 + h2) == x else _BAD_CHECKSUM
                     nxt = j + 3
                 break
-            if d == 10 or d == 13:
-                end = j
-                flag = _NO_CHECKSUM
-                nxt = j
-                break
-            if d == 36 or d == 33 or d < 32 or d > 126:
-                end = j
-                flag = _TRUNCATED
-                nxt = j
-                break
-            x ^= d
-            lines[w] = d
-            w += 1
-            j += 1
-            if j - start > max_length:
-                end = j
-                flag = _OVERLONG
-                nxt = j
-                break
+            end = j
+            flag = _NO_CHECKSUM if kd == _EOL else _TRUNCATED
+            nxt = j
+            break
         if end < 0:
             if final:
                 end = n
@@ -936,19 +952,24 @@ def _frame_kernel(
                 return k, start, skipped, line  # wait for more bytes
         if end - start > max_length:
             flag = _OVERLONG
-        if k < cap:
-            rec[3 * k] = start
-            rec[3 * k + 1] = end
-            rec[3 * k + 2] = flag
-            k += 1
-            if flag != _OK:
-                w = line
-                lines[w] = 35  # '#'
-                w += 1
-            lines[w] = 10
-            w += 1
-        else:
+        rec[3 * k] = start
+        rec[3 * k + 1] = end
+        rec[3 * k + 2] = flag
+        if flag != _OK:
             w = line
+            lines[w] = 35  # '#', then k in decimal
+            w += 1
+            digits = 1
+            while k >= 10**digits:
+                digits += 1
+            v = k
+            for m in range(w + digits - 1, w - 1, -1):
+                lines[m] = 48 + v % 10
+                v //= 10
+            w += digits
+        lines[w] = 10
+        w += 1
+        k += 1
         i = nxt
     return k, n, skipped, w
 
@@ -959,14 +980,19 @@ def _frame(
     """Run the framing kernel over ``buf``.
 
     Returns (records: start, body end and flag per candidate, flattened; one text line per
-    candidate: its body when its checksum matched, else ``"#"``; consumed; skipped).
+    candidate: its body when its checksum matched, else ``"#"`` and its number; consumed
+    bytes; skipped bytes), see :func:`_frame_kernel`.
     """
-    cap = buf.count(b"$") + buf.count(b"!") + 1
-    rec = np.empty(3 * cap, dtype=np.int64)
-    lines = np.empty(len(buf) + 2 * cap, dtype=np.uint8)
-    k, consumed, skipped, w = _frame_kernel(np.frombuffer(buf, dtype=np.uint8), final,
-                                            max_length, rec, lines)
-    text = lines[:w].tobytes().decode("latin-1").split("\n")
+    arr = np.frombuffer(buf, dtype=np.uint8)
+    cap = len(buf) // 16 + 16  # NMEA sentences are longer; runs of '$' take the exact count
+    for _ in range(2):
+        rec = np.empty(3 * cap, dtype=np.int64)
+        lines = np.empty(len(buf) + 22 * cap, dtype=np.uint8)
+        k, consumed, skipped, w = _frame_kernel(arr, final, max_length, rec, lines)
+        if k >= 0:
+            break
+        cap = buf.count(b"$") + buf.count(b"!") + 1
+    text = lines[:w].tobytes().decode("ascii").split("\n")
     del text[-1]  # after the last LF
     return rec[: 3 * k], text, int(consumed), int(skipped)
 
@@ -1084,9 +1110,8 @@ class NmeaStreamDecoder:
         unseen = _UNSEEN
         new = _tuple_new
         text = ""
-        recs: list[int] = []
         n_ok = 0
-        for i, line in enumerate(lines):
+        for line in lines:
             # The common case, _make inlined: the checksum matched (else the line is "#", no
             # address field), the address field is known and there are enough fields.
             parts = line.split(",")
@@ -1096,20 +1121,19 @@ class NmeaStreamDecoder:
                 append(new(cls, (talker, stype, parts, True)))
                 n_ok += 1
                 continue
-            if not recs:  # the first candidate of this chunk that needs a closer look
-                recs = rec.tolist()
-                text = buf.decode("latin-1")  # candidates hold only bytes 32..126
-            s, e, fl = recs[3 * i : 3 * i + 3]
-            if fl == 0:  # _OK
+            if line[:1] != "#":  # checksum ok: a new or a bad address field, or too few fields
                 try:
-                    append(build(text[s + 1 : e], True))
+                    append(build(line, True))
                     n_ok += 1
-                    continue
                 except FrameError as exc:
                     stats.malformed += 1
-                    stats.bytes_skipped += e + 3 - s
+                    stats.bytes_skipped += len(line) + 4  # '$', body, '*HH'
                     self._reject(exc)
-                    continue
+                continue
+            i = int(line[1:])
+            s, e, fl = (int(v) for v in rec[3 * i : 3 * i + 3])
+            if not text:
+                text = buf.decode("latin-1")  # candidates hold only bytes 32..126
             full = e + 3 if fl == _BAD_CHECKSUM else e
             if fl == _NO_CHECKSUM and not strict:
                 try:
