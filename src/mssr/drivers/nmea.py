@@ -772,7 +772,7 @@ def parse(
         return _parse_text(text, strict)
     # Fast path: one compiled pass checks the framing, the characters and the checksum.
     # Anything it does not accept as is goes through _parse_text, which raises its error.
-    star = int(_line_kernel(text.encode("ascii")))
+    star: int = _line_kernel(text.encode("ascii"))
     if star > 0:
         body = text[1:star]
         present = True
@@ -1110,7 +1110,6 @@ class NmeaStreamDecoder:
         unseen = _UNSEEN
         new = _tuple_new
         text = ""
-        n_ok = 0
         for line in lines:
             # The common case, _make inlined: the checksum matched (else the line is "#", no
             # address field), the address field is known and there are enough fields.
@@ -1119,12 +1118,10 @@ class NmeaStreamDecoder:
             if len(parts) > least:
                 del parts[0]
                 append(new(cls, (talker, stype, parts, True)))
-                n_ok += 1
                 continue
             if line[:1] != "#":  # checksum ok: a new or a bad address field, or too few fields
                 try:
                     append(build(line, True))
-                    n_ok += 1
                 except FrameError as exc:
                     stats.malformed += 1
                     stats.bytes_skipped += len(line) + 4  # '$', body, '*HH'
@@ -1143,7 +1140,6 @@ class NmeaStreamDecoder:
                     stats.bytes_skipped += full - s
                     self._reject(exc)
                     continue
-                n_ok += 1
                 stats.missing_checksum += 1
                 continue
             stats.bytes_skipped += full - s
@@ -1157,7 +1153,7 @@ class NmeaStreamDecoder:
                 if self.on_error is not None:
                     kind = "overlong" if fl == _OVERLONG else "truncated"
                     self._reject(FrameError(f"{kind} sentence {buf[s:full][:80]!r}"))
-        stats.sentences += n_ok
+        stats.sentences += len(out)  # every sentence appended is a valid one
         self._partial = buf[consumed:]
         if len(self._partial) > self.max_length + 3:  # cannot become a sentence any more
             stats.truncated += 1
