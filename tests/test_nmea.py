@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as dt
 import json
 import math
@@ -613,3 +614,240 @@ def test_fuzz_assembler_never_raises(sentences: list[tuple[str, list[str]]]) -> 
         json.dumps(e.to_json())
         with contextlib.suppress(MssrError):
             e.to_navsatfix()
+
+
+# ----------------------------------------------------------------------------- fast paths
+# parse and the stream decoder take fast paths (a compiled line check, a table of address
+# fields, the framing kernel's lines); everything else goes through the general code. These
+# tests pin both to what the codec gave before the fast paths existed.
+# What the codec of commit 7e16613 (before the fast paths) gave, as
+# "Class talker|type|fields|checksum_present" or "Error: message"; (sentence, lenient,
+# strict), the strict result left out when it is the same.
+_OLD_PARSE: list[tuple[str, ...]] = [
+    (
+        '$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\r\n',
+        'GGA GP|GGA|123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,|True',
+    ),
+    (
+        '$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,',
+        'GGA GP|GGA|123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,|False',
+        "ChecksumError: missing checksum in '$GPGGA,123519,4807.038,N,01131.000"
+        ",E,1,08,0.9,545.4,M,46.9,M,,' (strict mode)",
+    ),
+    (
+        '$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*48',
+        "ChecksumError: checksum mismatch in '$GPGGA,123519,4807.038,N,01131.00"
+        "0,E,1,08,0.9,545.4,M,46.9,M,,*48': sentence says 48, contents give 47",
+    ),
+    (
+        '$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*G7',
+        "ChecksumError: bad checksum field 'G7' in '$GPGGA,123519,4807.038,N,01"
+        "131.000,E,1,08,0.9,545.4,M,46.9,M,,*G7'",
+    ),
+    (
+        '$PSRFTXTVersion GSW3.2.2_3.1.00.12-SDK003P1.01a *78',
+        'RawSentence P|SRFTXTVersion GSW3.2.2_3.1.00.12-SDK003P1.01a ||True',
+    ),
+    (
+        '$GPGGA,1*4B',
+        "FrameError: GPGGA needs at least 9 fields, got 1 in '$GPGGA,1*4B'",
+    ),
+    (
+        '$GP GGA,1,2,3,4,5,6,7,8,9',
+        "FrameError: bad NMEA address field 'GP GGA' in '$GP GGA,1,2,3,4,5,6,7,8,9'",
+        "ChecksumError: missing checksum in '$GP GGA,1,2,3,4,5,6,7,8,9' (strict mode)",
+    ),
+    (
+        '$GPGSV*55',
+        "FrameError: GPGSV needs at least 3 fields, got 0 in '$GPGSV*55'",
+    ),
+    (
+        '$*00',
+        "FrameError: bad NMEA address field '' in '$*00'",
+    ),
+    (
+        '$PGRME,15.0,M*1A',
+        'RawSentence P|GRME|15.0,M|True',
+    ),
+    (
+        '$P-X,1*38',
+        'RawSentence P|-X|1|True',
+    ),
+    (
+        '$P-X,1',
+        "FrameError: bad NMEA address field 'P-X' in '$P-X,1'",
+        "ChecksumError: missing checksum in '$P-X,1' (strict mode)",
+    ),
+    (
+        '$GPGGA,\x7f*00',
+        "FrameError: NMEA sentence with non-text characters: '$GPGGA,\\x7f*00'",
+    ),
+    (
+        '$GPGGA,é,1',
+        "FrameError: NMEA sentence with non-text characters: '$GPGGA,é,1'",
+    ),
+    (
+        '$GPZDA,,,*64',
+        "FrameError: GPZDA needs at least 4 fields, got 3 in '$GPZDA,,,*64'",
+    ),
+    (
+        '$GPGGA,1,2*3*4C',
+        "FrameError: GPGGA needs at least 9 fields, got 2 in '$GPGGA,1,2*3*4C'",
+    ),
+    (
+        '$GG,1*1D',
+        "FrameError: bad NMEA address field 'GG' in '$GG,1*1D'",
+    ),
+    (
+        '!AIVDM,1,1,,A,13aE,0*00',
+        'RawSentence AI|VDM|1,1,,A,13aE,0|True',
+    ),
+]
+_OLD_STREAM_INPUT = (
+    b'\x00\xb5b$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.'
+    b'9,M,,*47\r\n$GPGGA,1\r\n$$$$GPGGA,123519,4807.038,N,01131.000,E,'
+    b'1,08,0.9,545.4,M,46.9,M,,*00\r\n$P-X,1*38\r\n$GPGGA,123519,4807.'
+    b'038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,\n$GPZDA,1*55\r\n$GP'
+    b'TXT,AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAA'
+    b'AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAA\r\n$GPGGA,123519,4807.038,N'
+    b',01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47'
+)
+_OLD_STREAM: dict[bool, tuple[list[str], tuple[int, ...], list[str]]] = {
+    False: (
+        [
+            'GGA GP|GGA|123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,|True',
+            'RawSentence P|-X|1|True',
+            'GGA GP|GGA|123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,|False',
+            'GGA GP|GGA|123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,|True',
+        ],
+        (4, 1, 2, 4, 187, 1),
+        [
+            'FrameError: GPGGA needs at least 9 fields, got 1',
+            "FrameError: truncated sentence b'$'",
+            "FrameError: truncated sentence b'$'",
+            "FrameError: truncated sentence b'$'",
+            "ChecksumError: checksum mismatch in b'$GPGGA,123519,4807.038,N,01131.0"
+            "00,E,1,08,0.9,545.4,M,46.9,M,,*00'",
+            'FrameError: GPZDA needs at least 4 fields, got 1',
+            "FrameError: overlong sentence b'$GPTXT,AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAA"
+            "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAA'",
+        ],
+    ),
+    True: (
+        [
+            'GGA GP|GGA|123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,|True',
+            'RawSentence P|-X|1|True',
+            'GGA GP|GGA|123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,|True',
+        ],
+        (3, 3, 1, 4, 249, 0),
+        [
+            "ChecksumError: checksum missing (strict mode) in b'$GPGGA,1'",
+            "FrameError: truncated sentence b'$'",
+            "FrameError: truncated sentence b'$'",
+            "FrameError: truncated sentence b'$'",
+            "ChecksumError: checksum mismatch in b'$GPGGA,123519,4807.038,N,01131.0"
+            "00,E,1,08,0.9,545.4,M,46.9,M,,*00'",
+            "ChecksumError: checksum missing (strict mode) in b'$GPGGA,123519,4807."
+            "038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,'",
+            'FrameError: GPZDA needs at least 4 fields, got 1',
+            "FrameError: overlong sentence b'$GPTXT,AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAA"
+            "AAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAAA'",
+        ],
+    ),
+}
+
+
+def _show(x: nmea.NmeaSentence) -> str:
+    return f"{type(x).__name__} {x[0]}|{x[1]}|{','.join(x[2])}|{x[3]}"
+
+
+def _outcome(text: str | bytes, strict: bool) -> str:
+    try:
+        return _show(nmea.parse(text, strict=strict))
+    except FrameError as exc:
+        return f"{type(exc).__name__}: {exc}"
+
+
+@pytest.mark.parametrize("case", _OLD_PARSE, ids=range(len(_OLD_PARSE)))
+def test_parse_gives_what_the_previous_codec_gave(case: tuple[str, ...]) -> None:
+    text, lenient, *strict = case
+    assert _outcome(text, False) == lenient
+    assert _outcome(text, True) == (strict[0] if strict else lenient)
+    if text.isascii():
+        assert _outcome(text.encode(), False) == lenient
+
+
+@pytest.mark.parametrize("strict", [False, True])
+def test_stream_gives_what_the_previous_codec_gave(strict: bool) -> None:
+    expect_out, expect_stats, expect_errors = _OLD_STREAM[strict]
+    for chunk in (len(_OLD_STREAM_INPUT), 1, 5, 64):
+        errors: list[FrameError] = []
+        dec = nmea.NmeaStreamDecoder(strict=strict, max_length=82, on_error=errors.append)
+        out: list[nmea.NmeaSentence] = []
+        for i in range(0, len(_OLD_STREAM_INPUT), chunk):
+            out += dec.feed(_OLD_STREAM_INPUT[i : i + chunk])
+        out += dec.flush()
+        assert [_show(x) for x in out] == expect_out
+        assert dataclasses.astuple(dec.stats) == expect_stats
+        assert [f"{type(e).__name__}: {e}" for e in errors] == expect_errors
+
+
+_NEAR_NMEA = st.text(alphabet="$!*,\r\n \x00\x7f0123456789ABCDEFabcdefGPGGAVTXé", max_size=30)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.sampled_from(_VALID), _NEAR_NMEA, st.integers(min_value=0, max_value=90),
+       st.booleans())
+def test_fuzz_parse_fast_path_equals_general_path(
+    sentence: str, noise: str, at: int, strict: bool
+) -> None:
+    text = sentence[:at] + noise + sentence[at:]
+    try:
+        expect = _show(nmea._parse_text(text.strip(), strict))
+    except FrameError as exc:
+        expect = f"{type(exc).__name__}: {exc}"
+    assert _outcome(text, strict) == expect
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.one_of(st.sampled_from(_VALID), _NEAR_NMEA), max_size=12), st.booleans())
+def test_fuzz_stream_equals_parsing_each_candidate(parts: list[str], strict: bool) -> None:
+    data = "\r\n".join(parts).encode("latin-1", "replace")
+    dec = nmea.NmeaStreamDecoder(strict=strict)
+    got = [_show(x) for x in dec.decode(data)]
+    expect = []
+    starts, ends, flags, _, _ = nmea.frame_candidates(data, final=True)
+    for s_, e, fl in zip(starts.tolist(), ends.tolist(), flags.tolist(), strict=True):
+        if fl == 0 or (fl == 1 and not strict):
+            with contextlib.suppress(FrameError):
+                expect.append(_show(nmea._build(data[s_ + 1 : e].decode(), fl == 0)))
+    assert got == expect
+    assert dec.stats.sentences == len(got)
+
+
+def test_stream_run_of_dollars_beyond_the_size_estimate() -> None:
+    dec = nmea.NmeaStreamDecoder()
+    out = dec.decode(b"$" * 3000 + GGA.encode() + b"\r\n" + b"!" * 50 + RMC.encode())
+    assert _types(out) == ["GPGGA", "GPRMC"]
+    assert dec.stats.truncated == 3050
+    assert dec.stats.bytes_skipped == 3050
+
+
+def test_address_field_table_stays_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(nmea, "_HEADS", {})  # start empty; the module's table is restored
+    for k in range(nmea._HEADS_MAX + 50):
+        r = nmea.parse(s(f"P{k:06d},1"))
+        assert (r.talker, r.sentence_type, r.fields) == ("P", f"{k:06d}", ["1"])
+    assert len(nmea._HEADS) <= nmea._HEADS_MAX
+    assert nmea.parse(GGA) == nmea._parse_text(GGA, False)
+
+
+@pytest.mark.kernel
+def test_frame_kernel_lines() -> None:
+    buf = (GGA + "\r\n$GPX,1*ZZ\r\n" + GGA[:-2] + "00\r\n$GPAB,1\n").encode() + b"$" * 40
+    rec, lines, consumed, skipped = nmea._frame(buf, True, 255)
+    assert lines[0] == GGA[1:-3]
+    assert lines[1:4] == ["#1", "#2", "#3"]
+    assert len(lines) == 44 == len(rec) // 3
+    assert rec[3 * 43 : 3 * 44].tolist() == [len(buf) - 1, len(buf), 1]
+    assert (consumed, skipped) == (len(buf), 2)
