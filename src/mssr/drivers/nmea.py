@@ -984,14 +984,15 @@ def _frame(
     bytes; skipped bytes), see :func:`_frame_kernel`.
     """
     arr = np.frombuffer(buf, dtype=np.uint8)
-    cap = len(buf) // 16 + 16  # NMEA sentences are longer; runs of '$' take the exact count
-    for _ in range(2):
+    cap = len(buf) // 16 + 16  # candidates: NMEA sentences are longer than 16 bytes
+    rec = np.empty(3 * cap, dtype=np.int64)
+    lines = np.empty(len(buf) + 22 * cap, dtype=np.uint8)
+    k, consumed, skipped, w = _frame_kernel(arr, final, max_length, rec, lines)
+    if k < 0:  # more candidates than that (runs of '$'): room for one per '$' or '!'
+        cap = buf.count(b"$") + buf.count(b"!") + 1
         rec = np.empty(3 * cap, dtype=np.int64)
         lines = np.empty(len(buf) + 22 * cap, dtype=np.uint8)
         k, consumed, skipped, w = _frame_kernel(arr, final, max_length, rec, lines)
-        if k >= 0:
-            break
-        cap = buf.count(b"$") + buf.count(b"!") + 1
     text = lines[:w].tobytes().decode("ascii").split("\n")
     del text[-1]  # after the last LF
     return rec[: 3 * k], text, int(consumed), int(skipped)
