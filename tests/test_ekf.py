@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 
+import numba
 import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter
@@ -12,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mssr.errors import ConfigurationError
-from mssr.fusion import DiffDriveEKF, UpdateResult, chi2_quantile, kernels
+from mssr.fusion import CalibratingDiffDriveEKF, DiffDriveEKF, UpdateResult, chi2_quantile, kernels
 
 PI = math.pi
 L = 0.6
@@ -628,3 +630,37 @@ def test_predict_only_adds_uncertainty(seed: int, dr: float, dl: float) -> None:
     np.testing.assert_allclose(P - APA, WQW, rtol=0, atol=1e-12 * max(1.0, np.abs(APA).max()))
     assert np.linalg.eigvalsh(P - APA).min() > -1e-12 * max(1.0, np.abs(APA).max())
     assert -PI < e.x[2] <= PI
+
+
+@pytest.mark.kernel
+@pytest.mark.parametrize("filter_class", [DiffDriveEKF, CalibratingDiffDriveEKF])
+@pytest.mark.parametrize(
+    ("d_right", "d_left", "Q"),
+    [
+        (1e200, 1e200, None),  # finite, but P would overflow
+        (1e308, -1e308, None),
+        (0.1, 0.1, [[1e308, 0.0], [0.0, 1e308]]),  # finite Q whose W Q W^T overflows
+        (0.1, 0.1, [[1.7e308, 1.7e308], [1.7e308, 1.7e308]]),  # (a + a^T) / 2 overflowed
+    ],
+)
+def test_a_predict_that_would_overflow_raises_and_leaves_state(
+    filter_class: type[DiffDriveEKF] | type[CalibratingDiffDriveEKF],
+    d_right: float,
+    d_left: float,
+    Q: list[list[float]] | None,
+) -> None:
+    if numba.config.DISABLE_JIT and not math.isfinite(d_right - d_left):
+        pytest.skip("as Python, math.sin of the infinite turn raises before the check")
+    ekf = filter_class(wheelbase=0.5, x0=[1.0, 2.0, 0.3], P0=np.diag([0.01, 0.02, 0.003]))
+    x0, P0 = ekf.x, ekf.P
+    with warnings.catch_warnings():
+        # Compiled, no overflow warning on the way; run as Python (NUMBA_DISABLE_JIT=1) the
+        # kernels' numpy scalars warn as they overflow, which is expected there.
+        warnings.simplefilter("ignore" if numba.config.DISABLE_JIT else "error")
+        with pytest.raises(ConfigurationError, match=r"overflow|too large") as info:
+            ekf.predict(d_right, d_left, Q=Q)
+    assert repr(d_right) in str(info.value) or "Q" in str(info.value)
+    np.testing.assert_array_equal(ekf.x, x0)
+    np.testing.assert_array_equal(ekf.P, P0)
+    ekf.predict(0.1, 0.12)  # and it still works
+    assert np.all(np.isfinite(ekf.P))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mssr.errors import ConfigurationError
-from mssr.fusion import DiffDriveEKF, run_ekf, run_ekf_many
+from mssr.fusion import DiffDriveEKF, kernels, run_ekf, run_ekf_many
 
 PI = math.pi
 
@@ -219,3 +219,20 @@ def test_covariance_stays_symmetric_positive_definite_over_a_million_steps() -> 
     assert (m2 > 0).all()
     assert (m3 > 0).all()
     assert np.all(np.abs(xs[:, 2]) <= PI)
+
+
+@pytest.mark.kernel
+def test_first_invalid_accepts_strided_views() -> None:
+    # The all-valid fast pass must not need contiguous arrays (first_invalid never did).
+    d = np.zeros((1, 4))
+    z_full = np.zeros((1, 4, 6))
+    r_full = np.ones((1, 4, 6))
+    z, r = z_full[:, :, ::2], r_full[:, :, ::2]
+    assert not z.flags.c_contiguous
+    assert kernels.first_invalid(d, d, z, r) == kernels.first_invalid(
+        d, d, np.ascontiguousarray(z), np.ascontiguousarray(r)
+    )
+    r_full[0, 2, 2] = -1.0  # a negative variance in the strided view, step 2
+    bad = kernels.first_invalid(d, d, z, r)
+    assert bad == kernels.first_invalid(d, d, np.ascontiguousarray(z), np.ascontiguousarray(r))
+    assert tuple(bad) == (4, 0, 2)  # kind 4 (r), filter 0, step 2

@@ -353,8 +353,19 @@ def test_parked_robot_changes_nothing_and_motion_grows_the_walks() -> None:
     e = CalibratingDiffDriveEKF(P0=np.eye(3) * 0.01, random_walk=(1e-3, 2e-3, 3e-3))
     x0, P0 = e.state, e.covariance
     e.predict(0.0, 0.0)
-    e.predict(-0.0, 0.0, Q=np.eye(2))
+    e.predict(-0.0, 0.0, Q=np.zeros((2, 2)))
     _assert_untouched(e, x0, P0)
+    # An explicit Q still counts without motion, as in DiffDriveEKF: the pose covariance grows
+    # by W Q W^T (W of the nominal robot at this heading), nothing else changes.
+    plain = DiffDriveEKF(wheelbase=e.wheelbase, P0=np.eye(3) * 0.01)
+    Q = np.array([[0.02, 0.005], [0.005, 0.01]])
+    e.predict(0.0, -0.0, Q=Q)
+    plain.predict(0.0, -0.0, Q=Q)
+    np.testing.assert_array_equal(e.state, x0)
+    np.testing.assert_allclose(e.P, plain.P, rtol=0, atol=1e-15)
+    assert not np.allclose(e.P, P0[:3, :3])
+    np.testing.assert_array_equal(e.covariance[3:, :], P0[3:, :])
+    e.reset(x0, P0)
     # straight 0.1 m: s and k variances grow by q |ds_c|, w's by nothing (no turn)
     e.predict(0.1, 0.1, Q=np.zeros((2, 2)))
     C = e.calibration_covariance

@@ -140,6 +140,16 @@ def test_malformed_files_are_refused_naming_the_value(
     assert str(path) in str(info.value)
 
 
+def test_section_comments_match_whole_words() -> None:
+    # "directory" must not be read as the direct polynomial's comment, "cropped" is crop.
+    text = REAL.replace('#affine parameters "c", "d", "e"',
+                        "#affine parameters (see the directory README)", 1)
+    assert text != REAL
+    model = OcamModel.parse(text)
+    assert model == OcamModel.parse(REAL, source=model.source)
+    assert model.crop == (300, 320)
+
+
 def test_missing_empty_and_unreadable_files(tmp_path: Path) -> None:
     with pytest.raises(ConfigurationError, match="does not exist"):
         OcamModel.from_file(tmp_path / "nope.txt")

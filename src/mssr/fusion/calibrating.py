@@ -13,7 +13,8 @@ ds = s ds_c, dth = w dth_c + k ds_c, phi = theta + dth/2; x += ds cos phi, y += 
 theta = wrap(theta + dth); s, w, k unchanged. P = F P F^T + G Q G^T, F = df/dstate,
 G = df/d(dR, dL), Q the 2x2 covariance of (dR, dL) (default eq (12): diag(delta dR^2,
 delta dL^2)); then the calibration random walks P[3,3] += q_s |ds_c|, P[4,4] += q_w |dth_c|,
-P[5,5] += q_k |ds_c|. dR == dL == 0 exactly changes nothing (a parked robot).
+P[5,5] += q_k |ds_c|. dR == dL == 0 exactly moves nothing (a parked robot): with the delta
+model nothing changes; an explicit Q still adds its W Q W^T, as in DiffDriveEKF.
 
 Updates, gating and errors are those of :class:`~mssr.fusion.DiffDriveEKF` (H = [Hp | 0]:
 every measurement sees the pose only; the calibration moves through its cross-covariance
@@ -41,6 +42,7 @@ from mssr.fusion.ekf import (
     _to_float,
     check_covariance,
 )
+from mssr.fusion.kernels import ERR_OVERFLOW
 from mssr.fusion.noise import gate_threshold
 from mssr.kinematics.geometry import wrap_angle
 
@@ -214,6 +216,12 @@ class CalibratingDiffDriveEKF:
             q = check_covariance("Q", Q, 2, definite=False)
             code = _ck.predict_q(self._s, dr, dl, q[0, 0], q[0, 1], q[1, 1])
         if code < 0.0:
+            if code == ERR_OVERFLOW:
+                raise ConfigurationError(
+                    f"the step ({d_right!r}, {d_left!r}) m"
+                    + ("" if Q is None else f" with Q={Q!r}")
+                    + " would make the state or its covariance overflow; state left unchanged"
+                )
             raise ConfigurationError(
                 f"increments must be finite, got ({d_right!r}, {d_left!r}); state left unchanged"
             )

@@ -41,6 +41,7 @@ from numpy.typing import NDArray
 
 from mssr.fusion.kernels import (
     ERR_DEGENERATE,
+    ERR_OVERFLOW,
     ERR_S_SINGULAR,
     ERR_SHAPE,
     ERR_U_INVALID,
@@ -97,13 +98,17 @@ _S = "float64[::1]"
 
 
 @njit(cache=True)
-def _predict(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> None:
+def _predict(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
     """x = f(x, u), P = F P F^T + J V J^T + random walks; Q = [[q00, q01], [q01, q11]] m^2.
 
-    dR == dL == 0 exactly leaves everything as it is (a parked robot).
+    With dR == dL == 0 the pose and the calibration stay, F is the identity and P grows by
+    J V J^T only (as DiffDriveEKF's predict with an explicit Q).
     """
-    if dr == 0.0 and dl == 0.0:
-        return
+    # Keep the pose and P (work space of the update) to roll back a step that overflows.
+    for i in range(3):
+        s[_W_K + i] = s[i]
+    for i in range(N * N):
+        s[_W_N + i] = s[I_P + i]
     inv_L = s[I_INV_L]
     ds_c = 0.5 * (dr + dl)
     dth_c = (dr - dl) * inv_L
@@ -190,33 +195,45 @@ def _predict(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: f
     s[0] += ds * c
     s[1] += ds * sn
     s[2] = wrap_angle_nb(s[2] + dth)
+    e = (s[0] - s[0]) + (s[1] - s[1]) + (s[2] - s[2])
+    for i in range(N * N):
+        e += s[I_P + i] - s[I_P + i]
+    if e == 0.0:  # x - x is 0 only for finite x
+        return 0.0
+    for i in range(3):
+        s[i] = s[_W_K + i]
+    for i in range(N * N):
+        s[I_P + i] = s[_W_N + i]
+    return ERR_OVERFLOW
 
 
 @njit("float64(" + _S + ", float64, float64)", cache=True)
 def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
     """Predict with the delta model Q = diag(delta dR^2, delta dL^2) (eq (12)), m^2.
 
-    dr, dl: wheel increments, m. Returns 0.0 or ERR_U_INVALID (nothing changed).
+    dr, dl: wheel increments, m. Returns 0.0, ERR_U_INVALID or ERR_OVERFLOW (nothing
+    changed).
     """
     if not (np.isfinite(dr) and np.isfinite(dl)):
         return ERR_U_INVALID
+    if dr == 0.0 and dl == 0.0:
+        return 0.0  # a parked robot: no motion, and the delta model gives Q = 0
     d = s[I_DELTA]
-    _predict(s, dr, dl, d * dr * dr, 0.0, d * dl * dl)
-    return 0.0
+    return _predict(s, dr, dl, d * dr * dr, 0.0, d * dl * dl)
 
 
 @njit(cache=True)
 def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
     """Predict with an explicit input covariance [[q00, q01], [q01, q11]] of (dR, dL), m^2.
 
-    Q was validated by the caller (symmetric PSD). Returns 0.0 or ERR_U_INVALID.
+    Q was validated by the caller (symmetric PSD). Returns 0.0, ERR_U_INVALID or
+    ERR_OVERFLOW (nothing changed).
     """
     if not (np.isfinite(dr) and np.isfinite(dl)):
         return ERR_U_INVALID
     if not (np.isfinite(q00) and np.isfinite(q01) and np.isfinite(q11)):
         return ERR_U_INVALID
-    _predict(s, dr, dl, q00, q01, q11)
-    return 0.0
+    return _predict(s, dr, dl, q00, q01, q11)
 
 
 # --------------------------------------------------------------------------- update

@@ -135,8 +135,11 @@ def check_covariance(name: str, P: ArrayLike, n: int, *, definite: bool) -> Floa
     scale = float(np.max(np.abs(a))) if a.size else 0.0
     if np.max(np.abs(a - a.T)) > 1e-9 * scale:
         raise ConfigurationError(f"{name} must be symmetric, got {a.tolist()!r}")
-    sym = np.ascontiguousarray(0.5 * (a + a.T))
-    eig = np.linalg.eigvalsh(sym)
+    sym = np.ascontiguousarray(0.5 * a + 0.5 * a.T)  # no overflow near the float64 limit
+    with np.errstate(all="ignore"):
+        eig = np.linalg.eigvalsh(sym)
+    if not np.all(np.isfinite(eig)):
+        raise ConfigurationError(f"{name} is too large to use, got {a.tolist()!r}")
     tol = 1e-12 * max(scale, 1e-300)
     if (definite and eig.min() <= 0.0) or eig.min() < -tol:
         kind = "positive definite" if definite else "positive semi-definite"
@@ -260,6 +263,12 @@ class DiffDriveEKF:
             q = check_covariance("Q", Q, 2, definite=False)
             code = _k.predict_q(self._s, dr, dl, q[0, 0], q[0, 1], q[1, 1])
         if code < 0.0:
+            if code == _k.ERR_OVERFLOW:
+                raise ConfigurationError(
+                    f"the step ({d_right!r}, {d_left!r}) m"
+                    + ("" if Q is None else f" with Q={Q!r}")
+                    + " would make the state or its covariance overflow; state left unchanged"
+                )
             raise ConfigurationError(
                 f"increments must be finite, got ({d_right!r}, {d_left!r}); state left unchanged"
             )

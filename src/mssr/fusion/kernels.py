@@ -68,6 +68,7 @@ ERR_DEGENERATE = -5.0  # the robot sits on the landmark: range/bearing undefined
 ERR_S_SINGULAR = -6.0  # H P H^T + R not invertible (cannot happen for PD R and PSD P)
 ERR_SHAPE = -7.0  # z or R has the wrong length / shape
 ERR_U_INVALID = -8.0  # wheel increments (or Q) not finite
+ERR_OVERFLOW = -9.0  # the step would make the state or covariance overflow (too large)
 
 # Explicit signatures of the hot kernels Python calls step by step (predict, pose update):
 # calling them with anything else raises TypeError at once (the wrapper then converts and
@@ -237,13 +238,26 @@ def _v_delta(dr: float, dl: float, inv_L: float, delta: float) -> Vec3:
     return 0.25 * qs, 0.5 * inv_L * (qr - ql), inv_L * inv_L * qs
 
 
+@njit(cache=True, inline="always")
+def _finite_state(st: State) -> bool:
+    """True when every entry of a state tuple is finite (x - x is 0 only for finite x)."""
+    e = (st[0] - st[0]) + (st[1] - st[1]) + (st[2] - st[2])
+    e += (st[3] - st[3]) + (st[4] - st[4]) + (st[5] - st[5])
+    e += (st[6] - st[6]) + (st[7] - st[7]) + (st[8] - st[8])
+    return e == 0.0
+
+
 @njit("float64(" + _S + ", float64, float64)", cache=True, fastmath=_FM)
 def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
-    """Predict with the delta model, 1/L and delta taken from s; 0.0 or ERR_U_INVALID."""
+    """Predict with the delta model, 1/L and delta taken from s; 0.0, ERR_U_INVALID or
+    ERR_OVERFLOW (nothing changed)."""
     if not (np.isfinite(dr) and np.isfinite(dl)):
         return ERR_U_INVALID
     inv_L = s[I_INV_L]
-    _store(s, _predict(_load(s), dr, dl, inv_L, _v_delta(dr, dl, inv_L, s[I_DELTA])))
+    st = _predict(_load(s), dr, dl, inv_L, _v_delta(dr, dl, inv_L, s[I_DELTA]))
+    if not _finite_state(st):
+        return ERR_OVERFLOW
+    _store(s, st)
     return 0.0
 
 
@@ -251,12 +265,16 @@ def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
 def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
     """Predict with an explicit 2x2 input covariance [[q00, q01], [q01, q11]] (m^2).
 
-    Q was validated by the caller. Returns 0.0 or ERR_U_INVALID.
+    Q was validated by the caller. Returns 0.0, ERR_U_INVALID or ERR_OVERFLOW (nothing
+    changed).
     """
     if not (np.isfinite(dr) and np.isfinite(dl)):
         return ERR_U_INVALID
     inv_L = s[I_INV_L]
-    _store(s, _predict(_load(s), dr, dl, inv_L, _v_of_q(q00, q01, q11, inv_L)))
+    st = _predict(_load(s), dr, dl, inv_L, _v_of_q(q00, q01, q11, inv_L))
+    if not _finite_state(st):
+        return ERR_OVERFLOW
+    _store(s, st)
     return 0.0
 
 
@@ -848,15 +866,15 @@ def _all_valid(d_right: FloatArray, d_left: FloatArray, z: FloatArray, r: FloatA
         return False
     n_bad = 0
     for f in range(max(z.shape[0], r.shape[0])):
-        zf = z[f % z.shape[0]].reshape(-1)
-        rf = r[f % r.shape[0]].reshape(-1)
-        for i in range(0, zf.shape[0], 3):
-            z0 = zf[i]
-            z1 = zf[i + 1]
-            z2 = zf[i + 2]
-            r0 = rf[i]
-            r1 = rf[i + 1]
-            r2 = rf[i + 2]
+        zf = z[f % z.shape[0]]
+        rf = r[f % r.shape[0]]
+        for i in range(zf.shape[0]):
+            z0 = zf[i, 0]
+            z1 = zf[i, 1]
+            z2 = zf[i, 2]
+            r0 = rf[i, 0]
+            r1 = rf[i, 1]
+            r2 = rf[i, 2]
             finite = ((z0 - z0) + (z1 - z1) + (z2 - z2)) == 0.0
             has_nan = (z0 != z0) | (z1 != z1) | (z2 != z2)
             r_ok = (((r0 - r0) + (r1 - r1) + (r2 - r2)) == 0.0) & (min(min(r0, r1), r2) > 0.0)

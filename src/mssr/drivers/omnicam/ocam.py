@@ -45,6 +45,7 @@ Angles in radians, lengths in pixels.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -68,14 +69,19 @@ OCAM_TO_OPTICAL.setflags(write=False)
 
 # Comment keywords naming the sections of calib_results.txt (the toolbox's export writes the
 # first five; the ROI and crop lines are written by some tools, e.g. pyomniunwarp).
-_SECTION_KEYWORDS = (
-    ("direct", "ss"),
-    ("inverse", "invpol"),
-    ("affine", "affine"),
-    ("image size", "size"),
-    ("center", "center"),
-    ("roi", "roi"),
-    ("crop", "crop"),
+# A comment names the section of the data line after it; keywords match whole words
+# ("directory" is not "direct"; "cropped" is "crop").
+_SECTION_KEYWORDS = tuple(
+    (re.compile(pattern), section)
+    for pattern, section in (
+        (r"\bdirect\b", "ss"),
+        (r"\binverse\b", "invpol"),
+        (r"\baffine\b", "affine"),
+        (r"\bimage size\b", "size"),
+        (r"\bcent(?:er|re)\b", "center"),
+        (r"\broi\b", "roi"),
+        (r"\bcrop(?:ped|ping)?\b", "crop"),
+    )
 )
 _ORDER = ("ss", "invpol", "center", "affine", "size", "roi", "crop")
 _REQUIRED = ("ss", "invpol", "center", "affine", "size")
@@ -297,7 +303,7 @@ class OcamModel:
                 continue
             if line.startswith("#"):
                 low = line.lower()
-                pending = next((s for k, s in _SECTION_KEYWORDS if k in low), None)
+                pending = next((s for k, s in _SECTION_KEYWORDS if k.search(low)), None)
                 continue
             name = pending
             if name is not None and name in sections:
