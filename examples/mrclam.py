@@ -21,10 +21,10 @@ The replay
 ----------
 Time starts at the first odometry sample (the robot is parked until its first command) and
 both estimators start from the ground-truth pose at that instant, the usual practice for this
-dataset (should the Vicon track begin later, the replay starts where it begins, with the
-command then in force). Each odometry row is a command held until the next row (rows
-sharing a timestamp: the last one counts; over a gap in the log the last command stays in
-force, as the Create keeps executing its last drive command).
+dataset (should the Vicon track begin later, the replay starts where it begins, the robot
+moving as its earlier commands make it). Each odometry row is a command held until the next
+row (rows sharing a timestamp: the last one counts; over a gap in the log the last command
+stays in force, as the Create keeps executing its last drive command).
 
 - The robot's response: it follows a command ``response_delay_s`` = 0.1 s after the
   command's timestamp and approaches it as a first-order system with
@@ -388,35 +388,37 @@ def rmse_against_truth(
     return position, heading
 
 
-def _known_start(log: RobotLog) -> FloatArray:
-    """The odometry from the first instant whose pose the ground truth gives.
-
-    Normally the Vicon track begins before the first command and this is the whole log. If it
-    begins later, the replay starts at its first time with the command then in force (the
-    last row at or before it, re-stamped to it).
+def _start_time(log: RobotLog) -> float:
+    """The first instant with a known pose: the first odometry row, or the start of the
+    ground truth if that begins later (s).
 
     Raises:
-        ConfigurationError: the ground truth ends before the odometry begins, or leaves fewer
-            than two odometry rows.
+        ConfigurationError: the ground truth ends before the odometry begins, or begins
+            after the last odometry row.
     """
-    odometry = log.odometry
+    t_first, t_last = float(log.odometry[0, 0]), float(log.odometry[-1, 0])
     gt_start, gt_end = float(log.ground_truth[0, 0]), float(log.ground_truth[-1, 0])
-    if gt_end < odometry[0, 0]:
+    if gt_end < t_first:
         raise ConfigurationError(
             f"robot {log.robot}: the ground truth ends at {gt_end!r} s, before the first "
-            f"odometry row at {float(odometry[0, 0])!r} s"
+            f"odometry row at {t_first!r} s"
         )
-    if gt_start <= odometry[0, 0]:
-        return odometry
-    k = int(np.searchsorted(odometry[:, 0], gt_start, side="right")) - 1
-    trimmed = odometry[k:].copy()
-    trimmed[0, 0] = gt_start
-    if len(trimmed) < 2:
+    if gt_start >= t_last:
         raise ConfigurationError(
-            f"robot {log.robot}: fewer than 2 odometry rows after the ground truth begins "
-            f"at {gt_start!r} s"
+            f"robot {log.robot}: the ground truth begins at {gt_start!r} s, after the last "
+            f"odometry row at {t_last!r} s"
         )
-    return trimmed
+    return max(t_first, gt_start)
+
+
+def _cut(
+    times: FloatArray, v: FloatArray, omega: FloatArray, start: float, end: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The piecewise-constant twist (knots, v, omega) restricted to [start, end]."""
+    i = int(np.searchsorted(times, start, side="right")) - 1  # the interval holding start
+    j = int(np.searchsorted(times, end, side="left"))  # knots strictly before end
+    knots = np.concatenate(([start], times[i + 1 : j], [end]))
+    return knots, np.ascontiguousarray(v[i:j]), np.ascontiguousarray(omega[i:j])
 
 
 def _count_between(t: FloatArray, start: float, end: float) -> int:
@@ -528,7 +530,8 @@ def replay(
     Args:
         log: the robot's data.
         model: noise model (default :class:`NoiseModel`).
-        duration: replay only this many seconds from the first odometry row.
+        duration: replay only this many seconds from the start (the first odometry row, or
+            the start of the ground truth if that begins later).
         wheelbase: L used to express twists as wheel increments, m (no effect on results).
 
     Raises:
@@ -537,10 +540,15 @@ def replay(
     model = model or NoiseModel()
     if duration is not None and not duration > 0:
         raise ConfigurationError(f"duration must be positive, got {duration!r} s")
-    logged, v, omega = command_intervals(_known_start(log), duration)
+    logged, v, omega = command_intervals(log.odometry, None)
+    # The robot's response over the whole log (so that it is already moving if the replay
+    # starts late), then the replayed window.
     times, v, omega = robot_response(
         logged, v, omega, model.response_delay_s, model.response_time_constant_s
     )
+    start = _start_time(log)
+    end = float(times[-1]) if duration is None else min(start + duration, float(times[-1]))
+    times, v, omega = _cut(times, v, omega, start, end)
     # How long the logged command behind each interval was held (s): a long hold is a gap
     # in the odometry log, over which the command actually sent is not known.
     source = np.searchsorted(logged, times[:-1] - model.response_delay_s + 1e-9, "right") - 1

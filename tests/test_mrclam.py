@@ -238,6 +238,10 @@ def test_replay_starts_where_the_ground_truth_begins(mrclam: ModuleType, tmp_pat
     assert result.duration_s == pytest.approx(110.0 - 103.1)
     assert result.ekf[0] == pytest.approx(0.0, abs=1e-9)
     assert result.accepted == result.landmark_measurements == 2
+    # With the lagged response the robot is already moving at 103.1 s (it has followed the
+    # 0.1 m/s command since 100.1 s): restarting it from rest would put it 2.5 cm behind.
+    lagged, _ = mrclam.replay(log, mrclam.NoiseModel(calibrate=False))
+    assert lagged.dead_reckoning[0] < 1e-6
     # A track that ends before the odometry begins cannot give a start pose.
     _write(tmp_path / "Robot1_Groundtruth.dat", [(90.0, 0.0, 0.0, 0.0), (95.0, 0.0, 0.0, 0.0)])
     with pytest.raises(mrclam.ConfigurationError, match=r"ground truth ends at 95\.0"):
