@@ -151,6 +151,9 @@ def run_ekf(
         xs (N, 3) and Ps (N, 3, 3): the state and covariance after each step
         [, nis (N,)].
 
+    The sequence runs with the GIL released: other Python threads keep running, and must not
+    change the input or ``out`` arrays until the call returns.
+
     Raises:
         ConfigurationError: bad shapes or values (nothing is run).
     """

@@ -25,10 +25,11 @@ to 3x3 as in :mod:`mssr.fusion.kernels`), which the update exploits.
 Update kernels return the NIS (>= 0; the update was applied iff NIS <= gate2) or one of the
 negative ``ERR_*`` codes of :mod:`mssr.fusion.kernels` (then nothing was changed).
 
-Caching caveat: numba's on-disk cache is keyed on this file only. The kernels inline helpers
-of :mod:`mssr.fusion.kernels` (``_sincos``, ``_inv3``, ``_sym_r``, ``_scalar_r``) and
-:func:`mssr.kinematics.geometry.wrap_angle_nb`; after editing those, delete
-``src/mssr/fusion/__pycache__/calibrating_kernels*.nb[ic]`` (or touch this file).
+Caching caveat: numba's on-disk cache is keyed on this file only. The kernels compile in
+helpers, constants and error codes of :mod:`mssr.fusion.kernels` (``_sincos``, ``_inv3`` and
+the ``_det3`` it calls, ``_sym_r``, ``_scalar_r``, ``ERR_*``) and
+:func:`mssr.kinematics.geometry.wrap_angle_nb`; after any edit to kernels.py or geometry.py,
+delete ``src/mssr/fusion/__pycache__/calibrating_kernels*.nb[ic]`` (or touch this file).
 """
 
 from __future__ import annotations

@@ -706,7 +706,7 @@ def bearing_update(
 
 
 # nogil: the GIL is released while a sequence runs (other Python threads keep running
-# during a long batch).
+# during a long batch). The arrays must not be changed by another thread meanwhile.
 @njit(cache=True, nogil=True, fastmath=_FM)
 def run_sequence(
     s: FloatArray,
