@@ -514,6 +514,14 @@ def test_error_messages_name_the_bad_value() -> None:
         DiffDriveEKF(delta=-0.1)
     with pytest.raises(ConfigurationError, match="P"):
         DiffDriveEKF(P0=[[1, 2], [3, 4]])
+    # Text is not a number even when float() would parse it.
+    x0, P0 = e.x, e.P
+    with pytest.raises(ConfigurationError, match=r"d_right must be a number, got '0\.1'"):
+        e.predict("0.1", 0.1)  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match=r"theta must be a number, got b'0\.2'"):
+        e.update_heading(b"0.2", 0.01)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(e.x, x0)
+    np.testing.assert_array_equal(e.P, P0)
 
 
 def test_accepts_lists_readonly_and_non_contiguous_arrays() -> None:

@@ -110,9 +110,11 @@ def _as_matrix(name: str, v: ArrayLike, n: int) -> FloatArray:
     return a
 
 
-def _to_float(name: str, v: float) -> float:
+def _to_float(name: str, v: object) -> float:
+    if isinstance(v, (str, bytes, bytearray)):  # float() would parse '1.5'; a number it is not
+        raise ConfigurationError(f"{name} must be a number, got {v!r}")
     try:
-        return float(v)
+        return float(v)  # type: ignore[arg-type]  # anything else is a TypeError
     except (TypeError, ValueError):
         raise ConfigurationError(f"{name} must be a number, got {v!r}") from None
 
