@@ -792,7 +792,8 @@ def test_stream_gives_what_the_previous_codec_gave(strict: bool) -> None:
         assert [f"{type(e).__name__}: {e}" for e in errors] == expect_errors
 
 
-_NEAR_NMEA = st.text(alphabet="$!*,\r\n \x00\x7f0123456789ABCDEFabcdefGPGGAVTXé", max_size=30)
+_NEAR_NMEA = st.text(alphabet="$!*#,\r\n \x00\x7f0123456789ABCDEFabcdefGPGGAVTXé",
+                     max_size=30)
 
 
 @settings(max_examples=400, deadline=None)
@@ -809,20 +810,141 @@ def test_fuzz_parse_fast_path_equals_general_path(
     assert _outcome(text, strict) == expect
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.lists(st.one_of(st.sampled_from(_VALID), _NEAR_NMEA), max_size=12), st.booleans())
-def test_fuzz_stream_equals_parsing_each_candidate(parts: list[str], strict: bool) -> None:
-    data = "\r\n".join(parts).encode("latin-1", "replace")
-    dec = nmea.NmeaStreamDecoder(strict=strict)
-    got = [_show(x) for x in dec.decode(data)]
-    expect = []
-    starts, ends, flags, _, _ = nmea.frame_candidates(data, final=True)
+def _framed(body: str) -> str:
+    """``$body*HH`` with the checksum of the whole body (which may hold '*', '$', CR, LF)."""
+    return f"${body}*{nmea.checksum(body):02X}"
+
+
+# Bodies with a correct checksum that start like the framing kernel's own lines would (with
+# '#', the old marker, or '*', the one of lines that are no body) or hold framing characters.
+_ODD_TEXT = st.text(alphabet="#*$!,0123456789GPTXAa \r\n", max_size=10)
+_ODD_SENTENCE = st.one_of(
+    _ODD_TEXT, _ODD_TEXT.map(lambda t: "#" + t), _ODD_TEXT.map(lambda t: "*" + t),
+    st.integers(min_value=0, max_value=30).map(lambda k: f"#{k}"),
+).map(_framed)
+
+
+def _reference_decode(
+    data: bytes, strict: bool, max_length: int
+) -> tuple[list[str], tuple[int, ...], list[str]]:
+    """What the stream decoder gives for ``data`` (sentences, statistics, on_error messages),
+    computed the way the codec of commit 7e16613 did: from the framing records alone, one
+    candidate at a time, with the general code (:func:`nmea._build`)."""
+    stats = nmea.StreamStats()
+    out: list[str] = []
+    errors: list[str] = []
+    starts, ends, flags, _, skipped = nmea.frame_candidates(
+        data, final=True, max_length=max_length
+    )
+    stats.bytes_skipped += skipped
     for s_, e, fl in zip(starts.tolist(), ends.tolist(), flags.tolist(), strict=True):
+        full = e + 3 if fl in (0, 2) else e
         if fl == 0 or (fl == 1 and not strict):
-            with contextlib.suppress(FrameError):
-                expect.append(_show(nmea._build(data[s_ + 1 : e].decode(), fl == 0)))
-    assert got == expect
-    assert dec.stats.sentences == len(got)
+            try:
+                out.append(_show(nmea._build(data[s_ + 1 : e].decode("ascii"), fl == 0)))
+            except FrameError as exc:
+                stats.malformed += 1
+                stats.bytes_skipped += full - s_
+                errors.append(f"{type(exc).__name__}: {exc}")
+                continue
+            stats.sentences += 1
+            stats.missing_checksum += fl == 1
+            continue
+        stats.bytes_skipped += full - s_
+        if fl in (1, 2):
+            stats.checksum_failures += 1
+            what = "missing (strict mode)" if fl == 1 else "mismatch"
+            errors.append(f"ChecksumError: checksum {what} in {data[s_:full]!r}")
+        else:
+            stats.truncated += 1
+            kind = "overlong" if fl == 4 else "truncated"
+            errors.append(f"FrameError: {kind} sentence {data[s_:full][:80]!r}")
+    return out, dataclasses.astuple(stats), errors
+
+
+def _decode_in_chunks(
+    data: bytes, chunk: int, strict: bool, max_length: int, report: bool
+) -> tuple[list[str], tuple[int, ...], list[str]]:
+    errors: list[FrameError] = []
+    dec = nmea.NmeaStreamDecoder(strict=strict, max_length=max_length,
+                                 on_error=errors.append if report else None)
+    out: list[nmea.NmeaSentence] = []
+    for i in range(0, len(data), chunk):
+        out += dec.feed(data[i : i + chunk])
+    out += dec.flush()
+    return ([_show(x) for x in out], dataclasses.astuple(dec.stats),
+            [f"{type(e).__name__}: {e}" for e in errors])
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(st.one_of(st.sampled_from(_VALID), _NEAR_NMEA, _ODD_SENTENCE), max_size=12),
+    st.booleans(),
+    st.sampled_from([255, 82, 12]),
+    st.integers(min_value=1, max_value=80),
+)
+def test_fuzz_stream_equals_parsing_each_candidate(
+    parts: list[str], strict: bool, max_length: int, chunk: int
+) -> None:
+    data = "\r\n".join(parts).encode("latin-1", "replace")
+    expect = _reference_decode(data, strict, max_length)
+    assert _decode_in_chunks(data, len(data) + 1, strict, max_length, True) == expect
+    assert _decode_in_chunks(data, chunk, strict, max_length, True) == expect
+    got, stats, _ = _decode_in_chunks(data, chunk, strict, max_length, False)
+    assert (got, stats) == expect[:2]  # without on_error the kernel counts the rejected ones
+
+
+# What the codec of commit 7e16613 gave for bodies that start with '#' (the framing kernel
+# once marked its rejected candidates so) or that hold '*': input, then per mode (lenient,
+# strict) the sentences, the statistics (sentences, checksum_failures, malformed, truncated,
+# bytes_skipped, missing_checksum) and the on_error messages.
+_OLD_ODD_BODIES: list[tuple[bytes, dict[bool, tuple[list[str], tuple[int, ...], list[str]]]]] = [
+    (b"$#abc*43\r\n", {
+        False: ([], (0, 0, 1, 0, 8, 0), ["FrameError: bad NMEA address field '#abc'"]),
+        True: ([], (0, 0, 1, 0, 8, 0), ["FrameError: bad NMEA address field '#abc'"]),
+    }),
+    (b"$#9*1A\r\n", {
+        False: ([], (0, 0, 1, 0, 6, 0), ["FrameError: bad NMEA address field '#9'"]),
+        True: ([], (0, 0, 1, 0, 6, 0), ["FrameError: bad NMEA address field '#9'"]),
+    }),
+    (b"$GPTXT,01,01,02,hello\r\n$#0*13\r\n", {
+        False: (["RawSentence GP|TXT|01,01,02,hello|False"], (1, 0, 1, 0, 6, 1),
+                ["FrameError: bad NMEA address field '#0'"]),
+        True: ([], (0, 1, 1, 0, 27, 0),
+               ["ChecksumError: checksum missing (strict mode) in b'$GPTXT,01,01,02,hello'",
+                "FrameError: bad NMEA address field '#0'"]),
+    }),
+    (b"$#0*13\r\n", {
+        False: ([], (0, 0, 1, 0, 6, 0), ["FrameError: bad NMEA address field '#0'"]),
+        True: ([], (0, 0, 1, 0, 6, 0), ["FrameError: bad NMEA address field '#0'"]),
+    }),
+    (b"$#1*12\r\n$GPGGA,1\r\n$$*2A\r\n$#\r\n", {
+        False: ([], (0, 1, 3, 1, 21, 0),
+                ["FrameError: bad NMEA address field '#1'",
+                 "FrameError: GPGGA needs at least 9 fields, got 1",
+                 "FrameError: truncated sentence b'$'",
+                 "ChecksumError: checksum mismatch in b'$*2A'",
+                 "FrameError: bad NMEA address field '#'"]),
+        True: ([], (0, 3, 1, 1, 21, 0),
+               ["FrameError: bad NMEA address field '#1'",
+                "ChecksumError: checksum missing (strict mode) in b'$GPGGA,1'",
+                "FrameError: truncated sentence b'$'",
+                "ChecksumError: checksum mismatch in b'$*2A'",
+                "ChecksumError: checksum missing (strict mode) in b'$#'"]),
+    }),
+]
+
+
+@pytest.mark.parametrize("case", _OLD_ODD_BODIES, ids=range(len(_OLD_ODD_BODIES)))
+@pytest.mark.parametrize("strict", [False, True])
+def test_stream_bodies_starting_with_hash_as_the_previous_codec(
+    case: tuple[bytes, dict[bool, tuple[list[str], tuple[int, ...], list[str]]]], strict: bool
+) -> None:
+    data, results = case
+    expect = results[strict]
+    for chunk in (len(data), 1, 3):
+        assert _decode_in_chunks(data, chunk, strict, 255, True) == expect
+        assert _decode_in_chunks(data, chunk, strict, 255, False)[:2] == expect[:2]
 
 
 def test_stream_run_of_dollars_beyond_the_size_estimate() -> None:
@@ -844,10 +966,73 @@ def test_address_field_table_stays_bounded(monkeypatch: pytest.MonkeyPatch) -> N
 
 @pytest.mark.kernel
 def test_frame_kernel_lines() -> None:
-    buf = (GGA + "\r\n$GPX,1*ZZ\r\n" + GGA[:-2] + "00\r\n$GPAB,1\n").encode() + b"$" * 40
-    rec, lines, consumed, skipped = nmea._frame(buf, True, 255)
-    assert lines[0] == GGA[1:-3]
-    assert lines[1:4] == ["#1", "#2", "#3"]
-    assert len(lines) == 44 == len(rec) // 3
-    assert rec[3 * 43 : 3 * 44].tolist() == [len(buf) - 1, len(buf), 1]
-    assert (consumed, skipped) == (len(buf), 2)
+    buf = (GGA + "\r\n$GPX,1*ZZ\r\n" + GGA[:-2] + "00\r\n$GPAB,1\n$#0*13\n$").encode()
+    buf += b"$" * 40 + b"$*00"
+    n_dollars = 41  # candidates truncated by the next '$'
+    for mark in (True, False):
+        fr = nmea._frame(buf, True, 255, mark)
+        rejected = ["**"] * (2 + n_dollars) if mark else []  # 'GPX' cut at '*Z', the mismatch
+        assert fr.lines == [GGA[1:-3], *rejected[:2], "*GPAB,1", "#0", *rejected[2:], ""]
+        assert len(fr.rec) // 3 == 5 + n_dollars + 1
+        assert fr.rec[3 * 3 : 3 * 4].tolist() == [buf.index(b"$GPAB"), buf.index(b"\n$#0"), 1]
+        assert (fr.consumed, fr.skipped) == (len(buf), 2)  # 'ZZ' after the bad '*'
+        assert (fr.mismatches, fr.cut) == (1, 1 + n_dollars)
+        assert fr.cut_bytes == len("$GPX,1") + len(GGA) + n_dollars
+    # A body never holds '*', so no body is taken for one of these lines.
+    assert nmea._frame(b"$*00\r\n$**00\r\n$GP*1\n", True, 255, True).lines == ["", "**", "**"]
+
+
+@pytest.mark.kernel
+def test_frame_kernel_output_fits_its_buffer() -> None:
+    # Worst cases for the lines buffer: one-byte candidates each writing '**' + LF, and a
+    # candidate without checksum, whose line is one byte longer than the candidate.
+    for buf in (b"$" * 100, b"!$" * 50, b"$" * 99 + b"$x", b"$\n" * 60, b"$ab\r\n$" * 30):
+        for final in (True, False):
+            fr = nmea._frame(buf, final, 255, True)
+            assert len(fr.lines) == len(fr.rec) // 3
+
+
+# ----------------------------------------------------------------------------- address table
+def test_address_field_table_keeps_no_long_fields(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(nmea, "_HEADS", {})  # start empty; the module's table is restored
+    for letter in "ABCDEFGHIJKLMNOQRSTU":  # each would keep 2 x 100 kB (key, type) if learned
+        head = letter * 100_000
+        r = nmea.parse("$" + head)
+        assert (r.talker, r.sentence_type, r.fields) == (head[:2], head[2:], [])
+        dec = nmea.NmeaStreamDecoder(max_length=200_000)
+        assert [x.talker for x in dec.decode(("$" + head + ",1\r\n").encode())] == [head[:2]]
+    assert sum(map(len, nmea._HEADS)) == 0
+    nmea.parse(s("PMTK001,604,3"))  # a real one is learned
+    nmea.parse(s("PQTMCFGMSGRATE,W,GGA,1"))
+    assert list(nmea._HEADS) == ["PMTK001", "PQTMCFGMSGRATE"]
+    assert all(len(k) <= nmea._HEAD_MAX_LEN for k in nmea._HEADS)
+
+
+def test_address_field_table_is_not_crowded_out(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(nmea, "_HEADS", {})
+    nmea._seed_heads()  # what the module does at import
+    seeded = dict(nmea._HEADS)
+    assert {"GPGGA", "GNRMC", "GLGSV", "GAGSV", "GBGSA", "BDGSV", "GQGGA", "GNGNS", "GPGST",
+            "PGRME", "PUBX"} <= set(seeded)
+    for k in range(2 * nmea._HEADS_MAX):  # garbage with correct checksums
+        nmea.parse(s(f"X{k:05d},1"))
+        nmea.NmeaStreamDecoder().decode(s(f"Y{k:05d},1").encode())
+    assert len(nmea._HEADS) == nmea._HEADS_MAX
+    assert all(nmea._HEADS[h] == v for h, v in seeded.items())
+
+
+def test_seeded_address_fields_decode_as_the_general_path() -> None:
+    for head, (cls, talker, stype, least) in nmea._HEADS.items():
+        assert head.isascii()
+        assert head.isalnum()
+        assert len(head) <= nmea._HEAD_MAX_LEN
+        body = ",".join([head, *["1"] * max(least, 1)])
+        for text in (s(body), "$" + body):
+            assert _show(nmea.parse(text)) == _show(nmea._parse_text(text, False))
+            assert _show(nmea._make(text.split("*")[0][1:], "*" in text)) == _show(
+                nmea._parse_text(text, False))
+        assert _show(nmea.parse(s(body))).startswith(f"{cls.__name__} {talker}|{stype}|")
+        if least:
+            short = s(",".join([head, *["1"] * (least - 1)]))
+            with pytest.raises(FrameError, match="needs at least"):
+                nmea.parse(short)

@@ -669,17 +669,32 @@ def _build(body: str, present: bool) -> NmeaSentence:
 
 # What an address field ("GPGGA", "PGRME", ...) decodes to: (class, talker, sentence type,
 # fewest fields). Only address fields whose outcome in _build does not depend on the checksum
-# being present are kept; the table learns them as they arrive (bounded, so garbage cannot
-# grow it without limit).
+# being present are kept. The table starts with the talker + type combinations of the typed
+# sentences and other common address fields (so garbage cannot crowd them out) and learns
+# others as they arrive, up to _HEADS_MAX entries in all, and only plausible ones: uppercase
+# letters and digits, at most _HEAD_MAX_LEN characters (the longest in the gpsd corpus are 7,
+# e.g. PMTK001, PSRF151; Quectel's PQTM... commands run to about 15), so neither the number
+# nor the size of the keys can grow without limit. Any other address field takes the
+# general path, with the same result.
 _HeadInfo = tuple[type[NmeaSentence], str, str, int]
 _HEADS: dict[str, _HeadInfo] = {}
 _HEADS_MAX = 1024
+_HEAD_MAX_LEN = 16
 _UNSEEN: _HeadInfo = (RawSentence, "", "", sys.maxsize)  # default: fails any field count
+# GPS, GLONASS, Galileo, BeiDou (two ids), QZSS (two ids), NavIC, multi-GNSS, integrated
+# navigation, ECDIS, integrated instrumentation.
+_SEED_TALKERS = ("GP", "GL", "GA", "GB", "BD", "GQ", "QZ", "GI", "GN", "IN", "EC", "II")
+_SEED_OTHER = (  # common untyped address fields (all of them in the gpsd corpus)
+    "GPRMB", "GPXTE", "GPBOD", "GPBWC", "GPAPB", "GPAAM", "GPRTE", "GPHDT", "GPGBS", "GNGBS",
+    "GPGLC", "GPTXT", "GNTXT", "SDHDG", "SDDBT", "SDDPT", "SDVLW", "SDVHW", "SDMTW", "WIMWV",
+    "WIMWD", "IIXDR", "PASHR", "PGRME", "PGRMM", "PGRMZ", "PUBX", "PSTI",
+)
 
 
 def _learn_head(head: str) -> _HeadInfo | None:
     """The table entry for ``head`` (same rules as :func:`_build`); None for address fields
-    that :func:`_build` rejects or treats by checksum presence (left to it)."""
+    that :func:`_build` rejects or treats by checksum presence (left to it). The entry is
+    kept for a plausible address field while the table has room."""
     stype = head[2:]
     cls = _TYPES.get(stype)
     info: _HeadInfo
@@ -693,9 +708,16 @@ def _learn_head(head: str) -> _HeadInfo | None:
         return None
     else:
         info = (RawSentence, head[:2], stype, 0)
-    if len(_HEADS) < _HEADS_MAX:
-        _HEADS[head] = info
+    if (len(head) <= _HEAD_MAX_LEN and head.isupper() and head.isascii()
+            and len(_HEADS) < _HEADS_MAX):
+        _HEADS[head] = info  # (all of them alphanumeric, see above)
     return info
+
+
+def _seed_heads() -> None:
+    """Put the typed sentences' address fields and other common ones into the table."""
+    for head in (*(t + stype for t in _SEED_TALKERS for stype in _TYPES), *_SEED_OTHER):
+        _learn_head(head)
 
 
 def _make(body: str, present: bool) -> NmeaSentence:
@@ -711,6 +733,9 @@ def _make(body: str, present: bool) -> NmeaSentence:
         return _build(body, present)  # a bad address field or too few fields: its error
     del parts[0]  # the fields after the address field, as body.partition + split gives them
     return _tuple_new(info[0], (info[1], info[2], parts, present))
+
+
+_seed_heads()
 
 
 def _parse_text(text: str, strict: bool) -> NmeaSentence:
@@ -868,20 +893,25 @@ def _frame_kernel(
     buf: npt.NDArray[np.uint8],
     final: bool,
     max_length: int,
+    mark: bool,
     rec: npt.NDArray[np.int64],
     lines: npt.NDArray[np.uint8],
-) -> tuple[int, int, int, int]:
+) -> tuple[int, int, int, int, int, int, int]:
     """Find sentence candidates in ``buf``.
 
     Writes per candidate a record of three values into ``rec`` (the index of its ``$``; the
-    end of its body, i.e. the index of ``*`` or of the line end; its flag) and one line into
-    ``lines``, ended by LF: the body (the text between ``$`` and ``*``) when the checksum
-    matched (flag ``_OK``), else ``#`` and the candidate's number in decimal. ``lines`` needs
-    room for ``len(buf) + 22 * (len(rec) // 3)`` bytes.
+    end of its body, i.e. the index of ``*`` or of the line end; its flag) and, into
+    ``lines``, lines ended by LF: the body (the text between ``$`` and ``*``) of a candidate
+    whose checksum matched (flag ``_OK``); ``*`` and the body of one without checksum
+    (``_NO_CHECKSUM``); ``**`` for any other candidate when ``mark`` is true, nothing when it
+    is false. A body never holds ``*`` (that ends it), so a line starting with ``*`` is never
+    a body. ``lines`` needs room for ``len(buf) + 2 * (len(rec) // 3) + 1`` bytes.
 
     Returns (candidates, consumed bytes, skipped bytes outside candidates, not counting
-    CR/LF, bytes written to ``lines``); candidates is -1 when ``rec`` is too short. Bytes
-    from ``consumed`` on are an unterminated candidate to keep for later.
+    CR/LF, bytes written to ``lines``, candidates with a checksum mismatch, candidates
+    truncated or overlong, the bytes of these two kinds of candidates); candidates is -1
+    when ``rec`` is too short. Bytes from ``consumed`` on are an unterminated candidate to
+    keep for later.
     """
     n = buf.shape[0]
     kind = _BYTE_KIND
@@ -889,6 +919,9 @@ def _frame_kernel(
     i = 0
     w = 0  # write position in lines
     skipped = 0
+    n_mismatch = 0
+    n_cut = 0
+    cut_bytes = 0
     cap = rec.shape[0] // 3
     while i < n:
         c = buf[i]
@@ -898,7 +931,7 @@ def _frame_kernel(
             i += 1
             continue
         if k == cap:
-            return -1, 0, 0, 0
+            return -1, 0, 0, 0, 0, 0, 0
         start = i
         line = w  # the body is copied as it is scanned, and replaced unless it is _OK
         x = 0
@@ -924,7 +957,7 @@ def _frame_kernel(
             if kd == _STAR:
                 if j + 2 >= n:  # the checksum digits have not arrived yet
                     if not final:
-                        return k, start, skipped, line
+                        return k, start, skipped, line, n_mismatch, n_cut, cut_bytes
                     end = j
                     flag = _TRUNCATED
                     nxt = n
@@ -948,54 +981,71 @@ def _frame_kernel(
                 end = n
                 flag = _NO_CHECKSUM
                 nxt = n
-            else:
-                return k, start, skipped, line  # wait for more bytes
+            else:  # wait for more bytes
+                return k, start, skipped, line, n_mismatch, n_cut, cut_bytes
         if end - start > max_length:
             flag = _OVERLONG
         rec[3 * k] = start
         rec[3 * k + 1] = end
         rec[3 * k + 2] = flag
-        if flag != _OK:
-            w = line
-            lines[w] = 35  # '#', then k in decimal
-            w += 1
-            digits = 1
-            while k >= 10**digits:
-                digits += 1
-            v = k
-            for m in range(w + digits - 1, w - 1, -1):
-                lines[m] = 48 + v % 10
-                v //= 10
-            w += digits
-        lines[w] = 10
-        w += 1
         k += 1
         i = nxt
-    return k, n, skipped, w
+        if flag == _NO_CHECKSUM:  # '*' before the body (all of buf[start + 1:end], copied)
+            for m in range(w, line, -1):
+                lines[m] = lines[m - 1]
+            lines[line] = 42
+            w += 1
+        elif flag != _OK:
+            w = line
+            if flag == _BAD_CHECKSUM:
+                n_mismatch += 1
+                cut_bytes += end + 3 - start
+            else:
+                n_cut += 1
+                cut_bytes += end - start
+            if not mark:
+                continue
+            lines[w] = 42
+            lines[w + 1] = 42
+            w += 2
+        lines[w] = 10
+        w += 1
+    return k, n, skipped, w, n_mismatch, n_cut, cut_bytes
 
 
-def _frame(
-    buf: bytes | bytearray, final: bool, max_length: int
-) -> tuple[npt.NDArray[np.int64], list[str], int, int]:
-    """Run the framing kernel over ``buf``.
+class _Framed(NamedTuple):
+    """What :func:`_frame` found in a buffer (see :func:`_frame_kernel`)."""
 
-    Returns (records: start, body end and flag per candidate, flattened; one text line per
-    candidate: its body when its checksum matched, else ``"#"`` and its number; consumed
-    bytes; skipped bytes), see :func:`_frame_kernel`.
-    """
+    rec: npt.NDArray[np.int64]  # start, body end and flag per candidate, flattened
+    lines: list[str]  # the kernel's lines, without their LF
+    consumed: int
+    skipped: int  # bytes outside candidates (CR/LF excluded)
+    mismatches: int  # candidates whose checksum did not match
+    cut: int  # candidates truncated or overlong
+    cut_bytes: int  # the bytes of the mismatched, truncated and overlong candidates
+
+
+def _frame(buf: bytes | bytearray, final: bool, max_length: int, mark: bool) -> _Framed:
+    """Run the framing kernel over ``buf`` (``mark``: a ``**`` line for each candidate that
+    can be no sentence), see :func:`_frame_kernel`."""
     arr = np.frombuffer(buf, dtype=np.uint8)
     cap = len(buf) // 16 + 16  # candidates: NMEA sentences are longer than 16 bytes
     rec = np.empty(3 * cap, dtype=np.int64)
-    lines = np.empty(len(buf) + 22 * cap, dtype=np.uint8)
-    k, consumed, skipped, w = _frame_kernel(arr, final, max_length, rec, lines)
+    lines = np.empty(len(buf) + 2 * cap + 1, dtype=np.uint8)
+    k, consumed, skipped, w, mismatches, cut, cut_bytes = _frame_kernel(
+        arr, final, max_length, mark, rec, lines
+    )
     if k < 0:  # more candidates than that (runs of '$'): room for one per '$' or '!'
         cap = buf.count(b"$") + buf.count(b"!") + 1
         rec = np.empty(3 * cap, dtype=np.int64)
-        lines = np.empty(len(buf) + 22 * cap, dtype=np.uint8)
-        k, consumed, skipped, w = _frame_kernel(arr, final, max_length, rec, lines)
+        lines = np.empty(len(buf) + 2 * cap + 1, dtype=np.uint8)
+        k, consumed, skipped, w, mismatches, cut, cut_bytes = _frame_kernel(
+            arr, final, max_length, mark, rec, lines
+        )
     text = lines[:w].tobytes().decode("ascii").split("\n")
     del text[-1]  # after the last LF
-    return rec[: 3 * k], text, int(consumed), int(skipped)
+    return _Framed(rec[: 3 * k], text, int(consumed), int(skipped), int(mismatches), int(cut),
+                   int(cut_bytes))
 
 
 def frame_candidates(
@@ -1010,8 +1060,9 @@ def frame_candidates(
     """
     if not isinstance(buf, (bytes, bytearray)):
         raise ConfigurationError(f"buf must be bytes, got {type(buf).__name__}")
-    rec, _, consumed, skipped = _frame(buf, final, int(max_length))
-    return rec[0::3].copy(), rec[1::3].copy(), rec[2::3].copy(), consumed, skipped
+    fr = _frame(buf, final, int(max_length), False)
+    rec = fr.rec
+    return rec[0::3].copy(), rec[1::3].copy(), rec[2::3].copy(), fr.consumed, fr.skipped
 
 
 # --------------------------------------------------------------------------- stream decoder
@@ -1101,61 +1152,88 @@ class NmeaStreamDecoder:
 
     def _run(self, buf: bytes, final: bool) -> list[NmeaSentence]:
         stats = self.stats
-        rec, lines, consumed, skipped = _frame(buf, final, self.max_length)
-        stats.bytes_skipped += skipped
+        verbose = self.on_error is not None  # then every rejected candidate is reported
+        fr = _frame(buf, final, self.max_length, verbose)
+        stats.bytes_skipped += fr.skipped
+        if not verbose:  # candidates that can be no sentence have no line: counted here
+            stats.checksum_failures += fr.mismatches
+            stats.truncated += fr.cut
+            stats.bytes_skipped += fr.cut_bytes
         out: list[NmeaSentence] = []
         append = out.append
         strict = self.strict
-        build = _make
+        build = _build
+        learn = _learn_head
         heads = _HEADS
         unseen = _UNSEEN
         new = _tuple_new
-        text = ""
-        for line in lines:
-            # The common case, _make inlined: the checksum matched (else the line is "#", no
-            # address field), the address field is known and there are enough fields.
+        info: _HeadInfo | None
+        rejected: list[int] | None = None  # start, end, flag of each non-_OK candidate
+        r = 0
+        s = e = 0
+        for line in fr.lines:
+            # The common case, _make inlined: the checksum matched (a line starting with '*'
+            # is no body and no address field), the address field is known and there are
+            # enough fields.
             parts = line.split(",")
             cls, talker, stype, least = heads.get(parts[0], unseen)
             if len(parts) > least:
                 del parts[0]
                 append(new(cls, (talker, stype, parts, True)))
                 continue
-            if line[:1] != "#":  # checksum ok: a new or a bad address field, or too few fields
+            if line[:1] != "*":  # checksum ok: a new or a bad address field, or too few fields
                 try:
                     append(build(line, True))
                 except FrameError as exc:
                     stats.malformed += 1
                     stats.bytes_skipped += len(line) + 4  # '$', body, '*HH'
                     self._reject(exc)
-                continue
-            i = int(line[1:])
-            s, e, fl = (int(v) for v in rec[3 * i : 3 * i + 3])
-            if not text:
-                text = buf.decode("latin-1")  # candidates hold only bytes 32..126
-            full = e + 3 if fl == _BAD_CHECKSUM else e
-            if fl == _NO_CHECKSUM and not strict:
-                try:
-                    out.append(build(text[s + 1 : e], False))
-                except FrameError as exc:
-                    stats.malformed += 1
-                    stats.bytes_skipped += full - s
-                    self._reject(exc)
                     continue
+                learn(parts[0])  # the next one takes the table (if the field is plausible)
+                continue
+            if verbose:  # the line's record, for the message
+                if rejected is None:
+                    recs = fr.rec.reshape(-1, 3)
+                    rejected = recs[recs[:, 2] != _OK].ravel().tolist()
+                s = rejected[r]
+                e = rejected[r + 1]
+                fl = rejected[r + 2]
+                r += 3
+                if fl != _NO_CHECKSUM:  # '**': a checksum mismatch, truncated or overlong
+                    if fl == _BAD_CHECKSUM:
+                        stats.bytes_skipped += e + 3 - s
+                        stats.checksum_failures += 1
+                        self._reject(ChecksumError(f"checksum mismatch in {buf[s:e + 3]!r}"))
+                    else:
+                        stats.bytes_skipped += e - s
+                        stats.truncated += 1
+                        kind = "overlong" if fl == _OVERLONG else "truncated"
+                        self._reject(FrameError(f"{kind} sentence {buf[s:e][:80]!r}"))
+                    continue
+            # '*' and the body of a candidate without checksum (len(line): '$' and body)
+            if not strict:
+                head = parts[0][1:]
+                info = heads.get(head)
+                if info is not None and len(parts) > info[3]:  # _make(line[1:], False) inlined
+                    del parts[0]
+                    append(new(info[0], (info[1], info[2], parts, False)))
+                else:
+                    try:
+                        append(build(line[1:], False))
+                    except FrameError as exc:
+                        stats.malformed += 1
+                        stats.bytes_skipped += len(line)
+                        self._reject(exc)
+                        continue
+                    learn(head)
                 stats.missing_checksum += 1
                 continue
-            stats.bytes_skipped += full - s
-            if fl in (_BAD_CHECKSUM, _NO_CHECKSUM):
-                stats.checksum_failures += 1
-                if self.on_error is not None:
-                    what = "missing (strict mode)" if fl == _NO_CHECKSUM else "mismatch"
-                    self._reject(ChecksumError(f"checksum {what} in {buf[s:full]!r}"))
-            else:
-                stats.truncated += 1
-                if self.on_error is not None:
-                    kind = "overlong" if fl == _OVERLONG else "truncated"
-                    self._reject(FrameError(f"{kind} sentence {buf[s:full][:80]!r}"))
+            stats.checksum_failures += 1
+            stats.bytes_skipped += len(line)
+            if verbose:
+                self._reject(ChecksumError(f"checksum missing (strict mode) in {buf[s:e]!r}"))
         stats.sentences += len(out)  # every sentence appended is a valid one
-        self._partial = buf[consumed:]
+        self._partial = buf[fr.consumed:]
         if len(self._partial) > self.max_length + 3:  # cannot become a sentence any more
             stats.truncated += 1
             stats.bytes_skipped += len(self._partial)
