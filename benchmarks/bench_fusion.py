@@ -369,6 +369,21 @@ def measure(*, quick: bool = False) -> dict[str, Any]:
         lm_cycles()
         _timed(res, key, lm_cycles, reps, 1e6 / n_lm)
 
+    # predict with a per-step input covariance Q (the MRCLAM replay's pattern): a float64
+    # array takes the closed-form 2x2 check; the same Q as nested lists takes the general
+    # one (eigenvalues), the baseline.
+    q_arrays = [np.array([[1e-4 + 1e-6 * k, 1e-5], [1e-5, 2e-4]]) for k in range(n_py)]
+    q_lists = [q.tolist() for q in q_arrays]
+    for key, qs in (("python_predict_q_us", q_arrays), ("python_predict_q_list_us", q_lists)):
+        qf = DiffDriveEKF(WHEELBASE, DELTA, x0, P0)
+
+        def q_predicts(f: Any = qf, qs: Any = qs) -> None:
+            for k in range(n_py):
+                f.predict(drl[k], dll[k], Q=qs[k])
+
+        q_predicts()
+        _timed(res, key, q_predicts, reps, 1e6 / n_py)
+
     inner, outer = _fresh_import(2 if quick else 3)
     res["warm_import_first_step_s"] = inner
     res["warm_interpreter_import_first_step_s"] = outer
@@ -431,6 +446,8 @@ def table(res: dict[str, Any]) -> list[dict[str, Any]]:
     row("Python predict+update_pose cycle", "python_cycle_us", "us", "numpy_cycle_us")
     row("Python cycle vs FilterPy", "python_cycle_us", "us", "filterpy_cycle_us")
     row("Python predict alone", "python_predict_us", "us")
+    row("Python predict with a Q array", "python_predict_q_us", "us", "python_predict_q_list_us")
+    row("  same, Q as lists (general check, baseline)", "python_predict_q_list_us", "us")
     row("plain-numpy EKF cycle (baseline)", "numpy_cycle_us", "us")
     row("FilterPy EKF cycle (baseline)", "filterpy_cycle_us", "us")
     row("integrate_odometry per step", "odometry_ns_per_step", "ns",

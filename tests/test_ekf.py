@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 from mssr.errors import ConfigurationError
 from mssr.fusion import CalibratingDiffDriveEKF, DiffDriveEKF, UpdateResult, chi2_quantile, kernels
+from mssr.fusion.ekf import check_covariance, input_covariance
 
 PI = math.pi
 L = 0.6
@@ -672,3 +673,67 @@ def test_a_predict_that_would_overflow_raises_and_leaves_state(
     np.testing.assert_array_equal(ekf.P, P0)
     ekf.predict(0.1, 0.12)  # and it still works
     assert np.all(np.isfinite(ekf.P))
+
+
+# ------------------------------------------------------------------ the predict's Q check
+
+
+def _q_outcome(check: Callable[[np.ndarray], object], Q: np.ndarray) -> object:
+    try:
+        out = check(Q)
+    except ConfigurationError as exc:
+        return ("error", str(exc))
+    return tuple(float(v) for v in np.ravel(out))
+
+
+def _general(Q: np.ndarray) -> tuple[float, float, float]:
+    q = check_covariance("Q", Q, 2, definite=False)
+    return float(q[0, 0]), float(q[0, 1]), float(q[1, 1])
+
+
+def test_input_covariance_closed_form_agrees_with_the_general_check() -> None:
+    rng = np.random.default_rng(7)
+    special = [0.0, -0.0, 1.0, -1.0, 1e-300, 1e300, 1.7e308, math.inf, -math.inf, math.nan]
+    cases: list[np.ndarray] = []
+    for _ in range(3000):
+        a = rng.normal(size=(2, 2)) * 10.0 ** rng.integers(-6, 4)
+        cases += [a @ a.T, a, a + a.T]  # PSD, unsymmetric, symmetric indefinite
+        u = rng.normal(size=2)
+        cases.append(np.outer(u, u))  # singular: the smaller eigenvalue is 0 up to rounding
+    for _ in range(3000):
+        q = rng.choice(special, size=(2, 2))
+        with np.errstate(all="ignore"):
+            cases += [q, 0.5 * (q + q.T)]
+    accepted = 0
+    for Q in cases:
+        with np.errstate(all="ignore"):
+            got, want = _q_outcome(input_covariance, Q), _q_outcome(_general, Q)
+        if want[0] == "error":
+            assert got == want, Q
+        else:
+            accepted += 1
+            assert got == pytest.approx(want, rel=1e-15, abs=0.0), Q
+    assert 3000 < accepted < len(cases) - 3000  # both outcomes are well represented
+
+
+def test_input_covariance_takes_array_likes_and_names_the_bad_value() -> None:
+    assert input_covariance([[1.0, 0.5], [0.5, 1.0]]) == (1.0, 0.5, 1.0)
+    assert input_covariance(np.eye(2, dtype=np.float32)) == (1.0, 0.0, 1.0)
+    with pytest.raises(ConfigurationError, match="positive semi-definite"):
+        input_covariance(np.array([[1.0, 2.0], [2.0, 1.0]]))
+    with pytest.raises(ConfigurationError, match=r"shape \(2, 2\)"):
+        input_covariance(np.eye(3))
+    with pytest.raises(ConfigurationError, match="finite"):
+        input_covariance(np.array([[math.nan, 0.0], [0.0, 1.0]]))
+
+
+@pytest.mark.parametrize("cls", [DiffDriveEKF, CalibratingDiffDriveEKF])
+def test_predict_with_a_bad_q_leaves_the_state(cls: type) -> None:
+    ekf = cls(wheelbase=L)
+    ekf.predict(0.1, 0.12, Q=np.diag([1e-4, 2e-4]))
+    x, P = ekf.x.copy(), ekf.P.copy()
+    for bad in (np.array([[1e-4, 1e-3], [1e-3, 1e-4]]), np.array([[1e-4, 0.0], [1e-5, 1e-4]])):
+        with pytest.raises(ConfigurationError, match="Q must be"):
+            ekf.predict(0.1, 0.12, Q=bad)
+    np.testing.assert_array_equal(ekf.x, x)
+    np.testing.assert_array_equal(ekf.P, P)

@@ -41,6 +41,7 @@ from mssr.fusion.ekf import (
     _new_result,
     _to_float,
     check_covariance,
+    input_covariance,
 )
 from mssr.fusion.kernels import ERR_OVERFLOW
 from mssr.fusion.noise import gate_threshold
@@ -213,8 +214,8 @@ class CalibratingDiffDriveEKF:
         else:
             dr = _to_float("d_right", d_right)
             dl = _to_float("d_left", d_left)
-            q = check_covariance("Q", Q, 2, definite=False)
-            code = _ck.predict_q(self._s, dr, dl, q[0, 0], q[0, 1], q[1, 1])
+            q00, q01, q11 = input_covariance(Q)
+            code = _ck.predict_q(self._s, dr, dl, q00, q01, q11)
         if code < 0.0:
             if code == ERR_OVERFLOW:
                 raise ConfigurationError(

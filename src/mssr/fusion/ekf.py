@@ -151,6 +151,34 @@ def check_covariance(name: str, P: ArrayLike, n: int, *, definite: bool) -> Floa
     return sym
 
 
+def input_covariance(Q: ArrayLike) -> tuple[float, float, float]:
+    """The 2x2 input covariance ``Q`` of a predict, checked as :func:`check_covariance` does
+    (finite, symmetric, positive semi-definite, m^2); returns (q00, q01, q11) of its
+    symmetric part.
+
+    A float64 numpy array that passes is checked in closed form (a few microseconds, against
+    tens for the general check, which matters at one predict per odometry sample); anything
+    else, and anything that fails, takes :func:`check_covariance` for the same result or the
+    same error.
+    """
+    if type(Q) is np.ndarray and Q.shape == (2, 2) and Q.dtype == _F64:
+        (a, b), (c, d) = Q.tolist()
+        finite = math.isfinite(a + b + c + d)  # False for NaN or inf anywhere
+        scale = max(abs(a), abs(b), abs(c), abs(d))
+        # not so small or large that squares underflow or overflow, and symmetric
+        if finite and 1e-290 < scale < 1e290 and abs(b - c) <= 1e-9 * scale:
+            m = 0.5 * b + 0.5 * c
+            an, mn, dn = a / scale, m / scale, d / scale
+            half = 0.5 * (an - dn)
+            low = 0.5 * (an + dn) - math.sqrt(half * half + mn * mn)  # smaller eigenvalue
+            if low >= -1e-12:
+                return a, m, d
+        elif finite and scale == 0.0:
+            return a, 0.5 * b + 0.5 * c, d
+    q = check_covariance("Q", Q, 2, definite=False)
+    return float(q[0, 0]), float(q[0, 1]), float(q[1, 1])
+
+
 class DiffDriveEKF:
     """The paper's extended Kalman filter for a differential-drive robot.
 
@@ -262,8 +290,8 @@ class DiffDriveEKF:
         else:
             dr = _to_float("d_right", d_right)
             dl = _to_float("d_left", d_left)
-            q = check_covariance("Q", Q, 2, definite=False)
-            code = _k.predict_q(self._s, dr, dl, q[0, 0], q[0, 1], q[1, 1])
+            q00, q01, q11 = input_covariance(Q)
+            code = _k.predict_q(self._s, dr, dl, q00, q01, q11)
         if code < 0.0:
             if code == _k.ERR_OVERFLOW:
                 raise ConfigurationError(
