@@ -73,6 +73,14 @@ The noise model (from the physics, not fitted to any dataset)
   row as independent; so both figures are doubled: sigma_r = 0.10 * range, sigma_b = 0.02 rad.
 - Gate: updates whose normalised innovation squared exceeds the 99 % chi-square quantile
   (2 degrees of freedom, 9.21) are rejected.
+- Recovery: a filter whose pose is right rejects about 1 % of good rows; 10 rejections in a
+  row, of at least 2 different landmarks, happen to it about never, but they are what a
+  filter that has lost its pose (its covariance far smaller than its error, so that the gate
+  shuts out the very sightings that would correct it) sees on every row. Then 1 m of
+  position and 0.5 rad of heading uncertainty (1 sigma) are added to its covariance and the
+  row is offered again; the next sightings pull it back. It does not happen on dataset 6
+  (longest run of rejections: 4), so it changes nothing there; it is what keeps a filter
+  started from a wrong pose, or lost in a run we have not seen, from staying lost.
 
 Scoring
 -------
@@ -87,6 +95,7 @@ Usage::
     python examples/mrclam.py DATASET_DIR --robot 1
     python examples/mrclam.py DATASET_DIR --all --json
     python examples/mrclam.py DATASET_DIR --robot 3 --duration 60
+    python examples/mrclam.py DATASET_DIR --robot 3 --start-error 0 0 2.5   # a lost start
 """
 
 from __future__ import annotations
@@ -142,6 +151,13 @@ class NoiseModel:
             turned, 1/rad.
         drift_walk_var_per_m: random-walk variance of the heading drift per metre,
             rad^2/m^3.
+        log_gap_s: a command held longer than this covers a gap in the odometry log, s.
+        gap_speed_std, gap_yaw_rate_std: extra speed (m/s) and yaw-rate (rad/s) uncertainty
+            over such a gap, 1 sigma.
+        recovery_rejections: this many landmark rows rejected in a row, of at least
+            ``recovery_landmarks`` different landmarks, mean the filter is lost (0: never).
+        recovery_position_std, recovery_heading_std: the uncertainty then added to the
+            pose, m and rad (1 sigma), before the row is offered again.
     """
 
     dist_var_per_m: float = 0.05**2
@@ -162,6 +178,10 @@ class NoiseModel:
     log_gap_s: float = 0.1
     gap_speed_std: float = 0.02
     gap_yaw_rate_std: float = 0.1
+    recovery_rejections: int = 10
+    recovery_landmarks: int = 2
+    recovery_position_std: float = 1.0
+    recovery_heading_std: float = 0.5
 
     def step(
         self,
@@ -233,6 +253,7 @@ class ReplayResult:
     robot_sightings: int
     unknown_barcodes: int
     run_time_s: float = 0.0
+    recoveries: int = 0
 
     @property
     def accepted_fraction(self) -> float:
@@ -262,6 +283,7 @@ class ReplayResult:
                 "robot_sightings_skipped": self.robot_sightings,
                 "unknown_barcodes_skipped": self.unknown_barcodes,
             },
+            "recoveries": self.recoveries,
             "run_time_s": self.run_time_s,
         }
 
@@ -524,6 +546,7 @@ def replay(
     *,
     duration: float | None = None,
     wheelbase: float = WHEELBASE,
+    start_error: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> tuple[ReplayResult, Trace]:
     """Dead reckoning and the EKF over one robot's log (see the module docstring).
 
@@ -533,9 +556,13 @@ def replay(
         duration: replay only this many seconds from the start (the first odometry row, or
             the start of the ground truth if that begins later).
         wheelbase: L used to express twists as wheel increments, m (no effect on results).
+        start_error: added to the ground-truth start pose of both estimators (m, m, rad),
+            while the filter still believes it exactly: what happens when the start pose is
+            wrong.
 
     Raises:
-        ConfigurationError: a non-positive duration.
+        ConfigurationError: a non-positive duration, a start error that is not three
+            finite numbers.
     """
     model = model or NoiseModel()
     if duration is not None and not duration > 0:
@@ -556,6 +583,14 @@ def replay(
     held = np.where(held > model.log_gap_s, held, 0.0)
     t0, t_end = float(times[0]), float(times[-1])
     pose0 = start_pose(log.ground_truth, t0)
+    try:
+        offset = np.asarray(start_error, dtype=float)
+    except (TypeError, ValueError):
+        offset = np.empty(0)
+    if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+        raise ConfigurationError(f"start_error must be three finite numbers, got {start_error!r}")
+    pose0 = pose0 + offset
+    pose0[2] = wrap_angle(float(pose0[2]))
 
     dead_reckoning = np.vstack([pose0, integrate_velocity(pose0, v, omega, np.diff(times))])
 
@@ -599,14 +634,30 @@ def replay(
         d_right, d_left, Q = model.step(v[k], omega[k], dt, wheelbase, extra)
         ekf.predict(d_right, d_left, Q=Q)
 
+    rejected: list[int] = []  # the landmarks of the current run of rejected rows
+    recoveries = 0
+    inflation = np.zeros(6 if isinstance(ekf, CalibratingDiffDriveEKF) else 3)
+    inflation[:2] = model.recovery_position_std**2
+    inflation[2] = model.recovery_heading_std**2
+
     def update(j: int) -> None:
+        nonlocal recoveries
         _, subject, rng, bearing = meas[j]
-        result = ekf.update_landmark(
-            (rng, bearing),
-            model.measurement_covariance(rng),
-            log.landmarks[int(subject)],
-            gate_probability=model.gate_probability,
-        )
+        z, R, where = (rng, bearing), model.measurement_covariance(rng), log.landmarks[int(subject)]
+        result = ekf.update_landmark(z, R, where, gate_probability=model.gate_probability)
+        if not result.accepted and model.recovery_rejections > 0:
+            rejected.append(int(subject))
+            if (len(rejected) >= model.recovery_rejections
+                    and len(set(rejected)) >= model.recovery_landmarks):
+                if isinstance(ekf, CalibratingDiffDriveEKF):
+                    ekf.reset(ekf.state, ekf.covariance + np.diag(inflation))
+                else:
+                    ekf.reset(ekf.x, ekf.P + np.diag(inflation))
+                recoveries += 1
+                rejected.clear()  # the next recovery needs a new run of rejections
+                result = ekf.update_landmark(z, R, where, gate_probability=model.gate_probability)
+        if result.accepted:
+            rejected.clear()
         nis[j], accepted[j] = result.nis, result.accepted
 
     def state() -> tuple[FloatArray, FloatArray]:
@@ -638,6 +689,7 @@ def replay(
         accepted=int(np.count_nonzero(accepted)),
         robot_sightings=_count_between(log.robot_sightings[:, 0], t0, t_end),
         unknown_barcodes=_count_between(log.unknown_barcodes[:, 0], t0, t_end),
+        recoveries=recoveries,
     )
     return result, Trace(times, dead_reckoning, estimates, meas, nis, accepted, calibration)
 
@@ -646,12 +698,16 @@ def replay(
 
 
 def run_robot(
-    directory: Path, robot: int, duration: float | None, model: NoiseModel
+    directory: Path,
+    robot: int,
+    duration: float | None,
+    model: NoiseModel,
+    start_error: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> ReplayResult:
     """Load and replay one robot; the result carries the wall-clock run time."""
     started = time.perf_counter()
     log = load_robot(directory, robot)
-    result, *_ = replay(log, model, duration=duration)
+    result, *_ = replay(log, model, duration=duration, start_error=start_error)
     return replace(result, run_time_s=time.perf_counter() - started)
 
 
@@ -677,6 +733,8 @@ def format_table(dataset: str, results: list[ReplayResult]) -> str:
     lines += [
         "",
         f"skipped: {skipped_robots} sightings of other robots, {skipped_unknown} unknown barcodes",
+        "recoveries (a filter rejecting every sighting re-opened): "
+        + ", ".join(f"robot {r.robot} {r.recoveries}" for r in results),
     ]
     return "\n".join(lines)
 
@@ -705,12 +763,34 @@ def main(argv: list[str] | None = None) -> int:
         "mssr.fusion.CalibratingDiffDriveEKF (which also estimates the odometry's distance "
         "scale, turn scale and heading drift online)",
     )
+    parser.add_argument(
+        "--start-error",
+        type=float,
+        nargs=3,
+        default=(0.0, 0.0, 0.0),
+        metavar=("DX", "DY", "DTHETA"),
+        help="start both estimators this far (m, m, rad) from the ground-truth start pose, "
+        "the filter believing it exactly (default 0 0 0)",
+    )
+    parser.add_argument(
+        "--no-recovery",
+        action="store_true",
+        help="never re-open a filter that rejects every sighting (see 'Recovery' in the "
+        "module docstring)",
+    )
     args = parser.parse_args(argv)
-    model = NoiseModel(calibrate=not args.no_calibration)
+    model = NoiseModel(
+        calibrate=not args.no_calibration,
+        recovery_rejections=0 if args.no_recovery else NoiseModel.recovery_rejections,
+    )
 
     robots = list(ROBOTS) if args.all else [args.robot]
     try:
-        results = [run_robot(args.dataset, n, args.duration, model) for n in robots]
+        start_error = tuple(args.start_error)
+        results = [
+            run_robot(args.dataset, n, args.duration, model, start_error)
+            for n in robots
+        ]
     except MssrError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

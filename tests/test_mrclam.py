@@ -16,6 +16,7 @@ from types import ModuleType
 import numpy as np
 import pytest
 
+from mssr.errors import ConfigurationError
 from mssr.fusion import DiffDriveEKF
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -458,3 +459,62 @@ def test_dataset6_without_calibration(
         dr, ekf = r["dead_reckoning"]["position_rmse_m"], r["ekf"]["position_rmse_m"]
         assert ekf * 5 <= dr, r
         assert ekf <= (0.28 if r["robot"] == 4 else 0.20), r
+
+
+def test_a_filter_started_lost_recovers(mrclam: ModuleType) -> None:
+    # Started 2.5 rad off while believing its pose exactly, the filter rejects every sighting
+    # (its heading error is far outside the gate) and stays lost without the recovery; with
+    # it, it is re-opened after 10 rejections and converges onto the landmarks.
+    log = mrclam.load_robot(FIXTURE, 3)
+    lost, _ = mrclam.replay(log, mrclam.NoiseModel(recovery_rejections=0), start_error=(0, 0, 2.5))
+    assert lost.recoveries == 0
+    assert lost.accepted_fraction < 0.1
+    assert lost.ekf[0] > 3.0
+    found, trace = mrclam.replay(log, start_error=(0.0, 0.0, 2.5))
+    assert found.recoveries >= 1
+    assert found.accepted_fraction > 0.9
+    assert found.ekf[0] < 0.3
+    assert found.dead_reckoning == lost.dead_reckoning  # dead reckoning has no gate
+    # After the recovery the filter tracks the truth as a well-started one does.
+    ok, ok_trace = mrclam.replay(log)
+    assert ok.recoveries == 0
+    half = len(trace.times) // 2
+    np.testing.assert_allclose(trace.ekf[half:, :2], ok_trace.ekf[half:, :2], atol=0.15)
+
+
+def test_recovery_needs_rejections_of_several_landmarks(
+    mrclam: ModuleType, tmp_path: Path
+) -> None:
+    # Landmark 7 reported 2 m too far, 12 times in a row: a bad landmark, not a lost filter.
+    bad = [_exact(100.0 + 0.5 * k, 81) for k in range(1, 13)]
+    rows = [(t, code, rng + 2.0, bearing) for t, code, rng, bearing in bad]
+    _synthetic_dataset(tmp_path, [*rows, _exact(107.0, 63)])
+    result, trace = mrclam.replay(mrclam.load_robot(tmp_path, 1), _instant(mrclam))
+    assert result.recoveries == 0
+    assert trace.accepted.tolist() == [False] * 12 + [True]
+    assert result.ekf[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_recovery_count_and_start_error_on_the_command_line(
+    mrclam: ModuleType, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = [str(FIXTURE), "--robot", "3", "--json", "--start-error", "0", "0", "2.5"]
+    assert mrclam.main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["recoveries"] >= 1
+    assert out["ekf"]["position_rmse_m"] < 0.3
+    assert mrclam.main([*argv, "--no-recovery"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["recoveries"] == 0
+    assert out["ekf"]["position_rmse_m"] > 3.0
+    assert mrclam.main([str(FIXTURE), "--robot", "3", "--duration", "10"]) == 0
+    assert "recoveries (a filter rejecting every sighting re-opened): robot 3 0" in (
+        capsys.readouterr().out
+    )
+
+
+@pytest.mark.parametrize("bad", [(0.0, 0.0), (0.0, math.nan, 0.0), "abc"])
+def test_bad_start_error_is_named(mrclam: ModuleType, bad: object) -> None:
+    log = mrclam.load_robot(FIXTURE, 3)
+    with pytest.raises(ConfigurationError, match="start_error"):
+        mrclam.replay(log, duration=5.0, start_error=bad)
