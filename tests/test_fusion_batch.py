@@ -209,9 +209,11 @@ def test_covariance_stays_symmetric_positive_definite_over_a_million_steps() -> 
     xs, Ps = run_ekf(np.zeros(3), np.zeros((3, 3)), dr, dl, z, r)
     assert np.all(np.isfinite(xs))
     assert np.array_equal(Ps, np.swapaxes(Ps, 1, 2))  # exactly symmetric
-    # Sylvester's criterion on every step after the first update (P0 = 0 is only PSD)
-    first = int(np.flatnonzero(~np.isnan(z).any(axis=1))[0])
-    P = Ps[first:]
+    # Sylvester's criterion from step 10 on. P0 = 0, and one predict adds noise of rank 2
+    # (the two wheel increments), so P is singular for the first step or two (det 0 in exact
+    # arithmetic, either sign in floating point); once predicts along different headings
+    # have added up, P is positive definite and must stay so.
+    P = Ps[10:]
     m1 = P[:, 0, 0]
     m2 = P[:, 0, 0] * P[:, 1, 1] - P[:, 0, 1] ** 2
     m3 = np.linalg.det(P)
