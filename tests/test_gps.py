@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import json
 import math
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -256,3 +257,31 @@ def test_cli_usage_and_stdin(capsys: pytest.CaptureFixture[str],
     summary = json.loads(capsys.readouterr().out.splitlines()[-1])["summary"]
     assert summary["sentences"] == 0  # every sentence lacks a checksum: strict rejects them
     assert summary["checksum_failures"] > 0
+
+
+def test_slow_decoding_does_not_time_out_a_waiting_epoch(
+    pair: VirtualSerialPair, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The first feed in a process may compile the decoder's kernels, which can take longer
+    # than the read's timeout on a slow machine; the epoch is in the port's buffer by then
+    # and must be read, not reported as a timeout. Here the first feed is made slow.
+    robot = SimulatedRobot(pose=(1.0, 2.0, 0.0))
+    with SimulatedGps(pair.a, robot, datum=DATUM, clock_driven=True, noise_std=0.0,
+                      vertical_noise_std=0.0) as sim, GpsReceiver(
+        pair.b, datum=DATUM, epoch_gap=0.25
+    ) as rx:
+        feed = rx.decoder.feed
+        calls = []
+
+        def slow_first_feed(data: bytes) -> object:
+            calls.append(len(data))
+            if len(calls) == 1:
+                time.sleep(0.6)  # longer than the timeout below: the cost of a compile
+            return feed(data)
+
+        monkeypatch.setattr(rx.decoder, "feed", slow_first_feed)
+        assert sim.tick(0.0) == 1
+        fix = rx.read(0.4)
+        assert fix.status == NavSatStatus.STATUS_FIX
+        assert rx.enu(fix)[0] == pytest.approx([1.0, 2.0], abs=0.03)
+        assert len(calls) >= 1

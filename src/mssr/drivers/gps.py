@@ -137,7 +137,16 @@ class GpsReceiver(SensorBase[NavSatFix]):
             raise DeviceError(f"cannot write to GPS port: {exc}") from exc
 
     def read_epoch(self, timeout: float | None = None) -> Epoch:
-        """The next complete epoch (everything its sentences said), within ``timeout`` s."""
+        """The next complete epoch (everything its sentences said), within ``timeout`` s.
+
+        The timeout counts the time spent waiting for the receiver; time spent decoding what
+        arrived is not counted (on a stream of garbage the wait still ends: decoding is far
+        faster than any serial line).
+
+        Raises:
+            MssrTimeoutError: no complete epoch within the timeout.
+            DeviceError: the receiver is closed, or its port failed.
+        """
         checked = check_timeout(timeout)
         t = self.default_timeout if checked is None else checked
         if self.closed:
@@ -160,8 +169,14 @@ class GpsReceiver(SensorBase[NavSatFix]):
             except (serial.SerialException, OSError) as exc:
                 raise DeviceError(f"GPS port failed: {exc}") from exc
             if data:
-                last_data = time.monotonic()
+                started = time.monotonic()
                 self._consume(data)
+                last_data = time.monotonic()  # the quiet that ends an epoch starts here
+                # The timeout bounds the wait for the receiver, not our own decoding (the
+                # first data in a process may compile the decoder's kernels: seconds on a
+                # slow machine, which must not turn into a timeout with the epoch waiting
+                # in the port's buffer).
+                deadline += last_data - started
         epoch = self._ready.popleft()
         self.last_epoch = epoch
         return epoch
