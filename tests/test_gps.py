@@ -11,6 +11,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import serial
 
 from mssr.commands import gps as gps_cmd
 from mssr.drivers.gps import GpsReceiver
@@ -280,8 +281,11 @@ def test_slow_decoding_does_not_time_out_a_waiting_epoch(
             return feed(data)
 
         monkeypatch.setattr(rx.decoder, "feed", slow_first_feed)
+        # One byte per read, so the first feed holds only part of the epoch (else the whole
+        # epoch would be decoded by the slow feed, and nothing would wait after it).
+        monkeypatch.setattr(serial.Serial, "in_waiting", property(lambda self: 0))
         assert sim.tick(0.0) == 1
         fix = rx.read(0.4)
         assert fix.status == NavSatStatus.STATUS_FIX
         assert rx.enu(fix)[0] == pytest.approx([1.0, 2.0], abs=0.03)
-        assert len(calls) >= 1
+        assert calls[0] == 1

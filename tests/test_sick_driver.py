@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from collections.abc import Callable, Iterator
 from typing import Any, cast
 
@@ -421,3 +422,34 @@ def test_random_bytes_from_the_line_raise_only_mssr_errors(rig: Callable[..., Ri
             assert len(scan) == 361
             scans += 1
     assert scans >= 10
+
+
+def test_slow_decoding_does_not_time_out_a_waiting_reply(
+    rig: Callable[..., Rig], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The first bytes in a process may compile the decoder's kernels, which can outlast a
+    # probe's timeout on a slow machine; the reply then waits in the port's buffer and must
+    # be read, not taken for a silent scanner (which would send the probe on to the wrong
+    # rates). Here the first feed is made slower than the probe timeout (0.25 s).
+    r = rig()
+    sim_decoder = r.sim._decoder  # the scanner's own decoder keeps its speed
+    feed = TelegramDecoder.feed
+    calls: list[int] = []
+
+    def slow_first_feed(self: TelegramDecoder, data: bytes) -> Any:
+        if self is not sim_decoder:
+            calls.append(len(data))
+            if len(calls) == 1:
+                time.sleep(0.4)
+        return feed(self, data)
+
+    monkeypatch.setattr(TelegramDecoder, "feed", slow_first_feed)
+    # One byte per read, so the first feed holds only part of the reply (else the reply
+    # would be decoded whole by the slow feed, and nothing would wait after it).
+    monkeypatch.setattr(serial.Serial, "in_waiting", property(lambda self: 0))
+    lms = r.driver(baudrate=9600, stream=False)
+    assert lms.baudrate == 9600
+    assert r.pair.bytes_garbled == 0  # no probe at another rate
+    assert [t.raw for t in r.sim.requests].count(mode_request(Mode.ON_REQUEST)) == 1
+    assert calls[0] == 1
+    assert lms.request_scan().ranges.shape == (361,)

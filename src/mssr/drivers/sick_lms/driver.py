@@ -246,20 +246,28 @@ class Lms2xx(SensorBase[LaserScan]):
                 f"LMS on {self.port!r}: cannot send {data.hex(' ')}: {exc}"
             ) from exc
 
-    def _receive(self, deadline: float) -> list[Telegram]:
-        """Read what arrives within one port timeout (50 ms) and decode it."""
+    def _receive(self, deadline: float) -> tuple[list[Telegram], float]:
+        """Read what arrives within one port timeout (50 ms) and decode it.
+
+        Returns the telegrams and the seconds spent decoding them, which the caller adds to
+        its deadline: a timeout bounds the wait for the scanner, not our own decoding (the
+        first bytes in a process may compile the decoder's kernels, seconds on a slow
+        machine, while the reply waits in the port's buffer).
+        """
         ser = self._port()
         remaining = deadline - time.monotonic()
         if remaining <= 0:
-            return []
+            return [], 0.0
         try:
             waiting = ser.in_waiting
             chunk = ser.read(max(1, waiting))
         except (serial.SerialException, OSError) as exc:
             raise DeviceError(f"LMS on {self.port!r}: read failed: {exc}") from exc
         if not chunk:
-            return []
-        return self._decoder.feed(chunk)
+            return [], 0.0
+        started = time.monotonic()
+        telegrams = self._decoder.feed(chunk)
+        return telegrams, time.monotonic() - started
 
     def _keep_scan(self, tg: Telegram) -> None:
         self._scans.append((time.monotonic_ns(), tg))
@@ -286,7 +294,9 @@ class Lms2xx(SensorBase[LaserScan]):
                 deadline = time.monotonic() + timeout
                 got_nak = False
                 while time.monotonic() < deadline and not got_nak:
-                    for tg in self._receive(deadline):
+                    telegrams, spent = self._receive(deadline)
+                    deadline += spent
+                    for tg in telegrams:
                         if not tg.is_reply:
                             continue
                         if tg.command == expect:
@@ -543,7 +553,9 @@ class Lms2xx(SensorBase[LaserScan]):
                         return scan
                 if time.monotonic() >= deadline:
                     break
-                for tg in self._receive(deadline):
+                telegrams, spent = self._receive(deadline)
+                deadline += spent
+                for tg in telegrams:
                     if tg.is_reply and tg.command == ReplyCode.VALUES:
                         self._keep_scan(tg)
         raise MssrTimeoutError(
