@@ -27,6 +27,7 @@ import contextlib
 import functools
 import queue as _queue_mod
 import threading
+import time
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
@@ -35,7 +36,7 @@ from typing import Any, Generic, Protocol, Self, TypeVar, runtime_checkable
 
 from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
 
-__all__ = ["BackgroundReader", "Sensor", "SensorBase", "check_timeout"]
+__all__ = ["BackgroundReader", "Deadline", "Sensor", "SensorBase", "check_timeout"]
 
 T = TypeVar("T")
 T_co = TypeVar("T_co", covariant=True)
@@ -86,6 +87,47 @@ def check_timeout(timeout: float | None, name: str = "timeout") -> float | None:
     if not value >= 0.0 or value == float("inf"):
         raise ConfigurationError(f"{name} must be finite and >= 0 s, got {timeout!r}")
     return value
+
+
+#: a single decode call slower than this is a stall of ours (the first call in a process
+#: compiling numba kernels, the machine pausing the process), not decoding, s
+DECODE_STALL_S = 0.05
+#: at most this much stalled time is given back to one read, so that every read ends, s
+MAX_STALL_EXCUSE_S = 10.0
+
+
+class Deadline:
+    """When a read stops waiting for its device, on the :func:`time.monotonic` clock, s.
+
+    A timeout bounds the wait for the device, not our own processing: time a decode call
+    stalled (one call longer than :data:`DECODE_STALL_S`, e.g. a cold-cache compile, seconds
+    on a slow machine) is given back with :meth:`excuse`, up to :data:`MAX_STALL_EXCUSE_S`
+    per read, so such a stall does not turn into a timeout while the reply waits in the
+    port's buffer. Ordinary decoding (milliseconds per chunk) is never given back, so a
+    device streaming garbage or never-complete frames still times out on time.
+    """
+
+    __slots__ = ("_excused", "at")
+
+    def __init__(self, timeout: float) -> None:
+        self.at = time.monotonic() + timeout
+        self._excused = 0.0
+
+    def remaining(self) -> float:
+        """Seconds left (negative once expired)."""
+        return self.at - time.monotonic()
+
+    def expired(self) -> bool:
+        """True once the deadline has passed."""
+        return time.monotonic() >= self.at
+
+    def excuse(self, spent: float) -> None:
+        """Give back ``spent`` seconds of one decode call if it was a stall (see above)."""
+        if spent > DECODE_STALL_S:
+            add = min(spent, MAX_STALL_EXCUSE_S - self._excused)
+            if add > 0.0:
+                self.at += add
+                self._excused += add
 
 
 class SensorBase(ABC, Generic[T]):

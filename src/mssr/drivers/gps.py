@@ -44,7 +44,7 @@ from mssr.drivers.nmea import (
 from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
 from mssr.fusion.geodesy import GpsPositionConverter
 from mssr.messages import NavSatFix
-from mssr.sensor import SensorBase, check_timeout
+from mssr.sensor import Deadline, SensorBase, check_timeout
 from mssr.transport import open_serial
 
 __all__ = ["GpsReceiver"]
@@ -139,9 +139,9 @@ class GpsReceiver(SensorBase[NavSatFix]):
     def read_epoch(self, timeout: float | None = None) -> Epoch:
         """The next complete epoch (everything its sentences said), within ``timeout`` s.
 
-        The timeout counts the time spent waiting for the receiver; time spent decoding what
-        arrived is not counted (on a stream of garbage the wait still ends: decoding is far
-        faster than any serial line).
+        The timeout counts the time spent waiting for the receiver: a decode call that
+        stalled (the first in a process may compile the decoder's kernels) is given back,
+        see :class:`mssr.sensor.Deadline`.
 
         Raises:
             MssrTimeoutError: no complete epoch within the timeout.
@@ -151,14 +151,14 @@ class GpsReceiver(SensorBase[NavSatFix]):
         t = self.default_timeout if checked is None else checked
         if self.closed:
             raise DeviceError(f"GpsReceiver ({self.frame_id!r}) is closed")
-        deadline = time.monotonic() + t
+        deadline = Deadline(t)
         last_data = time.monotonic()
         while not self._ready:
             now = time.monotonic()
             if self._pending_position and now - last_data >= self.epoch_gap:
                 self._flush_current()
                 break
-            if now >= deadline:
+            if now >= deadline.at:
                 raise MssrTimeoutError(
                     f"no complete NMEA epoch on the GPS port within {t:.3g} s "
                     f"({self.decoder.stats.sentences} sentences so far)"
@@ -172,11 +172,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
                 started = time.monotonic()
                 self._consume(data)
                 last_data = time.monotonic()  # the quiet that ends an epoch starts here
-                # The timeout bounds the wait for the receiver, not our own decoding (the
-                # first data in a process may compile the decoder's kernels: seconds on a
-                # slow machine, which must not turn into a timeout with the epoch waiting
-                # in the port's buffer).
-                deadline += last_data - started
+                deadline.excuse(last_data - started)  # a stall of ours is not the receiver's
         epoch = self._ready.popleft()
         self.last_epoch = epoch
         return epoch

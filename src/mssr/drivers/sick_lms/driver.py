@@ -41,7 +41,7 @@ from mssr.drivers.sick_lms.codec import (
 )
 from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrError, MssrTimeoutError
 from mssr.messages import Header, LaserScan
-from mssr.sensor import SensorBase, check_timeout
+from mssr.sensor import Deadline, SensorBase, check_timeout
 from mssr.transport import open_serial
 
 __all__ = ["POWER_ON_BAUDRATE", "Lms2xx"]
@@ -249,10 +249,9 @@ class Lms2xx(SensorBase[LaserScan]):
     def _receive(self, deadline: float) -> tuple[list[Telegram], float]:
         """Read what arrives within one port timeout (50 ms) and decode it.
 
-        Returns the telegrams and the seconds spent decoding them, which the caller adds to
-        its deadline: a timeout bounds the wait for the scanner, not our own decoding (the
-        first bytes in a process may compile the decoder's kernels, seconds on a slow
-        machine, while the reply waits in the port's buffer).
+        Returns the telegrams and the seconds spent decoding them, for the caller's
+        :meth:`Deadline.excuse <mssr.sensor.Deadline.excuse>` (the first bytes in a process
+        may compile the decoder's kernels while the reply waits in the port's buffer).
         """
         ser = self._port()
         remaining = deadline - time.monotonic()
@@ -291,11 +290,11 @@ class Lms2xx(SensorBase[LaserScan]):
                         self._port().reset_input_buffer()
                 naks_before = self._decoder.naks
                 self._write(request)
-                deadline = time.monotonic() + timeout
+                deadline = Deadline(timeout)
                 got_nak = False
-                while time.monotonic() < deadline and not got_nak:
-                    telegrams, spent = self._receive(deadline)
-                    deadline += spent
+                while not deadline.expired() and not got_nak:
+                    telegrams, spent = self._receive(deadline.at)
+                    deadline.excuse(spent)
                     for tg in telegrams:
                         if not tg.is_reply:
                             continue
@@ -543,7 +542,7 @@ class Lms2xx(SensorBase[LaserScan]):
     def _read(self, timeout: float) -> LaserScan:
         if not self._streaming:
             return self._request(timeout)
-        deadline = time.monotonic() + timeout
+        deadline = Deadline(timeout)
         with self._lock:
             while True:
                 while self._scans:
@@ -551,10 +550,10 @@ class Lms2xx(SensorBase[LaserScan]):
                     scan = self._to_scan(stamp, tg)
                     if scan is not None:
                         return scan
-                if time.monotonic() >= deadline:
+                if deadline.expired():
                     break
-                telegrams, spent = self._receive(deadline)
-                deadline += spent
+                telegrams, spent = self._receive(deadline.at)
+                deadline.excuse(spent)
                 for tg in telegrams:
                     if tg.is_reply and tg.command == ReplyCode.VALUES:
                         self._keep_scan(tg)
