@@ -716,6 +716,35 @@ def test_input_covariance_closed_form_agrees_with_the_general_check() -> None:
     assert 3000 < accepted < len(cases) - 3000  # both outcomes are well represented
 
 
+def test_input_covariance_agrees_near_the_semi_definite_boundary() -> None:
+    # Smaller eigenvalue within a few 1e-4 of the tolerance -1e-12 * (largest entry): where
+    # the closed form's cancellation error could flip the outcome, the general check decides.
+    rng = np.random.default_rng(11)
+    cases = [np.array([[0.00020264526546149574, 5.0490044828413005e-06],
+                       [5.0490044828413005e-06, 1.2579838057703228e-07]])]  # found in review
+    for _ in range(20_000):
+        phi = rng.uniform(0, PI)
+        c, s = math.cos(phi), math.sin(phi)
+        big = 10.0 ** rng.uniform(-8, 2)
+        V = np.array([[c, -s], [s, c]])
+        Q = V @ np.diag([big, -1e-12 * big * rng.uniform(0.9, 1.1)]) @ V.T
+        Q = 0.5 * (Q + Q.T)
+        cases.append(Q)
+        cases.append(Q * np.array([[1.0, 1.0 + 1e-12], [1.0, 1.0]]))  # barely unsymmetric
+    outcomes = {"error": 0, "ok": 0}
+    for Q in cases:
+        got, want = _q_outcome(input_covariance, Q), _q_outcome(_general, Q)
+        assert got == want, Q.tolist()
+        outcomes["error" if want[0] == "error" else "ok"] += 1
+    assert min(outcomes.values()) > 1000  # both sides of the boundary are sampled
+
+
+def test_input_covariance_returns_the_general_checks_values_for_tiny_entries() -> None:
+    for Q in ([[5e-324, 0.0], [0.0, 1.0]], [[1.5e-323, 0.0], [0.0, 1.0]], [[0.0, 0.0], [0.0, 0.0]]):
+        a = np.array(Q)
+        assert input_covariance(a) == _general(a)
+
+
 def test_input_covariance_takes_array_likes_and_names_the_bad_value() -> None:
     assert input_covariance([[1.0, 0.5], [0.5, 1.0]]) == (1.0, 0.5, 1.0)
     assert input_covariance(np.eye(2, dtype=np.float32)) == (1.0, 0.0, 1.0)

@@ -156,10 +156,10 @@ def input_covariance(Q: ArrayLike) -> tuple[float, float, float]:
     (finite, symmetric, positive semi-definite, m^2); returns (q00, q01, q11) of its
     symmetric part.
 
-    A float64 numpy array that passes is checked in closed form (a few microseconds, against
-    tens for the general check, which matters at one predict per odometry sample); anything
-    else, and anything that fails, takes :func:`check_covariance` for the same result or the
-    same error.
+    A float64 numpy array that clearly passes is checked in closed form (a few microseconds,
+    against tens for the general check, which matters at one predict per odometry sample);
+    anything else (other types, failures, matrices near the positive semi-definite boundary)
+    takes :func:`check_covariance` for the same result or the same error.
     """
     if type(Q) is np.ndarray and Q.shape == (2, 2) and Q.dtype == _F64:
         (a, b), (c, d) = Q.tolist()
@@ -171,10 +171,12 @@ def input_covariance(Q: ArrayLike) -> tuple[float, float, float]:
             an, mn, dn = a / scale, m / scale, d / scale
             half = 0.5 * (an - dn)
             low = 0.5 * (an + dn) - math.sqrt(half * half + mn * mn)  # smaller eigenvalue
-            if low >= -1e-12:
-                return a, m, d
+            # Accept only clearly inside the tolerance (-1e-12): the closed form loses digits
+            # to cancellation (~1e-16), so a Q near the boundary is left to the general check.
+            if low >= -0.99e-12:
+                return 0.5 * a + 0.5 * a, m, 0.5 * d + 0.5 * d  # check_covariance's values
         elif finite and scale == 0.0:
-            return a, 0.5 * b + 0.5 * c, d
+            return 0.5 * a + 0.5 * a, 0.5 * b + 0.5 * c, 0.5 * d + 0.5 * d
     q = check_covariance("Q", Q, 2, definite=False)
     return float(q[0, 0]), float(q[0, 1]), float(q[1, 1])
 
