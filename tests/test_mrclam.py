@@ -518,3 +518,53 @@ def test_bad_start_error_is_named(mrclam: ModuleType, bad: object) -> None:
     log = mrclam.load_robot(FIXTURE, 3)
     with pytest.raises(ConfigurationError, match="start_error"):
         mrclam.replay(log, duration=5.0, start_error=bad)
+
+
+def _alternating(times: list[float]) -> list[tuple[float, float, float, float]]:
+    """Perfect rows of landmarks 6 and 7 (barcodes 63, 81) in turn, for the straight drive."""
+    return [_exact(t, (63, 81)[k % 2]) for k, t in enumerate(times)]
+
+
+def test_recovery_reopens_on_the_tenth_rejection_and_reoffers_that_row(
+    mrclam: ModuleType, tmp_path: Path
+) -> None:
+    # Perfect sightings, but the filter starts 1 rad off while sure of its pose: rows 1-9
+    # are rejected, the 10th triggers the recovery (1 m, 0.5 rad added) and, offered again,
+    # passes; from then on every row does and the pose converges onto the truth.
+    _synthetic_dataset(tmp_path, _alternating([100.0 + 0.4 * k for k in range(1, 25)]))
+    log = mrclam.load_robot(tmp_path, 1)
+    result, trace = mrclam.replay(log, _instant(mrclam), start_error=(0.0, 0.0, 1.0))
+    assert result.recoveries == 1
+    assert trace.accepted.tolist() == [False] * 9 + [True] * 15
+    assert trace.nis[8] > 9.21 > trace.nis[9]  # the 10th row's NIS is after the re-opening
+    np.testing.assert_allclose(trace.ekf[-1], [1.0, 0.0, 0.0], atol=0.02)  # truth at 110 s
+    # Without the recovery every row is rejected and the filter stays 1 rad off.
+    lost, lost_trace = mrclam.replay(
+        log, _instant(mrclam, recovery_rejections=0), start_error=(0.0, 0.0, 1.0)
+    )
+    assert lost.recoveries == 0
+    assert not lost_trace.accepted.any()
+    assert lost_trace.ekf[-1, 2] == pytest.approx(1.0, abs=0.01)
+    # The count is the model's: at 5 the 5th row re-opens the filter.
+    _, five = mrclam.replay(
+        log, _instant(mrclam, recovery_rejections=5), start_error=(0.0, 0.0, 1.0)
+    )
+    assert five.accepted.tolist() == [False] * 4 + [True] * 20
+
+
+def test_an_accepted_row_ends_the_run_of_rejections(mrclam: ModuleType, tmp_path: Path) -> None:
+    # Twelve rejected rows of two landmarks, but an accepted row after the sixth: no run of
+    # ten, so no recovery (the filter is right; the rows are bad).
+    def off(rows: list[tuple[float, float, float, float]]) -> list[tuple[float, ...]]:
+        return [(t, code, rng + 3.0, bearing + 0.5) for t, code, rng, bearing in rows]
+
+    rows = [
+        *off(_alternating([100.0 + 0.5 * k for k in range(1, 7)])),
+        _exact(103.7, 63),
+        *off(_alternating([104.0 + 0.5 * k for k in range(6)])),
+    ]
+    _synthetic_dataset(tmp_path, rows)
+    result, trace = mrclam.replay(mrclam.load_robot(tmp_path, 1), _instant(mrclam))
+    assert trace.accepted.tolist() == [False] * 6 + [True] + [False] * 6
+    assert result.recoveries == 0
+    assert result.ekf[0] == pytest.approx(0.0, abs=1e-9)
