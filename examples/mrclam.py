@@ -634,30 +634,34 @@ def replay(
         d_right, d_left, Q = model.step(v[k], omega[k], dt, wheelbase, extra)
         ekf.predict(d_right, d_left, Q=Q)
 
-    rejected: list[int] = []  # the landmarks of the current run of rejected rows
+    run_length = 0  # rows in the current run of rejected rows
+    run_landmarks: set[int] = set()  # the landmarks in it
     recoveries = 0
     inflation = np.zeros(6 if isinstance(ekf, CalibratingDiffDriveEKF) else 3)
     inflation[:2] = model.recovery_position_std**2
     inflation[2] = model.recovery_heading_std**2
 
     def update(j: int) -> None:
-        nonlocal recoveries
+        nonlocal recoveries, run_length
         _, subject, rng, bearing = meas[j]
         z, R, where = (rng, bearing), model.measurement_covariance(rng), log.landmarks[int(subject)]
         result = ekf.update_landmark(z, R, where, gate_probability=model.gate_probability)
         if not result.accepted and model.recovery_rejections > 0:
-            rejected.append(int(subject))
-            if (len(rejected) >= model.recovery_rejections
-                    and len(set(rejected)) >= model.recovery_landmarks):
+            run_length += 1
+            run_landmarks.add(int(subject))
+            if (run_length >= model.recovery_rejections
+                    and len(run_landmarks) >= model.recovery_landmarks):
                 if isinstance(ekf, CalibratingDiffDriveEKF):
                     ekf.reset(ekf.state, ekf.covariance + np.diag(inflation))
                 else:
                     ekf.reset(ekf.x, ekf.P + np.diag(inflation))
                 recoveries += 1
-                rejected.clear()  # the next recovery needs a new run of rejections
+                run_length = 0  # the next recovery needs a new run of rejections
+                run_landmarks.clear()
                 result = ekf.update_landmark(z, R, where, gate_probability=model.gate_probability)
         if result.accepted:
-            rejected.clear()
+            run_length = 0
+            run_landmarks.clear()
         nis[j], accepted[j] = result.nis, result.accepted
 
     def state() -> tuple[FloatArray, FloatArray]:
