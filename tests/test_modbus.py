@@ -121,6 +121,32 @@ def test_wire_format_of_every_function_code(pair: VirtualSerialPair) -> None:
     assert master.stats.retries == master.stats.timeouts == master.stats.crc_errors == 0
 
 
+def test_reply_arriving_byte_by_byte_is_assembled(pair: VirtualSerialPair) -> None:
+    # The master hands pymodbus each byte as it arrives (no waiting for the line to go
+    # quiet); the framer knows the reply's length and asks for more until it is whole.
+    request, reply = rtu("11 03 00 6B 00 03"), rtu("11 03 06 AE 41 56 52 43 40")
+    link = open_serial(pair.a, baudrate=115200, timeout=2.0)
+
+    def slow_device() -> None:
+        assert link.read(len(request)) == request
+        for i in range(len(reply)):
+            link.write(reply[i : i + 1])
+            link.flush()
+            time.sleep(0.003)  # the device's own pace: about 3 ms per byte
+
+    thread = threading.Thread(target=slow_device, name="slow-device")
+    thread.start()
+    master = ModbusRtuMaster(pair.b, timeout=0.5, retries=0)
+    try:
+        assert master.read_holding_registers(0x11, 0x6B, 3) == [0xAE41, 0x5652, 0x4340]
+    finally:
+        thread.join(5.0)
+        master.close()
+        link.close()
+    assert master.stats.bytes_received == len(reply)
+    assert master.stats.timeouts == master.stats.short_frames == master.stats.retries == 0
+
+
 def test_exception_response_from_raw_device(pair: VirtualSerialPair) -> None:
     dev, master = run_script(pair, [(rtu("05 03 00 10 00 01"), rtu("05 83 02"))])
     try:

@@ -151,9 +151,33 @@ class _CountingSerialClient(ModbusSerialClient):
         return n
 
     def recv(self, size: int | None) -> bytes:
-        data: bytes = super().recv(size)
+        data: bytes = self._recv_arrived() if size is None else super().recv(size)
         self._stats.bytes_received += len(data)
         return data
+
+    def _recv_arrived(self) -> bytes:
+        """Wait for the first byte (up to the port's timeout), then take what else is there.
+
+        pymodbus's own ``recv(None)`` polls in 1 ms sleeps until the count of waiting bytes
+        stops growing, which costs about 2 ms per reply. Its caller (the transaction's
+        receive loop) accumulates what ``recv`` returns and asks the RTU framer, which knows
+        each reply's length, whether a whole frame is there, calling again while it is not;
+        so a reply can be handed over as it arrives. b"" means nothing came in time.
+        """
+        sock = self.socket
+        if sock is None:
+            raise ConnectionException(str(self))
+        try:
+            first: bytes = sock.read(1)
+            if not first:
+                return b""
+            waiting = sock.in_waiting
+            return first + sock.read(waiting) if waiting else first
+        except (BlockingIOError, InterruptedError):
+            raise
+        except OSError:  # pyserial's SerialException included
+            self.close()  # type: ignore[no-untyped-call]  # as pymodbus does
+            raise ConnectionException(str(self)) from None
 
 
 class _BadCrcError(Exception):
