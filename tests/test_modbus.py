@@ -147,6 +147,79 @@ def test_reply_arriving_byte_by_byte_is_assembled(pair: VirtualSerialPair) -> No
     assert master.stats.timeouts == master.stats.short_frames == master.stats.retries == 0
 
 
+def test_corrupted_reply_is_drained_before_the_repeat(pair: VirtualSerialPair) -> None:
+    # A reply whose byte count was hit by noise: the framer sees a bad frame after a few
+    # bytes while the device is still sending the rest (paced as on a 9600 Bd line). The
+    # master must wait for the line to go silent before it repeats the request, else the
+    # tail meets the repeat's reply (and on RS-485 collides with it).
+    regs = list(range(60))
+    good = rtu("11 03 78 " + " ".join(f"{v:04X}" for v in regs))
+    bad = bytes([good[0], good[1], 0x08]) + good[3:]  # byte count 0x78 -> 0x08
+    request = rtu("11 03 00 6B 00 3C")
+    link = open_serial(pair.a, baudrate=115200, timeout=2.0)
+
+    def device() -> None:
+        for reply in (bad, good):
+            assert link.read(len(request)) == request
+            for i in range(len(reply)):  # about 1 ms per byte, as at 9600 Bd
+                link.write(reply[i : i + 1])
+                link.flush()
+                time.sleep(0.001)
+
+    thread = threading.Thread(target=device, name="noisy-device")
+    thread.start()
+    master = ModbusRtuMaster(pair.b, baudrate=9600, timeout=0.5, retries=1)
+    try:
+        assert master.read_holding_registers(0x11, 0x6B, 60) == regs
+    finally:
+        thread.join(5.0)
+        master.close()
+        link.close()
+    assert master.stats.crc_errors == master.stats.retries == 1
+    assert master.stats.failures == 0
+    assert master.stats.discarded > 0  # the corrupted reply's tail, drained
+    assert master.stats.bytes_received == len(bad) + len(good)
+
+
+def test_bytes_during_the_silence_before_a_request_are_discarded_and_counted(
+    pair: VirtualSerialPair,
+) -> None:
+    # A late reply to a timed-out request arrives before the next request goes out: the
+    # master reads it away while it waits for silence, and the next reply is clean.
+    first, late = rtu("11 03 00 00 00 01"), rtu("11 03 02 00 07")
+    second, reply = rtu("11 03 00 01 00 01"), rtu("11 03 02 00 09")
+    link = open_serial(pair.a, baudrate=115200, timeout=2.0)
+    answered = threading.Event()
+
+    def device() -> None:
+        assert link.read(len(first)) == first
+        answered.wait(5.0)  # the master has timed out: the reply comes late
+        link.write(late)
+        link.flush()
+        assert link.read(len(second)) == second
+        link.write(reply)
+
+    thread = threading.Thread(target=device, name="late-device")
+    thread.start()
+    master = ModbusRtuMaster(pair.b, timeout=0.1, retries=0)
+    try:
+        with pytest.raises(MssrTimeoutError):
+            master.read_holding_registers(0x11, 0, 1)
+        answered.set()
+        give_up = time.monotonic() + 5.0
+        while pair.bytes_relayed["a->b"] < len(late):  # the late reply is on the master's side
+            assert time.monotonic() < give_up
+            time.sleep(0.001)
+        assert master.read_holding_registers(0x11, 1, 1) == [9]
+    finally:
+        answered.set()
+        thread.join(5.0)
+        master.close()
+        link.close()
+    assert master.stats.discarded == len(late)
+    assert master.stats.timeouts == 1
+
+
 def test_exception_response_from_raw_device(pair: VirtualSerialPair) -> None:
     dev, master = run_script(pair, [(rtu("05 03 00 10 00 01"), rtu("05 83 02"))])
     try:

@@ -11,15 +11,21 @@ RS-485 line needs:
   (both motor controllers and the sensor board) can share one line from several threads;
 * its own retry loop (pymodbus runs with ``retries=0``) so that every failure is classified
   and counted: a silent device raises :class:`~mssr.errors.MssrTimeoutError` after about
-  ``timeout * (retries + 1)`` seconds; a reply whose CRC fails is dropped at once and the
-  request repeated, and when every attempt failed that way :class:`~mssr.errors.FrameError`
-  is raised; a reply that stops short of a whole frame is treated the same way; a MODBUS
-  exception response raises :class:`ModbusExceptionError` (a
+  ``timeout * (retries + 1)`` seconds; a reply whose CRC fails is dropped and the request
+  repeated once the line is silent, and when every attempt failed that way
+  :class:`~mssr.errors.FrameError` is raised; a reply that stops short of a whole frame is
+  treated the same way; a MODBUS exception response raises :class:`ModbusExceptionError` (a
   :class:`~mssr.errors.DeviceError` carrying ``.code``), never retried since the device
   did answer. Corrupt or partial data is never returned. The line is usable after every
   error (stale input is flushed before each request);
 * counters (:class:`MasterStats`) of transactions, retries, timeouts, CRC errors, short
-  frames and exception responses.
+  frames and exception responses;
+* the serial line's silence rule: before each request the line must have been silent for
+  t3.5 (1.75 ms above 19200 Bd); bytes arriving meanwhile restart the wait and are
+  discarded and counted. After a failed attempt the silence required is
+  :data:`ERROR_SILENCE_S` (20 ms), so the rest of a corrupted reply is drained before the
+  request is repeated. A reply itself is handed to pymodbus's framer as it arrives (the
+  framer knows its length), with no wait for the line to go quiet after it.
 
 ``port`` is a device path (``/dev/ttyUSB0``, a pty) or any pyserial URL
 (``socket://host:port``, ``rfc2217://...``); it is opened with
@@ -124,7 +130,9 @@ class MasterStats:
         exceptions: MODBUS exception responses received.
         failures: transactions that raised (timeout, frame or link error).
         bytes_sent: bytes written to the line, including retries.
-        bytes_received: bytes read from the line.
+        bytes_received: bytes read from the line (including those discarded).
+        discarded: bytes that arrived while the master waited for the line to go silent
+            before a request (the rest of a corrupted or late reply, noise); dropped.
     """
 
     transactions: int = 0
@@ -136,6 +144,14 @@ class MasterStats:
     failures: int = 0
     bytes_sent: int = 0
     bytes_received: int = 0
+    discarded: int = 0
+
+
+#: after a failed attempt, the line must be silent this long (s, and at least t3.5) before
+#: the request is repeated: the rest of a corrupted reply must not meet the repeat (on
+#: RS-485 it would collide with it), including USB adapters that deliver bytes in chunks up
+#: to their 16 ms latency timer apart.
+ERROR_SILENCE_S = 0.02
 
 
 class _CountingSerialClient(ModbusSerialClient):
@@ -308,10 +324,12 @@ class ModbusRtuMaster:
         self._lock = threading.RLock()
         self._closed = True  # until the line is open
         self._idle_since = 0.0
+        self._silence = 0.0  # the silence the next request needs, s (set below)
         #: one character time on the line (start + data + parity + stop bits), s
         self.char_time = (1 + bytesize + (parity != "N") + stopbits) / baudrate
         #: minimum silence between frames, s: 3.5 characters, fixed 1.75 ms above 19200 Bd
         self.frame_gap = 3.5 * self.char_time if baudrate <= 19200 else 0.00175
+        self._silence = self.frame_gap
         self._client = _CountingSerialClient(
             self.stats,
             port,
@@ -366,6 +384,37 @@ class ModbusRtuMaster:
                 f"address {address} + count {count} runs past the last address 65535"
             )
 
+    def _wait_for_silence(self, device_id: int) -> None:
+        """Wait until the line has been silent for the required time since the last frame
+        (t3.5, MODBUS over serial line v1.02, 2.5.1.1; longer after a failed attempt).
+
+        Bytes that arrive meanwhile are read, counted as discarded and restart the wait; the
+        wait gives up (and the request goes out) after one reply timeout of arrivals.
+        """
+        link = self._client.socket
+        give_up = time.monotonic() + self.timeout
+        try:
+            while True:
+                wait = self._idle_since + self._silence - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                waiting = link.in_waiting if link is not None else 0
+                if not waiting or link is None:
+                    break
+                got = len(link.read(waiting))
+                self.stats.bytes_received += got
+                self.stats.discarded += got
+                self._idle_since = time.monotonic()
+                _log.debug("device %d: discarded %d byte(s) before the request", device_id, got)
+                if self._idle_since >= give_up:
+                    break
+        except OSError as exc:  # pyserial's SerialException included
+            self.stats.failures += 1
+            raise DeviceError(
+                f"serial line {self.port!r} failed talking to device {device_id}: {exc}"
+            ) from exc
+        self._silence = self.frame_gap
+
     def _transact(
         self, device_id: int, function_code: int, call: Callable[[], ModbusPDU]
     ) -> ModbusPDU:
@@ -379,17 +428,14 @@ class ModbusRtuMaster:
                 if attempt:
                     self.stats.retries += 1
                 self._framer.pending = 0
-                # The line must be silent for t3.5 between frames (MODBUS over serial line
-                # v1.02, 2.5.1.1): wait out what is left of it since the last frame.
-                wait = self._idle_since + self.frame_gap - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
+                self._wait_for_silence(device_id)
                 try:
                     try:
                         response = call()
                     finally:
                         self._idle_since = time.monotonic()
                 except _BadCrcError as exc:
+                    self._silence = max(self.frame_gap, ERROR_SILENCE_S)
                     bad_crc += 1
                     self.stats.crc_errors += 1
                     _log.debug("device %d: reply failed CRC check: %s", device_id, exc)
@@ -400,6 +446,7 @@ class ModbusRtuMaster:
                         f"serial line {self.port!r} failed talking to device {device_id}: {exc}"
                     ) from exc
                 except ModbusIOException:
+                    self._silence = max(self.frame_gap, ERROR_SILENCE_S)
                     if self._framer.pending:  # bytes that never became a whole frame
                         short += 1
                         self.stats.short_frames += 1
