@@ -220,6 +220,25 @@ def test_bytes_during_the_silence_before_a_request_are_discarded_and_counted(
     assert master.stats.timeouts == 1
 
 
+@pytest.mark.parametrize("local_echo", [True, False])
+def test_local_echo_of_an_rs485_adapter(pair: VirtualSerialPair, local_echo: bool) -> None:
+    # The adapter hears its own request before the device's reply.
+    request, reply = rtu("11 03 00 6B 00 03"), rtu("11 03 06 AE 41 56 52 43 40")
+    script = [(request, request + reply), (request, request + reply)]  # echo, then reply
+    dev = RawDevice(pair.a, script)
+    master = ModbusRtuMaster(pair.b, timeout=0.2, retries=1, local_echo=local_echo)
+    try:
+        if local_echo:
+            assert master.read_holding_registers(0x11, 0x6B, 3) == [0xAE41, 0x5652, 0x4340]
+            assert master.stats.retries == 0
+        else:  # the echo is not a reply to anything: no valid reply is seen
+            with pytest.raises(MssrError):
+                master.read_holding_registers(0x11, 0x6B, 3)
+    finally:
+        master.close()
+        dev.close()
+
+
 def test_exception_response_from_raw_device(pair: VirtualSerialPair) -> None:
     dev, master = run_script(pair, [(rtu("05 03 00 10 00 01"), rtu("05 83 02"))])
     try:
@@ -495,6 +514,7 @@ def test_bad_arguments_name_the_value(line: tuple[SimulatedBoard, ModbusRtuMaste
         ({"parity": "X"}, "parity"),
         ({"stopbits": 3}, "stopbits"),
         ({"baudrate": 0}, "baudrate"),
+        ({"local_echo": 1}, "local_echo"),
     ],
 )
 def test_bad_constructor_arguments(

@@ -283,6 +283,9 @@ class ModbusRtuMaster:
         timeout: seconds to wait for each reply, > 0.
         retries: extra attempts after a timeout, CRC error or short reply, >= 0.
         bytesize: data bits, 8 for RTU.
+        local_echo: the adapter hears its own transmissions (RS-485 transceivers with the
+            receiver left enabled): each request's echo is removed from what is received
+            before the reply is decoded (pymodbus's ``handle_local_echo``).
 
     Raises:
         ConfigurationError: a bad argument (named in the message).
@@ -301,10 +304,13 @@ class ModbusRtuMaster:
         timeout: float = 0.1,
         retries: int = 1,
         bytesize: int = 8,
+        local_echo: bool = False,
     ) -> None:
         if not isinstance(port, str) or not port:
             raise ConfigurationError(f"port must be a device path or URL, got {port!r}")
         _check_int(baudrate, 1, 100_000_000, "baudrate")
+        if not isinstance(local_echo, bool):
+            raise ConfigurationError(f"local_echo must be True or False, got {local_echo!r}")
         if parity not in ("N", "E", "O"):
             raise ConfigurationError(f"parity must be 'N', 'E' or 'O', got {parity!r}")
         if stopbits not in (1, 2) or isinstance(stopbits, bool):
@@ -340,6 +346,7 @@ class ModbusRtuMaster:
             stopbits=stopbits,
             timeout=self.timeout,
             retries=0,
+            handle_local_echo=local_echo,
         )
         self._framer = _ObservedFramerRTU(DecodePDU(False))
         self._client.framer = self._framer
