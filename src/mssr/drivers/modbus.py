@@ -330,12 +330,12 @@ class ModbusRtuMaster:
         self._lock = threading.RLock()
         self._closed = True  # until the line is open
         self._idle_since = 0.0
-        self._silence = 0.0  # the silence the next request needs, s (set below)
         #: one character time on the line (start + data + parity + stop bits), s
         self.char_time = (1 + bytesize + (parity != "N") + stopbits) / baudrate
         #: minimum silence between frames, s: 3.5 characters, fixed 1.75 ms above 19200 Bd
         self.frame_gap = 3.5 * self.char_time if baudrate <= 19200 else 0.00175
-        self._silence = self.frame_gap
+        self._error_silence = max(self.frame_gap, ERROR_SILENCE_S)
+        self._silence = self.frame_gap  # the silence the next request needs, s
         self._client = _CountingSerialClient(
             self.stats,
             port,
@@ -405,8 +405,7 @@ class ModbusRtuMaster:
                 wait = self._idle_since + self._silence - time.monotonic()
                 if wait > 0:
                     time.sleep(wait)
-                waiting = link.in_waiting if link is not None else 0
-                if not waiting or link is None:
+                if link is None or not (waiting := link.in_waiting):
                     break
                 got = len(link.read(waiting))
                 self.stats.bytes_received += got
@@ -442,7 +441,7 @@ class ModbusRtuMaster:
                     finally:
                         self._idle_since = time.monotonic()
                 except _BadCrcError as exc:
-                    self._silence = max(self.frame_gap, ERROR_SILENCE_S)
+                    self._silence = self._error_silence
                     bad_crc += 1
                     self.stats.crc_errors += 1
                     _log.debug("device %d: reply failed CRC check: %s", device_id, exc)
@@ -453,7 +452,7 @@ class ModbusRtuMaster:
                         f"serial line {self.port!r} failed talking to device {device_id}: {exc}"
                     ) from exc
                 except ModbusIOException:
-                    self._silence = max(self.frame_gap, ERROR_SILENCE_S)
+                    self._silence = self._error_silence
                     if self._framer.pending:  # bytes that never became a whole frame
                         short += 1
                         self.stats.short_frames += 1

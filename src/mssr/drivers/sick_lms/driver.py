@@ -246,27 +246,24 @@ class Lms2xx(SensorBase[LaserScan]):
                 f"LMS on {self.port!r}: cannot send {data.hex(' ')}: {exc}"
             ) from exc
 
-    def _receive(self, deadline: float) -> tuple[list[Telegram], float]:
-        """Read what arrives within one port timeout (50 ms) and decode it.
-
-        Returns the telegrams and the seconds spent decoding them, for the caller's
-        :meth:`Deadline.excuse <mssr.sensor.Deadline.excuse>` (the first bytes in a process
-        may compile the decoder's kernels while the reply waits in the port's buffer).
-        """
+    def _receive(self, deadline: Deadline) -> list[Telegram]:
+        """Read what arrives within one port timeout (50 ms) and decode it; a decode that
+        stalled is given back to ``deadline`` (the first bytes in a process may compile the
+        decoder's kernels while the reply waits in the port's buffer)."""
         ser = self._port()
-        remaining = deadline - time.monotonic()
-        if remaining <= 0:
-            return [], 0.0
+        if deadline.expired():
+            return []
         try:
             waiting = ser.in_waiting
             chunk = ser.read(max(1, waiting))
         except (serial.SerialException, OSError) as exc:
             raise DeviceError(f"LMS on {self.port!r}: read failed: {exc}") from exc
         if not chunk:
-            return [], 0.0
+            return []
         started = time.monotonic()
         telegrams = self._decoder.feed(chunk)
-        return telegrams, time.monotonic() - started
+        deadline.excuse(time.monotonic() - started)
+        return telegrams
 
     def _keep_scan(self, tg: Telegram) -> None:
         self._scans.append((time.monotonic_ns(), tg))
@@ -293,9 +290,7 @@ class Lms2xx(SensorBase[LaserScan]):
                 deadline = Deadline(timeout)
                 got_nak = False
                 while not deadline.expired() and not got_nak:
-                    telegrams, spent = self._receive(deadline.at)
-                    deadline.excuse(spent)
-                    for tg in telegrams:
+                    for tg in self._receive(deadline):
                         if not tg.is_reply:
                             continue
                         if tg.command == expect:
@@ -552,9 +547,7 @@ class Lms2xx(SensorBase[LaserScan]):
                         return scan
                 if deadline.expired():
                     break
-                telegrams, spent = self._receive(deadline.at)
-                deadline.excuse(spent)
-                for tg in telegrams:
+                for tg in self._receive(deadline):
                     if tg.is_reply and tg.command == ReplyCode.VALUES:
                         self._keep_scan(tg)
         raise MssrTimeoutError(
