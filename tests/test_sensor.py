@@ -16,7 +16,7 @@ from collections.abc import Iterator
 import pytest
 import serial
 
-from mssr import sensor as sensor_mod
+from mssr import timing as timing_mod
 from mssr.errors import (
     ConfigurationError,
     DeviceError,
@@ -24,7 +24,8 @@ from mssr.errors import (
     MssrError,
     MssrTimeoutError,
 )
-from mssr.sensor import BackgroundReader, Deadline, Sensor, SensorBase
+from mssr.sensor import BackgroundReader, Sensor, SensorBase
+from mssr.timing import Deadline
 from mssr.transport import VirtualSerialPair, open_serial, virtual_serial_pair
 
 
@@ -228,18 +229,18 @@ def test_deadline_gives_back_stalls_only_and_at_most_the_cap(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     now = [100.0]
-    monkeypatch.setattr(sensor_mod.time, "monotonic", lambda: now[0])
+    monkeypatch.setattr(timing_mod.time, "monotonic", lambda: now[0])
     d = Deadline(2.0)
     assert d.at == 102.0
     assert d.remaining() == 2.0
-    d.excuse(sensor_mod.DECODE_STALL_S)  # ordinary decoding: not given back
+    d.excuse(timing_mod.DECODE_STALL_S)  # ordinary decoding: not given back
     d.excuse(0.001)
     assert d.at == 102.0
     d.excuse(1.5)  # a stall (a compile): given back
     assert d.at == 103.5
     for _ in range(20):  # no more than the cap in all, so every read ends
         d.excuse(3.0)
-    assert d.at == pytest.approx(102.0 + sensor_mod.MAX_STALL_EXCUSE_S)
+    assert d.at == pytest.approx(102.0 + timing_mod.MAX_STALL_EXCUSE_S)
     now[0] = d.at - 1e-6
     assert not d.expired()
     now[0] = d.at

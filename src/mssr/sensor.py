@@ -2,10 +2,15 @@
 
 Every mssr driver that produces measurements satisfies :class:`Sensor`:
 
-* ``read(timeout=None)`` returns the next measurement, or raises
+* ``read(timeout=None)`` waits for the next new measurement, or raises
   :class:`~mssr.errors.MssrTimeoutError` when none arrives in ``timeout`` seconds
   (``None`` means the driver's ``default_timeout``: a read never hangs);
-* iterating a sensor yields measurements until it is closed;
+* ``latest()`` returns the newest measurement already received, without waiting
+  (``None`` before the first);
+* iterating a sensor yields measurements until it is closed, waiting through timeouts
+  (``for fix in gps`` survives a GPS outage, as ``for msg in bus`` in python-can);
+* ``stats`` is a frozen snapshot of its counters (:class:`SensorStats` or a driver's
+  extension of it);
 * ``close()`` is idempotent, and a sensor is a context manager;
 * ``frame_id`` names the coordinate frame of its measurements.
 
@@ -24,19 +29,28 @@ callback stops the reader and is reported to the error callbacks and kept in
 from __future__ import annotations
 
 import contextlib
-import functools
 import queue as _queue_mod
 import threading
-import time
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from types import TracebackType
-from typing import Any, Generic, Protocol, Self, TypeVar, runtime_checkable
+from typing import Generic, Protocol, Self, TypeVar, runtime_checkable
 
+from mssr._validate import check_timeout
 from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
+from mssr.resource import Resource
+from mssr.timing import Deadline
 
-__all__ = ["BackgroundReader", "Deadline", "Sensor", "SensorBase", "check_timeout"]
+__all__ = [
+    "BackgroundReader",
+    "Deadline",
+    "Sensor",
+    "SensorBase",
+    "SensorStats",
+    "check_timeout",
+]
 
 T = TypeVar("T")
 T_co = TypeVar("T_co", covariant=True)
@@ -60,6 +74,10 @@ class Sensor(Protocol[T_co]):
         """Return the next measurement; raise MssrTimeoutError after ``timeout`` seconds."""
         ...
 
+    def latest(self) -> T_co | None:
+        """The newest measurement already received, without waiting (None before the first)."""
+        ...
+
     def __iter__(self) -> Iterator[T_co]: ...
 
     def close(self) -> None:
@@ -76,112 +94,51 @@ class Sensor(Protocol[T_co]):
     ) -> None: ...
 
 
-def check_timeout(timeout: float | None, name: str = "timeout") -> float | None:
-    """Validate a timeout in seconds: ``None`` or a finite number >= 0."""
-    if timeout is None:
-        return None
-    try:
-        value = float(timeout)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} must be a number of seconds, got {timeout!r}") from None
-    if not value >= 0.0 or value == float("inf"):
-        raise ConfigurationError(f"{name} must be finite and >= 0 s, got {timeout!r}")
-    return value
+@dataclass(frozen=True, slots=True)
+class SensorStats:
+    """Counters every sensor keeps (a snapshot; drivers extend it with their own fields).
 
-
-#: a single decode call slower than this is a stall of ours (the first call in a process
-#: compiling numba kernels, the machine pausing the process), not decoding, s
-DECODE_STALL_S = 0.05
-#: at most this much stalled time is given back to one read, so that every read ends, s
-MAX_STALL_EXCUSE_S = 10.0
-
-
-class Deadline:
-    """When a read stops waiting for its device, on the :func:`time.monotonic` clock, s.
-
-    A timeout bounds the wait for the device, not our own processing: time a decode call
-    stalled (one call longer than :data:`DECODE_STALL_S`, e.g. a cold-cache compile, seconds
-    on a slow machine) is given back with :meth:`excuse`, up to :data:`MAX_STALL_EXCUSE_S`
-    per read, so such a stall does not turn into a timeout while the reply waits in the
-    port's buffer. Ordinary decoding (milliseconds per chunk) is never given back, so a
-    device streaming garbage or never-complete frames still times out on time.
+    Attributes:
+        messages: measurements delivered (by :meth:`SensorBase.read` or
+            :meth:`SensorBase.latest`).
+        errors: reads that failed with an error other than a timeout.
+        timeouts: reads that timed out.
     """
 
-    __slots__ = ("_excused", "at")
-
-    def __init__(self, timeout: float) -> None:
-        self.at = time.monotonic() + timeout
-        self._excused = 0.0
-
-    def remaining(self) -> float:
-        """Seconds left (negative once expired)."""
-        return self.at - time.monotonic()
-
-    def expired(self) -> bool:
-        """True once the deadline has passed."""
-        return time.monotonic() >= self.at
-
-    def excuse(self, spent: float) -> None:
-        """Give back ``spent`` seconds of one decode call if it was a stall (see above)."""
-        if spent > DECODE_STALL_S:
-            add = min(spent, MAX_STALL_EXCUSE_S - self._excused)
-            if add > 0.0:
-                self.at += add
-                self._excused += add
+    messages: int = 0
+    errors: int = 0
+    timeouts: int = 0
 
 
-class SensorBase(ABC, Generic[T]):
+class SensorBase(Resource, ABC, Generic[T]):
     """Shared machinery of every sensor driver.
 
     Subclasses call ``super().__init__(frame_id=..., default_timeout=...)`` first, then
     acquire resources, registering each one with :meth:`_own` (anything with ``close()``)
-    or :meth:`_on_close` (any callable), and implement :meth:`_read`.
+    or :meth:`_on_close` (any callable) (see :class:`mssr.resource.Resource`), and implement
+    :meth:`_read`. A driver that decodes a byte stream also overrides :meth:`_drain`, so
+    that :meth:`latest` can hand out what already arrived without waiting.
 
     Args:
         frame_id: coordinate frame of the measurements.
         default_timeout: seconds a ``read()`` without a timeout waits, > 0.
     """
 
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        if "__init__" not in cls.__dict__:
-            return
-        original = cls.__dict__["__init__"]
-
-        @functools.wraps(original)
-        def __init__(self: SensorBase[Any], *args: Any, **kw: Any) -> None:  # noqa: N807
-            try:
-                original(self, *args, **kw)
-            except BaseException:
-                # Close what the constructor managed to open, then let the error through.
-                if "_SensorBase__resources" in self.__dict__:
-                    with contextlib.suppress(Exception):
-                        self.close()
-                raise
-
-        cls.__init__ = __init__  # type: ignore[method-assign]
-
     def __init__(self, *, frame_id: str, default_timeout: float = 1.0) -> None:
+        super().__init__()
         if not isinstance(frame_id, str):
             raise ConfigurationError(f"frame_id must be a str, got {frame_id!r}")
         timeout = check_timeout(default_timeout, "default_timeout")
         if timeout is None or timeout <= 0.0:
             raise ConfigurationError(f"default_timeout must be > 0 s, got {default_timeout!r}")
-        self.__resources = contextlib.ExitStack()
-        self.__closed = False
-        self.__lock = threading.RLock()
         self._frame_id = frame_id
         self.default_timeout: float = timeout
-
-    # -- resources -------------------------------------------------------------------
-    def _own(self, resource: T_closable) -> T_closable:
-        """Register ``resource`` (anything with ``close()``) to be closed with the sensor."""
-        self.__resources.callback(resource.close)
-        return resource
-
-    def _on_close(self, callback: Callable[[], object]) -> None:
-        """Register ``callback`` to run when the sensor closes (last registered runs first)."""
-        self.__resources.callback(callback)
+        self.__io = threading.RLock()
+        self.__latest: T | None = None
+        #: counters behind :attr:`stats` (drivers may read them for their own stats)
+        self._messages = 0
+        self._errors = 0
+        self._timeouts = 0
 
     # -- the protocol ------------------------------------------------------------------
     @property
@@ -189,17 +146,21 @@ class SensorBase(ABC, Generic[T]):
         """The coordinate frame of this sensor's measurements."""
         return self._frame_id
 
-    @property
-    def closed(self) -> bool:
-        """True once :meth:`close` has been called."""
-        return self.__closed
-
     @abstractmethod
     def _read(self, timeout: float) -> T:
         """Return the next measurement within ``timeout`` s, else raise MssrTimeoutError."""
 
+    def _drain(self) -> None:
+        """Decode what has already arrived, without waiting, and :meth:`_deliver` each
+        measurement found. The default does nothing (a polled device has nothing buffered)."""
+
+    def _deliver(self, msg: T) -> None:
+        """Record ``msg`` as the newest measurement (called by :meth:`_drain`)."""
+        self.__latest = msg
+        self._messages += 1
+
     def read(self, timeout: float | None = None) -> T:
-        """Return the next measurement.
+        """Wait for the next new measurement (one not yet returned by ``read`` or ``latest``).
 
         Args:
             timeout: seconds to wait; ``None`` uses ``default_timeout``.
@@ -209,60 +170,64 @@ class SensorBase(ABC, Generic[T]):
             DeviceError: the sensor is closed, or the device failed.
         """
         t = check_timeout(timeout)
-        if self.__closed:
+        if self.closed:
             raise DeviceError(f"{type(self).__name__} ({self._frame_id!r}) is closed")
-        return self._read(self.default_timeout if t is None else t)
+        with self.__io:
+            try:
+                msg = self._read(self.default_timeout if t is None else t)
+            except MssrTimeoutError:
+                self._timeouts += 1
+                raise
+            except Exception:
+                self._errors += 1
+                raise
+            self.__latest = msg
+            self._messages += 1
+            return msg
+
+    def latest(self) -> T | None:
+        """The newest measurement already received, without waiting (None before the first).
+
+        Bytes that arrived since the last read are decoded first. While another thread is
+        inside :meth:`read` nothing is decoded here (that read delivers), so this never
+        blocks.
+        """
+        if not self.closed and self.__io.acquire(blocking=False):
+            try:
+                self._drain()
+            except Exception:
+                self._errors += 1
+                raise
+            finally:
+                self.__io.release()
+        return self.__latest
+
+    @property
+    def stats(self) -> SensorStats:
+        """A snapshot of this sensor's counters."""
+        return SensorStats(
+            messages=self._messages, errors=self._errors, timeouts=self._timeouts
+        )
 
     def __iter__(self) -> Iterator[T]:
-        """Yield measurements until the sensor is closed (timeouts propagate)."""
+        """Yield measurements until the sensor is closed; timeouts are waited through (a GPS
+        outage does not end ``for fix in gps``); other errors propagate."""
         while not self.closed:
             try:
                 yield self.read()
+            except MssrTimeoutError:
+                continue
             except DeviceError:
                 if self.closed:  # closed by another thread or by the loop body
                     return  # type: ignore[unreachable]
                 raise
 
-    def close(self) -> None:
-        """Release everything the sensor opened; idempotent."""
-        with self.__lock:
-            if self.__closed:
-                return
-            self.__closed = True
-        self.__resources.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    def __del__(self) -> None:
-        if self.__dict__.get("_SensorBase__closed") is False:
-            warnings.warn(
-                f"{type(self).__name__} ({self.__dict__.get('_frame_id')!r}) was never closed",
-                ResourceWarning,
-                stacklevel=2,
-                source=self,
-            )
-            with contextlib.suppress(Exception):
-                self.close()
+    def _resource_label(self) -> str:
+        return f"{type(self).__name__} ({self.__dict__.get('_frame_id')!r})"
 
     def __repr__(self) -> str:
-        state = "closed" if self.__dict__.get("_SensorBase__closed") else "open"
+        state = "closed" if self.closed else "open"
         return f"<{type(self).__name__} frame_id={self.__dict__.get('_frame_id')!r} {state}>"
-
-
-class _Closable(Protocol):
-    def close(self) -> object: ...
-
-
-T_closable = TypeVar("T_closable", bound=_Closable)
 
 
 class BackgroundReader(Generic[T]):
