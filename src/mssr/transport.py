@@ -34,12 +34,13 @@ import termios
 import threading
 import time
 import tty
-from types import TracebackType
-from typing import Any, Literal, Self
+from typing import Any, Literal
 
 import serial
 
+from mssr._validate import check_bool, check_int, check_port
 from mssr.errors import ConfigurationError, DeviceError
+from mssr.resource import Resource
 
 __all__ = ["VirtualSerialPair", "open_serial", "virtual_serial_pair"]
 
@@ -71,10 +72,8 @@ def open_serial(
         ConfigurationError: a bad argument (names it).
         DeviceError: the port does not exist or cannot be opened.
     """
-    if not isinstance(port, str) or not port:
-        raise ConfigurationError(f"port must be a non-empty device path or URL, got {port!r}")
-    if not isinstance(baudrate, int) or isinstance(baudrate, bool) or baudrate <= 0:
-        raise ConfigurationError(f"baudrate must be a positive int, got {baudrate!r}")
+    check_port(port)
+    baudrate = check_int(baudrate, "baudrate", min=1)
     try:
         return serial.serial_for_url(
             port, baudrate=baudrate, timeout=timeout, write_timeout=write_timeout, **kwargs
@@ -109,7 +108,7 @@ def _speed_of(fd: int) -> int:
     return _SPEEDS.get(code, 0)
 
 
-class VirtualSerialPair:
+class VirtualSerialPair(Resource):
     """Two pseudo-terminals linked like a null-modem cable.
 
     Attributes:
@@ -119,31 +118,32 @@ class VirtualSerialPair:
     Args:
         match_speeds: garble bytes while the two ends' configured baud rates differ.
         baudrate: if given, pace the relay at this line rate (bit/s, 10 bits per byte).
+
+    An error in the relay thread is kept (:attr:`failure`) and re-raised by :meth:`close`
+    as a :class:`~mssr.errors.DeviceError`.
     """
 
     def __init__(self, *, match_speeds: bool = False, baudrate: int | None = None) -> None:
-        if baudrate is not None and (not isinstance(baudrate, int) or baudrate <= 0):
-            raise ConfigurationError(f"baudrate must be a positive int or None, got {baudrate!r}")
-        self._fds: list[int] = []
-        self._closed = False
-        self.match_speeds = match_speeds
-        self.baudrate = baudrate
+        super().__init__()
+        self.match_speeds = check_bool(match_speeds, "match_speeds")
+        self.baudrate = None if baudrate is None else check_int(baudrate, "baudrate", min=1)
         self.bytes_relayed = {"a->b": 0, "b->a": 0}
         self.bytes_garbled = 0
-        try:
-            self._ma, self._sa = self._open_pty()
-            self._mb, self._sb = self._open_pty()
-            self.a: str = os.ttyname(self._sa)
-            self.b: str = os.ttyname(self._sb)
-            self._wake_r, self._wake_w = os.pipe()
-            self._fds += [self._wake_r, self._wake_w]
-            for fd in (self._ma, self._mb, self._wake_r):
-                os.set_blocking(fd, False)
-            self._thread = threading.Thread(target=self._relay, name="mssr-vserial", daemon=True)
-            self._thread.start()
-        except BaseException:
-            self._close_fds()
-            raise
+        #: the exception that stopped the relay thread, if any
+        self.failure: BaseException | None = None
+        self._fds: list[int] = []
+        self._on_close(self._close_fds)  # last: after the relay thread has stopped
+        self._ma, self._sa = self._open_pty()
+        self._mb, self._sb = self._open_pty()
+        self.a: str = os.ttyname(self._sa)
+        self.b: str = os.ttyname(self._sb)
+        self._wake_r, self._wake_w = os.pipe()
+        self._fds += [self._wake_r, self._wake_w]
+        for fd in (self._ma, self._mb, self._wake_r):
+            os.set_blocking(fd, False)
+        self._thread = threading.Thread(target=self._run, name="mssr-vserial", daemon=True)
+        self._thread.start()
+        self._on_close(self._stop_relay)
 
     def _open_pty(self) -> tuple[int, int]:
         master, slave = os.openpty()
@@ -159,11 +159,17 @@ class VirtualSerialPair:
         """The baud rate (bit/s) the opener of ``end`` configured."""
         if end not in ("a", "b"):
             raise ConfigurationError(f"end must be 'a' or 'b', got {end!r}")
-        if self._closed:
+        if self.closed:
             raise DeviceError("virtual serial pair is closed")
         return _speed_of(self._sa if end == "a" else self._sb)
 
     # -- relay ---------------------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            self._relay()
+        except BaseException as exc:  # kept and re-raised by close(), never lost
+            self.failure = exc
+
     def _relay(self) -> None:
         sel = selectors.DefaultSelector()
         pending = {self._ma: bytearray(), self._mb: bytearray()}  # bytes waiting to go to fd
@@ -233,34 +239,21 @@ class VirtualSerialPair:
                 os.close(fd)
         self._fds.clear()
 
-    @property
-    def closed(self) -> bool:
-        """True once closed."""
-        return self._closed
-
-    def close(self) -> None:
-        """Stop the relay and close every descriptor; idempotent."""
-        if self._closed:
-            return
-        self._closed = True
+    def _stop_relay(self) -> None:
         with contextlib.suppress(OSError):
             os.write(self._wake_w, b"x")
         self._thread.join(5.0)
-        self._close_fds()
+        if self._thread.is_alive():
+            raise DeviceError("the virtual serial pair's relay did not stop within 5 s")
+        exc, self.failure = self.failure, None
+        if exc is not None:
+            raise DeviceError(f"the virtual serial pair's relay failed: {exc!r}") from exc
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
+    def _resource_label(self) -> str:
+        return "VirtualSerialPair"
 
     def __repr__(self) -> str:
-        state = "closed" if self._closed else f"a={self.a} b={self.b}"
+        state = "closed" if self.closed else f"a={self.a} b={self.b}"
         return f"<VirtualSerialPair {state}>"
 
 
