@@ -99,13 +99,15 @@ def measure(repeat: int) -> dict[str, Any]:
     world = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
     robot = SimulatedRobot(world, pose=(3.0, 2.0, 0.5))
     g = default_geometry((640, 480))
-    cam = SimulatedOmniCamera(robot, g)
-    sim_img = cam.render()
-    uw = Unwarper.from_geometry(g, 1440)
-    det = LandmarkDetector(uw, {str(lm.id): hsv_range_for_bgr(lm.color) for lm in world.landmarks})
-    pano = uw.unwarp(sim_img)
-    rows["detect_landmarks_1440x134_ms"] = _best(lambda: det.detect(pano), n) * 1e3
-    rows["sim_render_640x480_ms"] = _best(cam.render, max(3, repeat // 2)) * 1e3
+    with SimulatedOmniCamera(robot, g) as cam:
+        sim_img = cam.render()
+        uw = Unwarper.from_geometry(g, 1440)
+        det = LandmarkDetector(
+            uw, {str(lm.id): hsv_range_for_bgr(lm.color) for lm in world.landmarks}
+        )
+        pano = uw.unwarp(sim_img)
+        rows["detect_landmarks_1440x134_ms"] = _best(lambda: det.detect(pano), n) * 1e3
+        rows["sim_render_640x480_ms"] = _best(cam.render, max(3, repeat // 2)) * 1e3
     base = rows["baseline_rebuild_maps_each_frame_ms"]
     return {
         "area": AREA,

@@ -22,12 +22,13 @@ from mssr.drivers.omnicam import (
     video_backends,
 )
 from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
-from mssr.kinematics.geometry import wrap_angle
 from mssr.messages import Image
 from mssr.sensor import BackgroundReader, Sensor
 from mssr.sim.omnicam import SimulatedOmniCamera, default_geometry
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
+from mssr.timing import poll_until
+from mssr.units import wrap_angle
 
 ROOM = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
 SIZE = (480, 360)
@@ -55,9 +56,11 @@ def _write_video(
 def video(tmp_path: Path) -> tuple[Path, list[dict[int, float]]]:
     robot = SimulatedRobot(ROOM, pose=(3.0, 2.5, 0.3))
     robot.set_wheel_speeds(4.0, -4.0)  # turn on the spot: bearings change frame to frame
-    cam = SimulatedOmniCamera(robot, default_geometry(SIZE), image_size=SIZE, noise_std=2.0)
     path = tmp_path / "omni.avi"
-    return path, _write_video(path, cam, robot)
+    with SimulatedOmniCamera(
+        robot, default_geometry(SIZE), image_size=SIZE, noise_std=2.0
+    ) as cam:
+        return path, _write_video(path, cam, robot)
 
 
 def test_reads_every_frame_of_a_real_video_and_bearings_survive_compression(
@@ -84,7 +87,7 @@ def test_reads_every_frame_of_a_real_video_and_bearings_survive_compression(
             for d in found:
                 assert abs(wrap_angle(d.bearing - truth[int(d.label)])) < math.radians(1.0)
         assert stamps == sorted(stamps)
-        assert cam.frames_read == N
+        assert cam.stats.messages == N
         with pytest.raises(StreamEndedError, match="stopped delivering"):
             cam.read()
         with pytest.raises(DeviceError, match="stopped delivering"):
@@ -129,6 +132,29 @@ def test_a_read_that_times_out_keeps_its_frame_for_the_next_read(
             except StreamEndedError:
                 break
     assert means == means_direct  # nothing lost, nothing reordered
+
+
+def test_latest_picks_up_the_frame_of_a_read_that_timed_out(
+    video: tuple[Path, list[dict[int, float]]],
+) -> None:
+    path, _ = video
+    with OmniCamera(str(path)) as cam:
+        expected = [float(cam.read().data.mean()) for _ in range(3)]
+    with OmniCamera(str(path)) as cam:
+        assert cam.latest() is None  # nothing received yet, and latest() does not wait
+        first = cam.read()
+        assert cam.latest() is first
+        with pytest.raises(MssrTimeoutError):
+            cam.read(timeout=0.0)  # requests frame 2; it arrives after the read gave up
+        second = poll_until(
+            lambda: None if (f := cam.latest()) is first else f, timeout=60.0, period=0.005
+        )
+        assert second is not None, "the requested frame never arrived"
+        third = cam.read()  # a new frame, not the one latest() already handed out
+        assert [float(first.data.mean()), float(second.data.mean()),
+                float(third.data.mean())] == expected
+        assert cam.stats.messages == 3
+        assert cam.stats.timeouts == 1
 
 
 class _StallingServer:
@@ -239,7 +265,7 @@ def test_close_releases_and_is_idempotent(video: tuple[Path, list[dict[int, floa
         ({"stamp": "wall"}, "stamp"),
         ({"width": 0}, "width"),
         ({"fps": -3.0}, "fps"),
-        ({"default_timeout": 0.0}, "default_timeout"),
+        ({"timeout": 0.0}, "default_timeout"),
         ({"open_timeout": 0.0}, "open_timeout"),
     ],
 )

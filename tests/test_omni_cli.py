@@ -44,14 +44,14 @@ def test_bearings_json_of_a_simulated_image(
     world = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
     robot = SimulatedRobot(world, pose=(3.0, 2.0, 0.5))
     g = default_geometry((640, 480))
-    cam = SimulatedOmniCamera(robot, g)
     path = tmp_path / "omni.png"
-    cv2.imwrite(str(path), cam.render())
+    with SimulatedOmniCamera(robot, g) as cam:
+        cv2.imwrite(str(path), cam.render())
+        truth = cam.true_bearings()
     rc = _run(["omni", "bearings", str(path), "--center", f"{g.cx},{g.cy}",
                "--radii", f"{g.r_inner},{g.r_outer}", "--json"])
     assert rc == 0
     found = json.loads(capsys.readouterr().out)
-    truth = cam.true_bearings()
     by_colour = {"red": 1, "green": 2, "blue": 3, "yellow": 4}
     assert sorted(d["label"] for d in found) == sorted(by_colour)
     for d in found:

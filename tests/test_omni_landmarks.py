@@ -15,12 +15,12 @@ from mssr.drivers.omnicam import (
     find_mirror,
     hsv_range_for_bgr,
 )
-from mssr.errors import ConfigurationError
+from mssr.errors import ConfigurationError, DeviceError
 from mssr.fusion import DiffDriveEKF
-from mssr.kinematics.geometry import wrap_angle
 from mssr.sim.omnicam import SimulatedOmniCamera, default_geometry
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import Landmark, World
+from mssr.units import wrap_angle
 
 ROOM = World.rectangle(8.0, 6.0, landmarks=World.default_landmarks(8.0, 6.0))
 
@@ -43,10 +43,10 @@ def test_simulated_landmark_bearings_within_one_degree(
 ) -> None:
     robot = SimulatedRobot(ROOM, pose=pose)
     geometry = default_geometry((640, 480), mounting_yaw=yaw, handedness=hand)
-    cam = SimulatedOmniCamera(robot, geometry, noise_std=4.0, seed=1)
-    uw = Unwarper.from_geometry(geometry, 1440, theta0=0.4)
-    found = _detector(uw).detect_image(cam.frame())
-    truth = cam.true_bearings()
+    with SimulatedOmniCamera(robot, geometry, noise_std=4.0, seed=1) as cam:
+        uw = Unwarper.from_geometry(geometry, 1440, theta0=0.4)
+        found = _detector(uw).detect_image(cam.frame())
+        truth = cam.true_bearings()
     assert sorted(int(d.label) for d in found) == sorted(truth)
     for d in found:
         err = abs(wrap_angle(d.bearing - truth[int(d.label)]))
@@ -59,9 +59,9 @@ def test_landmark_on_the_panorama_seam_is_one_detection() -> None:
     world = World.rectangle(8.0, 6.0, landmarks=[lm])
     robot = SimulatedRobot(world, pose=(2.0, 3.0, 0.0))  # landmark dead ahead
     geometry = default_geometry((480, 360))
-    cam = SimulatedOmniCamera(robot, geometry)
     uw = Unwarper.from_geometry(geometry, 720)  # column 0 = bearing 0: the seam
-    found = _detector(uw, world).detect_image(cam.render())
+    with SimulatedOmniCamera(robot, geometry) as cam:
+        found = _detector(uw, world).detect_image(cam.render())
     assert len(found) == 1
     assert abs(wrap_angle(found[0].bearing)) < math.radians(0.5)
     assert found[0].width > 2
@@ -74,14 +74,15 @@ def test_hidden_landmark_is_not_reported() -> None:
     robot = SimulatedRobot(world, pose=(2.0, 3.0, 0.0))
     geometry = default_geometry((480, 360))
     uw = Unwarper.from_geometry(geometry, 720)
-    assert _detector(uw, world).detect_image(SimulatedOmniCamera(robot, geometry).render()) == []
+    with SimulatedOmniCamera(robot, geometry) as cam:
+        assert _detector(uw, world).detect_image(cam.render()) == []
 
 
 def test_calibration_recovers_the_simulated_geometry() -> None:
     geometry = default_geometry((640, 480))
-    cam = SimulatedOmniCamera(SimulatedRobot(ROOM, pose=(3.0, 2.5, 0.2)), geometry,
-                              noise_std=3.0)
-    cal = find_mirror(cam.render())
+    with SimulatedOmniCamera(SimulatedRobot(ROOM, pose=(3.0, 2.5, 0.2)), geometry,
+                             noise_std=3.0) as cam:
+        cal = find_mirror(cam.render())
     assert cal.center == pytest.approx(geometry.center, abs=1.0)
     assert cal.rim_radius == pytest.approx(cam.rim_radius, abs=1.5)
     assert cal.inner_radius == pytest.approx(cam.reflection_radius, abs=1.5)
@@ -119,8 +120,14 @@ def _run(with_camera: bool) -> tuple[float, float, int]:
     robot = SimulatedRobot(ROOM, pose=(4.0, 1.5, 0.0), radius_scale=(1.0, 0.98),
                            slip_std=0.02, seed=11)
     geometry = default_geometry((480, 360))
-    cam = SimulatedOmniCamera(robot, geometry, noise_std=3.0, seed=2)
-    uw = Unwarper.from_geometry(geometry, 1440)
+    with SimulatedOmniCamera(robot, geometry, noise_std=3.0, seed=2) as cam:
+        return _drive(robot, cam, with_camera)
+
+
+def _drive(
+    robot: SimulatedRobot, cam: SimulatedOmniCamera, with_camera: bool
+) -> tuple[float, float, int]:
+    uw = Unwarper.from_geometry(cam.geometry, 1440)
     det = _detector(uw)
     ekf = DiffDriveEKF(wheelbase=robot.wheelbase, delta=0.01, x0=[4.0, 1.5, 0.0],
                        P0=np.diag([1e-4, 1e-4, 1e-4]))
@@ -161,7 +168,16 @@ def test_bearings_within_one_degree_over_random_poses() -> None:
     uw = Unwarper.from_geometry(geometry, 1440)
     det = _detector(uw)
     robot = SimulatedRobot(ROOM)
-    cam = SimulatedOmniCamera(robot, geometry, image_size=(480, 360), noise_std=3.0, seed=4)
+    with SimulatedOmniCamera(
+        robot, geometry, image_size=(480, 360), noise_std=3.0, seed=4
+    ) as cam:
+        checked = _check_random_poses(rng, cam, uw, det)
+    assert checked >= 70
+
+
+def _check_random_poses(
+    rng: np.random.Generator, cam: SimulatedOmniCamera, uw: Unwarper, det: LandmarkDetector
+) -> int:
     checked = 0
     for _ in range(20):
         pose = (rng.uniform(1.2, 6.8), rng.uniform(1.2, 4.8), rng.uniform(-math.pi, math.pi))
@@ -181,4 +197,36 @@ def test_bearings_within_one_degree_over_random_poses() -> None:
             if not hidden:
                 assert abs(wrap_angle(d.bearing - truth[ident])) < math.radians(1.0)
                 checked += 1
-    assert checked >= 70
+    return checked
+
+
+def test_advance_renders_each_frame_that_falls_due_at_the_pose_of_its_time() -> None:
+    robot = SimulatedRobot(ROOM, pose=(3.0, 2.5, 0.0))
+    robot.set_wheel_speeds(4.0, -4.0)  # turning on the spot: every frame differs
+    geometry = default_geometry((320, 240))
+    with SimulatedOmniCamera(robot, geometry, image_size=(320, 240), fps=10.0,
+                             buffer=3, frame_id="omni_top") as cam:
+        cam.advance(0.0)  # the first frame is due at t = 0
+        first = cam.take_frames()
+        assert [f.header.stamp_ns for f in first] == [0]
+        assert first[0].header.frame_id == "omni_top"
+        assert np.array_equal(first[0].data, cam.render())
+        robot.step(0.25)
+        cam.advance(0.25)  # frames at 0.1 and 0.2 s fall due, drawn at the current pose
+        frames = cam.take_frames()
+        assert [f.header.stamp_ns for f in frames] == [100_000_000, 200_000_000]
+        assert np.array_equal(frames[-1].data, cam.render())
+        assert not np.array_equal(frames[-1].data, first[0].data)
+        assert cam.take_frames() == []
+        cam.advance(0.5)  # five frames fall due; the buffer keeps the newest three
+        assert [f.header.stamp_ns for f in cam.take_frames()] == [
+            500_000_000, 600_000_000, 700_000_000
+        ]
+        assert cam.dropped == 2
+        assert cam.t == pytest.approx(0.75)
+        with pytest.raises(ConfigurationError, match="dt"):
+            cam.advance(-0.1)
+        with pytest.raises(ConfigurationError, match="fps"):
+            SimulatedOmniCamera(robot, geometry, fps=0.0)
+    with pytest.raises(DeviceError, match="closed"):
+        cam.advance(0.1)

@@ -19,10 +19,12 @@ PointCloud         sensor_msgs/PointCloud2 (xyz only)
 Range              sensor_msgs/Range
 NavSatStatus       sensor_msgs/NavSatStatus
 NavSatFix          sensor_msgs/NavSatFix
+SatelliteInView    (one satellite of an NMEA GSV sentence)
 Heading            (compass yaw with variance)
 WheelTicks         (raw encoder counters)
 Pose2D             geometry_msgs/PoseWithCovariance (planar)
 Image              sensor_msgs/Image
+LandmarkBearing    (a landmark's bearing in a camera image)
 =================  ===================================
 """
 
@@ -44,6 +46,7 @@ __all__ = [
     "Header",
     "Heading",
     "Image",
+    "LandmarkBearing",
     "LaserScan",
     "NavSatFix",
     "NavSatService",
@@ -52,6 +55,7 @@ __all__ = [
     "Pose2D",
     "RadiationType",
     "Range",
+    "SatelliteInView",
     "WheelTicks",
     "now_ns",
 ]
@@ -300,6 +304,25 @@ class NavSatFix:
 
 
 @dataclass(frozen=True, slots=True)
+class SatelliteInView:
+    """One satellite in view, as an NMEA GSV sentence reports it.
+
+    Attributes:
+        prn: the satellite's PRN (or slot) number; numbers repeat across systems.
+        elevation: above the horizon, rad (None when not given).
+        azimuth: clockwise from true north, rad (None when not given).
+        snr: carrier-to-noise density, dB-Hz (None when not tracked).
+        talker: the GSV's talker id (GP GPS, GL GLONASS, GA Galileo, GB/BD BeiDou, ...).
+    """
+
+    prn: int
+    elevation: float | None
+    azimuth: float | None
+    snr: float | None
+    talker: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class Heading:
     """A heading measurement in REP-103 yaw.
 
@@ -401,3 +424,34 @@ class Image:
     def width(self) -> int:
         """Columns, pixels."""
         return int(self.data.shape[1])
+
+
+@dataclass(frozen=True, slots=True)
+class LandmarkBearing:
+    """One landmark detected in an omnidirectional camera's panorama
+    (:class:`mssr.drivers.omnicam.LandmarkDetector`).
+
+    Attributes:
+        label: the key of the matching colour range.
+        bearing: robot-frame bearing of the blob's centre, rad, REP-103 (counter-clockwise
+            seen from above, 0 = robot forward), wrapped into (-pi, pi]. Not a compass
+            bearing: :func:`mssr.units.yaw_to_bearing_deg` converts a world yaw to one.
+        variance: variance of ``bearing``, rad^2.
+        column: fractional panorama column of the centre, px in [0, W).
+        row: fractional panorama row of the centre, px.
+        width: blob width, columns (px).
+        area: blob area, px.
+    """
+
+    label: str
+    bearing: float
+    variance: float
+    column: float
+    row: float
+    width: int
+    area: int
+
+    @property
+    def sigma(self) -> float:
+        """Standard deviation of the bearing, rad."""
+        return math.sqrt(self.variance)

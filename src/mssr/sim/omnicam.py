@@ -17,21 +17,30 @@ What is drawn, per pixel, from the robot's true pose (the camera sits on the rob
   (shaded by distance) between the floor and ``wall_height``, else floor or ceiling.
 
 Seeded Gaussian pixel noise can be added.
+
+Simulated time moves with :meth:`SimulatedOmniCamera.advance`, as for every simulator: each
+frame that falls due (at ``fps`` frames per simulated second) is rendered at the robot's pose
+of that moment, stamped with its simulated time, and kept until :meth:`take_frames` collects
+it (at most ``buffer`` frames; a full buffer drops its oldest frame, as a camera driver's
+ring buffer does, counted in ``dropped``). :meth:`render` and :meth:`frame` draw on demand.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 import numpy.typing as npt
 
+from mssr._validate import check_finite, check_int, check_nonnegative, check_positive, check_str
 from mssr.drivers.omnicam.geometry import OmniGeometry
-from mssr.errors import ConfigurationError
-from mssr.kinematics.geometry import wrap_angle
+from mssr.errors import ConfigurationError, DeviceError
 from mssr.messages import Header, Image
+from mssr.resource import Resource
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
+from mssr.units import wrap_angle
 
 __all__ = ["SimulatedOmniCamera", "default_geometry"]
 
@@ -56,8 +65,12 @@ def default_geometry(
     )
 
 
-class SimulatedOmniCamera:
+class SimulatedOmniCamera(Resource):
     """Render catadioptric images of a :class:`SimulatedRobot`'s world.
+
+    The camera owns no link (frames are handed over in process), so it derives from
+    :class:`~mssr.resource.Resource`, not from the serial simulators' base; close it (or use
+    it as a context manager) like any simulator.
 
     Args:
         robot: the ground truth (its ``world`` provides walls and landmarks).
@@ -71,6 +84,9 @@ class SimulatedOmniCamera:
         bearing_bins: angular resolution of the wall ray casting, rays per turn.
         noise_std: standard deviation of additive Gaussian pixel noise, grey levels.
         seed: seed of the noise.
+        fps: frames per simulated second that :meth:`advance` renders, > 0.
+        buffer: frames kept for :meth:`take_frames`, >= 1.
+        frame_id: frame of the images.
     """
 
     def __init__(
@@ -87,17 +103,21 @@ class SimulatedOmniCamera:
         bearing_bins: int = 4096,
         noise_std: float = 0.0,
         seed: int = 0,
+        fps: float = 10.0,
+        buffer: int = 8,
+        frame_id: str = "omnicam",
     ) -> None:
+        super().__init__()
         if not isinstance(robot, SimulatedRobot):
             raise ConfigurationError(f"robot must be a SimulatedRobot, got {robot!r}")
         try:
-            w, h = (int(v) for v in image_size)
+            w, h = image_size
         except (TypeError, ValueError):
             raise ConfigurationError(
                 f"image_size must be (width, height), got {image_size!r}"
             ) from None
-        if w < 32 or h < 32:
-            raise ConfigurationError(f"image_size must be at least 32x32 px, got {image_size!r}")
+        w = check_int(w, "image_size width", min=32, max=16384)
+        h = check_int(h, "image_size height", min=32, max=16384)
         self.robot = robot
         self.geometry = geometry if geometry is not None else default_geometry((w, h))
         if not isinstance(self.geometry, OmniGeometry):
@@ -108,28 +128,32 @@ class SimulatedOmniCamera:
                 f"the geometry's centre ({g.cx:g}, {g.cy:g}) lies outside the {w}x{h} image"
             )
         self.image_size = (w, h)
-        self.rim_radius = 1.07 * g.r_outer if rim_radius is None else float(rim_radius)
+        self.rim_radius = (
+            1.07 * g.r_outer if rim_radius is None else check_finite(rim_radius, "rim_radius")
+        )
         self.reflection_radius = (
-            0.9 * g.r_inner if reflection_radius is None else float(reflection_radius)
+            0.9 * g.r_inner if reflection_radius is None
+            else check_finite(reflection_radius, "reflection_radius")
         )
         if not 0.0 <= self.reflection_radius < self.rim_radius:
             raise ConfigurationError(
                 f"need 0 <= reflection_radius < rim_radius, got {self.reflection_radius!r} "
                 f"and {self.rim_radius!r}"
             )
-        for name, v in (("camera_height", camera_height), ("wall_height", wall_height),
-                        ("pole_height", pole_height)):
-            if not (v > 0 and math.isfinite(v)):
-                raise ConfigurationError(f"{name} must be positive and finite, got {v!r} m")
-        if not (noise_std >= 0 and math.isfinite(noise_std)):
-            raise ConfigurationError(f"noise_std must be >= 0, got {noise_std!r}")
-        if isinstance(bearing_bins, bool) or not isinstance(bearing_bins, int) or bearing_bins < 64:
-            raise ConfigurationError(f"bearing_bins must be an integer >= 64, got {bearing_bins!r}")
-        self.camera_height = float(camera_height)
-        self.wall_height = float(wall_height)
-        self.pole_height = float(pole_height)
-        self.noise_std = float(noise_std)
-        self.bearing_bins = bearing_bins
+        self.camera_height = check_positive(camera_height, "camera_height")
+        self.wall_height = check_positive(wall_height, "wall_height")
+        self.pole_height = check_positive(pole_height, "pole_height")
+        self.noise_std = check_nonnegative(noise_std, "noise_std")
+        self.bearing_bins = check_int(bearing_bins, "bearing_bins", min=64)
+        self.fps = check_positive(fps, "fps")
+        self.frame_id = check_str(frame_id, "frame_id")
+        self._frames: deque[Image] = deque(maxlen=check_int(buffer, "buffer", min=1))
+        #: frames dropped because :meth:`take_frames` was not called often enough
+        self.dropped = 0
+        #: the camera's simulated clock, s (moved by :meth:`advance`)
+        self.t = 0.0
+        self._next_frame = 0  # index of the next frame to fall due, at t = index / fps
+        self._on_close(self._frames.clear)
         self._rng = np.random.default_rng(seed)
         self._walls_only = World(robot.world.walls)
         # Per-pixel rays, computed once.
@@ -189,10 +213,39 @@ class SimulatedOmniCamera:
         return out
 
     def frame(self, stamp_ns: int | None = None) -> Image:
-        """:meth:`render` as an :class:`~mssr.messages.Image` (``bgr8``, frame ``omnicam``);
+        """:meth:`render` as an :class:`~mssr.messages.Image` (``bgr8``, frame ``frame_id``);
         stamped ``stamp_ns`` or with the robot's simulated time."""
         stamp = round(self.robot.state.t * 1e9) if stamp_ns is None else stamp_ns
-        return Image(Header(stamp, "omnicam"), self.render(), "bgr8")
+        return Image(Header(stamp, self.frame_id), self.render(), "bgr8")
+
+    def advance(self, dt: float) -> None:
+        """Move the camera's simulated clock on by ``dt`` s, rendering every frame that falls
+        due (at ``k / fps`` s, the first at 0) at the robot's current pose, stamped with its
+        simulated time; collect them with :meth:`take_frames`.
+
+        Step the robot first, then the camera, so the frames show where the robot is.
+
+        Raises:
+            ConfigurationError: ``dt`` is not a finite number >= 0 s.
+            DeviceError: the camera is closed.
+        """
+        step = check_nonnegative(dt, "dt")
+        if self.closed:
+            raise DeviceError("SimulatedOmniCamera is closed")
+        self.t += step
+        # A frame is due when its time has come, to within a nanosecond of rounding.
+        while self._next_frame / self.fps <= self.t + 1e-9:
+            stamp = round(self._next_frame * 1e9 / self.fps)
+            self._next_frame += 1
+            if len(self._frames) == self._frames.maxlen:
+                self.dropped += 1
+            self._frames.append(Image(Header(stamp, self.frame_id), self.render(), "bgr8"))
+
+    def take_frames(self) -> list[Image]:
+        """The frames :meth:`advance` rendered since the last call, oldest first."""
+        out = list(self._frames)
+        self._frames.clear()
+        return out
 
     def true_bearings(
         self, pose: tuple[float, float, float] | None = None

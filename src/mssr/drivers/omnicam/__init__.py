@@ -10,27 +10,46 @@
 * :class:`OcamModel`: Scaramuzza's OCamCalib model read from ``calib_results.txt``
   (``cam2world`` / ``world2cam``).
 * :func:`find_mirror`: mirror centre and usable ring from an image (circle fits).
-* :class:`LandmarkDetector`: coloured blobs in a panorama -> bearings with variances.
+* :class:`LandmarkDetector`: coloured blobs in a panorama -> bearings with variances
+  (:class:`~mssr.messages.LandmarkBearing`).
 
-Image processing here does no I/O; only :class:`OmniCamera` touches a device.
+Image processing here does no I/O; only :class:`OmniCamera` touches a device. OpenCV is
+imported only by the modules that use it (the names below load on first use).
 """
 
-from mssr.drivers.omnicam.calibration import CalibrationError, MirrorCalibration, find_mirror
-from mssr.drivers.omnicam.camera import OmniCamera, StreamEndedError, video_backends
-from mssr.drivers.omnicam.geometry import OmniGeometry
-from mssr.drivers.omnicam.landmarks import (
-    HsvRange,
-    LandmarkBearing,
-    LandmarkDetector,
-    hsv_range_for_bgr,
-)
-from mssr.drivers.omnicam.ocam import OcamModel
-from mssr.drivers.omnicam.unwarp import Unwarper
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mssr.drivers.omnicam.calibration import CalibrationError, MirrorCalibration, find_mirror
+    from mssr.drivers.omnicam.camera import OmniCamera, StreamEndedError, video_backends
+    from mssr.drivers.omnicam.geometry import OmniGeometry
+    from mssr.drivers.omnicam.landmarks import HsvRange, LandmarkDetector, hsv_range_for_bgr
+    from mssr.drivers.omnicam.ocam import OcamModel
+    from mssr.drivers.omnicam.unwarp import Unwarper
+
+# Names load on first use (PEP 562), so that the numpy-only parts (the geometry, the
+# OCamCalib model, the simulated camera) do not import OpenCV.
+_HOMES = {
+    "CalibrationError": "calibration",
+    "MirrorCalibration": "calibration",
+    "find_mirror": "calibration",
+    "OmniCamera": "camera",
+    "StreamEndedError": "camera",
+    "video_backends": "camera",
+    "OmniGeometry": "geometry",
+    "HsvRange": "landmarks",
+    "LandmarkDetector": "landmarks",
+    "hsv_range_for_bgr": "landmarks",
+    "OcamModel": "ocam",
+    "Unwarper": "unwarp",
+}
 
 __all__ = [
     "CalibrationError",
     "HsvRange",
-    "LandmarkBearing",
     "LandmarkDetector",
     "MirrorCalibration",
     "OcamModel",
@@ -42,3 +61,16 @@ __all__ = [
     "hsv_range_for_bgr",
     "video_backends",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

@@ -7,8 +7,8 @@ with GStreamer; the ``opencv-python-headless`` wheel is not: see :func:`video_ba
 
 ``VideoCapture.read()`` blocks; to honour ``read(timeout)`` a worker thread performs each read
 on request and the caller waits for it at most ``timeout`` seconds. A read that times out
-stays pending and its frame is delivered by the next ``read``, so no frame of a file is lost
-or reordered.
+stays pending and its frame is delivered by the next ``read`` (or picked up by ``latest()``
+once it has arrived), so no frame of a file is lost or reordered.
 """
 
 from __future__ import annotations
@@ -22,9 +22,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from mssr._validate import check_choice, check_int, check_positive, check_str
 from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
 from mssr.messages import Header, Image
-from mssr.sensor import SensorBase, check_timeout
+from mssr.sensor import SensorBase
 
 __all__ = ["OmniCamera", "StreamEndedError", "video_backends"]
 
@@ -69,10 +70,17 @@ def video_backends() -> dict[str, list[str]]:
 class OmniCamera(SensorBase[Image]):
     """A camera (or video source) producing :class:`~mssr.messages.Image` messages.
 
+    ``read(timeout)`` waits for the next new frame; ``latest()`` returns the newest frame
+    already received (a frame that arrived after a read timed out) without waiting;
+    iterating yields frames, waiting through timeouts, until the source ends
+    (:class:`StreamEndedError`) or the camera is closed. ``stats`` counts frames delivered
+    (``messages``), failed reads (``errors``) and timeouts.
+
     Args:
-        source: a device index, a file path, a URL or a backend pipeline string.
+        source: a device index, a file path, a URL or a backend pipeline string (the
+            camera's counterpart of a serial driver's port).
+        timeout: seconds a ``read()`` without a timeout waits for a frame, > 0.
         frame_id: frame of the images (default ``"omnicam"``).
-        default_timeout: seconds a ``read()`` without a timeout waits for a frame.
         api_preference: an OpenCV ``cv2.CAP_*`` backend id (default ``cv2.CAP_ANY``).
         width, height: requested frame size, px (set on the device; checked).
         fps: requested frame rate, frames per second.
@@ -91,8 +99,8 @@ class OmniCamera(SensorBase[Image]):
         self,
         source: int | str,
         *,
+        timeout: float = 2.0,
         frame_id: str = "omnicam",
-        default_timeout: float = 2.0,
         api_preference: int = cv2.CAP_ANY,
         width: int | None = None,
         height: int | None = None,
@@ -100,25 +108,23 @@ class OmniCamera(SensorBase[Image]):
         open_timeout: float = 10.0,
         stamp: str = "monotonic",
     ) -> None:
-        super().__init__(frame_id=frame_id, default_timeout=default_timeout)
-        if isinstance(source, bool) or not isinstance(source, int | str):
+        super().__init__(frame_id=frame_id, default_timeout=timeout)
+        if isinstance(source, str):
+            source = check_str(source, "source")
+        elif isinstance(source, int) and not isinstance(source, bool):
+            source = check_int(source, "source (device index)", min=0)
+        else:
             raise ConfigurationError(
                 f"source must be a device index or a path/URL/pipeline string, got {source!r}"
             )
-        if isinstance(source, int) and source < 0:
-            raise ConfigurationError(f"device index must be >= 0, got {source!r}")
-        if stamp not in ("monotonic", "stream"):
-            raise ConfigurationError(f"stamp must be 'monotonic' or 'stream', got {stamp!r}")
-        for name, size in (("width", width), ("height", height)):
-            if size is not None and (
-                isinstance(size, bool) or not isinstance(size, int) or size < 1
-            ):
-                raise ConfigurationError(f"{name} must be a positive integer, got {size!r}")
-        if fps is not None and not fps > 0:
-            raise ConfigurationError(f"fps must be > 0, got {fps!r}")
-        ot = check_timeout(open_timeout, "open_timeout")
-        if ot is None or ot <= 0.0:
-            raise ConfigurationError(f"open_timeout must be > 0 s, got {open_timeout!r}")
+        check_choice(stamp, "stamp", ("monotonic", "stream"))
+        if width is not None:
+            width = check_int(width, "width", min=1)
+        if height is not None:
+            height = check_int(height, "height", min=1)
+        if fps is not None:
+            fps = check_positive(fps, "fps")
+        ot = check_positive(open_timeout, "open_timeout")
         self.source = source
         self.stamp = stamp
         self._thread: threading.Thread | None = None
@@ -152,10 +158,10 @@ class OmniCamera(SensorBase[Image]):
         )
         self._requests: queue.Queue[bool] = queue.Queue()
         self._frames: queue.Queue[_Frame] = queue.Queue()
-        self._pending = 0
+        self._pending = False
         self._stop = threading.Event()
         self._ended = False
-        self.frames_read = 0
+        self._taken = 0
         self._thread = threading.Thread(
             target=self._worker, name=f"mssr-omnicam-{frame_id}", daemon=True
         )
@@ -192,23 +198,42 @@ class OmniCamera(SensorBase[Image]):
     def _read(self, timeout: float) -> Image:
         if self._ended:
             raise StreamEndedError(f"video source {self.source!r} has stopped delivering frames")
-        if self._pending == 0:
+        if not self._pending:
             self._requests.put(True)
-            self._pending = 1
+            self._pending = True
         try:
             f = self._frames.get(timeout=timeout)
         except queue.Empty:
             raise MssrTimeoutError(
                 f"no frame from video source {self.source!r} within {timeout:g} s"
             ) from None
-        self._pending = 0
-        if not f.ok or f.data is None:
-            self._ended = True
+        image = self._take(f)
+        if image is None:
             raise StreamEndedError(
                 f"video source {self.source!r} stopped delivering frames after "
-                f"{self.frames_read} frame(s) (end of stream or device lost)"
+                f"{self._taken} frame(s) (end of stream or device lost)"
             )
-        self.frames_read += 1
+        return image
+
+    def _drain(self) -> None:
+        # A frame requested by a read that timed out may have arrived since: deliver it.
+        if not self._pending:
+            return
+        try:
+            f = self._frames.get_nowait()
+        except queue.Empty:
+            return
+        image = self._take(f)
+        if image is not None:
+            self._deliver(image)
+
+    def _take(self, f: _Frame) -> Image | None:
+        """The Image of a frame the worker read, or None (and the stream marked ended)."""
+        self._pending = False
+        if not f.ok or f.data is None:
+            self._ended = True
+            return None
+        self._taken += 1
         stamp_ns = f.stamp_ns if self.stamp == "monotonic" else round(f.pos_ms * 1e6)
         data = f.data
         if data.ndim == 2:

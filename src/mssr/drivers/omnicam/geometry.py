@@ -31,22 +31,14 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mssr._validate import check_finite, check_int
 from mssr.errors import ConfigurationError
-from mssr.kinematics.geometry import wrap_angle, wrap_angles
+from mssr.kinematics.geometry import wrap_angles
+from mssr.units import wrap_angle
 
 __all__ = ["OmniGeometry"]
 
 FloatArray = npt.NDArray[np.float64]
-
-
-def _finite(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ConfigurationError(f"{name} must be finite, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,14 +68,15 @@ class OmniGeometry:
     def __post_init__(self) -> None:
         for name in ("cx", "cy", "r_inner", "r_outer", "mounting_yaw", "elevation_inner",
                      "elevation_outer"):
-            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+            object.__setattr__(self, name, check_finite(getattr(self, name), name))
         if not 0.0 < self.r_inner < self.r_outer:
             raise ConfigurationError(
                 f"radii must satisfy 0 < r_inner < r_outer, got r_inner={self.r_inner!r}, "
                 f"r_outer={self.r_outer!r}"
             )
-        if self.handedness not in (1, -1) or isinstance(self.handedness, bool):
+        if check_int(self.handedness, "handedness", min=-1, max=1) == 0:
             raise ConfigurationError(f"handedness must be +1 or -1, got {self.handedness!r}")
+        object.__setattr__(self, "handedness", int(self.handedness))
         if self.elevation_inner == self.elevation_outer:
             raise ConfigurationError(
                 f"elevation_inner and elevation_outer must differ, both are "

@@ -23,25 +23,26 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from mssr._validate import check_finite, check_int
 from mssr.drivers.omnicam.unwarp import Unwarper
 from mssr.errors import ConfigurationError
-from mssr.messages import Image
+from mssr.messages import Image, LandmarkBearing
 
-__all__ = ["HsvRange", "LandmarkBearing", "LandmarkDetector", "hsv_range_for_bgr"]
+__all__ = ["HsvRange", "LandmarkDetector", "hsv_range_for_bgr"]
 
 
 def _hsv_triple(name: str, value: Iterable[int]) -> tuple[int, int, int]:
     try:
-        h, s, v = (int(c) for c in value)
+        h, s, v = value
     except (TypeError, ValueError):
         raise ConfigurationError(
             f"{name} must be three integers (H, S, V), got {value!r}"
         ) from None
-    if not (0 <= h <= 179 and 0 <= s <= 255 and 0 <= v <= 255):
-        raise ConfigurationError(
-            f"{name} must have H in 0..179 and S, V in 0..255 (OpenCV HSV), got {value!r}"
-        )
-    return (h, s, v)
+    return (
+        check_int(h, f"{name} hue (OpenCV H)", min=0, max=179),
+        check_int(s, f"{name} saturation", min=0, max=255),
+        check_int(v, f"{name} value", min=0, max=255),
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,40 +88,16 @@ def hsv_range_for_bgr(
         hue_tol: +- hue tolerance in OpenCV hue units (2 deg each).
         min_saturation, min_value: lower S and V bounds.
     """
-    px = np.array([[color]], dtype=np.uint8)
+    hue_tol = check_int(hue_tol, "hue_tol", min=0, max=89)
+    try:
+        px = np.array([[[check_int(c, "color", min=0, max=255) for c in color]]], dtype=np.uint8)
+    except TypeError:
+        raise ConfigurationError(f"color must be three bytes (B, G, R), got {color!r}") from None
+    if px.shape != (1, 1, 3):
+        raise ConfigurationError(f"color must be three bytes (B, G, R), got {color!r}")
     h = int(cv2.cvtColor(px, cv2.COLOR_BGR2HSV)[0, 0, 0])
-    if not 0 <= hue_tol < 90:
-        raise ConfigurationError(f"hue_tol must be in 0..89, got {hue_tol!r}")
     return HsvRange(((h - hue_tol) % 180, min_saturation, min_value),
                     ((h + hue_tol) % 180, 255, 255))
-
-
-@dataclass(frozen=True, slots=True)
-class LandmarkBearing:
-    """One detected landmark.
-
-    Attributes:
-        label: the key of the matching HSV range.
-        bearing: robot-frame bearing of the blob's centre, rad (REP-103, (-pi, pi]).
-        variance: variance of ``bearing``, rad^2.
-        column: fractional panorama column of the centre, px in [0, W).
-        row: fractional panorama row of the centre, px.
-        width: blob width, columns.
-        area: blob area, px.
-    """
-
-    label: str
-    bearing: float
-    variance: float
-    column: float
-    row: float
-    width: int
-    area: int
-
-    @property
-    def sigma(self) -> float:
-        """Standard deviation of the bearing, rad."""
-        return math.sqrt(self.variance)
 
 
 class LandmarkDetector:
@@ -161,16 +138,9 @@ class LandmarkDetector:
                         f"range for {label!r} must be an HsvRange or (lower, upper), got {rng!r}"
                     ) from None
                 self.ranges[str(label)] = HsvRange(tuple(lo), tuple(hi))  # type: ignore[arg-type]
-        if isinstance(min_area, bool) or not isinstance(min_area, int) or min_area < 1:
-            raise ConfigurationError(f"min_area must be an integer >= 1 px, got {min_area!r}")
-        if not (sigma_calibration >= 0 and math.isfinite(sigma_calibration)):
-            raise ConfigurationError(
-                f"sigma_calibration must be finite and >= 0 rad, got {sigma_calibration!r}"
-            )
-        if isinstance(open_kernel, bool) or not isinstance(open_kernel, int) or open_kernel < 0:
-            raise ConfigurationError(f"open_kernel must be an integer >= 0, got {open_kernel!r}")
-        self.min_area = min_area
-        self.sigma_calibration = float(sigma_calibration)
+        self.min_area = check_int(min_area, "min_area", min=1)
+        self.sigma_calibration = check_finite(sigma_calibration, "sigma_calibration", min=0.0)
+        open_kernel = check_int(open_kernel, "open_kernel", min=0)
         self._kernel = (
             cv2.getStructuringElement(cv2.MORPH_RECT, (open_kernel, open_kernel))
             if open_kernel > 1 else None

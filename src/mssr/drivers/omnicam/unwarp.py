@@ -30,16 +30,25 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mssr.drivers.omnicam.geometry import OmniGeometry, _finite
+from mssr._validate import check_bool, check_finite, check_int
+from mssr.drivers.omnicam.geometry import OmniGeometry
 from mssr.drivers.omnicam.ocam import OcamModel
 from mssr.errors import ConfigurationError
-from mssr.kinematics.geometry import wrap_angle, wrap_angles
+from mssr.kinematics.geometry import wrap_angles
 from mssr.messages import Image
+from mssr.units import wrap_angle
 
-__all__ = ["Unwarper"]
+__all__ = ["MAX_PIXELS", "MAX_SIDE", "Unwarper"]
 
 FloatArray = npt.NDArray[np.float64]
 _TWO_PI = 2.0 * math.pi
+
+#: Largest panorama side, px (``cv2.remap`` needs both sides below 32767).
+MAX_SIDE = 32766
+#: Largest panorama, px: the maps of 2^24 px take 224 MiB (float x and y maps, 8 B/px, plus
+#: the fixed-point pair, 6 B/px), so a mistyped width fails at once instead of exhausting
+#: memory.
+MAX_PIXELS = 2**24
 
 _INTERPOLATIONS = {
     cv2.INTER_NEAREST: "nearest",
@@ -59,7 +68,8 @@ class Unwarper:
         center: mirror centre (cx, cy), px.
         r_inner: inner ring radius (bottom panorama row), px.
         r_outer: outer ring radius (top panorama row), px.
-        width: panorama columns, px (>= 8).
+        width: panorama columns, px (8 .. :data:`MAX_SIDE`; width x height at most
+            :data:`MAX_PIXELS`).
         theta0: image angle of column 0, rad, measured clockwise on screen from the image's
             +x axis (0 = the panorama starts at the direction right of the centre).
         height: panorama rows (>= 2); default ``round(r_outer - r_inner)``, one row per
@@ -99,8 +109,7 @@ class Unwarper:
         except (TypeError, ValueError):
             raise ConfigurationError(f"center must be a pair (cx, cy), got {center!r}") from None
         geometry = OmniGeometry(
-            float(cx), float(cy), r_inner, r_outer, mounting_yaw, handedness,
-            elevation_inner, elevation_outer,
+            cx, cy, r_inner, r_outer, mounting_yaw, handedness, elevation_inner, elevation_outer
         )
         self._init(geometry, width, theta0, height, interpolation, fixed_point)
 
@@ -167,8 +176,8 @@ class Unwarper:
                     f"elevation_range must be a pair (lowest, highest) in rad, got "
                     f"{elevation_range!r}"
                 ) from None
-            e_lo = _finite("elevation_range[0]", lo)
-            e_hi = _finite("elevation_range[1]", hi)
+            e_lo = check_finite(lo, "elevation_range[0]")
+            e_hi = check_finite(hi, "elevation_range[1]")
             if not -math.pi / 2 < e_lo < e_hi < math.pi / 2:
                 raise ConfigurationError(
                     f"elevation_range must satisfy -pi/2 < lowest < highest < pi/2 rad, got "
@@ -198,12 +207,23 @@ class Unwarper:
     ) -> None:
         if not isinstance(geometry, OmniGeometry):
             raise ConfigurationError(f"geometry must be an OmniGeometry, got {geometry!r}")
-        if isinstance(width, bool) or not isinstance(width, int | np.integer) or width < 8:
-            raise ConfigurationError(f"width must be an integer >= 8 px, got {width!r}")
+        width = check_int(width, "width", min=8, max=MAX_SIDE)
         if height is None:
-            height = max(2, round(geometry.r_outer - geometry.r_inner))
-        if isinstance(height, bool) or not isinstance(height, int | np.integer) or height < 2:
-            raise ConfigurationError(f"height must be an integer >= 2 px, got {height!r}")
+            ring = geometry.r_outer - geometry.r_inner
+            if ring > MAX_SIDE:
+                raise ConfigurationError(
+                    f"height (default: one row per radial pixel) would be {ring:.0f} px for the "
+                    f"ring r = {geometry.r_inner:g} .. {geometry.r_outer:g} px; at most "
+                    f"{MAX_SIDE} rows: pass a smaller ring or a height"
+                )
+            height = max(2, round(ring))
+        height = check_int(height, "height", min=2, max=MAX_SIDE)
+        if width * height > MAX_PIXELS:
+            raise ConfigurationError(
+                f"a {width}x{height} panorama has {width * height} px, more than the "
+                f"{MAX_PIXELS} px allowed (its maps would take {width * height * 14 / 2**30:.1f} "
+                f"GiB): use a smaller width or height"
+            )
         if interpolation not in _INTERPOLATIONS:
             raise ConfigurationError(
                 f"interpolation must be one of cv2.INTER_NEAREST/LINEAR/CUBIC/LANCZOS4, "
@@ -214,9 +234,9 @@ class Unwarper:
         self.ocam: OcamModel | None = ocam
         self.width = int(width)
         self.height = int(height)
-        self.theta0 = _finite("theta0", theta0)
+        self.theta0 = check_finite(theta0, "theta0")
         self.interpolation = int(interpolation)
-        self.fixed_point = bool(fixed_point)
+        self.fixed_point = check_bool(fixed_point, "fixed_point")
         map_x, map_y = self._build_maps()
         self.map_x: npt.NDArray[np.float32] = map_x
         self.map_y: npt.NDArray[np.float32] = map_y
@@ -308,7 +328,7 @@ class Unwarper:
 
     def column_of_bearing(self, bearing: float) -> float:
         """The fractional column in ``[0, width)`` at which ``bearing`` (rad) appears."""
-        b = _finite("bearing", bearing)
+        b = check_finite(bearing, "bearing")
         u = ((self.bearing0 - b) / _TWO_PI * self.width) % self.width
         return float(u) if u < self.width else 0.0
 
@@ -341,7 +361,7 @@ class Unwarper:
     def row_of_elevation(self, elevation: float) -> float:
         """The fractional row at which scene points of ``elevation`` (rad) appear (may lie
         outside ``[0, height - 1]``)."""
-        e = _finite("elevation", elevation)
+        e = check_finite(elevation, "elevation")
         g = self.geometry
         return (g.elevation_outer - e) / (g.elevation_outer - g.elevation_inner) * (
             self.height - 1
