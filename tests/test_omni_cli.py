@@ -105,3 +105,100 @@ def test_example_writes_the_panorama(tmp_path: Path) -> None:
     pano = cv2.imread(str(out))
     assert pano.shape[1] == 1024
     assert pano.shape[0] > 100
+
+
+def _cli(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str]:
+    """Run ``mssr omni ...`` as the command does; return (status, stderr)."""
+    from mssr.cli import main
+
+    rc = main(["omni", *argv])
+    return rc, capsys.readouterr().err
+
+
+RING = ["--center", "487,273", "--radii", "117.5,270"]
+
+
+@pytest.mark.parametrize(
+    ("out", "words"),
+    [
+        ("x.txt", ["-o/--out", "x.txt", "'.txt'"]),
+        ("", ["-o/--out", "is a directory"]),
+        ("missing/p.png", ["-o/--out", "missing", "does not exist"]),
+        ("noext", ["-o/--out", "noext", "extension"]),
+    ],
+)
+def test_unwarp_refuses_an_unusable_output_in_one_line_before_reading(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], out: str, words: list[str]
+) -> None:
+    target = tmp_path / out if out else tmp_path
+    # The image does not exist either: the output is checked first, before any work.
+    rc, err = _cli(["unwarp", str(tmp_path / "nope.jpg"), *RING, "-o", str(target)], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1
+    assert err.startswith("mssr omni unwarp: error: ")
+    for w in words:
+        assert w in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--width", "100000000"], ["--width", "100000000"]),
+        (["--height", "1"], ["--height", "1"]),
+        (["--width", "30000", "--height", "30000"], ["--width 30000", "--height 30000"]),
+    ],
+)
+def test_unwarp_bounds_the_panorama_size(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], words: list[str]
+) -> None:
+    out = tmp_path / "p.png"
+    rc, err = _cli(["unwarp", str(FIXTURE), *RING, *args, "-o", str(out)], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1
+    for w in words:
+        assert w in err
+    assert not out.exists()
+
+
+def test_unwarp_refuses_radii_beyond_the_image(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "p.png"
+    rc, err = _cli(["unwarp", str(FIXTURE), "--center", "487,273", "--radii", "40,1e9",
+                    "-o", str(out)], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1
+    assert "--radii 40,1e+09" in err
+    assert "960x540" in err
+    # The same for bearings, where the ring alone sets the panorama size.
+    rc, err = _cli(["bearings", str(FIXTURE), "--center", "487,273", "--radii", "40,1e9"], capsys)
+    assert rc == 2
+    assert "--radii" in err
+
+
+def test_unwarp_library_bounds_name_the_size() -> None:
+    from mssr.drivers.omnicam.unwarp import MAX_PIXELS, MAX_SIDE, Unwarper
+
+    with pytest.raises(ConfigurationError, match=r"width must be an int in 8\.\.32766"):
+        Unwarper((10.0, 10.0), 5.0, 9.0, 100_000_000)
+    with pytest.raises(ConfigurationError, match="height"):
+        Unwarper((10.0, 10.0), 40.0, 1e9, 64)  # default height: one row per radial pixel
+    with pytest.raises(ConfigurationError, match=str(MAX_PIXELS)):
+        Unwarper((10.0, 10.0), 5.0, 9.0, MAX_SIDE, height=MAX_SIDE)
+
+
+@pytest.mark.parametrize("action", ["calibrate", "bearings"])
+def test_an_image_argument_that_is_a_directory_says_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], action: str
+) -> None:
+    extra = RING if action == "bearings" else []
+    rc, err = _cli([action, str(tmp_path), *extra], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1
+    assert f"IMAGE {str(tmp_path)!r} is a directory" in err
+    assert "does not exist" not in err
+    rc, err = _cli([action, str(tmp_path / "none.jpg"), *extra], capsys)
+    assert rc == 2
+    assert "IMAGE" in err
+    assert "does not exist" in err

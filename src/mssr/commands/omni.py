@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +29,7 @@ from mssr.drivers.omnicam import (
     hsv_range_for_bgr,
     video_backends,
 )
+from mssr.drivers.omnicam.unwarp import MAX_PIXELS, MAX_SIDE
 from mssr.errors import ConfigurationError, DeviceError
 
 # Default landmark colours: the four poles of World.default_landmarks (BGR).
@@ -72,7 +74,7 @@ def register(sub: Any) -> None:
     osub = p.add_subparsers(dest="omni_command", metavar="ACTION", required=True)
 
     def ring(q: argparse.ArgumentParser) -> None:
-        q.add_argument("image", type=Path, help="catadioptric image file")
+        q.add_argument("image", type=Path, metavar="IMAGE", help="catadioptric image file")
         q.add_argument("--center", type=_pair, default=None, metavar="CX,CY",
                        help="mirror centre, px (with --radii; or give --ocam)")
         q.add_argument("--radii", type=_pair, default=None, metavar="RIN,ROUT",
@@ -96,7 +98,8 @@ def register(sub: Any) -> None:
 
     u = osub.add_parser("unwarp", help="write the panorama of a catadioptric image")
     ring(u)
-    u.add_argument("-o", "--out", type=Path, required=True, help="output image (PNG, JPEG)")
+    u.add_argument("-o", "--out", type=Path, required=True,
+                   help="output image file (.png, .jpg, .bmp, .tif)")
     u.set_defaults(func=run_unwarp)
 
     b = osub.add_parser("bearings", help="bearings of coloured landmarks in an image")
@@ -109,7 +112,7 @@ def register(sub: Any) -> None:
     b.set_defaults(func=run_bearings)
 
     c = osub.add_parser("calibrate", help="find the mirror centre and a usable ring")
-    c.add_argument("image", type=Path)
+    c.add_argument("image", type=Path, metavar="IMAGE", help="catadioptric image file")
     c.add_argument("--json", action="store_true", help="print JSON")
     c.set_defaults(func=run_calibrate)
 
@@ -119,16 +122,80 @@ def register(sub: Any) -> None:
 
 
 def _read_image(path: Path) -> np.ndarray:
-    if not path.is_file():
-        raise ConfigurationError(f"image file {str(path)!r} does not exist")
+    """The colour image at ``path``; a ConfigurationError names IMAGE and the path."""
+    if not path.exists():
+        raise ConfigurationError(f"IMAGE {str(path)!r} does not exist")
+    if path.is_dir():
+        raise ConfigurationError(f"IMAGE {str(path)!r} is a directory, not an image file")
+    if not os.access(path, os.R_OK):
+        raise ConfigurationError(f"IMAGE {str(path)!r} is not readable (permission denied)")
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
-        raise ConfigurationError(f"cannot decode image file {str(path)!r}")
+        raise ConfigurationError(
+            f"IMAGE {str(path)!r}: cannot decode it as an image (PNG, JPEG, BMP, TIFF, ...)"
+        )
     return img
+
+
+def check_output_image(path: Path, option: str = "-o/--out") -> Path:
+    """Refuse, before any work, an output path OpenCV cannot write an image to: a directory,
+    a missing or read-only parent directory, or an extension without an image writer."""
+    if path.is_dir():
+        raise ConfigurationError(
+            f"{option} {str(path)!r} is a directory; give an image file name "
+            f"(e.g. {str(path / 'panorama.png')!r})"
+        )
+    where = f"{option} {str(path)!r}: directory {str(path.parent)!r}"
+    if not path.parent.is_dir():
+        raise ConfigurationError(f"{where} does not exist")
+    if not os.access(path.parent, os.W_OK):
+        raise ConfigurationError(f"{where} is not writable")
+    if not path.suffix or not cv2.haveImageWriter(str(path)):
+        raise ConfigurationError(
+            f"{option} {str(path)!r}: OpenCV has no image writer for "
+            f"{path.suffix or 'a name without an extension'!r} (use .png, .jpg, .bmp or .tif)"
+        )
+    return path
+
+
+def _check_sizes(args: argparse.Namespace, image: np.ndarray) -> None:
+    """Refuse a panorama size or ring that cannot be meant, naming the option."""
+    for option, value in (("--width", args.width), ("--height", args.height)):
+        low = 8 if option == "--width" else 2
+        if value is not None and not low <= value <= MAX_SIDE:
+            raise ConfigurationError(
+                f"{option} must be an integer in {low}..{MAX_SIDE} px, got {value}"
+            )
+    if args.width is not None and args.height is not None and args.width * args.height > MAX_PIXELS:
+        raise ConfigurationError(
+            f"--width {args.width} x --height {args.height} is {args.width * args.height} px, "
+            f"more than the {MAX_PIXELS} px a panorama may have"
+        )
+    if args.radii is not None:
+        h, w = image.shape[:2]
+        r_in, r_out = args.radii
+        cx, cy = args.center if args.center is not None else ((w - 1) / 2, (h - 1) / 2)
+        reach = max(math.hypot(x - cx, y - cy) for x in (0, w - 1) for y in (0, h - 1))
+        if not 0 < r_in < r_out:
+            raise ConfigurationError(
+                f"--radii RIN,ROUT must satisfy 0 < r_inner < r_outer, got {r_in:g},{r_out:g}"
+            )
+        if r_out > reach + 1.0:
+            raise ConfigurationError(
+                f"--radii {r_in:g},{r_out:g}: the outer radius reaches beyond the {w}x{h} image "
+                f"(its farthest pixel is {reach:.0f} px from the centre)"
+            )
+
+
+def _default_width(r_outer: float, rows: float) -> int:
+    """The outer ring's circumference in px, within the panorama size bounds."""
+    width = max(8, round(2 * math.pi * r_outer))
+    return min(width, MAX_SIDE, max(8, MAX_PIXELS // max(2, round(rows))))
 
 
 def _unwarper(args: argparse.Namespace, image: np.ndarray) -> Unwarper:
     parser: argparse.ArgumentParser = args.parser
+    _check_sizes(args, image)
     if args.ocam is not None:
         if args.center is not None or args.radii is not None:
             parser.error("give either --ocam or --center and --radii, not both")
@@ -148,13 +215,14 @@ def _unwarper(args: argparse.Namespace, image: np.ndarray) -> Unwarper:
             return build(args.width)
         # Default width: the outer ring's circumference, as for --radii (a narrow first
         # build resolves the elevation range to the ring's radii).
-        return build(max(8, round(2 * math.pi * build(8).geometry.r_outer)))
+        ring = build(8).geometry
+        return build(_default_width(ring.r_outer, ring.r_outer - ring.r_inner))
     if args.elevations is not None:
         parser.error("--elevations needs --ocam")
     if args.center is None or args.radii is None:
         parser.error("give --center and --radii, or --ocam FILE")
     r_in, r_out = args.radii
-    width = args.width if args.width is not None else max(8, round(2 * math.pi * r_out))
+    width = args.width if args.width is not None else _default_width(r_out, r_out - r_in)
     return Unwarper(
         args.center, r_in, r_out, width, math.radians(args.theta0), height=args.height,
         mounting_yaw=math.radians(args.mounting_yaw), handedness=args.handedness,
@@ -163,11 +231,19 @@ def _unwarper(args: argparse.Namespace, image: np.ndarray) -> Unwarper:
 
 def run_unwarp(args: argparse.Namespace) -> int:
     """Write the panorama; print its size."""
+    check_output_image(args.out)
     img = _read_image(args.image)
     uw = _unwarper(args, img)
     pano = uw.unwarp(img)
-    if not cv2.imwrite(str(args.out), pano):
-        raise DeviceError(f"cannot write {str(args.out)!r} (unknown extension or bad path)")
+    try:
+        written = cv2.imwrite(str(args.out), pano)
+    except cv2.error as exc:
+        reason = " ".join(str(exc).split())
+        raise DeviceError(
+            f"-o/--out {str(args.out)!r}: OpenCV could not write it: {reason}"
+        ) from None
+    if not written:
+        raise DeviceError(f"-o/--out {str(args.out)!r}: OpenCV could not write the image")
     print(f"{args.out}: {uw.width}x{uw.height} panorama")
     return 0
 
