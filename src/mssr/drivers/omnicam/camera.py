@@ -150,10 +150,13 @@ class OmniCamera(SensorBase[Image]):
                     raise DeviceError(
                         f"video source {source!r} refused {name}={val!r} (it reports {got:g})"
                     )
-        self.backend: str = cap.getBackendName()
         # Read once here: VideoCapture is not thread-safe once the worker runs.
-        self._fps = float(cap.get(cv2.CAP_PROP_FPS))
-        self._size = (
+        #: the OpenCV backend that opened the source (``"FFMPEG"``, ``"V4L2"``, ...)
+        self.backend: str = cap.getBackendName()
+        #: frame rate the source reported when opened, frames/s (0 when unknown)
+        self.fps = float(cap.get(cv2.CAP_PROP_FPS))
+        #: (width, height) the source reported when opened, px
+        self.frame_size = (
             int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         )
         self._requests: queue.Queue[bool] = queue.Queue()
@@ -246,13 +249,3 @@ class OmniCamera(SensorBase[Image]):
                 f"{data.shape}, which no Image encoding describes"
             )
         return Image(Header(stamp_ns, self.frame_id), data, encoding)
-
-    @property
-    def fps(self) -> float:
-        """Frame rate the source reported when opened, frames/s (0 when unknown)."""
-        return self._fps
-
-    @property
-    def frame_size(self) -> tuple[int, int]:
-        """(width, height) the source reported when opened, px."""
-        return self._size
