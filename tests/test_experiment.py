@@ -9,14 +9,14 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
+from mssr.control import MeasurementSource, Path, PathFollower, min_turn_radius
 from mssr.errors import ConfigurationError
+from mssr.fusion import Fusion
 from mssr.kinematics import DiffDriveGeometry, integrate_odometry
 from mssr.sim.experiment import (
     ExperimentConfig,
     ExperimentResult,
-    Fusion,
     InProcessSource,
-    MeasurementSource,
     Metrics,
     Recording,
     distance_to_path,
@@ -28,7 +28,6 @@ from mssr.sim.experiment import (
     write_figures,
     write_laser_map,
 )
-from mssr.sim.paths import Path, PathFollower, min_turn_radius
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
 

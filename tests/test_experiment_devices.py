@@ -1,4 +1,4 @@
-"""The experiment through the real drivers: DeviceSource on virtual serial pairs."""
+"""The experiment through the real drivers: SimulatedRig on virtual serial pairs."""
 
 from __future__ import annotations
 
@@ -9,17 +9,16 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
+from mssr.control import MeasurementSource, Path
 from mssr.errors import ConfigurationError
-from mssr.sim.devices import DeviceSource, device_source_factory
 from mssr.sim.experiment import (
     ExperimentConfig,
     ExperimentResult,
-    MeasurementSource,
     Recording,
     replay,
     run_experiment,
 )
-from mssr.sim.paths import Path
+from mssr.sim.experiment.rig import SimulatedRig, rig_factory
 from mssr.sim.world import World
 
 # An L-shaped drive of ~4.6 m: ~16 s simulated, a few seconds through the device stack.
@@ -29,11 +28,11 @@ CONFIG = ExperimentConfig(seed=4, laser_every=5)
 
 @pytest.fixture(scope="module")
 def device_run() -> ExperimentResult:
-    return run_experiment(CONFIG, path=L_PATH, source_factory=device_source_factory())
+    return run_experiment(CONFIG, path=L_PATH, source_factory=rig_factory())
 
 
 def test_cmps03_on_the_register_file_bus() -> None:
-    with DeviceSource(CONFIG, (2.0, 1.5, math.pi / 2), World.rectangle(), laser=False,
+    with SimulatedRig(CONFIG, (2.0, 1.5, math.pi / 2), World.rectangle(), laser=False,
                       gps=False) as src:
         assert src.cmps03 is not None
         r = src.reset()
@@ -93,7 +92,7 @@ def test_device_recording_replays_bit_identically(
 def test_counter_wrap_changes_nothing(device_run: ExperimentResult) -> None:
     near = 2**32 - 2000  # both counters wrap within the first few metres
     wrapped = run_experiment(
-        CONFIG, path=L_PATH, source_factory=device_source_factory(encoder_start=(near, near))
+        CONFIG, path=L_PATH, source_factory=rig_factory(encoder_start=(near, near))
     )
     ticks = wrapped.recording.ticks_right
     assert ticks[0] >= near
@@ -115,7 +114,7 @@ def test_gps_fusion_is_optional(device_run: ExperimentResult) -> None:
 
 def test_source_without_laser_and_gps_and_bad_options() -> None:
     world = World.rectangle()
-    with DeviceSource(
+    with SimulatedRig(
         CONFIG, (2.0, 1.5, 0.0), world, laser=False, gps=False, compass="board"
     ) as src:
         assert isinstance(src, MeasurementSource)
@@ -127,17 +126,17 @@ def test_source_without_laser_and_gps_and_bad_options() -> None:
         # The sensor board's relayed bearing: east is 90.0 deg, so yaw ~ 0.
         assert abs(r1.compass_yaw) < math.radians(3.0)
         assert r1.ticks_right > r0.ticks_right
-        assert src.stats["commands_sent"] == 1
+        assert src.stats.commands_sent == 1
         src.step(0.3, 0.3)  # the same command within the deadband: not re-sent ...
         src.step(0.3, 0.301)
-        assert src.stats["commands_sent"] == 1
+        assert src.stats.commands_sent == 1
         src.step(0.3, 0.3)  # ... until the watchdog needs feeding (every 3rd step)
-        assert src.stats["commands_sent"] == 2
+        assert src.stats.commands_sent == 2
         src.step(0.25, 0.3)  # a real change goes out at once
-        assert src.stats["commands_sent"] == 3
+        assert src.stats.commands_sent == 3
     with pytest.raises(ConfigurationError, match="'magnetometer'"):
-        DeviceSource(CONFIG, (2.0, 1.5, 0.0), world, compass="magnetometer")
+        SimulatedRig(CONFIG, (2.0, 1.5, 0.0), world, compass="magnetometer")
     with pytest.raises(ConfigurationError, match="command_deadband"):
-        DeviceSource(CONFIG, (2.0, 1.5, 0.0), world, command_deadband=-1.0)
+        SimulatedRig(CONFIG, (2.0, 1.5, 0.0), world, command_deadband=-1.0)
     with pytest.raises(ConfigurationError, match="refresh_steps"):
-        DeviceSource(CONFIG, (2.0, 1.5, 0.0), world, refresh_steps=0)
+        SimulatedRig(CONFIG, (2.0, 1.5, 0.0), world, refresh_steps=0)

@@ -8,7 +8,7 @@ and ``ekf``.
 
 ``--source devices`` (the default) starts the simulated MSSR boards, LMS 221 and GPS on
 virtual serial pairs and reads everything through the real drivers
-(:class:`mssr.sim.devices.DeviceSource`); ``--source inprocess`` simulates the sensors
+(:class:`mssr.sim.experiment.rig.SimulatedRig`); ``--source inprocess`` simulates the sensors
 directly (:class:`mssr.sim.experiment.InProcessSource`).
 """
 
@@ -20,18 +20,17 @@ import sys
 from dataclasses import replace
 from typing import Any
 
+from mssr.control import Path, Reading
 from mssr.errors import ConfigurationError
+from mssr.fusion.pipeline import FusionStep
 from mssr.sim.experiment import (
     ExperimentConfig,
     ExperimentResult,
-    FusionStep,
-    Reading,
     run_experiment,
     write_figures,
     write_laser_map,
     write_trajectory_comparison,
 )
-from mssr.sim.paths import Path
 
 SOURCES = ("devices", "inprocess")
 
@@ -144,9 +143,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"mssr demo: {path.name}, {laps} lap(s), source {args.source}", file=sys.stderr)
     factory = None
     if args.source == "devices":
-        from mssr.sim.devices import device_source_factory
+        from mssr.sim.experiment.rig import rig_factory
 
-        factory = device_source_factory()
+        factory = rig_factory()
     result = run_experiment(config, path=path, source_factory=factory, progress=progress)
     without = None
     if args.compare_steering:

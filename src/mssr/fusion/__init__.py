@@ -22,11 +22,14 @@ from mssr.fusion.noise import (
     delta_input_covariance,
     gate_threshold,
 )
+from mssr.fusion.pipeline import Fusion, FusionStep
 
 __all__ = [
     "AdaptiveR33",
     "CalibratingDiffDriveEKF",
     "DiffDriveEKF",
+    "Fusion",
+    "FusionStep",
     "UpdateResult",
     "adaptive_r33",
     "chi2_cdf",

@@ -1,0 +1,39 @@
+"""Control: the paths a robot follows, the follower that steers it, and its control loop's
+measurement source and clock. Nothing here imports :mod:`mssr.sim`: a real robot's script
+uses these with drivers on real ports.
+
+- :class:`Path` (:mod:`mssr.control.path`): polylines of waypoints, the paper's rounded
+  rectangle, CSV curves.
+- :class:`PathFollower`, :func:`min_turn_radius`, :data:`PAPER_CRUISE_SPEED`,
+  :data:`PAPER_INNER_SPEED` (:mod:`mssr.control.follower`): pure pursuit at the paper's
+  wheel speeds.
+- :class:`DriverSource`, :class:`Reading`, :class:`MeasurementSource`
+  (:mod:`mssr.control.source`): open drivers and a clock as one source of readings.
+- :class:`Clock`, :class:`PeriodicClock` (:mod:`mssr.control.clock`).
+"""
+
+from __future__ import annotations
+
+from mssr.control.clock import Clock, PeriodicClock
+from mssr.control.follower import (
+    PAPER_CRUISE_SPEED,
+    PAPER_INNER_SPEED,
+    PathFollower,
+    min_turn_radius,
+)
+from mssr.control.path import Path
+from mssr.control.source import DriverSource, DriverSourceStats, MeasurementSource, Reading
+
+__all__ = [
+    "PAPER_CRUISE_SPEED",
+    "PAPER_INNER_SPEED",
+    "Clock",
+    "DriverSource",
+    "DriverSourceStats",
+    "MeasurementSource",
+    "Path",
+    "PathFollower",
+    "PeriodicClock",
+    "Reading",
+    "min_turn_radius",
+]
