@@ -34,7 +34,9 @@ POSE0 = (2.0, 2.0, 0.0)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--port", help="serial port of the RS-485 line (default: simulator)")
     parser.add_argument("--i2c", type=int, help="Linux I2C bus number of the CMPS03")
     parser.add_argument("--duration", type=float, default=60.0, help="seconds to drive")

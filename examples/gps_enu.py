@@ -6,15 +6,17 @@ Each fix is converted to (east, north) metres about the first fix (the datum) wi
 2x2 covariance from HDOP and the receiver's error model: exactly the ``(z, R)`` that
 ``DiffDriveEKF.update_position`` takes. Epochs without a valid fix are counted and skipped.
 
-    python examples/gps_enu.py ../shared/data/gpsd/holux-gm-210.log --out track.csv
-    python examples/gps_enu.py --port /dev/ttyUSB0 --duration 60
     python examples/gps_enu.py                    # simulation
+    python examples/gps_enu.py tests/fixtures/gpsd/GPSmap-76S.log --out track.csv
+    python examples/gps_enu.py --port /dev/ttyUSB0 --duration 60
+
+The track is written as CSV to demo-output/gps_enu.csv unless --out says otherwise; the
+path is printed.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import sys
 from collections.abc import Iterator
@@ -71,12 +73,15 @@ def fixes_from_simulation(duration: float) -> Iterator[NavSatFix]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("capture", nargs="?", type=Path, help="an NMEA capture file")
     parser.add_argument("--port", help="serial port of a live receiver")
     parser.add_argument("--baudrate", type=int, default=4800)
     parser.add_argument("--duration", type=float, default=30.0, help="s, live or simulated")
-    parser.add_argument("--out", type=Path, help="write the track as CSV here")
+    parser.add_argument("--out", type=Path, default=Path("demo-output") / "gps_enu.csv",
+                        help="CSV file to write the track to (default: %(default)s)")
     args = parser.parse_args(argv)
 
     if args.capture is not None:
@@ -99,18 +104,18 @@ def main(argv: list[str] | None = None) -> int:
     if not rows:
         print(f"no valid fix ({skipped} epochs without one)")
         return 1
-    with contextlib.ExitStack() as stack:
-        out = stack.enter_context(args.out.open("w")) if args.out else None
-        if out is not None:
-            out.write("stamp_s,east_m,north_m,sigma_east_m,sigma_north_m\n")
-            for row in rows:
-                out.write(",".join(f"{v:.3f}" for v in row) + "\n")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with args.out.open("w") as out:
+        out.write("stamp_s,east_m,north_m,sigma_east_m,sigma_north_m\n")
+        for row in rows:
+            out.write(",".join(f"{v:.3f}" for v in row) + "\n")
     east = [r[1] for r in rows]
     north = [r[2] for r in rows]
     assert to_enu.plane is not None
     print(f"{len(rows)} fixes ({skipped} epochs without a fix); datum "
           f"{to_enu.plane.lat0:.6f}, {to_enu.plane.lon0:.6f}; track spans "
           f"{max(east) - min(east):.1f} m east x {max(north) - min(north):.1f} m north")
+    print(f"wrote {args.out.resolve()}")
     return 0
 
 

@@ -8,7 +8,8 @@ return (REP-117). The scan is written as CSV (angle_rad, range_m, flags) and sum
 
 Without ``--port`` a simulated LMS 221 in an 8 m x 6 m room answers on a virtual serial
 pair (the pair garbles bytes while the two ends disagree on the baud rate, as a real line
-does); ``--port /dev/ttyUSB0`` reads the real scanner.
+does); ``--port /dev/ttyUSB0`` reads the real scanner. The CSV goes to
+demo-output/laser_scan.csv unless --out says otherwise; the path is printed.
 """
 
 from __future__ import annotations
@@ -27,10 +28,13 @@ from mssr.transport import virtual_serial_pair
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--port", help="serial port of the scanner (default: simulator)")
     parser.add_argument("--baudrate", type=int, default=38400, choices=[9600, 19200, 38400, 500000])
-    parser.add_argument("--out", type=Path, default=Path("scan.csv"), help="CSV file to write")
+    parser.add_argument("--out", type=Path, default=Path("demo-output") / "laser_scan.csv",
+                        help="CSV file to write (default: %(default)s)")
     args = parser.parse_args(argv)
 
     with contextlib.ExitStack() as stack:
@@ -49,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     angles = scan.angles
     table = np.column_stack([angles, scan.ranges, scan.flags if len(scan.flags) else
                              np.zeros(len(scan))])
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     np.savetxt(args.out, table, delimiter=",", header="angle_rad,range_m,flags",
                fmt=["%.6f", "%.4f", "%d"], comments="")
     finite = np.isfinite(scan.ranges)
@@ -56,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(scan)} beams from {math.degrees(scan.angle_min):.1f} to "
           f"{math.degrees(scan.angle_max):.1f} deg; {int((~finite).sum())} without a range; "
           f"nearest {scan.ranges[nearest]:.3f} m at {math.degrees(angles[nearest]):.1f} deg "
-          f"-> {args.out}")
+          f"-> {args.out.resolve()}")
     return 0
 
 

@@ -92,6 +92,7 @@ measurements in the interval that passed the gate.
 
 Usage::
 
+    python examples/mrclam.py                       # the excerpt shipped with mssr
     python examples/mrclam.py DATASET_DIR --robot 1
     python examples/mrclam.py DATASET_DIR --all --json
     python examples/mrclam.py DATASET_DIR --robot 3 --duration 60
@@ -112,6 +113,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from mssr.data import data_path
 from mssr.errors import ConfigurationError, MssrError
 from mssr.fusion import CalibratingDiffDriveEKF, DiffDriveEKF
 from mssr.kinematics import integrate_velocity, wrap_angle, wrap_angles
@@ -746,11 +748,20 @@ def format_table(dataset: str, results: list[ReplayResult]) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run the replay; returns the exit status (0 ok, 2 bad arguments or data)."""
     parser = argparse.ArgumentParser(
-        description="Replay a UTIAS MRCLAM dataset through mssr's dead reckoning and EKF."
+        description=__doc__.split("\nThe replay\n")[0]
+        + "\nWith no DATASET the 120 s excerpt of dataset 6 shipped in the package is replayed"
+        " (mssr.data.data_path('mrclam'), robot 3); the full dataset: "
+        "http://asrl.utias.utoronto.ca/datasets/mrclam/. The module docstring of this script "
+        "describes the replay in full.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("dataset", type=Path, help="an MRCLAM_DatasetN folder")
-    which = parser.add_mutually_exclusive_group(required=True)
-    which.add_argument("--robot", type=int, choices=ROBOTS, help="the robot to replay")
+    parser.add_argument(
+        "dataset", type=Path, nargs="?", default=None,
+        help="an MRCLAM_DatasetN folder (default: the excerpt shipped with mssr)",
+    )
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--robot", type=int, choices=ROBOTS,
+                       help="the robot to replay (default: 3)")
     which.add_argument("--all", action="store_true", help="replay every robot")
     parser.add_argument(
         "--duration",
@@ -783,6 +794,10 @@ def main(argv: list[str] | None = None) -> int:
         "module docstring)",
     )
     args = parser.parse_args(argv)
+    if args.dataset is None:
+        args.dataset = data_path("mrclam")
+    if args.robot is None and not args.all:
+        args.robot = 3
     model = NoiseModel(
         calibrate=not args.no_calibration,
         recovery_rejections=0 if args.no_recovery else NoiseModel.recovery_rejections,

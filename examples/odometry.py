@@ -42,7 +42,9 @@ def schedule(duration: float) -> list[tuple[float, float]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--port", help="serial port of the RS-485 line (default: simulator)")
     parser.add_argument("--duration", type=float, default=40.0, help="seconds to drive")
     args = parser.parse_args(argv)

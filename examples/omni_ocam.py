@@ -1,10 +1,18 @@
 """Write the elevation-correct panorama of an image calibrated with OCamCalib.
 
-    python examples/omni_ocam.py /work/shared/data/omni/example.jpg \\
-        /work/shared/data/omni/calib_results.txt --out panorama.png
+Scaramuzza's OCamCalib toolbox describes a catadioptric camera by polynomials in a
+``calib_results.txt``; :class:`mssr.drivers.omnicam.OcamModel` reads it and
+:meth:`mssr.drivers.omnicam.Unwarper.from_ocam` builds a panorama whose every row is one
+elevation (from the file's ROI radii unless --elevations is given), so the horizon is a
+straight row. An image smaller than the calibrated frame by a uniform factor is handled by
+scaling the model.
 
-Each panorama row is one elevation (from the file's ROI radii unless --elevations is given);
-an image smaller than the calibrated frame by a uniform factor is handled by scaling the model.
+    python examples/omni_ocam.py                      # the image and calibration shipped
+    python examples/omni_ocam.py photo.jpg calib_results.txt --elevations=-30,20
+
+With no arguments the script uses the real 960x540 image and its calibration shipped in the
+package (``mssr.data.data_path("omni/...")``). The panorama is written to
+demo-output/omni_ocam.png unless --out says otherwise; the path is printed.
 """
 
 from __future__ import annotations
@@ -14,31 +22,43 @@ import math
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import cv2
 
+from mssr.data import data_path
 from mssr.drivers.omnicam import OcamModel, Unwarper
 from mssr.errors import MssrError
 
 
 def _pair(text: str) -> tuple[float, float]:
-    a, b = (float(v) for v in text.split(","))
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two numbers A,B, got {text!r}") from None
     return a, b
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("image", help="catadioptric image")
-    parser.add_argument("calib", help="OCamCalib calib_results.txt")
-    parser.add_argument("--out", required=True, help="panorama file to write (PNG, JPEG)")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("image", nargs="?", type=Path,
+                        default=data_path("omni/example_960x540.jpg"),
+                        help="catadioptric image (default: the image shipped with mssr)")
+    parser.add_argument("calib", nargs="?", type=Path,
+                        default=data_path("omni/calib_results.txt"),
+                        help="OCamCalib calib_results.txt (default: the shipped image's)")
+    parser.add_argument("--out", type=Path, default=Path("demo-output") / "omni_ocam.png",
+                        help="panorama file to write, .png or .jpg (default: %(default)s)")
     parser.add_argument("--width", type=int, default=2048, help="panorama columns")
     parser.add_argument("--elevations", type=_pair, default=None, metavar="LO,HI",
                         help="lowest and highest elevation, deg (write --elevations=-30,20)")
     args = parser.parse_args(argv)
 
-    image = cv2.imread(args.image)
+    image = cv2.imread(str(args.image))
     if image is None:
-        print(f"cannot read {args.image!r}", file=sys.stderr)
+        print(f"error: cannot read an image from {str(args.image)!r}", file=sys.stderr)
         return 1
     try:
         model = OcamModel.from_file(args.calib)
@@ -58,16 +78,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     panorama = unwarper.unwarp(image)
     t_unwarp = time.perf_counter() - t0
-    if not cv2.imwrite(args.out, panorama):
-        print(f"cannot write {args.out!r}", file=sys.stderr)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(args.out), panorama):
+        print(f"error: cannot write {str(args.out)!r}", file=sys.stderr)
         return 1
     g = unwarper.geometry
     cu, cv = model.center
     print(f"model: centre ({cu:.1f}, {cv:.1f}) px, ring radii {g.r_inner:.1f} .. "
           f"{g.r_outer:.1f} px")
-    print(f"wrote {args.out}: {unwarper.width}x{unwarper.height} px; rows span elevation "
-          f"{math.degrees(g.elevation_outer):.2f} (top) .. {math.degrees(g.elevation_inner):.2f}"
-          f" deg (bottom); horizon at row {unwarper.row_of_elevation(0.0):.1f}")
+    print(f"wrote {args.out.resolve()}: {unwarper.width}x{unwarper.height} px; rows span "
+          f"elevation {math.degrees(g.elevation_outer):.2f} (top) .. "
+          f"{math.degrees(g.elevation_inner):.2f} deg (bottom); horizon at row "
+          f"{unwarper.row_of_elevation(0.0):.1f}")
     print(f"column 0 faces {math.degrees(unwarper.bearing0):.1f} deg, bearing falls "
           f"{360 / unwarper.width:.3f} deg per column")
     print(f"maps {1e3 * t_maps:.1f} ms, unwarp {1e3 * t_unwarp:.1f} ms")

@@ -44,7 +44,9 @@ def speed_for(distance: float, stop_distance: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--port", help="serial port of the RS-485 line (default: simulator)")
     parser.add_argument("--stop-distance", type=float, default=0.5, help="m")
     parser.add_argument("--duration", type=float, default=30.0, help="give up after, s")

@@ -21,7 +21,7 @@ from mssr.fusion import DiffDriveEKF
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "mrclam.py"
-FIXTURE = Path(__file__).resolve().parent / "fixtures" / "mrclam"
+FIXTURE = Path(__file__).resolve().parents[1] / "src" / "mssr" / "data" / "mrclam"
 DATASET6 = Path("/work/shared/data/mrclam/MRCLAM_Dataset6")
 ROBOT_BARCODES = {5, 14, 41, 32, 23}  # Barcodes.dat: subjects 1-5
 

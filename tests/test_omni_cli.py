@@ -12,12 +12,13 @@ import cv2
 import pytest
 
 from mssr.commands import omni
+from mssr.data import data_path
 from mssr.errors import ConfigurationError
 from mssr.sim.omnicam import SimulatedOmniCamera, default_geometry
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
 
-FIXTURE = Path(__file__).parent / "fixtures" / "omni" / "example_960x540.jpg"
+FIXTURE = data_path("omni/example_960x540.jpg")
 EXAMPLE = Path(__file__).parent.parent / "examples" / "omni_panorama.py"
 
 

@@ -16,12 +16,13 @@ import numpy as np
 import pytest
 
 from mssr.commands import omni
+from mssr.data import data_path
 from mssr.drivers.omnicam import OcamModel, Unwarper
 from mssr.drivers.omnicam.ocam import OCAM_TO_OPTICAL
 from mssr.errors import ConfigurationError
 
 ROOT = Path(__file__).resolve().parents[1]
-FIXTURE = ROOT / "tests" / "fixtures" / "omni" / "example_960x540.jpg"
+FIXTURE = data_path("omni/example_960x540.jpg")
 SHARED = Path("/work/shared/data/omni")
 EXAMPLE = ROOT / "examples" / "omni_ocam.py"
 

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
+from mssr.data import data_path
 from mssr.drivers.omnicam import (
     CalibrationError,
     OmniGeometry,
@@ -18,7 +19,7 @@ from mssr.drivers.omnicam import (
 from mssr.errors import ConfigurationError
 from mssr.messages import Header, Image
 
-FIXTURE = Path(__file__).parent / "fixtures" / "omni" / "example_960x540.jpg"
+FIXTURE = data_path("omni/example_960x540.jpg")
 FULL = Path("/work/shared/data/omni/example.jpg")
 
 CX, CY = 200.0, 150.0
