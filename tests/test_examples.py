@@ -6,12 +6,16 @@ its imports, argument parsing and exit status are exercised exactly as on the co
 
 from __future__ import annotations
 
+import ast
+import json
 import struct
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from mssr.data import data_path
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -25,6 +29,24 @@ def run(script: str, *args: str, cwd: Path) -> str:
     )
     assert proc.returncode == 0, f"{script} failed:\n{proc.stdout}\n{proc.stderr}"
     return proc.stdout
+
+
+SCRIPTS = sorted(p.name for p in EXAMPLES.glob("*.py"))
+
+
+def _files(root: Path) -> set[str]:
+    return {str(p.relative_to(root)) for p in root.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_every_example_says_what_it_does(script: str, tmp_path: Path) -> None:
+    out = run(script, "--help", cwd=tmp_path)
+    first = ast.get_docstring(ast.parse((EXAMPLES / script).read_text()))
+    assert first is not None
+    summary = " ".join(first.split("\n\n")[0].split())
+    assert summary in " ".join(out.split())  # the docstring's first paragraph
+    assert "usage:" in out
+    assert _files(tmp_path) == set()
 
 
 def test_every_example_is_covered_here() -> None:
@@ -89,17 +111,39 @@ def test_sonar_stop_stops_before_the_wall(tmp_path: Path) -> None:
     assert 0.3 < gap < 0.7
 
 
-def test_mrclam_replay_on_the_fixture(tmp_path: Path) -> None:
-    out = run("mrclam.py", str(FIXTURES / "mrclam"), "--robot", "3", "--duration", "20",
+def test_mrclam_replay_on_the_shipped_excerpt(tmp_path: Path) -> None:
+    out = run("mrclam.py", str(data_path("mrclam")), "--robot", "3", "--duration", "20",
               "--json", cwd=tmp_path)
-    import json
-
     result = json.loads(out)
     assert result["ekf"]["position_rmse_m"] < result["dead_reckoning"]["position_rmse_m"]
     assert 0.0 < result["accepted_fraction"] <= 1.0
+    # No arguments: the same excerpt, robot 3, every row of it.
+    whole = json.loads(run("mrclam.py", "--json", cwd=tmp_path))
+    assert whole["robot"] == result["robot"] == 3
+    assert whole["duration_s"] > result["duration_s"]
+    assert _files(tmp_path) == set()
 
 
-@pytest.mark.parametrize("image", sorted((FIXTURES / "omni").glob("*.jpg")))
-def test_omni_panorama(tmp_path: Path, image: Path) -> None:
+def test_omni_panorama(tmp_path: Path) -> None:
+    image = data_path("omni/example_960x540.jpg")
     run("omni_panorama.py", str(image), "--out", "pano.png", "--width", "720", cwd=tmp_path)
     assert (tmp_path / "pano.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    ("script", "written"),
+    [("omni_panorama.py", "omni_panorama.png"), ("omni_ocam.py", "omni_ocam.png")],
+)
+def test_omni_examples_run_with_no_arguments(tmp_path: Path, script: str, written: str) -> None:
+    out = run(script, cwd=tmp_path)
+    target = tmp_path / "demo-output" / written
+    assert f"wrote {target}" in out
+    assert _files(tmp_path) == {f"demo-output/{written}"}
+    assert target.stat().st_size > 10_000
+
+
+def test_outputs_default_to_demo_output_which_git_ignores(tmp_path: Path) -> None:
+    run("laser_scan.py", cwd=tmp_path)
+    assert _files(tmp_path) == {"demo-output/laser_scan.csv"}
+    ignore = (ROOT / ".gitignore").read_text().splitlines()
+    assert "demo-output/" in ignore  # a run from the repository leaves git status clean
