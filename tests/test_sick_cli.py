@@ -14,13 +14,13 @@ import pytest
 from mssr.commands import lms as lms_cmd
 from mssr.drivers.sick_lms import (
     LmsConfig,
+    Mode,
     build_reply,
     encode_measured_values,
     mode_request,
     read_config_request,
     status_request,
 )
-from mssr.drivers.sick_lms.codec import Mode
 from mssr.errors import ConfigurationError, DeviceError
 
 
@@ -120,8 +120,11 @@ def test_decode_errors(tmp_path: Path) -> None:
         _run(["lms", "decode", str(tmp_path / "nothere")])
     path = tmp_path / "x.bin"
     path.write_bytes(b"")
-    with pytest.raises(ConfigurationError, match="measuring mode"):
+    with pytest.raises(SystemExit) as exc:  # argparse refuses it, naming the valid modes
         _run(["lms", "decode", str(path), "--measuring-mode", "9"])
+    assert exc.value.code == 2
+    with pytest.raises(ConfigurationError, match="measuring mode"):
+        list(lms_cmd.decode_capture(b"", measuring_mode=9))
 
 
 def test_read_capture_tells_hex_from_raw(tmp_path: Path) -> None:

@@ -28,12 +28,14 @@ from mssr.drivers.sick_lms import (
     baud_request,
     build_reply,
     build_telegram,
+    check_variant,
     configure_request,
     crc16,
     decode_measured_values,
     decode_telegram,
     describe,
     encode_measured_values,
+    measuring_mode,
     mode_request,
     parse_reply,
     read_config_request,
@@ -44,7 +46,6 @@ from mssr.drivers.sick_lms import (
     type_request,
     variant_request,
 )
-from mssr.drivers.sick_lms.codec import check_variant, measuring_mode
 from mssr.errors import ConfigurationError, FrameError, MssrError
 from mssr.messages import Header
 
@@ -378,8 +379,8 @@ def test_stream_of_telegrams_with_acks() -> None:
     dec = TelegramDecoder()
     got = dec.feed(stream)
     assert [t.raw for t in got] == frames
-    assert dec.acks == len(frames)
-    assert dec.bytes_skipped == 0
+    assert dec.stats.acks == len(frames)
+    assert dec.stats.bytes_skipped == 0
     assert dec.pending == 0
 
 
@@ -408,7 +409,7 @@ def test_garbage_between_telegrams_is_skipped_and_counted() -> None:
     got += dec.feed(frames[2])
     assert [t.raw for t in got] == frames[:3]
     dec.reset()
-    assert dec.bytes_skipped == 3 * len(junk)
+    assert dec.stats.bytes_skipped == 3 * len(junk)
 
 
 def test_corrupt_crc_is_counted_and_the_next_telegram_kept() -> None:
@@ -418,7 +419,7 @@ def test_corrupt_crc_is_counted_and_the_next_telegram_kept() -> None:
     dec = TelegramDecoder()
     got = dec.feed(frames[0] + bytes(bad) + frames[2] + frames[3])
     assert [t.raw for t in got] == [frames[0], frames[2], frames[3]]
-    assert dec.crc_failures == 1
+    assert dec.stats.crc_failures == 1
 
 
 def test_truncated_telegram_does_not_swallow_the_next_one() -> None:
@@ -427,7 +428,7 @@ def test_truncated_telegram_does_not_swallow_the_next_one() -> None:
     dec = TelegramDecoder()
     got = dec.feed(cut + frames[0] + frames[2])
     assert [t.raw for t in got] == [frames[0], frames[2]]
-    assert dec.bytes_skipped + dec.acks + dec.naks == len(cut)
+    assert dec.stats.bytes_skipped + dec.stats.acks + dec.stats.naks == len(cut)
 
 
 def test_length_over_the_maximum_is_garbage() -> None:
@@ -436,7 +437,7 @@ def test_length_over_the_maximum_is_garbage() -> None:
     dec = TelegramDecoder()
     got = dec.feed(fake + frames[0])
     assert [t.raw for t in got] == [frames[0]]
-    assert dec.crc_failures == 0
+    assert dec.stats.crc_failures == 0
     zero = b"\x02\x80\x00\x00"
     assert [t.raw for t in dec.feed(zero + frames[2])] == [frames[2]]
     with pytest.raises(ConfigurationError, match="max_length"):
@@ -446,29 +447,37 @@ def test_length_over_the_maximum_is_garbage() -> None:
 def test_telegram_starting_inside_a_corrupt_one_is_found() -> None:
     _, frames = _sample_stream()
     inner = frames[2]
-    # An outer frame whose data holds a whole valid telegram, with a broken CRC.
-    outer = bytearray(build_reply(0xB0, b"\x01\x00\x05\x00" + inner))
+    # An outer frame whose data holds a whole valid telegram, with a broken CRC (a
+    # plausible one: its count word says 6 values, the 12 bytes it carries).
+    outer = bytearray(build_reply(0xB0, b"\x06\x00\x05\x00" + inner + bytes(3)))
     outer[-1] ^= 0xFF
     dec = TelegramDecoder()
     got = dec.feed(bytes(outer) + frames[0])
     assert [t.raw for t in got] == [inner, frames[0]]
-    assert dec.crc_failures == 1
-    assert dec.stats()["telegrams"] == 2
+    assert dec.stats.crc_failures == 1
+    assert dec.stats.messages == 2
 
 
 def test_nak_bytes_are_counted() -> None:
     dec = TelegramDecoder()
     assert dec.feed(b"\x15\x15\x06") == []
-    assert (dec.naks, dec.acks, dec.bytes_skipped) == (2, 1, 0)
+    assert (dec.stats.naks, dec.stats.acks, dec.stats.bytes_skipped) == (2, 1, 0)
 
+
+# Reply code -> (min, max) data bytes (without the status byte) a plausible reply carries.
+_REPLY_SIZES = {0xA0: (1, 1), 0xBB: (5, 5), 0xF4: (7, 40), 0xF7: (1, 40), 0xB1: (9, 160),
+                0xBA: (0, 30), 0x92: (0, 2)}
 
 _VALID = st.one_of(
     st.sampled_from([t for t, _ in TABLE]),
-    st.builds(
-        lambda cmd, data, status: build_reply(cmd, data, status),
-        st.sampled_from([0xA0, 0xB0, 0xBB, 0xF4, 0xF7, 0xB1, 0xBA, 0x92]),
-        st.binary(max_size=60),
-        st.integers(0, 255),
+    # Replies with random contents of the lengths their codes have (the decoder checks
+    # the address, the reply code and the length before a CRC match counts).
+    st.sampled_from(sorted(_REPLY_SIZES)).flatmap(
+        lambda cmd: st.builds(
+            lambda data, status: build_reply(cmd, data, status),
+            st.binary(min_size=_REPLY_SIZES[cmd][0], max_size=_REPLY_SIZES[cmd][1]),
+            st.integers(0, 255),
+        )
     ),
     st.builds(
         lambda vals, unit: encode_measured_values(vals, unit=unit),
@@ -496,9 +505,9 @@ def test_fuzz_decoder_never_raises_on_garbage(data: bytes, chunk: int) -> None:
             with contextlib.suppress(MssrError):
                 parse_reply(tg)
     dec.reset()
-    assert dec.bytes_in == len(data)
+    assert dec.stats.bytes_in == len(data)
     # Every byte is accounted for exactly once.
-    assert dec.bytes_skipped + dec.acks + dec.naks + consumed == len(data)
+    assert dec.stats.bytes_skipped + dec.stats.acks + dec.stats.naks + consumed == len(data)
 
 
 @given(st.lists(st.tuples(_NOISE, _VALID), min_size=1, max_size=8), _GARBAGE,

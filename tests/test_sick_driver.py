@@ -15,6 +15,7 @@ import serial
 from mssr.drivers.sick_lms import (
     ACK,
     Lms2xx,
+    Mode,
     ReplyCode,
     TelegramDecoder,
     Unit,
@@ -25,7 +26,6 @@ from mssr.drivers.sick_lms import (
     mode_request,
     status_request,
 )
-from mssr.drivers.sick_lms.codec import Mode
 from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
 from mssr.messages import LaserScan
 from mssr.sensor import BackgroundReader, Sensor
@@ -36,7 +36,7 @@ from mssr.transport import VirtualSerialPair, open_serial, virtual_serial_pair
 
 FAST: dict[str, Any] = {
     "baud_settle": 0.02,
-    "message_timeout": 0.4,
+    "timeout": 0.4,
     "mode_timeout": 0.4,
     "config_timeout": 0.8,
     "probe_timeout": 0.25,
@@ -63,6 +63,13 @@ class Rig:
         return [t.raw for t in self.sim.requests if t.command == command]
 
 
+def advance_one_scan(sim: SimulatedLms) -> int:
+    """Move a clock-driven simulator on by one scan time; how many scans it sent."""
+    before = sim.scans_sent
+    sim.advance(sim.scan_time)
+    return sim.scans_sent - before
+
+
 @pytest.fixture
 def rig() -> Iterator[Callable[..., Rig]]:
     with contextlib.ExitStack() as stack:
@@ -81,7 +88,7 @@ def test_connects_at_9600_then_switches_and_reopens_at_38400(rig: Callable[..., 
     assert first.raw == mode_request(Mode.ON_REQUEST)
     assert baud_request(38400) in r.sent(0x20)
     assert lms.status().operating_mode == Mode.ON_REQUEST
-    assert r.sim.exception is None
+    assert r.sim.failure is None
 
 
 def test_probes_the_other_rates_when_9600_is_silent(rig: Callable[..., Rig]) -> None:
@@ -197,7 +204,7 @@ def test_bad_crc_and_dropped_bytes_in_replies_are_retried(rig: Callable[..., Rig
     assert lms.device_type().startswith("LMS221")
     r.sim.inject(Fault.DROP_BYTES)
     assert lms.status().software_version == "V02.10"
-    assert lms.stats["crc_failures"] >= 1
+    assert lms.stats.crc_failures >= 1
     assert len(r.sent(0x3A)) == 2
 
 
@@ -233,15 +240,15 @@ def test_streamed_scan_faults_are_skipped(rig: Callable[..., Rig]) -> None:
     lms = r.driver(stream=True)
     for fault in (Fault.BAD_CRC, Fault.DROP_BYTES, Fault.GARBAGE):
         r.sim.inject(fault)
-        assert r.sim.tick()
-    assert r.sim.tick()
+        assert advance_one_scan(r.sim) == 1
+    assert advance_one_scan(r.sim) == 1
     scan = lms.read(timeout=1.0)
     assert len(scan) == 361
-    assert lms.stats["crc_failures"] >= 1
-    assert lms.stats["bytes_skipped"] >= 16
+    assert lms.stats.crc_failures >= 1
+    assert lms.stats.bytes_skipped >= 16
 
 
-def test_clock_driven_streaming_sends_one_scan_per_tick(rig: Callable[..., Rig]) -> None:
+def test_clock_driven_streaming_sends_one_scan_per_scan_time(rig: Callable[..., Rig]) -> None:
     r = rig(clock_driven=True)
     lms = r.driver(stream=True)
     with pytest.raises(MssrTimeoutError, match="streaming"):
@@ -249,16 +256,16 @@ def test_clock_driven_streaming_sends_one_scan_per_tick(rig: Callable[..., Rig])
     r.robot.set_wheel_speeds(2.0, 2.0)  # 0.1 m/s forward
     before = lms.status()
     assert before.operating_mode == Mode.STREAM
-    r.sim.tick()
+    assert advance_one_scan(r.sim) == 1
     a = lms.read(timeout=1.0)
     r.robot.step(5.0)  # 0.5 m closer to the east wall
-    r.sim.tick()
+    assert advance_one_scan(r.sim) == 1
     b = lms.read(timeout=1.0)
     assert a.ranges[180] == pytest.approx(4.0, abs=0.002)
     assert b.ranges[180] == pytest.approx(3.5, abs=0.002)
     assert r.sim.scans_sent == 2
     lms.stop_streaming()
-    assert not r.sim.tick()
+    assert advance_one_scan(r.sim) == 0
 
 
 def test_no_scanner_at_any_rate(rig: Callable[..., Rig]) -> None:
@@ -279,8 +286,8 @@ def test_bad_arguments_are_named() -> None:
         Lms2xx("/dev/null", tries=0)
     with pytest.raises(ConfigurationError, match="password"):
         Lms2xx("/dev/null", password="x")
-    with pytest.raises(ConfigurationError, match="message_timeout"):
-        Lms2xx("/dev/null", message_timeout=0)
+    with pytest.raises(ConfigurationError, match="timeout"):
+        Lms2xx("/dev/null", timeout=0)
     with pytest.raises(DeviceError, match="/nonexistent"):
         Lms2xx("/nonexistent/tty")
 
@@ -389,7 +396,7 @@ def test_garbage_before_every_reply_is_survived(rig: Callable[..., Rig]) -> None
     r.sim.inject(Fault.GARBAGE, 40)
     lms = r.driver(variant=(100, 1.0), units="cm", stream=False)
     assert len(lms.request_scan()) == 101
-    assert lms.stats["bytes_skipped"] >= 16 * 5
+    assert lms.stats.bytes_skipped >= 16 * 5
 
 
 def test_a_url_with_nothing_behind_it_times_out() -> None:

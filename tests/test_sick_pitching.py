@@ -234,7 +234,9 @@ def test_pitching_simulator_through_the_driver_into_a_cloud(tmp_path: Path) -> N
                 Lms2xx(pair.b, variant=(180, 1.0), baud_settle=0.02) as lms:
             for deg in np.linspace(-12.5, 12.5, 11):
                 mount.alpha = D(float(deg))
-                assert sim.tick()
+                before = sim.scans_sent
+                sim.advance(sim.scan_time)
+                assert sim.scans_sent == before + 1
                 scan = lms.read(timeout=2.0)
                 acc.add(scan, alpha=sim.last_alpha)
     assert acc.complete

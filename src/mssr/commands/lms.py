@@ -23,21 +23,32 @@ import string
 from collections.abc import Iterator
 from typing import Any
 
-from mssr.drivers.sick_lms import codec
-from mssr.drivers.sick_lms.codec import (
+from mssr._validate import check_choice, check_finite, check_int, check_positive
+from mssr.drivers.sick_lms import (
+    BAUD_CODES,
+    MEASURING_MODES,
+    Command,
     ConfigReply,
     GenericReply,
     MeasuredValues,
     ModeReply,
     NotAcknowledged,
+    Reply,
     StatusReply,
     Telegram,
     TelegramDecoder,
     TypeReply,
+    Unit,
     VariantReply,
+    check_variant,
+    describe,
+    expect_reply,
+    parse_reply,
 )
+from mssr.drivers.sick_lms import measuring_mode as find_measuring_mode
 from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
 from mssr.messages import LaserScan
+from mssr.timing import Deadline
 
 __all__ = ["decode_capture", "read_capture", "register", "run"]
 
@@ -55,9 +66,12 @@ def register(sub: Any) -> None:
     d.add_argument("--json", action="store_true", help="one JSON object per line")
     d.add_argument(
         "--measuring-mode",
-        type=lambda s: int(s, 0),
+        type=_measuring_mode_arg,
         default=None,
-        help="measuring mode of the values (default: follow the capture, else 0)",
+        metavar="MODE",
+        help="measuring mode of the values, one of "
+        f"{', '.join(f'0x{m:02X}' for m in MEASURING_MODES)} (decimal or 0x hex; default: "
+        "follow the capture, else 0)",
     )
     s = lsub.add_parser("scan", help="read scans from a scanner or the simulator")
     src = s.add_mutually_exclusive_group(required=True)
@@ -84,6 +98,22 @@ def register(sub: Any) -> None:
                    help="mirror centre above the pitch axis, m (default 0)")
     w.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=run, lms_parser=p)
+
+
+def _measuring_mode_arg(text: str) -> int:
+    """``--measuring-mode``: a mode byte the LMS 2xx has (decimal or 0x hex)."""
+    valid = ", ".join(f"0x{m:02X}" for m in MEASURING_MODES)
+    try:
+        value = int(text, 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a measuring mode; expected one of {valid}"
+        ) from None
+    if value not in MEASURING_MODES:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a measuring mode of the LMS 2xx; expected one of {valid}"
+        )
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -126,11 +156,15 @@ def read_capture(path: str | os.PathLike[str]) -> bytes:
     return data
 
 
-def _finite(values: Any) -> list[float | None]:
-    return [float(v) if math.isfinite(v) else None for v in values.tolist()]
+def _finite(values: Any, decimals: int | None = None) -> list[float | None]:
+    """Ranges as JSON numbers (None for NaN/inf), rounded to ``decimals`` places of a metre
+    (the device's resolution) when given, so float32 storage noise does not show."""
+    if decimals is None:
+        return [float(v) if math.isfinite(v) else None for v in values.tolist()]
+    return [round(float(v), decimals) if math.isfinite(v) else None for v in values.tolist()]
 
 
-def _describe_reply(reply: codec.Reply) -> dict[str, Any]:
+def _describe_reply(reply: Reply) -> dict[str, Any]:
     if isinstance(reply, MeasuredValues):
         return {
             "type": "measured_values",
@@ -138,7 +172,7 @@ def _describe_reply(reply: codec.Reply) -> dict[str, Any]:
             "unit": reply.unit.name.lower(),
             "measuring_mode": reply.mode.code,
             "status": reply.status,
-            "ranges": _finite(reply.ranges),
+            "ranges": _finite(reply.ranges, reply.unit.decimals),
             "flags": reply.flags.tolist(),
             "values": reply.values.tolist(),
         }
@@ -169,7 +203,7 @@ def _describe_reply(reply: codec.Reply) -> dict[str, Any]:
         return {"type": "type", "type_string": reply.type_string, "status": reply.status}
     if isinstance(reply, NotAcknowledged):
         return {"type": "not_acknowledged", "code": reply.code, "status": reply.status}
-    reply = codec.expect_reply(reply, GenericReply)
+    reply = expect_reply(reply, GenericReply)
     return {"type": "other", "data": reply.data.hex(), "status": reply.status}
 
 
@@ -182,7 +216,7 @@ def decode_capture(
     unless ``measuring_mode`` is given.
     """
     if measuring_mode is not None:
-        codec.measuring_mode(measuring_mode)
+        find_measuring_mode(measuring_mode)
     mode = 0 if measuring_mode is None else measuring_mode
     dec = TelegramDecoder()
     malformed = 0
@@ -195,17 +229,17 @@ def decode_capture(
             "direction": "reply" if tg.is_reply else "request",
             "address": tg.address,
             "command": f"0x{tg.command:02X}",
-            "description": codec.describe(tg),
+            "description": describe(tg),
         }
         if not tg.is_reply:
             base["type"] = "request"
             base["data"] = tg.data.hex()
-            if (measuring_mode is None and tg.command == codec.Command.CONFIGURE
-                    and len(tg.data) > 5 and tg.data[5] in codec.MEASURING_MODES):
+            if (measuring_mode is None and tg.command == Command.CONFIGURE
+                    and len(tg.data) > 5 and tg.data[5] in MEASURING_MODES):
                 mode = tg.data[5]
             return base
         try:
-            reply = codec.parse_reply(tg, mode)
+            reply = parse_reply(tg, mode)
         except FrameError as exc:
             malformed += 1
             base.update(type="malformed", error=str(exc), data=tg.data.hex())
@@ -216,7 +250,7 @@ def decode_capture(
                 learned = reply.config.measuring_mode
             elif isinstance(reply, StatusReply):
                 learned = reply.measuring_mode
-            if learned in codec.MEASURING_MODES:
+            if learned in MEASURING_MODES:
                 mode = int(learned)
         base.update(_describe_reply(reply))
         return base
@@ -227,14 +261,15 @@ def decode_capture(
             index += 1
     trailing = dec.pending
     dec.reset()
+    st = dec.stats
     yield {
         "summary": True,
-        "telegrams": dec.telegrams,
+        "telegrams": st.messages,
         "bytes": len(data),
-        "bytes_skipped": dec.bytes_skipped,
-        "crc_failures": dec.crc_failures,
-        "acks": dec.acks,
-        "naks": dec.naks,
+        "bytes_skipped": st.bytes_skipped,
+        "crc_failures": st.crc_failures,
+        "acks": st.acks,
+        "naks": st.naks,
         "malformed": malformed,
         "trailing_bytes": trailing,
     }
@@ -266,6 +301,10 @@ def _text_line(item: dict[str, Any]) -> str:
 def _run_decode(args: argparse.Namespace) -> int:
     data = read_capture(args.file)
     for item in decode_capture(data, args.measuring_mode):
+        if item.get("summary") and not item["telegrams"]:
+            raise FrameError(
+                f"no telegrams found in {args.file!r} ({item['bytes']} bytes)"
+            )
         if args.json:
             print(json.dumps(item, allow_nan=False))
         else:
@@ -274,7 +313,7 @@ def _run_decode(args: argparse.Namespace) -> int:
 
 
 # -- scan ------------------------------------------------------------------------------
-def _scan_dict(i: int, scan: LaserScan) -> dict[str, Any]:
+def _scan_dict(i: int, scan: LaserScan, unit: Unit) -> dict[str, Any]:
     return {
         "index": i,
         "stamp_ns": scan.header.stamp_ns,
@@ -284,7 +323,7 @@ def _scan_dict(i: int, scan: LaserScan) -> dict[str, Any]:
         "angle_increment": scan.angle_increment,
         "scan_time": scan.scan_time,
         "range_max": scan.range_max,
-        "ranges": _finite(scan.ranges),
+        "ranges": _finite(scan.ranges, unit.decimals),
         "flags": scan.flags.tolist(),
     }
 
@@ -308,17 +347,38 @@ def _parse_variant(text: str | None) -> tuple[int, float] | None:
         return None
     try:
         a, r = text.replace(",", ":").split(":")
-        return int(a), float(r)
+        variant = int(a), float(r)
     except ValueError:
         raise ConfigurationError(f"--variant must be ANGLE:RESOLUTION, got {text!r}") from None
+    try:
+        check_variant(*variant)
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"--variant {text!r}: {exc}") from None
+    return variant
+
+
+def _check_baud(baud: int) -> int:
+    return check_choice(baud, "--baud", tuple(BAUD_CODES))
+
+
+def _check_output(path: str, name: str) -> None:
+    """Refuse an output file that cannot be written, before any long work."""
+    target = os.path.abspath(path)
+    parent = os.path.dirname(target)
+    if os.path.isdir(target):
+        raise ConfigurationError(f"{name} {path!r} is a directory, not a file")
+    if not os.path.isdir(parent):
+        raise ConfigurationError(f"{name} {path!r}: directory {parent!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ConfigurationError(f"{name} {path!r}: directory {parent!r} is not writable")
 
 
 def _run_scan(args: argparse.Namespace) -> int:
     from mssr.drivers.sick_lms.driver import Lms2xx
 
     variant = _parse_variant(args.variant)
-    if args.count < 1:
-        raise ConfigurationError(f"--count must be >= 1, got {args.count!r}")
+    _check_baud(args.baud)
+    check_int(args.count, "--count", min=1)
     with contextlib.ExitStack() as stack:
         port = args.port
         settle = 0.25
@@ -341,7 +401,7 @@ def _run_scan(args: argparse.Namespace) -> int:
         for i in range(args.count):
             scan = lms.read()
             if args.json:
-                print(json.dumps(_scan_dict(i, scan), allow_nan=False), flush=True)
+                print(json.dumps(_scan_dict(i, scan, lms.units), allow_nan=False), flush=True)
             else:
                 print(_scan_text(i, scan), flush=True)
     return 0
@@ -356,6 +416,10 @@ def _run_sweep(args: argparse.Namespace) -> int:
 
     if not (0.0 < args.sweep_deg < 180.0):
         raise ConfigurationError(f"--sweep-deg must be in (0, 180), got {args.sweep_deg!r}")
+    _check_baud(args.baud)
+    check_positive(args.period, "--period")
+    check_finite(args.dz, "--dz")
+    _check_output(args.ply, "--ply")
     half = math.radians(args.sweep_deg) / 2.0
     # The mount is assumed to start at the bottom of its sweep when the command starts
     # (for hardware: start the external drive together with this command).
@@ -382,9 +446,9 @@ def _run_sweep(args: argparse.Namespace) -> int:
             Lms2xx(port, baudrate=args.baud, variant=(180, 1.0), stream=True,
                    baud_settle=settle)
         )
-        deadline = time.monotonic() + 2.0 * args.period + 5.0
+        deadline = Deadline(2.0 * args.period + 5.0)
         while not acc.complete:
-            if time.monotonic() > deadline:
+            if deadline.expired():
                 raise MssrTimeoutError(
                     f"the sweep did not cover {args.sweep_deg} deg within "
                     f"{2.0 * args.period + 5.0:g} s"

@@ -3,7 +3,7 @@
 :class:`SimulatedLms` opens end ``a`` of a :func:`mssr.transport.virtual_serial_pair`
 (or any port path) at the power-on 9600 Bd (or ``baudrate``) and answers, from a thread,
 every request of the LMS 2xx protocol with the ACK byte and the reply telegram, using the same
-codec as the driver (:mod:`mssr.drivers.sick_lms.codec`):
+codec as the driver (:mod:`mssr.drivers.sick_lms`):
 
 * 0x20 modes: installation mode (password checked), continuous output (0x24), on request
   (0x25), and baud-rate switches (the simulator reconfigures its own end to the new rate
@@ -18,8 +18,13 @@ Scans are ray-cast in the :class:`~mssr.sim.world.World` from the robot's true p
 the laser's ``mount`` (x, y, yaw on the robot); with a ``pitch`` source the scan plane is
 pitched (the paper's 3D scanner) and beams meet walls, floor or ceiling. In continuous
 output a scan goes out every ``scan_time`` seconds of wall clock, or, with
-``clock_driven=True``, once per :meth:`SimulatedLms.tick`. Faults are injected on request
-with :meth:`SimulatedLms.inject`.
+``clock_driven=True``, when :meth:`SimulatedLms.advance` moves the simulated clock past the
+time it falls due (one scan per ``scan_time`` s of simulated time). Faults are injected on
+request with :meth:`SimulatedLms.inject`. The simulator is a
+:class:`~mssr.sim.base.SerialSimulator`: it owns its port and serve thread, and a failure of
+the thread is kept and re-raised by :meth:`~mssr.resource.Resource.close`. Closing it and
+starting a new one on the same port is a power cycle (the new one starts at 9600 Bd, on
+request, with the factory variant and configuration).
 """
 
 from __future__ import annotations
@@ -28,19 +33,19 @@ import contextlib
 import math
 import threading
 import time
-import warnings
 from collections import deque
 from enum import Enum
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 import serial
 
-from mssr.drivers.sick_lms import codec
-from mssr.drivers.sick_lms.codec import (
+from mssr._validate import check_bool, check_choice, check_int, check_nonnegative, check_positive
+from mssr.drivers.sick_lms import (
+    ACK,
     BAUD_CODES,
     DEFAULT_PASSWORD,
+    MIRROR_HZ,
+    NAK,
     STATUS_LENGTH,
     Command,
     LmsConfig,
@@ -49,12 +54,15 @@ from mssr.drivers.sick_lms.codec import (
     Telegram,
     TelegramDecoder,
     Unit,
+    build_reply,
+    encode_measured_values,
+    measuring_mode,
 )
 from mssr.drivers.sick_lms.pitching import PitchSource
 from mssr.errors import ConfigurationError, DeviceError
+from mssr.sim.base import SerialSimulator
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
-from mssr.transport import open_serial
 
 __all__ = ["Fault", "SimulatedLms"]
 
@@ -71,7 +79,7 @@ class Fault(Enum):
     GARBAGE = "garbage"  #: put random bytes in front of the telegram
 
 
-class SimulatedLms:
+class SimulatedLms(SerialSimulator):
     """A simulated LMS 221 speaking the LMS 2xx protocol on ``port``.
 
     Args:
@@ -80,7 +88,8 @@ class SimulatedLms:
         world: the world to ray-cast in (default: the robot's, else an 8 x 6 m room).
         mount: (x, y, yaw) of the laser on the robot, m and rad.
         seed: seed of the range noise and the fault bytes.
-        clock_driven: in continuous output, send a scan only on :meth:`tick`.
+        clock_driven: in continuous output, send scans only as :meth:`advance` moves the
+            simulated clock (else every ``scan_time`` s of wall clock).
         range_noise: standard deviation of the range noise, m.
         type_string: the reply to 0x3A.
         password: the installation-mode password.
@@ -119,31 +128,27 @@ class SimulatedLms:
         ceiling: float | None = 2.5,
         start: bool = True,
     ) -> None:
+        super().__init__(name="simulated LMS")
         if pitch is not None and not isinstance(pitch, PitchSource):
             raise ConfigurationError(f"pitch {pitch!r} has no pitch_at(stamp_ns) method")
-        if not (height > 0 and math.isfinite(height)):
-            raise ConfigurationError(f"height must be > 0 m, got {height!r}")
-        if ceiling is not None and not (ceiling > height and math.isfinite(ceiling)):
+        height = check_positive(height, "height")
+        if ceiling is not None and not check_positive(ceiling, "ceiling") > height:
             raise ConfigurationError(
                 f"ceiling must be above the scanner height {height!r} m, got {ceiling!r}"
             )
-        if baudrate not in BAUD_CODES:
-            raise ConfigurationError(
-                f"baudrate {baudrate!r} is not an LMS 2xx rate; expected one of "
-                f"{sorted(BAUD_CODES)}"
-            )
+        check_choice(baudrate, "baudrate", tuple(BAUD_CODES))
         if len(mount) != 3 or not all(math.isfinite(m) for m in mount):
             raise ConfigurationError(f"mount must be three finite numbers, got {mount!r}")
-        if not (range_noise >= 0 and math.isfinite(range_noise)):
-            raise ConfigurationError(f"range_noise must be >= 0 m, got {range_noise!r}")
-        codec._check_byte(address, "address")
-        codec._check_byte(status_byte, "status_byte")
+        range_noise = check_nonnegative(range_noise, "range_noise")
+        check_int(address, "address", min=0, max=0x7F)
+        check_int(status_byte, "status_byte", min=0, max=0xFF)
+        baud_switch_delay = check_nonnegative(baud_switch_delay, "baud_switch_delay")
         self.robot = robot
         self.world = world if world is not None else (
             robot.world if robot is not None else World.rectangle()
         )
         self.mount = (float(mount[0]), float(mount[1]), float(mount[2]))
-        self.clock_driven = clock_driven
+        self.clock_driven = check_bool(clock_driven, "clock_driven")
         self.range_noise = float(range_noise)
         self.type_string = type_string
         self.password = password
@@ -170,20 +175,22 @@ class SimulatedLms:
         self.silent = False
         self._write_lock = threading.Lock()
         self._state_lock = threading.RLock()
-        self._stop = threading.Event()
-        self._decoder = TelegramDecoder()
-        self._closed = False
-        self._ser = open_serial(port, baudrate=baudrate, timeout=0.02)
-        self._thread = threading.Thread(target=self._run, name="mssr-sim-lms", daemon=True)
+        self._decoder = TelegramDecoder(address=address)
+        self._ser = self._open_port(port, baudrate=baudrate, timeout=0.02)
         self._next_scan = time.monotonic()
-        self.exception: BaseException | None = None
+        #: simulated time of a clock-driven simulator, s
+        self.now = 0.0
+        self._next_due = 0.0
+        self._started = False
         if start:
             self.start()
 
     # -- public ----------------------------------------------------------------------
     def start(self) -> None:
-        """Start answering requests."""
-        self._thread.start()
+        """Start answering requests (once)."""
+        if not self._started:
+            self._started = True
+            self._start_thread(self._run, "mssr-sim-lms")
 
     @property
     def streaming(self) -> bool:
@@ -204,7 +211,7 @@ class SimulatedLms:
     def scan_time(self) -> float:
         """Seconds between streamed scans: one 75 Hz mirror turn per interlaced pass."""
         passes = {100: 1, 50: 2, 25: 4}[self.resolution_cdeg]
-        return passes / codec.MIRROR_HZ
+        return passes / MIRROR_HZ
 
     @property
     def beam_count(self) -> int:
@@ -219,16 +226,23 @@ class SimulatedLms:
         with self._state_lock:
             self._faults.extend([f] * count)
 
-    def tick(self) -> bool:
-        """Send one scan now if continuous output is on; returns whether one was sent.
+    def advance(self, dt: float) -> None:
+        """Move the simulated clock on by ``dt`` s (>= 0) and, in continuous output, send
+        every scan due by then (one per :attr:`scan_time` s from when streaming started);
+        :attr:`scans_sent` counts them. Only for ``clock_driven=True``; any thread.
 
-        With ``clock_driven=True`` this is the only way streamed scans go out (one per
-        simulated step); it may be called from any thread.
+        Raises:
+            ConfigurationError: a negative or non-finite ``dt``, or a wall-clock simulator.
         """
-        if not self.streaming or self._closed:
-            return False
-        self._send_scan()
-        return True
+        dt = check_nonnegative(dt, "dt")
+        if not self.clock_driven:
+            raise ConfigurationError("advance() drives only a clock_driven=True simulator")
+        self.check()
+        with self._state_lock:
+            self.now += dt
+            while self.streaming and self._next_due <= self.now + 1e-9 and not self.closed:
+                self._send_scan()
+                self._next_due += self.scan_time
 
     def scan_counts(self, alpha: float | None = None) -> np.ndarray:
         """Distance counts of a scan from the current true pose (no faults applied).
@@ -247,7 +261,7 @@ class SimulatedLms:
         n = self.beam_count
         half = math.radians(self.angle_deg) / 2.0
         beams = -half + math.radians(self.resolution_cdeg / 100.0) * np.arange(n)
-        mode = codec.measuring_mode(self.measuring_mode)
+        mode = measuring_mode(self.measuring_mode)
         scale = self.units.metres
         max_range = mode.max_valid * scale
         if alpha is None and self.pitch is not None:
@@ -284,29 +298,6 @@ class SimulatedLms:
         r[r > max_range] = np.inf
         return r
 
-    # -- lifetime --------------------------------------------------------------------
-    def close(self) -> None:
-        """Stop the thread and close the port; idempotent."""
-        if self._closed:
-            return
-        self._closed = True
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(5.0)
-        with contextlib.suppress(Exception):
-            self._ser.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
     # -- output ----------------------------------------------------------------------
     def _take_fault(self) -> Fault | None:
         with self._state_lock:
@@ -328,23 +319,26 @@ class SimulatedLms:
             try:
                 self._ser.write(data)
             except (serial.SerialException, OSError) as exc:
-                if not self._closed:
+                if not self._stop.is_set():
                     raise DeviceError(f"simulated LMS cannot write: {exc}") from exc
 
     def _reply(self, command: int, data: bytes) -> None:
+        self._answer(build_reply(command, data, self.status_byte, self.address))
+
+    def _answer(self, telegram: bytes) -> None:
+        """Send ACK + ``telegram``, or what the next fault makes of it."""
         fault = self._take_fault()
         if self.silent or fault is Fault.SILENCE:
             return
         if fault is Fault.NAK:
-            self._send(bytes((codec.NAK,)))
+            self._send(bytes((NAK,)))
             return
-        tg = codec.build_reply(command, data, self.status_byte, self.address)
-        self._send(bytes((codec.ACK,)) + self._mangle(tg, fault))
+        self._send(bytes((ACK,)) + self._mangle(telegram, fault))
 
     def _scan_telegram(self) -> bytes:
         with self._state_lock:
             counts = self.scan_counts()
-            return codec.encode_measured_values(
+            return encode_measured_values(
                 counts, unit=self.units, mode=self.measuring_mode, status=self.status_byte,
                 address=self.address,
             )
@@ -392,13 +386,7 @@ class SimulatedLms:
                 2, "little")
             self._reply(ReplyCode.VARIANT, bytes((1 if ok else 0,)) + echo)
         elif cmd == Command.REQUEST_VALUES and data[:1] == b"\x01":
-            fault = self._take_fault()
-            if self.silent or fault is Fault.SILENCE:
-                return
-            if fault is Fault.NAK:
-                self._send(bytes((codec.NAK,)))
-                return
-            self._send(bytes((codec.ACK,)) + self._mangle(self._scan_telegram(), fault))
+            self._answer(self._scan_telegram())
         elif cmd == Command.STATUS:
             self._reply(ReplyCode.STATUS, self._status_block())
         elif cmd == Command.TYPE:
@@ -409,7 +397,7 @@ class SimulatedLms:
             ok = self.operating_mode == Mode.INSTALLATION and len(data) >= 7
             if ok:
                 try:
-                    codec.measuring_mode(data[5])
+                    measuring_mode(data[5])
                     Unit.parse(data[6])
                 except ConfigurationError:
                     ok = False
@@ -440,38 +428,33 @@ class SimulatedLms:
             self._reply(ReplyCode.MODE, bytes((0 if ok else 1,)))
             return
         if mode in (Mode.STREAM, Mode.ON_REQUEST):
-            self.operating_mode = mode
-            if mode == Mode.STREAM:
+            if mode == Mode.STREAM and self.operating_mode != Mode.STREAM:
                 self._next_scan = time.monotonic()
+                self._next_due = self.now + self.scan_time
+            self.operating_mode = mode
             self._reply(ReplyCode.MODE, b"\x00")
             return
         self._reply(ReplyCode.MODE, b"\x02")  # a mode the simulator does not offer
 
     def _run(self) -> None:
-        try:
-            while not self._stop.is_set():
-                try:
-                    chunk = self._ser.read(max(1, self._ser.in_waiting))
-                except (serial.SerialException, OSError):
-                    if self._stop.is_set():
-                        return
-                    raise
-                if chunk:
-                    naks = self._decoder.crc_failures
-                    for tg in self._decoder.feed(chunk):
-                        if tg.is_reply or tg.address != self.address:
-                            continue
-                        with self._state_lock:
-                            self._handle(tg)
-                    if self._decoder.crc_failures > naks and not self.silent:
-                        self._send(bytes((codec.NAK,)))
-                if self.streaming and not self.clock_driven:
-                    now = time.monotonic()
-                    if now >= self._next_scan:
-                        self._send_scan()
-                        self._next_scan = max(now, self._next_scan + self.scan_time)
-        except BaseException as exc:  # kept for tests; the thread must not die silently
-            self.exception = exc
-            if not self._stop.is_set():
-                warnings.warn(f"simulated LMS on {self._ser.port!r} stopped: {exc!r}",
-                              RuntimeWarning, stacklevel=1)
+        while not self._stop.is_set():
+            try:
+                chunk = self._ser.read(max(1, self._ser.in_waiting))
+            except (serial.SerialException, OSError):
+                if self._stop.is_set():
+                    return
+                raise
+            if chunk:
+                failures = self._decoder.stats.crc_failures
+                for tg in self._decoder.feed(chunk):
+                    if tg.is_reply:
+                        continue
+                    with self._state_lock:
+                        self._handle(tg)
+                if self._decoder.stats.crc_failures > failures and not self.silent:
+                    self._send(bytes((NAK,)))
+            if self.streaming and not self.clock_driven:
+                now = time.monotonic()
+                if now >= self._next_scan:
+                    self._send_scan()
+                    self._next_scan = max(now, self._next_scan + self.scan_time)

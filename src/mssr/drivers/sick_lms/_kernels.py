@@ -156,3 +156,185 @@ def pitching_to_xyz(
             out[k, 2] = wz_z - sa * u
             k += 1
     return k
+
+
+# -- stream decoding -----------------------------------------------------------------
+# Results of frame_at (a candidate telegram at an STX).
+INCOMPLETE = 0
+IMPLAUSIBLE = -1
+CRC_MISMATCH = -2
+# Indices of the counters array of scan_stream.
+C_ACKS = 0
+C_NAKS = 1
+C_SKIPPED = 2
+C_CRC = 3
+C_FRAMES = 4
+#: Bytes a 0xB0 reply may carry after its values and before the status byte (real-time
+#: indices of some firmware, UNCONFIRMED).
+B0_EXTRA = 4
+
+
+def crc_shift_table(max_bytes: int) -> np.ndarray:
+    """``table[m, b]``: the CRC register bit ``b`` after ``m`` more zero steps (X^m(1 << b)).
+
+    The SICK CRC is linear: one step maps the register ``c`` to ``X(c) ^ t`` with
+    ``X(c) = (c << 1) ^ (0x8005 if c & 0x8000)``, so CRC(window) is a difference of two
+    running registers (see :func:`scan_stream`), and X^m of a register is the xor of these
+    rows for its set bits. Plain Python (runs once at import, ~1 ms).
+    """
+    table = np.empty((max_bytes + 1, 16), np.uint16)
+    row = [1 << b for b in range(16)]
+    for m in range(max_bytes + 1):
+        table[m, :] = row
+        row = [((c & 0x7FFF) << 1) ^ 0x8005 if c & 0x8000 else (c << 1) & 0xFFFF for c in row]
+    return table
+
+
+@njit(cache=True)
+def _shift(table: np.ndarray, m: int, v: int) -> int:
+    """X^m(v): the register ``v`` after ``m`` zero steps."""
+    r = 0
+    b = 0
+    while v:
+        if v & 1:
+            r ^= int(table[m, b])
+        v >>= 1
+        b += 1
+    return r
+
+
+@njit(cache=True)
+def _frame_at(
+    buf: np.ndarray, n: int, j: int, reg: np.ndarray, address: int, max_length: int,
+    reply_len: np.ndarray, request_len: np.ndarray, table: np.ndarray,
+) -> int:
+    """The candidate telegram at the STX ``buf[j]``: its total length (> 0) when it is
+    plausible and its CRC matches, else INCOMPLETE, IMPLAUSIBLE or CRC_MISMATCH.
+
+    Plausible: the address byte is ``address`` (+ 0x80 for a reply; any with ``address``
+    -1), LEN is 1..max_length and within the bounds of its command (``reply_len`` /
+    ``request_len``: (256, 2) min and max LEN, min -1 for a code that is refused), and a
+    0xB0 reply's LEN agrees with its count word.
+    """
+    avail = n - j
+    if avail < 2:
+        return INCOMPLETE
+    a = int(buf[j + 1])
+    if address >= 0 and (a & 0x7F) != address:
+        return IMPLAUSIBLE
+    if avail < 4:
+        return INCOMPLETE
+    length = int(buf[j + 2]) | (int(buf[j + 3]) << 8)
+    if length == 0 or length > max_length:
+        return IMPLAUSIBLE
+    if avail < 5:
+        return INCOMPLETE
+    cmd = int(buf[j + 4])
+    if a & 0x80:
+        lo = int(reply_len[cmd, 0])
+        hi = int(reply_len[cmd, 1])
+    else:
+        lo = int(request_len[cmd, 0])
+        hi = int(request_len[cmd, 1])
+    if lo < 0 or length < lo or length > hi:
+        return IMPLAUSIBLE
+    if a & 0x80 and cmd == 0xB0:
+        if avail < 7:
+            return INCOMPLETE
+        word = int(buf[j + 5]) | (int(buf[j + 6]) << 8)
+        need = 2 * (word & 0x3FF) + 4
+        if word >> 14 > 1 or length < need or length > need + B0_EXTRA:
+            return IMPLAUSIBLE
+    total = length + 6
+    if avail < total:
+        return INCOMPLETE
+    m = total - 2
+    crc = int(reg[j + m]) ^ _shift(table, m, int(reg[j]))
+    if j > 0:
+        crc ^= _shift(table, m - 1, int(buf[j - 1]) << 8)
+    want = int(buf[j + m]) | (int(buf[j + m + 1]) << 8)
+    return total if crc == want else CRC_MISMATCH
+
+
+@njit(cache=True)
+def _skip(buf: np.ndarray, start: int, stop: int, counts: np.ndarray) -> None:
+    for i in range(start, stop):
+        b = buf[i]
+        if b == 0x06:
+            counts[C_ACKS] += 1
+        elif b == 0x15:
+            counts[C_NAKS] += 1
+        else:
+            counts[C_SKIPPED] += 1
+
+
+@njit(cache=True)
+def scan_stream(
+    buf: np.ndarray, address: int, max_length: int, reply_len: np.ndarray,
+    request_len: np.ndarray, table: np.ndarray, frames: np.ndarray, counts: np.ndarray,
+) -> int:
+    """Find the telegrams in ``buf`` (uint8) in one pass, in time linear in its length.
+
+    Writes (start, total length) of each telegram found to ``frames`` ((len(buf)//7+1, 2)
+    int64) and adds to ``counts`` (ACK and NAK bytes and other bytes skipped, CRC
+    mismatches of plausible candidates, telegrams found). Returns how many leading bytes
+    are done; the rest is an incomplete plausible telegram to keep for the next call.
+
+    At each STX: a plausible complete telegram with a matching CRC is taken whole; an
+    implausible or CRC-mismatching candidate costs one byte (a telegram may start inside
+    it); an incomplete one waits for more bytes unless a complete valid telegram starts
+    later in the buffer (which proves it garbage). Each CRC is O(1): with the running
+    register ``reg[k]`` after the first k bytes (each step xoring ``b | prev << 8``), the
+    CRC of ``buf[j:j+m]`` is ``reg[j+m] ^ X^m(reg[j]) ^ X^(m-1)(buf[j-1] << 8)``, the last
+    term because a telegram's first byte has prev 0.
+    """
+    n = buf.shape[0]
+    reg = np.empty(n + 1, np.uint16)
+    c = 0
+    prev = 0
+    reg[0] = 0
+    for k in range(n):
+        b = int(buf[k])
+        c = ((c & 0x7FFF) << 1) ^ 0x8005 if c & 0x8000 else (c << 1) & 0xFFFF
+        c ^= b | (prev << 8)
+        prev = b
+        reg[k + 1] = c
+    i = 0
+    found = 0
+    while True:
+        j = i
+        while j < n and buf[j] != 0x02:
+            j += 1
+        if j >= n:
+            _skip(buf, i, n, counts)
+            i = n
+            break
+        _skip(buf, i, j, counts)
+        i = j
+        r = _frame_at(buf, n, j, reg, address, max_length, reply_len, request_len, table)
+        if r > 0:
+            frames[found, 0] = j
+            frames[found, 1] = r
+            found += 1
+            i = j + r
+        elif r == INCOMPLETE:
+            k = j + 1
+            hit = -1
+            while k < n:
+                if buf[k] == 0x02 and _frame_at(
+                    buf, n, k, reg, address, max_length, reply_len, request_len, table
+                ) > 0:
+                    hit = k
+                    break
+                k += 1
+            if hit < 0:
+                break  # wait for more bytes
+            _skip(buf, j, hit, counts)
+            i = hit
+        else:
+            if r == CRC_MISMATCH:
+                counts[C_CRC] += 1
+            _skip(buf, j, j + 1, counts)
+            i = j + 1
+    counts[C_FRAMES] += found
+    return i
