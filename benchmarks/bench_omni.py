@@ -1,7 +1,8 @@
 """Omnidirectional camera benchmarks: unwarping a 1920x1080 catadioptric frame.
 
-Measured in one run on the real example image (``../shared/data/omni/example.jpg``, or a
-synthetic 1920x1080 frame when it is absent), panorama 2048 x 305 (ring r = 235 .. 540 px):
+Measured in one run on the real example image (``../shared/data/omni/example.jpg``; when
+``../shared`` is absent, the 960x540 copy shipped in the package, scaled up to 1920x1080;
+``--image FILE`` for another 1920x1080 frame), panorama 2048 x 305 (ring r = 235 .. 540 px):
 
 * ``Unwarper`` construction (building the float maps and converting them to fixed point);
 * ``Unwarper.unwarp`` per frame with fixed-point maps (the default) and with float maps,
@@ -14,7 +15,8 @@ synthetic 1920x1080 frame when it is absent), panorama 2048 x 305 (ring r = 235 
 Every time is the best of several repeats (the least disturbed by other processes).
 Ratios are baseline time / measured time (higher is faster).
 
-Run: ``python benchmarks/bench_omni.py [--json] [--repeat N] [--quick]`` or ``mssr bench omni``.
+Run: ``python benchmarks/bench_omni.py [--json] [--repeat N] [--quick] [--image FILE]`` or
+``mssr bench omni``.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from mssr.data import data_path
 from mssr.drivers.omnicam import LandmarkDetector, Unwarper, hsv_range_for_bgr
 from mssr.sim.omnicam import SimulatedOmniCamera, default_geometry
 from mssr.sim.robot import SimulatedRobot
@@ -50,12 +53,19 @@ def _best(fn: Callable[[], object], repeat: int) -> float:
     return best
 
 
-def _frame() -> tuple[np.ndarray, str]:
-    img = cv2.imread(str(IMAGE)) if IMAGE.exists() else None
+def _frame(image: Path | None = None) -> tuple[np.ndarray, str]:
+    """The 1920x1080 frame to unwarp and where it came from."""
+    if image is not None:
+        img = cv2.imread(str(image)) if image.is_file() else None
+        if img is None or img.shape[:2] != (1080, 1920):
+            raise SystemExit(f"--image {str(image)!r}: not a readable 1920x1080 image")
+        return img, str(image)
+    img = cv2.imread(str(IMAGE)) if IMAGE.is_file() else None
     if img is not None and img.shape[:2] == (1080, 1920):
         return img, str(IMAGE)
-    rng = np.random.default_rng(0)
-    return rng.integers(0, 256, (1080, 1920, 3), dtype=np.uint8), "synthetic noise 1920x1080"
+    small = data_path("omni/example_960x540.jpg")
+    img = cv2.resize(cv2.imread(str(small)), (1920, 1080), interpolation=cv2.INTER_LINEAR)
+    return img, f"{small.name} (shipped with mssr) scaled to 1920x1080"
 
 
 def _rebuild_and_remap(img: np.ndarray) -> np.ndarray:
@@ -74,8 +84,8 @@ def _warp_polar(img: np.ndarray) -> np.ndarray:
     return out
 
 
-def measure(repeat: int) -> dict[str, Any]:
-    img, source = _frame()
+def measure(repeat: int, image: Path | None = None) -> dict[str, Any]:
+    img, source = _frame(image)
     threads = cv2.getNumThreads()
     build_fixed = _best(lambda: Unwarper(CENTER, R_IN, R_OUT, WIDTH), repeat)
     build_float = _best(lambda: Unwarper(CENTER, R_IN, R_OUT, WIDTH, fixed_point=False), repeat)
@@ -129,8 +139,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print JSON")
     parser.add_argument("--repeat", type=int, default=10, help="repeats per measurement")
     parser.add_argument("--quick", action="store_true", help="3 repeats (a smoke run)")
+    parser.add_argument("--image", type=Path, default=None,
+                        help="a 1920x1080 catadioptric frame (default: ../shared's example.jpg,"
+                             " else the image shipped with mssr scaled up)")
     args = parser.parse_args(argv)
-    res = measure(3 if args.quick else max(1, args.repeat))
+    res = measure(3 if args.quick else max(1, args.repeat), args.image)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0

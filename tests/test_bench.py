@@ -133,3 +133,81 @@ def test_bench_fusion_quick_json(capsys: pytest.CaptureFixture[str]) -> None:
     if "parity_filterpy_max_abs" in raw:
         assert raw["parity_filterpy_max_abs"] < 1e-9
     assert rows["run_ekf per step (predict+pose update)"]["speedup_vs_baseline"] > 1
+
+
+ECHO = '''
+import argparse, json
+
+def main(argv=None):
+    p = argparse.ArgumentParser()
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--data")
+    p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--polls", type=int, default=100)
+    a = p.parse_args(argv)
+    print(json.dumps({"data": a.data, "repeat": a.repeat, "polls": a.polls}))
+    return 0
+'''
+
+
+def test_options_are_forwarded_to_the_benchmarks_that_take_them(
+    bench_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (bench_dir / "bench_echo.py").write_text(ECHO)
+    args = _parse("echo", "plain", "--dir", str(bench_dir), "--json", "--data", str(bench_dir),
+                  "--repeat", "2", "--quick")
+    assert args.func(args) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert out["echo"] == {"data": str(bench_dir), "repeat": 2, "polls": 100}
+    assert out["plain"] == {"area": "plain", "ok": True}  # ran without what it does not take
+    assert "benchmark plain takes no --data" in captured.err
+    assert "takes no --quick" not in captured.err  # --quick is only a hint
+    args = _parse("echo", "--dir", str(bench_dir), "--json", "--args", "--polls 7 --repeat 3")
+    assert args.func(args) == 0
+    assert json.loads(capsys.readouterr().out)["echo"] == {
+        "data": None, "repeat": 3, "polls": 7
+    }
+    assert bench.accepted_options(bench._load("echo", bench_dir / "bench_echo.py")) >= {
+        "--json", "--data", "--repeat", "--polls"
+    }
+
+
+def test_bad_forwarded_options_are_one_line_errors(bench_dir: Path) -> None:
+    for argv, word in (
+        (["--repeat", "0"], "--repeat"),
+        (["--data", str(bench_dir / "absent")], "--data"),
+        (["--args", "'unclosed"], "--args"),
+    ):
+        args = _parse("toy", "--dir", str(bench_dir), *argv)
+        with pytest.raises(ConfigurationError, match=word):
+            args.func(args)
+
+
+def test_the_mssr_command_forwards_and_exits_0_when_every_benchmark_ran(
+    bench_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mssr.cli import main
+
+    (bench_dir / "bench_echo.py").write_text(ECHO)
+    assert main(["bench", "echo", "toy", "--dir", str(bench_dir), "--quick",
+                 "--args=--polls 3"]) == 1  # toy does not know --polls: it failed
+    assert main(["bench", "echo", "plain", "--dir", str(bench_dir), "--repeat", "4"]) == 0
+    out = capsys.readouterr().out
+    assert '"repeat": 4' in out
+    assert "plain table" in out
+
+
+def test_bench_omni_runs_without_shared_data(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    mod = bench._load("omni", REPO_BENCHMARKS / "bench_omni.py")
+    monkeypatch.setattr(mod, "IMAGE", tmp_path / "absent.jpg")
+    img, source = mod._frame()
+    assert img.shape == (1080, 1920, 3)
+    assert "shipped with mssr" in source
+    res = mod.measure(1)
+    assert res["source"] == source
+    assert res["panorama"] == [2048, 305]
+    assert all(math.isfinite(v) and v > 0 for v in res["times_ms"].values())
+    assert isinstance(res["target_met"], bool)

@@ -1,4 +1,5 @@
-"""``mssr bench [NAME ...] [--json]``: run the benchmark scripts of the source tree.
+"""``mssr bench [NAME ...] [--json] [--quick] [--data DIR] [--repeat N] [--args ARGS]``: run
+the benchmark scripts of the source tree.
 
 Benchmarks live in the repository's ``benchmarks/`` directory as ``bench_<area>.py`` files,
 each with ``main(argv=None) -> int`` that prints a table (or, with ``--json``, one JSON
@@ -6,8 +7,17 @@ object). The directory is found next to the source tree (``<repo>/src/mssr`` ->
 ``<repo>/benchmarks``), else in the current directory, or given with ``--dir``.
 ``mssr bench`` runs every one; ``mssr bench fusion`` only ``bench_fusion.py``. With
 ``--json`` the output is one object mapping each area to its benchmark's JSON (plus
-``"failed"``: the areas that exited non-zero or raised). ``--quick`` is passed on to the
-benchmarks that accept it. One failing benchmark does not stop the others.
+``"failed"``: the areas that exited non-zero or raised).
+
+Options are forwarded: ``--quick``, ``--data DIR`` and ``--repeat N`` go to each benchmark
+whose own ``--help`` lists them (the others run without, and a note says so);
+``--args "..."`` is split like a shell line and passed to every selected benchmark as is
+(``mssr bench board --args "--polls 50"``). Benchmarks read the data they need from the
+repository when ``../shared`` is absent, so every one runs in a plain clone.
+
+Exit status 0 when every benchmark ran, whatever its figures: a missed target is reported in
+its table, not an error. 1 when one failed (exited non-zero or raised); one failing
+benchmark does not stop the others.
 """
 
 from __future__ import annotations
@@ -18,6 +28,8 @@ import importlib.util
 import io
 import json
 import os
+import re
+import shlex
 import sys
 from pathlib import Path
 from typing import Any
@@ -25,7 +37,14 @@ from typing import Any
 import mssr
 from mssr.errors import ConfigurationError
 
-__all__ = ["find_benchmarks", "find_benchmarks_dir", "register", "run"]
+__all__ = [
+    "accepted_options",
+    "benchmark_argv",
+    "find_benchmarks",
+    "find_benchmarks_dir",
+    "register",
+    "run",
+]
 
 
 def register(sub: Any) -> None:
@@ -35,7 +54,15 @@ def register(sub: Any) -> None:
     )
     p.add_argument("names", nargs="*", metavar="NAME", help="areas to run (default: all)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--quick", action="store_true", help="pass --quick to each benchmark")
+    p.add_argument("--quick", action="store_true",
+                   help="a smoke run: pass --quick to the benchmarks that take it")
+    p.add_argument("--data", metavar="DIR",
+                   help="data directory, passed as --data to the benchmarks that take it "
+                        "(e.g. 'mssr bench nmea --data ../shared/data/gpsd')")
+    p.add_argument("--repeat", type=int, metavar="N",
+                   help="repeats per measurement, passed to the benchmarks that take it")
+    p.add_argument("--args", default="", metavar="ARGS",
+                   help="more options for every selected benchmark, as one quoted string")
     p.add_argument("--dir", metavar="DIR", help="the benchmarks directory")
     p.add_argument("--list", action="store_true", help="list the benchmarks found and stop")
     p.set_defaults(func=run)
@@ -105,20 +132,43 @@ def _main(module: Any, argv: list[str], capture: io.StringIO | None) -> int:
         return exc.code if isinstance(exc.code, int) else 1
 
 
-def _call(module: Any, argv: list[str], *, quick: bool, capture: io.StringIO | None) -> int:
-    """Run a benchmark; ``--quick`` is passed when asked, and dropped for a benchmark whose
-    command line does not know it (argparse usage error, status 2)."""
-    if quick:
-        probe = io.StringIO()
-        with contextlib.redirect_stderr(probe):
-            rc = _main(module, [*argv, "--quick"], capture)
-        if rc != 2 or "--quick" not in probe.getvalue():
-            sys.stderr.write(probe.getvalue())
-            return rc
-        if capture is not None:
-            capture.seek(0)
-            capture.truncate()
-    return _main(module, argv, capture)
+def accepted_options(module: Any) -> set[str] | None:
+    """The ``--options`` a benchmark's ``--help`` lists, or None when it has no usable help
+    (then every option is passed and the benchmark decides)."""
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            rc = _main(module, ["--help"], None)
+    except Exception:
+        return None
+    text = out.getvalue() + err.getvalue()
+    if rc != 0 or "usage:" not in text:
+        return None
+    return set(re.findall(r"(?<![\w-])(--[a-zA-Z][\w-]*)", text))
+
+
+def benchmark_argv(
+    area: str, module: Any, args: argparse.Namespace, extra: list[str]
+) -> list[str]:
+    """The command line for one benchmark: the forwarded options it accepts, then ``extra``."""
+    wanted: list[tuple[str, list[str]]] = []
+    if args.json:
+        wanted.append(("--json", ["--json"]))
+    if args.quick:
+        wanted.append(("--quick", ["--quick"]))
+    if args.data is not None:
+        wanted.append(("--data", ["--data", args.data]))
+    if args.repeat is not None:
+        wanted.append(("--repeat", ["--repeat", str(args.repeat)]))
+    known = accepted_options(module) if wanted else set()
+    argv: list[str] = []
+    for option, words in wanted:
+        if known is None or option in known:
+            argv.extend(words)
+        elif option != "--quick":  # --quick is a hint; the others were asked for by name
+            print(f"note: benchmark {area} takes no {option}; running it without",
+                  file=sys.stderr)
+    return [*argv, *extra]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -136,7 +186,14 @@ def run(args: argparse.Namespace) -> int:
             f"no benchmark named {', '.join(map(repr, unknown))} in {directory} "
             f"(have: {', '.join(available) or 'none'})"
         )
-    base_argv = ["--json"] if args.json else []
+    if args.repeat is not None and args.repeat < 1:
+        raise ConfigurationError(f"--repeat must be >= 1, got {args.repeat}")
+    if args.data is not None and not Path(args.data).exists():
+        raise ConfigurationError(f"--data {args.data!r} does not exist")
+    try:
+        extra = shlex.split(args.args)
+    except ValueError as exc:
+        raise ConfigurationError(f"--args {args.args!r}: {exc}") from None
     combined: dict[str, Any] = {}
     failed: list[str] = []
     # Benchmarks import sibling helpers by plain name, as when run as scripts.
@@ -148,7 +205,7 @@ def run(args: argparse.Namespace) -> int:
             buf = io.StringIO() if args.json else None
             try:
                 module = _load(area, available[area])
-                rc = _call(module, base_argv, quick=args.quick, capture=buf)
+                rc = _main(module, benchmark_argv(area, module, args, extra), buf)
             except Exception as exc:  # one broken benchmark must not stop the others
                 rc = 1
                 print(f"benchmark {area} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
