@@ -6,7 +6,8 @@ line ends stripped) and verify checksums (``pynmea2.parse(line, check=True)``;
 parser rejects still count: rejecting is work too. Also timed: the mssr stream decoder over
 the raw capture bytes (framing + parsing) and the stream decoder plus fix assembly.
 
-Run: ``python benchmarks/bench_nmea.py [--data DIR] [--repeat N] [--json]``.
+Run: ``python benchmarks/bench_nmea.py [--data DIR] [--repeat N] [--json]`` (the data
+defaults to ``../shared/data/gpsd``, else the repository's ``tests/fixtures/gpsd``).
 """
 
 from __future__ import annotations
@@ -17,9 +18,13 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from mssr.commands.gps import decode_capture
 from mssr.drivers import nmea
 
-DEFAULT_DATA = Path(__file__).resolve().parent.parent.parent / "shared" / "data" / "gpsd"
+REPO = Path(__file__).resolve().parent.parent
+DEFAULT_DATA = REPO.parent / "shared" / "data" / "gpsd"
+if not DEFAULT_DATA.is_dir():  # a plain clone: the logs the repository carries
+    DEFAULT_DATA = REPO / "tests" / "fixtures" / "gpsd"
 
 
 def _load(data_dir: Path) -> tuple[list[str], list[bytes]]:
@@ -76,7 +81,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def run_epochs() -> int:
         n = 0
         for blob in blobs:
-            n += len(nmea.decode_capture(blob)[0])
+            n += len(decode_capture(blob).epochs)
         return n
 
     cases: list[tuple[str, Callable[[], int]]] = []

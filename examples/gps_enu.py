@@ -22,8 +22,8 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
+from mssr.commands.gps import decode_capture
 from mssr.drivers.gps import GpsReceiver
-from mssr.drivers.nmea import decode_capture
 from mssr.errors import MssrTimeoutError
 from mssr.fusion.geodesy import GpsPositionConverter
 from mssr.messages import NavSatFix
@@ -35,7 +35,7 @@ from mssr.transport import virtual_serial_pair
 def fixes_from_file(path: Path) -> Iterator[NavSatFix]:
     """Every epoch of an NMEA capture, as NavSatFix messages stamped with the receiver's
     UTC time (POSIX ns; time of day alone when the capture carries no date)."""
-    epochs, decoder = decode_capture(path.read_bytes())
+    epochs, s, _ = decode_capture(path.read_bytes())
     for epoch in epochs:
         utc = epoch.timestamp
         if utc is not None:
@@ -43,7 +43,6 @@ def fixes_from_file(path: Path) -> Iterator[NavSatFix]:
         else:
             stamp = None if epoch.time is None else round(epoch.time * 1e9)
         yield epoch.to_navsatfix(stamp_ns=stamp)
-    s = decoder.stats
     print(f"{path.name}: {s.sentences} sentences, {s.checksum_failures} checksum failures, "
           f"{s.bytes_skipped} bytes skipped", file=sys.stderr)
 
@@ -68,7 +67,7 @@ def fixes_from_simulation(duration: float) -> Iterator[NavSatFix]:
         for second in range(1, max(2, round(duration)) + 1):
             for _ in range(10):
                 robot.step(0.1)
-            sim.tick(float(second))
+            sim.advance(float(second) - sim.now)
             yield gps.read()
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import serial
 
+from mssr.cli import main
 from mssr.commands import gps as gps_cmd
 from mssr.drivers.gps import GpsReceiver
 from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
@@ -39,7 +40,8 @@ def test_receiver_recovers_the_true_position(pair: VirtualSerialPair) -> None:
         pair.b, datum=DATUM, epoch_gap=0.25  # generous: robust on a loaded machine
     ) as rx:
         assert isinstance(rx, Sensor)
-        assert sim.tick(0.0) == 1
+        sim.advance(0.0)
+        assert sim.epochs_sent == 1
         fix = rx.read(3.0)
         assert fix.status == NavSatStatus.STATUS_FIX
         assert fix.position_covariance_type == CovarianceType.COVARIANCE_TYPE_APPROXIMATED
@@ -50,13 +52,13 @@ def test_receiver_recovers_the_true_position(pair: VirtualSerialPair) -> None:
         assert len(rx.satellites) == 12
         robot.set_wheel_speeds(10.0, 10.0)
         robot.step(1.0)
-        sim.tick(1.0)
+        sim.advance(1.0)
         epoch = rx.read_epoch(3.0)
         assert epoch.time == pytest.approx(12 * 3600 + 1.0)
         assert epoch.speed == pytest.approx(0.5, abs=0.01)
         assert rx.enu(epoch.to_navsatfix())[0] == pytest.approx(
             [robot.pose[0], robot.pose[1]], abs=0.03)
-        assert rx.stats["checksum_failures"] == 0
+        assert rx.stats.checksum_failures == 0
 
 
 def test_outage_gives_no_fix_then_recovers(pair: VirtualSerialPair) -> None:
@@ -65,7 +67,7 @@ def test_outage_gives_no_fix_then_recovers(pair: VirtualSerialPair) -> None:
                       outages=[(1.0, 3.0)]) as sim, GpsReceiver(pair.b) as rx:
         statuses = []
         for t in range(5):
-            sim.tick(float(t))
+            sim.advance(t - sim.now)
             statuses.append(rx.read(3.0).status)
         assert statuses == [NavSatStatus.STATUS_FIX, NavSatStatus.STATUS_NO_FIX,
                             NavSatStatus.STATUS_NO_FIX, NavSatStatus.STATUS_FIX,
@@ -78,7 +80,7 @@ def test_noise_is_realistic_and_seeded(pair: VirtualSerialPair) -> None:
     with SimulatedGps(pair.a, robot, datum=DATUM, clock_driven=True, noise_std=2.0,
                       noise_tau=5.0, seed=3) as sim, GpsReceiver(pair.b, datum=DATUM) as rx:
         for t in range(20):
-            sim.tick(float(t))
+            sim.advance(t - sim.now)
             z, _ = rx.position_update(rx.read(3.0))
             errs.append(math.hypot(z[0], z[1]))
     assert 0.2 < max(errs) < 15.0
@@ -91,12 +93,12 @@ def test_corrupt_sentences_are_counted_and_fixes_keep_coming(pair: VirtualSerial
                       corrupt_probability=0.3, seed=1) as sim, GpsReceiver(pair.b) as rx:
         fixes = 0
         for t in range(12):
-            sim.tick(float(t))
+            sim.advance(t - sim.now)
             with contextlib.suppress(MssrTimeoutError):
                 fixes += rx.read(1.0).has_fix
         assert sim.sentences_corrupted > 0
         st = rx.stats
-        assert st["checksum_failures"] + st["truncated"] > 0
+        assert st.checksum_failures + st.truncated > 0
         assert fixes >= 6
 
 
@@ -123,10 +125,10 @@ def test_bad_arguments() -> None:
         GpsReceiver("loop://", uere=-1.0)
     with pytest.raises(ConfigurationError, match="rate_hz"):
         SimulatedGps("loop://", SimulatedRobot(), rate_hz=0.0)
-    with pytest.raises(ConfigurationError, match="tick"), SimulatedGps(
+    with pytest.raises(ConfigurationError, match="advance"), SimulatedGps(
         "loop://", SimulatedRobot(), rate_hz=1.0
     ) as sim:
-        sim.tick(0.0)
+        sim.advance(0.0)
 
 
 def test_send_sentence_reaches_the_device(pair: VirtualSerialPair) -> None:
@@ -144,7 +146,7 @@ def test_satellite_callbacks(pair: VirtualSerialPair) -> None:
     with SimulatedGps(pair.a, SimulatedRobot(), clock_driven=True) as sim, GpsReceiver(
         pair.b, on_satellites=[lambda sats: seen.append(len(sats))]
     ) as rx:
-        sim.tick(0.0)
+        sim.advance(0.0)
         rx.read(3.0)
     assert seen == [12]
 
@@ -184,8 +186,7 @@ def test_cli_decode_text_and_missing_file(capsys: pytest.CaptureFixture[str],
     out = capsys.readouterr().out
     assert "38.9084" in out
     assert "sentences=" in out
-    args = parser.parse_args(["gps", "decode", str(tmp_path / "nope.log")])
-    assert args.func(args) == 1
+    assert main(["gps", "decode", str(tmp_path / "nope.log")]) == 1
 
 
 def test_cli_read_sim(capsys: pytest.CaptureFixture[str]) -> None:
@@ -213,7 +214,7 @@ def test_gps_and_compass_feed_the_ekf(pair: VirtualSerialPair) -> None:
         pair.b, datum=DATUM, uere=1.0
     ) as rx, Cmps03(RegisterFileBus({0x60: SimulatedCmps03(robot, noise_std_deg=0.0)}),
                     variance=1e-4) as compass:
-        sim.tick(0.0)
+        sim.advance(0.0)
         z, R = rx.position_update(rx.read(3.0))
         ekf.update_position(z, R)
         h = compass.read()
@@ -251,13 +252,17 @@ def test_cli_usage_and_stdin(capsys: pytest.CaptureFixture[str],
     gps_cmd.register(parser.add_subparsers())
     args = parser.parse_args(["gps"])
     assert args.func(args) == 2
+    capsys.readouterr()
     data = (FIXTURES / "hp58534a.log").read_bytes()
     monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
-    args = parser.parse_args(["gps", "decode", "-", "--json", "--strict"])
-    assert args.func(args) == 0
-    summary = json.loads(capsys.readouterr().out.splitlines()[-1])["summary"]
-    assert summary["sentences"] == 0  # every sentence lacks a checksum: strict rejects them
-    assert summary["checksum_failures"] > 0
+    # Every sentence lacks a checksum: strict rejects them all, which is an error (issue 17)
+    assert main(["gps", "decode", "-", "--json", "--strict"]) == 1
+    out, err = capsys.readouterr()
+    assert out == ""
+    assert err.splitlines() == [
+        "mssr gps decode: error: no NMEA sentences found in standard input (975 bytes)"]
+    monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
+    assert main(["gps", "decode", "-", "--json"]) == 0
 
 
 def test_slow_decoding_does_not_time_out_a_waiting_epoch(
@@ -284,7 +289,8 @@ def test_slow_decoding_does_not_time_out_a_waiting_epoch(
         # One byte per read, so the first feed holds only part of the epoch (else the whole
         # epoch would be decoded by the slow feed, and nothing would wait after it).
         monkeypatch.setattr(serial.Serial, "in_waiting", property(lambda self: 0))
-        assert sim.tick(0.0) == 1
+        sim.advance(0.0)
+        assert sim.epochs_sent == 1
         fix = rx.read(0.4)
         assert fix.status == NavSatStatus.STATUS_FIX
         assert rx.enu(fix)[0] == pytest.approx([1.0, 2.0], abs=0.03)

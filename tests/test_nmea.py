@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import dataclasses
 import datetime as dt
@@ -14,8 +15,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mssr.commands.gps import decode_capture
 from mssr.drivers import nmea
-from mssr.errors import FrameError, MssrError
+from mssr.drivers.nmea import framing, parser
+from mssr.errors import ConfigurationError, FrameError, MssrError
 from mssr.messages import CovarianceType, NavSatStatus
 
 FIXTURES = Path(__file__).parent / "fixtures" / "gpsd"
@@ -346,7 +349,7 @@ def test_stream_strict_counts_missing_checksums() -> None:
 
 
 def test_stream_rejects_bad_max_length() -> None:
-    with pytest.raises(nmea.ConfigurationError, match="max_length"):
+    with pytest.raises(ConfigurationError, match="max_length"):
         nmea.NmeaStreamDecoder(max_length=2)
 
 
@@ -360,13 +363,13 @@ def test_frame_kernel_flags() -> None:
     assert skipped == 2  # the 'ZZ' after the bad '*'
     *_, consumed_final, _ = nmea.frame_candidates(buf, final=True)
     assert consumed_final == len(buf)
-    with pytest.raises(nmea.ConfigurationError):
+    with pytest.raises(ConfigurationError):
         nmea.frame_candidates("text")  # type: ignore[arg-type]
 
 
 # ----------------------------------------------------------------------------- assembler
 def _epochs(lines: list[str]) -> list[nmea.Epoch]:
-    epochs, _ = nmea.decode_capture(("\r\n".join(lines) + "\r\n").encode())
+    epochs = decode_capture(("\r\n".join(lines) + "\r\n").encode()).epochs
     return epochs
 
 
@@ -467,17 +470,20 @@ def test_assembler_collects_satellites_and_drops_malformed() -> None:
     assert [(x.talker, x.prn) for x in asm.satellites] == [("GP", 7), ("GL", 65)]
     asm = nmea.FixAssembler()
     assert asm.add(nmea.parse(s("GPGGA,12x000,,,,,0,,,,M,,M,,"))) is None
-    assert asm.malformed == 1
+    assert asm.stats.bad_fields == 1  # (issue 17: the other fields are kept)
     asm.flush()
     assert asm.add(nmea.parse(s("GPGSV,1,1,01,x1,10,100,30"))) is None  # no epoch open
     assert asm.add(nmea.parse(GGA)) is None
     assert asm.add(nmea.parse(s("GPGSV,1,1,01,x1,10,100,30"))) is None  # inside an epoch
     assert asm.add(nmea.parse(s("GPGSA,A,3,0x,,,,,,,,,,,,2.5,1.3,2.1"))) is None
     assert asm.satellites == ()  # the bad GSV is left out
-    assert asm.malformed == 3
+    assert (asm.stats.malformed, asm.stats.bad_fields) == (1, 2)  # GSV; GGA time, GSA prns
+    assert asm.stats.errors == 3
     e = asm.flush()
     assert e is not None
-    assert e.sentences == ["GGA", "GSV"]
+    assert e.sentences == ["GGA", "GSV", "GSA"]  # (issue 17: the GSA keeps its fix type)
+    assert e.bad_fields == ["GSA.prns"]
+    assert e.fix_type == 3
 
 
 def test_json_line_shape() -> None:
@@ -487,54 +493,6 @@ def test_json_line_shape() -> None:
                       "hdop"}
     assert j["time"] == "12:35:19.000"
     json.dumps(j)
-
-
-# ----------------------------------------------------------------------------- fixtures
-def _chk_positions(chk: Path) -> set[tuple[float, float]]:
-    out = set()
-    for line in chk.read_bytes().splitlines():
-        if line.startswith(b'{"class":"TPV"'):
-            d = json.loads(line)
-            if "lat" in d:
-                out.add((round(d["lat"], 6), round(d["lon"], 6)))
-    return out
-
-
-def _our_positions(epochs: list[nmea.Epoch]) -> list[tuple[float, float]]:
-    return [p for e in epochs if e.has_fix for p in e.positions.values()]
-
-
-@pytest.mark.parametrize("name", sorted(p.name for p in FIXTURES.glob("*.log")))
-def test_fixture_logs_match_gpsd(name: str) -> None:
-    log = FIXTURES / name
-    epochs, dec = nmea.decode_capture(log.read_bytes())
-    ours = _our_positions(epochs)
-    for p in _chk_positions(log.with_name(name + ".chk")):
-        assert any(abs(p[0] - q[0]) <= 1.0e-6 + 1e-12 and abs(p[1] - q[1]) <= 1.0e-6 + 1e-12
-                   for q in ours), (name, p)
-    assert dec.stats.sentences > 0
-
-
-def test_delay_cookie_log_equals_plain_log() -> None:
-    torture = (FIXTURES / "tcp-torture.log").read_bytes()
-    assert nmea.gpsd_delay_cookie(torture) == b"|"
-    epochs, _ = nmea.decode_capture(torture)
-    assert [e.time for e in epochs if e.has_fix] == [19 * 3600 + 32 * 60 + 21.0]
-
-
-def test_coldboot_and_binary_logs_are_counted() -> None:
-    _, cold = nmea.decode_capture((FIXTURES / "gp-320fw-2019-04-07-coldboot.log").read_bytes())
-    assert cold.stats.checksum_failures > 10
-    assert cold.stats.truncated > 0
-    _, binary = nmea.decode_capture((FIXTURES / "ac12_binary.log").read_bytes())
-    assert binary.stats.truncated > 0
-    _, bare = nmea.decode_capture((FIXTURES / "hp58534a.log").read_bytes())
-    assert bare.stats.missing_checksum == bare.stats.sentences
-
-
-def test_simulation_quality_8_is_a_fix_despite_rmc_void() -> None:
-    epochs, _ = nmea.decode_capture((FIXTURES / "GPSmap-76S.log").read_bytes())
-    assert any(e.has_fix and e.quality == 8 for e in epochs)
 
 
 # ----------------------------------------------------------------------------- fuzzing
@@ -674,8 +632,8 @@ _OLD_PARSE: list[tuple[str, ...]] = [
         'RawSentence P|-X|1|True',
     ),
     (
-        '$P-X,1',
-        "FrameError: bad NMEA address field 'P-X' in '$P-X,1'",
+        '$P-X,1',  # (issue 17: proprietary sentences pass through, never an error)
+        'RawSentence P|-X|1|False',
         "ChecksumError: missing checksum in '$P-X,1' (strict mode)",
     ),
     (
@@ -804,7 +762,7 @@ def test_fuzz_parse_fast_path_equals_general_path(
 ) -> None:
     text = sentence[:at] + noise + sentence[at:]
     try:
-        expect = _show(nmea._parse_text(text.strip(), strict))
+        expect = _show(parser.parse_text(text.strip(), strict))
     except FrameError as exc:
         expect = f"{type(exc).__name__}: {exc}"
     assert _outcome(text, strict) == expect
@@ -829,8 +787,8 @@ def _reference_decode(
 ) -> tuple[list[str], tuple[int, ...], list[str]]:
     """What the stream decoder gives for ``data`` (sentences, statistics, on_error messages),
     computed the way the codec of commit 7e16613 did: from the framing records alone, one
-    candidate at a time, with the general code (:func:`nmea._build`)."""
-    stats = nmea.StreamStats()
+    candidate at a time, with the general code (:func:`parser.build_sentence`)."""
+    stats = argparse.Namespace(**dataclasses.asdict(nmea.StreamStats()))
     out: list[str] = []
     errors: list[str] = []
     starts, ends, flags, _, skipped = nmea.frame_candidates(
@@ -841,7 +799,7 @@ def _reference_decode(
         full = e + 3 if fl in (0, 2) else e
         if fl == 0 or (fl == 1 and not strict):
             try:
-                out.append(_show(nmea._build(data[s_ + 1 : e].decode("ascii"), fl == 0)))
+                out.append(_show(parser.build_sentence(data[s_ + 1 : e].decode("ascii"), fl == 0)))
             except FrameError as exc:
                 stats.malformed += 1
                 stats.bytes_skipped += full - s_
@@ -859,7 +817,7 @@ def _reference_decode(
             stats.truncated += 1
             kind = "overlong" if fl == 4 else "truncated"
             errors.append(f"FrameError: {kind} sentence {data[s_:full][:80]!r}")
-    return out, dataclasses.astuple(stats), errors
+    return out, dataclasses.astuple(nmea.StreamStats(**vars(stats))), errors
 
 
 def _decode_in_chunks(
@@ -956,12 +914,12 @@ def test_stream_run_of_dollars_beyond_the_size_estimate() -> None:
 
 
 def test_address_field_table_stays_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(nmea, "_HEADS", {})  # start empty; the module's table is restored
-    for k in range(nmea._HEADS_MAX + 50):
+    monkeypatch.setattr(parser.ADDRESS_TABLE, "entries", {})  # empty; restored after
+    for k in range(parser.ADDRESS_TABLE.max_entries + 50):
         r = nmea.parse(s(f"P{k:06d},1"))
         assert (r.talker, r.sentence_type, r.fields) == ("P", f"{k:06d}", ["1"])
-    assert len(nmea._HEADS) <= nmea._HEADS_MAX
-    assert nmea.parse(GGA) == nmea._parse_text(GGA, False)
+    assert len(parser.ADDRESS_TABLE.entries) <= parser.ADDRESS_TABLE.max_entries
+    assert nmea.parse(GGA) == parser.parse_text(GGA, False)
 
 
 @pytest.mark.kernel
@@ -970,7 +928,7 @@ def test_frame_kernel_lines() -> None:
     buf += b"$" * 40 + b"$*00"
     n_dollars = 41  # candidates truncated by the next '$'
     for mark in (True, False):
-        fr = nmea._frame(buf, True, 255, mark)
+        fr = framing.frame(buf, True, 255, mark)
         rejected = ["**"] * (2 + n_dollars) if mark else []  # 'GPX' cut at '*Z', the mismatch
         assert fr.lines == [GGA[1:-3], *rejected[:2], "*GPAB,1", "#0", *rejected[2:], ""]
         assert len(fr.rec) // 3 == 5 + n_dollars + 1
@@ -979,7 +937,7 @@ def test_frame_kernel_lines() -> None:
         assert (fr.mismatches, fr.cut) == (1, 1 + n_dollars)
         assert fr.cut_bytes == len("$GPX,1") + len(GGA) + n_dollars
     # A body never holds '*', so no body is taken for one of these lines.
-    assert nmea._frame(b"$*00\r\n$**00\r\n$GP*1\n", True, 255, True).lines == ["", "**", "**"]
+    assert framing.frame(b"$*00\r\n$**00\r\n$GP*1\n", True, 255, True).lines == ["", "**", "**"]
 
 
 @pytest.mark.kernel
@@ -988,49 +946,49 @@ def test_frame_kernel_output_fits_its_buffer() -> None:
     # candidate without checksum, whose line is one byte longer than the candidate.
     for buf in (b"$" * 100, b"!$" * 50, b"$" * 99 + b"$x", b"$\n" * 60, b"$ab\r\n$" * 30):
         for final in (True, False):
-            fr = nmea._frame(buf, final, 255, True)
+            fr = framing.frame(buf, final, 255, True)
             assert len(fr.lines) == len(fr.rec) // 3
 
 
 # ----------------------------------------------------------------------------- address table
 def test_address_field_table_keeps_no_long_fields(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(nmea, "_HEADS", {})  # start empty; the module's table is restored
+    monkeypatch.setattr(parser.ADDRESS_TABLE, "entries", {})  # empty; restored after
     for letter in "ABCDEFGHIJKLMNOQRSTU":  # each would keep 2 x 100 kB (key, type) if learned
         head = letter * 100_000
         r = nmea.parse("$" + head)
         assert (r.talker, r.sentence_type, r.fields) == (head[:2], head[2:], [])
         dec = nmea.NmeaStreamDecoder(max_length=200_000)
         assert [x.talker for x in dec.decode(("$" + head + ",1\r\n").encode())] == [head[:2]]
-    assert sum(map(len, nmea._HEADS)) == 0
+    assert sum(map(len, parser.ADDRESS_TABLE.entries)) == 0
     nmea.parse(s("PMTK001,604,3"))  # a real one is learned
     nmea.parse(s("PQTMCFGMSGRATE,W,GGA,1"))
-    assert list(nmea._HEADS) == ["PMTK001", "PQTMCFGMSGRATE"]
-    assert all(len(k) <= nmea._HEAD_MAX_LEN for k in nmea._HEADS)
+    assert list(parser.ADDRESS_TABLE.entries) == ["PMTK001", "PQTMCFGMSGRATE"]
+    assert all(len(k) <= parser.ADDRESS_TABLE.max_length for k in parser.ADDRESS_TABLE.entries)
 
 
 def test_address_field_table_is_not_crowded_out(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(nmea, "_HEADS", {})
-    nmea._seed_heads()  # what the module does at import
-    seeded = dict(nmea._HEADS)
+    monkeypatch.setattr(parser.ADDRESS_TABLE, "entries", {})
+    parser.ADDRESS_TABLE.seed()  # what the module does at import
+    seeded = dict(parser.ADDRESS_TABLE.entries)
     assert {"GPGGA", "GNRMC", "GLGSV", "GAGSV", "GBGSA", "BDGSV", "GQGGA", "GNGNS", "GPGST",
             "PGRME", "PUBX"} <= set(seeded)
-    for k in range(2 * nmea._HEADS_MAX):  # garbage with correct checksums
+    for k in range(2 * parser.ADDRESS_TABLE.max_entries):  # garbage with correct checksums
         nmea.parse(s(f"X{k:05d},1"))
         nmea.NmeaStreamDecoder().decode(s(f"Y{k:05d},1").encode())
-    assert len(nmea._HEADS) == nmea._HEADS_MAX
-    assert all(nmea._HEADS[h] == v for h, v in seeded.items())
+    assert len(parser.ADDRESS_TABLE.entries) == parser.ADDRESS_TABLE.max_entries
+    assert all(parser.ADDRESS_TABLE.entries[h] == v for h, v in seeded.items())
 
 
 def test_seeded_address_fields_decode_as_the_general_path() -> None:
-    for head, (cls, talker, stype, least) in nmea._HEADS.items():
+    for head, (cls, talker, stype, least) in parser.ADDRESS_TABLE.entries.items():
         assert head.isascii()
         assert head.isalnum()
-        assert len(head) <= nmea._HEAD_MAX_LEN
+        assert len(head) <= parser.ADDRESS_TABLE.max_length
         body = ",".join([head, *["1"] * max(least, 1)])
         for text in (s(body), "$" + body):
-            assert _show(nmea.parse(text)) == _show(nmea._parse_text(text, False))
-            assert _show(nmea._make(text.split("*")[0][1:], "*" in text)) == _show(
-                nmea._parse_text(text, False))
+            assert _show(nmea.parse(text)) == _show(parser.parse_text(text, False))
+            assert _show(parser.ADDRESS_TABLE.make(text.split("*")[0][1:], "*" in text)) == _show(
+                parser.parse_text(text, False))
         assert _show(nmea.parse(s(body))).startswith(f"{cls.__name__} {talker}|{stype}|")
         if least:
             short = s(",".join([head, *["1"] * (least - 1)]))

@@ -18,8 +18,10 @@ Realism knobs:
   changed, so its checksum fails, or the sentence cut short).
 
 Time: with ``clock_driven=False`` a thread emits epochs at ``rate_hz`` by the wall clock;
-with ``clock_driven=True`` nothing is sent until :meth:`tick` is called with the
-simulation time, which emits every epoch that has fallen due (the main demo steps time).
+with ``clock_driven=True`` nothing is sent until :meth:`SimulatedGps.advance` moves the
+simulated clock on, which emits every epoch that has fallen due (the main demo steps time).
+The simulator is a :class:`~mssr.sim.base.SerialSimulator`: it owns its port and its
+thread, and a failure of the thread is kept and raised by ``close()``.
 """
 
 from __future__ import annotations
@@ -30,22 +32,25 @@ import math
 import threading
 import time
 from collections.abc import Sequence
-from types import TracebackType
-from typing import Self
 
 import numpy as np
 import serial
 
-from mssr.drivers.nmea import format_sentence
+from mssr._validate import (
+    check_bool,
+    check_finite,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    check_str,
+)
+from mssr.drivers.nmea import KNOT, format_sentence
 from mssr.errors import ConfigurationError
 from mssr.fusion.geodesy import LocalTangentPlane
+from mssr.sim.base import SerialSimulator
 from mssr.sim.robot import SimulatedRobot
-from mssr.transport import open_serial
 
 __all__ = ["SimulatedGps"]
-
-_KNOT = 1852.0 / 3600.0
-
 
 def _ddmm(value: float, deg_digits: int, pos: str, neg: str) -> tuple[str, str]:
     hemi = pos if value >= 0 else neg
@@ -65,7 +70,7 @@ def _hhmmss(t: float) -> str:
     return f"{h:02d}{m:02d}{rem / 100.0:05.2f}"
 
 
-class SimulatedGps:
+class SimulatedGps(SerialSimulator):
     """An NMEA receiver simulator writing to ``port`` (end "a" of a virtual pair).
 
     Args:
@@ -74,7 +79,7 @@ class SimulatedGps:
         datum: (lat deg, lon deg, ellipsoidal height m) of the world frame's origin.
         rate_hz: epochs per second (> 0, at most 20).
         seed: seed of every random process.
-        clock_driven: emit only from :meth:`tick` (True) or from a wall-clock thread.
+        clock_driven: emit only from :meth:`advance` (True) or from a wall-clock thread.
         noise_std: horizontal error per axis, 1 sigma, m. noise_tau: its correlation time, s.
         vertical_noise_std: m.
         hdop: the HDOP reported. satellites: number of satellites used (4..12).
@@ -107,19 +112,18 @@ class SimulatedGps:
         start: _dt.datetime | None = None,
         baudrate: int = 4800,
     ) -> None:
-        if not (math.isfinite(rate_hz) and 0 < rate_hz <= 20):
+        super().__init__(name="simulated GPS")
+        rate_hz = check_positive(rate_hz, "rate_hz")
+        if rate_hz > 20:
             raise ConfigurationError(f"rate_hz must be in (0, 20], got {rate_hz!r}")
-        for name, v in (("noise_std", noise_std), ("vertical_noise_std", vertical_noise_std)):
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigurationError(f"{name} must be >= 0 m, got {v!r}")
-        if not (math.isfinite(noise_tau) and noise_tau > 0):
-            raise ConfigurationError(f"noise_tau must be > 0 s, got {noise_tau!r}")
-        if not 0.0 <= corrupt_probability <= 1.0:
-            raise ConfigurationError(
-                f"corrupt_probability must be within [0, 1], got {corrupt_probability!r}"
-            )
-        if not (isinstance(satellites, int) and 4 <= satellites <= 12):
-            raise ConfigurationError(f"satellites must be an int in 4..12, got {satellites!r}")
+        noise_std = check_nonnegative(noise_std, "noise_std")
+        vertical_noise_std = check_nonnegative(vertical_noise_std, "vertical_noise_std")
+        noise_tau = check_positive(noise_tau, "noise_tau")
+        corrupt_probability = check_finite(
+            corrupt_probability, "corrupt_probability", min=0.0, max=1.0
+        )
+        satellites = check_int(satellites, "satellites", min=4, max=12)
+        talker = check_str(talker, "talker")
         if len(talker) != 2 or not talker.isalpha() or not talker.isupper():
             raise ConfigurationError(f"talker must be two capital letters, got {talker!r}")
         for iv in outages:
@@ -128,13 +132,13 @@ class SimulatedGps:
         self.robot = robot
         self.plane = LocalTangentPlane(*datum)
         self.period = 1.0 / float(rate_hz)
-        self.clock_driven = clock_driven
+        self.clock_driven = check_bool(clock_driven, "clock_driven")
         self.noise_std = float(noise_std)
         self.noise_tau = float(noise_tau)
         self.vertical_noise_std = float(vertical_noise_std)
-        self.hdop = float(hdop)
+        self.hdop = check_positive(hdop, "hdop")
         self.satellites = satellites
-        self.geoid_separation = float(geoid_separation)
+        self.geoid_separation = check_finite(geoid_separation, "geoid_separation")
         self.outages = [(float(a), float(b)) for a, b in outages]
         self.corrupt_probability = float(corrupt_probability)
         self.talker = talker
@@ -154,33 +158,38 @@ class SimulatedGps:
             for p in sorted(prns)
         ]
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._closed = False
-        self._serial: serial.Serial = open_serial(port, baudrate=baudrate, timeout=0.1)
-        self._thread: threading.Thread | None = None
+        self._now = 0.0
+        self._serial: serial.Serial = self._open_port(port, baudrate=baudrate, timeout=0.1)
         self._t0 = time.monotonic()
-        if not clock_driven:
-            self._thread = threading.Thread(target=self._run, name="mssr-sim-gps", daemon=True)
-            self._thread.start()
+        if not self.clock_driven:
+            self._start_thread(self._run, "mssr-sim-gps")
 
     # -- time --------------------------------------------------------------------------
-    def tick(self, now_s: float) -> int:
-        """Emit every epoch due at or before simulation time ``now_s`` (s); returns how many.
+    @property
+    def now(self) -> float:
+        """Simulated time, s since the start (``clock_driven=True``: moved by
+        :meth:`advance`; otherwise the wall-clock time since the start)."""
+        return self._now
 
-        Only for ``clock_driven=True`` simulators.
+    def advance(self, dt: float) -> None:
+        """Move simulated time on by ``dt`` s (>= 0) and send every epoch due by then;
+        :attr:`epochs_sent` counts them. Only for ``clock_driven=True`` simulators.
+
+        Raises:
+            ConfigurationError: a negative or non-finite ``dt``, or a wall-clock simulator.
         """
+        dt = check_nonnegative(dt, "dt")
         if not self.clock_driven:
-            raise ConfigurationError("tick() drives only a clock_driven=True simulator")
-        return self._emit_due(float(now_s))
+            raise ConfigurationError("advance() drives only a clock_driven=True simulator")
+        self.check()
+        self._emit_due(self._now + dt)
 
-    def _emit_due(self, now_s: float) -> int:
-        n = 0
+    def _emit_due(self, now_s: float) -> None:
         with self._lock:
-            while self._next_t <= now_s + 1e-9 and not self._closed:
+            self._now = max(self._now, now_s)
+            while self._next_t <= self._now + 1e-9 and not self._stop.is_set():
                 self._emit(self._next_t)
                 self._next_t += self.period
-                n += 1
-        return n
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -222,7 +231,7 @@ class SimulatedGps:
         if self._last_xy is not None and t > self._last_xy[2]:
             dx, dy = x - self._last_xy[0], y - self._last_xy[1]
             dt = t - self._last_xy[2]
-            speed_kn = math.hypot(dx, dy) / dt / _KNOT
+            speed_kn = math.hypot(dx, dy) / dt / KNOT
             course = math.degrees(math.atan2(dx, dy)) % 360.0  # clockwise from north
         self._last_xy = (x, y, t)
         used = [p for p, *_ in self._sky][: self.satellites]
@@ -273,26 +282,3 @@ class SimulatedGps:
             self._serial.write(bytes(data))
             self._serial.flush()
         self.epochs_sent += 1
-
-    # -- lifetime --------------------------------------------------------------------------
-    def close(self) -> None:
-        """Stop emitting and close the port; idempotent."""
-        with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-        self._stop.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(5.0)
-        self._serial.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
