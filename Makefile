@@ -6,17 +6,28 @@ DEMO_DIR ?= demo-output
 
 .PHONY: test demo bench lint clean
 
+# pip's own progress (Collecting, Downloading, Installing) is shown: a first install takes
+# about a minute with a warm pip cache, several without.
+PIP := $(BIN)/python -m pip install --disable-pip-version-check --progress-bar on
+
 $(BIN)/python:
+	@echo "== creating the virtual environment $(VENV) with $(PYTHON)"
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check --upgrade pip
 
 # Reinstall only when the project metadata changes.
 $(VENV)/.dev-installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[dev,plot]'
+	@echo "== installing mssr with its test and plot tools into $(VENV)"
+	@echo "   (numpy, numba, OpenCV, pymodbus, matplotlib, pytest, mypy, ruff, ...; a first"
+	@echo "   install takes a minute or more, pip's progress follows)"
+	$(PIP) -e '.[dev,plot]'
 	touch $@
 
 $(VENV)/.demo-installed: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[plot]'
+	@echo "== installing mssr and what the demo needs into $(VENV)"
+	@echo "   (numpy, numba, OpenCV, pymodbus, matplotlib; a first install takes a minute or"
+	@echo "   more, pip's progress follows)"
+	$(PIP) -e '.[plot]'
 	touch $@
 
 test: $(VENV)/.dev-installed
@@ -26,6 +37,8 @@ test: $(VENV)/.dev-installed
 	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -m kernel -p no:cacheprovider
 
 demo: $(VENV)/.demo-installed
+	@echo "== running the paper's experiment (simulated robot, real drivers on virtual serial"
+	@echo "   links; about 30-40 s, the first run also compiles the numba kernels)"
 	$(BIN)/mssr demo --plot-dir $(DEMO_DIR)
 
 bench: $(VENV)/.dev-installed
