@@ -1,0 +1,94 @@
+"""The robot runtime: ``mssr run`` drives the MSSR (or the simulated one) in real time.
+
+* :mod:`mssr.robot.config`: the TOML configuration (:func:`load_config`,
+  :func:`paper_config_text` for ``mssr run --print-config``);
+* :mod:`mssr.robot.loop`: :class:`Runtime`, which opens the devices and runs the loop;
+* :mod:`mssr.robot.health`: device states (ok / stale / failed), reader threads, reopening;
+* :mod:`mssr.robot.control`: velocity command sources, the sonar guard, the limits;
+* :mod:`mssr.robot.outputs`: the per-cycle record for publishers, the summary;
+* :mod:`mssr.robot.rig`: opening each kind of device through its driver;
+* :mod:`mssr.robot.simrig`: simulated devices on virtual serial pairs (imported only when
+  a device is ``"sim"``: the real-robot path never imports :mod:`mssr.sim`).
+
+See ``docs/robot.md``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mssr.robot.config import (
+        RobotConfig,
+        load_config,
+        paper_config,
+        paper_config_text,
+        parse_config,
+    )
+    from mssr.robot.control import (
+        CommandSource,
+        LatestCommand,
+        ScriptedCommands,
+        SonarGuard,
+        VelocityCommand,
+    )
+    from mssr.robot.health import DeviceHealth
+    from mssr.robot.loop import RunAbortedError, Runtime
+    from mssr.robot.outputs import CycleRecord, Publisher, RunSummary
+    from mssr.robot.rig import DeviceOpenError
+
+# Names load on first use (PEP 562): reading a config does not import the drivers, the
+# EKF or numba.
+_HOMES = {
+    "RobotConfig": "config",
+    "load_config": "config",
+    "paper_config": "config",
+    "paper_config_text": "config",
+    "parse_config": "config",
+    "CommandSource": "control",
+    "LatestCommand": "control",
+    "ScriptedCommands": "control",
+    "SonarGuard": "control",
+    "VelocityCommand": "control",
+    "DeviceHealth": "health",
+    "RunAbortedError": "loop",
+    "Runtime": "loop",
+    "CycleRecord": "outputs",
+    "Publisher": "outputs",
+    "RunSummary": "outputs",
+    "DeviceOpenError": "rig",
+}
+
+__all__ = [
+    "CommandSource",
+    "CycleRecord",
+    "DeviceHealth",
+    "DeviceOpenError",
+    "LatestCommand",
+    "Publisher",
+    "RobotConfig",
+    "RunAbortedError",
+    "RunSummary",
+    "Runtime",
+    "ScriptedCommands",
+    "SonarGuard",
+    "VelocityCommand",
+    "load_config",
+    "paper_config",
+    "paper_config_text",
+    "parse_config",
+]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'mssr.robot' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"mssr.robot.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_HOMES))

@@ -1,0 +1,554 @@
+"""The robot runtime's configuration: one TOML file (stdlib :mod:`tomllib`).
+
+Layout (see :func:`paper_config_text` for the paper's MSSR with every key commented)::
+
+    [loop]      rate_hz, status_period
+    [robot]     wheel_diameter, wheelbase, ticks_per_rev, gear_ratio, initial_pose
+    [noise]     delta, compass_std, adaptive_r33, r33_window, gps_variance
+    [limits]    max_wheel_speed, max_speed, max_turn_rate, stop_distance, clear_distance,
+                watchdog
+    [sim]       seed, room, gps_noise_std, compass_noise_std  (used by ``port = "sim"``)
+    [devices.NAME]  kind = "mssr_board" | "gps" | "lms2xx", port = ..., and the kind's keys
+
+Every device table has a ``kind`` and a ``port``: a device path (``/dev/ttyUSB0``), any
+pyserial URL (``socket://host:4001``, ``rfc2217://...``) or ``"sim"`` (the runtime starts a
+simulator on a virtual serial pair, driven by one simulated robot). A device that is not
+listed is absent: the runtime runs with what is there. Sensors carry a mounting pose
+``mount = {x, y, z, yaw}`` relative to ``base_link`` (m, rad; REP-103: x forward, y left,
+yaw counter-clockwise).
+
+Every value is checked when the file is read. A bad one raises
+:class:`~mssr.errors.ConfigurationError` with one line naming the table, the key and the
+value (``devices.gps.baud = 'fast': must be an int >= 1``), before any device is opened.
+
+Units: metres, seconds, radians, m/s, rad/s, Hz; angles of the LMS variant in degrees (the
+scanner's own unit), GPS datum in degrees (latitude/longitude).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields, replace
+from typing import Any, Final
+
+from mssr._validate import check_bool, check_finite, check_int, check_str
+from mssr.errors import ConfigurationError, MssrError
+
+__all__ = [
+    "DEVICE_KINDS",
+    "SIM_PORT",
+    "BoardDevice",
+    "DeviceConfig",
+    "GeometryConfig",
+    "GpsDevice",
+    "LimitsConfig",
+    "LmsDevice",
+    "LoopConfig",
+    "Mount",
+    "NoiseConfig",
+    "RobotConfig",
+    "SimConfig",
+    "check_ports_exist",
+    "config_text",
+    "load_config",
+    "paper_config",
+    "paper_config_text",
+    "parse_config",
+]
+
+#: the ``port`` value that asks the runtime for a simulated device
+SIM_PORT: Final = "sim"
+
+
+# -- field machinery -----------------------------------------------------------------------
+# Each dataclass field carries metadata: "doc" (a comment for --print-config, with units)
+# and "check" (value, where) -> canonical value; "where" is the dotted key for messages.
+
+Check = Callable[[Any, str], Any]
+
+
+def _bad(where: str, value: Any, reason: str) -> ConfigurationError:
+    return ConfigurationError(f"{where} = {value!r}: {reason}")
+
+
+def _wrap(fn: Callable[[Any, str], Any]) -> Check:
+    """Run a mssr._validate check; re-word its message as ``key = value: reason``."""
+
+    def check(value: Any, where: str) -> Any:
+        try:
+            return fn(value, where)
+        except MssrError as exc:
+            text = str(exc)
+            prefix = f"{where} "
+            reason = text[len(prefix):] if text.startswith(prefix) else text
+            reason = reason.split(", got ")[0]
+            raise _bad(where, value, reason) from None
+
+    return check
+
+
+def _float(*, lo: float | None = None, hi: float | None = None, positive: bool = False) -> Check:
+    def fn(v: Any, w: str) -> float:
+        x = check_finite(v, w, min=lo, max=hi)
+        if positive and not x > 0:
+            raise ConfigurationError(f"{w} must be a finite number > 0")
+        return x
+
+    return _wrap(fn)
+
+
+def _int(*, lo: int | None = None, hi: int | None = None) -> Check:
+    return _wrap(lambda v, w: check_int(v, w, min=lo, max=hi))
+
+
+def _bool() -> Check:
+    return _wrap(check_bool)
+
+
+def _str() -> Check:
+    return _wrap(check_str)
+
+
+def _floats(n: int) -> Check:
+    def check(value: Any, where: str) -> tuple[float, ...]:
+        if not isinstance(value, list | tuple) or len(value) != n:
+            raise _bad(where, value, f"must be a list of {n} numbers")
+        return tuple(_float()(v, f"{where}[{i}]") for i, v in enumerate(value))
+
+    return check
+
+
+def _port(value: Any, where: str) -> str:
+    if not isinstance(value, str) or not value.strip():
+        raise _bad(where, value, 'must be a device path, a pyserial URL or "sim"')
+    return value
+
+
+def _opt(doc: str, default: Any, check: Check) -> Any:
+    if hasattr(default, "__dataclass_fields__"):  # a table value: one instance per config
+        return field(default_factory=lambda: default, metadata={"doc": doc, "check": check})
+    return field(default=default, metadata={"doc": doc, "check": check})
+
+
+# -- sections ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Mount:
+    """A sensor's pose relative to ``base_link``: x, y, z in m, yaw in rad (REP-103)."""
+
+    x: float = _opt("forward offset, m", 0.0, _float())
+    y: float = _opt("leftward offset, m", 0.0, _float())
+    z: float = _opt("height above base_link, m", 0.0, _float())
+    yaw: float = _opt("rotation about z, rad, counter-clockwise", 0.0, _float())
+
+
+def _mount(value: Any, where: str) -> Mount:
+    if not isinstance(value, Mapping):
+        raise _bad(where, value, "must be a table {x, y, z, yaw} (m, rad)")
+    mount: Mount = _build(Mount, value, where)
+    return mount
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The control loop."""
+
+    rate_hz: float = _opt("cycles per second (the paper's dT = 100 ms)", 10.0,
+                          _float(lo=0.1, hi=1000.0))
+    status_period: float = _opt("seconds between status lines", 1.0, _float(positive=True))
+
+    @property
+    def period(self) -> float:
+        """Seconds per cycle."""
+        return 1.0 / self.rate_hz
+
+
+@dataclass(frozen=True)
+class GeometryConfig:
+    """The robot's drive geometry."""
+
+    wheel_diameter: float = _opt("drive wheel diameter, m", 0.10, _float(positive=True))
+    wheelbase: float = _opt("distance between the wheels, m", 0.6, _float(positive=True))
+    ticks_per_rev: int = _opt("encoder counts per encoder-shaft revolution", 500, _int(lo=1))
+    gear_ratio: float = _opt("encoder-shaft revolutions per wheel revolution", 1.0,
+                             _float(positive=True))
+    initial_pose: tuple[float, float, float] = _opt(
+        "start pose [x m, y m, yaw rad] in the world frame", (0.0, 0.0, 0.0), _floats(3))
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """The filter's noise model."""
+
+    delta: float = _opt("input-noise factor of Q, eq. (12)", 0.01, _float(positive=True))
+    compass_std: float = _opt("compass accuracy, rad (the floor of r33)",
+                              round(math.radians(0.5), 6), _float(positive=True))
+    adaptive_r33: bool = _opt("adapt the compass variance r33 as eq. (13)", True, _bool())
+    r33_window: int = _opt("samples in the mean of eq. (13)", 10, _int(lo=1))
+    gps_variance: float = _opt("variance of each GPS coordinate, m^2 (0: do not fuse GPS)",
+                               0.0, _float(lo=0.0))
+
+
+@dataclass(frozen=True)
+class LimitsConfig:
+    """Safety limits; every command is clamped to them."""
+
+    max_wheel_speed: float = _opt("each wheel's ground speed, m/s", 0.5, _float(positive=True))
+    max_speed: float = _opt("forward/backward speed of the robot, m/s", 0.3,
+                            _float(positive=True))
+    max_turn_rate: float = _opt("turn rate, rad/s", 1.0, _float(positive=True))
+    stop_distance: float = _opt(
+        "sonar guard: stop forward motion when an obstacle ahead is nearer, m", 0.3,
+        _float(lo=0.0))
+    clear_distance: float = _opt(
+        "sonar guard: move forward again once it is farther than this, m", 0.4, _float(lo=0.0))
+    watchdog: float = _opt("the motor boards' command watchdog, s", 0.5,
+                           _float(lo=0.02, hi=60.0))
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The simulated robot behind ``port = "sim"`` devices."""
+
+    seed: int = _opt("seed of every simulated random process", 0, _int(lo=0))
+    room: tuple[float, float] = _opt("width and height of the simulated room, m", (8.0, 6.0),
+                                     _floats(2))
+    gps_noise_std: float = _opt("simulated GPS error per axis, 1 sigma, m", 1.5, _float(lo=0.0))
+    compass_noise_std: float = _opt("simulated compass noise, rad", round(math.radians(0.5), 6),
+                                    _float(lo=0.0))
+
+
+# -- devices -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    """What every device table has. ``name`` is the table's name under ``[devices]``."""
+
+    name: str
+    kind: str
+    port: str
+
+    @property
+    def simulated(self) -> bool:
+        """True for ``port = "sim"``."""
+        return self.port == SIM_PORT
+
+
+@dataclass(frozen=True)
+class BoardDevice(DeviceConfig):
+    """The MSSR board set (two motor controllers, the sensor board) on one RS-485 line."""
+
+    baud: int = _opt("line rate, bit/s", 115200, _int(lo=1))
+    timeout: float = _opt("reply timeout per MODBUS transaction, s", 0.1, _float(positive=True))
+    retries: int = _opt("repeats of a failed transaction", 1, _int(lo=0, hi=10))
+    right_id: int = _opt("MODBUS id of the right motor controller", 1, _int(lo=1, hi=247))
+    left_id: int = _opt("MODBUS id of the left motor controller", 2, _int(lo=1, hi=247))
+    sensor_id: int = _opt("MODBUS id of the sensor board", 3, _int(lo=1, hi=247))
+    frame_id: str = _opt("frame of the odometry", "base_link", _str())
+    declination: float = _opt("magnetic declination at the site, rad, east positive", 0.0,
+                              _float(lo=-math.pi, hi=math.pi))
+
+
+@dataclass(frozen=True)
+class GpsDevice(DeviceConfig):
+    """An NMEA GPS receiver (the paper's HOLUX UB-93)."""
+
+    baud: int = _opt("line rate, bit/s", 4800, _int(lo=1))
+    frame_id: str = _opt("frame of the fixes", "gps", _str())
+    mount: Mount = _opt("antenna position on the robot", Mount(z=0.5), _mount)  # noqa: RUF009
+    datum: tuple[float, float, float] = _opt(
+        "[lat deg, lon deg, h m] of the world frame's origin ([0, 0, 0]: the first fix)",
+        (0.0, 0.0, 0.0), _floats(3))
+    uere: float = _opt("user equivalent range error, m (1 sigma)", 5.0, _float(positive=True))
+    stale_after: float = _opt("no fix for this long: stale, s", 3.0, _float(positive=True))
+    fail_after: float = _opt("no data for this long: failed (closed, reopened), s", 5.0,
+                             _float(positive=True))
+
+
+@dataclass(frozen=True)
+class LmsDevice(DeviceConfig):
+    """A SICK LMS 2xx laser scanner (the paper's LMS 221)."""
+
+    baud: int = _opt("session line rate, bit/s (9600, 19200, 38400, 500000)", 38400,
+                     _int(lo=1))
+    frame_id: str = _opt("frame of the scans", "laser", _str())
+    mount: Mount = _opt(  # noqa: RUF009
+        "scanner position on the robot", Mount(x=0.2, z=0.4), _mount)
+    angle_deg: int = _opt("scan angle, deg (100 or 180)", 180, _int(lo=100, hi=180))
+    resolution_deg: float = _opt("angular resolution, deg (0.25, 0.5, 1)", 1.0,
+                                 _float(positive=True))
+    stream: bool = _opt("continuous output (else one scan on request per period)", False,
+                        _bool())
+    rate_hz: float = _opt("scans per second requested when not streaming", 5.0,
+                          _float(lo=0.1, hi=75.0))
+    stale_after: float = _opt("no scan for this long: stale, s", 1.0, _float(positive=True))
+    fail_after: float = _opt("no data for this long: failed (closed, reopened), s", 2.0,
+                             _float(positive=True))
+
+
+#: kind -> the table's dataclass
+DEVICE_KINDS: Final[dict[str, type[DeviceConfig]]] = {
+    "mssr_board": BoardDevice,
+    "gps": GpsDevice,
+    "lms2xx": LmsDevice,
+}
+
+
+# -- the whole file ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The whole configuration (see the module docstring)."""
+
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    robot: GeometryConfig = field(default_factory=GeometryConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    limits: LimitsConfig = field(default_factory=LimitsConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    devices: tuple[DeviceConfig, ...] = ()
+
+    def device(self, kind: str) -> DeviceConfig | None:
+        """The device of ``kind``, or None when absent."""
+        for d in self.devices:
+            if d.kind == kind:
+                return d
+        return None
+
+    @property
+    def board(self) -> BoardDevice | None:
+        """The board set, or None."""
+        d = self.device("mssr_board")
+        return d if isinstance(d, BoardDevice) else None
+
+    @property
+    def gps(self) -> GpsDevice | None:
+        """The GPS, or None."""
+        d = self.device("gps")
+        return d if isinstance(d, GpsDevice) else None
+
+    @property
+    def lms(self) -> LmsDevice | None:
+        """The laser scanner, or None."""
+        d = self.device("lms2xx")
+        return d if isinstance(d, LmsDevice) else None
+
+    @property
+    def simulated(self) -> bool:
+        """True when any device is simulated."""
+        return any(d.simulated for d in self.devices)
+
+    def all_simulated(self) -> RobotConfig:
+        """This configuration with every device's port set to ``"sim"`` (``mssr run --sim``)."""
+        return replace(self, devices=tuple(replace(d, port=SIM_PORT) for d in self.devices))
+
+    def without(self, *names: str) -> RobotConfig:
+        """This configuration without the named devices."""
+        unknown = set(names) - {d.name for d in self.devices}
+        if unknown:
+            raise ConfigurationError(f"no device named {sorted(unknown)[0]!r} in the config")
+        return replace(self, devices=tuple(d for d in self.devices if d.name not in names))
+
+
+_SECTIONS: Final[dict[str, type]] = {
+    "loop": LoopConfig,
+    "robot": GeometryConfig,
+    "noise": NoiseConfig,
+    "limits": LimitsConfig,
+    "sim": SimConfig,
+}
+
+
+def _build(cls: type, table: Mapping[str, Any], where: str, **fixed: Any) -> Any:
+    """``cls(**checked values)``; unknown keys and bad values name ``where.key = value``."""
+    opts = {f.name: f for f in fields(cls) if "check" in f.metadata}
+    kw: dict[str, Any] = dict(fixed)
+    for key, value in table.items():
+        if key in fixed:
+            continue
+        f = opts.get(key)
+        if f is None:
+            known = ", ".join(sorted(set(opts) | set(fixed)))
+            raise _bad(f"{where}.{key}", value, f"unknown key (known: {known})")
+        kw[key] = f.metadata["check"](value, f"{where}.{key}")
+    return cls(**kw)
+
+
+def _device(name: str, table: Any) -> DeviceConfig:
+    where = f"devices.{name}"
+    if not isinstance(table, Mapping):
+        raise _bad(where, table, "must be a table with kind and port")
+    kind = table.get("kind")
+    if kind is None:
+        raise ConfigurationError(
+            f"{where}: missing key 'kind' (one of {', '.join(DEVICE_KINDS)})"
+        )
+    cls = DEVICE_KINDS.get(kind) if isinstance(kind, str) else None
+    if cls is None:
+        raise _bad(f"{where}.kind", kind, f"unknown kind (one of {', '.join(DEVICE_KINDS)})")
+    if "port" not in table:
+        raise ConfigurationError(
+            f'{where}: missing key \'port\' (a device path, a pyserial URL or "sim")'
+        )
+    port = _port(table["port"], f"{where}.port")
+    dev: DeviceConfig = _build(cls, table, where, name=name, kind=kind, port=port)
+    if isinstance(dev, BoardDevice):
+        ids = (dev.right_id, dev.left_id, dev.sensor_id)
+        if len(set(ids)) != 3:
+            raise _bad(f"{where}.right_id/left_id/sensor_id", list(ids), "must differ")
+    if isinstance(dev, LmsDevice):
+        ok = {(180, 1.0), (180, 0.5), (100, 1.0), (100, 0.5), (100, 0.25)}
+        if (dev.angle_deg, dev.resolution_deg) not in ok:
+            raise _bad(f"{where}.resolution_deg", dev.resolution_deg,
+                       f"not a variant of a {dev.angle_deg} deg scan (180: 1 or 0.5; "
+                       "100: 1, 0.5 or 0.25)")
+        if dev.baud not in (9600, 19200, 38400, 500000):
+            raise _bad(f"{where}.baud", dev.baud, "must be 9600, 19200, 38400 or 500000")
+    return dev
+
+
+def parse_config(text: str, *, source: str = "<config>") -> RobotConfig:
+    """A :class:`RobotConfig` from TOML text.
+
+    Raises:
+        ConfigurationError: not TOML, an unknown table or key, a value of the wrong type or
+            out of range, a device without kind or port; one line naming ``source``, the key
+            and the value.
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{source}: not valid TOML: {exc}") from None
+    try:
+        return _from_tables(data)
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"{source}: {exc}") from None
+
+
+def _from_tables(data: Mapping[str, Any]) -> RobotConfig:
+    kw: dict[str, Any] = {}
+    for key, value in data.items():
+        if key == "devices":
+            if not isinstance(value, Mapping):
+                raise _bad("devices", value, "must be a table of device tables")
+            devs = tuple(_device(name, t) for name, t in value.items())
+            seen: dict[str, str] = {}
+            for d in devs:
+                if d.kind in seen:
+                    raise _bad(f"devices.{d.name}.kind", d.kind,
+                               f"a second {d.kind} (devices.{seen[d.kind]} is one)")
+                seen[d.kind] = d.name
+            kw["devices"] = devs
+        elif key in _SECTIONS:
+            if not isinstance(value, Mapping):
+                raise _bad(key, value, "must be a table")
+            kw[key] = _build(_SECTIONS[key], value, key)
+        else:
+            raise _bad(key, value, "unknown table (known: devices, " + ", ".join(_SECTIONS) + ")")
+    cfg = RobotConfig(**kw)
+    lim = cfg.limits
+    if lim.clear_distance < lim.stop_distance:
+        raise _bad("limits.clear_distance", lim.clear_distance,
+                   f"must be >= limits.stop_distance ({lim.stop_distance})")
+    return cfg
+
+
+def load_config(path: str | os.PathLike[str]) -> RobotConfig:
+    """Read a TOML file (see :func:`parse_config`).
+
+    Raises:
+        ConfigurationError: the file cannot be read, or a bad value.
+    """
+    name = os.fspath(path)
+    try:
+        with open(name, encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise ConfigurationError(f"cannot read config {name!r}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigurationError(f"config {name!r} is not UTF-8 text: {exc}") from None
+    return parse_config(text, source=name)
+
+
+def check_ports_exist(cfg: RobotConfig) -> None:
+    """Refuse a device path that does not exist (URLs and ``"sim"`` are not checked here).
+
+    Raises:
+        ConfigurationError: ``devices.NAME.port = '/dev/...': no such device``.
+    """
+    for d in cfg.devices:
+        if d.simulated or "://" in d.port:
+            continue
+        if not os.path.exists(d.port):
+            raise ConfigurationError(f"devices.{d.name}.port = {d.port!r}: no such device")
+
+
+# -- the paper's config --------------------------------------------------------------------
+
+
+def paper_config() -> RobotConfig:
+    """The paper's MSSR: the board set, the GPS and the LMS 221 on USB-serial adapters."""
+    return RobotConfig(
+        devices=(
+            BoardDevice(name="board", kind="mssr_board", port="/dev/ttyUSB0"),
+            GpsDevice(name="gps", kind="gps", port="/dev/ttyUSB1"),
+            LmsDevice(name="lms", kind="lms2xx", port="/dev/ttyUSB2"),
+        )
+    )
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, Mount):
+        return "{ " + ", ".join(f"{f.name} = {_toml_value(getattr(v, f.name))}"
+                                for f in fields(v)) + " }"
+    raise TypeError(f"no TOML form for {v!r}")  # pragma: no cover - every field type is above
+
+
+def _table_lines(obj: Any) -> list[str]:
+    lines = []
+    for f in fields(obj):
+        if "doc" not in f.metadata:
+            continue
+        lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}  # {f.metadata['doc']}")
+    return lines
+
+
+def config_text(cfg: RobotConfig, *, header: str = "") -> str:
+    """``cfg`` as commented TOML that :func:`parse_config` reads back to ``cfg``."""
+    out = [header] if header else []
+    for key, cls in _SECTIONS.items():
+        obj = getattr(cfg, key)
+        out += [f"[{key}]  # {(cls.__doc__ or '').strip().splitlines()[0]}"]
+        out += [*_table_lines(obj), ""]
+    for d in cfg.devices:
+        doc = (type(d).__doc__ or "").strip().splitlines()[0]
+        out += [f"[devices.{d.name}]  # {doc}",
+                f"kind = {_toml_value(d.kind)}",
+                f"port = {_toml_value(d.port)}  # device path, pyserial URL, or \"sim\""]
+        out += [*_table_lines(d), ""]
+    return "\n".join(out)
+
+
+def paper_config_text() -> str:
+    """The paper's MSSR config as commented TOML (``mssr run --print-config``)."""
+    header = (
+        "# mssr run: the paper's MSSR (Fig. 1) on USB-serial adapters.\n"
+        "# Units: m, s, rad, m/s, rad/s, Hz. Remove a [devices.*] table to run without\n"
+        '# that device; set port = "sim" to simulate it (mssr run --sim simulates all).\n'
+    )
+    return config_text(paper_config(), header=header)

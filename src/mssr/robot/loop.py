@@ -1,0 +1,527 @@
+"""The robot runtime: open every configured device, run the control loop in real time, stop
+safely.
+
+:class:`Runtime` opens the devices of a :class:`~mssr.robot.config.RobotConfig` (each
+with its identity check, before any wheel speed is commanded), then :meth:`Runtime.run`
+cycles at ``loop.rate_hz`` on :func:`time.monotonic` with absolute deadlines
+(``t0 + k * period``: no drift; a cycle that overruns makes the loop skip the deadlines it
+missed, counted, rather than run late cycles back to back). Each cycle:
+
+1. polls the board set (encoders, sonars, compass relay: three MODBUS transactions, one per
+   device id: as few as the register map allows);
+2. takes the newest GPS fix and LMS scan that arrived (their drivers run in reader threads,
+   :class:`~mssr.robot.health.SupervisedSensor`, and never block the cycle);
+3. predicts odometry and the EKF with the wheel increments and updates the EKF with the
+   compass (every cycle, adaptive r33 of eq. (13)) and with a GPS fix when one arrived
+   (``noise.gps_variance`` > 0; corrected for the antenna's mounting offset);
+4. runs the controller: the path follower with a path, else the velocity command source
+   (none: the robot stands still); the sonar guard; the limits;
+5. commands the wheels (re-sent at least every third of the boards' watchdog);
+6. hands a :class:`~mssr.robot.outputs.CycleRecord` to every publisher.
+
+Safety: whatever ends the run (the duration, the end of the path, :meth:`Runtime.request_stop`
+from a signal handler, an exception anywhere) zero wheel speeds are commanded and their
+acknowledgement awaited before any port closes; :attr:`RunSummary.stopped_ack` says whether
+both controllers acknowledged. A board that fails mid-run is reported, the boards'
+command watchdog stops the motors (the runtime cannot reach them), and the board is
+reopened in the background with back-off; GPS and LMS failures are reported and the loop
+goes on with odometry and compass.
+
+Units: m, s, rad, m/s.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from array import array
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mssr.control import Path, PathFollower
+from mssr.errors import ConfigurationError, MssrError
+from mssr.fusion.geodesy import GpsPositionConverter
+from mssr.fusion.pipeline import Fusion
+from mssr.messages import LaserScan, NavSatFix, NavSatStatus
+from mssr.resource import Resource
+from mssr.robot.config import RobotConfig, check_ports_exist
+from mssr.robot.control import CommandSource, SonarGuard, clamp_wheel_speeds
+from mssr.robot.health import (
+    DeviceHealth,
+    HealthTracker,
+    Reopener,
+    SupervisedSensor,
+    describe,
+)
+from mssr.robot.outputs import CycleRecord, Publisher, RunSummary, status_line
+from mssr.robot.rig import geometry_of, open_board, open_gps, open_lms
+from mssr.units import wrap_angle
+
+if TYPE_CHECKING:
+    from mssr.drivers.board import MssrBoard
+    from mssr.messages import BoardPoll
+    from mssr.robot.simrig import RealtimeSimRig
+
+__all__ = ["RunAbortedError", "Runtime", "percentiles_ms"]
+
+#: a wheel command within this of the last one sent is not re-sent, m/s
+COMMAND_DEADBAND = 0.002
+#: the 0.1 deg quantisation of the CMPS03 bearing, as a variance, rad^2
+_COMPASS_QUANTISATION = math.radians(0.1) ** 2 / 12.0
+
+
+class RunAbortedError(MssrError):
+    """The run ended with an error; the wheels were stopped first (see :attr:`summary`)."""
+
+    def __init__(self, message: str, summary: RunSummary) -> None:
+        super().__init__(message)
+        self.summary = summary
+
+
+def percentiles_ms(values: Iterable[float]) -> dict[str, float]:
+    """``{"p50", "p99", "max"}`` of durations in s, as ms (zeros when empty)."""
+    a = np.asarray(list(values) if not isinstance(values, array) else values, dtype=np.float64)
+    if a.size == 0:
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    p50, p99 = np.percentile(a, [50.0, 99.0])
+    return {"p50": round(float(p50) * 1e3, 3), "p99": round(float(p99) * 1e3, 3),
+            "max": round(float(a.max()) * 1e3, 3)}
+
+
+class Runtime(Resource):
+    """The robot's devices, estimator and controller, run in real time.
+
+    Args:
+        config: the configuration (devices with ``port = "sim"`` are simulated by a
+            :class:`~mssr.robot.simrig.RealtimeSimRig`).
+        path: follow this path (world frame); None: obey ``commands``.
+        commands: the velocity command source used without a path (None: stand still).
+        publishers: called with every cycle's :class:`CycleRecord`.
+        status: called with a one-line status every ``loop.status_period`` s.
+
+    Raises:
+        ConfigurationError: a device path that does not exist (nothing was opened).
+        DeviceOpenError: a device did not open or failed its identity check (everything
+            opened so far is closed; no wheel speed was commanded).
+    """
+
+    def __init__(
+        self,
+        config: RobotConfig,
+        *,
+        path: Path | None = None,
+        commands: CommandSource | None = None,
+        publishers: Iterable[Publisher] = (),
+        status: Callable[[str], object] | None = None,
+    ) -> None:
+        super().__init__()
+        if not isinstance(config, RobotConfig):
+            raise ConfigurationError(f"config must be a RobotConfig, got {config!r}")
+        check_ports_exist(config)
+        self.config = config
+        self.geometry = geometry_of(config)
+        self.period = config.loop.period
+        self.publishers: list[Publisher] = list(publishers)
+        self.commands = commands
+        self.status = status
+        self.events: list[str] = []
+        self._events_lock = threading.Lock()
+        self._stop = threading.Event()
+        self.stop_reason: str | None = None
+        pose0 = config.robot.initial_pose
+        self.follower = (
+            None if path is None else PathFollower(
+                path,
+                wheelbase=config.robot.wheelbase,
+                cruise_speed=min(0.3, config.limits.max_speed, config.limits.max_wheel_speed),
+                inner_speed=min(0.05, 0.1 * config.limits.max_speed),
+            )
+        )
+        lim = config.limits
+        self.guard = SonarGuard(lim.stop_distance, lim.clear_distance)
+        n = config.noise
+        self.fusion = Fusion(
+            pose0,
+            wheelbase=config.robot.wheelbase,
+            delta=n.delta,
+            r33_window=n.r33_window,
+            r33_floor=n.compass_std**2 + _COMPASS_QUANTISATION,
+            p0_std=(0.001, 0.001, math.radians(0.1)),
+        )
+        self._fixed_r33 = n.compass_std**2 + _COMPASS_QUANTISATION
+        self._gps_r = None if n.gps_variance <= 0 else np.eye(2) * n.gps_variance
+        self.trackers: dict[str, HealthTracker] = {}
+
+        # -- the simulated rig (only when a device is simulated) --------------------------
+        self.rig: RealtimeSimRig | None = None
+        if config.simulated:
+            from mssr.robot.simrig import RealtimeSimRig
+
+            self.rig = self._own(RealtimeSimRig(config))
+
+        # -- GPS ----------------------------------------------------------------------------
+        self.gps: SupervisedSensor[NavSatFix] | None = None
+        self._gps_converter: GpsPositionConverter | None = None
+        gdev = config.gps
+        if gdev is not None:
+            datum: tuple[float, float, float] | None
+            if gdev.simulated and self.rig is not None:
+                datum = self.rig.gps_datum
+            else:
+                datum = None if gdev.datum == (0.0, 0.0, 0.0) else gdev.datum
+            self._gps_converter = GpsPositionConverter(datum)
+            self._gps_mount = (gdev.mount.x, gdev.mount.y)
+            tracker = self._tracker(gdev.name, gdev.kind, gdev.stale_after)
+            g = gdev
+
+            def open_g() -> Any:
+                return open_gps(g, self._port(g.name, g.port), datum)
+
+            self.gps = self._own(SupervisedSensor(
+                open_g(), open_g, tracker, read_timeout=0.25, fail_after=gdev.fail_after,
+            ))
+
+        # -- LMS ----------------------------------------------------------------------------
+        self.lms: SupervisedSensor[LaserScan] | None = None
+        ldev = config.lms
+        if ldev is not None:
+            lm = ldev
+            tracker = self._tracker(ldev.name, ldev.kind, ldev.stale_after)
+
+            def open_l() -> Any:
+                return open_lms(lm, self._port(lm.name, lm.port), simulated=lm.simulated)
+
+            self.lms = self._own(SupervisedSensor(
+                open_l(), open_l, tracker, read_timeout=0.5, fail_after=ldev.fail_after,
+                period=0.0 if ldev.stream else 1.0 / ldev.rate_hz,
+            ))
+
+        # -- the board set (last: after every sensor passed its check) ---------------------
+        self._board: MssrBoard | None = None
+        self._reopener: Reopener[MssrBoard] | None = None
+        bdev = config.board
+        self._truth_from_rig = bdev is not None and bdev.simulated and self.rig is not None
+        if bdev is not None:
+            b = bdev
+            self._board_tracker = self._tracker(bdev.name, bdev.kind, max(0.5, 3 * self.period))
+
+            def open_b() -> MssrBoard:
+                return open_board(b, self._port(b.name, b.port), self.geometry, lim)
+
+            self._board = open_b()
+            self._board_tracker.opened(time.monotonic())
+            self._on_close(self._close_board)
+            self._reopener = self._own(Reopener(open_b, self._board_tracker))
+        # run state
+        self._prev_ticks: Any = None
+        self._sent: tuple[float, float] | None = None
+        self._sent_at = -math.inf
+        self._target = (0.0, 0.0)
+        self._errs = [0.0, 0.0, 0.0, 0.0]  # ekf dpos^2, ekf dth^2, odo dpos^2, odo dth^2
+        self._n_truth = 0
+        self._t0 = time.monotonic()
+
+    # -- construction helpers -------------------------------------------------------------
+    def _port(self, name: str, port: str) -> str:
+        if port == "sim":
+            if self.rig is None:  # pragma: no cover - the rig exists whenever a port is "sim"
+                raise ConfigurationError(f"devices.{name}.port = 'sim' without a simulated rig")
+            return self.rig.port(name)
+        return port
+
+    def _tracker(self, name: str, kind: str, stale_after: float) -> HealthTracker:
+        t = HealthTracker(name, kind, stale_after=stale_after)
+        self.trackers[name] = t
+        return t
+
+    def _close_board(self) -> None:
+        board, self._board = self._board, None
+        if board is not None:
+            board.close()
+
+    # -- control from outside -------------------------------------------------------------
+    def request_stop(self, reason: str = "stopped") -> None:
+        """End the run at the next cycle boundary (safe from a signal handler)."""
+        if self.stop_reason is None:
+            self.stop_reason = reason
+        self._stop.set()
+
+    def event(self, text: str) -> None:
+        """Record (and show on the status line's stream) a health change or failure."""
+        with self._events_lock:
+            self.events.append(text)
+        if self.status is not None:
+            self.status(text)
+
+    def health(self, now: float | None = None) -> dict[str, DeviceHealth]:
+        """Every device's health now."""
+        t = time.monotonic() if now is None else now
+        return {name: tr.snapshot(t) for name, tr in self.trackers.items()}
+
+    @property
+    def board(self) -> MssrBoard | None:
+        """The board set, or None (absent or failed)."""
+        return self._board
+
+    # -- the loop -------------------------------------------------------------------------
+    def run(self, duration: float | None = None) -> RunSummary:
+        """Run until ``duration`` s passed (None: until :meth:`request_stop`), the path is
+        done, or an error; then stop the wheels. Returns the summary.
+
+        Raises:
+            RunAbortedError: an error ended the run (after the wheels were stopped); it carries
+                the summary and chains the error.
+        """
+        if duration is not None and not (duration > 0 and math.isfinite(duration)):
+            raise ConfigurationError(f"duration must be > 0 s, got {duration!r}")
+        if self.closed:
+            raise MssrError("the runtime is closed")
+        period = self.period
+        latencies: array[float] = array("d")
+        jitters: array[float] = array("d")
+        cpu: array[float] = array("d")
+        misses = 0
+        k = 0
+        cycles = 0
+        t0 = time.monotonic()
+        self._t0 = t0
+        next_status = t0 + self.config.loop.status_period
+        status_count = 0
+        deadline = t0
+        first_start: float | None = None
+        last_start = t0
+        error: BaseException | None = None
+        try:
+            while True:
+                if self._stop.is_set():
+                    break
+                if duration is not None and deadline - t0 >= duration - 1e-9:
+                    self.request_stop("duration")
+                    break
+                wait = deadline - time.monotonic()
+                if wait > 0 and self._stop.wait(wait):
+                    break
+                start = time.monotonic()
+                if first_start is None:
+                    first_start = start
+                last_start = start
+                c0 = time.thread_time()
+                jitters.append(start - deadline)
+                rec = self._cycle(cycles, start)
+                latencies.append(rec.latency_s)
+                for pub in self.publishers:
+                    pub(rec)
+                cycles += 1
+                end = time.monotonic()
+                cpu.append(time.thread_time() - c0)
+                k += 1
+                deadline = t0 + k * period
+                if end > deadline:  # overran: skip the deadlines already passed
+                    skipped = math.floor((end - deadline) / period) + 1
+                    misses += skipped
+                    k += skipped
+                    deadline = t0 + k * period
+                if end >= next_status and self.status is not None:
+                    rate = (cycles - status_count) / max(end - (next_status - self.config.loop
+                                                                 .status_period), 1e-9)
+                    status_count = cycles
+                    next_status = end + self.config.loop.status_period
+                    self.status(status_line(end - t0, rate, rec.pose, self.health(end),
+                                            blocked=rec.guard_blocked))
+        except BaseException as exc:
+            error = exc
+            self.request_stop(f"error: {describe(exc)}")
+        finally:
+            acked = self._safe_stop()
+        elapsed = time.monotonic() - t0
+        span = 0.0 if first_start is None else last_start - first_start
+        summary = self._summary(cycles, elapsed, span, latencies, jitters, cpu, misses, acked)
+        if error is not None:
+            if isinstance(error, Exception):
+                raise RunAbortedError(f"the run stopped on an error: {describe(error)}",
+                                 summary) from error
+            raise error
+        return summary
+
+    def _summary(self, cycles: int, elapsed: float, span: float, latencies: array[float],
+                 jitters: array[float], cpu: array[float], misses: int,
+                 acked: bool) -> RunSummary:
+        ekf = odo = None
+        if self._n_truth:
+            n = self._n_truth
+            e = self._errs
+            ekf = {"position_rmse_m": round(math.sqrt(e[0] / n), 4),
+                   "heading_rmse_rad": round(math.sqrt(e[1] / n), 5)}
+            odo = {"position_rmse_m": round(math.sqrt(e[2] / n), 4),
+                   "heading_rmse_rad": round(math.sqrt(e[3] / n), 5)}
+        return RunSummary(
+            cycles=cycles,
+            duration_s=elapsed,
+            rate_hz=(cycles - 1) / span if cycles > 1 and span > 0 else 0.0,
+            latency_ms=percentiles_ms(latencies),
+            jitter_ms=percentiles_ms(jitters),
+            deadline_misses=misses,
+            devices=self.health(),
+            stopped_ack=acked,
+            stop_reason=self.stop_reason or "stopped",
+            guard_stops=self.guard.stops,
+            ekf=ekf,
+            odometry=odo,
+            events=tuple(self.events),
+            host_cost_ms=percentiles_ms(cpu),
+        )
+
+    def _cycle(self, n: int, start: float) -> CycleRecord:
+        t = start - self._t0
+        poll = self._poll_board(start)
+        truth = self.rig.truth() if self._truth_from_rig and self.rig is not None else None
+        f = self.fusion
+        if poll is not None:
+            ticks = poll.ticks
+            prev = self._prev_ticks
+            if prev is not None:
+                d_right, d_left = self.geometry.increments(
+                    prev.left, prev.right, ticks.left, ticks.right, ticks.bits
+                )
+                f.predict(d_right, d_left)
+            self._prev_ticks = ticks
+            if poll.heading is not None:
+                if self.config.noise.adaptive_r33:
+                    f.update_compass(poll.heading.yaw)
+                else:
+                    f.ekf.update_heading(poll.heading.yaw, self._fixed_r33)
+        fix = self.gps.take() if self.gps is not None else None
+        if fix is not None:
+            self._fuse_gps(fix)
+        scan = self.lms.take() if self.lms is not None else None
+        pose = f.pose
+        # -- control --------------------------------------------------------------------
+        v_right, v_left = 0.0, 0.0
+        if self.follower is not None:
+            v_right, v_left = self.follower.command(pose)
+            if self.follower.done:
+                self.request_stop("path done")
+        elif self.commands is not None:
+            cmd = self.commands.command(t)
+            if cmd is not None:
+                v_right, v_left = self.geometry.wheel_speeds(cmd.v, cmd.omega)
+        blocked = False
+        if self._board is not None:
+            blocked = self.guard.update(poll.sonar if poll is not None else None)
+            if blocked:
+                v, omega = self.guard.apply(*self.geometry.twist(v_right, v_left))
+                v_right, v_left = self.geometry.wheel_speeds(v, omega)
+        lim = self.config.limits
+        v_right, v_left = clamp_wheel_speeds(
+            v_right, v_left, wheelbase=self.config.robot.wheelbase,
+            max_wheel_speed=lim.max_wheel_speed, max_speed=lim.max_speed,
+            max_turn_rate=lim.max_turn_rate,
+        )
+        self._target = (v_right, v_left)
+        sent = self._command(v_right, v_left, start)
+        latency = time.monotonic() - start
+        if truth is not None and poll is not None:
+            o = f.odometry
+            self._errs[0] += (pose[0] - truth[0]) ** 2 + (pose[1] - truth[1]) ** 2
+            self._errs[1] += wrap_angle(pose[2] - truth[2]) ** 2
+            self._errs[2] += (o[0] - truth[0]) ** 2 + (o[1] - truth[1]) ** 2
+            self._errs[3] += wrap_angle(o[2] - truth[2]) ** 2
+            self._n_truth += 1
+        return CycleRecord(
+            cycle=n, t=t, pose=pose, odometry=f.odometry, command=sent,
+            wheel_target=self._target, guard_blocked=blocked, board=poll, gps=fix, scan=scan,
+            truth=truth, latency_s=latency,
+        )
+
+    def _fuse_gps(self, fix: NavSatFix) -> None:
+        conv = self._gps_converter
+        if self._gps_r is None or conv is None or fix.status == NavSatStatus.STATUS_NO_FIX:
+            return
+        z, _ = conv(fix)
+        # the antenna sits at `mount` in base_link: base_link = antenna - Rot(yaw) @ mount
+        th = self.fusion.pose[2]
+        mx, my = self._gps_mount
+        zb = np.array([z[0] - (math.cos(th) * mx - math.sin(th) * my),
+                       z[1] - (math.sin(th) * mx + math.cos(th) * my)])
+        self.fusion.ekf.update_position(zb, self._gps_r)
+
+    # -- the board ------------------------------------------------------------------------
+    def _poll_board(self, now: float) -> BoardPoll | None:
+        board = self._board
+        if board is None:
+            if self._reopener is not None:
+                new = self._reopener.ready()
+                if new is not None:
+                    self._board = new
+                    self._prev_ticks = None  # a new baseline: no increment across the gap
+                    self._sent = None
+                    self.event(f"{self._board_tracker.name}: reopened")
+            return None
+        try:
+            poll = board.read()
+        except MssrError as exc:
+            self._board_failed(exc)
+            return None
+        self._board_tracker.message(now)
+        return poll
+
+    def _board_failed(self, exc: BaseException) -> None:
+        tr = self._board_tracker
+        tr.error(exc, failed=True)
+        self.event(
+            f"{tr.name}: failed ({describe(exc)}); the boards' command watchdog stops the "
+            f"motors within {self.config.limits.watchdog:g} s; reopening with back-off"
+        )
+        board, self._board = self._board, None
+        self._prev_ticks = None
+        if board is not None:
+            with contextlib.suppress(Exception):
+                board.drive.stop()
+            # closing talks to a silent line (bounded by its timeouts): not in the loop
+            threading.Thread(target=self._quiet_close, args=(board,), daemon=True,
+                             name="mssr-robot-close-board").start()
+        if self._reopener is not None:
+            self._reopener.start()
+
+    @staticmethod
+    def _quiet_close(board: MssrBoard) -> None:
+        with contextlib.suppress(Exception):
+            board.close()
+
+    def _command(self, v_right: float, v_left: float, now: float) -> tuple[float, float] | None:
+        board = self._board
+        if board is None:
+            return None
+        last = self._sent
+        refresh = self.config.limits.watchdog / 3.0
+        if (last is not None and now - self._sent_at < refresh
+                and abs(v_right - last[0]) <= COMMAND_DEADBAND
+                and abs(v_left - last[1]) <= COMMAND_DEADBAND):
+            return None
+        try:
+            sent = board.drive.set_wheel_speeds(v_right, v_left)
+        except MssrError as exc:
+            self._board_failed(exc)
+            return None
+        self._sent, self._sent_at = sent, now
+        return sent
+
+    def _safe_stop(self) -> bool:
+        """Command zero wheel speeds; True when both controllers acknowledged."""
+        board = self._board
+        if board is None:
+            if self.config.board is not None:
+                self.event("the board is not reachable: the stop was not acknowledged (the "
+                           "boards' watchdog stops the motors)")
+            return False
+        try:
+            board.drive.stop()
+        except MssrError as exc:
+            self.event(f"stop NOT acknowledged: {describe(exc)}")
+            return False
+        self._target = (0.0, 0.0)
+        return True

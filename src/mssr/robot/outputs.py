@@ -1,0 +1,163 @@
+"""What the runtime hands out: one record per cycle to publishers, a status line, a summary.
+
+A **publisher** is anything callable with a :class:`CycleRecord` (the :class:`Publisher`
+protocol): it is called at the end of every cycle, in the control loop's thread, so it must
+return quickly (a recorder appends to a buffer, a network publisher queues). An exception
+in a publisher stops the run safely (the wheels are stopped) and propagates.
+
+:class:`RunSummary` is what :meth:`mssr.robot.Runtime.run` returns; :meth:`RunSummary.to_dict`
+is the ``mssr run --json`` object.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+from mssr.messages import BoardPoll, LaserScan, NavSatFix
+from mssr.robot.health import DeviceHealth
+
+__all__ = ["CycleRecord", "Publisher", "RunSummary", "status_line"]
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class CycleRecord:
+    """Everything one cycle measured, estimated and commanded.
+
+    Attributes:
+        cycle: cycle number from 0.
+        t: cycle start, s since the run started (monotonic clock).
+        pose: the EKF's pose (x, y, theta), m and rad.
+        odometry: the odometry-alone pose, m and rad.
+        command: the wheel speeds (right, left) commanded this cycle, m/s (after the guard
+            and the limits), or None when nothing was sent (no board, or within the
+            deadband of the last command).
+        wheel_target: the (right, left) wheel speeds in force, m/s.
+        guard_blocked: the sonar guard blocks forward motion.
+        board: this cycle's board poll, or None (no board, or it failed).
+        gps: a GPS fix that arrived since the last cycle, or None.
+        scan: a laser scan that arrived since the last cycle, or None.
+        truth: the simulator's true pose when the board is simulated, else None.
+        latency_s: cycle start to wheel command sent, s.
+    """
+
+    cycle: int
+    t: float
+    pose: Pose
+    odometry: Pose
+    command: tuple[float, float] | None
+    wheel_target: tuple[float, float]
+    guard_blocked: bool
+    board: BoardPoll | None = None
+    gps: NavSatFix | None = None
+    scan: LaserScan | None = None
+    truth: Pose | None = None
+    latency_s: float = 0.0
+
+
+@runtime_checkable
+class Publisher(Protocol):
+    """Called with each cycle's record, in the loop's thread; must not block."""
+
+    def __call__(self, record: CycleRecord) -> None: ...
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """The outcome of a run.
+
+    Attributes:
+        cycles: cycles run.
+        duration_s: wall time from the first cycle to the stop, s.
+        rate_hz: cycles per second (from the first cycle's start to the last's).
+        latency_ms: cycle latency (start of cycle to wheel command sent) p50, p99, max, ms.
+        jitter_ms: lateness of the cycle starts against their deadlines p50, p99, max, ms.
+        deadline_misses: deadlines passed while an earlier cycle still ran (those cycles
+            were skipped, not run late back to back).
+        devices: the health of each device at the end.
+        stopped_ack: zero wheel speeds were commanded and both motor controllers
+            acknowledged them before the ports closed (False without a board).
+        stop_reason: why the run ended (``duration``, ``path done``, ``SIGINT``, ...).
+        guard_stops: times the sonar guard stopped forward motion.
+        ekf, odometry: ``{"position_rmse_m", "heading_rmse_rad"}`` against the
+            simulator's truth (simulated board only), else None.
+        events: health changes and failures as they happened, one line each.
+        host_cost_ms: CPU time of the loop thread per cycle (the host's cost of a cycle,
+            without the waits for devices) p50, p99, max, ms.
+    """
+
+    cycles: int
+    duration_s: float
+    rate_hz: float
+    latency_ms: dict[str, float]
+    jitter_ms: dict[str, float]
+    deadline_misses: int
+    devices: dict[str, DeviceHealth]
+    stopped_ack: bool
+    stop_reason: str
+    guard_stops: int = 0
+    ekf: dict[str, float] | None = None
+    odometry: dict[str, float] | None = None
+    events: tuple[str, ...] = field(default=())
+    host_cost_ms: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``mssr run --json`` object."""
+        out: dict[str, Any] = {
+            "cycles": self.cycles,
+            "duration_s": round(self.duration_s, 3),
+            "rate_hz": round(self.rate_hz, 3),
+            "cycle_latency_ms": self.latency_ms,
+            "jitter_ms": self.jitter_ms,
+            "deadline_misses": self.deadline_misses,
+            "devices": {name: h.to_dict() for name, h in self.devices.items()},
+            "stopped_ack": self.stopped_ack,
+            "stop_reason": self.stop_reason,
+            "guard_stops": self.guard_stops,
+            "events": list(self.events),
+            "host_cost_ms": self.host_cost_ms,
+        }
+        if self.ekf is not None:
+            out["ekf"] = self.ekf
+        if self.odometry is not None:
+            out["odometry"] = self.odometry
+        return out
+
+    def text(self) -> str:
+        """A human-readable summary, several lines."""
+        lat = self.latency_ms
+        lines = [
+            f"stopped ({self.stop_reason}) after {self.cycles} cycles in "
+            f"{self.duration_s:.1f} s ({self.rate_hz:.2f} Hz); wheels stopped and "
+            + ("acknowledged" if self.stopped_ack else "NOT acknowledged"),
+            f"cycle latency p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms, max "
+            f"{lat['max']:.2f} ms; jitter p99 {self.jitter_ms['p99']:.2f} ms; "
+            f"{self.deadline_misses} deadlines missed; sonar guard stops: {self.guard_stops}",
+        ]
+        for name, h in self.devices.items():
+            err = f", last error: {h.last_error}" if h.last_error else ""
+            lines.append(
+                f"  {name} ({h.kind}): {h.state}, {h.messages} messages, {h.errors} errors, "
+                f"{h.reopens} reopens{err}"
+            )
+        for label, m in (("ekf", self.ekf), ("odometry", self.odometry)):
+            if m is not None:
+                lines.append(
+                    f"  {label}: position RMSE {m['position_rmse_m']:.3f} m, heading RMSE "
+                    f"{math.degrees(m['heading_rmse_rad']):.2f} deg (against the simulator)"
+                )
+        return "\n".join(lines)
+
+
+def status_line(t: float, rate_hz: float, pose: Pose, devices: dict[str, DeviceHealth],
+                *, blocked: bool = False) -> str:
+    """One line: time, loop rate, EKF pose, each device's state (``mssr run``, each second)."""
+    devs = " ".join(f"{n}={h.state}" for n, h in devices.items()) or "no devices"
+    guard = " GUARD" if blocked else ""
+    return (
+        f"t={t:7.1f}s {rate_hz:5.1f}Hz x={pose[0]:+7.2f} y={pose[1]:+7.2f} "
+        f"yaw={math.degrees(pose[2]):+7.1f}deg {devs}{guard}"
+    )

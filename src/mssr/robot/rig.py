@@ -1,0 +1,149 @@
+"""Open the configured devices through the real drivers, each with its identity check.
+
+One opener per kind turns a device table into an open driver on a port (the configured
+one, or the simulated rig's pty for ``port = "sim"``):
+
+* ``mssr_board``: :class:`~mssr.drivers.board.MssrBoard` (reads every board's identity
+  block; programs the command watchdog; no wheel speed is commanded);
+* ``gps``: :class:`~mssr.drivers.gps.GpsReceiver`, identity = one complete NMEA epoch within
+  the read timeout;
+* ``lms2xx``: :class:`~mssr.drivers.sick_lms.Lms2xx` (connects, probing the baud rates,
+  sets the variant; on request by default).
+
+A device that does not answer raises :class:`DeviceOpenError` naming the device, its port
+and the driver's reason (``mssr run`` exits with status 1).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mssr.errors import DeviceError, MssrError
+from mssr.kinematics import DiffDriveGeometry
+from mssr.robot.config import (
+    BoardDevice,
+    DeviceConfig,
+    GpsDevice,
+    LimitsConfig,
+    LmsDevice,
+    RobotConfig,
+)
+
+if TYPE_CHECKING:
+    from mssr.drivers.board import MssrBoard
+    from mssr.drivers.gps import GpsReceiver
+    from mssr.drivers.sick_lms import Lms2xx
+
+__all__ = [
+    "DeviceOpenError",
+    "geometry_of",
+    "open_board",
+    "open_gps",
+    "open_lms",
+]
+
+
+class DeviceOpenError(DeviceError):
+    """A configured device could not be opened or failed its identity check."""
+
+    def __init__(self, device: DeviceConfig, port: str, reason: BaseException) -> None:
+        text = str(reason).strip().splitlines()[0] if str(reason).strip() else ""
+        shown = device.port if device.simulated else port
+        super().__init__(
+            f"devices.{device.name} ({device.kind} on {shown!r}): "
+            f"{text or type(reason).__name__}"
+        )
+        self.device = device
+        self.reason = reason
+
+
+def geometry_of(cfg: RobotConfig) -> DiffDriveGeometry:
+    """The drive geometry of ``[robot]``."""
+    g = cfg.robot
+    return DiffDriveGeometry(
+        wheel_radius=g.wheel_diameter / 2.0,
+        wheelbase=g.wheelbase,
+        ticks_per_rev=g.ticks_per_rev,
+        gear_ratio=g.gear_ratio,
+    )
+
+
+def open_board(
+    dev: BoardDevice, port: str, geometry: DiffDriveGeometry, limits: LimitsConfig
+) -> MssrBoard:
+    """The board set on ``port``, identity-checked, watchdog programmed, wheels untouched.
+
+    Raises:
+        DeviceOpenError: a board does not answer or is the wrong one.
+    """
+    from mssr.drivers.board import MssrBoard
+
+    try:
+        return MssrBoard(
+            port,
+            baudrate=dev.baud,
+            timeout=dev.timeout,
+            retries=dev.retries,
+            frame_id=dev.frame_id,
+            right_id=dev.right_id,
+            left_id=dev.left_id,
+            sensor_id=dev.sensor_id,
+            geometry=geometry,
+            max_wheel_speed=limits.max_wheel_speed,
+            watchdog=limits.watchdog,
+            declination=dev.declination,
+        )
+    except (MssrError, OSError) as exc:
+        raise DeviceOpenError(dev, port, exc) from exc
+
+
+def open_gps(
+    dev: GpsDevice, port: str, datum: tuple[float, float, float] | None, *, timeout: float = 2.5
+) -> GpsReceiver:
+    """The GPS on ``port``; its identity check is one complete epoch within ``timeout`` s.
+
+    Raises:
+        DeviceOpenError: the port does not open, or no NMEA epoch arrives.
+    """
+    from mssr.drivers.gps import GpsReceiver
+
+    gps = None
+    try:
+        gps = GpsReceiver(
+            port, baudrate=dev.baud, timeout=timeout, frame_id=dev.frame_id, datum=datum,
+            uere=dev.uere,
+        )
+        gps.read(timeout)
+        return gps
+    except (MssrError, OSError) as exc:
+        if gps is not None:
+            gps.close()
+        raise DeviceOpenError(dev, port, exc) from exc
+
+
+def open_lms(dev: LmsDevice, port: str, *, simulated: bool = False) -> Lms2xx:
+    """The scanner on ``port`` at the configured rate and variant.
+
+    A simulated scanner switches rates without the real one's 250 ms settling time.
+
+    Raises:
+        DeviceOpenError: no scanner answers at any rate, or it refuses a setting.
+    """
+    from mssr.drivers.sick_lms import Lms2xx
+
+    try:
+        return Lms2xx(
+            port,
+            baudrate=dev.baud,
+            timeout=0.5,
+            frame_id=dev.frame_id,
+            variant=(dev.angle_deg, dev.resolution_deg),
+            stream=dev.stream,
+            probe_rates=(9600, dev.baud),
+            probe_timeout=1.0,
+            tries=2,
+            baud_settle=0.02 if simulated else 0.25,
+            reconnect_after=None,
+        )
+    except (MssrError, OSError) as exc:
+        raise DeviceOpenError(dev, port, exc) from exc

@@ -1,0 +1,242 @@
+"""Simulated devices for the robot runtime, on virtual serial pairs, in real time.
+
+:class:`RealtimeSimRig` stands in for the hardware behind every device whose config says
+``port = "sim"``: one :class:`~mssr.sim.robot.SimulatedRobot` in a rectangular room, and
+for each simulated device its simulator on end ``a`` of a
+:func:`~mssr.transport.virtual_serial_pair`. The runtime opens the unmodified driver on
+end ``b`` (:meth:`RealtimeSimRig.port`), exactly as it opens ``/dev/ttyUSB0`` on the robot.
+
+A pacing thread moves every simulator on by the wall-clock time that passed
+(``advance(dt)`` every ``step`` seconds): the board's PID loops turn the robot's wheels,
+the sonars fire, the GPS sends its 1 Hz epochs, a streaming LMS its scans.
+
+Failure injection for tests and demonstrations: :meth:`RealtimeSimRig.kill` stops a
+simulator (its line falls silent, like a pulled cable), :meth:`RealtimeSimRig.restart`
+starts a fresh one on the same line (a power cycle); :meth:`RealtimeSimRig.kill` of the
+board silences its MODBUS replies while its firmware keeps running, so the boards' command
+watchdog stops the motors as on the robot.
+
+This module is the only part of :mod:`mssr.robot` that imports :mod:`mssr.sim`; the
+runtime imports it only when a device is simulated.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Any
+
+from mssr._validate import check_positive
+from mssr.errors import ConfigurationError, DeviceError
+from mssr.kinematics import DiffDriveGeometry
+from mssr.resource import Resource
+from mssr.robot.config import BoardDevice, GpsDevice, LmsDevice, RobotConfig
+from mssr.robot.paths import sim_room
+from mssr.sim.board import SimulatedBoard
+from mssr.sim.gps import SimulatedGps
+from mssr.sim.lms import SimulatedLms
+from mssr.sim.robot import SimulatedRobot
+from mssr.sim.world import Landmark, World
+from mssr.transport import VirtualSerialPair, virtual_serial_pair
+
+__all__ = ["SIM_GPS_DATUM", "RealtimeSimRig"]
+
+#: (lat deg, lon deg, h m) of the simulated world frame's origin
+SIM_GPS_DATUM = (48.1371, 11.5754, 520.0)
+
+
+class RealtimeSimRig(Resource):
+    """The simulated robot and the simulators of a config's ``"sim"`` devices.
+
+    The room (``sim.room``, m) is centred on the paper's rectangle starting at the robot's
+    initial pose (:func:`mssr.robot.paths.sim_room`), with a landmark pole 0.5 m in from
+    each corner.
+
+    Args:
+        config: the runtime config; its ``[sim]`` table (seed, room), its geometry
+            (the simulated wheels are 0.5 % off nominal, as in the paper's experiment) and
+            the ``"sim"`` devices.
+        step: seconds between two advances of the simulators, > 0.
+
+    Attributes:
+        robot: the ground truth.
+        sims: device name -> its running simulator (absent while killed).
+    """
+
+    def __init__(self, config: RobotConfig, *, step: float = 0.01) -> None:
+        super().__init__()
+        self.config = config
+        self.step = check_positive(step, "step")
+        g = config.robot
+        x0, y0, th0 = g.initial_pose
+        walls, marks = sim_room(g.initial_pose, config.sim.room)
+        colours = ((0, 0, 255), (0, 255, 0), (255, 0, 0), (0, 255, 255))
+        self.world = World(
+            walls,
+            [Landmark(i + 1, float(x), float(y), color=colours[i])
+             for i, (x, y) in enumerate(marks)],
+        )
+        self.geometry = DiffDriveGeometry(
+            wheel_radius=g.wheel_diameter / 2.0,
+            wheelbase=g.wheelbase,
+            ticks_per_rev=g.ticks_per_rev,
+            gear_ratio=g.gear_ratio,
+        )
+        self.robot = SimulatedRobot(
+            self.world,
+            pose=(x0, y0, th0),
+            wheel_radius=self.geometry.wheel_radius,
+            wheelbase=g.wheelbase,
+            radius_scale=(1.005, 0.995),
+            slip_std=0.01,
+            seed=config.sim.seed,
+        )
+        self._lock = threading.RLock()
+        self._pairs: dict[str, VirtualSerialPair] = {}
+        self.sims: dict[str, Any] = {}
+        self._devices = {d.name: d for d in config.devices if d.simulated}
+        self._restarts: dict[str, int] = {}
+        self.board_silenced = False
+        for name in self._devices:
+            self._pairs[name] = self._own(virtual_serial_pair())
+        # Closed before the pairs (LIFO): the pacing thread, then the simulators.
+        self._on_close(self._close_sims)
+        for name in self._devices:
+            self._start(name)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._pace, name="mssr-sim-rig", daemon=True)
+        self.failure: BaseException | None = None
+        self._thread.start()
+        self._on_close(self._stop_thread)
+
+    # -- the runtime's view ------------------------------------------------------------
+    def port(self, name: str) -> str:
+        """The port the runtime opens for simulated device ``name`` (end ``b``)."""
+        try:
+            return self._pairs[name].b
+        except KeyError:
+            raise ConfigurationError(f"device {name!r} is not simulated") from None
+
+    @property
+    def gps_datum(self) -> tuple[float, float, float]:
+        """(lat deg, lon deg, h m) of the world frame's origin for the simulated GPS."""
+        return SIM_GPS_DATUM
+
+    def truth(self) -> tuple[float, float, float]:
+        """The robot's true pose (x, y, theta), m and rad."""
+        return self.robot.pose
+
+    def wheel_speeds(self) -> tuple[float, float]:
+        """The true (right, left) wheel angular speeds, rad/s."""
+        s = self.robot.state
+        return s.omega_right, s.omega_left
+
+    # -- failures ----------------------------------------------------------------------
+    def kill(self, name: str) -> None:
+        """Make device ``name`` fail: a GPS or LMS simulator stops (silent line); the board
+        stops answering on the line while its firmware runs on (watchdog, motors)."""
+        dev = self._device(name)
+        with self._lock:
+            sim = self.sims.get(name)
+            if isinstance(dev, BoardDevice):
+                if isinstance(sim, SimulatedBoard) and not self.board_silenced:
+                    sim.inject_fault("silence", 1 << 30)
+                    self.board_silenced = True
+                return
+            if sim is not None:
+                del self.sims[name]
+                sim.close()
+
+    def restart(self, name: str) -> None:
+        """Start a fresh simulator for GPS or LMS ``name`` on the same line (power cycle)."""
+        dev = self._device(name)
+        if isinstance(dev, BoardDevice):
+            raise ConfigurationError("the simulated board cannot be restarted once killed")
+        with self._lock:
+            if name in self.sims:
+                return
+            self._restarts[name] = self._restarts.get(name, 0) + 1
+            self._start(name)
+
+    def _device(self, name: str) -> Any:
+        try:
+            return self._devices[name]
+        except KeyError:
+            raise ConfigurationError(f"device {name!r} is not simulated") from None
+
+    # -- the simulators ----------------------------------------------------------------
+    def _start(self, name: str) -> None:
+        d = self._devices[name]
+        port = self._pairs[name].a
+        seed = self.config.sim.seed * 10 + self._restarts.get(name, 0)
+        sim: Any
+        if isinstance(d, BoardDevice):
+            sim = SimulatedBoard(
+                port,
+                self.robot,
+                seed=seed,
+                baudrate=d.baud,
+                right_id=d.right_id,
+                left_id=d.left_id,
+                sensor_id=d.sensor_id,
+                geometry=self.geometry,
+                compass_declination=d.declination,
+                compass_noise=self.config.sim.compass_noise_std,
+            )
+        elif isinstance(d, GpsDevice):
+            sim = SimulatedGps(
+                port,
+                self.robot,
+                datum=SIM_GPS_DATUM,
+                seed=seed + 2,
+                clock_driven=True,
+                noise_std=self.config.sim.gps_noise_std,
+                baudrate=d.baud,
+            )
+        elif isinstance(d, LmsDevice):
+            mount = (d.mount.x, d.mount.y, d.mount.yaw)
+            sim = SimulatedLms(
+                port, self.robot, self.world, mount=mount, seed=seed + 1, range_noise=0.01,
+                clock_driven=True,
+            )
+        else:  # pragma: no cover - parse_config knows only these kinds
+            raise ConfigurationError(f"devices.{name}.kind = {d.kind!r}: cannot simulate it")
+        self.sims[name] = sim
+
+    def _advance(self, dt: float) -> None:
+        with self._lock:
+            sims = sorted(self.sims.values(), key=lambda s: not isinstance(s, SimulatedBoard))
+            for sim in sims:  # the board first: it moves the robot the others see
+                sim.advance(dt)
+
+    def _pace(self) -> None:
+        last = time.monotonic()
+        try:
+            while not self._stop.wait(self.step):
+                now = time.monotonic()
+                dt, last = now - last, now
+                # a stalled process (a paused VM) must not fling the robot across the room
+                self._advance(min(dt, 0.25))
+        except BaseException as exc:  # kept and re-raised at close, never only printed
+            self.failure = exc
+
+    def _stop_thread(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        if self.failure is not None:
+            raise DeviceError(f"the simulated rig failed: {self.failure!r}") from self.failure
+
+    def _close_sims(self) -> None:
+        with self._lock:
+            sims, self.sims = list(self.sims.values()), {}
+        first: BaseException | None = None
+        for sim in sims:
+            try:
+                sim.close()
+            except Exception as exc:
+                first = first or exc
+        if first is not None:
+            raise first
+
+    def _resource_label(self) -> str:
+        return "simulated robot rig"

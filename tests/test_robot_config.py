@@ -1,0 +1,142 @@
+"""The robot runtime's TOML config: the paper's config round-trips, every bad value is one
+line naming the table, the key and the value."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from mssr.errors import ConfigurationError
+from mssr.robot.config import (
+    BoardDevice,
+    GpsDevice,
+    LmsDevice,
+    Mount,
+    RobotConfig,
+    check_ports_exist,
+    config_text,
+    load_config,
+    paper_config,
+    paper_config_text,
+    parse_config,
+)
+
+BOARD = '[devices.board]\nkind = "mssr_board"\nport = "sim"\n'
+
+
+def test_printed_paper_config_parses_back_to_the_paper_config() -> None:
+    text = paper_config_text()
+    assert text.startswith("#")
+    assert "# drive wheel diameter, m" in text  # commented, with units
+    cfg = parse_config(text)
+    assert cfg == paper_config()
+    assert cfg.loop.period == pytest.approx(0.1)
+    assert isinstance(cfg.board, BoardDevice)
+    assert cfg.board.port == "/dev/ttyUSB0"
+    assert isinstance(cfg.gps, GpsDevice)
+    assert cfg.gps.mount == Mount(z=0.5)
+    assert isinstance(cfg.lms, LmsDevice)
+    assert (cfg.lms.angle_deg, cfg.lms.resolution_deg) == (
+        180, 1.0)
+
+
+def test_any_config_round_trips_through_its_text() -> None:
+    cfg = parse_config(
+        BOARD + 'right_id = 4\n[devices.gps]\nkind = "gps"\nport = "socket://h:1"\n'
+        "mount = {x = 0.1, y = -0.2, z = 0.6, yaw = 0.5}\n[loop]\nrate_hz = 20\n"
+        "[noise]\nadaptive_r33 = false\ngps_variance = 4.0\n"
+    )
+    assert cfg.loop.rate_hz == 20.0
+    assert isinstance(cfg.loop.rate_hz, float)
+    assert cfg.board is not None
+    assert cfg.board.right_id == 4
+    assert parse_config(config_text(cfg)) == cfg
+
+
+def test_empty_config_is_a_robot_without_devices() -> None:
+    cfg = parse_config("")
+    assert cfg == RobotConfig()
+    assert cfg.devices == ()
+    assert cfg.board is None
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("[loop]\nrate_hz = 'fast'\n", "loop.rate_hz = 'fast': must be a finite number"),
+        ("[loop]\nrate = 10\n", "loop.rate = 10: unknown key"),
+        ("[robot]\nwheelbase = -1\n", "robot.wheelbase = -1: must be a finite number > 0"),
+        ("[robot]\nticks_per_rev = 500.5\n", "robot.ticks_per_rev = 500.5: must be an int"),
+        ("[robot]\ninitial_pose = [1, 2]\n", "robot.initial_pose = [1, 2]: must be a list of 3"),
+        ("[noise]\nadaptive_r33 = 1\n", "noise.adaptive_r33 = 1: must be True or False"),
+        ("[motors]\nx = 1\n", "motors = {'x': 1}: unknown table"),
+        (BOARD + "baud = '115200'\n", "devices.board.baud = '115200': must be an int"),
+        (BOARD + "speed = 3\n", "devices.board.speed = 3: unknown key"),
+        (BOARD + "left_id = 1\n", "devices.board.right_id/left_id/sensor_id = [1, 1, 3]"),
+        (BOARD + "sensor_id = 300\n", "devices.board.sensor_id = 300: must be an int in 1..247"),
+        ('[devices.board]\nkind = "mssr_board"\n', "devices.board: missing key 'port'"),
+        ('[devices.board]\nkind = "mssr_board"\nport = ""\n', "devices.board.port = ''"),
+        ('[devices.board]\nkind = "mssr_board"\nport = 3\n', "devices.board.port = 3"),
+        ('[devices.x]\nport = "sim"\n', "devices.x: missing key 'kind'"),
+        ('[devices.x]\nkind = "lidar"\nport = "sim"\n', "devices.x.kind = 'lidar': unknown kind"),
+        (BOARD + '[devices.b2]\nkind = "mssr_board"\nport = "sim"\n',
+         "devices.b2.kind = 'mssr_board': a second mssr_board"),
+        ('[devices.g]\nkind = "gps"\nport = "sim"\nmount = {x = 1, q = 2}\n',
+         "devices.g.mount.q = 2: unknown key"),
+        ('[devices.g]\nkind = "gps"\nport = "sim"\nmount = 3\n', "devices.g.mount = 3: must be"),
+        ('[devices.l]\nkind = "lms2xx"\nport = "sim"\nresolution_deg = 0.25\n',
+         "devices.l.resolution_deg = 0.25: not a variant of a 180 deg scan"),
+        ('[devices.l]\nkind = "lms2xx"\nport = "sim"\nbaud = 115200\n',
+         "devices.l.baud = 115200: must be 9600, 19200, 38400 or 500000"),
+        ("[limits]\nstop_distance = 1.0\n",
+         "limits.clear_distance = 0.4: must be >= limits.stop_distance (1.0)"),
+        ("devices = 3\n", "devices = 3: must be a table"),
+        ("[loop\n", "not valid TOML"),
+    ],
+)
+def test_bad_config_is_one_line_naming_key_and_value(text: str, expected: str) -> None:
+    with pytest.raises(ConfigurationError) as info:
+        parse_config(text, source="robot.toml")
+    msg = str(info.value)
+    assert msg.startswith("robot.toml: ")
+    assert expected in msg
+    assert "\n" not in msg
+
+
+def test_nonexistent_device_path_is_a_config_error_urls_and_sim_are_not_checked(
+    tmp_path: Path,
+) -> None:
+    missing = tmp_path / "ttyUSB9"
+    cfg = parse_config(
+        f'[devices.board]\nkind = "mssr_board"\nport = "{missing}"\n'
+        '[devices.gps]\nkind = "gps"\nport = "socket://127.0.0.1:9"\n'
+        '[devices.lms]\nkind = "lms2xx"\nport = "sim"\n'
+    )
+    with pytest.raises(ConfigurationError, match=rf"devices\.board\.port = '{missing}': no such"):
+        check_ports_exist(cfg)
+    check_ports_exist(cfg.without("board"))  # the URL and "sim" pass
+
+
+def test_load_config_names_an_unreadable_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigurationError, match="cannot read config"):
+        load_config(tmp_path / "nope.toml")
+    f = tmp_path / "r.toml"
+    f.write_bytes(b"\xff\xfe[loop]")
+    with pytest.raises(ConfigurationError, match="not UTF-8"):
+        load_config(f)
+    f.write_text("[loop]\nrate_hz = 20\n")
+    assert load_config(f).loop.rate_hz == 20.0
+
+
+def test_all_simulated_and_without() -> None:
+    cfg = paper_config().all_simulated()
+    assert cfg.simulated
+    assert all(d.port == "sim" for d in cfg.devices)
+    less = cfg.without("gps", "lms")
+    assert [d.name for d in less.devices] == ["board"]
+    with pytest.raises(ConfigurationError, match="no device named 'camera'"):
+        cfg.without("camera")
+    assert not paper_config().simulated
+    assert paper_config().noise.compass_std == pytest.approx(math.radians(0.5), abs=1e-6)
