@@ -11,9 +11,16 @@ Measured in one run:
 * ``mssr master``: the three reads through :class:`~mssr.drivers.modbus.ModbusRtuMaster`
   (lock, argument checks, failure classification, and the 1.75 ms inter-frame silence the
   MODBUS serial-line spec requires above 19200 Bd);
-* ``MssrBoard.poll``: the same plus decoding into WheelTicks, SonarSweep and Heading;
-* ``MssrBoard.poll, paced``: the pair's relay paces bytes at 115200 Bd (10 bits per byte),
+* ``MssrBoard.read``: the same plus decoding into WheelTicks, SonarSweep and Heading;
+* ``MssrBoard.read, paced``: the pair's relay paces bytes at 115200 Bd (10 bits per byte),
   as a real line would.
+
+Multi-drop with a dead device (issue 17): the live devices' poll rate when a fourth device
+id on the line never answers, with the master's back-off (the default) and without it
+(``backoff=0``: every request to the dead device waits out ``timeout * (retries + 1)``);
+``vs_all_live`` compares each with the same loop without the dead device, in the same run
+(the master's defaults: 0.1 s reply timeout, 1 retry, back-off 0.1 .. 2 s). And
+``MssrBoard.read`` with the sensor board dead (``sonar`` None), against ``MssrBoard.read``.
 
 Beside them, the wire-time limit of a real 115200 Bd line: the bits of the six frames plus
 the 1.75 ms silence before each frame (pure bit time without the silences is shown too).
@@ -25,6 +32,7 @@ Run: ``python benchmarks/bench_board.py [--json] [--quick] [--polls N]`` or ``ms
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import platform
@@ -39,6 +47,7 @@ from pymodbus.framer import FramerType
 from mssr.drivers.board import regmap as rm
 from mssr.drivers.board.drivers import MssrBoard
 from mssr.drivers.modbus import ModbusRtuMaster
+from mssr.errors import MssrTimeoutError
 from mssr.sim.board import SimulatedBoard
 from mssr.sim.robot import SimulatedRobot
 from mssr.transport import virtual_serial_pair
@@ -90,6 +99,77 @@ def _bare_poll(client: ModbusSerialClient) -> Callable[[], None]:
     return poll
 
 
+#: a device id nothing on the simulated line answers to
+DEAD_ID = 4
+
+
+def _live_rate(master: ModbusRtuMaster, seconds: float, *, dead: bool) -> float:
+    """Full polls of the three live boards per second over ``seconds`` s of wall time,
+    with (``dead``) one request to :data:`DEAD_ID` in every cycle."""
+    live = 0
+    t0 = time.perf_counter()
+    end = t0 + seconds
+    while True:
+        master.read_input_registers(1, rm.MOTOR_POLL_ADDRESS, rm.MOTOR_POLL_COUNT)
+        master.read_input_registers(2, rm.MOTOR_POLL_ADDRESS, rm.MOTOR_POLL_COUNT)
+        master.read_input_registers(3, rm.SENSOR_POLL_ADDRESS, rm.SENSOR_POLL_COUNT)
+        live += 1
+        if dead:
+            with contextlib.suppress(MssrTimeoutError):
+                master.read_input_registers(DEAD_ID, 0, 1)
+        now = time.perf_counter()
+        if now >= end:
+            return live / (now - t0)
+
+
+def measure_multidrop(seconds: float, warmup: float) -> dict[str, float]:
+    """Live polls per second with and without a dead device, back-off on and off.
+
+    ``warmup`` s of the dead-device loop come first, so the back-off has grown to its
+    maximum (the steady state of a line with a dead device). Each all-live figure is the
+    mean of a run before and a run after the dead-device runs, so the machine's drifting
+    speed does not pass for an effect of the dead device.
+    """
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    out: dict[str, float] = {}
+    with (
+        virtual_serial_pair() as pair,
+        SimulatedBoard(pair.a, SimulatedRobot(), baudrate=BAUD) as sim,
+    ):
+        sim.advance(0.3)
+        with ModbusRtuMaster(pair.b, baudrate=BAUD) as master:
+            before = _live_rate(master, seconds / 2, dead=False)
+            _live_rate(master, warmup, dead=True)
+            out["multi-drop, one dead, back-off"] = _live_rate(master, 2 * seconds, dead=True)
+            after = _live_rate(master, seconds / 2, dead=False)
+            out["multi-drop, all live"] = 0.5 * (before + after)
+        with ModbusRtuMaster(pair.b, baudrate=BAUD, backoff=0) as master:
+            out["multi-drop, one dead, no back-off"] = _live_rate(master, seconds, dead=True)
+        with (
+            ModbusRtuMaster(pair.b, baudrate=BAUD) as master,
+            MssrBoard(master, watchdog=None, enable_drive=False) as board,
+        ):
+
+            def rate(window: float) -> float:
+                polls = 0
+                t0 = time.perf_counter()
+                while (now := time.perf_counter()) < t0 + window:
+                    board.read()
+                    polls += 1
+                return polls / (now - t0)
+
+            before = rate(seconds / 2)
+            sim.set_present(rm.DEFAULT_SENSOR_ID, False)
+            try:
+                rate(warmup)
+                out["MssrBoard.read, sensor board dead"] = rate(2 * seconds)
+                assert board.read().sonar is None
+            finally:
+                sim.set_present(rm.DEFAULT_SENSOR_ID, True)
+            out["MssrBoard.read, all live"] = 0.5 * (before + rate(seconds / 2))
+    return out
+
+
 def measure(n: int) -> dict[str, float]:
     """Polls per second of every variant."""
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
@@ -99,7 +179,7 @@ def measure(n: int) -> dict[str, float]:
             virtual_serial_pair(baudrate=BAUD if paced else None) as pair,
             SimulatedBoard(pair.a, SimulatedRobot(), baudrate=BAUD) as sim,
         ):
-            sim.step(0.3)
+            sim.advance(0.3)
             if not paced:
                 bare = ModbusSerialClient(
                     pair.b, framer=FramerType.RTU, baudrate=BAUD, timeout=0.5, retries=0
@@ -119,8 +199,8 @@ def measure(n: int) -> dict[str, float]:
 
                     out["mssr master"] = _best_rate(master_poll, n)
                 with MssrBoard(master, watchdog=None, enable_drive=False) as board:
-                    key = "MssrBoard.poll, paced 115200" if paced else "MssrBoard.poll"
-                    out[key] = _best_rate(board.poll, n if not paced else max(10, n // 2))
+                    key = "MssrBoard.read, paced 115200" if paced else "MssrBoard.read"
+                    out[key] = _best_rate(board.read, n if not paced else max(10, n // 2))
     return out
 
 
@@ -130,8 +210,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     ap.add_argument("--polls", type=int, default=100, help="polls per timed run")
     ap.add_argument("--quick", action="store_true", help="20 polls per timed run")
+    ap.add_argument(
+        "--seconds", type=float, default=2.0, help="wall time of each multi-drop run, s"
+    )
     args = ap.parse_args(argv)
     rates = measure(20 if args.quick else args.polls)
+    multidrop = measure_multidrop(0.3, 0.0) if args.quick else measure_multidrop(
+        args.seconds, 3.0
+    )
     base = rates["pymodbus bare"]
     limit = 1.0 / wire_limit(True)
     bits_only = 1.0 / wire_limit(False)
@@ -141,10 +227,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     ]
     for name, rate in rates.items():
         rows.append({"case": name, "polls_per_s": rate})
+    for name, rate in multidrop.items():
+        rows.append({"case": name, "polls_per_s": rate})
+    live = multidrop["multi-drop, all live"]
+    board_live = multidrop["MssrBoard.read, all live"]
     for row in rows:
         row["ms_per_poll"] = 1000.0 / row["polls_per_s"]
         row["vs_bare_pymodbus"] = row["polls_per_s"] / base
         row["vs_wire_limit"] = row["polls_per_s"] / limit
+        if row["case"].startswith("multi-drop"):
+            row["vs_all_live"] = row["polls_per_s"] / live
+        elif row["case"].startswith("MssrBoard.read, ") and "paced" not in row["case"]:
+            row["vs_all_live"] = row["polls_per_s"] / board_live
     if args.json:
         print(
             json.dumps(
@@ -159,11 +253,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return 0
     print(f"Full polls (3 transactions, {sum(q + r for q, r in frame_bytes())} bytes) at {BAUD} Bd")
-    print(f"{'case':<42} {'polls/s':>9} {'ms/poll':>9} {'vs bare':>8} {'vs wire':>8}")
+    print(
+        f"{'case':<42} {'polls/s':>9} {'ms/poll':>9} {'vs bare':>8} {'vs wire':>8} "
+        f"{'vs live':>8}"
+    )
     for row in rows:
+        vs_live = f"{row['vs_all_live']:>8.2f}" if "vs_all_live" in row else f"{'':>8}"
         print(
             f"{row['case']:<42} {row['polls_per_s']:>9.1f} {row['ms_per_poll']:>9.2f} "
-            f"{row['vs_bare_pymodbus']:>8.2f} {row['vs_wire_limit']:>8.2f}"
+            f"{row['vs_bare_pymodbus']:>8.2f} {row['vs_wire_limit']:>8.2f} {vs_live}"
         )
     return 0
 

@@ -61,18 +61,18 @@ def main(argv: list[str] | None = None) -> int:
 
         ekf = DiffDriveEKF(wheelbase=0.6, delta=0.01, x0=np.array(POSE0))
         r33 = AdaptiveR33(window=20, floor=math.radians(0.1) ** 2)
-        prev = board.poll().ticks
+        prev = board.read().ticks
         d_right, d_left, ekf_poses, truth = [], [], [], []
         odo = np.array(POSE0)
         for k in range(round(args.duration / DT)):
             # a slow left curve with a straight every few seconds
             board.drive.set_wheel_speeds(0.3, 0.3 if (k // 50) % 2 else 0.2)
             if sim is not None:
-                sim.step(DT)
+                sim.advance(DT)
                 truth.append(sim.robot.pose)
             else:
                 time.sleep(DT)
-            ticks = board.poll().ticks
+            ticks = board.read().ticks
             dr, dl = board.encoders.increments(prev, ticks)
             prev = ticks
             d_right.append(dr)

@@ -60,16 +60,16 @@ def main(argv: list[str] | None = None) -> int:
             port = pair.b
         board = stack.enter_context(MssrBoard(port))
 
-        prev = board.poll().ticks
+        prev = board.read().ticks
         d_right, d_left, truth = [], [], []
         for v_right, v_left in schedule(args.duration):
             board.drive.set_wheel_speeds(v_right, v_left)
             if sim is not None:
-                sim.step(DT)          # simulated time: as fast as the link allows
+                sim.advance(DT)          # simulated time: as fast as the link allows
                 truth.append(sim.robot.pose)  # ground truth, simulation only
             else:
                 time.sleep(DT)        # real time on the real robot
-            ticks = board.poll().ticks
+            ticks = board.read().ticks
             dr, dl = board.encoders.increments(prev, ticks)
             prev = ticks
             d_right.append(dr)

@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         distance = math.inf
         stopped = False
         for k in range(round(args.duration / DT)):
-            sweep = board.poll().sonar
+            sweep = board.read().sonar
             if not sweep.stale:
                 distance = front_range(sweep)
             v = speed_for(distance, args.stop_distance)
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"t={k * DT:4.1f} s: obstacle at {distance:.2f} m, stopped")
                 break
             if sim is not None:
-                sim.step(DT)
+                sim.advance(DT)
             else:
                 time.sleep(DT)
         board.drive.stop()

@@ -44,7 +44,7 @@ class Rig:
     def run(self, seconds: float, drive: DifferentialDrive | None = None, dt: float = 0.1) -> None:
         """Advance simulated time, feeding the drive's watchdog every ``dt`` like a control loop."""
         for _ in range(round(seconds / dt)):
-            self.sim.step(dt)
+            self.sim.advance(dt)
             if drive is not None:
                 drive.feed()
 
@@ -83,7 +83,7 @@ def test_mssr_board_checks_identity_and_polls_in_three_transactions(rig: Rig) ->
         }
         rig.run(0.3)
         before = rig.master.stats.transactions
-        poll = board.poll()
+        poll = board.read()
         assert rig.master.stats.transactions - before == 3
         assert isinstance(poll.ticks, WheelTicks)
         assert poll.ticks.bits == 32
@@ -184,8 +184,12 @@ def test_limits_scale_both_wheels_and_reject_non_finite(rig: Rig) -> None:
                 drive.set_wheel_speeds(0.1, bad)
             with pytest.raises(ConfigurationError, match="omega"):
                 drive.set_twist(0.1, bad)
-        assert rig.master.stats.transactions == sent  # nothing was sent
-        assert drive.command == (0.5, 0.25)
+        # Issue 17 (drive safety): a refused command is not sent, and it stops the wheels
+        # instead of leaving the previous speed running: two zero setpoints per refusal.
+        assert rig.master.stats.transactions == sent + 2 * 6
+        assert drive.command == (0.0, 0.0)
+        assert rig.sim.motor_state(1)[0] == rig.sim.motor_state(2)[0] == 0.0
+        assert drive.stats.stops == drive.stats.errors == 6
     with pytest.raises(ConfigurationError, match="max_wheel_speed"):
         DifferentialDrive(rig.master, max_wheel_speed=0.0)
 
@@ -305,7 +309,7 @@ def test_firing_schedule_two_at_a_time_50_ms_apart(rig: Rig) -> None:
     with Srf05Array(rig.master) as sonars:
         measured = []
         for _ in range(4):
-            rig.sim.step(0.05)
+            rig.sim.advance(0.05)
             sweep = sonars.poll()
             measured.append({i for i, r in enumerate(sweep.ranges) if not math.isnan(r.range)})
         assert measured[0] == set(rm.FIRING_SLOTS[0])
@@ -360,7 +364,7 @@ def test_compass_relay_gives_rep103_yaw() -> None:
                 assert isinstance(h, Heading)
                 assert h.yaw == pytest.approx(2.5, abs=math.radians(0.06))
                 assert h.variance == pytest.approx(math.radians(1.0) ** 2)
-                assert compass.last_bearing == rm.yaw_to_bearing(2.5, decl)
+                assert compass.last_bearing == rm.yaw_to_bearing_tenths(2.5, decl)
                 with pytest.raises(MssrTimeoutError, match="compass counter"):
                     compass.read(timeout=0.05)  # no new reading in frozen simulated time
                 r.run(0.2)
@@ -379,7 +383,7 @@ def test_missing_compass_is_a_device_error() -> None:
             with BoardCompass(r.master) as compass, pytest.raises(DeviceError, match="CMPS03"):
                 compass.poll()
             with MssrBoard(r.master) as board:
-                assert board.poll().heading is None
+                assert board.read().heading is None
         finally:
             r.master.close()
             r.sim.close()
@@ -425,7 +429,7 @@ def test_realtime_thread_and_close_are_clean(rig: Rig) -> None:
     rig.sim.close()
     assert rig.sim.closed
     with pytest.raises(DeviceError):
-        rig.sim.step(0.1)
+        rig.sim.advance(0.1)
 
 
 def test_motor_model_is_configurable(rig: Rig) -> None:
@@ -513,7 +517,7 @@ def test_sonar_cone_sees_an_off_axis_pole() -> None:
         ModbusRtuMaster(pair.b, timeout=0.1) as master,
         Srf05Array(master) as sonars,
     ):
-        sim.step(0.2)
+        sim.advance(0.2)
         front_left = sonars.read().ranges[0]
     assert front_left.range == pytest.approx(math.hypot(1.0, 0.2) - 0.05, abs=0.01)
     assert front_left.valid

@@ -127,23 +127,23 @@ def test_echo_conversion_follows_rep117() -> None:
     [(0, math.pi / 2), (900, 0.0), (1800, -math.pi / 2), (2700, math.pi), (450, math.pi / 4)],
 )
 def test_bearing_to_yaw(tenths: int, yaw: float) -> None:
-    assert rm.bearing_to_yaw(tenths) == pytest.approx(yaw, abs=1e-12)
-    assert rm.yaw_to_bearing(yaw) == tenths
+    assert rm.bearing_tenths_to_yaw(tenths) == pytest.approx(yaw, abs=1e-12)
+    assert rm.yaw_to_bearing_tenths(yaw) == tenths
 
 
 def test_declination_east_positive() -> None:
     # 10 deg east declination: magnetic north points 10 deg east of true north, so a robot
     # facing true north reads a magnetic bearing of 350 deg.
     d = math.radians(10.0)
-    assert rm.yaw_to_bearing(math.pi / 2, d) == 3500
-    assert rm.bearing_to_yaw(3500, d) == pytest.approx(math.pi / 2)
+    assert rm.yaw_to_bearing_tenths(math.pi / 2, d) == 3500
+    assert rm.bearing_tenths_to_yaw(3500, d) == pytest.approx(math.pi / 2)
     with pytest.raises(ConfigurationError, match="3600"):
-        rm.bearing_to_yaw(3600)
+        rm.bearing_tenths_to_yaw(3600)
 
 
 @given(st.floats(-math.pi, math.pi), st.floats(-0.5, 0.5))
 def test_bearing_round_trip_within_resolution(yaw: float, decl: float) -> None:
-    back = rm.bearing_to_yaw(rm.yaw_to_bearing(yaw, decl), decl)
+    back = rm.bearing_tenths_to_yaw(rm.yaw_to_bearing_tenths(yaw, decl), decl)
     err = math.remainder(back - yaw, 2 * math.pi)
     assert abs(err) <= math.radians(0.05) + 1e-12
     assert -math.pi < back <= math.pi

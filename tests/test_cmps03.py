@@ -11,11 +11,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mssr.drivers import i2c
-from mssr.drivers.cmps03 import RESOLUTION, Cmps03, bearing_to_yaw
+from mssr.drivers.cmps03 import RESOLUTION, Cmps03
 from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
 from mssr.sensor import Sensor
 from mssr.sim.cmps03 import MagneticAnomaly, SimulatedCmps03
 from mssr.sim.robot import SimulatedRobot
+from mssr.units import bearing_deg_to_yaw
 
 
 def _bus(robot: SimulatedRobot, **kw: object) -> tuple[i2c.RegisterFileBus, SimulatedCmps03]:
@@ -29,13 +30,13 @@ def _bus(robot: SimulatedRobot, **kw: object) -> tuple[i2c.RegisterFileBus, Simu
     [(0.0, 90.0), (90.0, 0.0), (180.0, -90.0), (270.0, 180.0), (359.9, 90.1), (45.0, 45.0)],
 )
 def test_bearing_to_yaw(bearing_deg: float, yaw_deg: float) -> None:
-    assert math.degrees(bearing_to_yaw(math.radians(bearing_deg))) == pytest.approx(yaw_deg)
+    assert math.degrees(bearing_deg_to_yaw(bearing_deg)) == pytest.approx(yaw_deg)
 
 
 def test_declination_east_positive() -> None:
     # Declination 10 deg east: magnetic north points 10 deg east of true north, so a
     # magnetic bearing of 0 is a true bearing of 10 deg: yaw 80 deg.
-    assert math.degrees(bearing_to_yaw(0.0, math.radians(10.0))) == pytest.approx(80.0)
+    assert math.degrees(bearing_deg_to_yaw(0.0, math.radians(10.0))) == pytest.approx(80.0)
 
 
 # ----------------------------------------------------------------------------- driver
@@ -59,7 +60,7 @@ def test_registers_revision_byte_and_word() -> None:
         assert c.software_revision() == 9
         assert c.bearing_word() == 1234
         assert c.bearing_byte() == round(123.4 * 256 / 360)
-        assert c.bearing() == pytest.approx(math.radians(123.4))
+        assert c.bearing_deg() == pytest.approx(123.4)
 
 
 def test_word_is_read_in_one_transaction() -> None:

@@ -12,16 +12,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mssr.drivers.board import regmap as rm
-from mssr.drivers.modbus import (
-    ModbusExceptionError,
-    ModbusRtuMaster,
-    from_s16,
-    from_s32,
-    from_u32,
-    to_s16,
-    to_s32,
-    to_u32,
-)
+from mssr.drivers.modbus import ModbusExceptionError, ModbusRtuMaster
 from mssr.errors import (
     ConfigurationError,
     DeviceError,
@@ -32,6 +23,7 @@ from mssr.errors import (
 from mssr.sim.board import SimulatedBoard
 from mssr.sim.robot import SimulatedRobot
 from mssr.transport import VirtualSerialPair, open_serial, virtual_serial_pair
+from mssr.units import from_s16, from_s32, from_u32, to_s16, to_s32, to_u32
 
 # -- an independent CRC and a scripted raw device ----------------------------------------
 
@@ -201,7 +193,7 @@ def test_bytes_during_the_silence_before_a_request_are_discarded_and_counted(
 
     thread = threading.Thread(target=device, name="late-device")
     thread.start()
-    master = ModbusRtuMaster(pair.b, timeout=0.1, retries=0)
+    master = ModbusRtuMaster(pair.b, timeout=0.1, retries=0, backoff=0)  # ask again at once
     try:
         with pytest.raises(MssrTimeoutError):
             master.read_holding_registers(0x11, 0, 1)
@@ -446,7 +438,7 @@ def test_link_closed_mid_transaction(pair: VirtualSerialPair) -> None:
 
 def test_bus_usable_after_the_device_restarts(pair: VirtualSerialPair) -> None:
     robot = SimulatedRobot()
-    with ModbusRtuMaster(pair.b, timeout=0.05, retries=0) as m:
+    with ModbusRtuMaster(pair.b, timeout=0.05, retries=0, backoff=0) as m:
         with SimulatedBoard(pair.a, robot):
             assert m.read_input_registers(3, 0, 1) == [rm.FIRMWARE_ID_SENSOR]
         with pytest.raises(MssrTimeoutError):

@@ -32,8 +32,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import IntEnum, IntFlag
 from typing import Any
 
 import numpy as np
@@ -42,12 +43,16 @@ import numpy.typing as npt
 from mssr.errors import ConfigurationError
 
 __all__ = [
+    "BoardPoll",
     "CovarianceType",
     "Header",
     "Heading",
     "Image",
     "LandmarkBearing",
     "LaserScan",
+    "MotorFault",
+    "MotorSample",
+    "MotorStatus",
     "NavSatFix",
     "NavSatService",
     "NavSatStatus",
@@ -56,6 +61,7 @@ __all__ = [
     "RadiationType",
     "Range",
     "SatelliteInView",
+    "SonarSweep",
     "WheelTicks",
     "now_ns",
 ]
@@ -455,3 +461,98 @@ class LandmarkBearing:
     def sigma(self) -> float:
         """Standard deviation of the bearing, rad."""
         return math.sqrt(self.variance)
+
+
+# -- the MSSR boards (mssr.drivers.board) ------------------------------------------------
+
+
+class MotorStatus(IntFlag):
+    """A motor controller's status bits (register map: MotorInput.STATUS)."""
+
+    ENABLED = 1 << 0  #: H-bridge enabled
+    MOVING = 1 << 1  #: |measured speed| > 50 mrad/s
+    AT_SETPOINT = 1 << 2  #: measured speed within 5 % (or 50 mrad/s) of the setpoint
+    WATCHDOG_TRIPPED = 1 << 3  #: no setpoint write within WATCHDOG_MS: setpoint forced to 0
+    FAULT = 1 << 4  #: any bit of FAULTS set
+
+
+class MotorFault(IntFlag):
+    """A motor controller's latched fault bits (register map: MotorInput.FAULTS)."""
+
+    OVERCURRENT = 1 << 0
+    OVERTEMPERATURE = 1 << 1
+    ENCODER = 1 << 2  #: encoder signal lost (no edges while driven)
+    UNDERVOLTAGE = 1 << 3
+    WATCHDOG = 1 << 4  #: the command watchdog tripped at least once
+
+
+@dataclass(frozen=True, slots=True)
+class MotorSample:
+    """One motor controller poll.
+
+    Attributes:
+        loop_counter: speed-loop period counter (u16, wraps).
+        count: raw encoder count (u32, wraps).
+        speed: measured wheel angular speed, rad/s.
+        status: MotorStatus bits.
+        faults: MotorFault bits.
+    """
+
+    loop_counter: int
+    count: int
+    speed: float
+    status: MotorStatus
+    faults: MotorFault
+
+
+@dataclass(frozen=True, slots=True)
+class SonarSweep:
+    """One reading of the MSSR sensor board's sonar array.
+
+    Attributes:
+        header: stamp and frame (``base_link``).
+        ranges: one Range per sonar, index i = sonar i (frame: the mount's name):
+            +inf no object, NaN not measured yet, ``valid`` False outside its limits, m.
+        sweep_counter: the board's sweep counter for these values.
+        stale: True when the counter had not advanced since the previous reading.
+    """
+
+    header: Header
+    ranges: tuple[Range, ...]
+    sweep_counter: int
+    stale: bool
+
+    @property
+    def distances(self) -> tuple[float, ...]:
+        """The ranges, m."""
+        return tuple(r.range for r in self.ranges)
+
+    def __iter__(self) -> Iterator[Range]:
+        return iter(self.ranges)
+
+    def __len__(self) -> int:
+        return len(self.ranges)
+
+
+@dataclass(frozen=True, slots=True)
+class BoardPoll:
+    """Everything one full poll of the MSSR boards returns (three transactions).
+
+    A motor controller that does not answer fails the poll (no odometry without both
+    counters). The sensor board is reported one way only: ``sonar`` and ``heading`` are
+    ``None`` when it did not answer this poll, and ``heading`` is ``None`` when the board
+    answered but its CMPS03 does not; the poll never raises for them.
+
+    Attributes:
+        ticks: both encoder counters.
+        right, left: the motor samples (measured wheel speeds in rad/s, status, faults).
+        sonar: the sonar sweep, or None (sensor board not answering).
+        heading: the compass heading (REP-103 yaw), or None (sensor board or compass not
+            answering).
+    """
+
+    ticks: WheelTicks
+    right: MotorSample
+    left: MotorSample
+    sonar: SonarSweep | None
+    heading: Heading | None

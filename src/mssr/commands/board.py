@@ -3,6 +3,10 @@
 ``mssr board --port URL`` talks to real boards (or anything speaking the register map) on a
 serial device path or pyserial URL; ``mssr board --sim`` starts the simulated board on a
 virtual serial pair, runs it in real time, and polls it through the same driver code.
+
+Every option is checked before a port is opened; a bad one is a one-line error naming it
+(exit 2), a board that does not answer a one-line error (exit 1) (the rule of
+:mod:`mssr.cli`).
 """
 
 from __future__ import annotations
@@ -15,9 +19,11 @@ import math
 from collections.abc import Iterator
 from typing import Any
 
+from mssr._validate import check_int, check_port, check_positive
 from mssr.drivers.board import regmap as rm
-from mssr.drivers.board.drivers import BoardPoll, MssrBoard
-from mssr.errors import MssrTimeoutError
+from mssr.drivers.board.drivers import MssrBoard
+from mssr.errors import ConfigurationError, MssrTimeoutError
+from mssr.messages import BoardPoll
 
 
 def register(sub: Any) -> None:
@@ -52,6 +58,7 @@ def _range_entry(name: str, value: float, valid: bool) -> dict[str, Any]:
 def poll_report(board: MssrBoard, poll: BoardPoll) -> dict[str, Any]:
     """A JSON-ready description of the identities and one poll."""
     stats = board.master.stats
+    sonar = poll.sonar
     return {
         "port": board.master.port,
         "identity": {
@@ -72,12 +79,12 @@ def poll_report(board: MssrBoard, poll: BoardPoll) -> dict[str, Any]:
             "right": [f.name for f in rm.MotorFault if f in poll.right.faults],
             "left": [f.name for f in rm.MotorFault if f in poll.left.faults],
         },
-        "sonar": {
-            "sweep": poll.sonar.sweep_counter,
-            "stale": poll.sonar.stale,
-            "ranges_m": [
-                _range_entry(r.header.frame_id, r.range, r.valid) for r in poll.sonar.ranges
-            ],
+        "sonar": None
+        if sonar is None
+        else {
+            "sweep": sonar.sweep_counter,
+            "stale": sonar.stale,
+            "ranges_m": [_range_entry(r.header.frame_id, r.range, r.valid) for r in sonar.ranges],
         },
         "compass": None
         if poll.heading is None
@@ -108,10 +115,13 @@ def _print_text(rep: dict[str, Any]) -> None:
             f"status {status}  faults {faults}"
         )
     sonar = rep["sonar"]
-    print(f"  sonar sweep {sonar['sweep']}{' (stale)' if sonar['stale'] else ''}:")
-    for entry in sonar["ranges_m"]:
-        value = "" if entry["range"] is None else f"{entry['range']:.3f} m "
-        print(f"    {entry['name']:<18} {value}{entry['state']}")
+    if sonar is None:
+        print("  sonar: the sensor board did not answer")
+    else:
+        print(f"  sonar sweep {sonar['sweep']}{' (stale)' if sonar['stale'] else ''}:")
+        for entry in sonar["ranges_m"]:
+            value = "" if entry["range"] is None else f"{entry['range']:.3f} m "
+            print(f"    {entry['name']:<18} {value}{entry['state']}")
     comp = rep["compass"]
     if comp is None:
         print("  compass: not answering")
@@ -141,8 +151,34 @@ def _simulated_line(baudrate: int) -> Iterator[str]:
         yield pair.b
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse bad options before any port is opened, naming the option and the value.
+
+    Raises:
+        ConfigurationError: a bad option.
+    """
+    if not args.sim:
+        check_port(args.port, "--port")
+    check_int(args.baudrate, "--baudrate (bit/s)", min=50, max=100_000_000)
+    check_positive(args.timeout, "--timeout (s)")
+    if args.timeout > 60.0:
+        raise ConfigurationError(f"--timeout must be at most 60 s, got {args.timeout!r}")
+    check_int(args.retries, "--retries", min=0, max=100)
+    ids: dict[int, str] = {}
+    for option, value in (
+        ("--right-id", args.right_id),
+        ("--left-id", args.left_id),
+        ("--sensor-id", args.sensor_id),
+    ):
+        check_int(value, f"{option} (a device id)", min=1, max=247)
+        if value in ids:
+            raise ConfigurationError(f"{option} {value} is also {ids[value]}: ids must differ")
+        ids[value] = option
+
+
 def run(args: argparse.Namespace) -> int:
     """Connect, check identity, print one poll; exit status 0 on success."""
+    check_args(args)
     # pymodbus logs every timeout with a frame dump; mssr reports errors itself.
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     with contextlib.ExitStack() as stack:
@@ -163,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
         # Wait for a sweep to complete so that all eight sonars have fired.
         with contextlib.suppress(MssrTimeoutError):
             board.sonars.wait_for_sweep(timeout=1.0)
-        rep = poll_report(board, board.poll())
+        rep = poll_report(board, board.read())
     if args.json:
         print(json.dumps(rep))
     else:

@@ -193,7 +193,7 @@ class DriverSource:
 
     def read(self) -> Reading:
         """Poll the board and read the sensors now (truth None)."""
-        p = self.board.poll()
+        p = self.board.read()
         heading = p.heading
         if self.compass is not None:
             try:
@@ -212,7 +212,7 @@ class DriverSource:
             compass_yaw=yaw,
             gps_xy=self._gps_xy(),
             laser=self._laser(),
-            sonar=p.sonar.distances,
+            sonar=None if p.sonar is None else p.sonar.distances,
         )
 
     def reset(self) -> Reading:

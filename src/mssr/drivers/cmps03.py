@@ -17,7 +17,8 @@ in one transaction so both halves belong to the same reading.
 :class:`Cmps03` is a :class:`~mssr.sensor.Sensor` of :class:`~mssr.messages.Heading`. The
 module's bearing is clockwise from magnetic north; REP-103 yaw is counter-clockwise from
 east, so ``yaw = wrap(pi/2 - (bearing + declination))`` with the magnetic declination east
-positive (true north = magnetic north + declination). The variance defaults to the
+positive (true north = magnetic north + declination): the project's one conversion,
+:func:`mssr.units.bearing_deg_to_yaw`. The variance defaults to the
 quantisation of the 0.1 deg resolution, ``(0.1 deg)^2 / 12``; that is far below the
 module's real accuracy after calibration (a few degrees), so configure ``variance`` for
 filtering.
@@ -30,13 +31,15 @@ import time
 from collections.abc import Callable
 from typing import TypeVar
 
-from mssr.drivers.i2c import I2cBus
-from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
-from mssr.kinematics.geometry import wrap_angle
+from mssr._validate import check_finite, check_positive
+from mssr.drivers.i2c import I2cBus, check_address
+from mssr.errors import DeviceError, FrameError, MssrTimeoutError
 from mssr.messages import Header, Heading
 from mssr.sensor import SensorBase
+from mssr.timing import Deadline
+from mssr.units import bearing_deg_to_yaw
 
-__all__ = ["CMPS03_ADDRESS", "Cmps03", "bearing_to_yaw"]
+__all__ = ["CMPS03_ADDRESS", "RESOLUTION", "Cmps03"]
 
 CMPS03_ADDRESS = 0x60
 REG_REVISION = 0
@@ -49,17 +52,6 @@ RESOLUTION = math.radians(0.1)
 """Bearing word resolution, rad."""
 
 
-def bearing_to_yaw(bearing: float, declination: float = 0.0) -> float:
-    """Compass bearing (rad, clockwise from magnetic north) -> REP-103 yaw (rad,
-    counter-clockwise from true east), wrapped into (-pi, pi].
-
-    Args:
-        bearing: rad.
-        declination: magnetic declination, rad, east positive.
-    """
-    return wrap_angle(math.pi / 2.0 - (bearing + declination))
-
-
 class Cmps03(SensorBase[Heading]):
     """A CMPS03 compass on an I2C bus.
 
@@ -70,9 +62,9 @@ class Cmps03(SensorBase[Heading]):
         declination: magnetic declination, rad, east positive.
         variance: yaw variance, rad^2 (default: quantisation of the 0.1 deg resolution).
         frame_id: frame of the headings.
+        timeout: s a ``read()`` keeps retrying before MssrTimeoutError (its default).
         retry_delay: s between attempts when the module does not answer (it is a slow
             microcontroller and may miss a transaction while it measures).
-        default_timeout: s a ``read()`` keeps retrying before MssrTimeoutError.
 
     Raises:
         DeviceError: nothing answers at ``address`` (the message names it), or the answer is
@@ -82,31 +74,22 @@ class Cmps03(SensorBase[Heading]):
     def __init__(
         self,
         bus: I2cBus,
-        address: int = CMPS03_ADDRESS,
         *,
+        address: int = CMPS03_ADDRESS,
         declination: float = 0.0,
         variance: float | None = None,
         frame_id: str = "compass",
+        timeout: float = 0.25,
         retry_delay: float = 0.005,
-        default_timeout: float = 0.25,
     ) -> None:
-        super().__init__(frame_id=frame_id, default_timeout=default_timeout)
-        if not isinstance(address, int) or not 0x03 <= address <= 0x77:
-            raise ConfigurationError(
-                f"address must be a 7-bit I2C address, got {address!r}"
-                + (" (use 0x60, the 7-bit form of 0xC0)" if address in (0xC0, 0xC1) else "")
-            )
-        if not math.isfinite(declination):
-            raise ConfigurationError(f"declination must be finite rad, got {declination!r}")
-        if variance is not None and not (math.isfinite(variance) and variance > 0):
-            raise ConfigurationError(f"variance must be > 0 rad^2, got {variance!r}")
-        if not (math.isfinite(retry_delay) and 0 <= retry_delay < 1):
-            raise ConfigurationError(f"retry_delay must be in [0, 1) s, got {retry_delay!r}")
+        super().__init__(frame_id=frame_id, default_timeout=timeout)
+        self.address = check_address(address)
+        self.declination = check_finite(declination, "declination (rad)")
+        self.variance = (
+            RESOLUTION**2 / 12.0 if variance is None else check_positive(variance, "variance")
+        )
+        self.retry_delay = check_finite(retry_delay, "retry_delay (s)", min=0.0, max=0.999)
         self.bus = bus
-        self.address = address
-        self.declination = float(declination)
-        self.variance = RESOLUTION**2 / 12.0 if variance is None else float(variance)
-        self.retry_delay = float(retry_delay)
         try:
             self.revision = self._retry(self.software_revision, self.default_timeout)
             # A sanity check that this is a compass: a bearing word within range.
@@ -118,12 +101,12 @@ class Cmps03(SensorBase[Heading]):
 
     def _retry(self, fn: Callable[[], T], timeout: float) -> T:
         """Call ``fn`` until it succeeds; MssrTimeoutError after ``timeout`` s of failures."""
-        deadline = time.monotonic() + timeout
+        deadline = Deadline(timeout)
         while True:
             try:
                 return fn()
             except (DeviceError, FrameError) as exc:
-                if time.monotonic() + self.retry_delay > deadline:
+                if deadline.remaining() < self.retry_delay:
                     raise MssrTimeoutError(
                         f"CMPS03 at 0x{self.address:02X} gave no valid answer within "
                         f"{timeout:.3g} s: {exc}"
@@ -161,14 +144,14 @@ class Cmps03(SensorBase[Heading]):
             )
         return word
 
-    def bearing(self) -> float:
-        """Magnetic bearing, rad clockwise from magnetic north, from the bearing word."""
-        return math.radians(self.bearing_word() / 10.0)
+    def bearing_deg(self) -> float:
+        """Magnetic bearing, degrees clockwise from magnetic north, from the bearing word."""
+        return self.bearing_word() / 10.0
 
     # -- the Sensor --------------------------------------------------------------------
     def _read(self, timeout: float) -> Heading:
         word = self._retry(self.bearing_word, timeout)
-        yaw = bearing_to_yaw(math.radians(word / 10.0), self.declination)
+        yaw = bearing_deg_to_yaw(word / 10.0, self.declination)
         return Heading(Header.now(self.frame_id), yaw, self.variance)
 
     # -- calibration -------------------------------------------------------------------

@@ -19,7 +19,9 @@ Implementations:
   for tests and simulation.
 
 A missing acknowledge raises :class:`~mssr.errors.DeviceError` naming the address; bad
-arguments raise :class:`~mssr.errors.ConfigurationError`.
+arguments raise :class:`~mssr.errors.ConfigurationError`. Every bus is a
+:class:`~mssr.resource.Resource` (idempotent ``close()``, context manager, ResourceWarning
+when dropped open).
 """
 
 from __future__ import annotations
@@ -32,10 +34,11 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Any, Protocol, Self, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
+from mssr._validate import check_int
 from mssr.errors import ConfigurationError, DeviceError
+from mssr.resource import Resource
 
 __all__ = [
     "I2cBus",
@@ -46,6 +49,7 @@ __all__ = [
     "RegisterFile",
     "RegisterFileBus",
     "TinyUsbI2cBus",
+    "check_address",
 ]
 
 
@@ -76,13 +80,15 @@ class I2cMessage:
         return cls(address, True, b"", length)
 
 
-def _check_address(address: int) -> int:
-    if not isinstance(address, int) or isinstance(address, bool) or not 0x03 <= address <= 0x77:
-        raise ConfigurationError(
-            f"I2C address must be a 7-bit address in 0x03..0x77, got {address!r}"
-            + (" (0xC0/0xC1 are the 8-bit forms of 0x60)" if address in (0xC0, 0xC1) else "")
-        )
-    return address
+def check_address(address: int) -> int:
+    """A 7-bit I2C address, 0x03..0x77 (the 8-bit forms of 0x60, 0xC0/0xC1, are named as
+    such in the error)."""
+    try:
+        return check_int(address, "I2C address (7-bit)", min=0x03, max=0x77)
+    except ConfigurationError as exc:
+        if address in (0xC0, 0xC1) and not isinstance(address, bool):
+            raise ConfigurationError(f"{exc} (0xC0/0xC1 are the 8-bit forms of 0x60)") from None
+        raise
 
 
 @runtime_checkable
@@ -110,18 +116,14 @@ class I2cBus(Protocol):
         ...
 
 
-class I2cBusBase(ABC):
+class I2cBusBase(Resource, ABC):
     """Validation, locking and helpers shared by the bus implementations; subclasses
-    implement :meth:`_transfer`."""
+    implement :meth:`_transfer` and register what they open with ``self._own`` /
+    ``self._on_close`` (:class:`~mssr.resource.Resource`)."""
 
     def __init__(self) -> None:
+        super().__init__()
         self._lock = threading.Lock()
-        self._closed = False
-
-    @property
-    def closed(self) -> bool:
-        """True once closed."""
-        return self._closed
 
     def transfer(self, messages: Sequence[I2cMessage]) -> list[bytes]:
         """Run ``messages`` as one combined transaction; returns the data of each read.
@@ -133,13 +135,13 @@ class I2cBusBase(ABC):
         if not messages:
             raise ConfigurationError("an I2C transaction needs at least one message")
         for m in messages:
-            _check_address(m.address)
+            check_address(m.address)
             if m.read and not 1 <= m.length <= 8192:
                 raise ConfigurationError(f"I2C read length must be 1..8192, got {m.length!r}")
             if not m.read and len(m.data) > 8192:
                 raise ConfigurationError(f"I2C write of {len(m.data)} bytes is too long")
         with self._lock:
-            if self._closed:
+            if self.closed:
                 raise DeviceError(f"{type(self).__name__} is closed")
             return self._transfer(list(messages))
 
@@ -163,39 +165,19 @@ class I2cBusBase(ABC):
 
     def read_registers(self, address: int, register: int, length: int) -> bytes:
         """Read ``length`` consecutive registers from ``register`` in one transaction."""
-        if not 0 <= register <= 0xFF:
-            raise ConfigurationError(f"register must be 0..255, got {register!r}")
-        return self.write_read(address, bytes([register]), length)
+        reg = check_int(register, "register", min=0, max=0xFF)
+        return self.write_read(address, bytes([reg]), length)
 
     def write_register(self, address: int, register: int, value: int) -> None:
         """Write one byte ``value`` to ``register``."""
-        if not 0 <= register <= 0xFF:
-            raise ConfigurationError(f"register must be 0..255, got {register!r}")
-        if not 0 <= value <= 0xFF:
-            raise ConfigurationError(f"register value must be 0..255, got {value!r}")
-        self.write(address, bytes([register, value]))
+        reg = check_int(register, "register", min=0, max=0xFF)
+        val = check_int(value, "register value", min=0, max=0xFF)
+        self.write(address, bytes([reg, val]))
 
-    def close(self) -> None:
-        """Release the bus; idempotent."""
+    def _before_close(self) -> None:
+        """Wait for a transaction in progress before the bus's resources are released."""
         with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-        self._close()
-
-    def _close(self) -> None:  # noqa: B027 - optional hook
-        """Release implementation resources."""
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
+            pass
 
 
 # --------------------------------------------------------------------------- Linux i2c-dev
@@ -235,9 +217,11 @@ class LinuxI2cBus(I2cBusBase):
             raise ConfigurationError(f"bus must be an adapter number or a path, got {bus!r}")
         self.path = f"/dev/i2c-{bus}" if isinstance(bus, int) else bus
         try:
-            self._fd = os.open(self.path, os.O_RDWR | os.O_CLOEXEC)
+            fd = os.open(self.path, os.O_RDWR | os.O_CLOEXEC)
         except OSError as exc:
             raise DeviceError(f"cannot open I2C adapter {self.path!r}: {exc}") from exc
+        self._fd = fd
+        self._on_close(lambda: os.close(fd))
 
     def _transfer(self, messages: list[I2cMessage]) -> list[bytes]:
         n = len(messages)
@@ -263,9 +247,6 @@ class LinuxI2cBus(I2cBusBase):
                 ) from exc
             raise DeviceError(f"I2C transfer to {addrs} on {self.path} failed: {exc}") from exc
         return [bytes(buffers[k][: m.length]) for k, m in enumerate(messages) if m.read]
-
-    def _close(self) -> None:
-        os.close(self._fd)
 
 
 # --------------------------------------------------------------------------- i2c-tiny-usb
@@ -319,7 +300,7 @@ class TinyUsbI2cBus(I2cBusBase):
         timeout_ms: int = 1000,
     ) -> None:
         super().__init__()
-        self.timeout_ms = int(timeout_ms)
+        self.timeout_ms = check_int(timeout_ms, "timeout_ms", min=1)
         if device is None:
             try:
                 import usb.core
@@ -337,10 +318,10 @@ class TinyUsbI2cBus(I2cBusBase):
                 )
             device = found
         self._dev = device
+        self._on_close(self._dispose)
         if delay_us is not None:
-            if not isinstance(delay_us, int) or not 0 <= delay_us <= 0xFFFF:
-                raise ConfigurationError(f"delay_us must be 0..65535, got {delay_us!r}")
-            self._ctrl(self._OUT, self.CMD_SET_DELAY, delay_us, 0, b"")
+            delay = check_int(delay_us, "delay_us", min=0, max=0xFFFF)
+            self._ctrl(self._OUT, self.CMD_SET_DELAY, delay, 0, b"")
 
     def _ctrl(self, req_type: int, cmd: int, value: int, index: int, data: Any) -> Any:
         try:
@@ -382,7 +363,7 @@ class TinyUsbI2cBus(I2cBusBase):
                 out.append(got)
         return out
 
-    def _close(self) -> None:
+    def _dispose(self) -> None:
         try:
             import usb.util
 
@@ -420,8 +401,7 @@ class RegisterFile:
     """
 
     def __init__(self, size: int = 16, read_only: Sequence[int] = ()) -> None:
-        if not 1 <= size <= 256:
-            raise ConfigurationError(f"size must be 1..256 registers, got {size!r}")
+        size = check_int(size, "size (registers)", min=1, max=256)
         self.registers = bytearray(size)
         self.read_only = frozenset(read_only)
         self.pointer = 0
@@ -467,9 +447,13 @@ class RegisterFileBus(I2cBusBase):
         for addr, dev in (devices or {}).items():
             self.attach(addr, dev)
 
+    def __del__(self) -> None:
+        """No ResourceWarning: a register-file bus holds no OS resource, so one dropped
+        open leaks nothing (its devices are plain objects)."""
+
     def attach(self, address: int, device: RegisterDevice) -> None:
         """Put ``device`` on the bus at ``address``."""
-        self.devices[_check_address(address)] = device
+        self.devices[check_address(address)] = device
 
     def detach(self, address: int) -> None:
         """Remove the device at ``address`` (it stops acknowledging)."""

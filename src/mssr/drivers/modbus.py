@@ -18,8 +18,20 @@ RS-485 line needs:
   :class:`~mssr.errors.DeviceError` carrying ``.code``), never retried since the device
   did answer. Corrupt or partial data is never returned. The line is usable after every
   error (stale input is flushed before each request);
-* counters (:class:`MasterStats`) of transactions, retries, timeouts, CRC errors, short
-  frames and exception responses;
+* replies checked beyond the CRC: the function code, and the byte count of every read
+  reply against the count asked for (pymodbus's framer takes the byte count on trust), so
+  a reply with a wrong or odd byte count is a :class:`~mssr.errors.FrameError`, never data;
+* a dead device on a multi-drop line does not starve the live ones: after a transaction
+  to a device timed out on every attempt, requests to it fail at once
+  (:class:`~mssr.errors.MssrTimeoutError`, nothing sent) for a back-off time, then one
+  attempt probes it; each failed probe doubles the back-off (``backoff`` .. ``backoff_max``
+  s), any answer ends it;
+* ``stats``: a frozen :class:`MasterStats` snapshot of transactions, retries, timeouts,
+  CRC errors, short frames, exception responses, skipped requests and the devices in
+  back-off;
+* close callbacks (:meth:`ModbusRtuMaster.add_close_callback`): what must still talk to the
+  line when it closes (a :class:`~mssr.drivers.board.DifferentialDrive` stopping its
+  motors) runs first, while the line is open;
 * the serial line's silence rule: before each request the line must have been silent for
   t3.5 (1.75 ms above 19200 Bd); bytes arriving meanwhile restart the wait and are
   discarded and counted. After a failed attempt the silence required is
@@ -31,45 +43,43 @@ RS-485 line needs:
 (``socket://host:port``, ``rfc2217://...``); it is opened with
 :func:`mssr.transport.open_serial`.
 
-Register helpers: MODBUS registers are unsigned 16-bit words. :func:`to_s16` /
-:func:`from_s16` convert two's-complement signed values; 32-bit values span two registers
-with the **high word first** (big-endian word order, "ABCD"), see :func:`to_u32`,
-:func:`to_s32`, :func:`from_u32`, :func:`from_s32`.
+Register words (signed 16-bit, 32-bit high word first) are converted by
+:mod:`mssr.units` (``to_s16``, ``from_s16``, ``to_u32``, ...).
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import math
-import termios
 import threading
 import time
-import warnings
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Any, Self
+from typing import Any
 
 from pymodbus.client import ModbusSerialClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
 from pymodbus.framer import FramerRTU, FramerType
 from pymodbus.pdu import DecodePDU, ExceptionResponse, ModbusPDU
 
+from mssr._validate import (
+    check_bool,
+    check_choice,
+    check_int,
+    check_nonnegative,
+    check_port,
+    check_positive,
+)
 from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
+from mssr.resource import Resource
 from mssr.transport import open_serial
 
 __all__ = [
+    "ERROR_SILENCE_S",
     "EXCEPTION_NAMES",
     "MasterStats",
     "ModbusExceptionError",
     "ModbusRtuMaster",
-    "from_s16",
-    "from_s32",
-    "from_u32",
-    "to_s16",
-    "to_s32",
-    "to_u32",
 ]
 
 _log = logging.getLogger(__name__)
@@ -117,24 +127,31 @@ class ModbusExceptionError(DeviceError):
         return (type(self), (self.device_id, self.function_code, self.code))
 
 
-@dataclass
+@dataclass(frozen=True, slots=True)
 class MasterStats:
-    """Counters of a :class:`ModbusRtuMaster` (all since construction).
+    """A snapshot of a :class:`ModbusRtuMaster`'s counters (all since construction).
 
     Attributes:
+        messages: transactions that returned a valid reply.
+        errors: transactions that raised (``failures`` + ``exceptions``).
         transactions: requests issued (each counted once however many attempts it took).
         retries: repeated attempts after a timeout, CRC error or short frame.
         timeouts: attempts that received no reply (nothing, or only frames of other devices).
         crc_errors: attempts whose reply failed the CRC check.
         short_frames: attempts whose reply stopped before a whole frame (or was garbage).
         exceptions: MODBUS exception responses received.
-        failures: transactions that raised (timeout, frame or link error).
+        failures: transactions that raised a timeout, frame or link error.
         bytes_sent: bytes written to the line, including retries.
         bytes_received: bytes read from the line (including those discarded).
         discarded: bytes that arrived while the master waited for the line to go silent
             before a request (the rest of a corrupted or late reply, noise); dropped.
+        skipped: requests refused without touching the line because their device was in
+            back-off (not counted in ``transactions``).
+        down: device ids in back-off now (their last transaction timed out).
     """
 
+    messages: int = 0
+    errors: int = 0
     transactions: int = 0
     retries: int = 0
     timeouts: int = 0
@@ -145,6 +162,35 @@ class MasterStats:
     bytes_sent: int = 0
     bytes_received: int = 0
     discarded: int = 0
+    skipped: int = 0
+    down: tuple[int, ...] = ()
+
+
+@dataclass(slots=True)
+class _Counters:
+    """The master's live counters (``stats`` hands out frozen snapshots of them)."""
+
+    messages: int = 0
+    transactions: int = 0
+    retries: int = 0
+    timeouts: int = 0
+    crc_errors: int = 0
+    short_frames: int = 0
+    exceptions: int = 0
+    failures: int = 0
+    bytes_sent: int = 0
+    bytes_received: int = 0
+    discarded: int = 0
+    skipped: int = 0
+
+
+@dataclass(slots=True)
+class _Backoff:
+    """A device that stopped answering: skipped until ``until`` (monotonic s)."""
+
+    until: float
+    delay: float
+    failures: int
 
 
 #: after a failed attempt, the line must be silent this long (s, and at least t3.5) before
@@ -155,20 +201,20 @@ ERROR_SILENCE_S = 0.02
 
 
 class _CountingSerialClient(ModbusSerialClient):
-    """pymodbus's sync serial client, counting the bytes it moves into ``stats``."""
+    """pymodbus's sync serial client, counting the bytes it moves."""
 
-    def __init__(self, stats: MasterStats, port: str, **kwargs: Any) -> None:
+    def __init__(self, counters: _Counters, port: str, **kwargs: Any) -> None:
         super().__init__(port, **kwargs)
-        self._stats = stats
+        self._counters = counters
 
     def send(self, request: bytes, addr: tuple[Any, ...] | None = None) -> int:
         n = super().send(request, addr)
-        self._stats.bytes_sent += n
+        self._counters.bytes_sent += n
         return n
 
     def recv(self, size: int | None) -> bytes:
         data: bytes = self._recv_arrived() if size is None else super().recv(size)
-        self._stats.bytes_received += len(data)
+        self._counters.bytes_received += len(data)
         return data
 
     def _recv_arrived(self) -> bytes:
@@ -205,93 +251,59 @@ class _ObservedFramerRTU(FramerRTU):
 
     The base framer discards a complete frame whose CRC does not match and keeps waiting
     until the timeout; this subclass raises instead so the master can count the error and
-    repeat the request at once. All framing and CRC arithmetic stay in pymodbus.
+    repeat the request at once. It also keeps the last accepted frame's PDU bytes
+    (function code, data) so the master can check what pymodbus does not (byte counts).
+    All framing and CRC arithmetic stay in pymodbus.
     """
 
     #: bytes received that do not (yet) form a whole frame; reset by the master per attempt
     pending = 0
+    #: the PDU bytes (function code onwards, without address and CRC) of the last frame
+    last_pdu = b""
 
     def decode(self, data: bytes) -> tuple[int, int, int, bytes]:
         used, dev_id, tid, frame = super().decode(data)
         if used and not frame:  # the base framer consumed a whole frame that failed its CRC
             raise _BadCrcError(data.hex(" "))
         self.pending = 0 if used else len(data)
+        if frame:
+            self.last_pdu = frame
         return used, dev_id, tid, frame
-
-
-# -- register value helpers ------------------------------------------------------------
-
-
-def _check_int(value: int, lo: int, hi: int, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigurationError(f"{name} must be an int, got {value!r}")
-    if not lo <= value <= hi:
-        raise ConfigurationError(f"{name} must be in {lo}..{hi}, got {value!r}")
-    return value
-
-
-def to_s16(register: int) -> int:
-    """Interpret one register (0..65535) as a two's-complement signed 16-bit value."""
-    _check_int(register, 0, 0xFFFF, "register")
-    return register - 0x10000 if register & 0x8000 else register
-
-
-def from_s16(value: int) -> int:
-    """Encode a signed 16-bit value (-32768..32767) as one register."""
-    _check_int(value, -0x8000, 0x7FFF, "signed 16-bit value")
-    return value & 0xFFFF
-
-
-def to_u32(high: int, low: int) -> int:
-    """Combine two registers, high word first, into an unsigned 32-bit value."""
-    _check_int(high, 0, 0xFFFF, "high register")
-    _check_int(low, 0, 0xFFFF, "low register")
-    return (high << 16) | low
-
-
-def to_s32(high: int, low: int) -> int:
-    """Combine two registers, high word first, into a two's-complement signed 32-bit value."""
-    u = to_u32(high, low)
-    return u - 0x1_0000_0000 if u & 0x8000_0000 else u
-
-
-def from_u32(value: int) -> list[int]:
-    """Split an unsigned 32-bit value into two registers ``[high, low]``."""
-    _check_int(value, 0, 0xFFFF_FFFF, "unsigned 32-bit value")
-    return [(value >> 16) & 0xFFFF, value & 0xFFFF]
-
-
-def from_s32(value: int) -> list[int]:
-    """Split a signed 32-bit value into two registers ``[high, low]`` (two's complement)."""
-    _check_int(value, -0x8000_0000, 0x7FFF_FFFF, "signed 32-bit value")
-    return from_u32(value & 0xFFFF_FFFF)
 
 
 # -- the master ------------------------------------------------------------------------
 
 
-class ModbusRtuMaster:
+class ModbusRtuMaster(Resource):
     """MODBUS RTU master (client) for one serial line.
 
     Args:
         port: device path or pyserial URL of the line.
         baudrate: line rate, bit/s.
+        timeout: seconds to wait for each reply, > 0.
+        serial_kwargs: further settings for :func:`mssr.transport.open_serial` (pyserial
+            options such as ``rs485_mode``); the line settings below win over it.
         parity: ``"N"``, ``"E"`` or ``"O"`` (MODBUS RTU's default is even parity; the MSSR
             boards use ``"N"`` with one stop bit, which the MODBUS spec allows with two
             stop bits: set ``stopbits=2`` for a strictly conforming line).
         stopbits: 1 or 2.
-        timeout: seconds to wait for each reply, > 0.
         retries: extra attempts after a timeout, CRC error or short reply, >= 0.
         bytesize: data bits, 8 for RTU.
         local_echo: the adapter hears its own transmissions (RS-485 transceivers with the
             receiver left enabled): each request's echo is removed from what is received
             before the reply is decoded (pymodbus's ``handle_local_echo``).
+        backoff: first back-off of a device whose transaction timed out on every attempt,
+            s (0 turns back-off off: every request to a silent device waits out its
+            timeouts, which starves the other devices on the line).
+        backoff_max: the back-off doubles with each failed probe up to this, s; it bounds
+            how long a device that comes back stays unasked.
 
     Raises:
         ConfigurationError: a bad argument (named in the message).
         DeviceError: the port cannot be opened.
 
-    A context manager; :meth:`close` is idempotent. Thread-safe: one transaction at a time.
+    A :class:`~mssr.resource.Resource`: a context manager; :meth:`close` is idempotent and
+    runs the close callbacks first. Thread-safe: one transaction at a time.
     """
 
     def __init__(
@@ -299,48 +311,49 @@ class ModbusRtuMaster:
         port: str,
         *,
         baudrate: int = 115200,
+        timeout: float = 0.1,
+        serial_kwargs: dict[str, Any] | None = None,
         parity: str = "N",
         stopbits: int = 1,
-        timeout: float = 0.1,
         retries: int = 1,
         bytesize: int = 8,
         local_echo: bool = False,
+        backoff: float = 0.1,
+        backoff_max: float = 2.0,
     ) -> None:
-        if not isinstance(port, str) or not port:
-            raise ConfigurationError(f"port must be a device path or URL, got {port!r}")
-        _check_int(baudrate, 1, 100_000_000, "baudrate")
-        if not isinstance(local_echo, bool):
-            raise ConfigurationError(f"local_echo must be True or False, got {local_echo!r}")
-        if parity not in ("N", "E", "O"):
-            raise ConfigurationError(f"parity must be 'N', 'E' or 'O', got {parity!r}")
-        if stopbits not in (1, 2) or isinstance(stopbits, bool):
-            raise ConfigurationError(f"stopbits must be 1 or 2, got {stopbits!r}")
-        if bytesize not in (7, 8) or isinstance(bytesize, bool):
-            raise ConfigurationError(f"bytesize must be 7 or 8, got {bytesize!r}")
-        if isinstance(timeout, bool) or not isinstance(timeout, int | float):
-            raise ConfigurationError(f"timeout must be a number of seconds, got {timeout!r}")
-        if not (timeout > 0 and math.isfinite(timeout)):
-            raise ConfigurationError(f"timeout must be finite and > 0 s, got {timeout!r}")
-        _check_int(retries, 0, 100, "retries")
-        self.port = port
-        self.baudrate = baudrate
-        self.timeout = float(timeout)
-        self.retries = retries
-        self.stats = MasterStats()
+        super().__init__()
         self._lock = threading.RLock()
-        self._closed = True  # until the line is open
+        self._line_open = False  # until the line is open; False again once closing
+        self._close_callbacks: list[Callable[[], Callable[[], object] | None]] = []
+        self.port = check_port(port)
+        self.baudrate = check_int(baudrate, "baudrate", min=1, max=100_000_000)
+        local_echo = check_bool(local_echo, "local_echo")
+        check_choice(parity, "parity", ("N", "E", "O"))
+        stopbits = check_int(stopbits, "stopbits", min=1, max=2)
+        bytesize = check_int(bytesize, "bytesize", min=7, max=8)
+        self.timeout = check_positive(timeout, "timeout")
+        self.retries = check_int(retries, "retries", min=0, max=100)
+        self.backoff = check_nonnegative(backoff, "backoff")
+        self.backoff_max = check_nonnegative(backoff_max, "backoff_max")
+        if self.backoff_max < self.backoff:
+            raise ConfigurationError(
+                f"backoff_max must be >= backoff ({self.backoff} s), got {backoff_max!r}"
+            )
+        extra = dict(serial_kwargs) if serial_kwargs is not None else {}
+        self._counters = _Counters()
         self._idle_since = 0.0
+        self._down: dict[int, _Backoff] = {}
         #: one character time on the line (start + data + parity + stop bits), s
-        self.char_time = (1 + bytesize + (parity != "N") + stopbits) / baudrate
+        self.char_time = (1 + bytesize + (parity != "N") + stopbits) / self.baudrate
         #: minimum silence between frames, s: 3.5 characters, fixed 1.75 ms above 19200 Bd
-        self.frame_gap = 3.5 * self.char_time if baudrate <= 19200 else 0.00175
+        self.frame_gap = 3.5 * self.char_time if self.baudrate <= 19200 else 0.00175
         self._error_silence = max(self.frame_gap, ERROR_SILENCE_S)
         self._silence = self.frame_gap  # the silence the next request needs, s
         self._client = _CountingSerialClient(
-            self.stats,
+            self._counters,
             port,
             framer=FramerType.RTU,
-            baudrate=baudrate,
+            baudrate=self.baudrate,
             bytesize=bytesize,
             parity=parity,
             stopbits=stopbits,
@@ -352,44 +365,109 @@ class ModbusRtuMaster:
         self._client.framer = self._framer
         self._client.transaction.framer = self._framer
         # Open with the project's one serial opener, then hand the port to pymodbus.
-        try:
-            link = open_serial(
-                port,
-                baudrate=baudrate,
-                timeout=self.timeout,
-                write_timeout=max(1.0, self.timeout),
-                bytesize=bytesize,
-                parity=parity,
-                stopbits=stopbits,
-                exclusive=True,  # one master per line
-            )
-        except termios.error as exc:  # pyserial lets this through when a setting is refused
-            raise DeviceError(f"cannot configure serial port {port!r}: {exc}") from exc
+        extra.update(
+            timeout=self.timeout,
+            write_timeout=max(1.0, self.timeout),
+            bytesize=bytesize,
+            parity=parity,
+            stopbits=stopbits,
+        )
+        extra.setdefault("exclusive", True)  # one master per line
+        link = open_serial(port, baudrate=self.baudrate, **extra)
         link.inter_byte_timeout = self._client.inter_byte_timeout or None
         self._client.socket = link
-        self._closed = False
+        self._on_close(self._client.close)
+        self._line_open = True
 
     # -- plumbing ------------------------------------------------------------------------
-    @property
-    def closed(self) -> bool:
-        """True once :meth:`close` has been called."""
-        return self._closed
-
     @property
     def lock(self) -> threading.RLock:
         """The line's lock: hold it to run several transactions back to back."""
         return self._lock
 
-    def _check_device(self, device_id: int) -> int:
-        return _check_int(device_id, 1, 247, "device_id")
+    @property
+    def stats(self) -> MasterStats:
+        """A frozen snapshot of the counters (see :class:`MasterStats`)."""
+        c = self._counters
+        with self._lock:
+            down = tuple(sorted(self._down))
+        return MasterStats(
+            messages=c.messages,
+            errors=c.failures + c.exceptions,
+            transactions=c.transactions,
+            retries=c.retries,
+            timeouts=c.timeouts,
+            crc_errors=c.crc_errors,
+            short_frames=c.short_frames,
+            exceptions=c.exceptions,
+            failures=c.failures,
+            bytes_sent=c.bytes_sent,
+            bytes_received=c.bytes_received,
+            discarded=c.discarded,
+            skipped=c.skipped,
+            down=down,
+        )
 
-    def _check_span(self, address: int, count: int, limit: int, what: str) -> None:
-        _check_int(address, 0, 0xFFFF, "address")
-        _check_int(count, 1, limit, f"count of {what}")
-        if address + count > 0x10000:
+    def add_close_callback(self, callback: Callable[[], object]) -> None:
+        """Run ``callback`` when the master closes, first, while the line is still open.
+
+        For whatever must still talk to the line before it goes (a drive stopping its
+        motors). A bound method is held weakly: its object may be collected first. Runs
+        last registered first; an exception is logged and the others still run.
+        """
+        ref: Callable[[], Callable[[], object] | None]
+        if hasattr(callback, "__self__") and hasattr(callback, "__func__"):
+            ref = weakref.WeakMethod(callback)
+        else:
+            ref = lambda: callback  # noqa: E731
+        with self._lock:
+            self._close_callbacks.append(ref)
+
+    def remove_close_callback(self, callback: Callable[[], object]) -> None:
+        """Forget a callback given to :meth:`add_close_callback` (no error if unknown)."""
+        with self._lock:
+            self._close_callbacks = [
+                r for r in self._close_callbacks if (f := r()) is not None and f != callback
+            ]
+
+    def _before_close(self) -> None:
+        """Run the close callbacks (the line still open), then stop taking requests."""
+        with self._lock:
+            callbacks = [f for r in reversed(self._close_callbacks) if (f := r()) is not None]
+            self._close_callbacks = []
+        for cb in callbacks:
+            try:
+                cb()
+            except Exception as exc:
+                _log.warning("close callback %r of the master on %r failed: %s", cb, self.port, exc)
+        with self._lock:  # waits for a transaction in progress
+            self._line_open = False
+
+    def _resource_label(self) -> str:
+        return f"ModbusRtuMaster on {self.__dict__.get('port')!r}"
+
+    def __repr__(self) -> str:
+        state = "closed" if self.closed else "open"
+        port, baud = self.__dict__.get("port"), self.__dict__.get("baudrate")
+        return f"<ModbusRtuMaster {port!r} {baud} Bd {state}>"
+
+    @staticmethod
+    def _check_device(device_id: int) -> int:
+        return check_int(device_id, "device_id", min=1, max=247)
+
+    @staticmethod
+    def _check_span(address: int, count: int, limit: int, what: str) -> tuple[int, int]:
+        a = check_int(address, "address", min=0, max=0xFFFF)
+        n = check_int(count, f"count of {what}", min=1, max=limit)
+        if a + n > 0x10000:
             raise ConfigurationError(
-                f"address {address} + count {count} runs past the last address 65535"
+                f"address {a} + count {n} runs past the last address 65535"
             )
+        return a, n
+
+    def _link_error(self, device_id: int, exc: BaseException) -> DeviceError:
+        self._counters.failures += 1
+        return DeviceError(f"serial line {self.port!r} failed talking to device {device_id}: {exc}")
 
     def _wait_for_silence(self, device_id: int) -> None:
         """Wait until the line has been silent for the required time since the last frame
@@ -399,6 +477,7 @@ class ModbusRtuMaster:
         wait gives up (and the request goes out) after one reply timeout of arrivals.
         """
         link = self._client.socket
+        c = self._counters
         give_up = time.monotonic() + self.timeout
         try:
             while True:
@@ -408,31 +487,54 @@ class ModbusRtuMaster:
                 if link is None or not (waiting := link.in_waiting):
                     break
                 got = len(link.read(waiting))
-                self.stats.bytes_received += got
-                self.stats.discarded += got
+                c.bytes_received += got
+                c.discarded += got
                 self._idle_since = time.monotonic()
                 _log.debug("device %d: discarded %d byte(s) before the request", device_id, got)
                 if self._idle_since >= give_up:
                     break
         except OSError as exc:  # pyserial's SerialException included
-            self.stats.failures += 1
-            raise DeviceError(
-                f"serial line {self.port!r} failed talking to device {device_id}: {exc}"
-            ) from exc
+            raise self._link_error(device_id, exc) from exc
         self._silence = self.frame_gap
+
+    def _skip_if_down(self, device_id: int) -> int:
+        """The attempts this transaction may take; raise at once while the device backs off."""
+        state = self._down.get(device_id)
+        if state is None:
+            return self.retries + 1
+        left = state.until - time.monotonic()
+        if left > 0:
+            self._counters.skipped += 1
+            raise MssrTimeoutError(
+                f"device {device_id} on {self.port!r} is not answering ({state.failures} "
+                f"timed-out transaction(s) in a row); skipped, next try in {left:.2f} s"
+            )
+        return 1  # a probe: one attempt
+
+    def _mark_down(self, device_id: int) -> None:
+        if not self.backoff:
+            return
+        state = self._down.get(device_id)
+        if state is None:
+            delay, failures = self.backoff, 1
+        else:
+            delay, failures = min(2.0 * state.delay, self.backoff_max), state.failures + 1
+        self._down[device_id] = _Backoff(time.monotonic() + delay, delay, failures)
 
     def _transact(
         self, device_id: int, function_code: int, call: Callable[[], ModbusPDU]
     ) -> ModbusPDU:
         """Run one transaction with retries; classify and count every failure."""
+        c = self._counters
         with self._lock:
-            if self._closed:
+            if not self._line_open:
                 raise DeviceError(f"MODBUS master on {self.port!r} is closed")
-            self.stats.transactions += 1
+            attempts = self._skip_if_down(device_id)
+            c.transactions += 1
             bad_crc = short = silent = 0
-            for attempt in range(self.retries + 1):
+            for attempt in range(attempts):
                 if attempt:
-                    self.stats.retries += 1
+                    c.retries += 1
                 self._framer.pending = 0
                 self._wait_for_silence(device_id)
                 try:
@@ -443,71 +545,79 @@ class ModbusRtuMaster:
                 except _BadCrcError as exc:
                     self._silence = self._error_silence
                     bad_crc += 1
-                    self.stats.crc_errors += 1
+                    c.crc_errors += 1
                     _log.debug("device %d: reply failed CRC check: %s", device_id, exc)
                     continue
-                except ConnectionException as exc:
-                    self.stats.failures += 1
-                    raise DeviceError(
-                        f"serial line {self.port!r} failed talking to device {device_id}: {exc}"
-                    ) from exc
                 except ModbusIOException:
                     self._silence = self._error_silence
                     if self._framer.pending:  # bytes that never became a whole frame
                         short += 1
-                        self.stats.short_frames += 1
+                        c.short_frames += 1
                     else:
                         silent += 1
-                        self.stats.timeouts += 1
+                        c.timeouts += 1
                     continue
+                except (ConnectionException, OSError) as exc:
+                    raise self._link_error(device_id, exc) from exc
                 except ModbusException as exc:
-                    self.stats.failures += 1
+                    c.failures += 1
                     raise DeviceError(
                         f"MODBUS error talking to device {device_id} on {self.port!r}: {exc}"
                     ) from exc
-                except OSError as exc:
-                    self.stats.failures += 1
-                    raise DeviceError(
-                        f"serial line {self.port!r} failed talking to device {device_id}: {exc}"
-                    ) from exc
+                self._down.pop(device_id, None)  # it answered
                 if isinstance(response, ExceptionResponse) or response.isError():
-                    self.stats.exceptions += 1
+                    c.exceptions += 1
                     code = int(getattr(response, "exception_code", 0))
                     raise ModbusExceptionError(device_id, function_code, code)
                 if response.function_code != function_code:
-                    self.stats.failures += 1
+                    c.failures += 1
                     raise FrameError(
                         f"device {device_id} answered function 0x{response.function_code:02X} "
                         f"to a request of function 0x{function_code:02X}"
                     )
                 return response
-            self.stats.failures += 1
-            attempts = self.retries + 1
+            c.failures += 1
             if bad_crc or short:
+                self._down.pop(device_id, None)  # it answered, badly
                 raise FrameError(
                     f"device {device_id}, function 0x{function_code:02X}: no valid reply in "
                     f"{attempts} attempt(s) ({bad_crc} failed the CRC check, {short} cut "
                     f"short, {silent} silent)"
                 )
+            self._mark_down(device_id)
             raise MssrTimeoutError(
                 f"device {device_id} did not answer function 0x{function_code:02X} within "
                 f"{self.timeout} s x {attempts} attempt(s) on {self.port!r}"
             )
 
+    def _check_byte_count(self, device_id: int, function_code: int, count: int) -> None:
+        """The reply's byte count (the PDU's second byte) must match the ``count`` of
+        registers (2 bytes each) or coils (8 a byte) asked for; pymodbus's framer takes it
+        on trust, so a reply with a wrong or odd byte count would otherwise return data."""
+        registers = function_code in (0x03, 0x04)
+        expected = 2 * count if registers else (count + 7) // 8
+        pdu = self._framer.last_pdu
+        got = pdu[1] if len(pdu) > 1 else 0
+        if got != expected:
+            self._counters.failures += 1
+            what = f"{got / 2:g} registers" if registers else f"{got * 8} coils"
+            raise FrameError(
+                f"device {device_id} returned {what} (byte count {got}) to function "
+                f"0x{function_code:02X}, asked for {count} (byte count {expected})"
+            )
+        self._counters.messages += 1
+
     # -- function codes ------------------------------------------------------------------
     def read_coils(self, device_id: int, address: int, count: int = 1) -> list[bool]:
         """Read ``count`` coils from ``address`` (function 0x01)."""
-        self._check_device(device_id)
-        self._check_span(address, count, _MAX_READ_COILS, "coils")
-        r = self._transact(
-            device_id,
-            0x01,
-            lambda: self._client.read_coils(address, count=count, device_id=device_id),
-        )
-        bits = list(r.bits)
-        if len(bits) < count:
-            raise FrameError(f"device {device_id} returned {len(bits)} coils, asked {count}")
-        return [bool(b) for b in bits[:count]]
+        dev = self._check_device(device_id)
+        a, n = self._check_span(address, count, _MAX_READ_COILS, "coils")
+        with self._lock:
+            r = self._transact(
+                dev, 0x01, lambda: self._client.read_coils(a, count=n, device_id=dev)
+            )
+            self._check_byte_count(dev, 0x01, n)
+        return [bool(b) for b in r.bits[:n]]
 
     def read_holding_registers(self, device_id: int, address: int, count: int = 1) -> list[int]:
         """Read ``count`` holding registers from ``address`` (function 0x03)."""
@@ -518,100 +628,47 @@ class ModbusRtuMaster:
         return self._read_registers(device_id, address, count, 0x04)
 
     def _read_registers(self, device_id: int, address: int, count: int, fc: int) -> list[int]:
-        self._check_device(device_id)
-        self._check_span(address, count, _MAX_READ_REGISTERS, "registers")
+        dev = self._check_device(device_id)
+        a, n = self._check_span(address, count, _MAX_READ_REGISTERS, "registers")
         method = (
             self._client.read_holding_registers if fc == 0x03 else self._client.read_input_registers
         )
-        r = self._transact(device_id, fc, lambda: method(address, count=count, device_id=device_id))
-        regs = [int(v) for v in r.registers]
-        if len(regs) != count:
-            raise FrameError(
-                f"device {device_id} returned {len(regs)} registers, asked for {count}"
-            )
-        return regs
+        with self._lock:
+            r = self._transact(dev, fc, lambda: method(a, count=n, device_id=dev))
+            self._check_byte_count(dev, fc, n)
+        return [int(v) for v in r.registers]
+
+    def _write(self, dev: int, fc: int, call: Callable[[], ModbusPDU]) -> None:
+        with self._lock:
+            self._transact(dev, fc, call)
+            self._counters.messages += 1
 
     def write_coil(self, device_id: int, address: int, value: bool) -> None:
         """Write one coil (function 0x05)."""
-        self._check_device(device_id)
-        _check_int(address, 0, 0xFFFF, "address")
-        if not isinstance(value, bool):
-            raise ConfigurationError(f"coil value must be a bool, got {value!r}")
-        self._transact(
-            device_id,
-            0x05,
-            lambda: self._client.write_coil(address, value, device_id=device_id),
-        )
+        dev = self._check_device(device_id)
+        a = check_int(address, "address", min=0, max=0xFFFF)
+        v = check_bool(value, "coil value (a bool)")
+        self._write(dev, 0x05, lambda: self._client.write_coil(a, v, device_id=dev))
 
     def write_coils(self, device_id: int, address: int, values: Sequence[bool]) -> None:
         """Write consecutive coils from ``address`` (function 0x0F)."""
-        self._check_device(device_id)
-        vals = list(values)
-        self._check_span(address, len(vals), _MAX_WRITE_COILS, "coils")
-        for i, v in enumerate(vals):
-            if not isinstance(v, bool):
-                raise ConfigurationError(f"coil value [{i}] must be a bool, got {v!r}")
-        self._transact(
-            device_id,
-            0x0F,
-            lambda: self._client.write_coils(address, vals, device_id=device_id),
-        )
+        dev = self._check_device(device_id)
+        vals = [check_bool(v, f"coil value [{i}] (a bool)") for i, v in enumerate(values)]
+        a, _ = self._check_span(address, len(vals), _MAX_WRITE_COILS, "coils")
+        self._write(dev, 0x0F, lambda: self._client.write_coils(a, vals, device_id=dev))
 
     def write_register(self, device_id: int, address: int, value: int) -> None:
         """Write one holding register (function 0x06); ``value`` 0..65535."""
-        self._check_device(device_id)
-        _check_int(address, 0, 0xFFFF, "address")
-        _check_int(value, 0, 0xFFFF, "register value")
-        self._transact(
-            device_id,
-            0x06,
-            lambda: self._client.write_register(address, value, device_id=device_id),
-        )
+        dev = self._check_device(device_id)
+        a = check_int(address, "address", min=0, max=0xFFFF)
+        v = check_int(value, "register value", min=0, max=0xFFFF)
+        self._write(dev, 0x06, lambda: self._client.write_register(a, v, device_id=dev))
 
     def write_registers(self, device_id: int, address: int, values: Sequence[int]) -> None:
         """Write consecutive holding registers from ``address`` (function 0x10)."""
-        self._check_device(device_id)
-        vals = list(values)
-        self._check_span(address, len(vals), _MAX_WRITE_REGISTERS, "registers")
-        for i, v in enumerate(vals):
-            _check_int(v, 0, 0xFFFF, f"register value [{i}]")
-        self._transact(
-            device_id,
-            0x10,
-            lambda: self._client.write_registers(address, vals, device_id=device_id),
-        )
-
-    # -- lifetime ------------------------------------------------------------------------
-    def close(self) -> None:
-        """Close the line (waits for a transaction in progress); idempotent."""
-        with self._lock:
-            if self._closed:
-                return
-            self._closed = True
-            self._client.close()  # type: ignore[no-untyped-call]
-
-    def __del__(self) -> None:
-        if self.__dict__.get("_closed") is False:
-            warnings.warn(
-                f"ModbusRtuMaster on {self.port!r} was never closed",
-                ResourceWarning,
-                stacklevel=2,
-                source=self,
-            )
-            with contextlib.suppress(Exception):
-                self.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    def __repr__(self) -> str:
-        state = "closed" if self._closed else "open"
-        return f"<ModbusRtuMaster {self.port!r} {self.baudrate} Bd {state}>"
+        dev = self._check_device(device_id)
+        vals = [
+            check_int(v, f"register value [{i}]", min=0, max=0xFFFF) for i, v in enumerate(values)
+        ]
+        a, _ = self._check_span(address, len(vals), _MAX_WRITE_REGISTERS, "registers")
+        self._write(dev, 0x10, lambda: self._client.write_registers(a, vals, device_id=dev))

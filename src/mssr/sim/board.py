@@ -6,9 +6,9 @@
 hardware. Registers are computed from the simulation through the shared codec
 (:mod:`mssr.drivers.board.regmap`).
 
-What is simulated, all in *simulated* time advanced by :meth:`SimulatedBoard.step` (so a test
-can run far faster than real time; :meth:`SimulatedBoard.start_realtime` paces it to the wall
-clock instead):
+What is simulated, all in *simulated* time advanced by :meth:`SimulatedBoard.advance` (so a
+test can run far faster than real time; :meth:`SimulatedBoard.start_realtime` paces it to the
+wall clock instead):
 
 * per wheel, a first-order DC motor (time constant ``tau``, no-load speed at full duty) under
   the firmware's PID speed loop (period 5 ms, anti-windup), with a random load disturbance:
@@ -28,7 +28,11 @@ line stays silent, and so does this simulator: a ``trace_pdu`` hook drops such r
 before they reach the request handler.
 
 Fault injection (:meth:`SimulatedBoard.inject_fault`) mangles the bytes of the next replies
-on the wire: a corrupted CRC, a reply cut short, or no reply at all.
+on the wire: a corrupted CRC, a reply cut short, or no reply at all;
+:meth:`SimulatedBoard.set_present` takes one board off the line (a dead slave: silent).
+
+The simulator is a :class:`~mssr.sim.base.SerialSimulator`: pymodbus's server owns the port
+and runs in the base's serve thread; a failure there is kept and re-raised by ``close()``.
 """
 
 from __future__ import annotations
@@ -40,8 +44,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from types import TracebackType
-from typing import Literal, Self
+from typing import Literal
 
 import numpy as np
 from pymodbus.constants import ExcCodes
@@ -51,9 +54,11 @@ from pymodbus.server import ModbusSerialServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 from pymodbus.simulator.simdevice import SimAction
 
+from mssr._validate import check_bool, check_choice, check_finite, check_int, check_nonnegative
 from mssr.drivers.board import regmap as rm
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.kinematics import DiffDriveGeometry
+from mssr.sim.base import SerialSimulator
 from mssr.sim.robot import SimulatedRobot
 
 __all__ = ["FaultKind", "MotorModel", "SimulatedBoard"]
@@ -185,7 +190,7 @@ class _SensorBoard:
     next_compass_t: float = 0.0
 
 
-class SimulatedBoard:
+class SimulatedBoard(SerialSimulator):
     """The MSSR boards (right motor, left motor, sensor board) served on a serial port.
 
     Args:
@@ -211,7 +216,8 @@ class SimulatedBoard:
         ConfigurationError: a bad argument.
         DeviceError: the port could not be served.
 
-    Use as a context manager or call :meth:`close` (idempotent).
+    Use as a context manager or call :meth:`close` (idempotent; re-raises a failure of the
+    server thread as DeviceError).
     """
 
     def __init__(
@@ -236,32 +242,33 @@ class SimulatedBoard:
         sonar_fov: float = rm.SONAR_FIELD_OF_VIEW,
         map_version: int = rm.MAP_VERSION,
     ) -> None:
-        ids = (right_id, left_id, sensor_id)
-        for name, v in zip(("right_id", "left_id", "sensor_id"), ids, strict=True):
-            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 247:
-                raise ConfigurationError(f"{name} must be a device id 1..247, got {v!r}")
+        super().__init__(name="simulated MSSR board")
+        ids = (
+            check_int(right_id, "right_id (a device id)", min=1, max=247),
+            check_int(left_id, "left_id (a device id)", min=1, max=247),
+            check_int(sensor_id, "sensor_id (a device id)", min=1, max=247),
+        )
         if len(set(ids)) != 3:
             raise ConfigurationError(f"device ids must differ, got {ids!r}")
-        if len(encoder_start) != 2 or not all(
-            isinstance(c, int) and 0 <= c <= 0xFFFF_FFFF for c in encoder_start
-        ):
+        if len(encoder_start) != 2:
             raise ConfigurationError(
                 f"encoder_start must be two counts 0..4294967295, got {encoder_start!r}"
             )
+        starts = tuple(
+            check_int(c, "encoder_start count", min=0, max=0xFFFF_FFFF) for c in encoder_start
+        )
+        check_finite(compass_declination, "compass_declination (rad)")
         for name, val in (
-            ("compass_declination", compass_declination),
             ("compass_noise", compass_noise),
             ("sonar_noise", sonar_noise),
             ("sonar_fov", sonar_fov),
         ):
-            if not math.isfinite(val) or (name != "compass_declination" and val < 0):
-                raise ConfigurationError(f"{name} must be finite and >= 0, got {val!r}")
+            check_nonnegative(val, name)
         if len(sonar_mounts) != rm.SONAR_COUNT:
             raise ConfigurationError(
                 f"sonar_mounts must describe {rm.SONAR_COUNT} sonars, got {len(sonar_mounts)}"
             )
-        if isinstance(sonar_rays, bool) or not isinstance(sonar_rays, int) or sonar_rays < 1:
-            raise ConfigurationError(f"sonar_rays must be an int >= 1, got {sonar_rays!r}")
+        sonar_rays = check_int(sonar_rays, "sonar_rays", min=1)
         self.port = port
         self.robot = robot
         self.map_version = int(map_version)
@@ -273,7 +280,7 @@ class SimulatedBoard:
         self.right_id, self.left_id, self.sensor_id = ids
         self.compass_declination = float(compass_declination)
         self.compass_noise = float(compass_noise)
-        self.compass_present = bool(compass_present)
+        self.compass_present = check_bool(compass_present, "compass_present")
         self.sonar_noise = float(sonar_noise)
         self.sonar_mounts = tuple(sonar_mounts)
         half = 0.5 * sonar_fov
@@ -282,8 +289,8 @@ class SimulatedBoard:
         self._lock = threading.RLock()
         model = motor if motor is not None else MotorModel()
         self._motors = {
-            self.right_id: _Motor(model, encoder_start[0]),
-            self.left_id: _Motor(model, encoder_start[1]),
+            self.right_id: _Motor(model, starts[0]),
+            self.left_id: _Motor(model, starts[1]),
         }
         self._sensors = _SensorBoard()
         self._phi0 = (robot.state.phi_right, robot.state.phi_left)
@@ -291,22 +298,17 @@ class SimulatedBoard:
         self._faults: list[_Fault] = []
         self.requests_ignored = 0  #: requests for device ids this line does not host
         self.requests_served = 0
-        self._closed = False
-        self._stop_rt = threading.Event()
-        self._rt_thread: threading.Thread | None = None
+        #: device ids on the line that answer (the others are silent, as a dead slave)
+        self._present = set(ids)
+        self._realtime = False
         self._loop: asyncio.AbstractEventLoop | None = None
         self._server: ModbusSerialServer | None = None
         self._ready = threading.Event()
-        self._error: BaseException | None = None
         self._update_compass()
-        self._thread = threading.Thread(
-            target=self._serve, args=(baudrate,), name="mssr-sim-board", daemon=True
-        )
-        self._thread.start()
+        self._start_thread(lambda: self._serve(baudrate), "mssr-sim-board")
         self._ready.wait(10.0)
-        if self._error is not None or not self._ready.is_set():
-            err = self._error
-            self.close()
+        err = self.failure
+        if err is not None or not self._ready.is_set():
             raise DeviceError(f"cannot serve the simulated board on {port!r}: {err}") from err
 
     # -- the MODBUS server ---------------------------------------------------------------
@@ -355,11 +357,12 @@ class SimulatedBoard:
             try:
                 loop.run_until_complete(start())
             except BaseException as exc:
-                self._error = exc
-                return
+                self._fail(exc)  # kept before the constructor, waiting on _ready, looks
+                raise
             finally:
                 self._ready.set()
-            loop.run_forever()
+            if not self._stop.is_set():
+                loop.run_forever()
         finally:
             with contextlib.suppress(Exception):
                 if self._server is not None:
@@ -374,7 +377,7 @@ class SimulatedBoard:
     def _filter_pdu(self, sending: bool, pdu: ModbusPDU) -> ModbusPDU:
         """Drop requests for device ids not on this line (a real bus stays silent)."""
         if not sending:
-            if pdu.dev_id not in (self.right_id, self.left_id, self.sensor_id):
+            if pdu.dev_id not in self._present:
                 self.requests_ignored += 1
                 return None  # type: ignore[return-value]  # pymodbus skips a None request
             self.requests_served += 1
@@ -419,12 +422,22 @@ class SimulatedBoard:
             on_fire: called (in the server thread) each time the fault is applied, e.g. to
                 close the link mid-transaction.
         """
-        if kind not in ("bad_crc", "truncate", "silence"):
-            raise ConfigurationError(f"unknown fault kind {kind!r}")
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise ConfigurationError(f"count must be an int >= 1, got {count!r}")
+        check_choice(kind, "fault kind", ("bad_crc", "truncate", "silence"))
+        n = check_int(count, "count", min=1)
         with self._lock:
-            self._faults.append(_Fault(kind, count, device_id, on_fire))
+            self._faults.append(_Fault(kind, n, device_id, on_fire))
+
+    def set_present(self, device_id: int, present: bool) -> None:
+        """Take a board off the line (``present=False``: it stays silent, as a dead or
+        unpowered slave) or put it back; its state is kept meanwhile."""
+        dev = check_int(device_id, "device_id", min=1, max=247)
+        if dev not in (self.right_id, self.left_id, self.sensor_id):
+            raise ConfigurationError(f"no board with device id {device_id!r} on this line")
+        with self._lock:
+            if check_bool(present, "present"):
+                self._present.add(dev)
+            else:
+                self._present.discard(dev)
 
     def _make_action(self, dev_id: int) -> SimAction:
         async def action(
@@ -597,15 +610,14 @@ class SimulatedBoard:
         return ExcCodes.ILLEGAL_FUNCTION  # the sensor board has no coils or discrete inputs
 
     # -- simulation ----------------------------------------------------------------------
-    def step(self, dt: float) -> None:
+    def advance(self, dt: float) -> None:
         """Advance the boards and the robot by ``dt`` simulated seconds.
 
         Runs the 5 ms speed loops, moves the robot, fires the sonars due in the interval
         and reads the compass when due.
         """
-        if not (math.isfinite(dt) and dt >= 0):
-            raise ConfigurationError(f"dt must be >= 0 s, got {dt!r}")
-        if self._closed:
+        dt = check_nonnegative(dt, "dt (s)")
+        if self.closed:
             raise DeviceError("simulated board is closed")
         end = self.t + dt
         with self._lock:
@@ -665,7 +677,7 @@ class SimulatedBoard:
             if self.compass_noise:
                 th += float(self._rng.normal(0.0, self.compass_noise))
             yaw = th
-            s.bearing = rm.yaw_to_bearing(yaw, self.compass_declination)
+            s.bearing = rm.yaw_to_bearing_tenths(yaw, self.compass_declination)
             s.compass_counter = (s.compass_counter + 1) & 0xFFFF
         else:
             s.bearing = None
@@ -686,53 +698,37 @@ class SimulatedBoard:
 
     # -- lifetime ------------------------------------------------------------------------
     def start_realtime(self, dt: float = 0.01, *, realtime_factor: float = 1.0) -> None:
-        """Run :meth:`step` in a thread paced to the wall clock (``mssr board --sim``)."""
-        if not (dt > 0 and math.isfinite(dt) and realtime_factor > 0):
+        """Run :meth:`advance` in a thread paced to the wall clock (``mssr board --sim``).
+
+        An error in that thread is kept (:attr:`failure`) and re-raised by :meth:`close`.
+        """
+        step = check_finite(dt, "dt (s)")
+        factor = check_finite(realtime_factor, "realtime_factor")
+        if not (step > 0 and factor > 0):
             raise ConfigurationError(
                 f"dt and realtime_factor must be > 0, got {dt!r}, {realtime_factor!r}"
             )
-        if self._rt_thread is not None:
+        if self._realtime:
             raise DeviceError("the real-time thread is already running")
+        self._realtime = True
 
         def run() -> None:
             t0 = time.monotonic()
             n = 0
-            while not self._stop_rt.is_set():
-                self.step(dt)
+            while not self._stop.is_set():
+                self.advance(step)
                 n += 1
-                delay = t0 + n * dt / realtime_factor - time.monotonic()
-                if delay > 0 and self._stop_rt.wait(delay):
+                delay = t0 + n * step / factor - time.monotonic()
+                if delay > 0 and self._stop.wait(delay):
                     return
 
-        self._rt_thread = threading.Thread(target=run, name="mssr-sim-board-rt", daemon=True)
-        self._rt_thread.start()
+        self._start_thread(run, "mssr-sim-board-rt")
 
-    @property
-    def closed(self) -> bool:
-        """True once closed."""
-        return self._closed
-
-    def close(self) -> None:
-        """Stop the real-time thread and the server, close the port; idempotent."""
-        if self._closed:
-            return
-        self._stop_rt.set()
-        if self._rt_thread is not None:
-            self._rt_thread.join(5.0)
-        self._closed = True
+    def _before_close(self) -> None:
+        """Stop the server's event loop, then let the base join the threads."""
+        self._stop.set()
         loop = self._loop
         if loop is not None and not loop.is_closed():
             with contextlib.suppress(RuntimeError):
                 loop.call_soon_threadsafe(loop.stop)
-        self._thread.join(5.0)
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
+        super()._before_close()

@@ -1,9 +1,13 @@
 """A simulated CMPS03 compass: the module's register file, fed by the robot's true heading.
 
 :class:`SimulatedCmps03` is a :class:`~mssr.drivers.i2c.RegisterFile` for a
-:class:`~mssr.drivers.i2c.RegisterFileBus`. At the start of each I2C transaction it samples
-the robot and refreshes registers 1-3 (so registers 2 and 3 read in one transaction always
-belong together, as on the real module). The magnetic bearing it reports is
+:class:`~mssr.drivers.i2c.RegisterFileBus`. By default it measures at the start of each I2C
+transaction: it samples the robot and refreshes registers 1-3 (so registers 2 and 3 read in
+one transaction always belong together, as on the real module). With ``update_period`` set
+it measures instead every ``update_period`` s of simulated time, moved on by
+:meth:`SimulatedCmps03.advance` (as every simulator's clock), and a transaction reads the
+latest measurement (faster polls see repeats, as on the module). The magnetic bearing it
+reports is
 
     bearing = true bearing - declination + noise + anomalies(x, y) + disturbance(x, y)
               + deviation(bearing)
@@ -22,9 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mssr._validate import check_finite, check_int, check_nonnegative, check_positive
 from mssr.drivers.i2c import RegisterFile
-from mssr.errors import ConfigurationError, DeviceError
+from mssr.errors import DeviceError
 from mssr.sim.robot import SimulatedRobot
+from mssr.units import yaw_to_bearing_deg
 
 __all__ = ["MagneticAnomaly", "SimulatedCmps03"]
 
@@ -67,6 +73,8 @@ class SimulatedCmps03(RegisterFile):
         seed: noise seed.
         busy_every: if > 0, every n-th transaction is not acknowledged (the module busy
             measuring); the bus reports it as a missing device answer.
+        update_period: None (default): a new measurement at every transaction; else the
+            module measures every this many s of simulated time (:meth:`advance`).
     """
 
     def __init__(
@@ -81,29 +89,31 @@ class SimulatedCmps03(RegisterFile):
         revision: int = 14,
         seed: int = 0,
         busy_every: int = 0,
+        update_period: float | None = None,
     ) -> None:
         super().__init__(16, read_only=range(0, 15))
-        for name, v in (("noise_std_deg", noise_std_deg), ("deviation_deg", deviation_deg)):
-            if not (math.isfinite(v) and v >= 0):
-                raise ConfigurationError(f"{name} must be >= 0 degrees, got {v!r}")
-        if not math.isfinite(declination):
-            raise ConfigurationError(f"declination must be finite rad, got {declination!r}")
-        if not isinstance(busy_every, int) or busy_every < 0:
-            raise ConfigurationError(f"busy_every must be an int >= 0, got {busy_every!r}")
-        if not 0 <= revision <= 255:
-            raise ConfigurationError(f"revision must be 0..255, got {revision!r}")
+        self.noise_std_deg = check_nonnegative(noise_std_deg, "noise_std_deg (degrees)")
+        deviation_deg = check_nonnegative(deviation_deg, "deviation_deg (degrees)")
+        self.declination = check_finite(declination, "declination (rad)")
+        busy_every = check_int(busy_every, "busy_every", min=0)
+        revision = check_int(revision, "revision", min=0, max=255)
+        self.update_period = (
+            None if update_period is None else check_positive(update_period, "update_period (s)")
+        )
+        #: simulated time, s (moved on by :meth:`advance`)
+        self.t = 0.0
+        self._next_measurement = 0.0
         self.robot = robot
-        self.declination = float(declination)
-        self.noise_std_deg = float(noise_std_deg)
         self.anomalies = tuple(anomalies)
         self.disturbance = disturbance
-        self.deviation_deg = float(deviation_deg)
+        self.deviation_deg = deviation_deg
         self.calibration_points = 0
         self.busy_every = busy_every
         self._rng = np.random.default_rng(seed)
         self.registers[0] = revision
         self.last_bearing_deg = 0.0
         self._refresh()
+        self._next_measurement = self.update_period or 0.0
 
     @property
     def calibrated(self) -> bool:
@@ -113,7 +123,7 @@ class SimulatedCmps03(RegisterFile):
     def true_bearing_deg(self) -> float:
         """The robot's true bearing, degrees clockwise from true north, in [0, 360)."""
         _, _, theta = self.robot.pose
-        return math.degrees(math.pi / 2.0 - theta) % 360.0
+        return yaw_to_bearing_deg(theta)
 
     def magnetic_bearing_deg(self) -> float:
         """The bearing the module measures now, degrees in [0, 360) (noise included)."""
@@ -136,12 +146,24 @@ class SimulatedCmps03(RegisterFile):
         self.registers[2] = word >> 8
         self.registers[3] = word & 0xFF
 
+    def advance(self, dt: float) -> None:
+        """Move the module's clock on by ``dt`` s; with ``update_period`` set, measure when
+        a measurement falls due (at most one per call: the registers hold only the latest)."""
+        self.t += check_nonnegative(dt, "dt (s)")
+        period = self.update_period
+        if period is not None and self.t >= self._next_measurement - 1e-12:
+            self._refresh()
+            steps = math.floor((self.t - self._next_measurement) / period + 1e-9) + 1
+            self._next_measurement += steps * period
+
     def begin(self) -> None:
-        """A transaction starts: sample the robot once for the whole transaction."""
+        """A transaction starts: without ``update_period``, sample the robot once for the
+        whole transaction."""
         super().begin()
         if self.busy_every and self.transactions % self.busy_every == 0:
             raise DeviceError("CMPS03 busy measuring: transaction not acknowledged")
-        self._refresh()
+        if self.update_period is None:
+            self._refresh()
 
     def on_write(self, register: int, value: int) -> None:
         """Register 15 = 255 stores one calibration point."""

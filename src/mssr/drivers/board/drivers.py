@@ -9,12 +9,14 @@ the master it was given; :class:`MssrBoard` closes the master it opened itself.
   turn them into metres with :meth:`mssr.kinematics.DiffDriveGeometry.increments`, which
   handles the wrap).
 * :class:`DifferentialDrive`: wheel speeds (m/s) or a twist (m/s, rad/s) to the motor
-  controllers' setpoints, with limits, watchdog feeding and stop on close and on error.
-* :class:`Srf05Array`: a Sensor of :class:`SonarSweep` (eight :class:`~mssr.messages.Range`).
+  controllers' setpoints, with limits checked against the boards, the boards' command
+  watchdog kept on, and a stop on close, on any refused command and when the master closes.
+* :class:`Srf05Array`: a Sensor of :class:`~mssr.messages.SonarSweep` (eight
+  :class:`~mssr.messages.Range`).
 * :class:`BoardCompass`: a Sensor of :class:`~mssr.messages.Heading` (REP-103 yaw) from the
   CMPS03 bearing the sensor board relays.
-* :class:`MssrBoard`: connects, checks every board's identity, builds all of the above, and
-  polls everything in three transactions.
+* :class:`MssrBoard`: a Sensor of :class:`~mssr.messages.BoardPoll`: connects, checks every
+  board's identity, builds all of the above, and reads everything in three transactions.
 """
 
 from __future__ import annotations
@@ -22,26 +24,42 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Self, TypeVar
+from typing import Any
 
+from mssr._validate import check_bool, check_finite, check_int, check_positive
 from mssr.drivers.board import regmap as rm
 from mssr.drivers.modbus import ModbusRtuMaster
-from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
+from mssr.errors import (
+    ConfigurationError,
+    DeviceError,
+    MssrError,
+    MssrTimeoutError,
+)
 from mssr.kinematics import DiffDriveGeometry
-from mssr.messages import Header, Heading, RadiationType, Range, WheelTicks, now_ns
-from mssr.sensor import SensorBase, check_timeout
+from mssr.messages import (
+    BoardPoll,
+    Header,
+    Heading,
+    MotorSample,
+    RadiationType,
+    Range,
+    SonarSweep,
+    WheelTicks,
+    now_ns,
+)
+from mssr.resource import Resource
+from mssr.sensor import SensorBase, SensorStats
+from mssr.timing import poll_until
 
 __all__ = [
     "BoardCompass",
-    "BoardPoll",
+    "BoardStats",
     "DifferentialDrive",
+    "DriveStats",
     "IdentityError",
     "MssrBoard",
-    "SonarSweep",
     "Srf05Array",
     "WheelEncoders",
     "check_identity",
@@ -49,7 +67,9 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
-_T = TypeVar("_T")
+
+#: the largest wheel speed an s16 setpoint in mrad/s can hold, rad/s
+_SETPOINT_LIMIT = 32.767
 
 
 class IdentityError(DeviceError):
@@ -84,24 +104,20 @@ def check_identity(master: ModbusRtuMaster, device_id: int, firmware_id: int) ->
     return ident
 
 
-def _check_id(value: int, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 247:
-        raise ConfigurationError(f"{name} must be a device id 1..247, got {value!r}")
-    return value
+def _device_id(value: int, name: str) -> int:
+    return check_int(value, f"{name} (a device id)", min=1, max=247)
 
 
-def _wait_new(poll: Callable[[], _T | None], timeout: float, period: float) -> _T | None:
-    """Call ``poll()`` until it returns non-None or ``timeout`` s pass (returns None then)."""
-    checked = check_timeout(timeout)
-    deadline = time.monotonic() + (0.0 if checked is None else checked)
-    while True:
-        got = poll()
-        if got is not None:
-            return got
-        left = deadline - time.monotonic()
-        if left <= 0:
-            return None
-        time.sleep(min(period, left))
+def _sensor_poll(master: ModbusRtuMaster, sensor_id: int) -> tuple[rm.SensorSample, int]:
+    """One sensor-board poll, decoded, and the time it arrived (ns)."""
+    regs = master.read_input_registers(sensor_id, rm.SENSOR_POLL_ADDRESS, rm.SENSOR_POLL_COUNT)
+    return rm.decode_sensor_poll(regs), now_ns()
+
+
+def _motor_poll(master: ModbusRtuMaster, device_id: int) -> MotorSample:
+    return rm.decode_motor_poll(
+        master.read_input_registers(device_id, rm.MOTOR_POLL_ADDRESS, rm.MOTOR_POLL_COUNT)
+    )
 
 
 # -- encoders ----------------------------------------------------------------------------
@@ -110,11 +126,11 @@ def _wait_new(poll: Callable[[], _T | None], timeout: float, period: float) -> _
 class WheelEncoders(SensorBase[WheelTicks]):
     """Both wheels' encoder counters (a Sensor of WheelTicks, ``bits=32``).
 
-    Each read takes two transactions (right, then left); the stamp is their midpoint. A
-    read is bounded by the master's ``timeout * (retries + 1)`` per transaction (the
-    ``timeout`` argument of :meth:`read` is not used: the counters are always current).
-    The measured wheel speeds and status words of the same poll are kept in
-    :attr:`last_right` and :attr:`last_left`.
+    Each read takes two transactions (right, then left); the stamp is their midpoint. Every
+    read is a new measurement (the counters are always current), bounded by the master's
+    ``timeout * (retries + 1)`` per transaction: the ``timeout`` argument of :meth:`read`
+    does not shorten it. The measured wheel speeds and status words of the same poll are
+    kept in :attr:`last_right` and :attr:`last_left`.
 
     Args:
         master: the line.
@@ -135,18 +151,13 @@ class WheelEncoders(SensorBase[WheelTicks]):
         super().__init__(frame_id=frame_id, default_timeout=max(1.0, master.timeout * 4))
         self.master = master
         self.geometry = geometry if geometry is not None else DiffDriveGeometry()
-        self.right_id = _check_id(right_id, "right_id")
-        self.left_id = _check_id(left_id, "left_id")
-        self.last_right: rm.MotorSample | None = None
-        self.last_left: rm.MotorSample | None = None
+        self.right_id = _device_id(right_id, "right_id")
+        self.left_id = _device_id(left_id, "left_id")
+        self.last_right: MotorSample | None = None
+        self.last_left: MotorSample | None = None
 
-    def _poll_motor(self, device_id: int) -> rm.MotorSample:
-        return rm.decode_motor_poll(
-            self.master.read_input_registers(device_id, rm.MOTOR_POLL_ADDRESS, rm.MOTOR_POLL_COUNT)
-        )
-
-    def ticks_from(self, right: rm.MotorSample, left: rm.MotorSample, stamp_ns: int) -> WheelTicks:
-        """WheelTicks from two motor samples (used by :meth:`MssrBoard.poll` too)."""
+    def ticks_from(self, right: MotorSample, left: MotorSample, stamp_ns: int) -> WheelTicks:
+        """WheelTicks from two motor samples (used by :meth:`MssrBoard.read` too)."""
         self.last_right, self.last_left = right, left
         header = Header(stamp_ns, self.frame_id)
         return WheelTicks(header, left=left.count, right=right.count, bits=32)
@@ -161,18 +172,55 @@ class WheelEncoders(SensorBase[WheelTicks]):
             raise ConfigurationError(f"readings of {prev.bits} and {curr.bits} bits do not mix")
         return self.geometry.increments(prev.left, prev.right, curr.left, curr.right, curr.bits)
 
-    def _read(self, timeout: float) -> WheelTicks:
+    def samples(self) -> tuple[MotorSample, MotorSample, int]:
+        """(right, left) motor samples and the midpoint stamp of their two polls, ns."""
         t0 = now_ns()
-        right = self._poll_motor(self.right_id)
-        left = self._poll_motor(self.left_id)
-        return self.ticks_from(right, left, (t0 + now_ns()) // 2)
+        right = _motor_poll(self.master, self.right_id)
+        left = _motor_poll(self.master, self.left_id)
+        return right, left, (t0 + now_ns()) // 2
+
+    def _read(self, timeout: float) -> WheelTicks:
+        return self.ticks_from(*self.samples())
 
 
 # -- drive -------------------------------------------------------------------------------
 
 
-class DifferentialDrive:
+@dataclass(frozen=True, slots=True)
+class DriveStats:
+    """A snapshot of a :class:`DifferentialDrive`'s counters.
+
+    Attributes:
+        messages: wheel-speed commands sent to both boards (feeds included).
+        errors: commands refused (a bad number, a board's refusal, a failed line); each
+            one stopped the wheels.
+        stops: emergency stops sent after a refused command.
+    """
+
+    messages: int = 0
+    errors: int = 0
+    stops: int = 0
+
+
+class DifferentialDrive(Resource):
     """The two drive motors: wheel speeds in SI units to the motor controllers.
+
+    Safety rules (the drive never leaves wheels running on its own):
+
+    * the boards' command watchdog stays on: ``watchdog`` s is programmed into both
+      controllers (commands must be repeated, :meth:`feed` or any ``set_*``, faster than
+      that or the boards stop the motors). ``watchdog=0`` (off) is refused unless
+      ``unsafe_no_watchdog=True``: without it a host that dies leaves the wheels turning.
+      With ``watchdog=None`` the boards' setting is kept, and if a board reports its
+      watchdog off no motion command is sent to it (DeviceError) unless
+      ``unsafe_no_watchdog=True``;
+    * limits are checked against the boards at construction: ``max_wheel_speed`` must fit
+      both controllers' MAX_SPEED setting (and the setpoint register), so a command within
+      the limit is never refused for its size;
+    * a refused command (not a finite number, refused by a board, a failed line) stops both
+      wheels before the error propagates: the previous speed does not keep running;
+    * :meth:`close` stops the motors; closing the master first stops them too (the drive
+      registers a close callback with the master). It never closes the master.
 
     Args:
         master: the line.
@@ -180,13 +228,15 @@ class DifferentialDrive:
         max_wheel_speed: limit of each wheel's ground speed, m/s; larger commands are
             scaled down together, keeping the ratio of the two wheels (the path's curvature).
         right_id, left_id: motor controller device ids.
-        watchdog: command watchdog to program into both controllers, s (None leaves the
-            boards' setting; 0 disables it). Commands must be repeated (:meth:`feed`, or
-            any set_*) faster than this or the motors stop.
+        watchdog: command watchdog to program into both controllers, 0.02..60 s (None keeps
+            the boards' setting; 0 only with ``unsafe_no_watchdog``).
+        unsafe_no_watchdog: allow driving with the boards' watchdog off (documented
+            opt-out; a crashed host then leaves the wheels running).
         enable: switch the H-bridges on at construction.
 
-    On any error while commanding, both motors are sent a stop before the error propagates.
-    :meth:`close` stops the motors; it does not close the master. A context manager.
+    Raises:
+        ConfigurationError: a bad argument, or a limit the boards cannot honour.
+        MssrTimeoutError: a controller does not answer.
     """
 
     def __init__(
@@ -198,67 +248,111 @@ class DifferentialDrive:
         right_id: int = rm.DEFAULT_RIGHT_ID,
         left_id: int = rm.DEFAULT_LEFT_ID,
         watchdog: float | None = 0.5,
+        unsafe_no_watchdog: bool = False,
         enable: bool = True,
     ) -> None:
-        if not (isinstance(max_wheel_speed, int | float) and math.isfinite(max_wheel_speed)):
-            raise ConfigurationError(f"max_wheel_speed must be finite, got {max_wheel_speed!r}")
-        if max_wheel_speed <= 0:
-            raise ConfigurationError(f"max_wheel_speed must be > 0 m/s, got {max_wheel_speed!r}")
+        super().__init__()
+        self._commands = self._errors = self._stops = 0
+        self._last = (0.0, 0.0)
         self.master = master
         self.geometry = geometry if geometry is not None else DiffDriveGeometry()
-        self.max_wheel_speed = float(max_wheel_speed)
-        self.right_id = _check_id(right_id, "right_id")
-        self.left_id = _check_id(left_id, "left_id")
-        self._closed = False
-        self._last = (0.0, 0.0)
+        self.max_wheel_speed = check_positive(max_wheel_speed, "max_wheel_speed (m/s)")
+        self.right_id = _device_id(right_id, "right_id")
+        self.left_id = _device_id(left_id, "left_id")
+        self.unsafe_no_watchdog = check_bool(unsafe_no_watchdog, "unsafe_no_watchdog")
+        enable = check_bool(enable, "enable")
+        wd_ms: int | None = None
         if watchdog is not None:
-            if not (math.isfinite(watchdog) and (watchdog == 0 or 0.02 <= watchdog <= 60.0)):
+            wd = check_finite(watchdog, "watchdog (s)", min=0.0, max=60.0)
+            if wd == 0.0 and not self.unsafe_no_watchdog:
+                raise ConfigurationError(
+                    "watchdog=0 switches the boards' command watchdog off, so a host that "
+                    "dies leaves the wheels running; give 0.02..60 s, or pass "
+                    "unsafe_no_watchdog=True to drive without it"
+                )
+            if 0.0 < wd < 0.02:
                 raise ConfigurationError(f"watchdog must be 0 or 0.02..60 s, got {watchdog!r}")
+            wd_ms = round(wd * 1000)
+        r = self.geometry.wheel_radius
+        #: each controller's command watchdog, ms (0: off)
+        self.watchdog_ms: dict[int, int] = {}
+        for dev in (self.right_id, self.left_id):
+            regs = master.read_holding_registers(dev, 0, len(rm.MotorHolding))
+            board_max = min(regs[rm.MotorHolding.MAX_SPEED] / 1000.0, _SETPOINT_LIMIT)
+            if self.max_wheel_speed / r > board_max + 1e-9:
+                raise ConfigurationError(
+                    f"max_wheel_speed {max_wheel_speed!r} m/s is "
+                    f"{self.max_wheel_speed / r:.3f} rad/s at the wheel (radius {r} m), above "
+                    f"what device {dev} accepts ({board_max:.3f} rad/s = "
+                    f"{board_max * r:.3f} m/s, its MAX_SPEED setting)"
+                )
+            self.watchdog_ms[dev] = regs[rm.MotorHolding.WATCHDOG_MS]
+        if wd_ms is not None:
             for dev in (self.right_id, self.left_id):
-                master.write_register(dev, rm.MotorHolding.WATCHDOG_MS, round(watchdog * 1000))
+                master.write_register(dev, rm.MotorHolding.WATCHDOG_MS, wd_ms)
+                self.watchdog_ms[dev] = wd_ms
+        master.add_close_callback(self.close)
+        self._on_close(lambda: master.remove_close_callback(self.close))
         if enable:
             self.enable(True)
-
-    @property
-    def closed(self) -> bool:
-        """True once closed."""
-        return self._closed
 
     @property
     def command(self) -> tuple[float, float]:
         """The last commanded (v_right, v_left), m/s, after limiting."""
         return self._last
 
+    @property
+    def stats(self) -> DriveStats:
+        """A snapshot of the drive's counters."""
+        return DriveStats(messages=self._commands, errors=self._errors, stops=self._stops)
+
     def limit(self, v_right: float, v_left: float) -> tuple[float, float]:
-        """Check and limit a wheel-speed command (m/s); returns the command that will be sent.
+        """Check and limit a wheel-speed command (m/s); returns the command that would be sent.
 
         Raises:
-            ConfigurationError: a speed is not a finite number.
+            ConfigurationError: a speed is not a finite real number (numpy scalars are fine).
         """
-        for name, v in (("v_right", v_right), ("v_left", v_left)):
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ConfigurationError(f"{name} must be a finite speed in m/s, got {v!r}")
-        peak = max(abs(v_right), abs(v_left))
+        vr = check_finite(v_right, "v_right (m/s)")
+        vl = check_finite(v_left, "v_left (m/s)")
+        peak = max(abs(vr), abs(vl))
         if peak > self.max_wheel_speed:
             k = self.max_wheel_speed / peak
-            return float(v_right) * k, float(v_left) * k
-        return float(v_right), float(v_left)
+            return vr * k, vl * k
+        return vr, vl
 
-    def _send(self, v_right: float, v_left: float) -> None:
-        r = self.geometry.wheel_radius  # setpoints are wheel (not motor) angular speeds
-        regs = (
-            rm.speed_to_register(v_right / r, "right wheel speed"),
-            rm.speed_to_register(v_left / r, "left wheel speed"),
-        )
+    def _guarded(self, cmd: tuple[float, float]) -> None:
+        if self.unsafe_no_watchdog or cmd == (0.0, 0.0):
+            return
+        off = [dev for dev, ms in self.watchdog_ms.items() if ms == 0]
+        if off:
+            raise DeviceError(
+                f"the command watchdog of device(s) {off} is off (WATCHDOG_MS = 0): no motion "
+                "command is sent without it; give DifferentialDrive a watchdog in s, or pass "
+                "unsafe_no_watchdog=True"
+            )
+
+    def _command(self, make: Callable[[], tuple[float, float]]) -> tuple[float, float]:
+        """Work out a command and send it; on any refusal stop both wheels, then raise."""
+        if self.closed:
+            raise DeviceError("DifferentialDrive is closed")
         try:
-            self.master.write_register(self.right_id, rm.MotorHolding.SETPOINT, regs[0])
-            self.master.write_register(self.left_id, rm.MotorHolding.SETPOINT, regs[1])
+            cmd = make()
+            self._guarded(cmd)
+            r = self.geometry.wheel_radius  # setpoints are wheel (not motor) angular speeds
+            right = rm.speed_to_register(cmd[0] / r, "right wheel speed")
+            left = rm.speed_to_register(cmd[1] / r, "left wheel speed")
+            self.master.write_register(self.right_id, rm.MotorHolding.SETPOINT, right)
+            self.master.write_register(self.left_id, rm.MotorHolding.SETPOINT, left)
         except MssrError:
+            self._errors += 1
             self._emergency_stop()
             raise
-        self._last = (v_right, v_left)
+        self._commands += 1
+        self._last = cmd
+        return cmd
 
     def _emergency_stop(self) -> None:
+        self._stops += 1
         for dev in (self.right_id, self.left_id):
             with contextlib.suppress(MssrError):
                 self.master.write_register(dev, rm.MotorHolding.SETPOINT, 0)
@@ -268,31 +362,29 @@ class DifferentialDrive:
         """Command wheel ground speeds, m/s (forward positive); returns what was sent.
 
         Raises:
-            ConfigurationError: a non-finite speed (nothing is sent).
-            DeviceError: the drive is closed, or a board refused (the motors were stopped).
+            ConfigurationError: a speed that is not a finite number (the wheels are stopped).
+            DeviceError: the drive is closed, or a board refused (the wheels were stopped).
         """
-        if self._closed:
-            raise DeviceError("DifferentialDrive is closed")
-        cmd = self.limit(v_right, v_left)
-        self._send(*cmd)
-        return cmd
+        return self._command(lambda: self.limit(v_right, v_left))
 
     def set_twist(self, v: float, omega: float) -> tuple[float, float]:
         """Command a body twist: ``v`` m/s forward, ``omega`` rad/s counter-clockwise.
 
-        Returns the (v_right, v_left) sent, m/s, after limiting.
+        Returns the (v_right, v_left) sent, m/s, after limiting. A refused twist stops the
+        wheels, as :meth:`set_wheel_speeds`.
         """
-        for name, x in (("v", v), ("omega", omega)):
-            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
-                raise ConfigurationError(f"{name} must be finite, got {x!r}")
-        v_r, v_l = self.geometry.wheel_speeds(float(v), float(omega))
-        return self.set_wheel_speeds(v_r, v_l)
+
+        def make() -> tuple[float, float]:
+            lin = check_finite(v, "v (m/s)")
+            ang = check_finite(omega, "omega (rad/s)")
+            return self.limit(*self.geometry.wheel_speeds(lin, ang))
+
+        return self._command(make)
 
     def feed(self) -> None:
         """Repeat the last command, which feeds both boards' watchdogs."""
-        if self._closed:
-            raise DeviceError("DifferentialDrive is closed")
-        self._send(*self._last)
+        last = self._last
+        self._command(lambda: last)
 
     def stop(self) -> None:
         """Set both setpoints to 0 (tries both motors; raises the first error afterwards)."""
@@ -308,8 +400,9 @@ class DifferentialDrive:
 
     def enable(self, on: bool = True) -> None:
         """Switch both H-bridges on or off (DRIVE_ENABLE coil)."""
+        value = check_bool(on, "on")
         for dev in (self.right_id, self.left_id):
-            self.master.write_coil(dev, rm.MotorCoil.DRIVE_ENABLE, bool(on))
+            self.master.write_coil(dev, rm.MotorCoil.DRIVE_ENABLE, value)
 
     def clear_faults(self) -> None:
         """Clear both controllers' latched faults (FAULT_RESET coil)."""
@@ -343,73 +436,19 @@ class DifferentialDrive:
             return self.left_id
         raise ConfigurationError(f"side must be 'right' or 'left', got {side!r}")
 
-    def status(self) -> tuple[rm.MotorSample, rm.MotorSample]:
+    def status(self) -> tuple[MotorSample, MotorSample]:
         """(right, left) motor samples: counts, measured speeds, status and fault bits."""
-        out = []
-        for dev in (self.right_id, self.left_id):
-            out.append(
-                rm.decode_motor_poll(
-                    self.master.read_input_registers(
-                        dev, rm.MOTOR_POLL_ADDRESS, rm.MOTOR_POLL_COUNT
-                    )
-                )
-            )
-        return out[0], out[1]
+        return _motor_poll(self.master, self.right_id), _motor_poll(self.master, self.left_id)
 
-    def close(self) -> None:
-        """Stop the motors (best effort) and refuse further commands; idempotent."""
-        if self._closed:
-            return
-        self._closed = True
-        if self.master.closed:
-            return
+    def _before_close(self) -> None:
+        """Stop the motors (best effort) while the line is open."""
         try:
             self.stop()
         except MssrError as exc:
             _log.warning("could not stop the motors while closing: %s", exc)
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
 
 # -- sonar array -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class SonarSweep:
-    """One reading of the whole sonar array.
-
-    Attributes:
-        header: stamp and frame (``base_link``).
-        ranges: eight Range messages, index i = sonar i (frame ``SonarMount.name``):
-            +inf no object, NaN not measured yet, ``valid`` False outside 0.04..4 m.
-        sweep_counter: the board's sweep counter for these values.
-        stale: True when the counter had not advanced since the previous reading.
-    """
-
-    header: Header
-    ranges: tuple[Range, ...]
-    sweep_counter: int
-    stale: bool
-
-    @property
-    def distances(self) -> tuple[float, ...]:
-        """The eight ranges, m."""
-        return tuple(r.range for r in self.ranges)
-
-    def __iter__(self) -> Iterator[Range]:
-        return iter(self.ranges)
-
-    def __len__(self) -> int:
-        return len(self.ranges)
 
 
 class Srf05Array(SensorBase[SonarSweep]):
@@ -425,6 +464,7 @@ class Srf05Array(SensorBase[SonarSweep]):
         sensor_id: sensor board device id.
         mounts: the sonars' placement (frame names come from it).
         frame_id: frame of the sweep.
+        timeout: default read timeout, s.
         poll_period: seconds between polls while waiting for a new sweep.
     """
 
@@ -435,15 +475,16 @@ class Srf05Array(SensorBase[SonarSweep]):
         sensor_id: int = rm.DEFAULT_SENSOR_ID,
         mounts: Sequence[rm.SonarMount] = rm.SONAR_MOUNTS,
         frame_id: str = "base_link",
+        timeout: float = 1.0,
         poll_period: float = 0.025,
     ) -> None:
-        super().__init__(frame_id=frame_id, default_timeout=1.0)
+        super().__init__(frame_id=frame_id, default_timeout=timeout)
         self.master = master
-        self.sensor_id = _check_id(sensor_id, "sensor_id")
+        self.sensor_id = _device_id(sensor_id, "sensor_id")
         if len(mounts) != rm.SONAR_COUNT:
             raise ConfigurationError(f"mounts must list {rm.SONAR_COUNT} sonars, got {len(mounts)}")
         self.mounts = tuple(mounts)
-        self.poll_period = float(poll_period)
+        self.poll_period = check_positive(poll_period, "poll_period (s)")
         self._last_counter: int | None = None
 
     def sweep_from(self, sample: rm.SensorSample, stamp_ns: int) -> SonarSweep:
@@ -463,15 +504,13 @@ class Srf05Array(SensorBase[SonarSweep]):
         )
         return SonarSweep(Header(stamp_ns, self.frame_id), ranges, sample.sweep_counter, stale)
 
-    def _sample(self) -> tuple[rm.SensorSample, int]:
-        regs = self.master.read_input_registers(
-            self.sensor_id, rm.SENSOR_POLL_ADDRESS, rm.SENSOR_POLL_COUNT
-        )
-        return rm.decode_sensor_poll(regs), now_ns()
+    def sample(self) -> tuple[rm.SensorSample, int]:
+        """One sensor-board poll, decoded, and the time it arrived (ns)."""
+        return _sensor_poll(self.master, self.sensor_id)
 
     def poll(self) -> SonarSweep:
         """The current values at once (``stale`` when the sweep counter has not moved)."""
-        return self.sweep_from(*self._sample())
+        return self.sweep_from(*self.sample())
 
     def wait_for_sweep(self, timeout: float = 1.0) -> int:
         """Wait until the board completes a sweep; returns the new sweep counter.
@@ -481,13 +520,13 @@ class Srf05Array(SensorBase[SonarSweep]):
         Raises:
             MssrTimeoutError: the sweep counter did not move within ``timeout`` s.
         """
-        start = self._sample()[0].sweep_counter
+        start = self.sample()[0].sweep_counter
 
         def moved() -> int | None:
-            c = self._sample()[0].sweep_counter
+            c = self.sample()[0].sweep_counter
             return None if c == start else c
 
-        got = _wait_new(moved, timeout, self.poll_period)
+        got = poll_until(moved, timeout, self.poll_period)
         if got is None:
             raise MssrTimeoutError(
                 f"sonar sweep counter of device {self.sensor_id} stuck at {start} for {timeout} s"
@@ -496,12 +535,12 @@ class Srf05Array(SensorBase[SonarSweep]):
 
     def _read(self, timeout: float) -> SonarSweep:
         def fresh() -> SonarSweep | None:
-            sample, stamp = self._sample()
+            sample, stamp = self.sample()
             if sample.sweep_counter == self._last_counter:
                 return None
             return self.sweep_from(sample, stamp)
 
-        got = _wait_new(fresh, timeout, self.poll_period)
+        got = poll_until(fresh, timeout, self.poll_period)
         if got is None:
             raise MssrTimeoutError(
                 f"no new sonar sweep from device {self.sensor_id} within {timeout} s "
@@ -512,9 +551,8 @@ class Srf05Array(SensorBase[SonarSweep]):
     def read_sensor(self, index: int, timeout: float | None = None) -> Range:
         """The next reading of sonar ``index`` (0..7) alone: a Range in metres (REP-117),
         waiting at most ``timeout`` s (``None``: ``default_timeout``)."""
-        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < rm.SONAR_COUNT:
-            raise ConfigurationError(f"sonar index must be 0..{rm.SONAR_COUNT - 1}, got {index!r}")
-        return self.read(timeout).ranges[index]
+        i = check_int(index, "sonar index", min=0, max=rm.SONAR_COUNT - 1)
+        return self.read(timeout).ranges[i]
 
 
 # -- compass relay -----------------------------------------------------------------------
@@ -523,8 +561,9 @@ class Srf05Array(SensorBase[SonarSweep]):
 class BoardCompass(SensorBase[Heading]):
     """The CMPS03 bearing relayed by the sensor board (a Sensor of Heading).
 
-    The bearing (tenths of a degree clockwise from magnetic north) becomes REP-103 yaw:
-    ``yaw = pi/2 - (bearing + declination)``, wrapped into (-pi, pi].
+    The bearing (tenths of a degree clockwise from magnetic north) becomes REP-103 yaw
+    through :func:`mssr.drivers.board.regmap.bearing_tenths_to_yaw`
+    (``yaw = pi/2 - (bearing + declination)``, wrapped into (-pi, pi]).
 
     :meth:`read` waits for a compass reading newer than the previous one (the compass
     counter); :meth:`poll` returns the current one at once.
@@ -535,6 +574,7 @@ class BoardCompass(SensorBase[Heading]):
         declination: magnetic declination at the site, rad, east positive.
         yaw_std: standard deviation of the heading, rad (the variance of each Heading).
         frame_id: frame of the readings.
+        timeout: default read timeout, s.
         poll_period: seconds between polls while waiting for a new reading.
 
     Raises (from read/poll):
@@ -549,51 +589,49 @@ class BoardCompass(SensorBase[Heading]):
         declination: float = 0.0,
         yaw_std: float = math.radians(1.0),
         frame_id: str = "base_link",
+        timeout: float = 1.0,
         poll_period: float = 0.02,
     ) -> None:
-        super().__init__(frame_id=frame_id, default_timeout=1.0)
-        if not math.isfinite(declination):
-            raise ConfigurationError(f"declination must be finite, got {declination!r}")
-        if not (math.isfinite(yaw_std) and yaw_std > 0):
-            raise ConfigurationError(f"yaw_std must be > 0 rad, got {yaw_std!r}")
+        super().__init__(frame_id=frame_id, default_timeout=timeout)
         self.master = master
-        self.sensor_id = _check_id(sensor_id, "sensor_id")
-        self.declination = float(declination)
-        self.yaw_std = float(yaw_std)
-        self.poll_period = float(poll_period)
+        self.sensor_id = _device_id(sensor_id, "sensor_id")
+        self.declination = check_finite(declination, "declination (rad)")
+        self.yaw_std = check_positive(yaw_std, "yaw_std (rad)")
+        self.poll_period = check_positive(poll_period, "poll_period (s)")
         self._last_counter: int | None = None
+        #: the last bearing read, tenths of a degree clockwise from magnetic north
         self.last_bearing: int | None = None
 
-    def heading_from(self, sample: rm.SensorSample, stamp_ns: int) -> Heading:
-        """A Heading from a decoded sensor-board poll."""
+    def heading_from(self, sample: rm.SensorSample, stamp_ns: int) -> Heading | None:
+        """A Heading from a decoded sensor-board poll; None when the compass does not answer."""
         if sample.bearing is None or not sample.status & rm.SensorStatus.COMPASS_OK:
+            return None
+        self._last_counter = sample.compass_counter
+        self.last_bearing = sample.bearing
+        yaw = rm.bearing_tenths_to_yaw(sample.bearing, self.declination)
+        return Heading(Header(stamp_ns, self.frame_id), yaw, self.yaw_std**2)
+
+    def _heading(self, sample: rm.SensorSample, stamp_ns: int) -> Heading:
+        heading = self.heading_from(sample, stamp_ns)
+        if heading is None:
             raise DeviceError(
                 f"the compass on sensor board {self.sensor_id} does not answer "
                 "(check the CMPS03 wiring)"
             )
-        self._last_counter = sample.compass_counter
-        self.last_bearing = sample.bearing
-        yaw = rm.bearing_to_yaw(sample.bearing, self.declination)
-        return Heading(Header(stamp_ns, self.frame_id), yaw, self.yaw_std**2)
-
-    def _sample(self) -> tuple[rm.SensorSample, int]:
-        regs = self.master.read_input_registers(
-            self.sensor_id, rm.SENSOR_POLL_ADDRESS, rm.SENSOR_POLL_COUNT
-        )
-        return rm.decode_sensor_poll(regs), now_ns()
+        return heading
 
     def poll(self) -> Heading:
         """The current heading at once."""
-        return self.heading_from(*self._sample())
+        return self._heading(*_sensor_poll(self.master, self.sensor_id))
 
     def _read(self, timeout: float) -> Heading:
         def fresh() -> Heading | None:
-            sample, stamp = self._sample()
+            sample, stamp = _sensor_poll(self.master, self.sensor_id)
             if sample.compass_counter == self._last_counter and sample.bearing is not None:
                 return None
-            return self.heading_from(sample, stamp)
+            return self._heading(sample, stamp)
 
-        got = _wait_new(fresh, timeout, self.poll_period)
+        got = poll_until(fresh, timeout, self.poll_period)
         if got is None:
             raise MssrTimeoutError(
                 f"no new compass reading from device {self.sensor_id} within {timeout} s "
@@ -606,34 +644,40 @@ class BoardCompass(SensorBase[Heading]):
 
 
 @dataclass(frozen=True, slots=True)
-class BoardPoll:
-    """Everything one full poll returns (three transactions).
+class BoardStats(SensorStats):
+    """A snapshot of an :class:`MssrBoard`'s counters (``messages``, ``errors``,
+    ``timeouts`` as every sensor), plus:
 
     Attributes:
-        ticks: both encoder counters.
-        right, left: the motor samples (measured speeds in rad/s, status, faults).
-        sonar: the sonar sweep.
-        heading: the compass heading, or None when the compass does not answer.
+        sonar_missing: polls in which the sensor board did not answer (``sonar`` None).
+        compass_missing: polls without a heading (sensor board or its compass silent).
     """
 
-    ticks: WheelTicks
-    right: rm.MotorSample
-    left: rm.MotorSample
-    sonar: SonarSweep
-    heading: Heading | None
+    sonar_missing: int = 0
+    compass_missing: int = 0
 
 
-class MssrBoard:
-    """The MSSR board set on one line: identity check, drivers, and a full poll.
+class MssrBoard(SensorBase[BoardPoll]):
+    """The MSSR board set on one line: a Sensor of :class:`~mssr.messages.BoardPoll`.
+
+    Connecting checks every board's identity and builds the drivers; each :meth:`read` is
+    one full poll in three transactions (right motor, left motor, sensor board) and always a
+    new measurement. A motor controller that does not answer fails the read
+    (MssrTimeoutError); the sensor board not answering is reported only as ``None`` in the
+    poll's ``sonar`` and ``heading`` (and a silent compass as ``heading`` None). With the
+    master's back-off a dead sensor board costs the encoders almost no poll rate.
 
     Args:
         port: a device path / pyserial URL (a master is opened and owned), or an existing
             :class:`ModbusRtuMaster` (shared, not closed by :meth:`close`).
-        baudrate, timeout, retries: for the master when ``port`` is a string.
+        baudrate, timeout, serial_kwargs, retries: for the master when ``port`` is a
+            string (``timeout``: each reply's timeout, s).
+        frame_id: frame of the polls (and of the encoders' and sonars' readings).
         right_id, left_id, sensor_id: device ids.
-        geometry, max_wheel_speed, watchdog: for the :class:`DifferentialDrive`.
+        geometry, max_wheel_speed, watchdog, unsafe_no_watchdog: for the
+            :class:`DifferentialDrive`.
         enable_drive: switch the H-bridges on at connect (False: write nothing to the
-            motor controllers at connect, e.g. to only inspect them).
+            motor controllers at connect, e.g. to only inspect them; with ``watchdog=None``).
         declination: for the :class:`BoardCompass`, rad.
 
     Raises:
@@ -650,6 +694,8 @@ class MssrBoard:
         *,
         baudrate: int = 115200,
         timeout: float = 0.1,
+        frame_id: str = "base_link",
+        serial_kwargs: dict[str, Any] | None = None,
         retries: int = 1,
         right_id: int = rm.DEFAULT_RIGHT_ID,
         left_id: int = rm.DEFAULT_LEFT_ID,
@@ -657,79 +703,76 @@ class MssrBoard:
         geometry: DiffDriveGeometry | None = None,
         max_wheel_speed: float = 0.5,
         watchdog: float | None = 0.5,
+        unsafe_no_watchdog: bool = False,
         declination: float = 0.0,
         enable_drive: bool = True,
     ) -> None:
-        self._owns_master = not isinstance(port, ModbusRtuMaster)
-        self.master = (
-            ModbusRtuMaster(port, baudrate=baudrate, timeout=timeout, retries=retries)
-            if isinstance(port, str)
-            else port
+        reply_timeout = port.timeout if isinstance(port, ModbusRtuMaster) else timeout
+        super().__init__(
+            frame_id=frame_id,
+            default_timeout=max(1.0, 8.0 * check_positive(reply_timeout, "timeout")),
         )
-        self._closed = False
-        try:
-            self.identities = {
-                right_id: check_identity(self.master, right_id, rm.FIRMWARE_ID_MOTOR),
-                left_id: check_identity(self.master, left_id, rm.FIRMWARE_ID_MOTOR),
-                sensor_id: check_identity(self.master, sensor_id, rm.FIRMWARE_ID_SENSOR),
-            }
-            self.encoders = WheelEncoders(
-                self.master, right_id=right_id, left_id=left_id, geometry=geometry
+        self._sonar_missing = self._compass_missing = 0
+        if isinstance(port, ModbusRtuMaster):
+            self.master = port
+        else:
+            self.master = self._own(
+                ModbusRtuMaster(
+                    port,
+                    baudrate=baudrate,
+                    timeout=timeout,
+                    serial_kwargs=serial_kwargs,
+                    retries=retries,
+                )
             )
-            self.sonars = Srf05Array(self.master, sensor_id=sensor_id)
-            self.compass = BoardCompass(self.master, sensor_id=sensor_id, declination=declination)
-            self.drive = DifferentialDrive(
-                self.master,
+        m = self.master
+        self.identities = {
+            right_id: check_identity(m, right_id, rm.FIRMWARE_ID_MOTOR),
+            left_id: check_identity(m, left_id, rm.FIRMWARE_ID_MOTOR),
+            sensor_id: check_identity(m, sensor_id, rm.FIRMWARE_ID_SENSOR),
+        }
+        self.encoders = self._own(
+            WheelEncoders(
+                m, right_id=right_id, left_id=left_id, geometry=geometry, frame_id=frame_id
+            )
+        )
+        self.sonars = self._own(Srf05Array(m, sensor_id=sensor_id, frame_id=frame_id))
+        self.compass = self._own(BoardCompass(m, sensor_id=sensor_id, declination=declination))
+        self.drive = self._own(
+            DifferentialDrive(
+                m,
                 geometry=geometry,
                 max_wheel_speed=max_wheel_speed,
                 right_id=right_id,
                 left_id=left_id,
                 watchdog=watchdog,
+                unsafe_no_watchdog=unsafe_no_watchdog,
                 enable=enable_drive,
             )
-        except BaseException:
-            self.close()
-            raise
+        )
 
-    def poll(self) -> BoardPoll:
-        """One full poll in three transactions: right motor, left motor, sensor board."""
-        t0 = now_ns()
-        right = self.encoders._poll_motor(self.encoders.right_id)
-        left = self.encoders._poll_motor(self.encoders.left_id)
-        t1 = now_ns()
-        sample, stamp = self.sonars._sample()
-        ticks = self.encoders.ticks_from(right, left, (t0 + t1) // 2)
-        sweep = self.sonars.sweep_from(sample, stamp)
+    def _read(self, timeout: float) -> BoardPoll:
+        right, left, stamp = self.encoders.samples()
+        ticks = self.encoders.ticks_from(right, left, stamp)
         try:
-            heading: Heading | None = self.compass.heading_from(sample, stamp)
-        except DeviceError:
-            heading = None
-        return BoardPoll(ticks, right, left, sweep, heading)
+            sample, when = self.sonars.sample()
+        except MssrTimeoutError:
+            self._sonar_missing += 1
+            self._compass_missing += 1
+            return BoardPoll(ticks, right, left, None, None)
+        heading = self.compass.heading_from(sample, when)
+        if heading is None:
+            self._compass_missing += 1
+        return BoardPoll(ticks, right, left, self.sonars.sweep_from(sample, when), heading)
 
     @property
-    def closed(self) -> bool:
-        """True once closed."""
-        return self._closed
-
-    def close(self) -> None:
-        """Stop the motors, close the drivers, and the master if this object opened it."""
-        if self._closed:
-            return
-        self._closed = True
-        for name in ("drive", "compass", "sonars", "encoders"):
-            obj = self.__dict__.get(name)
-            if obj is not None:
-                obj.close()
-        if self._owns_master:
-            self.master.close()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
+    def stats(self) -> BoardStats:
+        """A snapshot of the board set's counters (the master's are ``master.stats``)."""
+        base = super().stats
+        return BoardStats(
+            messages=base.messages,
+            errors=base.errors,
+            timeouts=base.timeouts,
+            sonar_missing=self._sonar_missing,
+            compass_missing=self._compass_missing,
+        )

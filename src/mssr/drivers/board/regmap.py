@@ -4,7 +4,8 @@ This module is the executable form of ``docs/register-map.md``, the contract bet
 host and the dsPIC30F4011 firmware: register addresses, bit fields, scalings, and pure
 functions that turn register values into typed samples and back. The drivers
 (:mod:`mssr.drivers.board.drivers`) and the simulated board (:mod:`mssr.sim.board`) both use
-it, so the two cannot drift apart.
+it, so the two cannot drift apart. It loads no MODBUS I/O (no pymodbus): register words are
+packed by :mod:`mssr.units`, the sample types live in :mod:`mssr.messages`.
 
 Conventions: addresses are MODBUS protocol addresses (0-based); 32-bit values occupy two
 registers, high word first; signed values are two's complement; speeds are wheel angular
@@ -19,9 +20,17 @@ from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 from typing import Final
 
-from mssr.drivers.modbus import from_s16, from_u32, to_s16, to_u32
+from mssr._validate import check_finite, check_int, check_nonnegative
 from mssr.errors import ConfigurationError, FrameError
-from mssr.kinematics import wrap_angle
+from mssr.messages import MotorFault, MotorSample, MotorStatus
+from mssr.units import (
+    bearing_deg_to_yaw,
+    from_s16,
+    from_u32,
+    to_s16,
+    to_u32,
+    yaw_to_bearing_deg,
+)
 
 __all__ = [
     "COMPASS_NONE",
@@ -56,7 +65,7 @@ __all__ = [
     "SensorSample",
     "SensorStatus",
     "SonarMount",
-    "bearing_to_yaw",
+    "bearing_tenths_to_yaw",
     "decode_identity",
     "decode_motor_poll",
     "decode_sensor_poll",
@@ -69,7 +78,7 @@ __all__ = [
     "range_to_echo",
     "speed_from_register",
     "speed_to_register",
-    "yaw_to_bearing",
+    "yaw_to_bearing_tenths",
 ]
 
 # -- identity ----------------------------------------------------------------------------
@@ -174,24 +183,8 @@ class MotorCoil(IntEnum):
     FAULT_RESET = 1  #: write 1 to clear latched faults; always reads 0
 
 
-class MotorStatus(IntFlag):
-    """MotorInput.STATUS bits."""
-
-    ENABLED = 1 << 0  #: H-bridge enabled
-    MOVING = 1 << 1  #: |measured speed| > 50 mrad/s
-    AT_SETPOINT = 1 << 2  #: measured speed within 5 % (or 50 mrad/s) of the setpoint
-    WATCHDOG_TRIPPED = 1 << 3  #: no setpoint write within WATCHDOG_MS: setpoint forced to 0
-    FAULT = 1 << 4  #: any bit of FAULTS set
-
-
-class MotorFault(IntFlag):
-    """MotorInput.FAULTS bits (latched)."""
-
-    OVERCURRENT = 1 << 0
-    OVERTEMPERATURE = 1 << 1
-    ENCODER = 1 << 2  #: encoder signal lost (no edges while driven)
-    UNDERVOLTAGE = 1 << 3
-    WATCHDOG = 1 << 4  #: the command watchdog tripped at least once
+# MotorStatus (MotorInput.STATUS bits), MotorFault (MotorInput.FAULTS bits, latched) and
+# MotorSample (one motor poll) are defined in mssr.messages and re-exported here.
 
 
 #: The motor block of a full poll: LOOP_COUNTER .. FAULTS.
@@ -202,34 +195,13 @@ _MRAD: Final = 1000.0
 _GAIN_SCALE: Final = 1e-4
 
 
-@dataclass(frozen=True, slots=True)
-class MotorSample:
-    """One motor controller poll.
-
-    Attributes:
-        loop_counter: speed-loop period counter (u16, wraps).
-        count: raw encoder count (u32, wraps).
-        speed: measured wheel angular speed, rad/s.
-        status: MotorStatus bits.
-        faults: MotorFault bits.
-    """
-
-    loop_counter: int
-    count: int
-    speed: float
-    status: MotorStatus
-    faults: MotorFault
-
-
 def speed_to_register(omega: float, name: str = "wheel speed") -> int:
     """A wheel angular speed in rad/s as an s16 register in mrad/s (rounded).
 
     Raises:
-        ConfigurationError: not finite, or beyond +-32.767 rad/s.
+        ConfigurationError: not a finite number, or beyond +-32.767 rad/s.
     """
-    if not math.isfinite(omega):
-        raise ConfigurationError(f"{name} must be finite, got {omega!r} rad/s")
-    value = round(omega * _MRAD)
+    value = round(check_finite(omega, f"{name} (rad/s)") * _MRAD)
     if not -0x8000 <= value <= 0x7FFF:
         raise ConfigurationError(f"{name} {omega!r} rad/s does not fit -32.768..32.767 rad/s")
     return from_s16(value)
@@ -242,9 +214,7 @@ def speed_from_register(register: int) -> float:
 
 def gain_to_register(gain: float, name: str = "gain") -> int:
     """A PID gain (duty per rad/s, per rad, or per rad/s^2) as a u16 in units of 1e-4."""
-    if not (math.isfinite(gain) and gain >= 0):
-        raise ConfigurationError(f"{name} must be finite and >= 0, got {gain!r}")
-    value = round(gain / _GAIN_SCALE)
+    value = round(check_nonnegative(gain, name) / _GAIN_SCALE)
     if value > 0xFFFF:
         raise ConfigurationError(f"{name} {gain!r} exceeds the register limit 6.5535")
     return value
@@ -454,25 +424,20 @@ def range_to_echo(distance: float) -> int:
     return max(1, round(max(distance, 0.0) * US_PER_METRE))
 
 
-def bearing_to_yaw(tenths: int, declination: float = 0.0) -> float:
-    """REP-103 yaw (rad, counter-clockwise from east, in (-pi, pi]) from a compass bearing.
+def bearing_tenths_to_yaw(tenths: int, declination: float = 0.0) -> float:
+    """REP-103 yaw (rad, counter-clockwise from east, in (-pi, pi]) from the board's bearing.
 
     Args:
         tenths: bearing in tenths of a degree clockwise from magnetic north, 0..3599.
         declination: magnetic declination, rad, east positive (true = magnetic + declination).
+
+    The conversion is :func:`mssr.units.bearing_deg_to_yaw`.
     """
-    if isinstance(tenths, bool) or not isinstance(tenths, int) or not 0 <= tenths <= 3599:
-        raise ConfigurationError(f"bearing must be 0..3599 tenths of a degree, got {tenths!r}")
-    if not math.isfinite(declination):
-        raise ConfigurationError(f"declination must be finite, got {declination!r}")
-    return wrap_angle(math.pi / 2 - (math.radians(tenths / 10.0) + declination))
+    t = check_int(tenths, "bearing (tenths of a degree)", min=0, max=3599)
+    return bearing_deg_to_yaw(t / 10.0, declination)
 
 
-def yaw_to_bearing(yaw: float, declination: float = 0.0) -> int:
-    """Compass bearing in tenths of a degree (0..3599) for a REP-103 yaw in rad."""
-    if not (math.isfinite(yaw) and math.isfinite(declination)):
-        raise ConfigurationError(
-            f"yaw and declination must be finite, got {yaw!r}, {declination!r}"
-        )
-    deg = math.degrees(math.pi / 2 - yaw - declination) % 360.0
-    return round(deg * 10.0) % 3600
+def yaw_to_bearing_tenths(yaw: float, declination: float = 0.0) -> int:
+    """The board's compass bearing, tenths of a degree (0..3599), for a REP-103 yaw in rad
+    (:func:`mssr.units.yaw_to_bearing_deg`, rounded to the register's resolution)."""
+    return round(yaw_to_bearing_deg(yaw, declination) * 10.0) % 3600
