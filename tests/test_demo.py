@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import io
 import json
 from pathlib import Path
 
@@ -119,7 +120,7 @@ def test_demo_and_replay_write_figures(capsys: pytest.CaptureFixture[str], tmp_p
                "--plot-dir", str(tmp_path / "live"))
     assert f"measurements recorded to {rec}" in out
     names = {p.name for p in (tmp_path / "live").iterdir()}
-    assert names == {"paths.png", "deviation.png", "r33.png", "laser_map.png",
+    assert names == {"paths.png", "deviation.png", "heading.png", "r33.png", "laser_map.png",
                      "laser_map.pgm", "laser_map.yaml"}
     out = _run(capsys, "replay", str(rec), "--plot-dir", str(tmp_path / "again"))
     assert "wrote" in out
@@ -144,3 +145,127 @@ def test_demo_through_the_device_stack(
     assert "source devices" in captured.err  # the progress header
     assert live["ekf"]["heading_rmse_rad"] < live["odometry"]["heading_rmse_rad"]
     assert _run(capsys, "replay", str(rec), "--json") == captured.out
+
+
+# ---------------------------------------------------------------- bad arguments: one line
+
+
+def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str]:
+    from mssr.cli import main
+
+    status = main(list(argv))
+    err = capsys.readouterr().err
+    return status, err
+
+
+def _one_line(err: str, *words: str) -> None:
+    assert err.count("\n") == 1, err  # one line, no traceback
+    assert "Traceback" not in err
+    for w in words:
+        assert w in err, (w, err)
+
+
+def test_demo_checks_its_outputs_before_the_run(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    status, err = _cli(capsys, "demo", "--source", "inprocess", "--plot-dir", "/proc/forbidden")
+    assert status == 2
+    _one_line(err, "--plot-dir", "/proc/forbidden")
+    assert "rounded-rectangle" not in err  # refused before the run began
+    status, err = _cli(capsys, "demo", "--source", "inprocess", "--record",
+                       "/nonexistent/d/r.npz")
+    assert status == 2
+    _one_line(err, "--record", "/nonexistent/d/r.npz")
+    (tmp_path / "afile").write_text("x")
+    status, err = _cli(capsys, "demo", "--plot-dir", str(tmp_path / "afile"))
+    assert status == 2
+    _one_line(err, "--plot-dir", "not a directory")
+    status, err = _cli(capsys, "demo", "--record", str(tmp_path))
+    assert status == 2
+    _one_line(err, "--record", "is a directory")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # nothing left behind
+
+
+def test_demo_path_on_a_binary_file(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    f = tmp_path / "image.png"
+    f.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00\x00garbage")
+    status, err = _cli(capsys, "demo", "--source", "inprocess", "--path", str(f))
+    assert status == 2
+    _one_line(err, "image.png", "not a CSV text file")
+    g = tmp_path / "nul.csv"
+    g.write_bytes(b"0,0\n1,\x001\n")
+    status, err = _cli(capsys, "demo", "--source", "inprocess", "--path", str(g))
+    assert status == 2
+    _one_line(err, "nul.csv")
+
+
+def test_replay_of_bad_files_and_outputs(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    status, err = _cli(capsys, "replay", str(empty))
+    assert status == 2
+    _one_line(err, "empty.npz", "the file is empty")
+    rec = tmp_path / "r.npz"
+    _run(capsys, "demo", "--laps", "1", "--quiet", "--record", str(rec), "--seed", "1")
+    afile = tmp_path / "plain.txt"
+    afile.write_text("x")
+    status, err = _cli(capsys, "replay", str(rec), "--plot-dir", str(afile))
+    assert status == 2
+    _one_line(err, "--plot-dir", "plain.txt", "not a directory")
+    missing = tmp_path / "no" / "such" / "dir"
+    status, err = _cli(capsys, "replay", str(rec), "--plot-dir", str(missing))
+    assert status == 2
+    _one_line(err, "--plot-dir", str(missing), "does not exist")
+    status, err = _cli(capsys, "replay", str(tmp_path / "absent.npz"))
+    assert status == 2
+    _one_line(err, "absent.npz")
+
+
+# ---------------------------------------------------------------- progress
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+class _Clock:
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def test_progress_bar_on_a_terminal_and_lines_elsewhere() -> None:
+    from mssr.control import Reading
+    from mssr.fusion import FusionStep
+
+    st = FusionStep((1.0, 2.0, 0.5), (1.0, 2.0, 0.5), 1e-3, True)
+    clock = _Clock()
+    term = _Terminal()
+    bar = demo.Progress(200, stream=term, clock=clock, redraw_s=0.1)
+    for k in range(1, 101):
+        clock.t += 0.01  # 10 ms per step: after 100 of 200 steps, 1 s to go
+        bar(k, Reading(t=k * 0.1, ticks_left=0, ticks_right=0, compass_yaw=0.0), st)
+    frames = term.getvalue().split("\r")[1:]
+    assert 5 <= len(frames) <= 12  # redrawn at most every 0.1 s of wall time
+    assert frames[-1].startswith("  [###")
+    assert "/~200  t=" in frames[-1]
+    line = bar.bar(100)  # the frame after 100 of ~200 steps
+    assert line.startswith("  [##############..............]  50 %  step 100/~200")
+    assert line.endswith("t=  10.0 s simulated  ETA    1 s")
+    assert bar.bar(400).startswith(f"  [{'#' * 27}.]  99 %")  # the guess was short: hold
+    bar.close()
+    assert term.getvalue().endswith("100 %  100 steps  t=  10.0 s simulated  in 1 s\n")
+    plain = io.StringIO()
+    lines = demo.Progress(200, stream=plain, clock=clock)
+    for k in range(1, 101):
+        lines(k, Reading(t=k * 0.1, ticks_left=0, ticks_right=0, compass_yaw=0.0), st)
+    lines.close()
+    out = plain.getvalue().splitlines()
+    assert len(out) == 5  # every 10 % of the expected steps
+    assert out[-1].startswith("  t=   10.0 s of ~20 s  EKF pose")
+    assert "\r" not in plain.getvalue()

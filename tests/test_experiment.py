@@ -20,6 +20,7 @@ from mssr.sim.experiment import (
     Metrics,
     Recording,
     distance_to_path,
+    figures,
     fuse,
     laser_map_points,
     laser_occupancy_grid,
@@ -346,9 +347,54 @@ def matplotlib_warm(one_lap: ExperimentResult, tmp_path_factory: pytest.TempPath
 def test_write_figures(one_lap: ExperimentResult, tmp_path: FsPath) -> None:
     files = write_figures(one_lap, tmp_path / "figs")
     names = sorted(FsPath(f).name for f in files)
-    assert names == ["deviation.png", "laser_map.png", "paths.png", "r33.png"]
+    assert names == ["deviation.png", "heading.png", "laser_map.png", "paths.png", "r33.png"]
     for f in files:
         assert FsPath(f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.usefixtures("matplotlib_warm")
+def test_figures_keep_labels_and_legends_in_view(one_lap: ExperimentResult) -> None:
+    import matplotlib.pyplot as plt
+
+    figs = figures(one_lap)
+    try:
+        for name, fig in figs.items():
+            fig.canvas.draw()
+            r = fig.canvas.get_renderer()
+            box = fig.bbox
+            texts = [t for ax in fig.axes for t in (ax.xaxis.label, ax.yaxis.label, ax.title)
+                     if t.get_text()]
+            texts += [t for t in fig.texts if t.get_text()]  # the r33 caption
+            legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+            legends += fig.legends
+            for a in texts + legends:
+                e = a.get_window_extent(r)
+                tol = 3.0  # px: text boxes include their padding
+                inside = (e.x0 >= box.x0 - tol, e.y0 >= box.y0 - tol, e.x1 <= box.x1 + tol,
+                          e.y1 <= box.y1 + tol)
+                assert all(inside), (name, a, inside)  # nothing cut off
+        # paths.png: the legend stands beside the trajectories, not on them.
+        ax = figs["paths.png"].axes[0]
+        r = figs["paths.png"].canvas.get_renderer()
+        assert ax.get_legend().get_window_extent(r).x0 > ax.get_window_extent(r).x1
+        # r33.png says why r33 grows.
+        caption = " ".join(t.get_text() for t in figs["r33.png"].texts)
+        assert "grows because odometry's heading drifts" in caption
+        # laser_map.png: a legend for the path and the dashed true walls.
+        (legend,) = figs["laser_map.png"].legends
+        labels = [t.get_text() for t in legend.get_texts()]
+        assert any(lab.startswith("robot path") for lab in labels)
+        assert "true walls" in labels
+        # heading.png (Fig. 10c): truth, odometry and EKF, the EKF close to the truth.
+        lines = figs["heading.png"].axes[0].get_lines()
+        assert [ln.get_label() for ln in lines] == ["true heading", "odometry alone",
+                                                    "EKF with compass"]
+        true, odo, ekf = (np.asarray(ln.get_ydata()) for ln in lines)
+        assert true[-1] == pytest.approx(360.0, abs=20.0)  # one lap counter-clockwise
+        assert np.max(np.abs(ekf - true)) < np.max(np.abs(odo - true))
+    finally:
+        for fig in figs.values():
+            plt.close(fig)
 
 
 def test_load_rejects_a_bare_npy(tmp_path: FsPath) -> None:

@@ -16,11 +16,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import sys
+import time
+from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
+from typing import Any, TextIO
 
-from mssr.control import Path, Reading
+from mssr.control import PAPER_CRUISE_SPEED, Path, Reading
 from mssr.errors import ConfigurationError
 from mssr.fusion.pipeline import FusionStep
 from mssr.sim.experiment import (
@@ -97,24 +101,96 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-class _Progress:
-    """Prints a progress line on stderr about every 10 % of the path."""
+class Progress:
+    """The demo's progress on a stream (stderr): a bar on a terminal, lines otherwise.
 
-    def __init__(self, total_steps_guess: int) -> None:
-        self.every = max(1, total_steps_guess // 10)
+    On a terminal (``stream.isatty()``) one line is redrawn in place, at most every
+    ``redraw_s`` seconds: a bar, the step count of the expected total, the simulated time
+    and the expected remaining wall time (from the time per step so far). Elsewhere (a
+    file, a pipe, a CI log) a plain line is printed about every 10 % of the expected steps.
+    The total is an estimate (the path's length at the cruise speed, +15 %): the bar holds
+    at 99 % until :meth:`close`.
+
+    Args:
+        total_steps: the expected number of steps (> 0).
+        stream: where to write (default ``sys.stderr``).
+        clock: wall-clock time source, s (default ``time.monotonic``).
+        redraw_s: least time between two redraws of the bar, s.
+    """
+
+    WIDTH = 28
+
+    def __init__(
+        self,
+        total_steps: int,
+        *,
+        stream: TextIO | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        redraw_s: float = 0.1,
+    ) -> None:
+        self.total = max(1, int(total_steps))
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every = max(1, self.total // 10)
+        self._clock = clock
+        self._t0 = clock()
+        self._last_draw = -math.inf
+        self._redraw_s = float(redraw_s)
+        self._k = 0
+        self._sim_t = 0.0
+        self._drawn = False
+
+    def remaining_s(self, k: int) -> float:
+        """Expected wall time to the end, s, after ``k`` of :attr:`total` steps (NaN at 0)."""
+        if k <= 0:
+            return math.nan
+        per_step = (self._clock() - self._t0) / k
+        return max(0, self.total - k) * per_step
+
+    def bar(self, k: int) -> str:
+        """The bar line after ``k`` steps."""
+        frac = min(k / self.total, 0.99)
+        filled = int(frac * self.WIDTH)
+        eta = self.remaining_s(k)
+        eta_text = "--" if math.isnan(eta) else f"{eta:4.0f} s"
+        return (
+            f"  [{'#' * filled}{'.' * (self.WIDTH - filled)}] {frac * 100:3.0f} %  "
+            f"step {k}/~{self.total}  t={self._sim_t:6.1f} s simulated  ETA {eta_text}"
+        )
 
     def __call__(self, k: int, r: Reading, st: FusionStep) -> None:
-        if k % self.every == 0:
+        self._k = k
+        self._sim_t = r.t
+        if self.tty:
+            now = self._clock()
+            if now - self._last_draw >= self._redraw_s:
+                self._last_draw = now
+                self.stream.write("\r" + self.bar(k))
+                self.stream.flush()
+                self._drawn = True
+        elif k % self.every == 0:
             x, y, th = st.ekf
+            eta = self.remaining_s(k)
             print(
-                f"  t={r.t:7.1f} s  EKF pose ({x:6.2f} m, {y:6.2f} m, {th:+.3f} rad)  "
-                f"r33={st.r33:.2e}",
-                file=sys.stderr,
+                f"  t={r.t:7.1f} s of ~{r.t / k * self.total:.0f} s"
+                f"  EKF pose ({x:6.2f} m, {y:6.2f} m, {th:+.3f} rad)  r33={st.r33:.2e}"
+                f"  ETA {eta:.0f} s",
+                file=self.stream,
                 flush=True,
             )
 
+    def close(self) -> None:
+        """End the bar (at 100 %, with the wall time taken) and its line."""
+        if self.tty and self._drawn:
+            spent = self._clock() - self._t0
+            self.stream.write(
+                f"\r  [{'#' * self.WIDTH}] 100 %  {self._k} steps  t={self._sim_t:6.1f} s "
+                f"simulated  in {spent:.0f} s\n"
+            )
+            self.stream.flush()
 
-def _outputs(result: ExperimentResult, directory: str) -> list[str]:
+
+def write_outputs(result: ExperimentResult, directory: str) -> list[str]:
     """The occupancy map (always) and the figures (when matplotlib is installed)."""
     written = write_laser_map(result, directory)
     try:
@@ -124,8 +200,70 @@ def _outputs(result: ExperimentResult, directory: str) -> list[str]:
     return written
 
 
+def check_output_dir(path: str, option: str) -> str:
+    """Make sure ``path`` is a directory we can write into, before a run: an existing
+    writable directory, or a new one made now in an existing directory.
+
+    Raises:
+        ConfigurationError: naming ``option`` and ``path`` (a file, a missing parent, no
+            permission).
+    """
+    if os.path.exists(path):
+        if not os.path.isdir(path):
+            raise ConfigurationError(f"{option} {path!r} is not a directory")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise ConfigurationError(f"{option} {path!r}: the directory is not writable")
+        return path
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise ConfigurationError(f"{option} {path!r}: the directory {parent!r} does not exist")
+    try:
+        os.mkdir(path)
+    except OSError as exc:
+        raise ConfigurationError(
+            f"{option} {path!r}: cannot create the directory: {exc.strerror or exc}"
+        ) from exc
+    return path
+
+
+def check_output_file(path: str, option: str) -> str:
+    """Make sure a file can be written at ``path``, before a run (a new file is created and
+    removed again to prove it).
+
+    Raises:
+        ConfigurationError: naming ``option`` and ``path`` (a directory, a missing parent,
+            no permission).
+    """
+    if os.path.isdir(path):
+        raise ConfigurationError(f"{option} {path!r} is a directory, not a file")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise ConfigurationError(f"{option} {path!r}: the directory {parent!r} does not exist")
+    try:
+        if os.path.exists(path):
+            with open(path, "ab"):
+                pass
+        else:
+            with open(path, "xb"):
+                pass
+            os.remove(path)
+    except OSError as exc:
+        raise ConfigurationError(
+            f"{option} {path!r}: cannot write the file: {exc.strerror or exc}"
+        ) from exc
+    return path
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the experiment and print the table (or JSON); returns 0."""
+    """Run the experiment and print the table (or JSON); returns 0.
+
+    The output paths (``--plot-dir``, ``--record``) and the path file are checked before
+    the run, so a bad one costs no simulation.
+    """
+    if args.plot_dir:
+        check_output_dir(args.plot_dir, "--plot-dir")
+    if args.record:
+        check_output_file(args.record, "--record")
     config = ExperimentConfig(
         seed=args.seed,
         laps=args.laps,
@@ -137,27 +275,32 @@ def run(args: argparse.Namespace) -> int:
     )
     path = Path.from_csv(args.path, closed=args.closed) if args.path else config.default_path()
     laps = config.laps if path.closed else 1
-    guess = int(path.length * laps / 0.3 / config.dt * 1.15)
-    progress = None if args.quiet else _Progress(guess)
-    if progress is not None:
+    guess = int(path.length * laps / PAPER_CRUISE_SPEED / config.dt * 1.15)
+    if not args.quiet:
         print(f"mssr demo: {path.name}, {laps} lap(s), source {args.source}", file=sys.stderr)
     factory = None
     if args.source == "devices":
         from mssr.sim.experiment.rig import rig_factory
 
         factory = rig_factory()
-    result = run_experiment(config, path=path, source_factory=factory, progress=progress)
+
+    def run_once(cfg: ExperimentConfig) -> ExperimentResult:
+        progress = None if args.quiet else Progress(guess)
+        try:
+            return run_experiment(cfg, path=path, source_factory=factory, progress=progress)
+        finally:
+            if progress is not None:
+                progress.close()
+
+    result = run_once(config)
     without = None
     if args.compare_steering:
-        if progress is not None:
+        if not args.quiet:
             print("mssr demo: again, steered by odometry alone", file=sys.stderr)
-        without = run_experiment(
-            replace(config, steer_by="odometry"), path=path, source_factory=factory,
-            progress=progress,
-        )
+        without = run_once(replace(config, steer_by="odometry"))
     if args.record:
         result.recording.save(args.record)
-    figures = _outputs(result, args.plot_dir) if args.plot_dir else []
+    figures = write_outputs(result, args.plot_dir) if args.plot_dir else []
     if without is not None and args.plot_dir:
         try:
             figures.append(write_trajectory_comparison(result, without, args.plot_dir))

@@ -27,8 +27,10 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Replay ``args.file`` and print the table (or JSON); returns 0."""
+    if args.plot_dir:
+        demo.check_output_dir(args.plot_dir, "--plot-dir")
     result = replay(Recording.load(args.file))
-    figures = demo._outputs(result, args.plot_dir) if args.plot_dir else []
+    figures = demo.write_outputs(result, args.plot_dir) if args.plot_dir else []
     if args.json:
         print(json.dumps(result.to_json_dict()))
     else:

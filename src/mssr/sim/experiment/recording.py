@@ -129,9 +129,7 @@ class Recording:
             laser_angles=(
                 np.zeros(0) if laser_angles is None else np.asarray(laser_angles, dtype=np.float64)
             ),
-            sonar=np.array(
-                [r.sonar if r.sonar is not None else () for r in readings], dtype=np.float64
-            ).reshape(len(readings), -1),
+            sonar=_sonar_rows(readings),
             path_points=np.array(path_points, dtype=np.float64),
             meta=meta,
         )
@@ -159,9 +157,11 @@ class Recording:
                 with z:
                     header = json.loads(str(z["header"]))
                     arrays = {name: np.array(z[name]) for name in cls._ARRAYS}
-        except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+        except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as exc:
             # numpy's own wording suggests loading pickles: name the problem, not that advice
             reason = "it holds pickled objects" if "allow_pickle" in str(exc) else str(exc)
+            if isinstance(exc, EOFError):
+                reason = "the file is empty"
             raise ConfigurationError(
                 f"{os.fspath(file)!r} is not an mssr recording: {reason}"
             ) from exc
@@ -209,3 +209,12 @@ class Recording:
                     f"{name!r}: array {key!r} has shape {got}, expected {want}"
                 )
 
+
+def _sonar_rows(readings: Sequence[Reading]) -> FloatArray:
+    """(N, S) sonar ranges, m; a reading without a sweep is a row of NaN (S = 0: no sonars)."""
+    width = max((len(r.sonar) for r in readings if r.sonar is not None), default=0)
+    out = np.full((len(readings), width), np.nan)
+    for k, r in enumerate(readings):
+        if r.sonar is not None:
+            out[k] = r.sonar
+    return out

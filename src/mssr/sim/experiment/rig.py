@@ -80,9 +80,10 @@ class _SimulatedTime:
         return self._clock.now
 
     def tick(self) -> float:
-        self._rig.board_sim.step(self._clock.dt)  # the boards' PID loops move the robot
+        dt = self._clock.dt
+        self._rig.board_sim.advance(dt)  # the boards' PID loops move the robot
         t = self._clock.tick()
-        self._rig._emit_gps(t)
+        self._rig._emit_gps(dt)
         return t
 
 
@@ -199,10 +200,14 @@ class SimulatedRig(Resource):
         """The source's counts (commands sent, scans, fixes, missing compass readings)."""
         return self.source.stats
 
-    def _emit_gps(self, t: float) -> None:
-        """Let the GPS simulator send the epochs due by ``t`` (s) and wait for the driver
-        to have the fix, so the source's newest fix is the one due (deterministic runs)."""
-        if self.gps_sim is not None and self.gps is not None and self.gps_sim.tick(t):
+    def _emit_gps(self, dt: float) -> None:
+        """Move the GPS simulator on by ``dt`` (s); when it sent an epoch, wait for the
+        driver to have the fix, so the source's newest fix is the one due (deterministic)."""
+        if self.gps_sim is None or self.gps is None:
+            return
+        sent = self.gps_sim.epochs_sent
+        self.gps_sim.advance(dt)
+        if self.gps_sim.epochs_sent > sent:
             self.gps.read(timeout=GPS_READ_TIMEOUT)
 
     def _with_truth(self, r: Reading) -> Reading:
@@ -210,7 +215,7 @@ class SimulatedRig(Resource):
 
     def reset(self) -> Reading:
         """Readings at the start."""
-        self._emit_gps(self.clock.now)
+        self._emit_gps(0.0)  # the epoch due at the start
         return self._with_truth(self.source.reset())
 
     def step(self, v_right: float, v_left: float) -> Reading:
