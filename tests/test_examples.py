@@ -147,3 +147,12 @@ def test_outputs_default_to_demo_output_which_git_ignores(tmp_path: Path) -> Non
     assert _files(tmp_path) == {"demo-output/laser_scan.csv"}
     ignore = (ROOT / ".gitignore").read_text().splitlines()
     assert "demo-output/" in ignore  # a run from the repository leaves git status clean
+
+
+def test_data_path_names_what_is_shipped() -> None:
+    from mssr.errors import ConfigurationError
+
+    assert (data_path("mrclam") / "Robot3_Odometry.dat").is_file()
+    assert data_path("omni/calib_results.txt").read_text().startswith("#polynomial")
+    with pytest.raises(ConfigurationError, match=r"'omni/nope\.jpg'.*omni/example_960x540\.jpg"):
+        data_path("omni/nope.jpg")

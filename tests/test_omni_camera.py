@@ -46,7 +46,7 @@ def _write_video(
         for _ in range(N):
             writer.write(cam.render())
             truths.append(cam.true_bearings())
-            robot.step(0.1)
+            robot.advance(0.1)
     finally:
         writer.release()
     return truths
@@ -281,3 +281,19 @@ def test_video_backends_lists_what_this_build_has() -> None:
     assert set(b) == {"camera", "stream", "writer"}
     assert "FFMPEG" in b["stream"]
     assert all(isinstance(n, str) for names in b.values() for n in names)
+
+
+def test_the_numpy_only_parts_load_no_opencv() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, mssr.drivers, mssr.drivers.omnicam, mssr.drivers.omnicam.geometry, "
+        "mssr.drivers.omnicam.ocam, mssr.sim.omnicam\n"
+        "print('cv2' in sys.modules)\n"
+        "from mssr.drivers.omnicam import Unwarper\n"
+        "print('cv2' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True).stdout.split()
+    assert out == ["False", "True"]  # OpenCV loads with the first name that needs it
