@@ -155,6 +155,8 @@ class Runtime(Resource):
         self._fixed_r33 = n.compass_std**2 + _COMPASS_QUANTISATION
         self._gps_r = None if n.gps_variance <= 0 else np.eye(2) * n.gps_variance
         self.trackers: dict[str, HealthTracker] = {}
+        self._closers: list[threading.Thread] = []
+        self._on_close(self._join_closers)
 
         # -- the simulated rig (only when a device is simulated) --------------------------
         self.rig: RealtimeSimRig | None = None
@@ -237,6 +239,10 @@ class Runtime(Resource):
         t = HealthTracker(name, kind, stale_after=stale_after)
         self.trackers[name] = t
         return t
+
+    def _join_closers(self) -> None:
+        for t in self._closers:
+            t.join(10.0)
 
     def _close_board(self) -> None:
         board, self._board = self._board, None
@@ -482,8 +488,10 @@ class Runtime(Resource):
             with contextlib.suppress(Exception):
                 board.drive.stop()
             # closing talks to a silent line (bounded by its timeouts): not in the loop
-            threading.Thread(target=self._quiet_close, args=(board,), daemon=True,
-                             name="mssr-robot-close-board").start()
+            closer = threading.Thread(target=self._quiet_close, args=(board,), daemon=True,
+                                      name="mssr-robot-close-board")
+            self._closers.append(closer)
+            closer.start()
         if self._reopener is not None:
             self._reopener.start()
 

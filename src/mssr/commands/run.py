@@ -1,0 +1,123 @@
+"""``mssr run [CONFIG.toml] [--sim] [--duration S] [--path NAME|FILE.csv] [--json]``: the
+robot runtime.
+
+Opens every device of the config (``--sim``: every device simulated on a virtual serial
+pair; without a CONFIG the paper's MSSR config), runs the control loop in real time and
+prints a one-line status each second (to stderr with ``--json``) and a summary at the end
+(``--json``: one JSON object on stdout). ``--print-config`` prints the paper's config with
+comments, to start a config file from.
+
+Exit status: 0 after a normal stop (the duration, the end of the path, SIGTERM); 130 after
+Ctrl-C (SIGINT); 2 for a bad config or argument; 1 when a device does not open or answer
+its identity check, when the stop was not acknowledged by the motor controllers, or after
+an error during the run (the wheels are stopped first in every case).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import signal
+import sys
+from collections.abc import Iterator
+from types import FrameType
+from typing import Any
+
+from mssr._validate import check_positive
+from mssr.errors import ConfigurationError
+
+__all__ = ["register", "run"]
+
+
+def register(sub: Any) -> None:
+    """Add the ``run`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "run",
+        help="run the robot (or the simulated one) in real time from a config",
+        description="Open every device of CONFIG.toml, localise (odometry + EKF with "
+        "compass), steer (a path, or velocity commands), stay safe (sonar guard, limits, "
+        "stop on exit) and report each device's health.",
+    )
+    p.add_argument("config", nargs="?", metavar="CONFIG.toml",
+                   help="the robot's config (default with --sim: the paper's MSSR)")
+    p.add_argument("--sim", action="store_true",
+                   help="simulate every device (on virtual serial pairs, in real time)")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop after S seconds (default: run until Ctrl-C or SIGTERM)")
+    p.add_argument("--path", metavar="NAME|FILE.csv",
+                   help="follow a path: 'rectangle' (the paper's), 'line', or a CSV of x,y "
+                   "waypoints in m (default: stand still and obey velocity commands)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no status lines")
+    p.add_argument("--print-config", action="store_true",
+                   help="print the paper's MSSR config with comments and exit")
+    p.set_defaults(func=run)
+
+
+@contextlib.contextmanager
+def _stop_on_signals(request_stop: Any) -> Iterator[dict[str, str]]:
+    """SIGINT and SIGTERM end the run at the next cycle (the wheels are stopped)."""
+    got: dict[str, str] = {}
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        name = signal.Signals(signum).name
+        got.setdefault("signal", name)
+        request_stop(name)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield got
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the ``run`` subcommand; returns the exit status."""
+    from mssr.robot.config import check_ports_exist, load_config, paper_config, paper_config_text
+
+    if args.print_config:
+        sys.stdout.write(paper_config_text())
+        return 0
+    if args.duration is not None:
+        check_positive(args.duration, "--duration (s)")
+    if args.config is None and not args.sim:
+        raise ConfigurationError("give a CONFIG.toml (see --print-config), or --sim")
+    cfg = paper_config() if args.config is None else load_config(args.config)
+    if args.sim:
+        cfg = cfg.all_simulated()
+    check_ports_exist(cfg)  # before the drivers and the EKF are even imported
+    path = None
+    if args.path is not None:
+        from mssr.robot.paths import load_path
+
+        path = load_path(args.path, cfg.robot.initial_pose)
+
+    from mssr.robot.loop import RunAbortedError, Runtime
+
+    out = sys.stderr if args.json else sys.stdout
+
+    def show(line: str) -> None:
+        if not args.quiet:
+            print(line, file=out, flush=True)
+
+    with Runtime(cfg, path=path, status=show) as rt, _stop_on_signals(rt.request_stop) as got:
+        try:
+            summary = rt.run(args.duration)
+        except RunAbortedError as exc:
+            _print_summary(exc.summary, args.json)
+            raise
+    _print_summary(summary, args.json)
+    if got.get("signal") == "SIGINT":
+        return 130
+    if cfg.board is not None and not summary.stopped_ack:
+        return 1
+    return 0
+
+
+def _print_summary(summary: Any, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(summary.to_dict()), flush=True)
+    else:
+        print(summary.text(), flush=True)

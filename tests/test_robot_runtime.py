@@ -1,0 +1,209 @@
+"""The robot runtime on the simulators over virtual serial pairs, in real time (short runs).
+
+Each run is bounded by a duration; the failure scenarios end themselves as soon as what
+they wait for happened (a publisher watches each cycle), so no test sleeps to synchronise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import pytest
+
+from mssr.robot.config import RobotConfig, paper_config, parse_config
+from mssr.robot.control import ScriptedCommands
+from mssr.robot.health import FAILED, OK
+from mssr.robot.loop import Runtime
+from mssr.robot.outputs import CycleRecord
+
+
+def sim_config(**tables: str) -> RobotConfig:
+    """The paper's config, every device simulated, with quick failure detection."""
+    cfg = paper_config().all_simulated()
+    devs = []
+    for d in cfg.devices:
+        if d.kind == "gps":
+            d = dataclasses.replace(d, stale_after=1.5, fail_after=1.6)
+        if d.kind == "lms2xx":
+            d = dataclasses.replace(d, stale_after=0.5, fail_after=0.6)
+        devs.append(d)
+    cfg = dataclasses.replace(cfg, devices=tuple(devs))
+    if tables:
+        extra = parse_config("\n".join(tables.values()))
+        cfg = dataclasses.replace(cfg, **{k: getattr(extra, k) for k in tables})
+    return cfg
+
+
+class Watch:
+    """A publisher that keeps every record and runs a check on each."""
+
+    def __init__(self, step: Callable[[CycleRecord], None] | None = None) -> None:
+        self.records: list[CycleRecord] = []
+        self.step = step
+
+    def __call__(self, rec: CycleRecord) -> None:
+        self.records.append(rec)
+        if self.step is not None:
+            self.step(rec)
+
+
+def test_full_run_with_every_device() -> None:
+    watch = Watch()
+    lines: list[str] = []
+    with Runtime(sim_config(), commands=ScriptedCommands([(10.0, 0.2, 0.15)]),
+                 publishers=[watch], status=lines.append) as rt:
+        summary = rt.run(3.0)
+    assert summary.stop_reason == "duration"
+    assert summary.stopped_ack
+    assert summary.cycles == len(watch.records)
+    assert summary.cycles + summary.deadline_misses == 30  # deadlines 0.0, 0.1, ... 2.9 s
+    assert {n: h.state for n, h in summary.devices.items()} == {
+        "gps": OK, "lms": OK, "board": OK}
+    assert summary.devices["board"].messages == summary.cycles
+    assert summary.devices["gps"].messages >= 2  # 1 Hz
+    assert summary.devices["lms"].messages >= 5  # 5 Hz on request
+    assert any(r.gps is not None for r in watch.records)
+    assert any(r.scan is not None for r in watch.records)
+    assert all(r.board is not None and r.truth is not None for r in watch.records)
+    last = watch.records[-1]
+    assert last.truth is not None
+    assert math.hypot(last.truth[0], last.truth[1]) > 0.2  # it drove
+    assert abs(last.truth[2]) > 0.1  # and turned
+    assert summary.ekf is not None
+    assert summary.odometry is not None
+    assert summary.ekf["position_rmse_m"] < 0.05
+    assert summary.ekf["heading_rmse_rad"] < math.radians(3)
+    lat = summary.latency_ms
+    assert 0 < lat["p50"] <= lat["p99"] <= lat["max"]
+    assert any(line.startswith("t=") and "board=ok" in line for line in lines)
+    d = summary.to_dict()
+    for key in ("cycles", "rate_hz", "cycle_latency_ms", "deadline_misses", "devices",
+                "stopped_ack", "ekf", "odometry"):
+        assert key in d
+    assert set(d["devices"]["gps"]) >= {"state", "messages", "errors"}
+
+
+def test_without_commands_the_robot_stands_still() -> None:
+    watch = Watch()
+    with Runtime(sim_config().without("gps", "lms"), publishers=[watch]) as rt:
+        summary = rt.run(1.0)
+    assert summary.stopped_ack
+    assert all(r.wheel_target == (0.0, 0.0) for r in watch.records)
+    t = watch.records[-1].truth
+    assert t is not None
+    assert math.hypot(t[0], t[1]) < 0.005
+
+
+@pytest.mark.parametrize("absent", ["gps", "lms", "board"])
+def test_each_device_absent(absent: str) -> None:
+    watch = Watch()
+    cfg = sim_config().without(absent)
+    with Runtime(cfg, commands=ScriptedCommands([(5.0, 0.2, 0.0)]), publishers=[watch]) as rt:
+        summary = rt.run(1.5)
+    assert absent not in summary.devices
+    assert all(h.state == OK for h in summary.devices.values())
+    if absent == "board":
+        assert not summary.stopped_ack  # nothing to stop
+        assert all(r.command is None and r.board is None for r in watch.records)
+        assert summary.ekf is None  # no odometry, no truth to compare
+    else:
+        assert summary.stopped_ack
+        assert summary.ekf is not None
+
+
+def test_lms_and_gps_killed_and_restarted_mid_run() -> None:
+    phase = {"n": 0}
+    rt: Runtime
+
+    def step(rec: CycleRecord) -> None:
+        assert rt.rig is not None
+        h = rt.health()
+        if phase["n"] == 0 and rec.t >= 1.2 and h["gps"].messages and h["lms"].messages:
+            rt.rig.kill("gps")
+            rt.rig.kill("lms")
+            phase["n"] = 1
+        elif phase["n"] == 1 and h["gps"].state == FAILED and h["lms"].state == FAILED:
+            phase["failed_at"] = rec.cycle
+            phase["counts"] = (h["gps"].messages, h["lms"].messages)
+            rt.rig.restart("gps")
+            rt.rig.restart("lms")
+            phase["n"] = 2
+        elif phase["n"] == 2:
+            gps, lms = phase["counts"]
+            if (h["gps"].state == OK and h["lms"].state == OK
+                    and h["gps"].messages > gps and h["lms"].messages > lms):
+                rt.request_stop("used again")
+
+    watch = Watch(step)
+    with Runtime(sim_config(), commands=ScriptedCommands([(30.0, 0.1, 0.1)]),
+                 publishers=[watch]) as rt:
+        summary = rt.run(20.0)
+    assert summary.stop_reason == "used again"
+    for name in ("gps", "lms"):
+        h = summary.devices[name]
+        assert h.state == OK
+        assert h.reopens >= 1
+        assert h.last_error is not None  # what failed it is reported
+    # the loop went on through the outage, odometry and compass keeping the pose
+    failed_at = phase["failed_at"]
+    assert all(r.board is not None for r in watch.records)
+    assert any(r.scan is not None for r in watch.records[failed_at:])
+    assert summary.devices["board"].state == OK
+    assert summary.stopped_ack
+    assert summary.ekf is not None
+    assert summary.ekf["position_rmse_m"] < 0.1
+
+
+def test_board_dying_stops_the_motors_and_is_reported() -> None:
+    rt: Runtime
+    state: dict[str, float] = {}
+
+    def step(rec: CycleRecord) -> None:
+        assert rt.rig is not None
+        if "killed" not in state and rec.t >= 1.0:
+            wr, wl = rt.rig.wheel_speeds()
+            assert min(wr, wl) > 1.0  # driving at 0.2 m/s: 4 rad/s
+            rt.rig.kill("board")
+            state["killed"] = rec.t
+        elif "killed" in state:
+            wr, wl = rt.rig.wheel_speeds()
+            if rt.health()["board"].state == FAILED and max(abs(wr), abs(wl)) < 0.05:
+                state["stopped"] = rec.t
+                rt.request_stop("motors stopped")
+
+    watch = Watch(step)
+    with Runtime(sim_config().without("gps", "lms"),
+                 commands=ScriptedCommands([(30.0, 0.2, 0.0)]), publishers=[watch]) as rt:
+        summary = rt.run(10.0)
+    assert summary.stop_reason == "motors stopped"
+    # the firmware watchdog (0.5 s) stopped them; the runtime could not reach the boards
+    assert state["stopped"] - state["killed"] < 2.0
+    assert not summary.stopped_ack
+    assert summary.devices["board"].state == FAILED
+    assert summary.devices["board"].errors >= 1
+    assert any("board: failed" in e and "watchdog" in e for e in summary.events)
+    assert any("not acknowledged" in e for e in summary.events)
+
+
+def test_sonar_guard_stops_before_the_wall() -> None:
+    # a 2.6 m wide room: the wall ahead is 1.3 m from the robot's centre
+    cfg = sim_config(sim="[sim]\nroom = [2.6, 6.0]\n").without("gps", "lms")
+    rt: Runtime
+
+    def step(rec: CycleRecord) -> None:
+        if sum(r.guard_blocked for r in watch.records[-10:]) == 10:
+            rt.request_stop("held")  # blocked for a whole second: held at the wall
+
+    watch = Watch(step)
+    with Runtime(cfg, commands=ScriptedCommands([(30.0, 0.3, 0.0)]), publishers=[watch]) as rt:
+        summary = rt.run(8.0)
+    assert summary.stop_reason == "held"
+    assert summary.guard_stops >= 1
+    assert any(r.guard_blocked for r in watch.records)
+    blocked = [r for r in watch.records if r.guard_blocked]
+    assert all(r.wheel_target[0] + r.wheel_target[1] <= 0 for r in blocked)
+    last = watch.records[-1].truth
+    assert last is not None
+    assert 0.3 < last[0] < 1.3 - 0.3  # it drove, and stopped short of the wall

@@ -1,0 +1,106 @@
+"""``mssr run``: the config printed, bad configs (exit 2), a device that does not answer
+(exit 1), a simulated run's JSON summary, and SIGINT / SIGTERM to a running ``mssr run``."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mssr.cli import main
+from mssr.robot.config import paper_config, parse_config
+from mssr.transport import virtual_serial_pair
+
+
+def test_print_config_parses_back(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--print-config"]) == 0
+    text = capsys.readouterr().out
+    assert parse_config(text) == paper_config()
+
+
+@pytest.mark.parametrize(
+    ("toml", "args", "expected"),
+    [
+        ('[devices.board]\nkind = "mssr_board"\nport = "sim"\nspeed = 3\n', [],
+         "devices.board.speed = 3: unknown key"),
+        ('[devices.gps]\nkind = "gps"\nport = "sim"\nbaud = "fast"\n', [],
+         "devices.gps.baud = 'fast': must be an int"),
+        ('[devices.gps]\nkind = "gps"\n', [], "devices.gps: missing key 'port'"),
+        ('[devices.board]\nkind = "mssr_board"\nport = "/dev/mssr-no-such-tty"\n', [],
+         "devices.board.port = '/dev/mssr-no-such-tty': no such device"),
+        ("", ["--duration", "-1"], "--duration (s) must be a finite number > 0"),
+        ("", ["--path", "nowhere.csv"], "--path 'nowhere.csv': neither a path name"),
+    ],
+)
+def test_bad_config_exits_2_with_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], toml: str, args: list[str],
+    expected: str,
+) -> None:
+    f = tmp_path / "robot.toml"
+    f.write_text(toml)
+    assert main(["run", str(f), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("mssr run: error: ")
+    assert expected in err
+    assert err.count("\n") == 1
+
+
+def test_no_config_without_sim_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run"]) == 2
+    assert "give a CONFIG.toml" in capsys.readouterr().err
+
+
+def test_device_failing_its_identity_check_exits_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with virtual_serial_pair() as pair:  # nothing answers on the other end
+        f = tmp_path / "robot.toml"
+        f.write_text(f'[devices.board]\nkind = "mssr_board"\nport = "{pair.b}"\ntimeout = 0.05\n')
+        assert main(["run", str(f), "--duration", "1"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"mssr run: error: devices.board (mssr_board on '{pair.b}'): ")
+    assert err.count("\n") == 1
+
+
+def test_simulated_run_json_summary(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--sim", "--duration", "1.5", "--json", "--path", "rectangle"]) == 0
+    cap = capsys.readouterr()
+    summary = json.loads(cap.out)
+    assert summary["stopped_ack"] is True
+    assert summary["stop_reason"] == "duration"
+    assert summary["cycles"] >= 1
+    assert set(summary["cycle_latency_ms"]) == {"p50", "p99", "max"}
+    assert {n: d["state"] for n, d in summary["devices"].items()} == {
+        "board": "ok", "gps": "ok", "lms": "ok"}
+    assert set(summary["ekf"]) == {"position_rmse_m", "heading_rmse_rad"}
+    assert set(summary["odometry"]) == {"position_rmse_m", "heading_rmse_rad"}
+    assert "t=" in cap.err  # the status lines go to stderr with --json
+
+
+@pytest.mark.parametrize(("sig", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 0)])
+def test_signal_stops_the_wheels_first(sig: signal.Signals, status: int) -> None:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mssr", "run", "--sim", "--json", "--path", "rectangle"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        assert proc.stderr is not None
+        for _ in range(100):  # the first status line: the loop is running
+            line = proc.stderr.readline()
+            if not line or line.startswith("t="):
+                break
+        assert line.startswith("t="), line
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == status, err
+    summary = json.loads(out)
+    assert summary["stop_reason"] == sig.name
+    assert summary["stopped_ack"] is True
