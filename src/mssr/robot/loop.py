@@ -152,6 +152,7 @@ class Runtime(Resource):
             r33_floor=n.compass_std**2 + _COMPASS_QUANTISATION,
             p0_std=(0.001, 0.001, math.radians(0.1)),
         )
+        self._warm_up()
         self._fixed_r33 = n.compass_std**2 + _COMPASS_QUANTISATION
         self._gps_r = None if n.gps_variance <= 0 else np.eye(2) * n.gps_variance
         self.trackers: dict[str, HealthTracker] = {}
@@ -228,6 +229,19 @@ class Runtime(Resource):
         self._t0 = time.monotonic()
 
     # -- construction helpers -------------------------------------------------------------
+    def _warm_up(self) -> None:
+        """Run every filter step once on a throwaway copy, so that compiling the kernels
+        (seconds from a cold numba cache) happens now and not in the first cycles."""
+        n = self.config.noise
+        warm = Fusion(
+            (0.0, 0.0, 0.0), wheelbase=self.config.robot.wheelbase, delta=n.delta,
+            r33_window=n.r33_window, r33_floor=n.compass_std**2 + _COMPASS_QUANTISATION,
+        )
+        warm.predict(0.01, 0.012)
+        warm.update_compass(0.001)
+        warm.ekf.update_heading(0.001, 1e-4)
+        warm.ekf.update_position(np.array([0.01, 0.0]), np.eye(2))
+
     def _port(self, name: str, port: str) -> str:
         if port == "sim":
             if self.rig is None:  # pragma: no cover - the rig exists whenever a port is "sim"
