@@ -9,6 +9,10 @@ Measured in one run, each beside a plain Python or numpy version of the same wor
   values vectorised). Target: <= 5 us per telegram.
 * ``stream decode``: :class:`~mssr.drivers.sick_lms.TelegramDecoder` finding and
   CRC-checking back-to-back scan telegrams (ACK bytes between them) fed in 4 KiB pieces.
+* ``garbage``: the same decoder on 1 MiB of garbage in 4 KiB pieces, MB/s: random bytes,
+  an STX flood (0x02 only), and a flood of plausible 0xB0 headers (a candidate every 7
+  bytes whose address, code and length pass, so each costs a CRC). Target: >= 20 MB/s on
+  every one (issue 17: garbage costs linear time).
 * ``3D conversion``: (alpha, beta, R) of a sweep of 361-beam scans to x, y, z
   (:func:`mssr.drivers.sick_lms.pitching_to_points`, one kernel call per sweep) beside the
   same maths in numpy. Target: >= 50 M points/s.
@@ -109,7 +113,8 @@ def pitching_numpy(alphas: np.ndarray, betas: np.ndarray, ranges: np.ndarray,
     u = ranges * np.cos(betas)[None, :] + g.dx
     v = ranges * np.sin(betas)[None, :] + g.dy
     pts = np.stack([ca * u + sa * g.dz, v + 0 * ca, ca * g.dz - sa * u], axis=-1)
-    return pts.reshape(-1, 3)[np.isfinite(ranges).ravel()]
+    out: np.ndarray = pts.reshape(-1, 3)[np.isfinite(ranges).ravel()]
+    return out
 
 
 # -- the benchmark -----------------------------------------------------------------------
@@ -144,6 +149,25 @@ def run(repeat: int = 5) -> dict[str, Any]:
     assert feed_all() == 200
     t_stream = _best(feed_all, 5, repeat) / 200
 
+    mib = 1 << 20
+    header = bytes((0x02, 0x80)) + (2 * 361 + 4).to_bytes(2, "little") + bytes((0xB0,))
+    header += (361 | 0x4000).to_bytes(2, "little")
+    garbage = {
+        "random bytes": rng.integers(0, 256, mib).astype(np.uint8).tobytes(),
+        "STX flood (0x02 only)": b"\x02" * mib,
+        "plausible 0xB0 headers": (header * (mib // len(header) + 1))[:mib],
+    }
+
+    def feed_garbage(data: bytes) -> int:
+        dec = TelegramDecoder()
+        n = 0
+        for i in range(0, len(data), 4096):
+            n += len(dec.feed(data[i : i + 4096]))
+        return n
+
+    t_garbage = {name: _best(lambda d=data: feed_garbage(d), 1, repeat)  # type: ignore[misc]
+                 for name, data in garbage.items()}
+
     scans, beams = 1000, 361
     alphas = np.radians(np.linspace(-12.5, 12.5, scans))
     betas = np.radians(np.linspace(-90.0, 90.0, beams))
@@ -165,6 +189,11 @@ def run(repeat: int = 5) -> dict[str, Any]:
          "ratio": t_py / t_mssr},
         {"case": "stream decode, per 361-value telegram", "impl": "mssr TelegramDecoder",
          "us": t_stream * 1e6, "ratio": t_py / t_stream},
+        *[
+            {"case": f"garbage 1 MiB: {name}", "impl": "mssr TelegramDecoder",
+             "us": t * 1e6, "ratio": t_py / t, "mb_per_s": mib / t / 1e6}
+            for name, t in t_garbage.items()
+        ],
         {"case": f"3D conversion {scans} x {beams}", "impl": "numpy", "us": t_3d_np * 1e6,
          "ratio": 1.0, "mpts_per_s": points / t_3d_np / 1e6},
         {"case": f"3D conversion {scans} x {beams}", "impl": "mssr (numba)", "us": t_3d * 1e6,
@@ -179,17 +208,25 @@ def run(repeat: int = 5) -> dict[str, Any]:
             "decode_us": {"target": 5.0, "measured": t_mssr * 1e6, "met": t_mssr * 1e6 <= 5.0},
             "points_per_s": {"target": 50e6, "measured": points / t_3d,
                              "met": points / t_3d >= 50e6},
+            "garbage_mb_per_s": {"target": 20.0,
+                                 "measured": min(mib / t / 1e6 for t in t_garbage.values()),
+                                 "met": all(mib / t / 1e6 >= 20.0 for t in t_garbage.values())},
         },
     }
 
 
 def _table(result: dict[str, Any]) -> str:
     lines = [
-        f"{'case':40s} {'implementation':24s} {'time':>12s} {'ratio':>9s} {'Mpts/s':>8s}",
+        f"{'case':40s} {'implementation':24s} {'time':>12s} {'ratio':>9s} {'Mpts/s|MB/s':>8s}",
         "-" * 97,
     ]
     for r in result["rows"]:
-        mp = f"{r['mpts_per_s']:8.1f}" if "mpts_per_s" in r else " " * 8
+        if "mpts_per_s" in r:
+            mp = f"{r['mpts_per_s']:8.1f}"
+        elif "mb_per_s" in r:
+            mp = f"{r['mb_per_s']:5.0f} MB/s"
+        else:
+            mp = " " * 8
         lines.append(
             f"{r['case']:40s} {r['impl']:24s} {r['us']:9.2f} us {r['ratio']:8.1f}x {mp}"
         )
@@ -199,7 +236,9 @@ def _table(result: dict[str, Any]) -> str:
         f"target decode <= 5 us: {t['decode_us']['measured']:.2f} us "
         f"({'met' if t['decode_us']['met'] else 'NOT met'}); "
         f"target >= 50 M points/s: {t['points_per_s']['measured'] / 1e6:.1f} M points/s "
-        f"({'met' if t['points_per_s']['met'] else 'NOT met'})"
+        f"({'met' if t['points_per_s']['met'] else 'NOT met'}); "
+        f"target garbage >= 20 MB/s: {t['garbage_mb_per_s']['measured']:.0f} MB/s at the "
+        f"slowest ({'met' if t['garbage_mb_per_s']['met'] else 'NOT met'})"
     )
     return "\n".join(lines)
 

@@ -175,88 +175,36 @@ B0_EXTRA = 4
 
 
 def crc_shift_table(max_bytes: int) -> np.ndarray:
-    """``table[m, b]``: the CRC register bit ``b`` after ``m`` more zero steps (X^m(1 << b)).
+    """``table[m, 0, v]`` / ``table[m, 1, v]``: X^m of the register holding ``v`` in its low /
+    high byte, for m = 0 .. ``max_bytes`` (uint16, (max_bytes + 1, 2, 256)).
 
     The SICK CRC is linear: one step maps the register ``c`` to ``X(c) ^ t`` with
-    ``X(c) = (c << 1) ^ (0x8005 if c & 0x8000)``, so CRC(window) is a difference of two
-    running registers (see :func:`scan_stream`), and X^m of a register is the xor of these
-    rows for its set bits. Plain Python (runs once at import, ~1 ms).
+    ``X(c) = (c << 1) ^ (0x8005 if c & 0x8000)``, so the CRC of a window is a difference of
+    two running registers (see :func:`scan_stream`), and X^m of a register is the xor of
+    these two rows. Built with numpy (a few ms; the decoder builds it once per max_length).
     """
-    table = np.empty((max_bytes + 1, 16), np.uint16)
-    row = [1 << b for b in range(16)]
+    rows = np.empty((max_bytes + 1, 16), np.int64)  # X^m(1 << b)
+    row = np.left_shift(1, np.arange(16, dtype=np.int64))
     for m in range(max_bytes + 1):
-        table[m, :] = row
-        row = [((c & 0x7FFF) << 1) ^ 0x8005 if c & 0x8000 else (c << 1) & 0xFFFF for c in row]
-    return table
+        rows[m] = row
+        top = (row & 0x8000) != 0
+        row = np.where(top, ((row & 0x7FFF) << 1) ^ 0x8005, (row << 1) & 0xFFFF)
+    v = np.arange(256, dtype=np.int64)
+    table = np.zeros((max_bytes + 1, 2, 256), np.int64)
+    for b in range(8):
+        bit = ((v >> b) & 1)[None, :] != 0
+        table[:, 0, :] ^= np.where(bit, rows[:, b][:, None], 0)
+        table[:, 1, :] ^= np.where(bit, rows[:, b + 8][:, None], 0)
+    return table.astype(np.uint16)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _shift(table: np.ndarray, m: int, v: int) -> int:
     """X^m(v): the register ``v`` after ``m`` zero steps."""
-    r = 0
-    b = 0
-    while v:
-        if v & 1:
-            r ^= int(table[m, b])
-        v >>= 1
-        b += 1
-    return r
+    return int(table[m, 0, v & 0xFF]) ^ int(table[m, 1, v >> 8])
 
 
-@njit(cache=True)
-def _frame_at(
-    buf: np.ndarray, n: int, j: int, reg: np.ndarray, address: int, max_length: int,
-    reply_len: np.ndarray, request_len: np.ndarray, table: np.ndarray,
-) -> int:
-    """The candidate telegram at the STX ``buf[j]``: its total length (> 0) when it is
-    plausible and its CRC matches, else INCOMPLETE, IMPLAUSIBLE or CRC_MISMATCH.
-
-    Plausible: the address byte is ``address`` (+ 0x80 for a reply; any with ``address``
-    -1), LEN is 1..max_length and within the bounds of its command (``reply_len`` /
-    ``request_len``: (256, 2) min and max LEN, min -1 for a code that is refused), and a
-    0xB0 reply's LEN agrees with its count word.
-    """
-    avail = n - j
-    if avail < 2:
-        return INCOMPLETE
-    a = int(buf[j + 1])
-    if address >= 0 and (a & 0x7F) != address:
-        return IMPLAUSIBLE
-    if avail < 4:
-        return INCOMPLETE
-    length = int(buf[j + 2]) | (int(buf[j + 3]) << 8)
-    if length == 0 or length > max_length:
-        return IMPLAUSIBLE
-    if avail < 5:
-        return INCOMPLETE
-    cmd = int(buf[j + 4])
-    if a & 0x80:
-        lo = int(reply_len[cmd, 0])
-        hi = int(reply_len[cmd, 1])
-    else:
-        lo = int(request_len[cmd, 0])
-        hi = int(request_len[cmd, 1])
-    if lo < 0 or length < lo or length > hi:
-        return IMPLAUSIBLE
-    if a & 0x80 and cmd == 0xB0:
-        if avail < 7:
-            return INCOMPLETE
-        word = int(buf[j + 5]) | (int(buf[j + 6]) << 8)
-        need = 2 * (word & 0x3FF) + 4
-        if word >> 14 > 1 or length < need or length > need + B0_EXTRA:
-            return IMPLAUSIBLE
-    total = length + 6
-    if avail < total:
-        return INCOMPLETE
-    m = total - 2
-    crc = int(reg[j + m]) ^ _shift(table, m, int(reg[j]))
-    if j > 0:
-        crc ^= _shift(table, m - 1, int(buf[j - 1]) << 8)
-    want = int(buf[j + m]) | (int(buf[j + m + 1]) << 8)
-    return total if crc == want else CRC_MISMATCH
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _skip(buf: np.ndarray, start: int, stop: int, counts: np.ndarray) -> None:
     for i in range(start, stop):
         b = buf[i]
@@ -278,15 +226,21 @@ def scan_stream(
     Writes (start, total length) of each telegram found to ``frames`` ((len(buf)//7+1, 2)
     int64) and adds to ``counts`` (ACK and NAK bytes and other bytes skipped, CRC
     mismatches of plausible candidates, telegrams found). Returns how many leading bytes
-    are done; the rest is an incomplete plausible telegram to keep for the next call.
+    are done; the rest starts with an incomplete plausible telegram, kept for the next call.
 
-    At each STX: a plausible complete telegram with a matching CRC is taken whole; an
-    implausible or CRC-mismatching candidate costs one byte (a telegram may start inside
-    it); an incomplete one waits for more bytes unless a complete valid telegram starts
-    later in the buffer (which proves it garbage). Each CRC is O(1): with the running
-    register ``reg[k]`` after the first k bytes (each step xoring ``b | prev << 8``), the
-    CRC of ``buf[j:j+m]`` is ``reg[j+m] ^ X^m(reg[j]) ^ X^(m-1)(buf[j-1] << 8)``, the last
-    term because a telegram's first byte has prev 0.
+    A candidate at an STX is plausible when its address byte is ``address`` (+ 0x80 for a
+    reply; any with ``address`` -1), LEN is 1..max_length and within the bounds of its
+    command (``reply_len`` / ``request_len``: (256, 2) min and max LEN, min -1 for a code
+    that is refused), and a 0xB0 reply's LEN agrees with its count word. A plausible
+    complete candidate whose CRC matches is a telegram, taken whole; an implausible or
+    CRC-mismatching one costs one byte (a telegram may start inside it); an incomplete one
+    waits for more bytes unless a complete telegram starts later in the buffer (which proves
+    it garbage: the bytes up to that telegram are skipped).
+
+    Each CRC costs O(1): with ``reg[k]`` the running register after the first k bytes (each
+    step xoring ``b | prev << 8``), the CRC of ``buf[j:j+m]`` is
+    ``reg[j+m] ^ X^(m-1)(X(reg[j]) ^ buf[j-1] << 8)`` (the last term because a telegram's
+    first byte has prev 0), X^(m-1) looked up in ``table`` (:func:`crc_shift_table`).
     """
     n = buf.shape[0]
     reg = np.empty(n + 1, np.uint16)
@@ -299,42 +253,78 @@ def scan_stream(
         c ^= b | (prev << 8)
         prev = b
         reg[k + 1] = c
-    i = 0
+    i = 0  # bytes before i are done (taken or counted)
+    pend = -1  # the first incomplete plausible candidate, while looking ahead
     found = 0
+    j = 0
     while True:
-        j = i
         while j < n and buf[j] != 0x02:
             j += 1
         if j >= n:
-            _skip(buf, i, n, counts)
-            i = n
             break
-        _skip(buf, i, j, counts)
-        i = j
-        r = _frame_at(buf, n, j, reg, address, max_length, reply_len, request_len, table)
+        # -- the candidate at j: r > 0 its length, else INCOMPLETE/IMPLAUSIBLE/CRC_MISMATCH
+        r = INCOMPLETE
+        avail = n - j
+        if avail >= 2:
+            a = int(buf[j + 1])
+            if address >= 0 and (a & 0x7F) != address:
+                r = IMPLAUSIBLE
+            elif avail >= 4:
+                length = int(buf[j + 2]) | (int(buf[j + 3]) << 8)
+                if length == 0 or length > max_length:
+                    r = IMPLAUSIBLE
+                elif avail >= 5:
+                    cmd = int(buf[j + 4])
+                    if a & 0x80:
+                        lo = int(reply_len[cmd, 0])
+                        hi = int(reply_len[cmd, 1])
+                    else:
+                        lo = int(request_len[cmd, 0])
+                        hi = int(request_len[cmd, 1])
+                    if lo < 0 or length < lo or length > hi:
+                        r = IMPLAUSIBLE
+                    elif a & 0x80 and cmd == 0xB0 and avail < 7:
+                        r = INCOMPLETE
+                    else:
+                        if a & 0x80 and cmd == 0xB0:
+                            word = int(buf[j + 5]) | (int(buf[j + 6]) << 8)
+                            need = 2 * (word & 0x3FF) + 4
+                            if word >> 14 > 1 or length < need or length > need + B0_EXTRA:
+                                r = IMPLAUSIBLE
+                        if r != IMPLAUSIBLE and avail >= length + 6:
+                            m = length + 4
+                            w = int(reg[j])
+                            w = ((w & 0x7FFF) << 1) ^ 0x8005 if w & 0x8000 else (w << 1) & 0xFFFF
+                            if j > 0:
+                                w ^= int(buf[j - 1]) << 8
+                            crc = int(reg[j + m]) ^ int(table[m - 1, 0, w & 0xFF]) ^ int(
+                                table[m - 1, 1, w >> 8])
+                            want = int(buf[j + m]) | (int(buf[j + m + 1]) << 8)
+                            r = length + 6 if crc == want else CRC_MISMATCH
+        # -- act on it
         if r > 0:
+            _skip(buf, i, j, counts)  # garbage before it (or the unfinished candidate)
             frames[found, 0] = j
             frames[found, 1] = r
             found += 1
+            pend = -1
             i = j + r
+            j = i
         elif r == INCOMPLETE:
-            k = j + 1
-            hit = -1
-            while k < n:
-                if buf[k] == 0x02 and _frame_at(
-                    buf, n, k, reg, address, max_length, reply_len, request_len, table
-                ) > 0:
-                    hit = k
-                    break
-                k += 1
-            if hit < 0:
-                break  # wait for more bytes
-            _skip(buf, j, hit, counts)
-            i = hit
+            if pend < 0:
+                _skip(buf, i, j, counts)
+                i = j
+                pend = j
+            j += 1
         else:
-            if r == CRC_MISMATCH:
-                counts[C_CRC] += 1
-            _skip(buf, j, j + 1, counts)
-            i = j + 1
+            if pend < 0:
+                if r == CRC_MISMATCH:
+                    counts[C_CRC] += 1
+                _skip(buf, i, j + 1, counts)
+                i = j + 1
+            j += 1
+    if pend < 0:
+        _skip(buf, i, n, counts)
+        i = n
     counts[C_FRAMES] += found
     return i
