@@ -54,7 +54,7 @@ import threading
 import time
 import weakref
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 from pymodbus.client import ModbusSerialClient
@@ -166,22 +166,10 @@ class MasterStats:
     down: tuple[int, ...] = ()
 
 
-@dataclass(slots=True)
-class _Counters:
-    """The master's live counters (``stats`` hands out frozen snapshots of them)."""
-
-    messages: int = 0
-    transactions: int = 0
-    retries: int = 0
-    timeouts: int = 0
-    crc_errors: int = 0
-    short_frames: int = 0
-    exceptions: int = 0
-    failures: int = 0
-    bytes_sent: int = 0
-    bytes_received: int = 0
-    discarded: int = 0
-    skipped: int = 0
+#: the counters a master keeps: every MasterStats field but the derived ``errors``, ``down``
+_COUNTED = tuple(f.name for f in fields(MasterStats) if f.name not in ("errors", "down"))
+#: the master's live counters (``stats`` hands out frozen snapshots of them)
+_Counters = dict[str, int]
 
 
 @dataclass(slots=True)
@@ -209,12 +197,12 @@ class _CountingSerialClient(ModbusSerialClient):
 
     def send(self, request: bytes, addr: tuple[Any, ...] | None = None) -> int:
         n = super().send(request, addr)
-        self._counters.bytes_sent += n
+        self._counters["bytes_sent"] += n
         return n
 
     def recv(self, size: int | None) -> bytes:
         data: bytes = self._recv_arrived() if size is None else super().recv(size)
-        self._counters.bytes_received += len(data)
+        self._counters["bytes_received"] += len(data)
         return data
 
     def _recv_arrived(self) -> bytes:
@@ -340,7 +328,7 @@ class ModbusRtuMaster(Resource):
                 f"backoff_max must be >= backoff ({self.backoff} s), got {backoff_max!r}"
             )
         extra = dict(serial_kwargs) if serial_kwargs is not None else {}
-        self._counters = _Counters()
+        self._counters: _Counters = dict.fromkeys(_COUNTED, 0)
         self._idle_since = 0.0
         self._down: dict[int, _Backoff] = {}
         #: one character time on the line (start + data + parity + stop bits), s
@@ -391,22 +379,7 @@ class ModbusRtuMaster(Resource):
         c = self._counters
         with self._lock:
             down = tuple(sorted(self._down))
-        return MasterStats(
-            messages=c.messages,
-            errors=c.failures + c.exceptions,
-            transactions=c.transactions,
-            retries=c.retries,
-            timeouts=c.timeouts,
-            crc_errors=c.crc_errors,
-            short_frames=c.short_frames,
-            exceptions=c.exceptions,
-            failures=c.failures,
-            bytes_sent=c.bytes_sent,
-            bytes_received=c.bytes_received,
-            discarded=c.discarded,
-            skipped=c.skipped,
-            down=down,
-        )
+        return MasterStats(errors=c["failures"] + c["exceptions"], down=down, **c)
 
     def add_close_callback(self, callback: Callable[[], object]) -> None:
         """Run ``callback`` when the master closes, first, while the line is still open.
@@ -466,7 +439,7 @@ class ModbusRtuMaster(Resource):
         return a, n
 
     def _link_error(self, device_id: int, exc: BaseException) -> DeviceError:
-        self._counters.failures += 1
+        self._counters["failures"] += 1
         return DeviceError(f"serial line {self.port!r} failed talking to device {device_id}: {exc}")
 
     def _wait_for_silence(self, device_id: int) -> None:
@@ -487,8 +460,8 @@ class ModbusRtuMaster(Resource):
                 if link is None or not (waiting := link.in_waiting):
                     break
                 got = len(link.read(waiting))
-                c.bytes_received += got
-                c.discarded += got
+                c["bytes_received"] += got
+                c["discarded"] += got
                 self._idle_since = time.monotonic()
                 _log.debug("device %d: discarded %d byte(s) before the request", device_id, got)
                 if self._idle_since >= give_up:
@@ -504,7 +477,7 @@ class ModbusRtuMaster(Resource):
             return self.retries + 1
         left = state.until - time.monotonic()
         if left > 0:
-            self._counters.skipped += 1
+            self._counters["skipped"] += 1
             raise MssrTimeoutError(
                 f"device {device_id} on {self.port!r} is not answering ({state.failures} "
                 f"timed-out transaction(s) in a row); skipped, next try in {left:.2f} s"
@@ -530,11 +503,11 @@ class ModbusRtuMaster(Resource):
             if not self._line_open:
                 raise DeviceError(f"MODBUS master on {self.port!r} is closed")
             attempts = self._skip_if_down(device_id)
-            c.transactions += 1
+            c["transactions"] += 1
             bad_crc = short = silent = 0
             for attempt in range(attempts):
                 if attempt:
-                    c.retries += 1
+                    c["retries"] += 1
                 self._framer.pending = 0
                 self._wait_for_silence(device_id)
                 try:
@@ -545,38 +518,38 @@ class ModbusRtuMaster(Resource):
                 except _BadCrcError as exc:
                     self._silence = self._error_silence
                     bad_crc += 1
-                    c.crc_errors += 1
+                    c["crc_errors"] += 1
                     _log.debug("device %d: reply failed CRC check: %s", device_id, exc)
                     continue
                 except ModbusIOException:
                     self._silence = self._error_silence
                     if self._framer.pending:  # bytes that never became a whole frame
                         short += 1
-                        c.short_frames += 1
+                        c["short_frames"] += 1
                     else:
                         silent += 1
-                        c.timeouts += 1
+                        c["timeouts"] += 1
                     continue
                 except (ConnectionException, OSError) as exc:
                     raise self._link_error(device_id, exc) from exc
                 except ModbusException as exc:
-                    c.failures += 1
+                    c["failures"] += 1
                     raise DeviceError(
                         f"MODBUS error talking to device {device_id} on {self.port!r}: {exc}"
                     ) from exc
                 self._down.pop(device_id, None)  # it answered
                 if isinstance(response, ExceptionResponse) or response.isError():
-                    c.exceptions += 1
+                    c["exceptions"] += 1
                     code = int(getattr(response, "exception_code", 0))
                     raise ModbusExceptionError(device_id, function_code, code)
                 if response.function_code != function_code:
-                    c.failures += 1
+                    c["failures"] += 1
                     raise FrameError(
                         f"device {device_id} answered function 0x{response.function_code:02X} "
                         f"to a request of function 0x{function_code:02X}"
                     )
                 return response
-            c.failures += 1
+            c["failures"] += 1
             if bad_crc or short:
                 self._down.pop(device_id, None)  # it answered, badly
                 raise FrameError(
@@ -599,13 +572,13 @@ class ModbusRtuMaster(Resource):
         pdu = self._framer.last_pdu
         got = pdu[1] if len(pdu) > 1 else 0
         if got != expected:
-            self._counters.failures += 1
+            self._counters["failures"] += 1
             what = f"{got / 2:g} registers" if registers else f"{got * 8} coils"
             raise FrameError(
                 f"device {device_id} returned {what} (byte count {got}) to function "
                 f"0x{function_code:02X}, asked for {count} (byte count {expected})"
             )
-        self._counters.messages += 1
+        self._counters["messages"] += 1
 
     # -- function codes ------------------------------------------------------------------
     def read_coils(self, device_id: int, address: int, count: int = 1) -> list[bool]:
@@ -641,7 +614,7 @@ class ModbusRtuMaster(Resource):
     def _write(self, dev: int, fc: int, call: Callable[[], ModbusPDU]) -> None:
         with self._lock:
             self._transact(dev, fc, call)
-            self._counters.messages += 1
+            self._counters["messages"] += 1
 
     def write_coil(self, device_id: int, address: int, value: bool) -> None:
         """Write one coil (function 0x05)."""

@@ -51,20 +51,8 @@ __all__ = [
     "read_identity",
 ]
 
-_DRIVER_NAMES = frozenset(
-    {
-        "BoardCompass",
-        "BoardStats",
-        "DifferentialDrive",
-        "DriveStats",
-        "IdentityError",
-        "MssrBoard",
-        "Srf05Array",
-        "WheelEncoders",
-        "check_identity",
-        "read_identity",
-    }
-)
+#: the names of :mod:`mssr.drivers.board.drivers`, imported on first use
+_DRIVER_NAMES = frozenset(name for name in __all__ if name not in globals())
 
 
 def __getattr__(name: str) -> Any:

@@ -26,7 +26,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from mssr._validate import check_bool, check_finite, check_int, check_positive
 from mssr.drivers.board import regmap as rm
@@ -67,6 +67,7 @@ __all__ = [
 ]
 
 _log = logging.getLogger(__name__)
+_T = TypeVar("_T")
 
 #: the largest wheel speed an s16 setpoint in mrad/s can hold, rad/s
 _SETPOINT_LIMIT = 32.767
@@ -112,6 +113,17 @@ def _sensor_poll(master: ModbusRtuMaster, sensor_id: int) -> tuple[rm.SensorSamp
     """One sensor-board poll, decoded, and the time it arrived (ns)."""
     regs = master.read_input_registers(sensor_id, rm.SENSOR_POLL_ADDRESS, rm.SENSOR_POLL_COUNT)
     return rm.decode_sensor_poll(regs), now_ns()
+
+
+def _wait_fresh(
+    fresh: Callable[[], _T | None], timeout: float, period: float, stuck: Callable[[], str]
+) -> _T:
+    """Poll ``fresh()`` every ``period`` s until it returns something; MssrTimeoutError with
+    the message ``stuck()`` after ``timeout`` s."""
+    got = poll_until(fresh, timeout, period)
+    if got is None:
+        raise MssrTimeoutError(stuck())
+    return got
 
 
 def _motor_poll(master: ModbusRtuMaster, device_id: int) -> MotorSample:
@@ -448,10 +460,34 @@ class DifferentialDrive(Resource):
             _log.warning("could not stop the motors while closing: %s", exc)
 
 
-# -- sonar array -------------------------------------------------------------------------
+# -- the sensor board's sensors ----------------------------------------------------------
 
 
-class Srf05Array(SensorBase[SonarSweep]):
+class _SensorBoardReader(SensorBase[_T]):
+    """What the sensor board's two sensors share: the line, the board's id, the polling
+    pace while waiting for a new reading, and the counter of the last reading taken."""
+
+    def __init__(
+        self,
+        master: ModbusRtuMaster,
+        *,
+        sensor_id: int,
+        frame_id: str,
+        timeout: float,
+        poll_period: float,
+    ) -> None:
+        super().__init__(frame_id=frame_id, default_timeout=timeout)
+        self.master = master
+        self.sensor_id = _device_id(sensor_id, "sensor_id")
+        self.poll_period = check_positive(poll_period, "poll_period (s)")
+        self._last_counter: int | None = None
+
+    def sample(self) -> tuple[rm.SensorSample, int]:
+        """One sensor-board poll, decoded, and the time it arrived (ns)."""
+        return _sensor_poll(self.master, self.sensor_id)
+
+
+class Srf05Array(_SensorBoardReader[SonarSweep]):
     """The eight SRF05 sonars on the sensor board (a Sensor of SonarSweep).
 
     :meth:`read` waits (polling the sweep counter) for a sweep newer than the previous one
@@ -478,14 +514,11 @@ class Srf05Array(SensorBase[SonarSweep]):
         timeout: float = 1.0,
         poll_period: float = 0.025,
     ) -> None:
-        super().__init__(frame_id=frame_id, default_timeout=timeout)
-        self.master = master
-        self.sensor_id = _device_id(sensor_id, "sensor_id")
+        super().__init__(master, sensor_id=sensor_id, frame_id=frame_id, timeout=timeout,
+                         poll_period=poll_period)  # fmt: skip
         if len(mounts) != rm.SONAR_COUNT:
             raise ConfigurationError(f"mounts must list {rm.SONAR_COUNT} sonars, got {len(mounts)}")
         self.mounts = tuple(mounts)
-        self.poll_period = check_positive(poll_period, "poll_period (s)")
-        self._last_counter: int | None = None
 
     def sweep_from(self, sample: rm.SensorSample, stamp_ns: int) -> SonarSweep:
         """A SonarSweep from a decoded sensor-board poll (marks it stale or not)."""
@@ -503,10 +536,6 @@ class Srf05Array(SensorBase[SonarSweep]):
             for m in self.mounts
         )
         return SonarSweep(Header(stamp_ns, self.frame_id), ranges, sample.sweep_counter, stale)
-
-    def sample(self) -> tuple[rm.SensorSample, int]:
-        """One sensor-board poll, decoded, and the time it arrived (ns)."""
-        return _sensor_poll(self.master, self.sensor_id)
 
     def poll(self) -> SonarSweep:
         """The current values at once (``stale`` when the sweep counter has not moved)."""
@@ -526,12 +555,14 @@ class Srf05Array(SensorBase[SonarSweep]):
             c = self.sample()[0].sweep_counter
             return None if c == start else c
 
-        got = poll_until(moved, timeout, self.poll_period)
-        if got is None:
-            raise MssrTimeoutError(
+        return _wait_fresh(
+            moved,
+            timeout,
+            self.poll_period,
+            lambda: (
                 f"sonar sweep counter of device {self.sensor_id} stuck at {start} for {timeout} s"
-            )
-        return got
+            ),
+        )
 
     def _read(self, timeout: float) -> SonarSweep:
         def fresh() -> SonarSweep | None:
@@ -540,13 +571,15 @@ class Srf05Array(SensorBase[SonarSweep]):
                 return None
             return self.sweep_from(sample, stamp)
 
-        got = poll_until(fresh, timeout, self.poll_period)
-        if got is None:
-            raise MssrTimeoutError(
+        return _wait_fresh(
+            fresh,
+            timeout,
+            self.poll_period,
+            lambda: (
                 f"no new sonar sweep from device {self.sensor_id} within {timeout} s "
                 f"(sweep counter stuck at {self._last_counter}): values are stale"
-            )
-        return got
+            ),
+        )
 
     def read_sensor(self, index: int, timeout: float | None = None) -> Range:
         """The next reading of sonar ``index`` (0..7) alone: a Range in metres (REP-117),
@@ -558,7 +591,7 @@ class Srf05Array(SensorBase[SonarSweep]):
 # -- compass relay -----------------------------------------------------------------------
 
 
-class BoardCompass(SensorBase[Heading]):
+class BoardCompass(_SensorBoardReader[Heading]):
     """The CMPS03 bearing relayed by the sensor board (a Sensor of Heading).
 
     The bearing (tenths of a degree clockwise from magnetic north) becomes REP-103 yaw
@@ -592,13 +625,10 @@ class BoardCompass(SensorBase[Heading]):
         timeout: float = 1.0,
         poll_period: float = 0.02,
     ) -> None:
-        super().__init__(frame_id=frame_id, default_timeout=timeout)
-        self.master = master
-        self.sensor_id = _device_id(sensor_id, "sensor_id")
+        super().__init__(master, sensor_id=sensor_id, frame_id=frame_id, timeout=timeout,
+                         poll_period=poll_period)  # fmt: skip
         self.declination = check_finite(declination, "declination (rad)")
         self.yaw_std = check_positive(yaw_std, "yaw_std (rad)")
-        self.poll_period = check_positive(poll_period, "poll_period (s)")
-        self._last_counter: int | None = None
         #: the last bearing read, tenths of a degree clockwise from magnetic north
         self.last_bearing: int | None = None
 
@@ -622,22 +652,24 @@ class BoardCompass(SensorBase[Heading]):
 
     def poll(self) -> Heading:
         """The current heading at once."""
-        return self._heading(*_sensor_poll(self.master, self.sensor_id))
+        return self._heading(*self.sample())
 
     def _read(self, timeout: float) -> Heading:
         def fresh() -> Heading | None:
-            sample, stamp = _sensor_poll(self.master, self.sensor_id)
+            sample, stamp = self.sample()
             if sample.compass_counter == self._last_counter and sample.bearing is not None:
                 return None
             return self._heading(sample, stamp)
 
-        got = poll_until(fresh, timeout, self.poll_period)
-        if got is None:
-            raise MssrTimeoutError(
+        return _wait_fresh(
+            fresh,
+            timeout,
+            self.poll_period,
+            lambda: (
                 f"no new compass reading from device {self.sensor_id} within {timeout} s "
                 f"(compass counter stuck at {self._last_counter})"
-            )
-        return got
+            ),
+        )
 
 
 # -- the whole board set -----------------------------------------------------------------
