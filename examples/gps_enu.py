@@ -66,7 +66,7 @@ def fixes_from_simulation(duration: float) -> Iterator[NavSatFix]:
             GpsReceiver(pair.b) as gps:
         for second in range(1, max(2, round(duration)) + 1):
             for _ in range(10):
-                robot.step(0.1)
+                robot.advance(0.1)
             sim.advance(float(second) - sim.now)
             yield gps.read()
 

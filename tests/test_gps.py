@@ -51,7 +51,7 @@ def test_receiver_recovers_the_true_position(pair: VirtualSerialPair) -> None:
         assert fix.altitude == pytest.approx(50.0, abs=0.1)
         assert len(rx.satellites) == 12
         robot.set_wheel_speeds(10.0, 10.0)
-        robot.step(1.0)
+        robot.advance(1.0)
         sim.advance(1.0)
         epoch = rx.read_epoch(3.0)
         assert epoch.time == pytest.approx(12 * 3600 + 1.0)

@@ -136,7 +136,7 @@ def _drive(
     dt, errs, accepted = 0.1, [], 0
     prev = robot.state
     for k in range(1, 401):
-        s = robot.step(dt)
+        s = robot.advance(dt)
         # Encoders measure shaft rotation; odometry assumes the nominal radius.
         ekf.predict((s.phi_right - prev.phi_right) * r, (s.phi_left - prev.phi_left) * r)
         prev = s
@@ -211,7 +211,7 @@ def test_advance_renders_each_frame_that_falls_due_at_the_pose_of_its_time() -> 
         assert [f.header.stamp_ns for f in first] == [0]
         assert first[0].header.frame_id == "omni_top"
         assert np.array_equal(first[0].data, cam.render())
-        robot.step(0.25)
+        robot.advance(0.25)
         cam.advance(0.25)  # frames at 0.1 and 0.2 s fall due, drawn at the current pose
         frames = cam.take_frames()
         assert [f.header.stamp_ns for f in frames] == [100_000_000, 200_000_000]

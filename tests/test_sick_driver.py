@@ -258,7 +258,7 @@ def test_clock_driven_streaming_sends_one_scan_per_scan_time(rig: Callable[..., 
     assert before.operating_mode == Mode.STREAM
     assert advance_one_scan(r.sim) == 1
     a = lms.read(timeout=1.0)
-    r.robot.step(5.0)  # 0.5 m closer to the east wall
+    r.robot.advance(5.0)  # 0.5 m closer to the east wall
     assert advance_one_scan(r.sim) == 1
     b = lms.read(timeout=1.0)
     assert a.ranges[180] == pytest.approx(4.0, abs=0.002)

@@ -12,7 +12,7 @@ def test_straight_line_travel_matches_wheel_rotation() -> None:
     r = SimulatedRobot(pose=(1.0, 2.0, 0.0))
     r.set_wheel_speeds(6.0, 6.0)  # 6 rad/s * 0.05 m = 0.3 m/s
     for _ in range(10):
-        s = r.step(0.1)
+        s = r.advance(0.1)
     assert s.x == pytest.approx(1.3)
     assert s.y == pytest.approx(2.0)
     assert s.phi_right == pytest.approx(6.0)
@@ -26,7 +26,7 @@ def test_turn_in_place_and_circle_closure() -> None:
     period = 2 * math.pi / omega
     n = 1000
     for _ in range(n):
-        s = r.step(period / n)
+        s = r.advance(period / n)
     assert s.x == pytest.approx(0.0, abs=1e-9)
     assert s.y == pytest.approx(0.0, abs=1e-9)
     assert s.theta == pytest.approx(0.0, abs=1e-9)
@@ -36,7 +36,7 @@ def test_radius_mismatch_curves_a_straight_command() -> None:
     r = SimulatedRobot(radius_scale=(1.0, 0.99))
     r.set_wheel_speeds(6.0, 6.0)
     for _ in range(50):
-        s = r.step(0.1)
+        s = r.advance(0.1)
     assert s.theta > 0.0  # the smaller left wheel turns the robot to the left
 
 
@@ -46,7 +46,7 @@ def test_slip_is_seeded() -> None:
     for r in (a, b):
         r.set_wheel_speeds(6.0, 5.0)
         for _ in range(20):
-            r.step(0.1)
+            r.advance(0.1)
     assert a.pose == b.pose
 
 

@@ -631,7 +631,7 @@ class SimulatedBoard(SerialSimulator):
                 right = self._motors[self.right_id]
                 left = self._motors[self.left_id]
                 self.robot.set_wheel_speeds(right.omega, left.omega)
-                self.robot.step(h)
+                self.robot.advance(h)
                 self.t += h
                 self._fire_due()
                 if self.t >= self._sensors.next_compass_t - 1e-12:

@@ -3,7 +3,8 @@
 :class:`SimulatedRobot` is the ground truth every simulator reads: its pose in the
 :class:`~mssr.sim.world.World`, and the true rotation of each wheel shaft (what a quadrature
 encoder counts). Wheels are driven by angular speeds (rad/s) that a motor model, for
-instance the simulated MSSR board's PID loop, sets. The ground distance a wheel covers is
+instance the simulated MSSR board's PID loop, sets; :meth:`SimulatedRobot.advance` moves
+it on in simulated time. The ground distance a wheel covers is
 its rotation times its *true* radius (which may differ from the nominal radius that
 odometry assumes: the systematic error) times a random slip factor (the non-systematic
 error), so dead reckoning from the encoders drifts exactly as the paper describes.
@@ -150,8 +151,9 @@ class SimulatedRobot:
         with self._lock:
             self._w_r, self._w_l = float(omega_right), float(omega_left)
 
-    def step(self, dt: float) -> RobotState:
-        """Advance the true motion by ``dt`` seconds; returns the new state."""
+    def advance(self, dt: float) -> RobotState:
+        """Advance the true motion by ``dt`` seconds (the one verb of simulated time, as
+        every simulator's ``advance(dt)``); returns the new state."""
         if not (dt >= 0 and math.isfinite(dt)):
             raise ConfigurationError(f"dt must be >= 0 s, got {dt!r}")
         with self._lock:

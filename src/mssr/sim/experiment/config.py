@@ -153,28 +153,16 @@ class ExperimentConfig:
 
     def fusion(self, pose0: tuple[float, float, float]) -> Fusion:
         """The estimators with these settings, starting at ``pose0`` (m, rad)."""
-        return Fusion(
-            pose0,
-            wheelbase=self.wheelbase,
-            delta=self.delta,
-            r33_window=self.r33_window,
-            r33_floor=self.r33_floor,
-            r33_reference=self.r33_reference,
-            p0_std=self.p0_std,
-            gps_variance=self.gps_variance,
-        )
+        return Fusion(pose0, wheelbase=self.wheelbase, delta=self.delta,
+                      r33_window=self.r33_window, r33_floor=self.r33_floor,
+                      r33_reference=self.r33_reference, p0_std=self.p0_std,
+                      gps_variance=self.gps_variance)
 
     def robot(self, pose0: tuple[float, float, float], world: World) -> SimulatedRobot:
         """The true robot with these settings (radius mismatch, slip, seed) at ``pose0``."""
-        return SimulatedRobot(
-            world,
-            pose=pose0,
-            wheel_radius=self.wheel_radius,
-            wheelbase=self.wheelbase,
-            radius_scale=self.radius_scale,
-            slip_std=self.slip_std,
-            seed=self.seed,
-        )
+        return SimulatedRobot(world, pose=pose0, wheel_radius=self.wheel_radius,
+                              wheelbase=self.wheelbase, radius_scale=self.radius_scale,
+                              slip_std=self.slip_std, seed=self.seed)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-able dict (tuples become lists)."""

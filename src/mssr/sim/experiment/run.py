@@ -17,7 +17,7 @@ from mssr.sim.experiment.metrics import Estimates, ExperimentResult
 from mssr.sim.experiment.recording import Recording
 from mssr.sim.experiment.sources import InProcessSource, SourceFactory
 
-__all__ = ["ProgressCallback", "fuse", "fuse_reading", "replay", "run_experiment"]
+__all__ = ["ProgressCallback", "fuse", "fuse_reading", "max_time", "replay", "run_experiment"]
 
 #: called after every step of a live run with (step, reading, fusion step)
 ProgressCallback = Callable[[int, Reading, FusionStep], None]

@@ -96,7 +96,7 @@ class InProcessSource:
             v_right / c.wheel_radius * (1.0 + float(e[0])),
             v_left / c.wheel_radius * (1.0 + float(e[1])),
         )
-        self.robot.step(self.clock.dt)
+        self.robot.advance(self.clock.dt)
         self.clock.tick()
         self._step += 1
         return self._read()
