@@ -386,10 +386,10 @@ def test_bad_measuring_mode_says_what_is_valid(
 ) -> None:
     path = tmp_path / "capture.bin"
     path.write_bytes(status_request())
-    with pytest.raises(SystemExit) as exc:
-        main(["lms", "decode", str(path), "--measuring-mode", value])
-    assert exc.value.code == 2
-    err = capsys.readouterr().err.strip().splitlines()[-1]
+    status, out, err = _cli(["lms", "decode", str(path), "--measuring-mode", value], capsys)
+    assert status == 2
+    assert out == ""
+    assert err.count("\n") == 1, err
     assert "<lambda>" not in err
     assert f"'{value}'" in err
     assert "0x00" in err

@@ -120,9 +120,8 @@ def test_decode_errors(tmp_path: Path) -> None:
         _run(["lms", "decode", str(tmp_path / "nothere")])
     path = tmp_path / "x.bin"
     path.write_bytes(b"")
-    with pytest.raises(SystemExit) as exc:  # argparse refuses it, naming the valid modes
+    with pytest.raises(ConfigurationError, match="measuring mode"):
         _run(["lms", "decode", str(path), "--measuring-mode", "9"])
-    assert exc.value.code == 2
     with pytest.raises(ConfigurationError, match="measuring mode"):
         list(lms_cmd.decode_capture(b"", measuring_mode=9))
 

@@ -66,7 +66,6 @@ def register(sub: Any) -> None:
     d.add_argument("--json", action="store_true", help="one JSON object per line")
     d.add_argument(
         "--measuring-mode",
-        type=_measuring_mode_arg,
         default=None,
         metavar="MODE",
         help="measuring mode of the values, one of "
@@ -100,18 +99,19 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run, lms_parser=p)
 
 
-def _measuring_mode_arg(text: str) -> int:
+def _measuring_mode_arg(text: str | None) -> int | None:
     """``--measuring-mode``: a mode byte the LMS 2xx has (decimal or 0x hex)."""
+    if text is None:
+        return None
     valid = ", ".join(f"0x{m:02X}" for m in MEASURING_MODES)
     try:
         value = int(text, 0)
     except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a measuring mode; expected one of {valid}"
-        ) from None
+        value = -1
     if value not in MEASURING_MODES:
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not a measuring mode of the LMS 2xx; expected one of {valid}"
+        raise ConfigurationError(
+            f"--measuring-mode {text!r} is not a measuring mode of the LMS 2xx; expected one "
+            f"of {valid}"
         )
     return value
 
@@ -299,8 +299,9 @@ def _text_line(item: dict[str, Any]) -> str:
 
 
 def _run_decode(args: argparse.Namespace) -> int:
+    mode = _measuring_mode_arg(args.measuring_mode)
     data = read_capture(args.file)
-    for item in decode_capture(data, args.measuring_mode):
+    for item in decode_capture(data, mode):
         if item.get("summary") and not item["telegrams"]:
             raise FrameError(
                 f"no telegrams found in {args.file!r} ({item['bytes']} bytes)"
