@@ -216,13 +216,15 @@ def _unwarper(args: argparse.Namespace, image: np.ndarray) -> Unwarper:
         # Default width: the outer ring's circumference, as for --radii (a narrow first
         # build resolves the elevation range to the ring's radii).
         ring = build(8).geometry
-        return build(_default_width(ring.r_outer, ring.r_outer - ring.r_inner))
+        return build(_default_width(ring.r_outer, args.height or ring.r_outer - ring.r_inner))
     if args.elevations is not None:
         parser.error("--elevations needs --ocam")
     if args.center is None or args.radii is None:
         parser.error("give --center and --radii, or --ocam FILE")
     r_in, r_out = args.radii
-    width = args.width if args.width is not None else _default_width(r_out, r_out - r_in)
+    width = args.width
+    if width is None:
+        width = _default_width(r_out, args.height or r_out - r_in)
     return Unwarper(
         args.center, r_in, r_out, width, math.radians(args.theta0), height=args.height,
         mounting_yaw=math.radians(args.mounting_yaw), handedness=args.handedness,
