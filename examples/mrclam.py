@@ -654,7 +654,7 @@ def replay(
             if (run_length >= model.recovery_rejections
                     and len(run_landmarks) >= model.recovery_landmarks):
                 if isinstance(ekf, CalibratingDiffDriveEKF):
-                    ekf.reset(ekf.state, ekf.covariance + np.diag(inflation))
+                    ekf.reset(ekf.x, ekf.P + np.diag(inflation))
                 else:
                     ekf.reset(ekf.x, ekf.P + np.diag(inflation))
                 recoveries += 1
@@ -668,8 +668,8 @@ def replay(
 
     def state() -> tuple[FloatArray, FloatArray]:
         if isinstance(ekf, CalibratingDiffDriveEKF):
-            return ekf.x, ekf.calibration
-        return ekf.x, nominal
+            return ekf.pose, ekf.calibration
+        return ekf.pose, nominal
 
     j = 0
     t = t0

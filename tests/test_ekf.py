@@ -265,6 +265,7 @@ def test_pose_kernel_equals_the_generic_update_with_identity_H() -> None:
     rng = np.random.default_rng(5)
     for _ in range(20):
         s1 = np.zeros(kernels.STATE_SIZE)
+        s1[-2:] = (1e8, 1e6)  # the measurement bounds (m, rad)
         s1[:3] = rng.uniform(-3, 3, 3)
         s1[3:12] = random_spd(rng, 3, 0.02).ravel()
         s2 = s1.copy()
@@ -517,9 +518,9 @@ def test_error_messages_name_the_bad_value() -> None:
         DiffDriveEKF(P0=[[1, 2], [3, 4]])
     # Text is not a number even when float() would parse it.
     x0, P0 = e.x, e.P
-    with pytest.raises(ConfigurationError, match=r"d_right must be a number, got '0\.1'"):
+    with pytest.raises(ConfigurationError, match=r"d_right must be a finite number, got '0\.1'"):
         e.predict("0.1", 0.1)  # type: ignore[arg-type]
-    with pytest.raises(ConfigurationError, match=r"theta must be a number, got b'0\.2'"):
+    with pytest.raises(ConfigurationError, match=r"theta must be a finite number, got b'0\.2'"):
         e.update_heading(b"0.2", 0.01)  # type: ignore[arg-type]
     np.testing.assert_array_equal(e.x, x0)
     np.testing.assert_array_equal(e.P, P0)

@@ -166,8 +166,8 @@ class Ref6:
 
 
 def _assert_untouched(e: CalibratingDiffDriveEKF, x0: np.ndarray, P0: np.ndarray) -> None:
-    np.testing.assert_array_equal(e.state, x0)
-    np.testing.assert_array_equal(e.covariance, P0)
+    np.testing.assert_array_equal(e.x, x0)
+    np.testing.assert_array_equal(e.P, P0)
 
 
 # ------------------------------------------------------------------ the model itself
@@ -246,9 +246,9 @@ def _run_parity(seed: int, x0: np.ndarray, steps: int, turn: float) -> None:
             assert res.nis == pytest.approx(nis, rel=1e-9, abs=1e-12)
         if abs(ekf.x[2]) > 3.0:
             wrapped += 1
-        np.testing.assert_allclose(ekf.state, ref.x, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(ekf.covariance, ref.P, rtol=0, atol=1e-10)
-        assert np.array_equal(ekf.covariance, ekf.covariance.T)
+        np.testing.assert_allclose(ekf.x, ref.x, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(ekf.P, ref.P, rtol=0, atol=1e-10)
+        assert np.array_equal(ekf.P, ekf.P.T)
         assert -PI < ekf.x[2] <= PI
     assert wrapped > 0  # the sequence really ran near the +-pi cut
 
@@ -292,8 +292,8 @@ def test_every_angle_update_wraps_its_innovation(kind: str) -> None:
         ref.bearing(meas, 0.01, lm)
     assert res.innovation[-1] == pytest.approx(0.04, abs=1e-9)
     assert res.nis < 1.0
-    np.testing.assert_allclose(e.state, ref.x, atol=1e-12)
-    np.testing.assert_allclose(e.covariance, ref.P, atol=1e-12)
+    np.testing.assert_allclose(e.x, ref.x, atol=1e-12)
+    np.testing.assert_allclose(e.P, ref.P, atol=1e-12)
     # the cross-covariance carried the heading correction into w
     assert e.calibration[1] != 1.0
 
@@ -341,17 +341,17 @@ def test_without_calibration_uncertainty_it_is_diffdrive_ekf() -> None:
         assert ra.accepted is rb.accepted
         assert ra.nis == pytest.approx(rb.nis, rel=1e-9)
         np.testing.assert_allclose(ra.innovation, rb.innovation, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(b.x, a.x, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(b.P, a.P, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.pose, a.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.pose_cov, a.P, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(b.calibration, [1.0, 1.0, 0.0])
     np.testing.assert_array_equal(b.calibration_covariance, np.zeros((3, 3)))
-    np.testing.assert_array_equal(b.covariance[:3, 3:], np.zeros((3, 3)))
+    np.testing.assert_array_equal(b.P[:3, 3:], np.zeros((3, 3)))
 
 
 @pytest.mark.kernel
 def test_parked_robot_changes_nothing_and_motion_grows_the_walks() -> None:
     e = CalibratingDiffDriveEKF(P0=np.eye(3) * 0.01, random_walk=(1e-3, 2e-3, 3e-3))
-    x0, P0 = e.state, e.covariance
+    x0, P0 = e.x, e.P
     e.predict(0.0, 0.0)
     e.predict(-0.0, 0.0, Q=np.zeros((2, 2)))
     _assert_untouched(e, x0, P0)
@@ -361,10 +361,10 @@ def test_parked_robot_changes_nothing_and_motion_grows_the_walks() -> None:
     Q = np.array([[0.02, 0.005], [0.005, 0.01]])
     e.predict(0.0, -0.0, Q=Q)
     plain.predict(0.0, -0.0, Q=Q)
-    np.testing.assert_array_equal(e.state, x0)
-    np.testing.assert_allclose(e.P, plain.P, rtol=0, atol=1e-15)
-    assert not np.allclose(e.P, P0[:3, :3])
-    np.testing.assert_array_equal(e.covariance[3:, :], P0[3:, :])
+    np.testing.assert_array_equal(e.x, x0)
+    np.testing.assert_allclose(e.pose_cov, plain.P, rtol=0, atol=1e-15)
+    assert not np.allclose(e.pose_cov, P0[:3, :3])
+    np.testing.assert_array_equal(e.P[3:, :], P0[3:, :])
     e.reset(x0, P0)
     # straight 0.1 m: s and k variances grow by q |ds_c|, w's by nothing (no turn)
     e.predict(0.1, 0.1, Q=np.zeros((2, 2)))
@@ -384,13 +384,13 @@ def test_parked_robot_changes_nothing_and_motion_grows_the_walks() -> None:
 def test_predict_applies_the_calibration() -> None:
     e = CalibratingDiffDriveEKF(calibration0=(0.9, 1.2, 0.05), calibration_std=(0, 0, 0))
     e.predict(0.5, 0.5)  # straight 0.5 m measured: drift turns it by k * 0.5 = 0.025 rad
-    x, y, th = e.x
+    x, y, th = e.pose
     assert th == pytest.approx(0.025, abs=1e-15)
     assert x == pytest.approx(0.45 * math.cos(0.0125), abs=1e-15)
     assert y == pytest.approx(0.45 * math.sin(0.0125), abs=1e-15)
     e.reset([0, 0, 0, 0.9, 1.2, 0.05], np.zeros((6, 6)))
     e.predict(0.06, -0.06)  # on the spot: 0.2 rad measured, 0.24 turned
-    np.testing.assert_allclose(e.x, [0.0, 0.0, 0.24], atol=1e-15)
+    np.testing.assert_allclose(e.pose, [0.0, 0.0, 0.24], atol=1e-15)
 
 
 # ------------------------------------------------------------------ 3. learning
@@ -533,17 +533,17 @@ def test_covariance_stays_symmetric_psd_over_a_long_run() -> None:
         e.predict(dr, dl)
         if k % 3 == 0:
             lm = lms[k % 8]
-            z = Ref6.h_landmark(e.x + rng.normal(0, 0.05, 3), lm)
+            z = Ref6.h_landmark(e.pose + rng.normal(0, 0.05, 3), lm)
             e.update_landmark([max(z[0], 0.0), wrap(z[1])], np.diag([0.0025, 1e-4]), lm)
         elif k % 11 == 0:
             e.update_heading(wrap(e.x[2] + rng.normal(0, 0.01)), 1e-6)  # very sharp
         elif k % 13 == 0:
-            e.update_pose(e.x + rng.normal(0, 1e-4, 3), np.eye(3) * 1e-8)  # sharper still
+            e.update_pose(e.pose + rng.normal(0, 1e-4, 3), np.eye(3) * 1e-8)  # sharper still
         if k % 50 == 0:
-            P = e.covariance
+            P = e.P
             assert np.array_equal(P, P.T)
             assert _is_psd(P), (k, np.linalg.eigvalsh(P))
-    assert _is_psd(e.covariance)
+    assert _is_psd(e.P)
 
 
 def _chi2_bounds(dof: int, p: float) -> tuple[float, float]:
@@ -583,9 +583,9 @@ def test_nees_is_consistent_over_monte_carlo_runs() -> None:
                 z = h + rng.multivariate_normal([0, 0], R)
                 e.update_landmark([z[0], wrap(z[1])], R, lm)
             if k in checkpoints:
-                err = e.state - truth
+                err = e.x - truth
                 err[2] = wrap(err[2])
-                nees[checkpoints.index(k), run] = err @ np.linalg.solve(e.covariance, err)
+                nees[checkpoints.index(k), run] = err @ np.linalg.solve(e.P, err)
     lo, hi = _chi2_bounds(6 * runs, 0.99)
     sums = nees.sum(axis=1)
     assert np.all(sums > lo), (sums / runs, lo / runs)
@@ -619,7 +619,7 @@ def _filter() -> CalibratingDiffDriveEKF:
 @pytest.mark.parametrize("R", BAD_R3, ids=range(len(BAD_R3)))
 def test_bad_R_raises_and_leaves_state(R: object) -> None:
     e = _filter()
-    x0, P0 = e.state, e.covariance
+    x0, P0 = e.x, e.P
     with pytest.raises(ConfigurationError, match="R"):
         e.update_pose([1, 2, 3], R)  # type: ignore[arg-type]
     if not isinstance(R, str) and np.shape(R) == (3, 3):  # its 2x2 block: the same fault
@@ -631,7 +631,7 @@ def test_bad_R_raises_and_leaves_state(R: object) -> None:
 @pytest.mark.kernel
 def test_bad_inputs_raise_and_leave_state() -> None:
     e = _filter()
-    x0, P0 = e.state, e.covariance
+    x0, P0 = e.x, e.P
     R3, R2 = np.eye(3) * 0.01, np.eye(2) * 0.01
     bad_calls: list[Callable[[], object]] = [
         lambda: e.update_pose([math.nan, 0, 0], R3),
@@ -737,16 +737,16 @@ def test_properties_are_copies_and_consistent() -> None:
     )  # fmt: skip
     assert e.wheelbase == 0.5
     assert e.delta == 0.02
-    np.testing.assert_allclose(e.x, [1, 2, wrap(4.0)])
+    np.testing.assert_allclose(e.pose, [1, 2, wrap(4.0)])
     np.testing.assert_array_equal(e.calibration, [1.1, 0.9, 0.01])
     np.testing.assert_allclose(e.calibration_covariance, np.diag([0.01, 0.04, 0.09]))
-    np.testing.assert_array_equal(e.state, np.concatenate([e.x, e.calibration]))
-    C = e.covariance
-    np.testing.assert_array_equal(C[:3, :3], e.P)
+    np.testing.assert_array_equal(e.x, np.concatenate([e.pose, e.calibration]))
+    C = e.P
+    np.testing.assert_array_equal(C[:3, :3], e.pose_cov)
     np.testing.assert_array_equal(C[3:, 3:], e.calibration_covariance)
-    for arr in (e.x, e.P, e.calibration, e.calibration_covariance, e.state, e.covariance):
+    for arr in (e.pose, e.pose_cov, e.calibration, e.calibration_covariance, e.x, e.P):
         arr[...] = 123.0
-    np.testing.assert_array_equal(e.covariance, C)
+    np.testing.assert_array_equal(e.P, C)
     assert "CalibratingDiffDriveEKF(wheelbase=0.5" in repr(e)
     assert "calibration=[1.1, 0.9, 0.01]" in repr(e)
 
@@ -760,5 +760,5 @@ def test_accepts_lists_and_non_contiguous_arrays() -> None:
     b.predict(0.029999999329447746, 0.02)
     a.update_landmark([5.0, 0.1], big[:, ::2], (5, 1))
     b.update_landmark(np.array([5.0, 0.1]), np.eye(2) * 0.01, np.array([5.0, 1.0]))
-    np.testing.assert_array_equal(a.state, b.state)
-    np.testing.assert_array_equal(a.covariance, b.covariance)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.P, b.P)

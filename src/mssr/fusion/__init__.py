@@ -2,7 +2,9 @@
 
 - :class:`DiffDriveEKF` (step by step, from Python) and :class:`UpdateResult`.
 - :class:`CalibratingDiffDriveEKF`: the same EKF that also estimates the odometry calibration
-  (distance scale, turn scale, heading drift per metre) online.
+  (distance scale, turn scale, heading drift per metre) online. Both share one front end,
+  :class:`~mssr.fusion.ekf.EKFBase` (``x``/``P`` the whole state, ``pose``/``pose_cov`` its
+  pose part), and one set of numba kernels, :mod:`mssr.fusion.kernels`.
 - :func:`run_ekf` (a whole sequence in one jitted call) and :func:`run_ekf_many`
   (M independent filters in parallel).
 - Noise: :func:`delta_input_covariance` (eq 12), :func:`adaptive_r33` /

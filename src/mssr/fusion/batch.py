@@ -9,43 +9,23 @@ Monte-Carlo sweep over delta and R. Both call the same step kernels as
 
 from __future__ import annotations
 
-import math
 from typing import Literal, overload
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mssr._validate import check_choice, check_int, check_nonnegative, check_positive
 from mssr.errors import ConfigurationError, MssrError
 from mssr.fusion import kernels as _k
 from mssr.fusion.ekf import check_covariance
 from mssr.fusion.noise import gate_threshold
+from mssr.kinematics.arrays import check_array
 from mssr.kinematics.geometry import wrap_angles
 
 __all__ = ["run_ekf", "run_ekf_many"]
 
 FloatArray = NDArray[np.float64]
-
-
-def _array(name: str, a: ArrayLike, shapes: tuple[tuple[int | None, ...], ...]) -> FloatArray:
-    """Convert to C-contiguous float64 and check against the allowed shapes (None = any)."""
-    try:
-        arr = np.ascontiguousarray(a, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} must be an array of numbers, got {a!r}") from None
-    for shape in shapes:
-        if arr.ndim == len(shape) and all(
-            want is None or want == got for want, got in zip(shape, arr.shape, strict=True)
-        ):
-            return arr
-    wanted = " or ".join(str(tuple("N" if s is None else s for s in sh)) for sh in shapes)
-    raise ConfigurationError(f"{name} must have shape {wanted}, got {arr.shape}")
-
-
-def _check_finite(name: str, a: FloatArray) -> None:
-    if not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ConfigurationError(f"{name}{list(bad)} is not finite: {a[tuple(bad)]!r}")
 
 
 def _check_sequences(dr: FloatArray, dl: FloatArray, z: FloatArray, r: FloatArray) -> None:
@@ -73,13 +53,6 @@ def _initial_state(x0: FloatArray, P0: FloatArray) -> FloatArray:
     s[2] = wrap_angles(x0[2:3])[0]
     s[3:12] = P0.reshape(9)
     return s
-
-
-def _positive(name: str, v: float) -> float:
-    f = float(v)
-    if not (f > 0 and math.isfinite(f)):
-        raise ConfigurationError(f"{name} must be positive and finite, got {v!r}")
-    return f
 
 
 @overload
@@ -157,18 +130,15 @@ def run_ekf(
     Raises:
         ConfigurationError: bad shapes or values (nothing is run).
     """
-    x0a = _array("x0", x0, ((3,),))
-    _check_finite("x0", x0a)
+    x0a = check_array(x0, "x0", ((3,),), finite=True)
     P0a = check_covariance("P0", P0, 3, definite=False)
-    dr = _array("d_right", d_right, ((None,),))
+    dr = check_array(d_right, "d_right", ((None,),))
     n = dr.shape[0]
-    dl = _array("d_left", d_left, ((n,),))
-    za = _array("z", z, ((n, 3),))
-    ra = _array("r", r, ((n, 3),))
-    L = _positive("wheelbase", wheelbase)
-    d = float(delta)
-    if not (d >= 0 and math.isfinite(d)):
-        raise ConfigurationError(f"delta must be >= 0 and finite, got {delta!r}")
+    dl = check_array(d_left, "d_left", ((n,),))
+    za = check_array(z, "z", ((n, 3),))
+    ra = check_array(r, "r", ((n, 3),))
+    L = check_positive(wheelbase, "wheelbase")
+    d = check_nonnegative(delta, "delta")
     gate2 = gate_threshold(3, gate_probability, gate_distance)
 
     s = _initial_state(x0a, P0a)
@@ -231,16 +201,15 @@ def run_ekf_many(
     Returns:
         xs (M, N, 3), Ps (M, N, 3, 3) or (M, 3, 3), nis (M, N).
     """
-    x0a = _array("x0", x0, ((3,), (None, 3)))
-    _check_finite("x0", x0a)
-    P0a = _array("P0", P0, ((3, 3), (None, 3, 3)))
-    dr = _array("d_right", d_right, ((None,), (None, None)))
+    x0a = check_array(x0, "x0", ((3,), (None, 3)), finite=True)
+    P0a = check_array(P0, "P0", ((3, 3), (None, 3, 3)))
+    dr = check_array(d_right, "d_right", ((None,), (None, None)))
     n = dr.shape[-1]
-    dl = _array("d_left", d_left, ((n,), (None, n)))
-    za = _array("z", z, ((n, 3), (None, n, 3)))
-    ra = _array("r", r, ((n, 3), (None, n, 3)))
-    La = _array("wheelbase", wheelbase, ((), (None,)))
-    da = _array("delta", delta, ((), (None,)))
+    dl = check_array(d_left, "d_left", ((n,), (None, n)))
+    za = check_array(z, "z", ((n, 3), (None, n, 3)))
+    ra = check_array(r, "r", ((n, 3), (None, n, 3)))
+    La = check_array(wheelbase, "wheelbase", ((), (None,)))
+    da = check_array(delta, "delta", ((), (None,)))
     per_filter = {
         name: a.shape[0]
         for name, a, nd in (
@@ -263,8 +232,7 @@ def run_ekf_many(
             )
     if m < 1:
         raise ConfigurationError("at least one filter is needed, got M = 0")
-    if covariances not in ("all", "final"):
-        raise ConfigurationError(f"covariances must be 'all' or 'final', got {covariances!r}")
+    check_choice(covariances, "covariances", ("all", "final"))
 
     dr = dr.reshape(-1, n)
     dl = dl.reshape(-1, n)
@@ -308,14 +276,7 @@ def run_ekf_many(
         _k.run_many(*args)
     else:
         limit = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
-        if (
-            isinstance(num_threads, bool)
-            or not isinstance(num_threads, int)
-            or not 1 <= num_threads <= limit
-        ):
-            raise ConfigurationError(
-                f"num_threads must be an integer 1..{limit}, got {num_threads!r}"
-            )
+        num_threads = check_int(num_threads, "num_threads", min=1, max=limit)
         previous = numba.get_num_threads()
         numba.set_num_threads(num_threads)
         try:

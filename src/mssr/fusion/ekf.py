@@ -2,9 +2,14 @@
 
 :class:`DiffDriveEKF` is a thin typed wrapper: it validates shapes cheaply, then calls the
 jitted step functions of :mod:`mssr.fusion.kernels` on preallocated buffers (the same
-functions the batch runners use). Kernels validate values (finite z, symmetric positive
-definite R) before they touch the state, so a rejected or invalid update leaves x and P as
-they were.
+functions the batch runners use). Kernels validate values (finite z within the measurement
+bounds, symmetric positive definite R) before they touch the state, so a rejected or invalid
+call leaves x and P as they were.
+
+:class:`EKFBase` holds everything the two filters of the package share (this one and
+:class:`~mssr.fusion.calibrating.CalibratingDiffDriveEKF`): the state's properties, ``reset``,
+the predict, every measurement update and their argument checks. ``x`` and ``P`` are the
+full state and covariance of either filter, ``pose`` and ``pose_cov`` their pose part.
 
 Model (units: m, rad):
 
@@ -16,43 +21,71 @@ Model (units: m, rad):
   x += K y (theta wrapped), Joseph form P = (I - K H) P (I - K H)^T + K R K^T.
 - gating: NIS = y^T S^-1 y; with a gate the update is rejected (state untouched) when the
   NIS exceeds chi2_quantile(gate_probability, m) or gate_distance^2.
+- measurement bounds: a measurement whose distances (a position's |x|, |y|, a landmark's
+  coordinates, a range) exceed ``max_distance`` (default 1e8 m, beyond any Earth-fixed
+  coordinate: ECEF <= 6.4e6 m, UTM northings <= 1e7 m) or whose angle exceeds ``max_angle``
+  in magnitude (default 1e6 rad) is refused as absurd (a ConfigurationError), as NaN and
+  inf are. Both are constructor arguments.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mssr._validate import check_finite, check_nonnegative, check_positive
 from mssr.errors import ConfigurationError
 from mssr.fusion import kernels as _k
 from mssr.fusion.noise import gate_threshold
-from mssr.kinematics.geometry import wrap_angle
+from mssr.kinematics.arrays import check_array
+from mssr.units import wrap_angle
 
-__all__ = ["DiffDriveEKF", "UpdateResult"]
+__all__ = [
+    "DEFAULT_MAX_ANGLE",
+    "DEFAULT_MAX_DISTANCE",
+    "DiffDriveEKF",
+    "EKFBase",
+    "UpdateResult",
+    "check_covariance",
+    "input_covariance",
+]
 
 FloatArray = NDArray[np.float64]
+
+DEFAULT_MAX_DISTANCE = 1e8
+"""Default bound of a measurement's distances, m (|x|, |y|, landmark coordinates, ranges)."""
+DEFAULT_MAX_ANGLE = 1e6
+"""Default bound of a measurement's |angle|, rad (headings, bearings, a pose's theta)."""
 
 _F64 = np.float64
 _INF = math.inf
 # With the JIT on, kernels are called first with the caller's objects: their explicit
-# signatures accept float64 C-contiguous arrays only and raise TypeError for anything else,
-# which sends the call down the converting path. Without the JIT (coverage runs) every call
-# converts first.
+# signatures accept float64 C-contiguous arrays and numbers only and raise TypeError for
+# anything else, which sends the call down the checking path. Without the JIT (coverage
+# runs) every call is checked first.
 _FAST = not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
+_predict_delta = _k.predict_delta
+_pose_update = _k.pose_update
+_predict_pose_update = _k.predict_pose_update
 
 _ERRORS = {
-    _k.ERR_Z_INVALID: "the measurement {z} is not finite (or a range is negative)",
+    _k.ERR_Z_INVALID: "the measurement {z}{at} is not finite (or a range is negative)",
     _k.ERR_R_NONFINITE: "the measurement covariance R={R} is not finite",
     _k.ERR_R_NOT_SYMMETRIC: "the measurement covariance R={R} is not symmetric",
     _k.ERR_R_NOT_PD: "the measurement covariance R={R} is not positive definite",
     _k.ERR_DEGENERATE: "the robot is at the landmark {landmark}: range and bearing are undefined",
     _k.ERR_S_SINGULAR: "the innovation covariance H P H^T + R is singular (R={R})",
     _k.ERR_SHAPE: "z={z} or R={R} has the wrong shape",
-    _k.ERR_U_INVALID: "the wheel increments {z} are not finite",
+    _k.ERR_Z_BOUNDS: (
+        "the measurement {z}{at} is beyond the filter's bounds "
+        "(max_distance={dmax!r} m, max_angle={amax!r} rad; the constructor's max_distance "
+        "and max_angle set them)"
+    ),
 }
 
 
@@ -90,40 +123,18 @@ _set_nis = UpdateResult.__dict__["nis"].__set__
 _set_innovation = UpdateResult.__dict__["innovation"].__set__
 
 
-def _as_vector(name: str, v: ArrayLike, n: int) -> FloatArray:
-    try:
-        a = np.ascontiguousarray(v, dtype=_F64)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} must be {n} numbers, got {v!r}") from None
-    if a.shape != (n,):
-        raise ConfigurationError(f"{name} must have shape ({n},), got {a.shape}: {v!r}")
-    return a
+def _vector(name: str, v: ArrayLike, n: int) -> FloatArray:
+    return check_array(v, name, ((n,),))
 
 
-def _as_matrix(name: str, v: ArrayLike, n: int) -> FloatArray:
-    try:
-        a = np.ascontiguousarray(v, dtype=_F64)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} must be a {n}x{n} matrix, got {v!r}") from None
-    if a.shape != (n, n):
-        raise ConfigurationError(f"{name} must have shape ({n}, {n}), got {a.shape}: {v!r}")
-    return a
+def _gate2(m: int, probability: float | None, distance: float | None) -> float:
+    if probability is None and distance is None:
+        return _INF
+    return gate_threshold(m, probability, distance)
 
 
-def _to_float(name: str, v: object) -> float:
-    if isinstance(v, (str, bytes, bytearray)):  # float() would parse '1.5'; a number it is not
-        raise ConfigurationError(f"{name} must be a number, got {v!r}")
-    try:
-        return float(v)  # type: ignore[arg-type]  # anything else is a TypeError
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} must be a number, got {v!r}") from None
-
-
-def _as_float(name: str, v: float) -> float:
-    f = _to_float(name, v)
-    if not math.isfinite(f):
-        raise ConfigurationError(f"{name} must be finite, got {v!r}")
-    return f
+def _matrix(name: str, v: ArrayLike, n: int) -> FloatArray:
+    return check_array(v, name, ((n, n),))
 
 
 def check_covariance(name: str, P: ArrayLike, n: int, *, definite: bool) -> FloatArray:
@@ -131,7 +142,7 @@ def check_covariance(name: str, P: ArrayLike, n: int, *, definite: bool) -> Floa
 
     Returns the symmetric part as a new C-contiguous float64 array.
     """
-    a = _as_matrix(name, P, n)
+    a = _matrix(name, P, n)
     if not np.all(np.isfinite(a)):
         raise ConfigurationError(f"{name} must be finite, got {a.tolist()!r}")
     scale = float(np.max(np.abs(a))) if a.size else 0.0
@@ -181,50 +192,53 @@ def input_covariance(Q: ArrayLike) -> tuple[float, float, float]:
     return float(q[0, 0]), float(q[0, 1]), float(q[1, 1])
 
 
-class DiffDriveEKF:
-    """The paper's extended Kalman filter for a differential-drive robot.
+class EKFBase:
+    """The EKF front end both filters share: state access, reset, predict and the updates.
 
-    Args:
-        wheelbase: L, m (paper: 0.6).
-        delta: the input-noise factor of eq (12): var(dR) = delta dR^2 (paper: 0.01).
-        x0: initial state (x m, y m, theta rad); default the origin facing +x.
-        P0: initial 3x3 covariance (m^2, m rad, rad^2), symmetric positive semi-definite;
-            default zeros (the start pose is known exactly, as in the paper).
+    A subclass fixes the state size :attr:`N` and the kernel buffer layout
+    (:mod:`mssr.fusion.kernels`); everything else, including every argument check, is here
+    once. ``x``/``P`` are the whole state and covariance, ``pose``/``pose_cov`` their pose
+    part (the first three states: x m, y m, theta rad).
 
-    Every method validates its inputs before it changes anything: on ConfigurationError
-    (a ValueError) x and P are untouched. Not thread-safe: one filter belongs to one thread.
+    Every method validates its inputs before it changes anything: on an error (a
+    :class:`~mssr.errors.ConfigurationError`, also a ValueError) x and P are exactly as
+    they were. Not thread-safe: one filter belongs to one thread.
 
     Fast path: pass z and R as float64 C-contiguous numpy arrays (other array-likes work but
-    are converted on each call); :meth:`predict_update_pose` does both steps in one kernel call.
+    are converted on each call); :meth:`predict_update_pose` does both steps in one kernel
+    call.
     """
 
     __slots__ = ("_L", "_P_view", "_delta", "_innov", "_s", "_x_view")
 
+    N: ClassVar[int]
+    """The state dimension."""
+
     def __init__(
         self,
-        wheelbase: float = 0.6,
-        delta: float = 0.01,
-        x0: ArrayLike | None = None,
-        P0: ArrayLike | None = None,
+        size: int,
+        offsets: tuple[int, int, int, int],
+        wheelbase: float,
+        delta: float,
+        max_distance: float,
+        max_angle: float,
     ) -> None:
-        L = _as_float("wheelbase", wheelbase)
-        if L <= 0.0:
-            raise ConfigurationError(f"wheelbase must be positive, got {wheelbase!r}")
-        d = _as_float("delta", delta)
-        if d < 0.0:
-            raise ConfigurationError(f"delta must be >= 0, got {delta!r}")
+        """Allocate the kernel buffer: ``size`` floats; ``offsets`` = where P, the
+        innovation, 1/L and delta live in it (see :mod:`mssr.fusion.kernels`)."""
+        i_p, i_innov, i_inv_l, i_delta = offsets
+        L = check_positive(wheelbase, "wheelbase")
+        d = check_nonnegative(delta, "delta")
+        n = self.N
         self._L = L
         self._delta = d
-        self._s = np.zeros(_k.STATE_SIZE, dtype=_F64)
-        self._s[_k.I_INV_L] = 1.0 / L
-        self._s[_k.I_DELTA] = d
-        self._x_view = self._s[0:3]
-        self._P_view = self._s[3:12].reshape(3, 3)
-        self._innov = (self._s[12:13], self._s[12:14], self._s[12:15])
-        self.reset(
-            np.zeros(3) if x0 is None else x0,
-            np.zeros((3, 3)) if P0 is None else P0,
-        )
+        self._s = np.zeros(size, dtype=_F64)
+        self._s[i_inv_l] = 1.0 / L
+        self._s[i_delta] = d
+        self._s[size - 2] = check_positive(max_distance, "max_distance")
+        self._s[size - 1] = check_positive(max_angle, "max_angle")
+        self._x_view = self._s[0:n]
+        self._P_view = self._s[i_p : i_p + n * n].reshape(n, n)
+        self._innov = tuple(self._s[i_innov : i_innov + m] for m in (1, 2, 3))
 
     # ------------------------------------------------------------------ state
 
@@ -239,28 +253,48 @@ class DiffDriveEKF:
         return self._delta
 
     @property
+    def max_distance(self) -> float:
+        """The bound of a measurement's distances, m (see the module docstring)."""
+        return float(self._s[-2])
+
+    @property
+    def max_angle(self) -> float:
+        """The bound of a measurement's |angle|, rad."""
+        return float(self._s[-1])
+
+    @property
     def x(self) -> FloatArray:
-        """A copy of the state (x m, y m, theta rad), theta in (-pi, pi]."""
+        """A copy of the state (N,): the pose (x m, y m, theta rad, theta in (-pi, pi])
+        first."""
         return self._x_view.copy()
 
     @property
     def P(self) -> FloatArray:
-        """A copy of the 3x3 state covariance (m^2, m rad, rad^2)."""
+        """A copy of the N x N state covariance (the pose block: m^2, m rad, rad^2)."""
         return self._P_view.copy()
 
+    @property
+    def pose(self) -> FloatArray:
+        """A copy of the pose (x m, y m, theta rad), theta in (-pi, pi]: ``x[:3]``."""
+        return self._x_view[0:3].copy()
+
+    @property
+    def pose_cov(self) -> FloatArray:
+        """A copy of the pose's 3x3 covariance (m^2, m rad, rad^2): ``P[:3, :3]``."""
+        return self._P_view[0:3, 0:3].copy()
+
     def reset(self, x: ArrayLike, P: ArrayLike) -> None:
-        """Set the state and covariance (validated first; on error nothing changes).
+        """Set the state (N,) and its N x N covariance (validated first; on error nothing
+        changes). theta is wrapped into (-pi, pi].
 
         Raises:
-            ConfigurationError: x not three finite numbers; P not a finite symmetric positive
-                semi-definite 3x3 matrix.
+            ConfigurationError: x not N finite numbers; P not a finite symmetric positive
+                semi-definite N x N matrix.
         """
-        xa = _as_vector("x", x, 3)
-        if not np.all(np.isfinite(xa)):
-            raise ConfigurationError(f"x must be finite, got {xa.tolist()!r}")
-        Pa = check_covariance("P", P, 3, definite=False)
-        self._x_view[0] = xa[0]
-        self._x_view[1] = xa[1]
+        n = self.N
+        xa = check_array(x, "x", ((n,),), finite=True)
+        Pa = check_covariance("P", P, n, definite=False)
+        self._x_view[:] = xa
         self._x_view[2] = wrap_angle(float(xa[2]))
         self._P_view[:, :] = Pa
 
@@ -275,40 +309,50 @@ class DiffDriveEKF:
                 of eq (12) for this step (symmetric positive semi-definite).
 
         Raises:
-            ConfigurationError: non-finite increments or an invalid Q (state untouched).
+            ConfigurationError: increments that are not finite real numbers, an invalid Q,
+                or a step that would overflow (state untouched).
         """
         if Q is None:
             if _FAST:
                 try:
-                    code = _k.predict_delta(self._s, d_right, d_left)
-                except TypeError:
-                    code = _k.predict_delta(
-                        self._s, _to_float("d_right", d_right), _to_float("d_left", d_left)
-                    )
+                    code = _predict_delta(self._s, d_right, d_left)
+                except TypeError:  # not a number numba knows (text, None, 10**400, ...)
+                    code = _predict_delta(self._s, *self._increments(d_right, d_left))
             else:
-                code = _k.predict_delta(
-                    self._s, _to_float("d_right", d_right), _to_float("d_left", d_left)
-                )
+                code = _predict_delta(self._s, *self._increments(d_right, d_left))
         else:
-            dr = _to_float("d_right", d_right)
-            dl = _to_float("d_left", d_left)
+            dr, dl = self._increments(d_right, d_left)
             q00, q01, q11 = input_covariance(Q)
             code = _k.predict_q(self._s, dr, dl, q00, q01, q11)
         if code < 0.0:
-            if code == _k.ERR_OVERFLOW:
-                raise ConfigurationError(
-                    f"the step ({d_right!r}, {d_left!r}) m"
-                    + ("" if Q is None else f" with Q={Q!r}")
-                    + " would make the state or its covariance overflow; state left unchanged"
-                )
+            self._predict_error(code, d_right, d_left, Q)
+
+    @staticmethod
+    def _increments(d_right: object, d_left: object) -> tuple[float, float]:
+        return check_finite(d_right, "d_right"), check_finite(d_left, "d_left")
+
+    @staticmethod
+    def _predict_error(code: float, d_right: object, d_left: object, Q: object) -> None:
+        step = f"({d_right!r}, {d_left!r}) m"
+        if code == _k.ERR_OVERFLOW:
             raise ConfigurationError(
-                f"increments must be finite, got ({d_right!r}, {d_left!r}); state left unchanged"
+                f"the step {step}"
+                + ("" if Q is None else f" with Q={Q!r}")
+                + " would make the state or its covariance overflow; state left unchanged"
             )
+        if code == _k.ERR_NOT_NUMBER:
+            raise ConfigurationError(
+                f"increments must be numbers, not bools, got {step}; state left unchanged"
+            )
+        raise ConfigurationError(f"increments must be finite, got {step}; state left unchanged")
 
     # ------------------------------------------------------------------ updates
 
     def _raise(self, code: float, **ctx: object) -> None:
-        raise ConfigurationError(_ERRORS[code].format(**ctx) + "; state left unchanged")
+        landmark = ctx.setdefault("landmark", None)
+        at = "" if landmark is None else f" (landmark {landmark})"
+        message = _ERRORS[code].format(at=at, dmax=self.max_distance, amax=self.max_angle, **ctx)
+        raise ConfigurationError(message + "; state left unchanged")
 
     def _result(self, code: float, m: int, gate2: float, **ctx: object) -> UpdateResult:
         if code < 0.0:
@@ -323,23 +367,20 @@ class DiffDriveEKF:
         gate_probability: float | None = None,
         gate_distance: float | None = None,
     ) -> UpdateResult:
-        """Full-pose measurement z = (x m, y m, theta rad), H = I, R 3x3 (m^2, rad^2).
+        """Full-pose measurement z = (x m, y m, theta rad), H = [I3 | 0], R 3x3 (m^2, rad^2).
 
         Raises:
-            ConfigurationError: z not finite, R not finite symmetric positive definite, or a
-                bad gate (x and P untouched).
+            ConfigurationError: z not finite or beyond the bounds, R not finite symmetric
+                positive definite, or a bad gate (x and P untouched).
         """
-        if gate_probability is None and gate_distance is None:
-            gate2 = _INF
-        else:
-            gate2 = gate_threshold(3, gate_probability, gate_distance)
+        gate2 = _gate2(3, gate_probability, gate_distance)
         if _FAST:
             try:
-                code = _k.pose_update(self._s, z, R, gate2)  # type: ignore[arg-type]
+                code = _pose_update(self._s, z, R, gate2)  # type: ignore[arg-type]
             except TypeError:
-                code = _k.pose_update(self._s, _as_vector("z", z, 3), _as_matrix("R", R, 3), gate2)
+                code = _pose_update(self._s, _vector("z", z, 3), _matrix("R", R, 3), gate2)
         else:
-            code = _k.pose_update(self._s, _as_vector("z", z, 3), _as_matrix("R", R, 3), gate2)
+            code = _pose_update(self._s, _vector("z", z, 3), _matrix("R", R, 3), gate2)
         if code < 0.0:
             self._raise(code, z=np.asarray(z).tolist(), R=np.asarray(R).tolist())
         return _new_result(code <= gate2, code, self._innov[2].copy())
@@ -362,15 +403,14 @@ class DiffDriveEKF:
             R: its (3, 3) covariance, m^2, m*rad, rad^2.
             gate_probability, gate_distance: as for :meth:`update_pose`.
 
-        Everything is validated first: on error neither step happens.
+        Everything is validated first, and an update that fails undoes the predict: on
+        error neither step happens. (An update the gate rejects is no error: the predict
+        stays, and the result says ``accepted=False``.)
         """
-        if gate_probability is None and gate_distance is None:
-            gate2 = _INF
-        else:
-            gate2 = gate_threshold(3, gate_probability, gate_distance)
+        gate2 = _gate2(3, gate_probability, gate_distance)
         if _FAST:
             try:
-                code = _k.predict_pose_update(
+                code = _predict_pose_update(
                     self._s,
                     d_right,
                     d_left,
@@ -383,19 +423,18 @@ class DiffDriveEKF:
         else:
             code = self._predict_pose_slow(d_right, d_left, z, R, gate2)
         if code < 0.0:
-            if code == _k.ERR_U_INVALID:
-                self._raise(code, z=(d_right, d_left))
+            if code in (_k.ERR_U_INVALID, _k.ERR_OVERFLOW, _k.ERR_NOT_NUMBER):
+                self._predict_error(code, d_right, d_left, None)
             self._raise(code, z=np.asarray(z).tolist(), R=np.asarray(R).tolist())
         return _new_result(code <= gate2, code, self._innov[2].copy())
 
     def _predict_pose_slow(
         self, d_right: float, d_left: float, z: ArrayLike, R: ArrayLike, gate2: float
     ) -> float:
-        dr = _to_float("d_right", d_right)
-        dl = _to_float("d_left", d_left)
-        za = _as_vector("z", z, 3)
-        Ra = _as_matrix("R", R, 3)
-        code: float = _k.predict_pose_update(self._s, dr, dl, za, Ra, gate2)
+        dr, dl = self._increments(d_right, d_left)
+        code: float = _predict_pose_update(
+            self._s, dr, dl, _vector("z", z, 3), _matrix("R", R, 3), gate2
+        )
         return code
 
     def update_heading(
@@ -406,13 +445,11 @@ class DiffDriveEKF:
         gate_probability: float | None = None,
         gate_distance: float | None = None,
     ) -> UpdateResult:
-        """Heading measurement (the compass alone), rad, with its variance, rad^2; H = [0 0 1].
-
-        The innovation wrap(theta - x[2]) is wrapped into (-pi, pi].
-        """
-        th = _to_float("theta", theta)
-        var = _to_float("variance", variance)
-        gate2 = gate_threshold(1, gate_probability, gate_distance)
+        """Heading measurement (a compass alone), rad, with its variance, rad^2;
+        H = [0 0 1 | 0]. The innovation wrap(theta - x[2]) is wrapped into (-pi, pi]."""
+        th = check_finite(theta, "theta")
+        var = check_finite(variance, "variance")
+        gate2 = _gate2(1, gate_probability, gate_distance)
         code = _k.heading_update(self._s, th, var, gate2)
         return self._result(code, 1, gate2, z=theta, R=variance)
 
@@ -425,10 +462,10 @@ class DiffDriveEKF:
         gate_distance: float | None = None,
     ) -> UpdateResult:
         """Position measurement z = (x, y), m, in the filter's frame (e.g. GPS in a local ENU
-        frame), R 2x2, m^2; H = [[1 0 0], [0 1 0]]."""
-        za = _as_vector("z_xy", z_xy, 2)
-        Ra = _as_matrix("R", R, 2)
-        gate2 = gate_threshold(2, gate_probability, gate_distance)
+        frame), R 2x2, m^2; H = [[1 0 0 | 0], [0 1 0 | 0]]."""
+        za = _vector("z_xy", z_xy, 2)
+        Ra = _matrix("R", R, 2)
+        gate2 = _gate2(2, gate_probability, gate_distance)
         code = _k.position_update(self._s, za, Ra, gate2)
         return self._result(code, 2, gate2, z=za.tolist(), R=Ra.tolist())
 
@@ -445,14 +482,14 @@ class DiffDriveEKF:
         ``landmark_xy`` (m); R 2x2 (m^2, m rad, rad^2). The bearing innovation is wrapped.
 
         Raises:
-            ConfigurationError: invalid z/R/landmark, a negative range, or the robot standing on
-                the landmark (x and P untouched).
+            ConfigurationError: invalid z/R/landmark, a negative range, values beyond the
+                bounds, or the robot standing on the landmark (x and P untouched).
         """
-        za = _as_vector("z_range_bearing", z_range_bearing, 2)
-        Ra = _as_matrix("R", R, 2)
-        lm = _as_vector("landmark_xy", landmark_xy, 2)
-        gate2 = gate_threshold(2, gate_probability, gate_distance)
-        code = _k.landmark_update(self._s, za, Ra, float(lm[0]), float(lm[1]), gate2)
+        za = _vector("z_range_bearing", z_range_bearing, 2)
+        Ra = _matrix("R", R, 2)
+        lm = _vector("landmark_xy", landmark_xy, 2)
+        gate2 = _gate2(2, gate_probability, gate_distance)
+        code = _k.landmark_update(self._s, za, Ra, lm[0], lm[1], gate2)
         return self._result(code, 2, gate2, z=za.tolist(), R=Ra.tolist(), landmark=lm.tolist())
 
     def update_bearing(
@@ -466,16 +503,57 @@ class DiffDriveEKF:
     ) -> UpdateResult:
         """Bearing only (rad, robot frame) to a known landmark at ``landmark_xy`` (m), with its
         variance (rad^2): h = wrap(atan2(ly - y, lx - x) - theta), innovation wrapped."""
-        lm = _as_vector("landmark_xy", landmark_xy, 2)
-        b = _to_float("bearing", bearing)
-        var = _to_float("variance", variance)
-        gate2 = gate_threshold(1, gate_probability, gate_distance)
-        code = _k.bearing_update(self._s, b, var, float(lm[0]), float(lm[1]), gate2)
+        lm = _vector("landmark_xy", landmark_xy, 2)
+        b = check_finite(bearing, "bearing")
+        var = check_finite(variance, "variance")
+        gate2 = _gate2(1, gate_probability, gate_distance)
+        code = _k.bearing_update(self._s, b, var, lm[0], lm[1], gate2)
         return self._result(code, 1, gate2, z=bearing, R=variance, landmark=lm.tolist())
 
     def __repr__(self) -> str:
         x = self._x_view
+        more = "" if self.N == 3 else f", calibration=[{x[3]:.6g}, {x[4]:.6g}, {x[5]:.6g}]"
         return (
-            f"DiffDriveEKF(wheelbase={self._L!r}, delta={self._delta!r}, "
-            f"x=[{x[0]:.6g}, {x[1]:.6g}, {x[2]:.6g}])"
+            f"{type(self).__name__}(wheelbase={self._L!r}, delta={self._delta!r}, "
+            f"pose=[{x[0]:.6g}, {x[1]:.6g}, {x[2]:.6g}]{more})"
+        )
+
+
+class DiffDriveEKF(EKFBase):
+    """The paper's extended Kalman filter for a differential-drive robot, x = (x, y, theta).
+
+    Args:
+        wheelbase: L, m (paper: 0.6).
+        delta: the input-noise factor of eq (12): var(dR) = delta dR^2 (paper: 0.01).
+        x0: initial state (x m, y m, theta rad); default the origin facing +x.
+        P0: initial 3x3 covariance (m^2, m rad, rad^2), symmetric positive semi-definite;
+            default zeros (the start pose is known exactly, as in the paper).
+        max_distance: bound of a measurement's distances, m (default 1e8).
+        max_angle: bound of a measurement's |angle|, rad (default 1e6).
+
+    The methods are :class:`EKFBase`'s; here ``x`` is the pose and ``P`` its covariance
+    (the same arrays as ``pose`` and ``pose_cov``).
+    """
+
+    __slots__ = ()
+
+    N = 3
+
+    def __init__(
+        self,
+        wheelbase: float = 0.6,
+        delta: float = 0.01,
+        x0: ArrayLike | None = None,
+        P0: ArrayLike | None = None,
+        *,
+        max_distance: float = DEFAULT_MAX_DISTANCE,
+        max_angle: float = DEFAULT_MAX_ANGLE,
+    ) -> None:
+        super().__init__(
+            _k.STATE_SIZE, (3, 12, _k.I_INV_L, _k.I_DELTA), wheelbase, delta, max_distance,
+            max_angle,
+        )  # fmt: skip
+        self.reset(
+            np.zeros(3) if x0 is None else x0,
+            np.zeros((3, 3)) if P0 is None else P0,
         )

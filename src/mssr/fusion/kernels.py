@@ -1,23 +1,35 @@
-"""Numba kernels of the paper's EKF, equations (7)-(12): one set of step functions.
+"""Numba kernels of the EKFs (equations (7)-(13)): the fusion package's one numba cache unit.
 
 Everything here is ``@njit(cache=True)`` and works on preallocated float64 C-contiguous
-buffers, so a step allocates nothing. The Python-facing :class:`~mssr.fusion.ekf.DiffDriveEKF`
-and the batch runners :func:`~mssr.fusion.batch.run_ekf` / ``run_ekf_many`` call the same
-step functions below; the maths exists once.
+buffers, so a step allocates nothing. The Python-facing filters
+(:class:`~mssr.fusion.ekf.DiffDriveEKF`, :class:`~mssr.fusion.calibrating.CalibratingDiffDriveEKF`)
+and the batch runners (:func:`~mssr.fusion.batch.run_ekf`, ``run_ekf_many``) call the step
+functions below; the maths exists once, and each measurement model (h and H) once for both
+filters.
 
-Buffers:
+**One cache unit.** numba keys the on-disk cache of a function on its own source file only:
+a cached kernel that compiled in a jitted function from another file would keep the old code
+after that file changed. So every jitted function the fusion kernels use lives in this file
+(including a copy of the angle wrap, :func:`_wrap`, the twin of
+:func:`mssr.kinematics.kernels.wrap_angle_nb`), and nothing here calls a jitted function of
+another file. Editing this file rebuilds its cache; nothing else needs deleting.
 
-- state ``s``: float64 (STATE_SIZE,): ``s[0:3]`` = x = (x m, y m, theta rad),
-  ``s[3:12]`` = P (3x3, row-major; m^2, m rad, rad^2), ``s[12:15]`` = the last update's
-  innovation (first m entries), ``s[16]`` = 1/L (1/m), ``s[17]`` = delta (eq (12)).
+Buffers (one per filter; the kernels tell the two apart by their length):
+
+- 3-state (:data:`STATE_SIZE`): ``s[0:3]`` = x = (x m, y m, theta rad), ``s[3:12]`` = P
+  (3x3, row-major; m^2, m rad, rad^2), ``s[12:15]`` = the last update's innovation (first m
+  entries), ``s[16]`` = 1/L (1/m), ``s[17]`` = delta (eq (12)).
+- 6-state (:data:`CAL_STATE_SIZE`): ``s[0:6]`` = (x m, y m, theta rad, s, w, k rad/m),
+  ``s[6:42]`` = P (6x6, row-major), ``s[42:45]`` = the innovation, ``s[45]`` = 1/L,
+  ``s[46]`` = delta, ``s[47:50]`` = the calibration's random walks (q_s per m, q_w per rad,
+  q_k rad^2/m^3 per m), then work space (no meaning between calls).
+- both: the last two entries are the measurement bounds, ``s[-2]`` = the largest distance
+  (m: |x|, |y| of a position, a landmark's coordinates, a range) and ``s[-1]`` = the largest
+  |angle| (rad) a measurement may hold; beyond them a measurement is rejected (ERR_Z_BOUNDS).
 
 Update kernels return the innovation's NIS (squared Mahalanobis distance y^T S^-1 y >= 0;
-the update was applied iff NIS <= gate2) or a negative status code (nothing was changed):
-see the ``ERR_*`` constants.
-
-Caching caveat: numba's on-disk cache is keyed on this file only. The kernels inline
-:func:`mssr.kinematics.geometry.wrap_angle_nb`; after editing that function, delete
-``src/mssr/fusion/__pycache__/*.nb[ic]`` (or touch this file) so the cache is rebuilt.
+the update was applied iff NIS <= gate2) or a negative status code (then nothing was
+changed): see the ``ERR_*`` constants.
 """
 
 from __future__ import annotations
@@ -25,24 +37,36 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.extending import overload
 from numpy.typing import NDArray
 
-from mssr.kinematics.geometry import wrap_angle_nb
-
 __all__ = [
+    "CAL_I_DELTA",
+    "CAL_I_INNOV",
+    "CAL_I_INV_L",
+    "CAL_I_P",
+    "CAL_I_WALK",
+    "CAL_N",
+    "CAL_STATE_SIZE",
     "ERR_DEGENERATE",
+    "ERR_NOT_NUMBER",
+    "ERR_OVERFLOW",
     "ERR_R_NONFINITE",
     "ERR_R_NOT_PD",
     "ERR_R_NOT_SYMMETRIC",
     "ERR_SHAPE",
     "ERR_S_SINGULAR",
     "ERR_U_INVALID",
+    "ERR_Z_BOUNDS",
     "ERR_Z_INVALID",
     "I_DELTA",
     "I_INV_L",
     "STATE_SIZE",
+    "adaptive_r33_window",
     "bearing_update",
+    "delta_q",
+    "first_invalid",
     "heading_update",
     "landmark_update",
     "pose_update",
@@ -56,27 +80,50 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-STATE_SIZE = 18
+# The 3-state buffer
+STATE_SIZE = 20
 I_INV_L = 16  # s[16] = 1 / wheelbase, 1/m (read by the Python-facing predict kernels)
 I_DELTA = 17  # s[17] = delta of eq (12)
+
+# The 6-state buffer (pose + odometry calibration s, w, k)
+CAL_N = 6  # state dimension
+CAL_I_P = 6  # s[6:42]: P, row-major
+CAL_I_INNOV = 42  # s[42:45]: innovation
+CAL_I_INV_L = 45
+CAL_I_DELTA = 46
+CAL_I_WALK = 47  # s[47], s[48], s[49]: q_s, q_w, q_k
+_CW_F = 50  # F rows 0-2 (3x6)
+_CW_M = 68  # M = F P rows 0-2 (3x6)
+_CW_U = 86  # U = P H^T (6x3)
+_CW_K = 104  # K (6x3)
+_CW_KH = 122  # K Hp (6x3): the non-zero columns of K H
+_CW_N = 140  # (I - K H) P (6x6)
+_CW_B = 176  # the pose and P saved before a predict (3 + 36), to roll back a failed step
+CAL_STATE_SIZE = 217  # ... + the two measurement bounds
 
 ERR_Z_INVALID = -1.0  # z not finite (or a negative range)
 ERR_R_NONFINITE = -2.0
 ERR_R_NOT_SYMMETRIC = -3.0
 ERR_R_NOT_PD = -4.0
 ERR_DEGENERATE = -5.0  # the robot sits on the landmark: range/bearing undefined
-ERR_S_SINGULAR = -6.0  # H P H^T + R not invertible (cannot happen for PD R and PSD P)
+ERR_S_SINGULAR = -6.0  # H P H^T + R not invertible (e.g. its determinant overflows)
 ERR_SHAPE = -7.0  # z or R has the wrong length / shape
 ERR_U_INVALID = -8.0  # wheel increments (or Q) not finite
 ERR_OVERFLOW = -9.0  # the step would make the state or covariance overflow (too large)
+ERR_Z_BOUNDS = -10.0  # finite, but beyond the filter's measurement bounds (s[-2], s[-1])
+ERR_NOT_NUMBER = -11.0  # a bool where a number is asked (the explicit bool signatures)
 
 # Explicit signatures of the hot kernels Python calls step by step (predict, pose update):
 # calling them with anything else raises TypeError at once (the wrapper then converts and
 # validates), and their machine code is loaded from the cache at import. The other kernels
-# are called with arrays the wrapper already converted, and load lazily.
+# are called with arrays the wrapper already converted, and load lazily. The predicts also
+# have signatures for bools (numba would otherwise take True for 1.0): they return
+# ERR_NOT_NUMBER, at no cost to the float64 call.
 _S = "float64[::1]"
 _V = "Array(float64, 1, 'C', readonly=True)"
 _M = "Array(float64, 2, 'C', readonly=True)"
+_BOOL_PAIRS = (("float64", "float64"), ("boolean", "float64"), ("float64", "boolean"),
+               ("boolean", "boolean"))  # fmt: skip
 
 # The kernels that run the predict and pose-update maths (the Python-facing ones and the batch
 # runners, so that both give bit-identical results) let LLVM contract a * b + c into fused
@@ -87,6 +134,63 @@ _FM = {"contract"}
 
 # Relative tolerance on R's asymmetry; the symmetric part (R + R^T) / 2 is used.
 _SYM_RTOL = 1e-9
+
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
+_EYE3 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+def _is_bool(x: object) -> bool:
+    """True for a bool (compiled: decided from the type, see the overload below)."""
+    return isinstance(x, (bool, np.bool_))
+
+
+@overload(_is_bool, inline="always")
+def _is_bool_typed(x: types.Type) -> object:
+    # numba wants the implementation's signature, annotations included, equal to this one's
+    if isinstance(x, types.Boolean):
+
+        def yes(x: types.Type) -> object:
+            return True
+
+        return yes
+
+    def no(x: types.Type) -> object:
+        return False
+
+    return no
+
+
+# --------------------------------------------------------------------------- the angle wrap
+
+
+@njit(cache=True)
+def _wrap(a: float) -> float:
+    """``a`` (rad) into (-pi, pi], bit-identical to :func:`mssr.units.wrap_angle`.
+
+    The twin of :func:`mssr.kinematics.kernels.wrap_angle_nb` (this cache unit's own copy;
+    see the module docstring). For -3 pi < a < 3 pi the fmod reduces to adding or
+    subtracting 2 pi, which is exact (Sterbenz): both candidates are formed and selected
+    without a branch on the data.
+    """
+    t = a + _PI
+    hi = (t - _TWO_PI) - _PI
+    lo = (t + _TWO_PI) - _PI
+    w = hi if a > _PI else lo
+    w = _PI if w <= -_PI else w
+    w = a if -_PI < a <= _PI else w
+    if -_TWO_PI < t < 2.0 * _TWO_PI:
+        return w
+    if not np.isfinite(a):
+        return np.nan
+    w = float(np.fmod(t, _TWO_PI))
+    if w <= 0.0:
+        w += _TWO_PI
+    w -= _PI
+    if w <= -_PI:
+        w = _PI
+    return w
 
 
 # --------------------------------------------------------------------------- sin and cos
@@ -203,7 +307,7 @@ def _predict(st: State, dr: float, dl: float, inv_L: float, v: Vec3) -> State:
     return (
         x + ds * c,
         y + ds * sn,
-        wrap_angle_nb(th + dth),
+        _wrap(th + dth),
         p00 + 2.0 * a0 * b0 + (c * g0 + h0 * e0),
         p01 + (a0 * b1 + a1 * b0) + (c * g1 + h0 * e1),
         p02 + a0 * p22 + e0,
@@ -225,15 +329,15 @@ def _v_of_q(q00: float, q01: float, q11: float, inv_L: float) -> Vec3:
 
 
 @njit(cache=True, inline="always")
-def _delta_q(dr: float, dl: float, delta: float) -> tuple[float, float, float]:
+def delta_q(dr: float, dl: float, delta: float) -> tuple[float, float, float]:
     """The paper's input noise (12) on increments: Q = diag(delta dR^2, delta dL^2), m^2."""
     return delta * dr * dr, 0.0, delta * dl * dl
 
 
 @njit(cache=True, inline="always")
 def _v_delta(dr: float, dl: float, inv_L: float, delta: float) -> Vec3:
-    """:func:`_v_of_q` of :func:`_delta_q` (Q diagonal: its zero q01 terms left out)."""
-    qr, _, ql = _delta_q(dr, dl, delta)
+    """:func:`_v_of_q` of :func:`delta_q` (Q diagonal: its zero q01 terms left out)."""
+    qr, _, ql = delta_q(dr, dl, delta)
     qs = qr + ql
     return 0.25 * qs, 0.5 * inv_L * (qr - ql), inv_L * inv_L * qs
 
@@ -245,37 +349,6 @@ def _finite_state(st: State) -> bool:
     e += (st[3] - st[3]) + (st[4] - st[4]) + (st[5] - st[5])
     e += (st[6] - st[6]) + (st[7] - st[7]) + (st[8] - st[8])
     return e == 0.0
-
-
-@njit("float64(" + _S + ", float64, float64)", cache=True, fastmath=_FM)
-def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
-    """Predict with the delta model, 1/L and delta taken from s; 0.0, ERR_U_INVALID or
-    ERR_OVERFLOW (nothing changed)."""
-    if not (np.isfinite(dr) and np.isfinite(dl)):
-        return ERR_U_INVALID
-    inv_L = s[I_INV_L]
-    st = _predict(_load(s), dr, dl, inv_L, _v_delta(dr, dl, inv_L, s[I_DELTA]))
-    if not _finite_state(st):
-        return ERR_OVERFLOW
-    _store(s, st)
-    return 0.0
-
-
-@njit(cache=True, fastmath=_FM)
-def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
-    """Predict with an explicit 2x2 input covariance [[q00, q01], [q01, q11]] (m^2).
-
-    Q was validated by the caller. Returns 0.0, ERR_U_INVALID or ERR_OVERFLOW (nothing
-    changed).
-    """
-    if not (np.isfinite(dr) and np.isfinite(dl)):
-        return ERR_U_INVALID
-    inv_L = s[I_INV_L]
-    st = _predict(_load(s), dr, dl, inv_L, _v_of_q(q00, q01, q11, inv_L))
-    if not _finite_state(st):
-        return ERR_OVERFLOW
-    _store(s, st)
-    return 0.0
 
 
 # --------------------------------------------------------------------------- update (9)-(11)
@@ -395,7 +468,7 @@ def _update(s: FloatArray, y: Vec3, H: Mat3, R: Mat3, gate2: float) -> float:
     # x += K y (eq 10), theta wrapped
     s[0] += K[0] * y[0] + K[1] * y[1] + K[2] * y[2]
     s[1] += K[3] * y[0] + K[4] * y[1] + K[5] * y[2]
-    s[2] = wrap_angle_nb(s[2] + K[6] * y[0] + K[7] * y[1] + K[8] * y[2])
+    s[2] = _wrap(s[2] + K[6] * y[0] + K[7] * y[1] + K[8] * y[2])
     # Joseph form of eq (11): A = I - K H; P = (A P) A^T + (K R) K^T
     KH = _mul(K, H)
     A = (
@@ -467,21 +540,17 @@ def _sym_r(R: FloatArray, m: int) -> tuple[float, Mat3]:
 
 
 @njit(cache=True, inline="always")
-def _pose_core(
-    st: State, z0: float, z1: float, z2: float, r: Sym3, gate2: float
-) -> tuple[float, bool, State, Vec3]:
-    """Pose update, h(x) = x and H = I: :func:`_update` specialised (same maths, fewer flops).
+def _pose_core(st: State, inn: Vec3, r: Sym3, gate2: float) -> tuple[float, bool, State]:
+    """Pose update (H = I, see :func:`_pose_h`): :func:`_update` specialised (same maths,
+    fewer flops).
 
-    z = (x m, y m, theta rad); theta innovation wrapped; r = (r00, r01, r02, r11, r12, r22),
-    the upper triangle of the symmetric PD R (m^2, m rad, rad^2). Returns (NIS or
-    ERR_S_SINGULAR, accepted, the new state (st itself unless accepted), the innovation).
+    inn = z - h(x), theta wrapped; r = (r00, r01, r02, r11, r12, r22), the upper triangle
+    of the symmetric PD R (m^2, m rad, rad^2). Returns (NIS or ERR_S_SINGULAR, accepted,
+    the new state: st itself unless accepted).
     """
     x, y, th, p00, p01, p02, p11, p12, p22 = st
     r00, r01, r02, r11, r12, r22 = r
-    y0 = z0 - x
-    y1 = z1 - y
-    y2 = wrap_angle_nb(z2 - th)
-    inn = (y0, y1, y2)
+    y0, y1, y2 = inn
     # S = P + R (eq 9 with H = V = I) and its inverse by cofactors
     s00 = p00 + r00
     s01 = p01 + r01
@@ -497,7 +566,7 @@ def _pose_core(
     c22 = s00 * s11 - s01 * s01
     det = s00 * c00 + s01 * c01 + s02 * c02
     if not (det != 0.0 and np.isfinite(det)):
-        return ERR_S_SINGULAR, False, st, inn
+        return ERR_S_SINGULAR, False, st
     d = 1.0 / det
     # u = C y = det S^-1 y: NIS = y^T S^-1 y = (y^T u) / det and K y = P S^-1 y = (P u) / det.
     # Scaling by 1/det last keeps the division off the path to u (shorter step latency).
@@ -506,7 +575,7 @@ def _pose_core(
     u2 = c02 * y0 + c12 * y1 + c22 * y2
     nis: float = (y0 * u0 + y1 * u1 + y2 * u2) * d
     if not nis <= gate2:
-        return nis, False, st, inn
+        return nis, False, st
     # K = P S^-1 (eq 9) = (P C) / det, P C formed while the division runs
     k00 = (p00 * c00 + p01 * c01 + p02 * c02) * d
     k01 = (p00 * c01 + p01 * c11 + p02 * c12) * d
@@ -555,7 +624,7 @@ def _pose_core(
         # x += K y (eq 10) = (P u) / det; theta wrapped
         x + (p00 * u0 + p01 * u1 + p02 * u2) * d,
         y + (p01 * u0 + p11 * u1 + p12 * u2) * d,
-        wrap_angle_nb(th + (p02 * u0 + p12 * u1 + p22 * u2) * d),
+        _wrap(th + (p02 * u0 + p12 * u1 + p22 * u2) * d),
         (m00 * a00 - m01 * k01 - m02 * k02) + (q00 * k00 + q01 * k01 + q02 * k02),
         (m01 * a11 - m00 * k10 - m02 * k12) + (q00 * k10 + q01 * k11 + q02 * k12),
         (m02 * a22 - (m00 * k20 + m01 * k21)) + (q00 * k20 + q01 * k21 + q02 * k22),
@@ -563,143 +632,538 @@ def _pose_core(
         (m12 * a22 - (m10 * k20 + m11 * k21)) + (q10 * k20 + q11 * k21 + q12 * k22),
         (m22 * a22 - (m20 * k20 + m21 * k21)) + (q20 * k20 + q21 * k21 + q22 * k22),
     )
-    return nis, True, new, inn
+    return nis, True, new
+
+
+# --------------------------------------------------------------------------- the 6-state filter
+#
+# The odometry-calibrating EKF (docs/calibration.md): with ds_c = (dR + dL)/2 and
+# dth_c = (dR - dL)/L, ds = s ds_c, dth = w dth_c + k ds_c, phi = theta + dth/2;
+# x += ds cos phi, y += ds sin phi, theta = wrap(theta + dth). F = df/dstate is the identity
+# except in rows 0-2; the input noise enters through J = df/d(ds_c, dth_c) and V = T Q T^T,
+# T = d(ds_c, dth_c)/d(dR, dL), so that G Q G^T = J V J^T. Every measurement observes the
+# pose only: H = [Hp | 0] with Hp the padded 3x3 of the models below, which the update
+# exploits. The kernels work in place on the buffer (work space in it).
+
+
+@njit(cache=True)
+def _cal_predict(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
+    """x = f(x, u), P = F P F^T + J V J^T + random walks; Q = [[q00, q01], [q01, q11]] m^2.
+
+    With dR == dL == 0 the pose and the calibration stay, F is the identity and P grows by
+    J V J^T only (as DiffDriveEKF's predict with an explicit Q). The caller saved the state
+    with :func:`_cal_save`: a step that would overflow is rolled back from it (ERR_OVERFLOW).
+    """
+    inv_L = s[CAL_I_INV_L]
+    ds_c = 0.5 * (dr + dl)
+    dth_c = (dr - dl) * inv_L
+    sc = s[3]
+    w = s[4]
+    kd = s[5]
+    ds = sc * ds_c
+    dth = w * dth_c + kd * ds_c
+    phi = s[2] + 0.5 * dth
+    sn, c = _sincos(phi)
+    a0 = -ds * sn  # d x / d theta
+    a1 = ds * c  # d y / d theta
+    # F rows 0-2 (rows 3-5 are the identity)
+    f = _CW_F
+    s[f + 0] = 1.0
+    s[f + 1] = 0.0
+    s[f + 2] = a0
+    s[f + 3] = ds_c * c
+    s[f + 4] = 0.5 * a0 * dth_c
+    s[f + 5] = 0.5 * a0 * ds_c
+    s[f + 6] = 0.0
+    s[f + 7] = 1.0
+    s[f + 8] = a1
+    s[f + 9] = ds_c * sn
+    s[f + 10] = 0.5 * a1 * dth_c
+    s[f + 11] = 0.5 * a1 * ds_c
+    s[f + 12] = 0.0
+    s[f + 13] = 0.0
+    s[f + 14] = 1.0
+    s[f + 15] = 0.0
+    s[f + 16] = dth_c
+    s[f + 17] = ds_c
+    # M = F[0:3, :] P (3x6)
+    for i in range(3):
+        for col in range(CAL_N):
+            acc = 0.0
+            for j in range(CAL_N):
+                acc += s[f + 6 * i + j] * s[CAL_I_P + 6 * j + col]
+            s[_CW_M + 6 * i + col] = acc
+    # J = df/d(ds_c, dth_c) (3x2) and V = T Q T^T (covariance of (ds_c, dth_c))
+    j00 = sc * c + 0.5 * a0 * kd
+    j01 = 0.5 * a0 * w
+    j10 = sc * sn + 0.5 * a1 * kd
+    j11 = 0.5 * a1 * w
+    j20 = kd
+    j21 = w
+    vss = 0.25 * (q00 + 2.0 * q01 + q11)
+    vst = 0.5 * inv_L * (q00 - q11)
+    vtt = inv_L * inv_L * (q00 - 2.0 * q01 + q11)
+    # JV rows (J V)[i] = (J[i,0] vss + J[i,1] vst, J[i,0] vst + J[i,1] vtt)
+    g00 = j00 * vss + j01 * vst
+    g01 = j00 * vst + j01 * vtt
+    g10 = j10 * vss + j11 * vst
+    g11 = j10 * vst + j11 * vtt
+    g20 = j20 * vss + j21 * vst
+    g21 = j20 * vst + j21 * vtt
+    # the pose-calibration blocks: (F P F^T)[i, j >= 3] = M[i, j]
+    for i in range(3):
+        for j in range(3, CAL_N):
+            v = s[_CW_M + 6 * i + j]
+            s[CAL_I_P + 6 * i + j] = v
+            s[CAL_I_P + 6 * j + i] = v
+    # the pose block: M F^T + J V J^T (upper triangle, mirrored)
+    for i in range(3):
+        for j in range(i, 3):
+            acc = 0.0
+            for col in range(CAL_N):
+                acc += s[_CW_M + 6 * i + col] * s[f + 6 * j + col]
+            s[CAL_I_P + 6 * i + j] = acc
+    s[CAL_I_P + 0] += g00 * j00 + g01 * j01
+    s[CAL_I_P + 1] += g00 * j10 + g01 * j11
+    s[CAL_I_P + 2] += g00 * j20 + g01 * j21
+    s[CAL_I_P + 7] += g10 * j10 + g11 * j11
+    s[CAL_I_P + 8] += g10 * j20 + g11 * j21
+    s[CAL_I_P + 14] += g20 * j20 + g21 * j21
+    s[CAL_I_P + 6] = s[CAL_I_P + 1]
+    s[CAL_I_P + 12] = s[CAL_I_P + 2]
+    s[CAL_I_P + 13] = s[CAL_I_P + 8]
+    # random walks of the calibration
+    s[CAL_I_P + 21] += s[CAL_I_WALK] * abs(ds_c)
+    s[CAL_I_P + 28] += s[CAL_I_WALK + 1] * abs(dth_c)
+    s[CAL_I_P + 35] += s[CAL_I_WALK + 2] * abs(ds_c)
+    # the state
+    s[0] += ds * c
+    s[1] += ds * sn
+    s[2] = _wrap(s[2] + dth)
+    e = (s[0] - s[0]) + (s[1] - s[1]) + (s[2] - s[2])
+    for i in range(CAL_N * CAL_N):
+        e += s[CAL_I_P + i] - s[CAL_I_P + i]
+    if e == 0.0:  # x - x is 0 only for finite x
+        return 0.0
+    _cal_restore(s)
+    return ERR_OVERFLOW
+
+
+@njit(cache=True)
+def _cal_update(s: FloatArray, y: Vec3, H: Mat3, R: Mat3, gate2: float) -> float:
+    """Measurement update with H = [Hp | 0] (Hp the padded 3x3 row-major pose Jacobian).
+
+    y = z - h(x) (angles wrapped), R the padded symmetric PD covariance. Writes y to
+    s[42:45]; returns the NIS, applying x += K y (theta wrapped) and the Joseph form
+    P = (I - K H) P (I - K H)^T + K R K^T only when NIS <= gate2. ERR_S_SINGULAR: nothing done.
+    """
+    y0, y1, y2 = y
+    s[CAL_I_INNOV] = y0
+    s[CAL_I_INNOV + 1] = y1
+    s[CAL_I_INNOV + 2] = y2
+    # U = P H^T (6x3): U[i, a] = sum_{j<3} P[i, j] Hp[a, j]
+    for i in range(CAL_N):
+        p0 = s[CAL_I_P + 6 * i]
+        p1 = s[CAL_I_P + 6 * i + 1]
+        p2 = s[CAL_I_P + 6 * i + 2]
+        for a in range(3):
+            s[_CW_U + 3 * i + a] = p0 * H[3 * a] + p1 * H[3 * a + 1] + p2 * H[3 * a + 2]
+    # S = Hp U[0:3] + R (3x3), symmetrised
+    s00 = H[0] * s[_CW_U] + H[1] * s[_CW_U + 3] + H[2] * s[_CW_U + 6] + R[0]
+    s11 = H[3] * s[_CW_U + 1] + H[4] * s[_CW_U + 4] + H[5] * s[_CW_U + 7] + R[4]
+    s22 = H[6] * s[_CW_U + 2] + H[7] * s[_CW_U + 5] + H[8] * s[_CW_U + 8] + R[8]
+    a01 = H[0] * s[_CW_U + 1] + H[1] * s[_CW_U + 4] + H[2] * s[_CW_U + 7]
+    a10 = H[3] * s[_CW_U] + H[4] * s[_CW_U + 3] + H[5] * s[_CW_U + 6]
+    a02 = H[0] * s[_CW_U + 2] + H[1] * s[_CW_U + 5] + H[2] * s[_CW_U + 8]
+    a20 = H[6] * s[_CW_U] + H[7] * s[_CW_U + 3] + H[8] * s[_CW_U + 6]
+    a12 = H[3] * s[_CW_U + 2] + H[4] * s[_CW_U + 5] + H[5] * s[_CW_U + 8]
+    a21 = H[6] * s[_CW_U + 1] + H[7] * s[_CW_U + 4] + H[8] * s[_CW_U + 7]
+    s01 = 0.5 * (a01 + a10) + R[1]
+    s02 = 0.5 * (a02 + a20) + R[2]
+    s12 = 0.5 * (a12 + a21) + R[5]
+    ok, Si = _inv3((s00, s01, s02, s01, s11, s12, s02, s12, s22))
+    if not ok:
+        return ERR_S_SINGULAR
+    t0 = Si[0] * y0 + Si[1] * y1 + Si[2] * y2
+    t1 = Si[3] * y0 + Si[4] * y1 + Si[5] * y2
+    t2 = Si[6] * y0 + Si[7] * y1 + Si[8] * y2
+    nis: float = y0 * t0 + y1 * t1 + y2 * t2
+    if not nis <= gate2:
+        return nis
+    # K = U S^-1 (6x3), x += K y = U (S^-1 y), K Hp (6x3)
+    for i in range(CAL_N):
+        u0 = s[_CW_U + 3 * i]
+        u1 = s[_CW_U + 3 * i + 1]
+        u2 = s[_CW_U + 3 * i + 2]
+        k0 = u0 * Si[0] + u1 * Si[3] + u2 * Si[6]
+        k1 = u0 * Si[1] + u1 * Si[4] + u2 * Si[7]
+        k2 = u0 * Si[2] + u1 * Si[5] + u2 * Si[8]
+        s[_CW_K + 3 * i] = k0
+        s[_CW_K + 3 * i + 1] = k1
+        s[_CW_K + 3 * i + 2] = k2
+        s[i] += u0 * t0 + u1 * t1 + u2 * t2
+        for j in range(3):
+            s[_CW_KH + 3 * i + j] = k0 * H[j] + k1 * H[3 + j] + k2 * H[6 + j]
+    s[2] = _wrap(s[2])
+    # Nm = (I - K H) P = P - (K Hp) P[0:3, :]
+    for i in range(CAL_N):
+        c0 = s[_CW_KH + 3 * i]
+        c1 = s[_CW_KH + 3 * i + 1]
+        c2 = s[_CW_KH + 3 * i + 2]
+        for col in range(CAL_N):
+            s[_CW_N + 6 * i + col] = s[CAL_I_P + 6 * i + col] - (
+                c0 * s[CAL_I_P + col] + c1 * s[CAL_I_P + 6 + col] + c2 * s[CAL_I_P + 12 + col]
+            )
+    # P = Nm (I - K H)^T + K R K^T, upper triangle then mirrored
+    r00 = R[0]
+    r01 = R[1]
+    r02 = R[2]
+    r11 = R[4]
+    r12 = R[5]
+    r22 = R[8]
+    for i in range(CAL_N):
+        n0 = s[_CW_N + 6 * i]
+        n1 = s[_CW_N + 6 * i + 1]
+        n2 = s[_CW_N + 6 * i + 2]
+        k0 = s[_CW_K + 3 * i]
+        k1 = s[_CW_K + 3 * i + 1]
+        k2 = s[_CW_K + 3 * i + 2]
+        # (K R)[i]
+        e0 = k0 * r00 + k1 * r01 + k2 * r02
+        e1 = k0 * r01 + k1 * r11 + k2 * r12
+        e2 = k0 * r02 + k1 * r12 + k2 * r22
+        for j in range(i, CAL_N):
+            v = s[_CW_N + 6 * i + j] - (
+                n0 * s[_CW_KH + 3 * j] + n1 * s[_CW_KH + 3 * j + 1] + n2 * s[_CW_KH + 3 * j + 2]
+            )
+            v += e0 * s[_CW_K + 3 * j] + e1 * s[_CW_K + 3 * j + 1] + e2 * s[_CW_K + 3 * j + 2]
+            s[CAL_I_P + 6 * i + j] = v
+            s[CAL_I_P + 6 * j + i] = v
+    return nis
+
+
+# --------------------------------------------------------------------------- predict entry points
 
 
 @njit(cache=True, inline="always")
-def _pose_apply(s: FloatArray, st: State, z: FloatArray, R: Mat3, gate2: float) -> float:
-    """:func:`_pose_core` on the state st (held in s), the result written into s."""
-    v, accepted, new, inn = _pose_core(
-        st, z[0], z[1], z[2], (R[0], R[1], R[2], R[4], R[5], R[8]), gate2
-    )
+def _is_cal(s: FloatArray) -> bool:
+    """True for a 6-state (calibrating) buffer, False for a 3-state one."""
+    cal: bool = s.shape[0] == CAL_STATE_SIZE
+    return cal
+
+
+@njit(cache=True, inline="always")
+def _cal_save(s: FloatArray) -> None:
+    """Save the 6-state buffer's pose and P, to roll a failed step back (:func:`_cal_restore`)."""
+    for i in range(3):
+        s[_CW_B + i] = s[i]
+    for i in range(CAL_N * CAL_N):
+        s[_CW_B + 3 + i] = s[CAL_I_P + i]
+
+
+@njit(cache=True, inline="always")
+def _cal_restore(s: FloatArray) -> None:
+    """Restore what :func:`_cal_save` saved."""
+    for i in range(3):
+        s[i] = s[_CW_B + i]
+    for i in range(CAL_N * CAL_N):
+        s[CAL_I_P + i] = s[_CW_B + 3 + i]
+
+
+@njit(cache=True, inline="always")
+def _predict_any(s: FloatArray, dr: float, dl: float, q: tuple[float, float, float]) -> float:
+    """Predict either filter with Q = [[q0, q1], [q1, q2]] (m^2) of (dR, dL) m; 0.0 or
+    ERR_OVERFLOW (nothing changed)."""
+    if _is_cal(s):
+        _cal_save(s)
+        return _cal_predict(s, dr, dl, q[0], q[1], q[2])
+    inv_L = s[I_INV_L]
+    st = _predict(_load(s), dr, dl, inv_L, _v_of_q(q[0], q[1], q[2], inv_L))
+    if not _finite_state(st):
+        return ERR_OVERFLOW
+    _store(s, st)
+    return 0.0
+
+
+@njit(
+    ["float64(" + _S + ", " + a + ", " + b + ")" for a, b in _BOOL_PAIRS],
+    cache=True,
+    fastmath=_FM,
+)
+def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
+    """Predict (either filter) with the delta model Q = diag(delta dR^2, delta dL^2), eq (12).
+
+    dr, dl: wheel increments, m. Returns 0.0, ERR_U_INVALID, ERR_OVERFLOW or ERR_NOT_NUMBER
+    (nothing changed). For the 6-state filter dR == dL == 0 changes nothing (a parked robot).
+    """
+    if _is_bool(dr) or _is_bool(dl):
+        return ERR_NOT_NUMBER
+    u0 = 1.0 * dr  # float64 (exactly dr) for every signature
+    u1 = 1.0 * dl
+    if not (np.isfinite(u0) and np.isfinite(u1)):
+        return ERR_U_INVALID
+    if _is_cal(s):
+        if u0 == 0.0 and u1 == 0.0:
+            return 0.0
+        return _predict_any(s, u0, u1, delta_q(u0, u1, s[CAL_I_DELTA]))
+    inv_L = s[I_INV_L]
+    st = _predict(_load(s), u0, u1, inv_L, _v_delta(u0, u1, inv_L, s[I_DELTA]))
+    if not _finite_state(st):
+        return ERR_OVERFLOW
+    _store(s, st)
+    return 0.0
+
+
+@njit(cache=True, fastmath=_FM)
+def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
+    """Predict (either filter) with an explicit 2x2 input covariance [[q00, q01], [q01, q11]]
+    of (dR, dL), m^2, validated by the caller (symmetric PSD).
+
+    Returns 0.0, ERR_U_INVALID or ERR_OVERFLOW (nothing changed).
+    """
+    if not (np.isfinite(dr) and np.isfinite(dl)):
+        return ERR_U_INVALID
+    if not (np.isfinite(q00) and np.isfinite(q01) and np.isfinite(q11)):
+        return ERR_U_INVALID
+    return _predict_any(s, dr, dl, (q00, q01, q11))
+
+
+# --------------------------------------------------------------------------- measurement models
+#
+# One copy of each measurement model for both filters: it checks z (and R), and gives the
+# innovation y = z - h(x) (angles wrapped), the Jacobian H = dh/d(pose) (padded to 3x3, see
+# above; the 6-state filter's H is [H | 0]) and the padded R. Only the pose (s[0:3], the
+# same in both buffers) enters h. Every model returns (status, y, H, R); status < 0: ERR_*.
+
+
+@njit(cache=True, inline="always")
+def _bounds(s: FloatArray) -> tuple[float, float]:
+    """The measurement bounds of a buffer: (largest distance m, largest |angle| rad)."""
+    n = s.shape[0]
+    return s[n - 2], s[n - 1]
+
+
+@njit(cache=True)
+def _z_error(a: float, b: float, c: float) -> float:
+    """ERR_Z_INVALID if any of a, b, c is not finite, else ERR_Z_BOUNDS (called once a bound
+    check failed)."""
+    if np.isfinite(a) and np.isfinite(b) and np.isfinite(c):
+        return ERR_Z_BOUNDS
+    return ERR_Z_INVALID
+
+
+@njit(cache=True, inline="always")
+def _pose_h(x: float, y: float, th: float, z0: float, z1: float, z2: float) -> Vec3:
+    """Pose model h(x) = (x, y, theta), H = I: the innovation z - h(x), theta wrapped."""
+    return z0 - x, z1 - y, _wrap(z2 - th)
+
+
+@njit(cache=True, inline="always")
+def _pose_check(s: FloatArray, z: FloatArray, R: FloatArray) -> tuple[float, Mat3]:
+    """Check a pose measurement z (3,) (x m, y m, theta rad) within the bounds and its R;
+    (0.0, the padded symmetric R) or (ERR_*, identity)."""
+    if z.shape[0] != 3 or R.shape[0] != 3 or R.shape[1] != 3:
+        return ERR_SHAPE, _EYE3
+    dmax, amax = _bounds(s)
+    if not (abs(z[0]) <= dmax and abs(z[1]) <= dmax and abs(z[2]) <= amax):
+        return _z_error(z[0], z[1], z[2]), _EYE3
+    return _sym_r(R, 3)
+
+
+@njit(cache=True, inline="always")
+def _heading(s: FloatArray, theta: float, variance: float) -> tuple[float, Vec3, Mat3, Mat3]:
+    """Heading model (a compass): h(x) = theta, H = [0 0 1]; theta rad, variance rad^2."""
+    H = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if not abs(theta) <= _bounds(s)[1]:
+        return _z_error(theta, 0.0, 0.0), _ZERO3, H, _EYE3
+    err, R = _scalar_r(variance)
+    return err, (_wrap(theta - s[2]), 0.0, 0.0), H, R
+
+
+@njit(cache=True, inline="always")
+def _position(s: FloatArray, z: FloatArray, R: FloatArray) -> tuple[float, Vec3, Mat3, Mat3]:
+    """Position model: h(x) = (x, y) m, H = [[1 0 0], [0 1 0]]; R 2x2, m^2."""
+    H = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0)
+    if z.shape[0] != 2 or R.shape[0] != 2 or R.shape[1] != 2:
+        return ERR_SHAPE, _ZERO3, H, _EYE3
+    dmax = _bounds(s)[0]
+    if not (abs(z[0]) <= dmax and abs(z[1]) <= dmax):
+        return _z_error(z[0], z[1], 0.0), _ZERO3, H, _EYE3
+    err, Rt = _sym_r(R, 2)
+    return err, (z[0] - s[0], z[1] - s[1], 0.0), H, Rt
+
+
+@njit(cache=True, inline="always")
+def _landmark(
+    s: FloatArray, z: FloatArray, R: FloatArray, lx: float, ly: float
+) -> tuple[float, Vec3, Mat3, Mat3]:
+    """Range-bearing model of a known landmark at (lx, ly) m: with (dx, dy) = landmark -
+    (x, y), h(x) = (sqrt(dx^2 + dy^2) m, wrap(atan2(dy, dx) - theta) rad); R 2x2."""
+    if z.shape[0] != 2 or R.shape[0] != 2 or R.shape[1] != 2:
+        return ERR_SHAPE, _ZERO3, _EYE3, _EYE3
+    dmax, amax = _bounds(s)
+    if not (abs(lx) <= dmax and abs(ly) <= dmax):
+        return _z_error(lx, ly, 0.0), _ZERO3, _EYE3, _EYE3
+    if not (z[0] >= 0.0 and np.isfinite(z[1])):
+        return ERR_Z_INVALID, _ZERO3, _EYE3, _EYE3
+    if not (z[0] <= dmax and abs(z[1]) <= amax):
+        return _z_error(z[0], z[1], 0.0), _ZERO3, _EYE3, _EYE3
+    err, Rt = _sym_r(R, 2)
+    if err < 0.0:
+        return err, _ZERO3, _EYE3, Rt
+    dx = lx - s[0]
+    dy = ly - s[1]
+    q = dx * dx + dy * dy
+    if not q > 0.0:
+        return ERR_DEGENERATE, _ZERO3, _EYE3, Rt
+    rng = math.sqrt(q)
+    y = (z[0] - rng, _wrap(z[1] - (math.atan2(dy, dx) - s[2])), 0.0)
+    H = (-dx / rng, -dy / rng, 0.0, dy / q, -dx / q, -1.0, 0.0, 0.0, 0.0)
+    return 0.0, y, H, Rt
+
+
+@njit(cache=True, inline="always")
+def _bearing(
+    s: FloatArray, bearing: float, variance: float, lx: float, ly: float
+) -> tuple[float, Vec3, Mat3, Mat3]:
+    """Bearing-only model of a known landmark: h(x) = wrap(atan2(ly - y, lx - x) - theta),
+    rad; variance rad^2."""
+    dmax, amax = _bounds(s)
+    if not (abs(bearing) <= amax and abs(lx) <= dmax and abs(ly) <= dmax):
+        return _z_error(bearing, lx, ly), _ZERO3, _EYE3, _EYE3
+    err, Rt = _scalar_r(variance)
+    if err < 0.0:
+        return err, _ZERO3, _EYE3, Rt
+    dx = lx - s[0]
+    dy = ly - s[1]
+    q = dx * dx + dy * dy
+    if not q > 0.0:
+        return ERR_DEGENERATE, _ZERO3, _EYE3, Rt
+    y = (_wrap(bearing - (math.atan2(dy, dx) - s[2])), 0.0, 0.0)
+    H = (dy / q, -dx / q, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return 0.0, y, H, Rt
+
+
+# --------------------------------------------------------------------------- update entry points
+
+
+@njit(cache=True, inline="always")
+def _apply(s: FloatArray, y: Vec3, H: Mat3, R: Mat3, gate2: float) -> float:
+    """The update of either filter: :func:`_update` (3 states) or :func:`_cal_update` (6)."""
+    if _is_cal(s):
+        return _cal_update(s, y, H, R, gate2)
+    return _update(s, y, H, R, gate2)
+
+
+@njit(cache=True, inline="always")
+def _pose_apply(s: FloatArray, st: State, inn: Vec3, R: Mat3, gate2: float) -> float:
+    """:func:`_pose_core` on the 3-state st, the innovation and (if accepted) the result
+    written into s; ERR_S_SINGULAR leaves the state in s as it was."""
+    v, _, new = _pose_core(st, inn, (R[0], R[1], R[2], R[4], R[5], R[8]), gate2)
     s[12] = inn[0]
     s[13] = inn[1]
     s[14] = inn[2]
-    if accepted:
+    if v >= 0.0 or v != v:  # not an error code (NaN: a NIS that is not a number)
         _store(s, new)
     return v
 
 
 @njit("float64(" + _S + ", " + _V + ", " + _M + ", float64)", cache=True, fastmath=_FM)
 def pose_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -> float:
-    """Full-pose measurement z = (x m, y m, theta rad), R 3x3 (m^2, rad^2)."""
-    if z.shape[0] != 3 or R.shape[0] != 3 or R.shape[1] != 3:
-        return ERR_SHAPE
-    if not (np.isfinite(z[0]) and np.isfinite(z[1]) and np.isfinite(z[2])):
-        return ERR_Z_INVALID
-    err, Rt = _sym_r(R, 3)
+    """Full-pose measurement z = (x m, y m, theta rad), R 3x3 (m^2, rad^2); either filter."""
+    err, Rt = _pose_check(s, z, R)
     if err < 0.0:
         return err
-    return _pose_apply(s, _load(s), z, Rt, gate2)
+    if _is_cal(s):
+        return _cal_update(s, _pose_h(s[0], s[1], s[2], z[0], z[1], z[2]), _EYE3, Rt, gate2)
+    st = _load(s)
+    return _pose_apply(s, st, _pose_h(st[0], st[1], st[2], z[0], z[1], z[2]), Rt, gate2)
 
 
 @njit(
-    "float64(" + _S + ", float64, float64, " + _V + ", " + _M + ", float64)",
+    [
+        "float64(" + _S + ", " + a + ", " + b + ", " + _V + ", " + _M + ", float64)"
+        for a, b in _BOOL_PAIRS
+    ],
     cache=True,
     fastmath=_FM,
 )
 def predict_pose_update(
     s: FloatArray, dr: float, dl: float, z: FloatArray, R: FloatArray, gate2: float
 ) -> float:
-    """:func:`predict_delta` then :func:`pose_update` in one call (nothing changes on error)."""
-    if not (np.isfinite(dr) and np.isfinite(dl)):
+    """:func:`predict_delta` then :func:`pose_update` in one call, either filter.
+
+    Everything is checked first, and a failed update undoes the predict: on any error code
+    nothing was changed. (A gate's rejection is no error: the predict stays.)
+    """
+    if _is_bool(dr) or _is_bool(dl):
+        return ERR_NOT_NUMBER
+    u0 = 1.0 * dr  # float64 (exactly dr) for every signature
+    u1 = 1.0 * dl
+    if not (np.isfinite(u0) and np.isfinite(u1)):
         return ERR_U_INVALID
-    if z.shape[0] != 3 or R.shape[0] != 3 or R.shape[1] != 3:
-        return ERR_SHAPE
-    if not (np.isfinite(z[0]) and np.isfinite(z[1]) and np.isfinite(z[2])):
-        return ERR_Z_INVALID
-    err, Rt = _sym_r(R, 3)
+    err, Rt = _pose_check(s, z, R)
     if err < 0.0:
         return err
+    if _is_cal(s):
+        _cal_save(s)
+        if not (u0 == 0.0 and u1 == 0.0):
+            q00, q01, q11 = delta_q(u0, u1, s[CAL_I_DELTA])
+            err = _cal_predict(s, u0, u1, q00, q01, q11)
+            if err < 0.0:
+                return err
+        inn = _pose_h(s[0], s[1], s[2], z[0], z[1], z[2])
+        err = _cal_update(s, inn, _EYE3, Rt, gate2)
+        if err < 0.0:
+            _cal_restore(s)
+        return err
     inv_L = s[I_INV_L]
-    st = _predict(_load(s), dr, dl, inv_L, _v_delta(dr, dl, inv_L, s[I_DELTA]))
-    _store(s, st)
-    return _pose_apply(s, st, z, Rt, gate2)
-
-
-@njit(cache=True)
-def _scalar_r(variance: float) -> tuple[float, Mat3]:
-    """Validate a scalar variance; (0.0, padded R) or (ERR_* code, identity)."""
-    if not np.isfinite(variance):
-        return ERR_R_NONFINITE, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-    if not variance > 0.0:
-        return ERR_R_NOT_PD, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-    return 0.0, (variance, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    st = _predict(_load(s), u0, u1, inv_L, _v_delta(u0, u1, inv_L, s[I_DELTA]))
+    if not _finite_state(st):
+        return ERR_OVERFLOW
+    return _pose_apply(s, st, _pose_h(st[0], st[1], st[2], z[0], z[1], z[2]), Rt, gate2)
 
 
 @njit(cache=True)
 def heading_update(s: FloatArray, theta: float, variance: float, gate2: float) -> float:
-    """Heading (compass) measurement theta, rad, with its variance, rad^2; H = [0 0 1]."""
-    if not np.isfinite(theta):
-        return ERR_Z_INVALID
-    err, Rt = _scalar_r(variance)
-    if err < 0.0:
-        return err
-    y = (wrap_angle_nb(theta - s[2]), 0.0, 0.0)
-    return _update(s, y, (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), Rt, gate2)
+    """Heading (compass) measurement theta, rad, with its variance, rad^2; either filter."""
+    err, y, H, R = _heading(s, theta, variance)
+    return err if err < 0.0 else _apply(s, y, H, R, gate2)
 
 
 @njit(cache=True)
 def position_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -> float:
     """Position measurement z = (x, y), m, in the filter's frame (e.g. local ENU), R 2x2, m^2."""
-    if z.shape[0] != 2 or R.shape[0] != 2 or R.shape[1] != 2:
-        return ERR_SHAPE
-    if not (np.isfinite(z[0]) and np.isfinite(z[1])):
-        return ERR_Z_INVALID
-    err, Rt = _sym_r(R, 2)
-    if err < 0.0:
-        return err
-    y = (z[0] - s[0], z[1] - s[1], 0.0)
-    return _update(s, y, (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0), Rt, gate2)
+    err, y, H, Rt = _position(s, z, R)
+    return err if err < 0.0 else _apply(s, y, H, Rt, gate2)
 
 
 @njit(cache=True)
 def landmark_update(
     s: FloatArray, z: FloatArray, R: FloatArray, lx: float, ly: float, gate2: float
 ) -> float:
-    """Range-bearing to a known landmark at (lx, ly) m: z = (range m, bearing rad), R 2x2.
-
-    h(x) = (sqrt(dx^2 + dy^2), wrap(atan2(dy, dx) - theta)) with (dx, dy) = landmark - (x, y);
-    the bearing innovation is wrapped.
-    """
-    if z.shape[0] != 2 or R.shape[0] != 2 or R.shape[1] != 2:
-        return ERR_SHAPE
-    if not (np.isfinite(z[0]) and np.isfinite(z[1]) and z[0] >= 0.0):
-        return ERR_Z_INVALID
-    if not (np.isfinite(lx) and np.isfinite(ly)):
-        return ERR_Z_INVALID
-    err, Rt = _sym_r(R, 2)
-    if err < 0.0:
-        return err
-    dx = lx - s[0]
-    dy = ly - s[1]
-    q = dx * dx + dy * dy
-    if not q > 0.0:
-        return ERR_DEGENERATE
-    rng = math.sqrt(q)
-    y = (z[0] - rng, wrap_angle_nb(z[1] - (math.atan2(dy, dx) - s[2])), 0.0)
-    H = (-dx / rng, -dy / rng, 0.0, dy / q, -dx / q, -1.0, 0.0, 0.0, 0.0)
-    return _update(s, y, H, Rt, gate2)
+    """Range (m) and bearing (rad) to a known landmark at (lx, ly) m, R 2x2; either filter."""
+    err, y, H, Rt = _landmark(s, z, R, lx, ly)
+    return err if err < 0.0 else _apply(s, y, H, Rt, gate2)
 
 
 @njit(cache=True)
 def bearing_update(
     s: FloatArray, bearing: float, variance: float, lx: float, ly: float, gate2: float
 ) -> float:
-    """Bearing only to a known landmark: h(x) = wrap(atan2(ly - y, lx - x) - theta), rad."""
-    if not (np.isfinite(bearing) and np.isfinite(lx) and np.isfinite(ly)):
-        return ERR_Z_INVALID
-    err, Rt = _scalar_r(variance)
-    if err < 0.0:
-        return err
-    dx = lx - s[0]
-    dy = ly - s[1]
-    q = dx * dx + dy * dy
-    if not q > 0.0:
-        return ERR_DEGENERATE
-    y = (wrap_angle_nb(bearing - (math.atan2(dy, dx) - s[2])), 0.0, 0.0)
-    H = (dy / q, -dx / q, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    return _update(s, y, H, Rt, gate2)
+    """Bearing only (rad, robot frame) to a known landmark at (lx, ly) m, variance rad^2."""
+    err, y, H, R = _bearing(s, bearing, variance, lx, ly)
+    return err if err < 0.0 else _apply(s, y, H, R, gate2)
+
+
+@njit(cache=True)
+def _scalar_r(variance: float) -> tuple[float, Mat3]:
+    """Validate a scalar variance; (0.0, padded R) or (ERR_* code, identity)."""
+    if not np.isfinite(variance):
+        return ERR_R_NONFINITE, _EYE3
+    if not variance > 0.0:
+        return ERR_R_NOT_PD, _EYE3
+    return 0.0, (variance, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 # --------------------------------------------------------------------------- batch sequences
@@ -769,9 +1233,8 @@ def run_sequence(
         if not measured:
             v = np.nan
         else:
-            v, _, st, inn = _pose_core(
-                st, z0, z1, z2, (r0, 0.0, 0.0, r1, 0.0, r2), gate2
-            )
+            inn = _pose_h(st[0], st[1], st[2], z0, z1, z2)
+            v, _, st = _pose_core(st, inn, (r0, 0.0, 0.0, r1, 0.0, r2), gate2)
         if keep_nis:
             nis[k] = v
         xo[3 * k] = st[0]
@@ -921,3 +1384,32 @@ def first_invalid(
                     return 4, f % r.shape[0], k
     return 0, 0, 0
 
+
+# --------------------------------------------------------------------------- eq (13)
+
+
+@njit(cache=True)
+def adaptive_r33_window(
+    th_c: FloatArray, th_e: FloatArray, window: int, floor: float, out: FloatArray
+) -> None:
+    """Eq (13) over sequences: out[k] = max(floor, the mean of wrap(th_c - th_e)^2 (rad^2) over
+    the last ``window`` samples up to k). A sliding mean; the running sum is re-summed every window
+    steps so rounding does not accumulate over long sequences."""
+    n = th_c.shape[0]
+    total = 0.0
+    for k in range(n):
+        d = _wrap(th_c[k] - th_e[k])
+        total += d * d
+        if k >= window:
+            d_old = _wrap(th_c[k - window] - th_e[k - window])
+            total -= d_old * d_old
+        count = k + 1 if k + 1 < window else window
+        if (k + 1) % window == 0:  # exact re-sum of the current window
+            total = 0.0
+            for i in range(k + 1 - count, k + 1):
+                e = _wrap(th_c[i] - th_e[i])
+                total += e * e
+        mean = total / count
+        if mean < 0.0:  # rounding of the running sum
+            mean = 0.0
+        out[k] = mean if mean > floor else floor

@@ -15,12 +15,13 @@ from collections import deque
 from functools import lru_cache
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from mssr._validate import check_finite, check_int, check_nonnegative, check_positive
 from mssr.errors import ConfigurationError
-from mssr.fusion.kernels import _delta_q
-from mssr.kinematics.geometry import wrap_angle, wrap_angle_nb
+from mssr.fusion.kernels import adaptive_r33_window, delta_q
+from mssr.kinematics.arrays import check_array
+from mssr.units import wrap_angle
 
 __all__ = [
     "AdaptiveR33",
@@ -40,11 +41,9 @@ def delta_input_covariance(d_right: float, d_left: float, delta: float = 0.01) -
     Q = diag(delta * d_right^2, delta * d_left^2): each wheel's standard deviation is
     proportional to the distance it covered in the step.
     """
-    if not (math.isfinite(d_right) and math.isfinite(d_left)):
-        raise ConfigurationError(f"increments must be finite, got ({d_right!r}, {d_left!r})")
-    if not (delta >= 0 and math.isfinite(delta)):
-        raise ConfigurationError(f"delta must be >= 0 and finite, got {delta!r}")
-    q00, q01, q11 = _delta_q(float(d_right), float(d_left), float(delta))
+    dr = check_finite(d_right, "d_right")
+    dl = check_finite(d_left, "d_left")
+    q00, q01, q11 = delta_q(dr, dl, check_nonnegative(delta, "delta"))
     return np.array([[q00, q01], [q01, q11]], dtype=np.float64)
 
 
@@ -52,37 +51,7 @@ def delta_input_covariance(d_right: float, d_left: float, delta: float = 0.01) -
 
 
 def _check_window(window: int, floor: float) -> tuple[int, float]:
-    if isinstance(window, bool) or not isinstance(window, int | np.integer) or window < 1:
-        raise ConfigurationError(f"window must be a positive integer, got {window!r}")
-    if not (floor >= 0 and math.isfinite(floor)):
-        raise ConfigurationError(f"floor must be >= 0 and finite (rad^2), got {floor!r}")
-    return int(window), float(floor)
-
-
-@njit(cache=True)
-def _adaptive_r33_kernel(
-    th_c: FloatArray, th_e: FloatArray, window: int, floor: float, out: FloatArray
-) -> None:
-    """Sliding mean of wrapped squared differences; the running sum is re-summed every window
-    steps so rounding does not accumulate over long sequences."""
-    n = th_c.shape[0]
-    total = 0.0
-    for k in range(n):
-        d = wrap_angle_nb(th_c[k] - th_e[k])
-        total += d * d
-        if k >= window:
-            d_old = wrap_angle_nb(th_c[k - window] - th_e[k - window])
-            total -= d_old * d_old
-        count = k + 1 if k + 1 < window else window
-        if (k + 1) % window == 0:  # exact re-sum of the current window
-            total = 0.0
-            for i in range(k + 1 - count, k + 1):
-                e = wrap_angle_nb(th_c[i] - th_e[i])
-                total += e * e
-        mean = total / count
-        if mean < 0.0:  # rounding of the running sum
-            mean = 0.0
-        out[k] = mean if mean > floor else floor
+    return check_int(window, "window", min=1), check_nonnegative(floor, "floor")
 
 
 def adaptive_r33(
@@ -104,19 +73,15 @@ def adaptive_r33(
         ConfigurationError: shapes differ, values are not finite, window < 1 or floor < 0.
     """
     window, floor = _check_window(window, floor)
-    c = np.ascontiguousarray(theta_compass, dtype=np.float64)
-    e = np.ascontiguousarray(theta_encoder, dtype=np.float64)
-    if c.ndim != 1 or c.shape != e.shape:
+    c = check_array(theta_compass, "theta_compass", ((None,),), finite=True)
+    e = check_array(theta_encoder, "theta_encoder", ((None,),), finite=True)
+    if c.shape != e.shape:
         raise ConfigurationError(
             "theta_compass and theta_encoder must be 1-D of equal length, "
             f"got shapes {c.shape} and {e.shape}"
         )
-    for name, a in (("theta_compass", c), ("theta_encoder", e)):
-        if not np.all(np.isfinite(a)):
-            bad = int(np.flatnonzero(~np.isfinite(a))[0])
-            raise ConfigurationError(f"{name}[{bad}] is not finite: {a[bad]!r}")
     out = np.empty(c.shape[0], dtype=np.float64)
-    _adaptive_r33_kernel(c, e, window, floor, out)
+    adaptive_r33_window(c, e, window, floor, out)
     return out
 
 
@@ -148,11 +113,10 @@ class AdaptiveR33:
 
     def update(self, theta_compass: float, theta_encoder: float) -> float:
         """Add one pair of headings (rad); returns the new r33, rad^2."""
-        if not (math.isfinite(theta_compass) and math.isfinite(theta_encoder)):
-            raise ConfigurationError(
-                f"headings must be finite, got ({theta_compass!r}, {theta_encoder!r})"
-            )
-        d = wrap_angle(float(theta_compass) - float(theta_encoder))
+        d = wrap_angle(
+            check_finite(theta_compass, "theta_compass")
+            - check_finite(theta_encoder, "theta_encoder")
+        )
         sq = d * d
         if len(self._sq) == self.window:
             self._total -= self._sq[0]
@@ -175,9 +139,14 @@ class AdaptiveR33:
 
 
 def _check_dof(dof: int) -> int:
-    if isinstance(dof, bool) or not isinstance(dof, int | np.integer) or not 1 <= dof <= 1000:
-        raise ConfigurationError(f"dof must be an integer 1..1000, got {dof!r}")
-    return int(dof)
+    return check_int(dof, "dof", min=1, max=1000)
+
+
+def _real(value: object, name: str) -> float:
+    """A real number (numpy scalars included; not bool or text); inf and NaN allowed."""
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    return check_finite(value, name)
 
 
 def _chi2_tails(x: float, dof: int) -> tuple[float, float]:
@@ -222,9 +191,10 @@ def _chi2_tails(x: float, dof: int) -> tuple[float, float]:
 def chi2_cdf(x: float, dof: int) -> float:
     """Chi-square cumulative distribution P(X <= x) for ``dof`` degrees of freedom."""
     dof = _check_dof(dof)
-    if math.isnan(x):
+    xf = _real(x, "x")
+    if math.isnan(xf):
         raise ConfigurationError("x must not be NaN")
-    return _chi2_tails(float(x), dof)[0]
+    return _chi2_tails(xf, dof)[0]
 
 
 @lru_cache(maxsize=256)
@@ -261,9 +231,10 @@ def chi2_quantile(p: float, dof: int) -> float:
         ConfigurationError: p not in (0, 1) or dof not an integer 1..1000.
     """
     dof = _check_dof(dof)
-    if not 0.0 < p < 1.0:
-        raise ConfigurationError(f"gate probability must be in (0, 1), got {p!r}")
-    return _chi2_quantile_cached(float(p), dof)
+    pf = check_finite(p, "gate_probability")
+    if not 0.0 < pf < 1.0:
+        raise ConfigurationError(f"gate_probability must be in (0, 1), got {p!r}")
+    return _chi2_quantile_cached(pf, dof)
 
 
 def gate_threshold(dof: int, probability: float | None, distance: float | None) -> float:
@@ -275,9 +246,8 @@ def gate_threshold(dof: int, probability: float | None, distance: float | None) 
     if probability is None:
         if distance is None:
             return math.inf
-        if not (distance > 0 and not math.isnan(distance)):
-            raise ConfigurationError(f"gate_distance must be positive, got {distance!r}")
-        return float(distance) * float(distance)
+        d = check_positive(distance, "gate_distance")
+        return d * d
     if distance is not None:
         raise ConfigurationError(
             f"give gate_probability or gate_distance, not both ({probability!r}, {distance!r})"

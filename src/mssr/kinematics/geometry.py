@@ -11,6 +11,10 @@ robot's twist (v, omega) and the wheels' ground speeds (v_R, v_L)::
     omega = (v_R - v_L) / L          v_L = v - omega L / 2
 
 (the paper prints the second row of (2) as [1/L, 1/L]; it is [1/L, -1/L]).
+
+:func:`wrap_angle` is :func:`mssr.units.wrap_angle` and :func:`wrap_angle_nb` its jitted twin
+from :mod:`mssr.kinematics.kernels`, both re-exported here; :func:`wrap_angles` is the
+vectorised form (numpy).
 """
 
 from __future__ import annotations
@@ -21,10 +25,12 @@ from dataclasses import dataclass
 from typing import overload
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from mssr._validate import check_finite, check_int, check_positive
 from mssr.errors import ConfigurationError
+from mssr.kinematics.kernels import wrap_angle_nb
+from mssr.units import wrap_angle
 
 __all__ = [
     "DiffDriveGeometry",
@@ -37,53 +43,6 @@ _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 
 FloatArray = NDArray[np.float64]
-
-
-def wrap_angle(a: float) -> float:
-    """Wrap an angle (rad) into (-pi, pi].
-
-    Non-finite input is returned unchanged as NaN (inf has no direction).
-    """
-    if -_PI < a <= _PI:
-        return float(a)
-    if not math.isfinite(a):
-        return math.nan
-    w = math.fmod(a + _PI, _TWO_PI)
-    if w <= 0.0:
-        w += _TWO_PI
-    w -= _PI
-    # a + pi may round so that the result lands a hair outside the interval.
-    if w <= -_PI:
-        w = _PI
-    return w
-
-
-@njit(cache=True)
-def wrap_angle_nb(a: float) -> float:
-    """Jitted :func:`wrap_angle` for use inside kernels: wrap ``a`` (rad) into (-pi, pi].
-
-    Bit-identical to :func:`wrap_angle`. For -3 pi < a < 3 pi (any sum or difference of two
-    wrapped angles) the fmod reduces to adding or subtracting 2 pi, which is exact
-    (Sterbenz), so both candidates are formed without a call and selected (no branch on the
-    data, which a kernel fed measurement innovations could not predict).
-    """
-    t = a + _PI
-    hi = (t - _TWO_PI) - _PI  # fmod(t, 2 pi) = t - 2 pi for 2 pi <= t < 4 pi
-    lo = (t + _TWO_PI) - _PI  # fmod(t, 2 pi) = t <= 0 for -2 pi < t <= 0, then + 2 pi
-    w = hi if a > _PI else lo
-    w = _PI if w <= -_PI else w
-    w = a if -_PI < a <= _PI else w
-    if -_TWO_PI < t < 2.0 * _TWO_PI:
-        return w
-    if not np.isfinite(a):
-        return np.nan
-    w = float(np.fmod(t, _TWO_PI))
-    if w <= 0.0:
-        w += _TWO_PI
-    w -= _PI
-    if w <= -_PI:
-        w = _PI
-    return w
 
 
 def wrap_angles(a: ArrayLike) -> FloatArray:
@@ -101,16 +60,6 @@ def wrap_angles(a: ArrayLike) -> FloatArray:
     inside = (arr > -_PI) & (arr <= _PI)
     out: FloatArray = np.where(inside, arr, w)
     return out
-
-
-def _check_positive(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigurationError(f"{name} must be a number, got {value!r}") from None
-    if not (v > 0.0 and math.isfinite(v)):
-        raise ConfigurationError(f"{name} must be positive and finite, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -137,13 +86,10 @@ class DiffDriveGeometry:
     gear_ratio: float = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "wheel_radius", _check_positive("wheel_radius", self.wheel_radius))
-        object.__setattr__(self, "wheelbase", _check_positive("wheelbase", self.wheelbase))
-        object.__setattr__(self, "gear_ratio", _check_positive("gear_ratio", self.gear_ratio))
-        tpr = self.ticks_per_rev
-        if isinstance(tpr, bool) or not isinstance(tpr, int | np.integer) or tpr <= 0:
-            raise ConfigurationError(f"ticks_per_rev must be a positive integer, got {tpr!r}")
-        object.__setattr__(self, "ticks_per_rev", int(tpr))
+        for name in ("wheel_radius", "wheelbase", "gear_ratio"):
+            object.__setattr__(self, name, check_positive(getattr(self, name), name))
+        tpr = check_int(self.ticks_per_rev, "ticks_per_rev", min=1)
+        object.__setattr__(self, "ticks_per_rev", tpr)
 
     @property
     def metres_per_tick(self) -> float:
@@ -170,9 +116,7 @@ class DiffDriveGeometry:
         _check_bits(bits)
         lo, hi = -(1 << (bits - 1)), 1 << bits
         for name, v in (("prev", prev), ("curr", curr)):
-            if isinstance(v, bool) or not isinstance(v, int | np.integer):
-                raise ConfigurationError(f"{name} must be an integer tick count, got {v!r}")
-            if not lo <= v < hi:
+            if not lo <= check_int(v, name) < hi:
                 raise ConfigurationError(
                     f"{name}={v!r} does not fit a {bits}-bit counter ({lo} .. {hi - 1})"
                 )
@@ -284,12 +228,11 @@ class DiffDriveGeometry:
         ``bits``-wide counter, as the hardware does.
         """
         _check_bits(bits)
-        if not math.isfinite(phi):
-            raise ConfigurationError(f"phi must be a finite angle, got {phi!r}")
-        ticks = math.floor(phi / _TWO_PI * self.ticks_per_rev * self.gear_ratio)
+        ticks = math.floor(
+            check_finite(phi, "phi") / _TWO_PI * self.ticks_per_rev * self.gear_ratio
+        )
         return ticks % (1 << bits)
 
 
 def _check_bits(bits: int) -> None:
-    if isinstance(bits, bool) or not isinstance(bits, int) or not 2 <= bits <= 64:
-        raise ConfigurationError(f"bits must be an integer counter width 2..64, got {bits!r}")
+    check_int(bits, "bits", min=2, max=64)
