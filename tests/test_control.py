@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+from typing import Any
 
 import pytest
 
@@ -127,3 +128,87 @@ def test_driver_source_on_open_drivers() -> None:
         moved = robot.pose[0]
         sim.advance(0.5)
         assert robot.pose[0] == pytest.approx(moved, abs=1e-3)  # stopped
+
+
+class _RigTime:
+    """Simulated time for a board, a streaming LMS and a GPS: each tick advances the
+    simulators and waits until each driver has what its simulator sent (deterministic)."""
+
+    def __init__(self, board: Any, lms: Any, gps: Any, lms_drv: Any, gps_drv: Any) -> None:
+        self.sims = (board, lms, gps)
+        self.drivers = (lms_drv, gps_drv)
+        self._clock = SimClock(0.1)
+        self.laser_on = True
+
+    @property
+    def dt(self) -> float:
+        return self._clock.dt
+
+    @property
+    def now(self) -> float:
+        return self._clock.now
+
+    def tick(self) -> float:
+        board, lms, gps = self.sims
+        lms_drv, gps_drv = self.drivers
+        board.advance(self.dt)
+        scans, epochs = lms.scans_sent, gps.epochs_sent
+        if self.laser_on:
+            lms.advance(self.dt)
+        gps.advance(self.dt)
+        if lms.scans_sent > scans:
+            lms_drv.read(timeout=2.0)
+        if gps.epochs_sent > epochs:
+            gps_drv.read(timeout=2.0)
+        return self._clock.tick()
+
+
+def test_driver_source_takes_only_new_scans_and_fixes() -> None:
+    from mssr.drivers.gps import GpsReceiver
+    from mssr.drivers.sick_lms import Lms2xx
+    from mssr.sim.gps import SimulatedGps
+    from mssr.sim.lms import SimulatedLms
+
+    datum = (48.1371, 11.5754, 520.0)
+    geo = DiffDriveGeometry()
+    world = World.rectangle()
+    robot = SimulatedRobot(world, pose=(2.0, 3.0, 0.0))
+    with (
+        virtual_serial_pair() as bpair,
+        virtual_serial_pair() as lpair,
+        virtual_serial_pair() as gpair,
+        SimulatedBoard(bpair.a, robot, geometry=geo) as board_sim,
+        MssrBoard(bpair.b, geometry=geo) as board,
+        SimulatedLms(lpair.a, robot, world, seed=1, clock_driven=True) as lms_sim,
+        Lms2xx(lpair.b, baudrate=38400, variant=(180, 1.0), stream=True,
+               baud_settle=0.02) as lms,
+        SimulatedGps(gpair.a, robot, datum=datum, seed=2, clock_driven=True,
+                     noise_std=0.5) as gps_sim,
+        GpsReceiver(gpair.b, datum=datum, epoch_gap=0.01) as gps,
+    ):
+        assert lms.streaming
+        lms_sim.advance(0.05)  # the first scan: the source reads its beam angles from it
+        time_ = _RigTime(board_sim, lms_sim, gps_sim, lms, gps)
+        src = DriverSource(board, clock=time_, compass=None, gps=gps, lms=lms)
+        assert src.laser_angles is not None
+        assert src.laser_angles.shape == (181,)
+        r1 = src.step(0.3, 0.3)
+        assert r1.laser is not None  # new scans arrived during the step
+        assert r1.laser.shape == (181,)
+        time_.laser_on = False  # the scanner sends nothing for a step ...
+        r2 = src.step(0.3, 0.3)
+        assert r2.laser is None  # ... and the old scan is not taken again
+        time_.laser_on = True
+        rest = [src.step(0.3, 0.3) for _ in range(20)]
+        fixes = [r.gps_xy for r in [r1, r2, *rest]]
+        # 1 Hz: the epochs of t = 0, 1 and 2 s (sent by the steps ending at 0.1, 1.0 and
+        # 2.0 s), each taken once.
+        assert [k for k, xy in enumerate(fixes) if xy is not None] == [0, 9, 19]
+        last = fixes[19]
+        assert last is not None
+        x, y, _ = robot.pose
+        assert math.hypot(last[0] - x, last[1] - y) < 3.0  # world frame (ENU), m
+        st = src.stats
+        assert st.gps_fixes == 3
+        assert st.laser_scans == 21
+        src.close()

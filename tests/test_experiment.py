@@ -135,6 +135,8 @@ def test_config_validation_names_the_bad_value() -> None:
         ExperimentConfig(r33_reference="sideways")
     with pytest.raises(ConfigurationError, match="bogus"):
         ExperimentConfig.from_dict({"bogus": 1})
+    with pytest.raises(ConfigurationError, match=r"seed.*-1"):
+        ExperimentConfig(seed=-1)  # numpy refuses negative seeds with a ValueError
     c = ExperimentConfig(seed=7, radius_scale=(1.0, 0.98))
     assert ExperimentConfig.from_dict(c.to_dict()) == c
 

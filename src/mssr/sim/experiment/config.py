@@ -32,7 +32,7 @@ class ExperimentConfig:
     Attributes:
         dt: sampling period dT, s.
         laps: laps of a closed path.
-        seed: seed of every random draw (wheel speed noise, slip, compass noise).
+        seed: seed of every random draw (wheel speed noise, slip, compass noise), >= 0.
         wheel_radius: nominal wheel radius, m (10 cm wheels).
         wheelbase: distance between the wheels L, m.
         ticks_per_rev: encoder ticks per wheel revolution.
@@ -97,7 +97,7 @@ class ExperimentConfig:
             check_positive(getattr(self, name), name)
         for name in ("laps", "ticks_per_rev", "r33_window", "laser_beams"):
             check_int(getattr(self, name), name, min=1)
-        check_int(self.seed, "seed")
+        check_int(self.seed, "seed", min=0)  # numpy seeds are non-negative
         check_int(self.laser_every, "laser_every", min=0)
         check_choice(self.r33_reference, "r33_reference", R33_REFERENCES)
         check_choice(self.steer_by, "steer_by", ("ekf", "odometry"))

@@ -41,7 +41,8 @@ class Recording:
         laser_steps: (K,) rows at which a laser scan was taken.
         laser_ranges: (K, B) ranges, m.
         laser_angles: (B,) beam angles in the robot frame, rad.
-        sonar: (N+1, S) sonar ranges, m (S = 0 when the source has no sonars).
+        sonar: (N+1, S) sonar ranges, m (+inf: no echo; a row of NaN: no sweep that step;
+            S = 0 when the source has no sonars).
         path_points: (M, 2) waypoints of the path driven (one lap), m; ``meta["path_closed"]``
             tells whether it is a loop.
         meta: free-form JSON-able information: ``source``, ``path`` (its name),
