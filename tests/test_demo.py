@@ -172,6 +172,9 @@ def test_demo_checks_its_outputs_before_the_run(
     assert status == 2
     _one_line(err, "--plot-dir", "/proc/forbidden")
     assert "rounded-rectangle" not in err  # refused before the run began
+    status, err = _cli(capsys, "demo", "--source", "inprocess", "--plot-dir", "/proc")
+    assert status == 2  # exists, but nothing can be written there (not even by root)
+    _one_line(err, "--plot-dir", "'/proc'", "cannot write")
     status, err = _cli(capsys, "demo", "--source", "inprocess", "--record",
                        "/nonexistent/d/r.npz")
     assert status == 2

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -211,8 +212,13 @@ def check_output_dir(path: str, option: str) -> str:
     if os.path.exists(path):
         if not os.path.isdir(path):
             raise ConfigurationError(f"{option} {path!r} is not a directory")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise ConfigurationError(f"{option} {path!r}: the directory is not writable")
+        try:  # a real write: permission bits say nothing for root or a read-only mount
+            with tempfile.TemporaryFile(dir=path):
+                pass
+        except OSError as exc:
+            raise ConfigurationError(
+                f"{option} {path!r}: cannot write into the directory: {exc.strerror or exc}"
+            ) from exc
         return path
     parent = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(parent):
