@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Generic, Protocol, Self, TypeVar, runtime_checkable
 
-from mssr._validate import check_timeout
+from mssr._validate import check_positive, check_timeout
 from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
 from mssr.resource import Resource
 from mssr.timing import Deadline
@@ -128,11 +128,9 @@ class SensorBase(Resource, ABC, Generic[T]):
         super().__init__()
         if not isinstance(frame_id, str):
             raise ConfigurationError(f"frame_id must be a str, got {frame_id!r}")
-        timeout = check_timeout(default_timeout, "default_timeout")
-        if timeout is None or timeout <= 0.0:
-            raise ConfigurationError(f"default_timeout must be > 0 s, got {default_timeout!r}")
         self._frame_id = frame_id
-        self.default_timeout: float = timeout
+        #: seconds a ``read()`` without a timeout waits
+        self.default_timeout: float = check_positive(default_timeout, "default_timeout")
         self.__io = threading.RLock()
         self.__latest: T | None = None
         #: counters behind :attr:`stats` (drivers may read them for their own stats)
@@ -261,9 +259,7 @@ class BackgroundReader(Generic[T]):
     ) -> None:
         if not isinstance(sensor, Sensor):
             raise ConfigurationError(f"{sensor!r} does not satisfy the Sensor protocol")
-        p = check_timeout(poll, "poll")
-        if p is None or p <= 0.0:
-            raise ConfigurationError(f"poll must be > 0 s, got {poll!r}")
+        p = check_positive(poll, "poll")
         self.sensor = sensor
         self.callbacks: list[Callable[[T], object]] = list(callbacks)
         self.on_error: list[Callable[[BaseException], object]] = list(on_error)
