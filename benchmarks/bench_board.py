@@ -50,6 +50,7 @@ from mssr.drivers.modbus import ModbusRtuMaster
 from mssr.errors import MssrTimeoutError
 from mssr.sim.board import SimulatedBoard
 from mssr.sim.robot import SimulatedRobot
+from mssr.timing import poll_until
 from mssr.transport import virtual_serial_pair
 
 AREA = "board"
@@ -103,9 +104,9 @@ def _bare_poll(client: ModbusSerialClient) -> Callable[[], None]:
 DEAD_ID = 4
 
 
-def _live_rate(master: ModbusRtuMaster, seconds: float, *, dead: bool) -> float:
-    """Full polls of the three live boards per second over ``seconds`` s of wall time,
-    with (``dead``) one request to :data:`DEAD_ID` in every cycle."""
+def _live_polls(master: ModbusRtuMaster, seconds: float, *, dead: bool) -> tuple[int, float]:
+    """(full polls of the three live boards, wall time in s) over ``seconds`` s, with
+    (``dead``) one request to :data:`DEAD_ID` in every cycle."""
     live = 0
     t0 = time.perf_counter()
     end = t0 + seconds
@@ -119,16 +120,29 @@ def _live_rate(master: ModbusRtuMaster, seconds: float, *, dead: bool) -> float:
                 master.read_input_registers(DEAD_ID, 0, 1)
         now = time.perf_counter()
         if now >= end:
-            return live / (now - t0)
+            return live, now - t0
 
 
-def measure_multidrop(seconds: float, warmup: float) -> dict[str, float]:
+def _interleaved(
+    run: Callable[[bool, float], tuple[int, float]], seconds: float, rounds: int
+) -> tuple[float, float]:
+    """(rate without, rate with the dead device), from ``rounds`` alternating windows of
+    ``seconds`` s each, so the machine's drifting speed falls on both alike."""
+    sums = {False: [0, 0.0], True: [0, 0.0]}
+    for _ in range(rounds):
+        for dead in (False, True):
+            polls, spent = run(dead, seconds)
+            sums[dead][0] += polls
+            sums[dead][1] += spent
+    return sums[False][0] / sums[False][1], sums[True][0] / sums[True][1]
+
+
+def measure_multidrop(seconds: float, rounds: int, warmup: float) -> dict[str, float]:
     """Live polls per second with and without a dead device, back-off on and off.
 
     ``warmup`` s of the dead-device loop come first, so the back-off has grown to its
-    maximum (the steady state of a line with a dead device). Each all-live figure is the
-    mean of a run before and a run after the dead-device runs, so the machine's drifting
-    speed does not pass for an effect of the dead device.
+    maximum (the steady state of a line with a dead device); then ``rounds`` windows of
+    ``seconds`` s without and with the dead device alternate.
     """
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     out: dict[str, float] = {}
@@ -138,35 +152,40 @@ def measure_multidrop(seconds: float, warmup: float) -> dict[str, float]:
     ):
         sim.advance(0.3)
         with ModbusRtuMaster(pair.b, baudrate=BAUD) as master:
-            before = _live_rate(master, seconds / 2, dead=False)
-            _live_rate(master, warmup, dead=True)
-            out["multi-drop, one dead, back-off"] = _live_rate(master, 2 * seconds, dead=True)
-            after = _live_rate(master, seconds / 2, dead=False)
-            out["multi-drop, all live"] = 0.5 * (before + after)
+            _live_polls(master, warmup, dead=True)
+            live, dead = _interleaved(
+                lambda d, t: _live_polls(master, t, dead=d), seconds, rounds
+            )
+            out["multi-drop, all live"] = live
+            out["multi-drop, one dead, back-off"] = dead
         with ModbusRtuMaster(pair.b, baudrate=BAUD, backoff=0) as master:
-            out["multi-drop, one dead, no back-off"] = _live_rate(master, seconds, dead=True)
+            polls, spent = _live_polls(master, seconds, dead=True)
+            out["multi-drop, one dead, no back-off"] = polls / spent
         with (
             ModbusRtuMaster(pair.b, baudrate=BAUD) as master,
             MssrBoard(master, watchdog=None, enable_drive=False) as board,
         ):
 
-            def rate(window: float) -> float:
+            def board_polls(window: float) -> tuple[int, float]:
                 polls = 0
                 t0 = time.perf_counter()
                 while (now := time.perf_counter()) < t0 + window:
                     board.read()
                     polls += 1
-                return polls / (now - t0)
+                return polls, now - t0
 
-            before = rate(seconds / 2)
+            # A dead board stays dead (its back-off in its steady state), so the all-live
+            # figure brackets the dead one: the mean of a window before and one after.
+            live_polls, live_time = board_polls(seconds * rounds / 2)
             sim.set_present(rm.DEFAULT_SENSOR_ID, False)
-            try:
-                rate(warmup)
-                out["MssrBoard.read, sensor board dead"] = rate(2 * seconds)
-                assert board.read().sonar is None
-            finally:
-                sim.set_present(rm.DEFAULT_SENSOR_ID, True)
-            out["MssrBoard.read, all live"] = 0.5 * (before + rate(seconds / 2))
+            board_polls(warmup)
+            assert board.read().sonar is None
+            polls, spent = board_polls(seconds * rounds)
+            sim.set_present(rm.DEFAULT_SENSOR_ID, True)
+            assert poll_until(lambda: board.read().sonar, 5.0, 0.01) is not None
+            more_polls, more_time = board_polls(seconds * rounds / 2)
+            out["MssrBoard.read, all live"] = (live_polls + more_polls) / (live_time + more_time)
+            out["MssrBoard.read, sensor board dead"] = polls / spent
     return out
 
 
@@ -211,12 +230,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--polls", type=int, default=100, help="polls per timed run")
     ap.add_argument("--quick", action="store_true", help="20 polls per timed run")
     ap.add_argument(
-        "--seconds", type=float, default=2.0, help="wall time of each multi-drop run, s"
+        "--seconds", type=float, default=2.0, help="wall time of each multi-drop window, s"
     )
+    ap.add_argument("--rounds", type=int, default=3, help="multi-drop window pairs")
     args = ap.parse_args(argv)
     rates = measure(20 if args.quick else args.polls)
-    multidrop = measure_multidrop(0.3, 0.0) if args.quick else measure_multidrop(
-        args.seconds, 3.0
+    multidrop = (
+        measure_multidrop(0.2, 1, 0.0)
+        if args.quick
+        else measure_multidrop(args.seconds, args.rounds, 3.0)
     )
     base = rates["pymodbus bare"]
     limit = 1.0 / wire_limit(True)
