@@ -93,7 +93,10 @@ def test_signal_stops_the_wheels_first(sig: signal.Signals, status: int) -> None
             line = proc.stderr.readline()
             if not line or line.startswith("t="):
                 break
-        assert line.startswith("t="), line
+        if not line.startswith("t="):
+            proc.kill()
+            out, err = proc.communicate(timeout=60)
+            pytest.fail(f"no status line from mssr run: {line!r}{err}")
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
     finally:
