@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import zipfile
 from collections.abc import Sequence
@@ -83,15 +84,15 @@ class Recording:
 
     def reading(self, k: int) -> Reading:
         """Row ``k`` as the :class:`Reading` it was recorded from (laser and sonar left out)."""
-        g = self.gps_xy[k]
-        tr = self.truth[k]
+        gx, gy = self.gps_xy[k].tolist()
+        x, y, th = self.truth[k].tolist()
         return Reading(
             t=float(self.t[k]),
             ticks_left=int(self.ticks_left[k]),
             ticks_right=int(self.ticks_right[k]),
             compass_yaw=float(self.compass_yaw[k]),
-            truth=(float(tr[0]), float(tr[1]), float(tr[2])) if np.all(np.isfinite(tr)) else None,
-            gps_xy=(float(g[0]), float(g[1])) if np.all(np.isfinite(g)) else None,
+            truth=(x, y, th) if all(map(math.isfinite, (x, y, th))) else None,
+            gps_xy=(gx, gy) if math.isfinite(gx) and math.isfinite(gy) else None,
         )
 
     @classmethod
