@@ -72,6 +72,7 @@ from mssr._validate import (
 )
 from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
 from mssr.resource import Resource
+from mssr.timing import Deadline
 from mssr.transport import open_serial
 
 __all__ = [
@@ -451,7 +452,7 @@ class ModbusRtuMaster(Resource):
         """
         link = self._client.socket
         c = self._counters
-        give_up = time.monotonic() + self.timeout
+        give_up = Deadline(self.timeout)
         try:
             while True:
                 wait = self._idle_since + self._silence - time.monotonic()
@@ -464,7 +465,7 @@ class ModbusRtuMaster(Resource):
                 c["discarded"] += got
                 self._idle_since = time.monotonic()
                 _log.debug("device %d: discarded %d byte(s) before the request", device_id, got)
-                if self._idle_since >= give_up:
+                if give_up.expired():
                     break
         except OSError as exc:  # pyserial's SerialException included
             raise self._link_error(device_id, exc) from exc
