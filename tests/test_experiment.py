@@ -20,7 +20,7 @@ from mssr.sim.experiment import (
     Metrics,
     Recording,
     distance_to_path,
-    figures,
+    draw_figures,
     fuse,
     laser_map_points,
     laser_occupancy_grid,
@@ -358,7 +358,7 @@ def test_write_figures(one_lap: ExperimentResult, tmp_path: FsPath) -> None:
 def test_figures_keep_labels_and_legends_in_view(one_lap: ExperimentResult) -> None:
     import matplotlib.pyplot as plt
 
-    figs = figures(one_lap)
+    figs = draw_figures(one_lap)
     try:
         for name, fig in figs.items():
             fig.canvas.draw()

@@ -29,7 +29,7 @@ Units: metres, seconds, radians, REP-103 (x east/forward, yaw counter-clockwise 
 from __future__ import annotations
 
 from mssr.sim.experiment.config import ExperimentConfig
-from mssr.sim.experiment.figures import figures, write_figures, write_trajectory_comparison
+from mssr.sim.experiment.figures import draw_figures, write_figures, write_trajectory_comparison
 from mssr.sim.experiment.laser_map import (
     laser_map_points,
     laser_occupancy_grid,
@@ -64,7 +64,7 @@ __all__ = [
     "SourceFactory",
     "Tracking",
     "distance_to_path",
-    "figures",
+    "draw_figures",
     "fuse",
     "fuse_reading",
     "laser_map_points",

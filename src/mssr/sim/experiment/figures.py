@@ -1,6 +1,6 @@
 """The paper's figures (Fig. 8-11) as PNG files, drawn with matplotlib (optional).
 
-:func:`figures` draws them as matplotlib figures (name -> Figure, for a notebook or a test);
+:func:`draw_figures` draws them as matplotlib figures (name -> Figure, for a notebook or a test);
 :func:`write_figures` saves them into a folder. Every figure uses matplotlib's constrained
 layout, so axis labels and legends placed outside the axes stay inside the image.
 """
@@ -18,7 +18,7 @@ from mssr.sim.experiment.laser_map import laser_map_points
 from mssr.sim.experiment.metrics import ExperimentResult
 from mssr.sim.world import World
 
-__all__ = ["figures", "write_figures", "write_trajectory_comparison"]
+__all__ = ["draw_figures", "write_figures", "write_trajectory_comparison"]
 
 #: PNG resolution, dots per inch
 DPI = 110
@@ -70,7 +70,7 @@ def _r33_explanation(reference: str, window: int) -> str:
     )
 
 
-def figures(result: ExperimentResult) -> dict[str, Any]:
+def draw_figures(result: ExperimentResult) -> dict[str, Any]:
     """The paper's figures of ``result`` as matplotlib figures, by file name.
 
     ``paths.png`` (Fig. 8/11: true path, odometry, EKF, GPS fixes if any),
@@ -166,12 +166,12 @@ def figures(result: ExperimentResult) -> dict[str, Any]:
 
 
 def write_figures(result: ExperimentResult, directory: str | os.PathLike[str]) -> list[str]:
-    """Write :func:`figures` as PNG files into ``directory``; returns their paths."""
+    """Write :func:`draw_figures` as PNG files into ``directory``; returns their paths."""
     plt = _pyplot()
     out_dir = os.fspath(directory)
     os.makedirs(out_dir, exist_ok=True)
     written: list[str] = []
-    for name, fig in figures(result).items():
+    for name, fig in draw_figures(result).items():
         p = os.path.join(out_dir, name)
         try:
             fig.savefig(p, dpi=DPI)
