@@ -173,6 +173,23 @@ def test_options_are_forwarded_to_the_benchmarks_that_take_them(
     }
 
 
+def test_quick_is_one_round_for_a_benchmark_with_repeat_only(
+    bench_dir: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (bench_dir / "bench_echo.py").write_text(ECHO)
+    args = _parse("echo", "toy", "--dir", str(bench_dir), "--json", "--quick")
+    assert args.func(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["echo"]["repeat"] == 1  # no --quick of its own: one round
+    assert out["toy"]["n"] == 1000  # its own --quick
+    assert set(out["seconds"]) == {"echo", "toy"}
+    args = _parse("echo", "toy", "--dir", str(bench_dir), "--quick")
+    assert args.func(args) == 0
+    text = capsys.readouterr().out
+    assert "(echo: " in text
+    assert "2 of 2 benchmarks ran in" in text
+
+
 def test_bad_forwarded_options_are_one_line_errors(bench_dir: Path) -> None:
     for argv, word in (
         (["--repeat", "0"], "--repeat"),

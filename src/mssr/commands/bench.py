@@ -10,7 +10,8 @@ object). The directory is found next to the source tree (``<repo>/src/mssr`` ->
 ``"failed"``: the areas that exited non-zero or raised).
 
 Options are forwarded: ``--quick``, ``--data DIR`` and ``--repeat N`` go to each benchmark
-whose own ``--help`` lists them (the others run without, and a note says so);
+whose own ``--help`` lists them (the others run without, and a note says so; ``--quick``
+becomes ``--repeat 1`` for a benchmark that has ``--repeat`` but no ``--quick``);
 ``--args "..."`` is split like a shell line and passed to every selected benchmark as is
 (``mssr bench board --args "--polls 50"``). Benchmarks read the data they need from the
 repository when ``../shared`` is absent, so every one runs in a plain clone.
@@ -31,6 +32,7 @@ import os
 import re
 import shlex
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -154,13 +156,17 @@ def benchmark_argv(
     wanted: list[tuple[str, list[str]]] = []
     if args.json:
         wanted.append(("--json", ["--json"]))
+    known = accepted_options(module)
     if args.quick:
-        wanted.append(("--quick", ["--quick"]))
+        if known is not None and "--quick" not in known and "--repeat" in known:
+            if args.repeat is None:  # a smoke run of a benchmark without --quick: one round
+                wanted.append(("--repeat", ["--repeat", "1"]))
+        else:
+            wanted.append(("--quick", ["--quick"]))
     if args.data is not None:
         wanted.append(("--data", ["--data", args.data]))
     if args.repeat is not None:
         wanted.append(("--repeat", ["--repeat", str(args.repeat)]))
-    known = accepted_options(module) if wanted else set()
     argv: list[str] = []
     for option, words in wanted:
         if known is None or option in known:
@@ -196,6 +202,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"--args {args.args!r}: {exc}") from None
     combined: dict[str, Any] = {}
     failed: list[str] = []
+    seconds: dict[str, float] = {}
     # Benchmarks import sibling helpers by plain name, as when run as scripts.
     sys.path.insert(0, os.fspath(directory))
     try:
@@ -203,16 +210,18 @@ def run(args: argparse.Namespace) -> int:
             if not args.json:
                 print(f"== {area} ({available[area].name})", flush=True)
             buf = io.StringIO() if args.json else None
+            t0 = time.perf_counter()
             try:
                 module = _load(area, available[area])
                 rc = _main(module, benchmark_argv(area, module, args, extra), buf)
             except Exception as exc:  # one broken benchmark must not stop the others
                 rc = 1
                 print(f"benchmark {area} failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+            seconds[area] = round(time.perf_counter() - t0, 2)
             if buf is not None:
                 combined[area] = _parse_json(buf.getvalue())
             else:
-                print(flush=True)
+                print(f"({area}: {seconds[area]:.1f} s)\n", flush=True)
             if rc != 0:
                 failed.append(area)
                 if not args.json:
@@ -220,6 +229,12 @@ def run(args: argparse.Namespace) -> int:
     finally:
         with contextlib.suppress(ValueError):
             sys.path.remove(os.fspath(directory))
+    if args.json:
+        combined["seconds"] = seconds
+    elif len(names) > 1:
+        total = sum(seconds.values())
+        print(f"{len(names) - len(failed)} of {len(names)} benchmarks ran in {total:.0f} s"
+              + (f"; failed: {', '.join(failed)}" if failed else ""))
     if failed and args.json:
         combined["failed"] = failed
     status = 1 if failed else 0
