@@ -749,10 +749,10 @@ def main(argv: list[str] | None = None) -> int:
     """Run the replay; returns the exit status (0 ok, 2 bad arguments or data)."""
     parser = argparse.ArgumentParser(
         description=__doc__.split("\nThe replay\n")[0]
-        + "\nWith no DATASET the 120 s excerpt of dataset 6 shipped in the package is replayed"
-        " (mssr.data.data_path('mrclam'), robot 3); the full dataset: "
-        "http://asrl.utias.utoronto.ca/datasets/mrclam/. The module docstring of this script "
-        "describes the replay in full.",
+        + "\nWith no DATASET the 120 s excerpt of dataset 6 shipped in the package is\n"
+        "replayed (mssr.data.data_path('mrclam'), robot 3); the full dataset:\n"
+        "http://asrl.utias.utoronto.ca/datasets/mrclam/. The docstring of this script\n"
+        "describes the replay and the scoring in full.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument(
