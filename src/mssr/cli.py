@@ -37,6 +37,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "mssr.commands.replay",
         "re-run the fusion over a recording made by 'mssr demo --record'",
     ),
+    "record": ("mssr.commands.record", "inspect MCAP recordings: topics, types, counts, rates"),
     "board": ("mssr.commands.board", "check the MSSR boards' identity and print one full poll"),
     "run": ("mssr.commands.run", "run the robot (or the simulated one) in real time from a config"),
     "lms": ("mssr.commands.lms", "SICK LMS 2xx laser: decode captures, read scans"),

@@ -1,0 +1,410 @@
+"""mssr messages as ROS 2 messages, serialized as CDR bytes.
+
+Every function takes the message's stamp as integer nanoseconds of the recording's clock
+(the measurement time; the :class:`~mssr.record.Recorder` adds its clock offset) and returns
+the CDR bytes (little-endian, with the 4-byte encapsulation header) that ROS 2, rosbag2 and
+Foxglove read. Serialization is rosbags' typestore (:func:`mssr.record.types.typestore`),
+except for the two types that come at the scanner's rate with big arrays, ``LaserScan`` and
+``PointCloud2``: their fixed layout is packed directly with :mod:`struct` (byte-identical to
+rosbags' output, tested; ``benchmarks/bench_record.py`` measures both ways).
+
+Conventions: REP-103 (m, rad), REP-117 ranges as they are, REP-145 for the compass as
+``sensor_msgs/Imu`` (orientation only: angular velocity and linear acceleration covariances
+have element 0 at -1; roll and pitch unknown, variance :data:`UNKNOWN_VARIANCE`).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, Final, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from mssr.errors import ConfigurationError
+from mssr.messages import (
+    Heading,
+    Image,
+    LandmarkBearing,
+    LaserScan,
+    NavSatFix,
+    PointCloud,
+    Range,
+)
+from mssr.record.types import typestore
+
+__all__ = [
+    "UNKNOWN_VARIANCE",
+    "DeviceStatus",
+    "Transform",
+    "bearings",
+    "compass_imu",
+    "compressed_image",
+    "diagnostics",
+    "joint_states",
+    "laser_scan",
+    "laser_scan_rosbags",
+    "nav_sat_fix",
+    "odometry",
+    "point_cloud",
+    "point_cloud_rosbags",
+    "quaternion_yaw",
+    "range_msg",
+    "tf_message",
+    "twist",
+    "yaw_quaternion",
+]
+
+#: variance given to a quantity that is not measured (roll and pitch of the compass), rad^2
+UNKNOWN_VARIANCE: Final = 1.0e6
+_ENCAPSULATION: Final = b"\x00\x01\x00\x00"  # CDR little-endian
+_FLOAT32: Final = 7  # sensor_msgs/PointField.FLOAT32
+
+#: (parent frame, child frame, x, y, z, yaw): a planar transform, m and rad
+Transform = tuple[str, str, float, float, float, float]
+
+
+class DeviceStatus(Protocol):
+    """What :func:`diagnostics` reads of a device's health
+    (:class:`mssr.robot.health.DeviceHealth` has it)."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def kind(self) -> str: ...
+    @property
+    def state(self) -> str: ...
+    @property
+    def rate_hz(self) -> float: ...
+    @property
+    def messages(self) -> int: ...
+    @property
+    def errors(self) -> int: ...
+    @property
+    def reopens(self) -> int: ...
+    @property
+    def last_error(self) -> str | None: ...
+
+
+def _ts() -> Any:
+    return typestore()
+
+
+def _types() -> Any:
+    return _ts().types
+
+
+def _stamp(stamp_ns: int) -> tuple[int, int]:
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return sec, nsec
+
+
+def _header(stamp_ns: int, frame_id: str) -> Any:
+    T = _types()
+    sec, nsec = _stamp(stamp_ns)
+    return T["std_msgs/msg/Header"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id
+    )
+
+
+def _serialize(msg: Any, msgtype: str) -> bytes:
+    return bytes(_ts().serialize_cdr(msg, msgtype))
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """The unit quaternion (x, y, z, w) of a rotation by ``yaw`` rad about z."""
+    h = 0.5 * float(yaw)
+    return 0.0, 0.0, math.sin(h), math.cos(h)
+
+
+def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
+    """The yaw (rad, about z, in (-pi, pi]) of a unit quaternion (x, y, z, w)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+# -- the fixed-layout packers (the scanner's rate) -----------------------------------------
+
+
+def _cdr_string(s: str, offset: int) -> tuple[bytes, int]:
+    """A CDR string at ``offset`` (4-aligned): u32 length with NUL, bytes, NUL."""
+    raw = s.encode()
+    out = struct.pack("<I", len(raw) + 1) + raw + b"\x00"
+    return out, offset + len(out)
+
+
+def _pad4(offset: int) -> bytes:
+    return b"\x00" * (-offset % 4)
+
+
+def _cdr_header(stamp_ns: int, frame_id: str) -> tuple[list[bytes], int]:
+    sec, nsec = _stamp(stamp_ns)
+    if not -(2**31) <= sec < 2**31:
+        raise ConfigurationError(f"stamp {stamp_ns} ns does not fit a ROS 2 time (int32 s)")
+    parts = [_ENCAPSULATION, struct.pack("<iI", sec, nsec)]
+    s, offset = _cdr_string(frame_id, 8)
+    parts += [s, _pad4(offset)]
+    return parts, offset + (-offset % 4)
+
+
+_SCAN_FIELDS = struct.Struct("<7f")
+
+
+def laser_scan(scan: LaserScan, stamp_ns: int) -> bytes:
+    """``sensor_msgs/LaserScan`` CDR of ``scan`` (fixed-layout packer)."""
+    parts, _ = _cdr_header(stamp_ns, scan.header.frame_id)
+    ranges = np.ascontiguousarray(scan.ranges, dtype="<f4")
+    inten = np.ascontiguousarray(scan.intensities, dtype="<f4")
+    parts.append(_SCAN_FIELDS.pack(
+        scan.angle_min, scan.angle_max, scan.angle_increment, scan.time_increment,
+        scan.scan_time, scan.range_min, scan.range_max))
+    parts += [struct.pack("<I", ranges.shape[0]), ranges.tobytes(),
+              struct.pack("<I", inten.shape[0]), inten.tobytes()]
+    return b"".join(parts)
+
+
+def laser_scan_rosbags(scan: LaserScan, stamp_ns: int) -> bytes:
+    """The same bytes as :func:`laser_scan`, through rosbags' generic serializer."""
+    T = _types()
+    msg = T["sensor_msgs/msg/LaserScan"](
+        header=_header(stamp_ns, scan.header.frame_id),
+        angle_min=scan.angle_min, angle_max=scan.angle_max,
+        angle_increment=scan.angle_increment, time_increment=scan.time_increment,
+        scan_time=scan.scan_time, range_min=scan.range_min, range_max=scan.range_max,
+        ranges=np.asarray(scan.ranges, dtype=np.float32),
+        intensities=np.asarray(scan.intensities, dtype=np.float32),
+    )
+    return _serialize(msg, "sensor_msgs/msg/LaserScan")
+
+
+def _point_fields(offset: int) -> tuple[list[bytes], int]:
+    parts = [struct.pack("<I", 3)]
+    offset += 4
+    for i, name in enumerate("xyz"):
+        s, offset = _cdr_string(name, offset)
+        parts += [s, _pad4(offset)]
+        offset += -offset % 4
+        parts.append(struct.pack("<IBxxxI", 4 * i, _FLOAT32, 1))
+        offset += 12
+    return parts, offset
+
+
+def point_cloud(cloud: PointCloud, stamp_ns: int) -> bytes:
+    """``sensor_msgs/PointCloud2`` CDR of ``cloud``: one row of float32 x, y, z (fixed-layout
+    packer); ``is_dense`` False when a coordinate is not finite."""
+    pts = np.ascontiguousarray(cloud.points, dtype="<f4")
+    n = int(pts.shape[0])
+    parts, offset = _cdr_header(stamp_ns, cloud.header.frame_id)
+    parts.append(struct.pack("<II", 1, n))
+    fields, offset = _point_fields(offset + 8)
+    parts += fields
+    dense = bool(np.isfinite(pts).all())
+    # is_bigendian (u8) at offset, then point_step (u32, aligned), row_step, data, is_dense
+    parts.append(b"\x00" + _pad4(offset + 1))
+    parts += [struct.pack("<III", 12, 12 * n, 12 * n), pts.tobytes(),
+              b"\x01" if dense else b"\x00"]
+    return b"".join(parts)
+
+
+def point_cloud_rosbags(cloud: PointCloud, stamp_ns: int) -> bytes:
+    """The same bytes as :func:`point_cloud`, through rosbags' generic serializer."""
+    T = _types()
+    pts = np.ascontiguousarray(cloud.points, dtype="<f4")
+    n = int(pts.shape[0])
+    pf = T["sensor_msgs/msg/PointField"]
+    msg = T["sensor_msgs/msg/PointCloud2"](
+        header=_header(stamp_ns, cloud.header.frame_id), height=1, width=n,
+        fields=[pf(name=c, offset=4 * i, datatype=_FLOAT32, count=1)
+                for i, c in enumerate("xyz")],
+        is_bigendian=False, point_step=12, row_step=12 * n,
+        data=np.frombuffer(pts.tobytes(), dtype=np.uint8),
+        is_dense=bool(np.isfinite(pts).all()),
+    )
+    return _serialize(msg, "sensor_msgs/msg/PointCloud2")
+
+
+# -- the other types through rosbags -------------------------------------------------------
+
+
+def range_msg(r: Range, stamp_ns: int) -> bytes:
+    """``sensor_msgs/Range`` CDR of one sonar reading (REP-117 values as they are)."""
+    msg = _types()["sensor_msgs/msg/Range"](
+        header=_header(stamp_ns, r.header.frame_id), radiation_type=int(r.radiation_type),
+        field_of_view=r.field_of_view, min_range=r.min_range, max_range=r.max_range,
+        range=r.range,
+    )
+    return _serialize(msg, "sensor_msgs/msg/Range")
+
+
+def _cov3_to_9(cov: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    return np.ascontiguousarray(cov, dtype=np.float64).reshape(9)
+
+
+def nav_sat_fix(fix: NavSatFix, stamp_ns: int) -> bytes:
+    """``sensor_msgs/NavSatFix`` CDR of ``fix`` (degrees, m, ENU covariance m^2)."""
+    T = _types()
+    msg = T["sensor_msgs/msg/NavSatFix"](
+        header=_header(stamp_ns, fix.header.frame_id),
+        status=T["sensor_msgs/msg/NavSatStatus"](status=int(fix.status),
+                                                service=int(fix.service)),
+        latitude=fix.latitude, longitude=fix.longitude, altitude=fix.altitude,
+        position_covariance=_cov3_to_9(fix.position_covariance),
+        position_covariance_type=int(fix.position_covariance_type),
+    )
+    return _serialize(msg, "sensor_msgs/msg/NavSatFix")
+
+
+def _quat(yaw: float) -> Any:
+    x, y, z, w = yaw_quaternion(yaw)
+    return _types()["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)
+
+
+def _vec3(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> Any:
+    return _types()["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
+
+
+def compass_imu(heading: Heading, stamp_ns: int, frame_id: str | None = None) -> bytes:
+    """``sensor_msgs/Imu`` CDR of a compass heading (REP-145: orientation only).
+
+    The orientation is the yaw (roll and pitch 0, variance :data:`UNKNOWN_VARIANCE`; the
+    yaw's variance is ``heading.variance``); angular velocity and linear acceleration are
+    not measured: element 0 of their covariances is -1.
+    """
+    cov = np.zeros(9)
+    cov[0] = cov[4] = UNKNOWN_VARIANCE
+    cov[8] = heading.variance
+    unknown = np.zeros(9)
+    unknown[0] = -1.0
+    msg = _types()["sensor_msgs/msg/Imu"](
+        header=_header(stamp_ns, heading.header.frame_id if frame_id is None else frame_id),
+        orientation=_quat(heading.yaw), orientation_covariance=cov,
+        angular_velocity=_vec3(), angular_velocity_covariance=unknown,
+        linear_acceleration=_vec3(), linear_acceleration_covariance=unknown.copy(),
+    )
+    return _serialize(msg, "sensor_msgs/msg/Imu")
+
+
+def joint_states(stamp_ns: int, names: Sequence[str], positions: Sequence[float],
+                 velocities: Sequence[float] = (), frame_id: str = "") -> bytes:
+    """``sensor_msgs/JointState`` CDR: positions in rad, velocities in rad/s (may be empty)."""
+    msg = _types()["sensor_msgs/msg/JointState"](
+        header=_header(stamp_ns, frame_id), name=list(names),
+        position=np.asarray(positions, dtype=np.float64),
+        velocity=np.asarray(velocities, dtype=np.float64),
+        effort=np.zeros(0, dtype=np.float64),
+    )
+    return _serialize(msg, "sensor_msgs/msg/JointState")
+
+
+def _cov6(cov3: npt.ArrayLike | None) -> npt.NDArray[np.float64]:
+    """A 6x6 (x, y, z, roll, pitch, yaw) covariance from a planar (x, y, yaw) one, flat."""
+    out = np.zeros((6, 6))
+    if cov3 is not None:
+        c = np.asarray(cov3, dtype=np.float64)
+        if c.shape != (3, 3):
+            raise ConfigurationError(f"covariance must have shape (3, 3), got {c.shape}")
+        idx = (0, 1, 5)
+        out[np.ix_(idx, idx)] = c
+    return out.reshape(36)
+
+
+def odometry(stamp_ns: int, pose: tuple[float, float, float], *,
+             covariance: npt.ArrayLike | None = None, v: float = 0.0, omega: float = 0.0,
+             frame_id: str = "odom", child_frame_id: str = "base_link") -> bytes:
+    """``nav_msgs/Odometry`` CDR of a planar pose (x, y m, yaw rad) with its (3, 3)
+    covariance (None: zeros) and the body twist (v m/s, omega rad/s, covariance zeros).
+    Planar: z, roll and pitch are 0."""
+    T = _types()
+    x, y, yaw = pose
+    msg = T["nav_msgs/msg/Odometry"](
+        header=_header(stamp_ns, frame_id), child_frame_id=child_frame_id,
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=T["geometry_msgs/msg/Pose"](
+                position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+                orientation=_quat(yaw)),
+            covariance=_cov6(covariance)),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](
+            twist=T["geometry_msgs/msg/Twist"](linear=_vec3(float(v)),
+                                              angular=_vec3(0.0, 0.0, float(omega))),
+            covariance=np.zeros(36)),
+    )
+    return _serialize(msg, "nav_msgs/msg/Odometry")
+
+
+def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> bytes:
+    """``tf2_msgs/TFMessage`` CDR of planar transforms (parent, child, x, y, z m, yaw rad)."""
+    T = _types()
+    out = []
+    for parent, child, x, y, z, yaw in transforms:
+        out.append(T["geometry_msgs/msg/TransformStamped"](
+            header=_header(stamp_ns, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=_vec3(float(x), float(y), float(z)), rotation=_quat(yaw)),
+        ))
+    return _serialize(T["tf2_msgs/msg/TFMessage"](transforms=out), "tf2_msgs/msg/TFMessage")
+
+
+def twist(v: float, omega: float) -> bytes:
+    """``geometry_msgs/Twist`` CDR: forward speed v m/s, turn rate omega rad/s."""
+    T = _types()
+    msg = T["geometry_msgs/msg/Twist"](linear=_vec3(float(v)),
+                                       angular=_vec3(0.0, 0.0, float(omega)))
+    return _serialize(msg, "geometry_msgs/msg/Twist")
+
+
+def compressed_image(image: Image, stamp_ns: int, *, quality: int = 80) -> bytes:
+    """``sensor_msgs/CompressedImage`` CDR of ``image`` as JPEG (``quality`` 1..100)."""
+    import cv2
+
+    data = np.asarray(image.data)
+    if image.encoding == "rgb8":
+        data = data[:, :, ::-1]
+    elif image.encoding in ("rgba8", "bgra8"):
+        data = data[:, :, :3] if image.encoding == "bgra8" else data[:, :, 2::-1]
+    elif image.encoding == "mono16":
+        data = (data >> 8).astype(np.uint8)
+    ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(data),
+                           [int(cv2.IMWRITE_JPEG_QUALITY), int(quality)])
+    if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
+        raise ConfigurationError(f"cannot encode an image of shape {data.shape} as JPEG")
+    msg = _types()["sensor_msgs/msg/CompressedImage"](
+        header=_header(stamp_ns, image.header.frame_id), format="jpeg",
+        data=np.asarray(buf, dtype=np.uint8).reshape(-1),
+    )
+    return _serialize(msg, "sensor_msgs/msg/CompressedImage")
+
+
+def bearings(stamp_ns: int, frame_id: str, seen: Iterable[LandmarkBearing]) -> bytes:
+    """``mssr_msgs/LandmarkBearingArray`` CDR of one frame's landmarks (rad, px)."""
+    T = _types()
+    one = T["mssr_msgs/msg/LandmarkBearing"]
+    msg = T["mssr_msgs/msg/LandmarkBearingArray"](
+        header=_header(stamp_ns, frame_id),
+        bearings=[one(label=b.label, bearing=b.bearing, variance=b.variance, column=b.column,
+                      row=b.row, width=int(b.width), area=int(b.area)) for b in seen],
+    )
+    return _serialize(msg, "mssr_msgs/msg/LandmarkBearingArray")
+
+
+#: device state -> diagnostic_msgs/DiagnosticStatus level (OK, WARN, ERROR)
+DIAGNOSTIC_LEVELS: Final[dict[str, int]] = {"ok": 0, "stale": 1, "failed": 2}
+
+
+def diagnostics(stamp_ns: int, devices: Mapping[str, DeviceStatus]) -> bytes:
+    """``diagnostic_msgs/DiagnosticArray`` CDR: one status per device (level OK / WARN /
+    ERROR for ok / stale / failed), its counters as key-value pairs."""
+    T = _types()
+    kv = T["diagnostic_msgs/msg/KeyValue"]
+    status = []
+    for name, h in devices.items():
+        values = [kv(key="kind", value=h.kind), kv(key="rate_hz", value=f"{h.rate_hz:.3f}"),
+                  kv(key="messages", value=str(h.messages)),
+                  kv(key="errors", value=str(h.errors)), kv(key="reopens", value=str(h.reopens))]
+        status.append(T["diagnostic_msgs/msg/DiagnosticStatus"](
+            level=DIAGNOSTIC_LEVELS.get(h.state, 3), name=name,
+            message=h.state if not h.last_error else f"{h.state}: {h.last_error}",
+            hardware_id=h.kind, values=values,
+        ))
+    msg = T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp_ns, ""), status=status)
+    return _serialize(msg, "diagnostic_msgs/msg/DiagnosticArray")

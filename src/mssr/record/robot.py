@@ -1,0 +1,161 @@
+"""The runtime's publisher: each cycle of ``mssr run`` as ROS 2 topics (``--record``, ``--live``).
+
+:class:`RuntimePublisher` is a :class:`mssr.robot.Publisher` (called with each cycle's
+:class:`~mssr.robot.CycleRecord`, in the loop's thread). Per cycle it writes, in the order
+the estimator consumed them (what ``mssr replay`` relies on): ``/joint_states`` (from the
+board poll), ``/compass``, ``/sonar/<n>``, ``/fix``, ``/scan``, then ``/odom`` (odometry
+alone), ``/odometry/filtered`` (the EKF with its covariance), ``/tf`` (odom -> base_link
+from the EKF), ``/cmd_vel`` (the wheel speeds in force as a body twist), ``/ground_truth``
+(simulated board only) and, once a second, ``/diagnostics``. ``/tf_static`` (the sensors'
+mounting poses) is written before the first cycle.
+
+Stamps are the measurements' own (monotonic clock, shifted to UNIX time once at the
+start); the estimates carry the stamp of the board poll they were computed from.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mssr.record.convert import Transform
+from mssr.record.replay import FusionSettings
+from mssr.record.types import BASE_FRAME, ODOM_FRAME
+from mssr.record.writer import Recorder, unix_offset_ns
+
+if TYPE_CHECKING:
+    from mssr.robot.loop import Runtime
+    from mssr.robot.outputs import CycleRecord
+
+__all__ = ["RuntimePublisher", "open_runtime_recorder", "runtime_settings"]
+
+#: the runtime's initial heading standard deviation (its Fusion's p0_std), rad
+_JOINTS = ("right_wheel_joint", "left_wheel_joint")
+
+
+def runtime_settings(runtime: Runtime) -> FusionSettings:
+    """The estimator settings of ``runtime`` (before its run), for the recording."""
+    cfg = runtime.config
+    f = runtime.fusion
+    g = runtime.geometry
+    gps = cfg.gps
+    datum: tuple[float, float, float] | None = None
+    mount = (0.0, 0.0)
+    if gps is not None:
+        mount = (gps.mount.x, gps.mount.y)
+        if gps.simulated and runtime.rig is not None:
+            datum = runtime.rig.gps_datum
+        elif gps.datum != (0.0, 0.0, 0.0):
+            datum = gps.datum
+    P0 = np.array(f.ekf.P, dtype=np.float64)
+    return FusionSettings(
+        pose0=f.pose, P0=tuple(tuple(float(v) for v in row) for row in P0),
+        wheelbase=g.wheelbase, delta=cfg.noise.delta, r33_window=f.r33.window,
+        r33_floor=f.r33.floor, adaptive_r33=cfg.noise.adaptive_r33,
+        fixed_r33=f.r33.floor,  # the runtime's fixed r33 is the same floor
+        gps_variance=cfg.noise.gps_variance, gps_datum=datum, gps_mount=mount,
+        wheel_radius=g.wheel_radius, ticks_per_rev=g.ticks_per_rev, gear_ratio=g.gear_ratio,
+        joints=_JOINTS, producer="mssr run",
+    )
+
+
+def _static_transforms(runtime: Runtime) -> list[Transform]:
+    from mssr.drivers.board.regmap import SONAR_MOUNTS
+
+    cfg = runtime.config
+    out: list[Transform] = []
+    for dev in (cfg.lms, cfg.gps):
+        if dev is not None:
+            m = dev.mount
+            out.append((BASE_FRAME, dev.frame_id, m.x, m.y, m.z, m.yaw))
+    if cfg.board is not None:
+        out.append((BASE_FRAME, "compass", 0.0, 0.0, 0.0, 0.0))
+        out += [(BASE_FRAME, s.name, s.x, s.y, 0.0, s.yaw) for s in SONAR_MOUNTS]
+    return out
+
+
+class RuntimePublisher:
+    """Writes each cycle of a :class:`~mssr.robot.loop.Runtime` to a :class:`Recorder`.
+
+    Args:
+        recorder: the file and/or live view to write to.
+        runtime: the runtime whose cycles are published (its config, geometry, estimator
+            covariance and device health are read in the loop's thread).
+        diagnostics_period: s between two ``/diagnostics`` messages.
+    """
+
+    def __init__(self, recorder: Recorder, runtime: Runtime, *,
+                 diagnostics_period: float = 1.0) -> None:
+        self.recorder = recorder
+        self.runtime = runtime
+        self.diagnostics_period = float(diagnostics_period)
+        self._counts: tuple[int, int] | None = None  # unwrapped (right, left)
+        self._raw: tuple[int, int] | None = None
+        self._started = False
+        self._next_diag = -math.inf
+        g = runtime.geometry
+        self._rad_per_count = 2.0 * math.pi / (g.ticks_per_rev * g.gear_ratio)
+        self._radius = g.wheel_radius
+
+    def _start(self, stamp_ns: int) -> None:
+        self.recorder.tf_static(stamp_ns, _static_transforms(self.runtime))
+        self._started = True
+
+    def __call__(self, record: CycleRecord) -> None:
+        """Publish one cycle (see the module docstring)."""
+        rec = self.recorder
+        rt = self.runtime
+        board = record.board
+        now = time.monotonic_ns()
+        stamp = board.ticks.header.stamp_ns if board is not None else now
+        if not self._started:
+            self._start(stamp)
+        v = omega = 0.0
+        if board is not None:
+            ticks = board.ticks
+            raw = (ticks.right, ticks.left)
+            if self._counts is None or self._raw is None:
+                counts = raw
+            else:
+                counts = (self._counts[0] + rt.geometry.tick_delta(self._raw[0], raw[0],
+                                                                   ticks.bits),
+                          self._counts[1] + rt.geometry.tick_delta(self._raw[1], raw[1],
+                                                                   ticks.bits))
+            self._counts, self._raw = counts, raw
+            k = self._rad_per_count
+            w_r, w_l = board.right.speed, board.left.speed
+            rec.joint_states(stamp, _JOINTS, (counts[0] * k, counts[1] * k), (w_r, w_l))
+            v, omega = rt.geometry.twist(w_r * self._radius, w_l * self._radius)
+            if board.heading is not None:
+                rec.compass(board.heading, "compass")
+            if board.sonar is not None:
+                rec.sonar(board.sonar)
+        if record.gps is not None:
+            rec.fix(record.gps)
+        if record.scan is not None:
+            rec.scan(record.scan)
+        P = np.array(rt.fusion.ekf.P, dtype=np.float64)
+        rec.odometry("/odom", stamp, record.odometry, v=v, omega=omega)
+        rec.odometry("/odometry/filtered", stamp, record.pose, covariance=P, v=v, omega=omega)
+        x, y, th = record.pose
+        rec.tf(stamp, [(ODOM_FRAME, BASE_FRAME, x, y, 0.0, th)])
+        cv, comega = rt.geometry.twist(*record.wheel_target)
+        rec.cmd_vel(now, cv, comega)
+        if record.truth is not None:
+            rec.odometry("/ground_truth", stamp, record.truth, child_frame_id="base_link_truth")
+        if now >= self._next_diag:
+            self._next_diag = now + int(self.diagnostics_period * 1e9)
+            rec.diagnostics(now, rt.health())
+
+
+def open_runtime_recorder(runtime: Runtime, path: str | None, live: str | None, *,
+                          overwrite: bool = False) -> tuple[Recorder, Any]:
+    """A :class:`Recorder` (``path`` and/or ``live``) with the runtime's settings as
+    metadata, and the publisher to hand to the runtime."""
+    settings = runtime_settings(runtime)
+    recorder = Recorder(path, live=live, time_offset_ns=unix_offset_ns(),
+                        overwrite=overwrite, metadata=settings.metadata())
+    return recorder, RuntimePublisher(recorder, runtime)
