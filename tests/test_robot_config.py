@@ -4,6 +4,7 @@ line naming the table, the key and the value."""
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ from mssr.errors import ConfigurationError
 from mssr.robot.config import (
     BoardDevice,
     GpsDevice,
+    LandmarkSpec,
     LmsDevice,
     Mount,
     RobotConfig,
@@ -140,3 +142,38 @@ def test_all_simulated_and_without() -> None:
         cfg.without("camera")
     assert not paper_config().simulated
     assert paper_config().noise.compass_std == pytest.approx(math.radians(0.5), abs=1e-6)
+
+
+def test_the_printed_omni_block_uncommented_parses() -> None:
+    text = paper_config_text()
+    start = text.index("# [devices.omni]")
+    block = "\n".join(line[2:] for line in text[start:].splitlines())
+    cfg = parse_config(text[:start] + block)
+    assert cfg.omni is not None
+    assert cfg.omni.port == "/dev/video0"
+    assert cfg.omni.landmarks == ()
+
+
+def test_omni_landmarks() -> None:
+    cfg = parse_config(
+        '[devices.cam]\nkind = "omni"\nport = "sim"\n'
+        'landmarks = [{label = "red", x = 1, y = 2.5, color = [0, 0, 255]}]\n'
+    )
+    assert cfg.omni is not None
+    assert cfg.omni.landmarks == (LandmarkSpec("red", 1.0, 2.5, (0, 0, 255)),)
+    assert parse_config(config_text(cfg)) == cfg
+    for bad, expected in [
+        ("landmarks = 3", "devices.cam.landmarks = 3: must be a list"),
+        ('landmarks = [{label = "a", x = 1, y = 2}]',
+         "devices.cam.landmarks[0]: missing key 'color'"),
+        ('landmarks = [{label = "a", x = 1, y = 2, color = [0, 0, 256]}]',
+         "devices.cam.landmarks[0].color[2] = 256"),
+        ('landmarks = [{label = "a", x = 1, y = 2, color = [0, 0, 1], z = 3}]',
+         "devices.cam.landmarks[0].z = 3: unknown key"),
+        ('landmarks = [{label = "a", x = 1, y = 2, color = [0, 0, 1]}, '
+         '{label = "a", x = 2, y = 2, color = [0, 1, 0]}]', "labels must be unique"),
+        ("r_inner = 50.0\nr_outer = 40.0", "devices.cam.r_outer = 40.0: must be > r_inner"),
+        ("handedness = 0", "devices.cam.handedness = 0: must be 1 or -1"),
+    ]:
+        with pytest.raises(ConfigurationError, match=re.escape(expected)):
+            parse_config(f'[devices.cam]\nkind = "omni"\nport = "sim"\n{bad}\n')

@@ -207,3 +207,38 @@ def test_sonar_guard_stops_before_the_wall() -> None:
     last = watch.records[-1].truth
     assert last is not None
     assert 0.3 < last[0] < 1.3 - 0.3  # it drove, and stopped short of the wall
+
+
+def test_omni_bearings_update_the_ekf_and_the_camera_comes_back() -> None:
+    cfg = dataclasses.replace(
+        sim_config().without("gps", "lms"),
+        devices=(*sim_config().without("gps", "lms").devices,
+                 *parse_config('[devices.omni]\nkind = "omni"\nport = "sim"\n'
+                               "stale_after = 0.5\nfail_after = 0.6\n").devices),
+    )
+    phase = {"n": 0}
+    rt: Runtime
+
+    def step(rec: CycleRecord) -> None:
+        assert rt.rig is not None
+        h = rt.health()["omni"]
+        if phase["n"] == 0 and rt.bearings_used >= 5:
+            rt.rig.kill("omni")
+            phase["n"] = 1
+        elif phase["n"] == 1 and h.state == FAILED:
+            phase["used"] = rt.bearings_used
+            rt.rig.restart("omni")
+            phase["n"] = 2
+        elif phase["n"] == 2 and h.state == OK and rt.bearings_used > phase["used"]:
+            rt.request_stop("used again")
+
+    watch = Watch(step)
+    with Runtime(cfg, commands=ScriptedCommands([(30.0, 0.1, 0.2)]), publishers=[watch]) as rt:
+        summary = rt.run(15.0)
+    assert summary.stop_reason == "used again"
+    assert summary.bearings_used > 5
+    assert summary.devices["omni"].reopens == 1
+    seen = [r.omni for r in watch.records if r.omni is not None]
+    assert any(b.label.startswith("pole") for o in seen for b in o.bearings)
+    assert summary.ekf is not None
+    assert summary.ekf["position_rmse_m"] < 0.05

@@ -44,11 +44,13 @@ __all__ = [
     "DeviceConfig",
     "GeometryConfig",
     "GpsDevice",
+    "LandmarkSpec",
     "LimitsConfig",
     "LmsDevice",
     "LoopConfig",
     "Mount",
     "NoiseConfig",
+    "OmniDevice",
     "RobotConfig",
     "SimConfig",
     "check_ports_exist",
@@ -291,11 +293,84 @@ class LmsDevice(DeviceConfig):
                              _float(positive=True))
 
 
+@dataclass(frozen=True)
+class LandmarkSpec:
+    """A known landmark the omnidirectional camera sees: a coloured pole.
+
+    Attributes:
+        label: its name (unique).
+        x, y: its position in the world frame, m.
+        color: its colour as (B, G, R) bytes (the detector looks for that hue).
+    """
+
+    label: str
+    x: float
+    y: float
+    color: tuple[int, int, int]
+
+
+def _landmarks(value: Any, where: str) -> tuple[LandmarkSpec, ...]:
+    if not isinstance(value, list):
+        raise _bad(where, value, "must be a list of tables {label, x, y, color = [B, G, R]}")
+    out: list[LandmarkSpec] = []
+    for i, t in enumerate(value):
+        w = f"{where}[{i}]"
+        if not isinstance(t, Mapping):
+            raise _bad(w, t, "must be a table {label, x, y, color = [B, G, R]}")
+        unknown = set(t) - {"label", "x", "y", "color"}
+        if unknown:
+            k = sorted(unknown)[0]
+            raise _bad(f"{w}.{k}", t[k], "unknown key (known: color, label, x, y)")
+        for k in ("label", "x", "y", "color"):
+            if k not in t:
+                raise ConfigurationError(f"{w}: missing key {k!r}")
+        color = t["color"]
+        if not isinstance(color, list) or len(color) != 3:
+            raise _bad(f"{w}.color", color, "must be [B, G, R], three ints 0..255")
+        out.append(LandmarkSpec(
+            _str()(t["label"], f"{w}.label"), _float()(t["x"], f"{w}.x"),
+            _float()(t["y"], f"{w}.y"),
+            tuple(_int(lo=0, hi=255)(c, f"{w}.color[{j}]") for j, c in enumerate(color)),
+        ))
+    labels = [lm.label for lm in out]
+    if len(set(labels)) != len(labels):
+        raise _bad(where, labels, "labels must be unique")
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class OmniDevice(DeviceConfig):
+    """An omnidirectional camera (the paper's Hyper-Omni Vision SOIOS 55): landmark bearings.
+
+    ``port``: a video device path (``/dev/video0``), a device index (``"0"``), a file, a
+    URL, or ``"sim"``. Bearings are taken as seen from the robot's centre (the camera's
+    ``mount`` x, y are not used for them; its ``yaw`` is the image's mounting yaw).
+    """
+
+    frame_id: str = _opt("frame of the images", "omnicam", _str())
+    mount: Mount = _opt(  # noqa: RUF009
+        "camera position on the robot (yaw: the image's +x axis)", Mount(z=0.8), _mount)
+    cx: float = _opt("mirror centre column, px", 159.5, _float(lo=0.0))
+    cy: float = _opt("mirror centre row, px", 119.5, _float(lo=0.0))
+    r_inner: float = _opt("inner radius of the usable ring, px", 24.0, _float(positive=True))
+    r_outer: float = _opt("outer radius of the usable ring, px", 100.8, _float(positive=True))
+    handedness: int = _opt("+1: image as seen from above, -1: mirrored", 1, _int(lo=-1, hi=1))
+    panorama_width: int = _opt("panorama columns, px", 720, _int(lo=8, hi=8192))
+    rate_hz: float = _opt("frames processed per second", 5.0, _float(lo=0.1, hi=100.0))
+    stale_after: float = _opt("no frame for this long: stale, s", 1.0, _float(positive=True))
+    fail_after: float = _opt("no data for this long: failed (closed, reopened), s", 3.0,
+                             _float(positive=True))
+    landmarks: tuple[LandmarkSpec, ...] = _opt(
+        "known landmarks [{label, x m, y m, color = [B, G, R]}] (sim: the room's poles)",
+        (), _landmarks)
+
+
 #: kind -> the table's dataclass
 DEVICE_KINDS: Final[dict[str, type[DeviceConfig]]] = {
     "mssr_board": BoardDevice,
     "gps": GpsDevice,
     "lms2xx": LmsDevice,
+    "omni": OmniDevice,
 }
 
 
@@ -337,6 +412,12 @@ class RobotConfig:
         """The laser scanner, or None."""
         d = self.device("lms2xx")
         return d if isinstance(d, LmsDevice) else None
+
+    @property
+    def omni(self) -> OmniDevice | None:
+        """The omnidirectional camera, or None."""
+        d = self.device("omni")
+        return d if isinstance(d, OmniDevice) else None
 
     @property
     def simulated(self) -> bool:
@@ -409,6 +490,11 @@ def _device(name: str, table: Any) -> DeviceConfig:
                        "100: 1, 0.5 or 0.25)")
         if dev.baud not in (9600, 19200, 38400, 500000):
             raise _bad(f"{where}.baud", dev.baud, "must be 9600, 19200, 38400 or 500000")
+    if isinstance(dev, OmniDevice):
+        if dev.r_outer <= dev.r_inner:
+            raise _bad(f"{where}.r_outer", dev.r_outer, f"must be > r_inner ({dev.r_inner})")
+        if dev.handedness == 0:
+            raise _bad(f"{where}.handedness", 0, "must be 1 or -1")
     return dev
 
 
@@ -511,6 +597,10 @@ def _toml_value(v: Any) -> str:
         return repr(v)
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, tuple) and v and isinstance(v[0], LandmarkSpec):
+        return "[" + ", ".join(
+            f"{{ label = {_toml_value(lm.label)}, x = {lm.x!r}, y = {lm.y!r}, "
+            f"color = [{', '.join(str(c) for c in lm.color)}] }}" for lm in v) + "]"
     if isinstance(v, tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, Mount):
@@ -551,4 +641,12 @@ def paper_config_text() -> str:
         "# Units: m, s, rad, m/s, rad/s, Hz. Remove a [devices.*] table to run without\n"
         '# that device; set port = "sim" to simulate it (mssr run --sim simulates all).\n'
     )
-    return config_text(paper_config(), header=header)
+    omni = config_text(RobotConfig(devices=(OmniDevice(name="omni", kind="omni",
+                                                        port="/dev/video0"),)))
+    block = omni[omni.index("[devices.omni]"):].strip().splitlines()
+    footer = (
+        "\n# The paper's omnidirectional camera, off by default (its landmark bearings update"
+        "\n# the EKF when the landmarks are known; simulated, the room's four poles):\n"
+        + "\n".join("# " + line for line in block) + "\n"
+    )
+    return config_text(paper_config(), header=header) + footer

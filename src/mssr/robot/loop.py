@@ -9,11 +9,13 @@ missed, counted, rather than run late cycles back to back). Each cycle:
 
 1. polls the board set (encoders, sonars, compass relay: three MODBUS transactions, one per
    device id: as few as the register map allows);
-2. takes the newest GPS fix and LMS scan that arrived (their drivers run in reader threads,
+2. takes the newest GPS fix, LMS scan and omnidirectional landmark bearings that arrived
+   (their drivers, and the camera's landmark detector, run in reader threads,
    :class:`~mssr.robot.health.SupervisedSensor`, and never block the cycle);
 3. predicts odometry and the EKF with the wheel increments and updates the EKF with the
    compass (every cycle, adaptive r33 of eq. (13)) and with a GPS fix when one arrived
-   (``noise.gps_variance`` > 0; corrected for the antenna's mounting offset);
+   (``noise.gps_variance`` > 0; corrected for the antenna's mounting offset) and with the
+   bearing of each known landmark the camera saw (the EKF's gate rejects outliers);
 4. runs the controller: the path follower with a path, else the velocity command source
    (none: the robot stands still); the sonar guard; the limits;
 5. commands the wheels (re-sent at least every third of the boards' watchdog);
@@ -58,7 +60,15 @@ from mssr.robot.health import (
     describe,
 )
 from mssr.robot.outputs import CycleRecord, Publisher, RunSummary, status_line
-from mssr.robot.rig import geometry_of, open_board, open_gps, open_lms
+from mssr.robot.rig import (
+    OmniReading,
+    geometry_of,
+    omni_detector,
+    open_board,
+    open_gps,
+    open_lms,
+    open_omni,
+)
 from mssr.units import wrap_angle
 
 if TYPE_CHECKING:
@@ -203,6 +213,32 @@ class Runtime(Resource):
                 period=0.0 if ldev.stream else 1.0 / ldev.rate_hz,
             ))
 
+        # -- the omnidirectional camera ------------------------------------------------------
+        self.omni: SupervisedSensor[OmniReading] | None = None
+        self._landmarks: dict[str, tuple[float, float]] = {}
+        odev = config.omni
+        if odev is not None:
+            od = odev
+            marks = odev.landmarks
+            if not marks and odev.simulated and self.rig is not None:
+                marks = self.rig.landmarks
+            self._landmarks = {lm.label: (lm.x, lm.y) for lm in marks}
+            detector = omni_detector(odev, marks)
+            tracker = self._tracker(odev.name, odev.kind, odev.stale_after)
+            rig = self.rig
+
+            def open_o() -> Any:
+                frames = None
+                if od.simulated and rig is not None:
+                    def frames() -> Any:
+                        return rig.camera(od.name)
+                return open_omni(od, detector, frames)
+
+            self.omni = self._own(SupervisedSensor(
+                open_o(), open_o, tracker, read_timeout=0.5, fail_after=odev.fail_after,
+                period=1.0 / odev.rate_hz,
+            ))
+
         # -- the board set (last: after every sensor passed its check) ---------------------
         self._board: MssrBoard | None = None
         self._reopener: Reopener[MssrBoard] | None = None
@@ -227,6 +263,8 @@ class Runtime(Resource):
         self._errs = [0.0, 0.0, 0.0, 0.0]  # ekf dpos^2, ekf dth^2, odo dpos^2, odo dth^2
         self._n_truth = 0
         self._t0 = time.monotonic()
+        #: landmark bearings the EKF accepted
+        self.bearings_used = 0
 
     # -- construction helpers -------------------------------------------------------------
     def _warm_up(self) -> None:
@@ -241,6 +279,7 @@ class Runtime(Resource):
         warm.update_compass(0.001)
         warm.ekf.update_heading(0.001, 1e-4)
         warm.ekf.update_position(np.array([0.01, 0.0]), np.eye(2))
+        warm.ekf.update_bearing(0.5, 1e-3, (2.0, 1.0))
 
     def _port(self, name: str, port: str) -> str:
         if port == "sim":
@@ -393,6 +432,7 @@ class Runtime(Resource):
             odometry=odo,
             events=tuple(self.events),
             host_cost_ms=percentiles_ms(cpu),
+            bearings_used=self.bearings_used,
         )
 
     def _cycle(self, n: int, start: float) -> CycleRecord:
@@ -418,6 +458,12 @@ class Runtime(Resource):
         if fix is not None:
             self._fuse_gps(fix)
         scan = self.lms.take() if self.lms is not None else None
+        omni = self.omni.take() if self.omni is not None else None
+        if omni is not None:
+            for b in omni.bearings:
+                xy = self._landmarks.get(b.label)
+                if xy is not None and f.ekf.update_bearing(b.bearing, b.variance, xy).accepted:
+                    self.bearings_used += 1
         pose = f.pose
         # -- control --------------------------------------------------------------------
         v_right, v_left = 0.0, 0.0
@@ -454,7 +500,7 @@ class Runtime(Resource):
         return CycleRecord(
             cycle=n, t=t, pose=pose, odometry=f.odometry, command=sent,
             wheel_target=self._target, guard_blocked=blocked, board=poll, gps=fix, scan=scan,
-            truth=truth, latency_s=latency,
+            omni=omni, truth=truth, latency_s=latency,
         )
 
     def _fuse_gps(self, fix: NavSatFix) -> None:

@@ -13,10 +13,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from mssr.messages import BoardPoll, LaserScan, NavSatFix
 from mssr.robot.health import DeviceHealth
+
+if TYPE_CHECKING:
+    from mssr.robot.rig import OmniReading
 
 __all__ = ["CycleRecord", "Publisher", "RunSummary", "status_line"]
 
@@ -40,6 +43,7 @@ class CycleRecord:
         board: this cycle's board poll, or None (no board, or it failed).
         gps: a GPS fix that arrived since the last cycle, or None.
         scan: a laser scan that arrived since the last cycle, or None.
+        omni: the landmark bearings of a camera frame processed since the last cycle, or None.
         truth: the simulator's true pose when the board is simulated, else None.
         latency_s: cycle start to wheel command sent, s.
     """
@@ -54,6 +58,7 @@ class CycleRecord:
     board: BoardPoll | None = None
     gps: NavSatFix | None = None
     scan: LaserScan | None = None
+    omni: OmniReading | None = None
     truth: Pose | None = None
     latency_s: float = 0.0
 
@@ -85,6 +90,7 @@ class RunSummary:
         ekf, odometry: ``{"position_rmse_m", "heading_rmse_rad"}`` against the
             simulator's truth (simulated board only), else None.
         events: health changes and failures as they happened, one line each.
+        bearings_used: landmark bearings the EKF accepted.
         host_cost_ms: CPU time of the loop thread per cycle (the host's cost of a cycle,
             without the waits for devices) p50, p99, max, ms.
     """
@@ -103,6 +109,7 @@ class RunSummary:
     odometry: dict[str, float] | None = None
     events: tuple[str, ...] = field(default=())
     host_cost_ms: dict[str, float] = field(default_factory=dict)
+    bearings_used: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """The ``mssr run --json`` object."""
@@ -119,6 +126,7 @@ class RunSummary:
             "guard_stops": self.guard_stops,
             "events": list(self.events),
             "host_cost_ms": self.host_cost_ms,
+            "bearings_used": self.bearings_used,
         }
         if self.ekf is not None:
             out["ekf"] = self.ekf

@@ -8,7 +8,10 @@ one, or the simulated rig's pty for ``port = "sim"``):
 * ``gps``: :class:`~mssr.drivers.gps.GpsReceiver`, identity = one complete NMEA epoch within
   the read timeout;
 * ``lms2xx``: :class:`~mssr.drivers.sick_lms.Lms2xx` (connects, probing the baud rates,
-  sets the variant; on request by default).
+  sets the variant; on request by default);
+* ``omni``: :class:`~mssr.drivers.omnicam.OmniCamera` (identity = a first frame within the
+  timeout) behind :class:`OmniBearings`, which turns each frame into landmark bearings
+  (:class:`~mssr.drivers.omnicam.LandmarkDetector`) in the reader thread.
 
 A device that does not answer raises :class:`DeviceOpenError` naming the device, its port
 and the driver's reason (``mssr run`` exits with status 1).
@@ -16,9 +19,11 @@ and the driver's reason (``mssr run`` exits with status 1).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Protocol
 
-from mssr.errors import DeviceError, MssrError
+from mssr.errors import ConfigurationError, DeviceError, MssrError
 from mssr.kinematics import DiffDriveGeometry
 from mssr.robot.config import (
     BoardDevice,
@@ -26,20 +31,26 @@ from mssr.robot.config import (
     GpsDevice,
     LimitsConfig,
     LmsDevice,
+    OmniDevice,
     RobotConfig,
 )
 
 if TYPE_CHECKING:
     from mssr.drivers.board import MssrBoard
     from mssr.drivers.gps import GpsReceiver
+    from mssr.drivers.omnicam import LandmarkDetector
     from mssr.drivers.sick_lms import Lms2xx
+    from mssr.messages import Image, LandmarkBearing
 
 __all__ = [
     "DeviceOpenError",
+    "OmniBearings",
+    "OmniReading",
     "geometry_of",
     "open_board",
     "open_gps",
     "open_lms",
+    "open_omni",
 ]
 
 
@@ -147,3 +158,96 @@ def open_lms(dev: LmsDevice, port: str, *, simulated: bool = False) -> Lms2xx:
         )
     except (MssrError, OSError) as exc:
         raise DeviceOpenError(dev, port, exc) from exc
+
+
+@dataclass(frozen=True)
+class OmniReading:
+    """The landmarks found in one omnidirectional frame.
+
+    Attributes:
+        stamp_ns: the frame's stamp, ns.
+        bearings: every detection (robot-frame bearings, rad, with variances, rad^2).
+    """
+
+    stamp_ns: int
+    bearings: tuple[LandmarkBearing, ...]
+
+
+class _FrameSource(Protocol):
+    def read(self, timeout: float | None = None) -> Image: ...
+
+    def close(self) -> None: ...
+
+    @property
+    def stats(self) -> Any: ...
+
+
+class OmniBearings:
+    """A frame source and a landmark detector as one sensor of :class:`OmniReading`.
+
+    Each :meth:`read` waits for the next frame and runs the detector on it, so the
+    detection runs in whatever thread reads (the runtime's reader thread, not the loop).
+    """
+
+    def __init__(self, frames: _FrameSource, detector: LandmarkDetector) -> None:
+        self.frames = frames
+        self.detector = detector
+
+    def read(self, timeout: float | None = None) -> OmniReading:
+        """The bearings of the next frame (waits at most ``timeout`` s for it)."""
+        img = self.frames.read(timeout)
+        return OmniReading(img.header.stamp_ns, tuple(self.detector.detect_image(img)))
+
+    def close(self) -> None:
+        """Close the frame source."""
+        self.frames.close()
+
+    @property
+    def stats(self) -> Any:
+        """The frame source's counters (``messages``, ``errors``)."""
+        return self.frames.stats
+
+
+def omni_detector(dev: OmniDevice, landmarks: tuple[Any, ...]) -> LandmarkDetector:
+    """The detector of ``dev``'s geometry for ``landmarks`` (each with a BGR ``color``)."""
+    from mssr.drivers.omnicam import LandmarkDetector, OmniGeometry, Unwarper
+    from mssr.drivers.omnicam.landmarks import hsv_range_for_bgr
+
+    geo = OmniGeometry(dev.cx, dev.cy, dev.r_inner, dev.r_outer, dev.mount.yaw, dev.handedness)
+    unwarper = Unwarper.from_geometry(geo, dev.panorama_width)
+    if not landmarks:
+        raise ConfigurationError(
+            f"devices.{dev.name}.landmarks = []: give the landmarks the camera looks for"
+        )
+    return LandmarkDetector(unwarper, {lm.label: hsv_range_for_bgr(lm.color) for lm in landmarks})
+
+
+def open_omni(
+    dev: OmniDevice,
+    detector: LandmarkDetector,
+    frames: Callable[[], _FrameSource] | None = None,
+    *,
+    timeout: float = 2.0,
+) -> OmniBearings:
+    """The camera on ``dev.port`` (or the frame source ``frames()`` makes, e.g. the
+    simulated camera), checked by reading a first frame within ``timeout`` s.
+
+    Raises:
+        DeviceOpenError: the source does not open or delivers no frame.
+    """
+    source: _FrameSource | None = None
+    try:
+        if frames is not None:
+            source = frames()
+        else:
+            from mssr.drivers.omnicam import OmniCamera
+
+            port: int | str = int(dev.port) if dev.port.isdigit() else dev.port
+            source = OmniCamera(port, timeout=timeout, frame_id=dev.frame_id)
+        sensor = OmniBearings(source, detector)
+        sensor.read(timeout)
+        return sensor
+    except (MssrError, OSError) as exc:
+        if source is not None:
+            source.close()
+        raise DeviceOpenError(dev, dev.port, exc) from exc

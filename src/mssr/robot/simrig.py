@@ -27,19 +27,30 @@ import time
 from typing import Any
 
 from mssr._validate import check_positive
+from mssr.drivers.omnicam.geometry import OmniGeometry
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.kinematics import DiffDriveGeometry
+from mssr.messages import Header, Image
 from mssr.resource import Resource
-from mssr.robot.config import BoardDevice, GpsDevice, LmsDevice, RobotConfig
+from mssr.robot.config import (
+    BoardDevice,
+    GpsDevice,
+    LandmarkSpec,
+    LmsDevice,
+    OmniDevice,
+    RobotConfig,
+)
 from mssr.robot.paths import sim_room
+from mssr.sensor import SensorStats
 from mssr.sim.board import SimulatedBoard
 from mssr.sim.gps import SimulatedGps
 from mssr.sim.lms import SimulatedLms
+from mssr.sim.omnicam import SimulatedOmniCamera
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import Landmark, World
 from mssr.transport import VirtualSerialPair, virtual_serial_pair
 
-__all__ = ["SIM_GPS_DATUM", "RealtimeSimRig"]
+__all__ = ["SIM_GPS_DATUM", "RealtimeSimRig", "SimulatedCameraSource"]
 
 #: (lat deg, lon deg, h m) of the simulated world frame's origin
 SIM_GPS_DATUM = (48.1371, 11.5754, 520.0)
@@ -95,10 +106,15 @@ class RealtimeSimRig(Resource):
         self._pairs: dict[str, VirtualSerialPair] = {}
         self.sims: dict[str, Any] = {}
         self._devices = {d.name: d for d in config.devices if d.simulated}
+        #: the room's poles as the omni camera's landmarks (labels "pole1".."pole4")
+        self.landmarks = tuple(
+            LandmarkSpec(f"pole{lm.id}", lm.x, lm.y, lm.color) for lm in self.world.landmarks
+        )
         self._restarts: dict[str, int] = {}
         self.board_silenced = False
-        for name in self._devices:
-            self._pairs[name] = self._own(virtual_serial_pair())
+        for name, d in self._devices.items():
+            if not isinstance(d, OmniDevice):  # the camera hands frames over in process
+                self._pairs[name] = self._own(virtual_serial_pair())
         # Closed before the pairs (LIFO): the pacing thread, then the simulators.
         self._on_close(self._close_sims)
         for name in self._devices:
@@ -110,6 +126,12 @@ class RealtimeSimRig(Resource):
         self._on_close(self._stop_thread)
 
     # -- the runtime's view ------------------------------------------------------------
+    def camera(self, name: str) -> SimulatedCameraSource:
+        """A frame source on simulated camera ``name`` (raises DeviceError while killed)."""
+        if not isinstance(self._devices.get(name), OmniDevice):
+            raise ConfigurationError(f"device {name!r} is not a simulated camera")
+        return SimulatedCameraSource(self, name)
+
     def port(self, name: str) -> str:
         """The port the runtime opens for simulated device ``name`` (end ``b``)."""
         try:
@@ -133,8 +155,9 @@ class RealtimeSimRig(Resource):
 
     # -- failures ----------------------------------------------------------------------
     def kill(self, name: str) -> None:
-        """Make device ``name`` fail: a GPS or LMS simulator stops (silent line); the board
-        stops answering on the line while its firmware runs on (watchdog, motors)."""
+        """Make device ``name`` fail: a GPS or LMS simulator stops (silent line), a camera is
+        unplugged; the board stops answering on the line while its firmware runs on
+        (watchdog, motors)."""
         dev = self._device(name)
         with self._lock:
             sim = self.sims.get(name)
@@ -148,7 +171,7 @@ class RealtimeSimRig(Resource):
                 sim.close()
 
     def restart(self, name: str) -> None:
-        """Start a fresh simulator for GPS or LMS ``name`` on the same line (power cycle)."""
+        """Start a fresh simulator for GPS, LMS or camera ``name`` (power cycle)."""
         dev = self._device(name)
         if isinstance(dev, BoardDevice):
             raise ConfigurationError("the simulated board cannot be restarted once killed")
@@ -167,7 +190,8 @@ class RealtimeSimRig(Resource):
     # -- the simulators ----------------------------------------------------------------
     def _start(self, name: str) -> None:
         d = self._devices[name]
-        port = self._pairs[name].a
+        pair = self._pairs.get(name)
+        port = "" if pair is None else pair.a  # the camera has no link
         seed = self.config.sim.seed * 10 + self._restarts.get(name, 0)
         sim: Any
         if isinstance(d, BoardDevice):
@@ -193,6 +217,11 @@ class RealtimeSimRig(Resource):
                 noise_std=self.config.sim.gps_noise_std,
                 baudrate=d.baud,
             )
+        elif isinstance(d, OmniDevice):
+            geo = OmniGeometry(d.cx, d.cy, d.r_inner, d.r_outer, d.mount.yaw, d.handedness)
+            size = (round(2 * d.cx + 1), round(2 * d.cy + 1))
+            sim = SimulatedOmniCamera(self.robot, geo, image_size=size, seed=seed + 3,
+                                      frame_id=d.frame_id, noise_std=2.0)
         elif isinstance(d, LmsDevice):
             mount = (d.mount.x, d.mount.y, d.mount.yaw)
             sim = SimulatedLms(
@@ -207,7 +236,8 @@ class RealtimeSimRig(Resource):
         with self._lock:
             sims = sorted(self.sims.values(), key=lambda s: not isinstance(s, SimulatedBoard))
             for sim in sims:  # the board first: it moves the robot the others see
-                sim.advance(dt)
+                if not isinstance(sim, SimulatedOmniCamera):  # renders on request instead
+                    sim.advance(dt)
 
     def _pace(self) -> None:
         last = time.monotonic()
@@ -240,3 +270,37 @@ class RealtimeSimRig(Resource):
 
     def _resource_label(self) -> str:
         return "simulated robot rig"
+
+
+class SimulatedCameraSource:
+    """Frames of a rig's simulated camera, rendered on request at the robot's true pose
+    (the camera's counterpart of a driver: ``read``, ``close``, ``stats``).
+
+    Raises (from :meth:`read`): DeviceError while the camera is killed or once closed.
+    """
+
+    def __init__(self, rig: RealtimeSimRig, name: str) -> None:
+        self._rig = rig
+        self._name = name
+        self._closed = False
+        self._messages = 0
+        self._errors = 0
+
+    def read(self, timeout: float | None = None) -> Image:
+        """Render a frame now."""
+        cam = self._rig.sims.get(self._name)
+        if self._closed or not isinstance(cam, SimulatedOmniCamera):
+            self._errors += 1
+            raise DeviceError(f"simulated camera {self._name!r} is not there (killed or closed)")
+        img = cam.render()
+        self._messages += 1
+        return Image(Header(time.monotonic_ns(), cam.frame_id), img, "bgr8")
+
+    def close(self) -> None:
+        """Stop reading (the simulator stays the rig's)."""
+        self._closed = True
+
+    @property
+    def stats(self) -> SensorStats:
+        """Frames rendered and refused."""
+        return SensorStats(messages=self._messages, errors=self._errors)
