@@ -177,3 +177,11 @@ def test_omni_landmarks() -> None:
     ]:
         with pytest.raises(ConfigurationError, match=re.escape(expected)):
             parse_config(f'[devices.cam]\nkind = "omni"\nport = "sim"\n{bad}\n')
+
+
+def test_camera_sources_other_than_dev_paths_are_left_to_opencv() -> None:
+    ok = parse_config('[devices.cam]\nkind = "omni"\nport = "0"\n')
+    check_ports_exist(ok)  # a device index
+    bad = parse_config('[devices.cam]\nkind = "omni"\nport = "/dev/mssr-no-video"\n')
+    with pytest.raises(ConfigurationError, match=re.escape("cam.port = '/dev/mssr-no-video'")):
+        check_ports_exist(bad)

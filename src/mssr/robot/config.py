@@ -562,7 +562,8 @@ def load_config(path: str | os.PathLike[str]) -> RobotConfig:
 
 
 def check_ports_exist(cfg: RobotConfig) -> None:
-    """Refuse a device path that does not exist (URLs and ``"sim"`` are not checked here).
+    """Refuse a device path that does not exist (URLs and ``"sim"`` are not checked here,
+    nor a camera source that is not under ``/dev/``).
 
     Raises:
         ConfigurationError: ``devices.NAME.port = '/dev/...': no such device``.
@@ -570,6 +571,8 @@ def check_ports_exist(cfg: RobotConfig) -> None:
     for d in cfg.devices:
         if d.simulated or "://" in d.port:
             continue
+        if isinstance(d, OmniDevice) and not d.port.startswith("/dev/"):
+            continue  # a device index, a file or a capture pipeline: OpenCV's to judge
         if not os.path.exists(d.port):
             raise ConfigurationError(f"devices.{d.name}.port = {d.port!r}: no such device")
 

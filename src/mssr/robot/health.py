@@ -263,7 +263,6 @@ class SupervisedSensor(Generic[T]):
         self._lock = threading.Lock()
         self._newest: T | None = None
         self._fresh = False
-        self._base_messages = 0
         self._stop = threading.Event()
         health.opened(clock())
         self._thread = threading.Thread(
