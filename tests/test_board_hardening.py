@@ -126,6 +126,20 @@ def test_a_right_byte_count_passes(pair: VirtualSerialPair) -> None:
 # -- issue 12: frozen stats, messages, the sensor API --------------------------------------
 
 
+def test_serial_kwargs_reach_the_port(pair: VirtualSerialPair) -> None:
+    # exclusive=True is the master's default (one master per line); serial_kwargs wins.
+    with (
+        ModbusRtuMaster(pair.b, serial_kwargs={"exclusive": False}) as one,
+        ModbusRtuMaster(pair.b, serial_kwargs={"exclusive": False}) as two,
+    ):
+        assert not one.closed
+        assert not two.closed
+    with pytest.raises(ConfigurationError, match="no_such_setting"):
+        ModbusRtuMaster(pair.b, serial_kwargs={"no_such_setting": 1})
+    with pytest.raises(ConfigurationError, match="serial_kwargs"):
+        ModbusRtuMaster(pair.b, serial_kwargs=[("exclusive", False)])  # type: ignore[arg-type]
+
+
 def test_master_stats_is_a_frozen_snapshot(line: tuple[SimulatedBoard, ModbusRtuMaster]) -> None:
     _, m = line
     before = m.stats

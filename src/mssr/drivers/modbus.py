@@ -328,7 +328,11 @@ class ModbusRtuMaster(Resource):
             raise ConfigurationError(
                 f"backoff_max must be >= backoff ({self.backoff} s), got {backoff_max!r}"
             )
-        extra = dict(serial_kwargs) if serial_kwargs is not None else {}
+        if serial_kwargs is not None and not isinstance(serial_kwargs, dict):
+            raise ConfigurationError(
+                f"serial_kwargs must be a dict of pyserial settings or None, got {serial_kwargs!r}"
+            )
+        extra = dict(serial_kwargs or {})
         self._counters: _Counters = dict.fromkeys(_COUNTED, 0)
         self._idle_since = 0.0
         self._down: dict[int, _Backoff] = {}
