@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import logging
 import signal
 import sys
 from collections.abc import Iterator
@@ -95,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
         path = load_path(args.path, cfg.robot.initial_pose)
 
     from mssr.robot.loop import RunAbortedError, Runtime
+
+    # pymodbus logs every unanswered request on its own; the health report says it once
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
 
     out = sys.stderr if args.json else sys.stdout
 
