@@ -374,6 +374,12 @@ class ModbusRtuMaster(Resource):
 
     # -- plumbing ------------------------------------------------------------------------
     @property
+    def line_open(self) -> bool:
+        """True while requests can be sent: until :meth:`close` has run its close callbacks
+        (``closed`` is already True while they run, so they can still talk to the line)."""
+        return self._line_open
+
+    @property
     def lock(self) -> threading.RLock:
         """The line's lock: hold it to run several transactions back to back."""
         return self._lock

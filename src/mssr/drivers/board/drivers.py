@@ -454,6 +454,8 @@ class DifferentialDrive(Resource):
 
     def _before_close(self) -> None:
         """Stop the motors (best effort) while the line is open."""
+        if not self.master.line_open:
+            return  # the master closed first: its close callback stopped the motors
         try:
             self.stop()
         except MssrError as exc:
