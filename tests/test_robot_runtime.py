@@ -15,8 +15,9 @@ import pytest
 from mssr.robot.config import RobotConfig, paper_config, parse_config
 from mssr.robot.control import ScriptedCommands
 from mssr.robot.health import FAILED, OK
-from mssr.robot.loop import Runtime
+from mssr.robot.loop import RunAbortedError, Runtime
 from mssr.robot.outputs import CycleRecord
+from mssr.robot.rig import DeviceOpenError
 
 
 def sim_config(**tables: str) -> RobotConfig:
@@ -242,3 +243,35 @@ def test_omni_bearings_update_the_ekf_and_the_camera_comes_back() -> None:
     assert any(b.label.startswith("pole") for o in seen for b in o.bearings)
     assert summary.ekf is not None
     assert summary.ekf["position_rmse_m"] < 0.05
+
+
+def test_an_exception_in_the_loop_stops_the_wheels_first() -> None:
+    rt: Runtime
+
+    def step(rec: CycleRecord) -> None:
+        if rec.t >= 0.5:
+            raise RuntimeError("publisher broke")
+
+    with Runtime(sim_config().without("gps", "lms"),
+                 commands=ScriptedCommands([(30.0, 0.2, 0.0)]), publishers=[step]) as rt:
+        with pytest.raises(RunAbortedError, match="publisher broke") as info:
+            rt.run(5.0)
+        assert rt.rig is not None
+        setpoints = [rt.rig.sims["board"].motor_state(i)[0] for i in (1, 2)]
+    s = info.value.summary
+    assert s.stopped_ack
+    assert s.stop_reason == "error: RuntimeError: publisher broke"
+    assert setpoints == [0.0, 0.0]  # both controllers hold a zero setpoint
+    assert isinstance(info.value.__cause__, RuntimeError)
+
+
+def test_a_device_failing_its_check_stops_the_start_before_the_board_opens() -> None:
+    from mssr.transport import virtual_serial_pair
+
+    with virtual_serial_pair() as pair:  # a GPS port where nothing talks
+        cfg = sim_config().without("lms")
+        cfg = dataclasses.replace(cfg, devices=tuple(
+            dataclasses.replace(d, port=pair.b) if d.kind == "gps" else d
+            for d in cfg.devices))
+        with pytest.raises(DeviceOpenError, match=r"devices\.gps \(gps on '/dev/"):
+            Runtime(cfg)
