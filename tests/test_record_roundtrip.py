@@ -178,6 +178,49 @@ def test_sonars(recorded: FileReader) -> None:
         assert (math.isnan(m.range) if math.isnan(want) else m.range == np.float32(want))
 
 
+def test_sonar_cones(recorded: FileReader) -> None:
+    (t, _, m), = recorded.topic("/sonar/cones")
+    assert t == "visualization_msgs/msg/MarkerArray"
+    assert [x.header.frame_id for x in m.markers] == [f"sonar_{i}" for i in range(8)]
+    assert [x.action for x in m.markers] == [0, 0, 2] * 2 + [0, 0]  # NaN: no cone
+    cone = m.markers[0]
+    assert cone.type == 11  # TRIANGLE_LIST
+    far = max(math.hypot(p.x, p.y) for p in cone.points)
+    assert far == pytest.approx(1.5)  # out to the range
+    spread = [math.atan2(p.y, p.x) for p in cone.points if p.x or p.y]
+    assert max(spread) == pytest.approx(0.25)  # half the field of view
+    no_echo = m.markers[1]
+    assert max(math.hypot(p.x, p.y) for p in no_echo.points) == pytest.approx(4.0)
+
+
+def test_foxglove_layout_is_current_and_names_recorded_topics() -> None:
+    import json
+
+    from mssr.record.layout import foxglove_layout
+    from mssr.record.types import TOPIC_TYPES
+
+    text = foxglove_layout()
+    path = Path(__file__).resolve().parent.parent / "docs" / "foxglove-layout.json"
+    assert path.read_text() == text, "regenerate: python -m mssr.record.layout > " \
+        "docs/foxglove-layout.json"
+    layout = json.loads(text)
+    assert layout["version"] == 1
+
+    def strings(node: Any) -> list[str]:
+        if isinstance(node, dict):
+            return [s for k, v in node.items() for s in strings(k) + strings(v)]
+        if isinstance(node, list):
+            return [s for v in node for s in strings(v)]
+        return [node] if isinstance(node, str) else []
+
+    topics = {s.split(".")[0] for s in strings(layout) if s.startswith("/")}
+    assert topics == {"/scan", "/points", "/sonar/cones", "/odometry/filtered", "/odom",
+                      "/ground_truth", "/compass", "/omni/image/compressed", "/fix"}
+    assert topics <= set(TOPIC_TYPES)
+    panels = [s for s in strings(layout) if s in ("ThreeDee", "Plot", "Image", "Map")]
+    assert sorted(panels) == ["Image", "Map", "Plot", "Plot", "ThreeDee"]
+
+
 def test_compass_is_imu_per_rep145(recorded: FileReader) -> None:
     (t, _, m), = recorded.topic("/compass")
     assert t == "sensor_msgs/msg/Imu"

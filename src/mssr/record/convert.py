@@ -15,6 +15,7 @@ have element 0 at -1; roll and pitch unknown, variance :data:`UNKNOWN_VARIANCE`)
 
 from __future__ import annotations
 
+import itertools
 import math
 import struct
 from collections.abc import Iterable, Mapping, Sequence
@@ -52,6 +53,7 @@ __all__ = [
     "point_cloud_rosbags",
     "quaternion_yaw",
     "range_msg",
+    "sonar_cones",
     "tf_message",
     "twist",
     "yaw_quaternion",
@@ -235,6 +237,52 @@ def range_msg(r: Range, stamp_ns: int) -> bytes:
         range=r.range,
     )
     return _serialize(msg, "sensor_msgs/msg/Range")
+
+
+_CONE_SEGMENTS = 8
+
+
+def sonar_cones(ranges: Sequence[Range], stamp_ns: int) -> bytes:
+    """``visualization_msgs/MarkerArray`` CDR: one flat cone (a triangle fan in the sonar's
+    frame, ``field_of_view`` wide, out to the range) per sonar, for the 3D view.
+
+    Green: a valid range; grey out to ``max_range``: no echo (+inf) or out of limits;
+    no marker (DELETE) for a NaN (not measured)."""
+    T = _types()
+    point = T["geometry_msgs/msg/Point"]
+    rgba = T["std_msgs/msg/ColorRGBA"]
+    markers = []
+    for i, r in enumerate(ranges):
+        dist = r.range if r.valid else r.max_range
+        ok = not math.isnan(r.range)
+        pts = []
+        if ok:
+            half = 0.5 * r.field_of_view
+            arc = [(-half + r.field_of_view * k / _CONE_SEGMENTS) for k in
+                   range(_CONE_SEGMENTS + 1)]
+            for a0, a1 in itertools.pairwise(arc):
+                pts += [point(x=0.0, y=0.0, z=0.0),
+                        point(x=dist * math.cos(a0), y=dist * math.sin(a0), z=0.0),
+                        point(x=dist * math.cos(a1), y=dist * math.sin(a1), z=0.0)]
+        color = rgba(r=0.1, g=0.8, b=0.2, a=0.5) if r.valid else rgba(r=0.6, g=0.6, b=0.6,
+                                                                        a=0.15)
+        markers.append(T["visualization_msgs/msg/Marker"](
+            header=_header(stamp_ns, r.header.frame_id), ns="sonar", id=i, type=11,
+            action=0 if ok else 2,
+            pose=T["geometry_msgs/msg/Pose"](position=point(x=0.0, y=0.0, z=0.0),
+                                             orientation=_quat(0.0)),
+            scale=_vec3(1.0, 1.0, 1.0), color=color,
+            lifetime=T["builtin_interfaces/msg/Duration"](sec=1, nanosec=0),
+            frame_locked=True, points=pts, colors=[], texture_resource="",
+            texture=T["sensor_msgs/msg/CompressedImage"](
+                header=_header(0, ""), format="", data=np.zeros(0, dtype=np.uint8)),
+            uv_coordinates=[], text="", mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
+                                                           data=np.zeros(0, dtype=np.uint8)),
+            mesh_use_embedded_materials=False,
+        ))
+    return _serialize(T["visualization_msgs/msg/MarkerArray"](markers=markers),
+                      "visualization_msgs/msg/MarkerArray")
 
 
 def _cov3_to_9(cov: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:

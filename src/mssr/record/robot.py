@@ -3,7 +3,8 @@
 :class:`RuntimePublisher` is a :class:`mssr.robot.Publisher` (called with each cycle's
 :class:`~mssr.robot.CycleRecord`, in the loop's thread). Per cycle it writes, in the order
 the estimator consumed them (what ``mssr replay`` relies on): ``/joint_states`` (from the
-board poll), ``/compass``, ``/sonar/<n>``, ``/fix``, ``/scan``, then ``/odom`` (odometry
+board poll), ``/compass`` (its yaw variance: the r33 the EKF used), ``/sonar/<n>`` and
+``/sonar/cones``, ``/fix``, ``/scan``, then ``/odom`` (odometry
 alone), ``/odometry/filtered`` (the EKF with its covariance), ``/tf`` (odom -> base_link
 from the EKF), ``/cmd_vel`` (the wheel speeds in force as a body twist), ``/ground_truth``
 (simulated board only) and, once a second, ``/diagnostics``. ``/tf_static`` (the sensors'
@@ -21,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mssr.messages import Heading
 from mssr.record.convert import Transform
 from mssr.record.replay import FusionSettings
 from mssr.record.types import BASE_FRAME, ODOM_FRAME
@@ -32,7 +34,6 @@ if TYPE_CHECKING:
 
 __all__ = ["RuntimePublisher", "open_runtime_recorder", "runtime_settings"]
 
-#: the runtime's initial heading standard deviation (its Fusion's p0_std), rad
 _JOINTS = ("right_wheel_joint", "left_wheel_joint")
 
 
@@ -129,8 +130,11 @@ class RuntimePublisher:
             w_r, w_l = board.right.speed, board.left.speed
             rec.joint_states(stamp, _JOINTS, (counts[0] * k, counts[1] * k), (w_r, w_l))
             v, omega = rt.geometry.twist(w_r * self._radius, w_l * self._radius)
-            if board.heading is not None:
-                rec.compass(board.heading, "compass")
+            if board.heading is not None:  # its variance: the r33 the EKF used
+                h = board.heading
+                r33 = rt.fusion.r33.value if rt.config.noise.adaptive_r33 else math.nan
+                rec.compass(Heading(h.header, h.yaw, r33 if math.isfinite(r33)
+                                    else rt.fusion.r33.floor), "compass")
             if board.sonar is not None:
                 rec.sonar(board.sonar)
         if record.gps is not None:

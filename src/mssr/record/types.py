@@ -62,6 +62,7 @@ TOPIC_TYPES: Final[dict[str, str]] = {
     "/scan": "sensor_msgs/msg/LaserScan",
     "/points": "sensor_msgs/msg/PointCloud2",
     "/sonar/": "sensor_msgs/msg/Range",
+    "/sonar/cones": "visualization_msgs/msg/MarkerArray",
     "/compass": "sensor_msgs/msg/Imu",
     "/fix": "sensor_msgs/msg/NavSatFix",
     "/omni/image/compressed": "sensor_msgs/msg/CompressedImage",

@@ -277,11 +277,17 @@ class Recorder(Resource):
         t = self.stamp(cloud.header.stamp_ns)
         self.write(topic, TOPIC_TYPES["/points"], convert.point_cloud(cloud, t), t)
 
-    def sonar(self, sweep: SonarSweep) -> None:
-        """Each sonar of a sweep as ``sensor_msgs/Range`` on ``/sonar/<n>``."""
+    def sonar(self, sweep: SonarSweep, *, cones: bool = True) -> None:
+        """Each sonar of a sweep as ``sensor_msgs/Range`` on ``/sonar/<n>`` and, with
+        ``cones``, all of them as ``visualization_msgs/MarkerArray`` on ``/sonar/cones``
+        (what the 3D view draws)."""
         for i, r in enumerate(sweep.ranges):
             t = self.stamp(r.header.stamp_ns)
             self.write(sonar_topic(i), TOPIC_TYPES["/sonar/"], convert.range_msg(r, t), t)
+        if cones and sweep.ranges:
+            t = self.stamp(sweep.header.stamp_ns)
+            self.write("/sonar/cones", TOPIC_TYPES["/sonar/cones"],
+                       convert.sonar_cones(sweep.ranges, t), t)
 
     def compass(self, heading: Heading, frame_id: str | None = None) -> None:
         """A compass heading as ``sensor_msgs/Imu`` (REP-145, orientation only)."""
