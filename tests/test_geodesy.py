@@ -128,13 +128,14 @@ def test_enu_axes_at_the_datum() -> None:
     assert abs(n) < 0.01
 
 
-def test_enu_round_trip_and_module_functions() -> None:
+def test_enu_round_trip_about_a_datum() -> None:
     datum = (-33.8568, 151.2153, 20.0)
-    lat, lon, h = g.enu_to_geodetic(1234.5, -678.9, 12.3, datum)
-    e, n, u = g.geodetic_to_enu(lat, lon, h, datum)
+    plane = g.LocalTangentPlane(*datum)
+    lat, lon, h = plane.to_geodetic(1234.5, -678.9, 12.3)
+    e, n, u = plane.to_enu(lat, lon, h)
     assert (e, n, u) == pytest.approx((1234.5, -678.9, 12.3), abs=MM)
-    x, y, z = g.enu_to_ecef(1.0, 2.0, 3.0, datum)
-    assert g.ecef_to_enu(x, y, z, datum) == pytest.approx((1.0, 2.0, 3.0), abs=1e-6)
+    x, y, z = plane.enu_to_ecef(1.0, 2.0, 3.0)
+    assert plane.ecef_to_enu(x, y, z) == pytest.approx((1.0, 2.0, 3.0), abs=1e-6)
     r = g.LocalTangentPlane(*datum).rotation
     assert np.allclose(r @ r.T, np.eye(3), atol=1e-15)
 

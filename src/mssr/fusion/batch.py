@@ -55,38 +55,21 @@ def _initial_state(x0: FloatArray, P0: FloatArray) -> FloatArray:
     return s
 
 
+# The two return shapes, in stub style (the implementation below documents the arguments).
+# fmt: off
 @overload
-def run_ekf(
-    x0: ArrayLike,
-    P0: ArrayLike,
-    d_right: ArrayLike,
-    d_left: ArrayLike,
-    z: ArrayLike,
-    r: ArrayLike,
-    *,
-    wheelbase: float = ...,
-    delta: float = ...,
-    gate_probability: float | None = ...,
-    gate_distance: float | None = ...,
-    return_nis: Literal[False] = ...,
-    out: tuple[FloatArray, FloatArray] | None = ...,
-) -> tuple[FloatArray, FloatArray]: ...
+def run_ekf(x0: ArrayLike, P0: ArrayLike, d_right: ArrayLike, d_left: ArrayLike, z: ArrayLike,
+            r: ArrayLike, *, wheelbase: float = ..., delta: float = ...,
+            gate_probability: float | None = ..., gate_distance: float | None = ...,
+            return_nis: Literal[False] = ..., out: tuple[FloatArray, FloatArray] | None = ...,
+            ) -> tuple[FloatArray, FloatArray]: ...
 @overload
-def run_ekf(
-    x0: ArrayLike,
-    P0: ArrayLike,
-    d_right: ArrayLike,
-    d_left: ArrayLike,
-    z: ArrayLike,
-    r: ArrayLike,
-    *,
-    wheelbase: float = ...,
-    delta: float = ...,
-    gate_probability: float | None = ...,
-    gate_distance: float | None = ...,
-    return_nis: Literal[True],
-    out: tuple[FloatArray, FloatArray] | None = ...,
-) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+def run_ekf(x0: ArrayLike, P0: ArrayLike, d_right: ArrayLike, d_left: ArrayLike, z: ArrayLike,
+            r: ArrayLike, *, wheelbase: float = ..., delta: float = ...,
+            gate_probability: float | None = ..., gate_distance: float | None = ...,
+            return_nis: Literal[True], out: tuple[FloatArray, FloatArray] | None = ...,
+            ) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+# fmt: on
 def run_ekf(
     x0: ArrayLike,
     P0: ArrayLike,

@@ -31,7 +31,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from mssr.errors import ConfigurationError
 from mssr.fusion import kernels as _k
-from mssr.fusion.ekf import DEFAULT_MAX_ANGLE, DEFAULT_MAX_DISTANCE, EKFBase, check_covariance
+from mssr.fusion.ekf import (
+    DEFAULT_MAX_ANGLE,
+    DEFAULT_MAX_DISTANCE,
+    EKFBase,
+    StateBlock,
+    check_covariance,
+)
 from mssr.kinematics.arrays import check_array
 
 __all__ = ["CalibratingDiffDriveEKF"]
@@ -102,12 +108,5 @@ class CalibratingDiffDriveEKF(EKFBase):
         P6[3:, 3:] = np.diag(std * std)
         self.reset(np.concatenate([xa, cal]), P6)
 
-    @property
-    def calibration(self) -> FloatArray:
-        """A copy of (s, w, k): distance scale, turn scale (dimensionless), drift (rad/m)."""
-        return self._x_view[3:6].copy()
-
-    @property
-    def calibration_covariance(self) -> FloatArray:
-        """A copy of the 3x3 covariance of (s, w, k) (units: products of theirs)."""
-        return self._P_view[3:6, 3:6].copy()
+    calibration = StateBlock("x", 3, 6, "A copy of (s, w, k): scales (1) and drift (rad/m).")
+    calibration_covariance = StateBlock("P", 3, 6, "A copy of the 3x3 covariance of (s, w, k).")

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Literal, overload
 
 import numba
 import numpy as np
@@ -50,6 +50,7 @@ __all__ = [
     "DEFAULT_MAX_DISTANCE",
     "DiffDriveEKF",
     "EKFBase",
+    "StateBlock",
     "UpdateResult",
     "check_covariance",
     "input_covariance",
@@ -72,6 +73,9 @@ _FAST = not numba.config.DISABLE_JIT  # type: ignore[attr-defined]
 _predict_delta = _k.predict_delta
 _pose_update = _k.pose_update
 _predict_pose_update = _k.predict_pose_update
+_update = _k.update
+_NO_ARRAY = np.zeros(0)  # the z and R of a scalar measurement (not used by the kernel)
+_NO_MATRIX = np.zeros((0, 0))
 
 _ERRORS = {
     _k.ERR_Z_INVALID: "the measurement {z}{at} is not finite (or a range is negative)",
@@ -192,6 +196,30 @@ def input_covariance(Q: ArrayLike) -> tuple[float, float, float]:
     return float(q[0, 0]), float(q[0, 1]), float(q[1, 1])
 
 
+class StateBlock:
+    """A read-only attribute of a filter: a copy of the state's entries [lo, hi) (``of="x"``)
+    or of that block of the covariance (``of="P"``); hi None: to the end. theta, when
+    included, is in (-pi, pi]."""
+
+    def __init__(self, of: Literal["x", "P"], lo: int, hi: int | None, doc: str) -> None:
+        self._cov = of == "P"
+        self._lo = lo
+        self._hi = hi
+        self.__doc__ = doc
+
+    @overload
+    def __get__(self, obj: None, owner: type) -> StateBlock: ...
+    @overload
+    def __get__(self, obj: EKFBase, owner: type) -> FloatArray: ...
+    def __get__(self, obj: EKFBase | None, owner: type) -> StateBlock | FloatArray:
+        if obj is None:
+            return self
+        lo, hi = self._lo, self._hi
+        if self._cov:
+            return obj._P_view[lo:hi, lo:hi].copy()
+        return obj._x_view[lo:hi].copy()
+
+
 class EKFBase:
     """The EKF front end both filters share: state access, reset, predict and the updates.
 
@@ -262,26 +290,10 @@ class EKFBase:
         """The bound of a measurement's |angle|, rad."""
         return float(self._s[-1])
 
-    @property
-    def x(self) -> FloatArray:
-        """A copy of the state (N,): the pose (x m, y m, theta rad, theta in (-pi, pi])
-        first."""
-        return self._x_view.copy()
-
-    @property
-    def P(self) -> FloatArray:
-        """A copy of the N x N state covariance (the pose block: m^2, m rad, rad^2)."""
-        return self._P_view.copy()
-
-    @property
-    def pose(self) -> FloatArray:
-        """A copy of the pose (x m, y m, theta rad), theta in (-pi, pi]: ``x[:3]``."""
-        return self._x_view[0:3].copy()
-
-    @property
-    def pose_cov(self) -> FloatArray:
-        """A copy of the pose's 3x3 covariance (m^2, m rad, rad^2): ``P[:3, :3]``."""
-        return self._P_view[0:3, 0:3].copy()
+    x = StateBlock("x", 0, None, "A copy of the state (N,), the pose (x m, y m, theta rad) first.")
+    P = StateBlock("P", 0, None, "A copy of the N x N covariance (pose block: m^2, m rad, rad^2).")
+    pose = StateBlock("x", 0, 3, "A copy of the pose (x m, y m, theta rad): ``x[:3]``.")
+    pose_cov = StateBlock("P", 0, 3, "A copy of the pose's 3x3 covariance: ``P[:3, :3]``.")
 
     def reset(self, x: ArrayLike, P: ArrayLike) -> None:
         """Set the state (N,) and its N x N covariance (validated first; on error nothing
@@ -450,7 +462,7 @@ class EKFBase:
         th = check_finite(theta, "theta")
         var = check_finite(variance, "variance")
         gate2 = _gate2(1, gate_probability, gate_distance)
-        code = _k.heading_update(self._s, th, var, gate2)
+        code = _update(self._s, _k.HEADING, th, var, _NO_ARRAY, _NO_MATRIX, 0.0, 0.0, gate2)
         return self._result(code, 1, gate2, z=theta, R=variance)
 
     def update_position(
@@ -466,7 +478,7 @@ class EKFBase:
         za = _vector("z_xy", z_xy, 2)
         Ra = _matrix("R", R, 2)
         gate2 = _gate2(2, gate_probability, gate_distance)
-        code = _k.position_update(self._s, za, Ra, gate2)
+        code = _update(self._s, _k.POSITION, 0.0, 0.0, za, Ra, 0.0, 0.0, gate2)
         return self._result(code, 2, gate2, z=za.tolist(), R=Ra.tolist())
 
     def update_landmark(
@@ -489,7 +501,7 @@ class EKFBase:
         Ra = _matrix("R", R, 2)
         lm = _vector("landmark_xy", landmark_xy, 2)
         gate2 = _gate2(2, gate_probability, gate_distance)
-        code = _k.landmark_update(self._s, za, Ra, lm[0], lm[1], gate2)
+        code = _update(self._s, _k.LANDMARK, 0.0, 0.0, za, Ra, lm[0], lm[1], gate2)
         return self._result(code, 2, gate2, z=za.tolist(), R=Ra.tolist(), landmark=lm.tolist())
 
     def update_bearing(
@@ -507,7 +519,7 @@ class EKFBase:
         b = check_finite(bearing, "bearing")
         var = check_finite(variance, "variance")
         gate2 = _gate2(1, gate_probability, gate_distance)
-        code = _k.bearing_update(self._s, b, var, lm[0], lm[1], gate2)
+        code = _update(self._s, _k.BEARING, b, var, _NO_ARRAY, _NO_MATRIX, lm[0], lm[1], gate2)
         return self._result(code, 1, gate2, z=bearing, R=variance, landmark=lm.tolist())
 
     def __repr__(self) -> str:

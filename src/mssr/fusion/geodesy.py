@@ -12,7 +12,9 @@ singularity. Round trips agree far below a millimetre.
 
 All functions accept scalars or numpy arrays (broadcast elementwise).
 
-:class:`LocalTangentPlane` holds a datum; :class:`GpsPositionConverter` turns each
+:class:`LocalTangentPlane` holds a datum and converts between ENU about it, ECEF and geodetic
+coordinates (``LocalTangentPlane(lat0, lon0, h0).to_enu(lat, lon, h)`` and the inverse
+``to_geodetic``, ``ecef_to_enu`` and ``enu_to_ecef``); :class:`GpsPositionConverter` turns each
 :class:`~mssr.messages.NavSatFix` into ``(z, R)`` for ``DiffDriveEKF.update_position`` in the
 robot's map frame, with the datum taken from the first fix unless given.
 """
@@ -26,6 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import ArrayLike
 
+from mssr._validate import check_finite, check_positive
 from mssr.errors import ConfigurationError
 from mssr.messages import NavSatFix
 
@@ -36,12 +39,8 @@ __all__ = [
     "WGS84_F",
     "GpsPositionConverter",
     "LocalTangentPlane",
-    "ecef_to_enu",
     "ecef_to_geodetic",
-    "enu_to_ecef",
-    "enu_to_geodetic",
     "geodetic_to_ecef",
-    "geodetic_to_enu",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -151,11 +150,9 @@ class LocalTangentPlane:
     h0: float = 0.0
 
     def __post_init__(self) -> None:
-        for name, v in (("lat0", self.lat0), ("lon0", self.lon0), ("h0", self.h0)):
-            if not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ConfigurationError(f"{name} must be a finite number, got {v!r}")
-        if abs(self.lat0) > 90.0:
-            raise ConfigurationError(f"lat0 must be within [-90, 90] degrees, got {self.lat0!r}")
+        object.__setattr__(self, "lat0", check_finite(self.lat0, "lat0", min=-90.0, max=90.0))
+        object.__setattr__(self, "lon0", check_finite(self.lon0, "lon0"))
+        object.__setattr__(self, "h0", check_finite(self.h0, "h0"))
 
     @property
     def origin_ecef(self) -> tuple[float, float, float]:
@@ -209,34 +206,6 @@ class LocalTangentPlane:
         return ecef_to_geodetic(*self.enu_to_ecef(e, n, u))
 
 
-def ecef_to_enu(
-    x: ArrayLike, y: ArrayLike, z: ArrayLike, datum: tuple[float, float, float]
-) -> tuple[FloatArray, FloatArray, FloatArray] | tuple[float, float, float]:
-    """ECEF (m) -> ENU (m) about ``datum`` = (lat deg, lon deg, h m)."""
-    return LocalTangentPlane(*datum).ecef_to_enu(x, y, z)
-
-
-def enu_to_ecef(
-    e: ArrayLike, n: ArrayLike, u: ArrayLike, datum: tuple[float, float, float]
-) -> tuple[FloatArray, FloatArray, FloatArray] | tuple[float, float, float]:
-    """ENU (m) about ``datum`` = (lat deg, lon deg, h m) -> ECEF (m)."""
-    return LocalTangentPlane(*datum).enu_to_ecef(e, n, u)
-
-
-def geodetic_to_enu(
-    lat_deg: ArrayLike, lon_deg: ArrayLike, h: ArrayLike, datum: tuple[float, float, float]
-) -> tuple[FloatArray, FloatArray, FloatArray] | tuple[float, float, float]:
-    """Geodetic (degrees, m) -> ENU (m) about ``datum`` = (lat deg, lon deg, h m)."""
-    return LocalTangentPlane(*datum).to_enu(lat_deg, lon_deg, h)
-
-
-def enu_to_geodetic(
-    e: ArrayLike, n: ArrayLike, u: ArrayLike, datum: tuple[float, float, float]
-) -> tuple[FloatArray, FloatArray, FloatArray] | tuple[float, float, float]:
-    """ENU (m) about ``datum`` = (lat deg, lon deg, h m) -> geodetic (degrees, m)."""
-    return LocalTangentPlane(*datum).to_geodetic(e, n, u)
-
-
 class GpsPositionConverter:
     """Turn NavSatFix messages into EKF position updates ``(z, R)`` in the robot's frame.
 
@@ -264,19 +233,14 @@ class GpsPositionConverter:
         min_variance: float = 1e-4,
         default_variance: float = 25.0,
     ) -> None:
-        if not math.isfinite(map_yaw):
-            raise ConfigurationError(f"map_yaw must be finite, got {map_yaw!r}")
-        if not (min_variance > 0 and default_variance > 0):
-            raise ConfigurationError(
-                f"variances must be > 0, got {min_variance!r}, {default_variance!r}"
-            )
-        self.plane: LocalTangentPlane | None = (
-            None if datum is None else LocalTangentPlane(*datum)
-        )
-        self.map_yaw = float(map_yaw)
-        self.map_origin = (float(map_origin[0]), float(map_origin[1]))
-        self.min_variance = float(min_variance)
-        self.default_variance = float(default_variance)
+        self.map_yaw = check_finite(map_yaw, "map_yaw")
+        self.min_variance = check_positive(min_variance, "min_variance")
+        self.default_variance = check_positive(default_variance, "default_variance")
+        self.plane: LocalTangentPlane | None = None
+        if datum is not None:
+            self.plane = LocalTangentPlane(*datum)
+        ox, oy = map_origin
+        self.map_origin = (check_finite(ox, "map_origin[0]"), check_finite(oy, "map_origin[1]"))
 
     def __call__(self, fix: NavSatFix) -> tuple[FloatArray, FloatArray]:
         """``(z, R)`` of ``fix``: z (2,) in m, R (2, 2) in m^2.

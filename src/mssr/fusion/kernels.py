@@ -42,6 +42,7 @@ from numba.extending import overload
 from numpy.typing import NDArray
 
 __all__ = [
+    "BEARING",
     "CAL_I_DELTA",
     "CAL_I_INNOV",
     "CAL_I_INV_L",
@@ -60,22 +61,22 @@ __all__ = [
     "ERR_U_INVALID",
     "ERR_Z_BOUNDS",
     "ERR_Z_INVALID",
+    "HEADING",
     "I_DELTA",
     "I_INV_L",
+    "LANDMARK",
+    "POSITION",
     "STATE_SIZE",
     "adaptive_r33_window",
-    "bearing_update",
     "delta_q",
     "first_invalid",
-    "heading_update",
-    "landmark_update",
     "pose_update",
-    "position_update",
     "predict_delta",
     "predict_pose_update",
     "predict_q",
     "run_many",
     "run_sequence",
+    "update",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -112,6 +113,12 @@ ERR_U_INVALID = -8.0  # wheel increments (or Q) not finite
 ERR_OVERFLOW = -9.0  # the step would make the state or covariance overflow (too large)
 ERR_Z_BOUNDS = -10.0  # finite, but beyond the filter's measurement bounds (s[-2], s[-1])
 ERR_NOT_NUMBER = -11.0  # a bool where a number is asked (the explicit bool signatures)
+
+# The measurement models of :func:`update` (pose updates have their own kernels)
+HEADING = 0
+POSITION = 1
+LANDMARK = 2
+BEARING = 3
 
 # Explicit signatures of the hot kernels Python calls step by step (predict, pose update):
 # calling them with anything else raises TypeError at once (the wrapper then converts and
@@ -1048,8 +1055,12 @@ def _bearing(
 
 
 @njit(cache=True, inline="always")
-def _apply(s: FloatArray, y: Vec3, H: Mat3, R: Mat3, gate2: float) -> float:
-    """The update of either filter: :func:`_update` (3 states) or :func:`_cal_update` (6)."""
+def _apply(s: FloatArray, model: tuple[float, Vec3, Mat3, Mat3], gate2: float) -> float:
+    """The update of either filter with a measurement model's (status, y, H, R): the status
+    if it is an error, else :func:`_update` (3 states) or :func:`_cal_update` (6)."""
+    err, y, H, R = model
+    if err < 0.0:
+        return err
     if _is_cal(s):
         return _cal_update(s, y, H, R, gate2)
     return _update(s, y, H, R, gate2)
@@ -1125,35 +1136,34 @@ def predict_pose_update(
 
 
 @njit(cache=True)
-def heading_update(s: FloatArray, theta: float, variance: float, gate2: float) -> float:
-    """Heading (compass) measurement theta, rad, with its variance, rad^2; either filter."""
-    err, y, H, R = _heading(s, theta, variance)
-    return err if err < 0.0 else _apply(s, y, H, R, gate2)
-
-
-@njit(cache=True)
-def position_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -> float:
-    """Position measurement z = (x, y), m, in the filter's frame (e.g. local ENU), R 2x2, m^2."""
-    err, y, H, Rt = _position(s, z, R)
-    return err if err < 0.0 else _apply(s, y, H, Rt, gate2)
-
-
-@njit(cache=True)
-def landmark_update(
-    s: FloatArray, z: FloatArray, R: FloatArray, lx: float, ly: float, gate2: float
+def update(
+    s: FloatArray,
+    model: int,
+    a: float,
+    b: float,
+    z: FloatArray,
+    R: FloatArray,
+    lx: float,
+    ly: float,
+    gate2: float,
 ) -> float:
-    """Range (m) and bearing (rad) to a known landmark at (lx, ly) m, R 2x2; either filter."""
-    err, y, H, Rt = _landmark(s, z, R, lx, ly)
-    return err if err < 0.0 else _apply(s, y, H, Rt, gate2)
+    """One measurement update of either filter, with the model ``model``:
 
+    - HEADING: a compass heading a = theta (rad) with its variance b (rad^2);
+    - POSITION: z = (x, y), m, in the filter's frame (e.g. local ENU), R 2x2, m^2;
+    - LANDMARK: z = (range m, bearing rad) of a known landmark at (lx, ly) m, R 2x2;
+    - BEARING: the bearing a (rad, robot frame) of a known landmark at (lx, ly) m, with its
+      variance b (rad^2).
 
-@njit(cache=True)
-def bearing_update(
-    s: FloatArray, bearing: float, variance: float, lx: float, ly: float, gate2: float
-) -> float:
-    """Bearing only (rad, robot frame) to a known landmark at (lx, ly) m, variance rad^2."""
-    err, y, H, R = _bearing(s, bearing, variance, lx, ly)
-    return err if err < 0.0 else _apply(s, y, H, R, gate2)
+    Arguments a model does not use are ignored. Returns the NIS or an ERR_* code.
+    """
+    if model == HEADING:
+        return _apply(s, _heading(s, a, b), gate2)
+    if model == LANDMARK:
+        return _apply(s, _landmark(s, z, R, lx, ly), gate2)
+    if model == POSITION:
+        return _apply(s, _position(s, z, R), gate2)
+    return _apply(s, _bearing(s, a, b, lx, ly), gate2)
 
 
 @njit(cache=True)

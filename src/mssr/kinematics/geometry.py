@@ -22,7 +22,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import overload
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,6 +43,9 @@ _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 
 FloatArray = NDArray[np.float64]
+
+Speed = TypeVar("Speed", float, FloatArray)
+"""A scalar or an array of speeds (or increments); the conversions work elementwise."""
 
 
 def wrap_angles(a: ArrayLike) -> FloatArray:
@@ -187,13 +190,7 @@ class DiffDriveGeometry:
             out.append(np.asarray(d, dtype=np.float64) * m)
         return out[0], out[1]
 
-    @overload
-    def wheel_speeds(self, v: float, omega: float) -> tuple[float, float]: ...
-    @overload
-    def wheel_speeds(self, v: FloatArray, omega: FloatArray) -> tuple[FloatArray, FloatArray]: ...
-    def wheel_speeds(
-        self, v: float | FloatArray, omega: float | FloatArray
-    ) -> tuple[float | FloatArray, float | FloatArray]:
+    def wheel_speeds(self, v: Speed, omega: Speed) -> tuple[Speed, Speed]:
         """Wheel ground speeds ``(v_right, v_left)``, m/s, for a twist ``v`` m/s, ``omega`` rad/s.
 
         Accepts scalars or arrays (elementwise). A pure conversion: NaN and inf pass through
@@ -202,13 +199,7 @@ class DiffDriveGeometry:
         half = 0.5 * self.wheelbase
         return v + omega * half, v - omega * half
 
-    @overload
-    def twist(self, v_right: float, v_left: float) -> tuple[float, float]: ...
-    @overload
-    def twist(self, v_right: FloatArray, v_left: FloatArray) -> tuple[FloatArray, FloatArray]: ...
-    def twist(
-        self, v_right: float | FloatArray, v_left: float | FloatArray
-    ) -> tuple[float | FloatArray, float | FloatArray]:
+    def twist(self, v_right: Speed, v_left: Speed) -> tuple[Speed, Speed]:
         """Twist ``(v, omega)`` (m/s, rad/s) from wheel ground speeds, eq. (2) corrected.
 
         Also maps increments (m) to ``(ds, dtheta)`` (m, rad), eq. (4). Scalars or arrays;
