@@ -191,11 +191,13 @@ class Runtime(Resource):
             tracker = self._tracker(gdev.name, gdev.kind, gdev.stale_after)
             g = gdev
 
-            def open_g() -> Any:
-                return open_gps(g, self._port(g.name, g.port), datum)
+            def open_g(timeout: float = 1.5) -> Any:
+                return open_gps(g, self._port(g.name, g.port), datum, timeout=timeout)
 
+            # the first open waits for an epoch longer; a reopen gives up sooner, so that a
+            # dead receiver holds the reader thread (and a shutdown) only briefly
             self.gps = self._own(SupervisedSensor(
-                open_g(), open_g, tracker, read_timeout=0.25, fail_after=gdev.fail_after,
+                open_g(2.5), open_g, tracker, read_timeout=0.25, fail_after=gdev.fail_after,
             ))
 
         # -- LMS ----------------------------------------------------------------------------
@@ -205,11 +207,12 @@ class Runtime(Resource):
             lm = ldev
             tracker = self._tracker(ldev.name, ldev.kind, ldev.stale_after)
 
-            def open_l() -> Any:
-                return open_lms(lm, self._port(lm.name, lm.port), simulated=lm.simulated)
+            def open_l(probe: float = 0.5, tries: int = 1) -> Any:
+                return open_lms(lm, self._port(lm.name, lm.port), simulated=lm.simulated,
+                                probe_timeout=probe, tries=tries)
 
             self.lms = self._own(SupervisedSensor(
-                open_l(), open_l, tracker, read_timeout=0.5, fail_after=ldev.fail_after,
+                open_l(1.0, 2), open_l, tracker, read_timeout=0.5, fail_after=ldev.fail_after,
                 period=0.0 if ldev.stream else 1.0 / ldev.rate_hz,
             ))
 

@@ -132,8 +132,12 @@ def open_gps(
         raise DeviceOpenError(dev, port, exc) from exc
 
 
-def open_lms(dev: LmsDevice, port: str, *, simulated: bool = False) -> Lms2xx:
-    """The scanner on ``port`` at the configured rate and variant.
+def open_lms(
+    dev: LmsDevice, port: str, *, simulated: bool = False, probe_timeout: float = 1.0,
+    tries: int = 2,
+) -> Lms2xx:
+    """The scanner on ``port`` at the configured rate and variant, probing 9600 Bd and
+    ``dev.baud`` for ``probe_timeout`` s each, ``tries`` times.
 
     A simulated scanner switches rates without the real one's 250 ms settling time.
 
@@ -151,8 +155,8 @@ def open_lms(dev: LmsDevice, port: str, *, simulated: bool = False) -> Lms2xx:
             variant=(dev.angle_deg, dev.resolution_deg),
             stream=dev.stream,
             probe_rates=(9600, dev.baud),
-            probe_timeout=1.0,
-            tries=2,
+            probe_timeout=probe_timeout,
+            tries=tries,
             baud_settle=0.02 if simulated else 0.25,
             reconnect_after=None,
         )
