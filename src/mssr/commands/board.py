@@ -25,24 +25,27 @@ from mssr.drivers.board.drivers import MssrBoard
 from mssr.errors import ConfigurationError, MssrTimeoutError
 from mssr.messages import BoardPoll
 
+#: the device-id options: (option, MssrBoard keyword, default)
+_ID_OPTIONS = (
+    ("--right-id", "right_id", rm.DEFAULT_RIGHT_ID),
+    ("--left-id", "left_id", rm.DEFAULT_LEFT_ID),
+    ("--sensor-id", "sensor_id", rm.DEFAULT_SENSOR_ID),
+)
+
 
 def register(sub: Any) -> None:
     """Add the ``board`` subcommand."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "board",
-        help="check the MSSR boards' identity and print one full poll",
-        description="Connect to the MSSR motor controllers and sensor board over MODBUS RTU, "
-        "check their identity and print encoders, speeds, sonar ranges and compass.",
-    )
+    about = "check the MSSR boards' identity and print one full poll"
+    p: argparse.ArgumentParser = sub.add_parser("board", help=about, description=about + ": "
+        "encoders, speeds, sonar ranges and compass, over MODBUS RTU.")  # fmt: skip
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--port", help="serial device path or pyserial URL of the RS-485 line")
     src.add_argument("--sim", action="store_true", help="poll a simulated board instead")
     p.add_argument("--baudrate", type=int, default=115200, help="line rate, bit/s")
     p.add_argument("--timeout", type=float, default=0.1, help="reply timeout, s")
     p.add_argument("--retries", type=int, default=1, help="retries after a failed attempt")
-    p.add_argument("--right-id", type=int, default=rm.DEFAULT_RIGHT_ID)
-    p.add_argument("--left-id", type=int, default=rm.DEFAULT_LEFT_ID)
-    p.add_argument("--sensor-id", type=int, default=rm.DEFAULT_SENSOR_ID)
+    for option, _, default in _ID_OPTIONS:
+        p.add_argument(option, type=int, default=default, help=f"device id (default {default})")
     p.add_argument("--json", action="store_true", help="print the poll as JSON")
     p.set_defaults(func=run)
 
@@ -165,11 +168,8 @@ def check_args(args: argparse.Namespace) -> None:
         raise ConfigurationError(f"--timeout must be at most 60 s, got {args.timeout!r}")
     check_int(args.retries, "--retries", min=0, max=100)
     ids: dict[int, str] = {}
-    for option, value in (
-        ("--right-id", args.right_id),
-        ("--left-id", args.left_id),
-        ("--sensor-id", args.sensor_id),
-    ):
+    for option, key, _ in _ID_OPTIONS:
+        value = getattr(args, key)
         check_int(value, f"{option} (a device id)", min=1, max=247)
         if value in ids:
             raise ConfigurationError(f"{option} {value} is also {ids[value]}: ids must differ")
@@ -183,18 +183,11 @@ def run(args: argparse.Namespace) -> int:
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     with contextlib.ExitStack() as stack:
         port = stack.enter_context(_simulated_line(args.baudrate)) if args.sim else args.port
+        line = {"baudrate": args.baudrate, "timeout": args.timeout, "retries": args.retries}
+        ids = {key: getattr(args, key) for _, key, _ in _ID_OPTIONS}
+        # Inspect only: keep the boards' watchdog setting, write nothing to the motors.
         board = stack.enter_context(
-            MssrBoard(
-                port,
-                baudrate=args.baudrate,
-                timeout=args.timeout,
-                retries=args.retries,
-                right_id=args.right_id,
-                left_id=args.left_id,
-                sensor_id=args.sensor_id,
-                watchdog=None,
-                enable_drive=False,
-            )
+            MssrBoard(port, **line, **ids, watchdog=None, enable_drive=False)
         )
         # Wait for a sweep to complete so that all eight sonars have fired.
         with contextlib.suppress(MssrTimeoutError):

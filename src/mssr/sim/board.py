@@ -44,7 +44,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from pymodbus.constants import ExcCodes
@@ -166,6 +166,16 @@ class _Motor:
         if self.faults:
             s |= rm.MotorStatus.FAULT
         return s
+
+
+class _Access(NamedTuple):
+    """One register access pymodbus's simulator hands to a device's action."""
+
+    fc: int  #: function code
+    start: int  #: first address of the block ``registers`` holds
+    address: int  #: first address the request names
+    registers: list[int]  #: the block to fill (reads) or that was written
+    values: list[int] | list[bool] | None  #: values written, None for reads
 
 
 @dataclass
@@ -449,9 +459,10 @@ class SimulatedBoard(SerialSimulator):
             values: list[int] | list[bool] | None,
         ) -> ExcCodes | None:
             with self._lock:
+                req = _Access(fc, start, address, registers, values)
                 if dev_id == self.sensor_id:
-                    return self._sensor_access(fc, start, address, registers, values)
-                return self._motor_access(dev_id, fc, start, address, registers, values)
+                    return self._sensor_access(req)
+                return self._motor_access(dev_id, req)
 
         return action
 
@@ -497,15 +508,8 @@ class SimulatedBoard(SerialSimulator):
     def _motor_holdings(self, dev_id: int) -> list[int]:
         return self._motor_holdings_of(self._motors[dev_id])
 
-    def _motor_access(
-        self,
-        dev_id: int,
-        fc: int,
-        start: int,
-        address: int,
-        registers: list[int],
-        values: list[int] | list[bool] | None,
-    ) -> ExcCodes | None:
+    def _motor_access(self, dev_id: int, req: _Access) -> ExcCodes | None:
+        fc, start, address, registers, values = req
         m = self._motors[dev_id]
         if fc == 4:
             self._fill(registers, start, self._motor_inputs(dev_id))
@@ -585,14 +589,8 @@ class SimulatedBoard(SerialSimulator):
         )
         return [*self._identity(rm.FIRMWARE_ID_SENSOR), *poll]
 
-    def _sensor_access(
-        self,
-        fc: int,
-        start: int,
-        address: int,
-        registers: list[int],
-        values: list[int] | list[bool] | None,
-    ) -> ExcCodes | None:
+    def _sensor_access(self, req: _Access) -> ExcCodes | None:
+        fc, start, address, registers, values = req
         s = self._sensors
         if fc == 4:
             self._fill(registers, start, self._sensor_inputs())
