@@ -201,3 +201,19 @@ def test_fuzz_codec_seeded() -> None:
     assert rep.sentences > 3000
     assert rep.epochs > 500
     assert not rep.failures, rep.examples
+
+
+@pytest.mark.parametrize(("call", "match"), [
+    (lambda: nmea.checksum(5), "body must be str or bytes, got int"),  # type: ignore[arg-type]
+    (lambda: nmea.format_sentence(5), "body must be"),  # type: ignore[arg-type]
+    (lambda: nmea.FixAssembler().add("x"), "takes sentences, got 'x'"),  # type: ignore[arg-type]
+    (lambda: nmea.NmeaStreamDecoder().feed("text"), "data must be bytes, got str"),  # type: ignore[arg-type]
+    (lambda: nmea.NmeaStreamDecoder(max_length=3), "max_length must be an int >= 6, got 3"),
+    (lambda: nmea.NmeaStreamDecoder(strict=1), "strict must be True or False, got 1"),  # type: ignore[arg-type]
+    (lambda: nmea.frame_candidates(b"$GP", max_length=2.5), "max_length must be an int"),  # type: ignore[arg-type]
+])
+def test_bad_arguments_name_the_value(call: object, match: str) -> None:
+    from mssr.errors import ConfigurationError
+
+    with pytest.raises(ConfigurationError, match=match):
+        call()  # type: ignore[operator]

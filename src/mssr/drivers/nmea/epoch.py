@@ -25,10 +25,11 @@ from mssr.drivers.nmea.sentences import (
     RMC,
     VTG,
     ZDA,
+    NmeaSentence,
     RawSentence,
     Sentence,
 )
-from mssr.errors import FrameError
+from mssr.errors import ConfigurationError, FrameError
 from mssr.messages import (
     CovarianceType,
     Header,
@@ -383,9 +384,15 @@ class FixAssembler:
         return AssemblerStats(self._epochs, self._fixes, self._malformed, self._bad_fields)
 
     def add(self, s: Sentence) -> Epoch | None:
-        """Take one sentence; return the epoch it closed, if any."""
+        """Take one sentence; return the epoch it closed, if any.
+
+        Raises:
+            ConfigurationError: ``s`` is not a sentence.
+        """
         if isinstance(s, RawSentence):
             return None
+        if not isinstance(s, NmeaSentence):
+            raise ConfigurationError(f"a FixAssembler takes sentences, got {s!r}")
         st = s[1]
         t: float | None = None
         bad_time = False

@@ -20,6 +20,7 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from mssr._validate import check_int
 from mssr.errors import ConfigurationError
 
 __all__ = [
@@ -278,6 +279,6 @@ def frame_candidates(
     """
     if not isinstance(buf, (bytes, bytearray)):
         raise ConfigurationError(f"buf must be bytes, got {type(buf).__name__}")
-    fr = frame(buf, final, int(max_length), False)
+    fr = frame(buf, bool(final), check_int(max_length, "max_length", min=6), False)
     rec = fr.rec
     return rec[0::3].copy(), rec[1::3].copy(), rec[2::3].copy(), fr.consumed, fr.skipped

@@ -15,7 +15,8 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any, Generic, Self, TypeVar, cast, overload
 
-from mssr.errors import FrameError
+from mssr._validate import check_str
+from mssr.errors import ConfigurationError, FrameError
 from mssr.messages import SatelliteInView
 
 __all__ = [
@@ -74,13 +75,16 @@ def checksum(body: str | bytes) -> int:
             data = body.encode("ascii")
         except UnicodeEncodeError:
             raise FrameError(f"NMEA text must be ASCII, got {body!r}") from None
-    else:
+    elif isinstance(body, (bytes, bytearray, memoryview)):
         data = bytes(body)
+    else:
+        raise ConfigurationError(f"body must be str or bytes, got {type(body).__name__}")
     return _xor_bytes(data)
 
 
 def format_sentence(body: str) -> bytes:
     """Frame ``body`` (e.g. ``"GPGGA,..."``) as ``$body*HH\\r\\n`` bytes."""
+    check_str(body, "body", empty=True)
     if not body or "$" in body or "*" in body or "\r" in body or "\n" in body:
         raise FrameError(f"cannot frame NMEA body {body!r}")
     return f"${body}*{checksum(body):02X}\r\n".encode("ascii")
