@@ -6,13 +6,15 @@ Measured in one run, each beside its baseline:
   mssr's fixed-layout packer (:func:`mssr.record.convert.laser_scan`) beside rosbags' plain
   serializer (build the rosbags message, ``serialize_cdr``); the bytes are identical.
 * ``serialize PointCloud2``: one finished 3D sweep (181 scans of 361 points) the same two
-  ways.
+  ways; also ``Odometry`` (with covariance), ``Range`` and the 8 sonar cones
+  (``MarkerArray``), each written several times per cycle.
 * ``record robot seconds``: one second of the robot's traffic (75 scans; 10 Hz joint
   states, compass, 8 sonars, GPS fix, /odom, /odometry/filtered, /tf, /cmd_vel; 1 Hz
   diagnostics; 5 Hz 640x480 omni images as JPEG) written through
   :class:`mssr.record.Recorder` to an MCAP file (zstd chunks), over and over: messages/s,
-  MB/s of CDR written and robot seconds per wall second ("x robot rate", target >= 10),
-  with the scans serialized the fixed-layout way, the rosbags way, and without images.
+  MB/s of CDR written and robot seconds per wall second ("x robot rate", target >= 10):
+  with mssr's fixed-layout packers, with rosbags' serializer for every type (the packers
+  swapped out for the run), and without images.
 * ``runtime`` (``--runtime S``): ``mssr run --sim`` cycles for S s with recording off,
   on, off, on (same process): cycle latency and the loop's CPU cost per cycle (which
   includes the publishers), p50/p99, and their ratios on/off (target: within 10 %).
@@ -23,6 +25,7 @@ Run: ``python benchmarks/bench_record.py [--json] [--repeat N] [--quick] [--runt
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -30,7 +33,7 @@ import platform
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -110,6 +113,22 @@ def _robot_second(rec: Recorder, second: int, scans: Callable[[LaserScan, int], 
             rec.image(Image(Header(t, "omni"), frames[k].data))
 
 
+_PACKED = ("laser_scan", "point_cloud", "odometry", "range_msg", "sonar_cones")
+
+
+@contextlib.contextmanager
+def _rosbags_everywhere() -> Iterator[None]:
+    """Every fixed-layout packer of mssr.record.convert replaced by its rosbags twin."""
+    saved = {name: getattr(convert, name) for name in _PACKED}
+    try:
+        for name in _PACKED:
+            setattr(convert, name, getattr(convert, f"{name}_rosbags"))
+        yield
+    finally:
+        for name, fn in saved.items():
+            setattr(convert, name, fn)
+
+
 def _record_case(seconds: int, scans: Callable[[LaserScan, int], bytes], images: bool,
                  repeat: int) -> dict[str, Any]:
     # a camera-like image: smooth shading, some texture and noise (pure noise is JPEG's worst)
@@ -178,6 +197,8 @@ def run(repeat: int = 5, quick: bool = False, runtime: float = 0.0) -> dict[str,
     """Every case; returns the JSON-able result."""
     scan = _scan()
     n = 2000 if quick else 20000
+    for name in _PACKED:  # the packers write rosbags' bytes
+        assert getattr(convert, name) is not getattr(convert, f"{name}_rosbags")
     stamp = T0 + 123
 
     def packer() -> int:
@@ -207,10 +228,36 @@ def run(repeat: int = 5, quick: bool = False, runtime: float = 0.0) -> dict[str,
             convert.point_cloud_rosbags(cloud, stamp)
         return m
 
+    cov = np.diag([1e-3, 2e-3, 3e-4])
+
+    def odo(fn: Callable[..., bytes]) -> Callable[[], int]:
+        def go() -> int:
+            for _ in range(n):
+                fn(stamp, (1.0, 2.0, 0.3), covariance=cov, v=0.2, omega=0.1)
+            return n
+        return go
+
+    sonars = [Range(Header(0, f"sonar_{i}"), RadiationType.ULTRASOUND, 0.5, 0.04, 4.0,
+                    1.0 + 0.3 * i) for i in range(8)]
+
+    def each(fn: Callable[[Any, int], bytes], arg: Any, count: int) -> Callable[[], int]:
+        def go() -> int:
+            for _ in range(count):
+                fn(arg, stamp)
+            return count
+        return go
+
     rows: list[dict[str, Any]] = []
     for label, base_fn, fn, unit in (
         ("serialize LaserScan (361 ranges)", rosbags_scan, packer, "scans"),
         ("serialize PointCloud2 (65 341 points)", cloud_rosbags, cloud_packer, "clouds"),
+        ("serialize Odometry (+ covariance)", odo(convert.odometry_rosbags),
+         odo(convert.odometry), "messages"),
+        ("serialize Range", each(convert.range_msg_rosbags, sonars[0], n),
+         each(convert.range_msg, sonars[0], n), "messages"),
+        ("serialize 8 sonar cones (MarkerArray)", each(convert.sonar_cones_rosbags, sonars,
+                                                       n // 20),
+         each(convert.sonar_cones, sonars, n // 20), "arrays"),
     ):
         base_fn()
         fn()  # warm up
@@ -220,14 +267,13 @@ def run(repeat: int = 5, quick: bool = False, runtime: float = 0.0) -> dict[str,
                      "rosbags_per_s": count / tb, "mssr_per_s": count / tf, "ratio": tb / tf})
     seconds = 3 if quick else 10
     _record_case(1, convert.laser_scan, True, 1)  # warm up: the writer, OpenCV's JPEG
-    rec_rows = {
-        "fixed-layout scans, with images": _record_case(seconds, convert.laser_scan, True,
-                                                        repeat),
-        "rosbags scans, with images": _record_case(seconds, convert.laser_scan_rosbags, True,
-                                                   repeat),
-        "fixed-layout scans, no images": _record_case(seconds, convert.laser_scan, False,
-                                                      repeat),
-    }
+    rec_rows = {"mssr packers, with images": _record_case(seconds, convert.laser_scan, True,
+                                                         repeat)}
+    with _rosbags_everywhere():
+        rec_rows["rosbags serializer, with images"] = _record_case(
+            seconds, convert.laser_scan_rosbags, True, repeat)
+    rec_rows["mssr packers, no images"] = _record_case(seconds, convert.laser_scan, False,
+                                                       repeat)
     result: dict[str, Any] = {
         "benchmark": "record", "python": platform.python_version(), "repeat": repeat,
         "serialize": rows, "record": rec_rows,

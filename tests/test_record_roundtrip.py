@@ -50,6 +50,7 @@ class FileReader:
     """The independent reader: mcap's reader + rosbags' stock Humble typestore."""
 
     def __init__(self, path: Path) -> None:
+        self.path = path
         self.ts = get_typestore(Stores.ROS2_HUMBLE)
         with path.open("rb") as fh:
             reader = make_reader(fh)
@@ -135,6 +136,28 @@ def test_layout_is_rosbag2_mcap(recorded: FileReader) -> None:
             assert schema.data.decode() == ts.generate_msgdef(schema.name, ros_version=2)[0]
     static = [c for c in recorded.summary.channels.values() if c.topic == "/tf_static"]
     assert "durability: 1" in static[0].metadata["offered_qos_profiles"]  # latched
+
+
+def test_rosbags_rosbag2_reader_opens_it(recorded: FileReader) -> None:
+    """rosbags' rosbag2 reader (its MCAP storage plugin, what a rosbag2 bag holds) reads
+    every message, and its AnyReader decodes our own type from the file's definition."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import Reader
+
+    with Reader(recorded.path) as bag:
+        assert bag.message_count == len(recorded.messages)
+        types = {t: i.msgtype for t, i in bag.topics.items()}
+        assert types["/scan"] == "sensor_msgs/msg/LaserScan"
+        assert types["/omni/bearings"] == "mssr_msgs/msg/LandmarkBearingArray"
+        (static,) = [c for c in bag.connections if c.topic == "/tf_static"]
+        (qos,) = static.ext.offered_qos_profiles  # type: ignore[union-attr]
+        assert qos.durability.name == "TRANSIENT_LOCAL"
+    with AnyReader([recorded.path],
+                   default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        conns = [c for c in reader.connections if c.topic == "/omni/bearings"]
+        (msg,) = [reader.deserialize(raw, c.msgtype)
+                  for c, _, raw in reader.messages(connections=conns)]
+        assert [b.label for b in msg.bearings] == ["red", "blue"]
 
 
 def test_stamps_are_measurement_times(recorded: FileReader) -> None:
@@ -314,6 +337,18 @@ def test_fixed_layout_packers_match_rosbags(frame: str, n: int) -> None:
         assert convert.laser_scan(s, stamp) == convert.laser_scan_rosbags(s, stamp)
     cloud = PointCloud(Header(1, frame), np.random.default_rng(n).normal(size=(n, 3)))
     assert convert.point_cloud(cloud, stamp) == convert.point_cloud_rosbags(cloud, stamp)
+    values = [1.5, math.inf, math.nan, 0.01, -math.inf]
+    ranges = [Range(Header(i, frame + str(i) * (i % 3)), RadiationType.ULTRASOUND, 0.2 + i,
+                    0.04, 4.0, values[i % 5]) for i in range(n % 9)]
+    for r in ranges:
+        assert convert.range_msg(r, stamp) == convert.range_msg_rosbags(r, stamp)
+    assert convert.sonar_cones(ranges, stamp) == convert.sonar_cones_rosbags(ranges, stamp)
+    cov = np.arange(9.0).reshape(3, 3) if n % 2 else None
+    for child in ("", frame[:1], "base_link"):
+        kw: dict[str, Any] = {"covariance": cov, "v": 0.25, "omega": -1.5, "frame_id": frame,
+                              "child_frame_id": child}
+        assert convert.odometry(stamp, (1.0, -2.0, 3.0), **kw) == \
+            convert.odometry_rosbags(stamp, (1.0, -2.0, 3.0), **kw)
 
 
 def test_a_topic_keeps_its_type(tmp_path: Path) -> None:

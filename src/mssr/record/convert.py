@@ -4,9 +4,10 @@ Every function takes the message's stamp as integer nanoseconds of the recording
 (the measurement time; the :class:`~mssr.record.Recorder` adds its clock offset) and returns
 the CDR bytes (little-endian, with the 4-byte encapsulation header) that ROS 2, rosbag2 and
 Foxglove read. Serialization is rosbags' typestore (:func:`mssr.record.types.typestore`),
-except for the two types that come at the scanner's rate with big arrays, ``LaserScan`` and
-``PointCloud2``: their fixed layout is packed directly with :mod:`struct` (byte-identical to
-rosbags' output, tested; ``benchmarks/bench_record.py`` measures both ways).
+except for the types that come at the scanner's rate with big arrays (``LaserScan``,
+``PointCloud2``) or several times every cycle (``Odometry``, ``Range``, the sonar cones'
+``MarkerArray``): their fixed layout is packed directly with :mod:`struct` (byte-identical
+to rosbags' output, tested; ``benchmarks/bench_record.py`` measures both ways).
 
 Conventions: REP-103 (m, rad), REP-117 ranges as they are, REP-145 for the compass as
 ``sensor_msgs/Imu`` (orientation only: angular velocity and linear acceleration covariances
@@ -15,7 +16,7 @@ have element 0 at -1; roll and pitch unknown, variance :data:`UNKNOWN_VARIANCE`)
 
 from __future__ import annotations
 
-import itertools
+import functools
 import math
 import struct
 from collections.abc import Iterable, Mapping, Sequence
@@ -49,11 +50,14 @@ __all__ = [
     "laser_scan_rosbags",
     "nav_sat_fix",
     "odometry",
+    "odometry_rosbags",
     "point_cloud",
     "point_cloud_rosbags",
     "quaternion_yaw",
     "range_msg",
+    "range_msg_rosbags",
     "sonar_cones",
+    "sonar_cones_rosbags",
     "tf_message",
     "twist",
     "yaw_quaternion",
@@ -150,6 +154,60 @@ def _cdr_header(stamp_ns: int, frame_id: str) -> tuple[list[bytes], int]:
     return parts, offset + (-offset % 4)
 
 
+class _Cdr:
+    """A little-endian CDR buffer for the fixed-layout packers: each value aligned to its
+    size, counted from the end of the 4-byte encapsulation header (as rosbags and ROS 2 do).
+    """
+
+    __slots__ = ("buf",)
+
+    def __init__(self) -> None:
+        self.buf = bytearray(_ENCAPSULATION)
+
+    def _align(self, n: int) -> None:
+        pad = -(len(self.buf) - 4) % n
+        if pad:
+            self.buf += b"\x00" * pad
+
+    def u8(self, v: int) -> None:
+        self.buf.append(v)
+
+    def i32(self, v: int) -> None:
+        self._align(4)
+        self.buf += struct.pack("<i", v)
+
+    def u32(self, v: int) -> None:
+        self._align(4)
+        self.buf += struct.pack("<I", v)
+
+    def f32s(self, *v: float) -> None:
+        self._align(4)
+        self.buf += struct.pack(f"<{len(v)}f", *v)
+
+    def f64s(self, *v: float) -> None:
+        self._align(8)
+        self.buf += struct.pack(f"<{len(v)}d", *v)
+
+    def f64_array(self, a: npt.NDArray[np.float64]) -> None:
+        self._align(8)
+        self.buf += np.ascontiguousarray(a, dtype="<f8").tobytes()
+
+    def string(self, s: str) -> None:
+        raw = s.encode()
+        self.u32(len(raw) + 1)
+        self.buf += raw
+        self.buf.append(0)
+
+    def header(self, stamp_ns: int, frame_id: str) -> None:
+        sec, nsec = _stamp(stamp_ns)
+        self.i32(sec)
+        self.u32(nsec)
+        self.string(frame_id)
+
+    def bytes(self) -> bytes:
+        return bytes(self.buf)
+
+
 _SCAN_FIELDS = struct.Struct("<7f")
 
 
@@ -230,7 +288,17 @@ def point_cloud_rosbags(cloud: PointCloud, stamp_ns: int) -> bytes:
 
 
 def range_msg(r: Range, stamp_ns: int) -> bytes:
-    """``sensor_msgs/Range`` CDR of one sonar reading (REP-117 values as they are)."""
+    """``sensor_msgs/Range`` CDR of one sonar reading (REP-117 values as they are);
+    fixed-layout packer (the bytes of :func:`range_msg_rosbags`)."""
+    c = _Cdr()
+    c.header(stamp_ns, r.header.frame_id)
+    c.u8(int(r.radiation_type))
+    c.f32s(r.field_of_view, r.min_range, r.max_range, r.range)
+    return c.bytes()
+
+
+def range_msg_rosbags(r: Range, stamp_ns: int) -> bytes:
+    """The same bytes as :func:`range_msg`, through rosbags' generic serializer."""
     msg = _types()["sensor_msgs/msg/Range"](
         header=_header(stamp_ns, r.header.frame_id), radiation_type=int(r.radiation_type),
         field_of_view=r.field_of_view, min_range=r.min_range, max_range=r.max_range,
@@ -242,30 +310,77 @@ def range_msg(r: Range, stamp_ns: int) -> bytes:
 _CONE_SEGMENTS = 8
 
 
+@functools.lru_cache(maxsize=16)
+def _unit_fan(field_of_view: float) -> npt.NDArray[np.float64]:
+    """The vertices (x, y, z, ...) of a unit-radius fan ``field_of_view`` rad wide."""
+    a = np.linspace(-0.5 * field_of_view, 0.5 * field_of_view, _CONE_SEGMENTS + 1)
+    tri = np.zeros((_CONE_SEGMENTS, 3, 3))
+    tri[:, 1, 0], tri[:, 1, 1] = np.cos(a[:-1]), np.sin(a[:-1])
+    tri[:, 2, 0], tri[:, 2, 1] = np.cos(a[1:]), np.sin(a[1:])
+    out = tri.reshape(-1)
+    out.setflags(write=False)
+    return out
+
+
+def _cone(r: Range) -> tuple[bool, tuple[float, float, float, float], npt.NDArray[np.float64]]:
+    """(drawn, rgba, fan vertices x, y, z, ... in m) of one sonar's cone."""
+    drawn = not math.isnan(r.range)
+    dist = r.range if r.valid else r.max_range
+    xyz = _unit_fan(float(r.field_of_view)) * dist if drawn else np.zeros(0)
+    color = (0.1, 0.8, 0.2, 0.5) if r.valid else (0.6, 0.6, 0.6, 0.15)
+    return drawn, color, xyz
+
+
 def sonar_cones(ranges: Sequence[Range], stamp_ns: int) -> bytes:
     """``visualization_msgs/MarkerArray`` CDR: one flat cone (a triangle fan in the sonar's
-    frame, ``field_of_view`` wide, out to the range) per sonar, for the 3D view.
+    frame, ``field_of_view`` wide, out to the range) per sonar, for the 3D view
+    (fixed-layout packer, the bytes of :func:`sonar_cones_rosbags`).
 
     Green: a valid range; grey out to ``max_range``: no echo (+inf) or out of limits;
     no marker (DELETE) for a NaN (not measured)."""
+    c = _Cdr()
+    c.u32(len(ranges))
+    for i, r in enumerate(ranges):
+        drawn, color, xyz = _cone(r)
+        c.header(stamp_ns, r.header.frame_id)
+        c.string("sonar")
+        c.i32(i)
+        c.i32(11)  # TRIANGLE_LIST
+        c.i32(0 if drawn else 2)  # ADD / DELETE
+        c.f64s(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)  # pose: origin, identity
+        c.f64s(1.0, 1.0, 1.0)  # scale
+        c.f32s(*color)
+        c.i32(1)  # lifetime 1 s
+        c.u32(0)
+        c.u8(1)  # frame_locked
+        c.u32(len(xyz) // 3)
+        if len(xyz):
+            c.f64_array(xyz)
+        c.u32(0)  # colors
+        c.string("")  # texture_resource
+        c.header(0, "")  # texture: empty CompressedImage
+        c.string("")
+        c.u32(0)
+        c.u32(0)  # uv_coordinates
+        c.string("")  # text
+        c.string("")  # mesh_resource
+        c.string("")  # mesh_file.filename
+        c.u32(0)  # mesh_file.data
+        c.u8(0)  # mesh_use_embedded_materials
+    return c.bytes()
+
+
+def sonar_cones_rosbags(ranges: Sequence[Range], stamp_ns: int) -> bytes:
+    """The same bytes as :func:`sonar_cones`, through rosbags' generic serializer."""
     T = _types()
     point = T["geometry_msgs/msg/Point"]
     rgba = T["std_msgs/msg/ColorRGBA"]
     markers = []
     for i, r in enumerate(ranges):
-        dist = r.range if r.valid else r.max_range
-        ok = not math.isnan(r.range)
-        pts = []
-        if ok:
-            half = 0.5 * r.field_of_view
-            arc = [(-half + r.field_of_view * k / _CONE_SEGMENTS) for k in
-                   range(_CONE_SEGMENTS + 1)]
-            for a0, a1 in itertools.pairwise(arc):
-                pts += [point(x=0.0, y=0.0, z=0.0),
-                        point(x=dist * math.cos(a0), y=dist * math.sin(a0), z=0.0),
-                        point(x=dist * math.cos(a1), y=dist * math.sin(a1), z=0.0)]
-        color = rgba(r=0.1, g=0.8, b=0.2, a=0.5) if r.valid else rgba(r=0.6, g=0.6, b=0.6,
-                                                                        a=0.15)
+        ok, (cr, cg, cb, ca), xyz = _cone(r)
+        pts = [point(x=float(xyz[k]), y=float(xyz[k + 1]), z=float(xyz[k + 2]))
+               for k in range(0, len(xyz), 3)]
+        color = rgba(r=cr, g=cg, b=cb, a=ca)
         markers.append(T["visualization_msgs/msg/Marker"](
             header=_header(stamp_ns, r.header.frame_id), ns="sonar", id=i, type=11,
             action=0 if ok else 2,
@@ -362,7 +477,28 @@ def odometry(stamp_ns: int, pose: tuple[float, float, float], *,
              frame_id: str = "odom", child_frame_id: str = "base_link") -> bytes:
     """``nav_msgs/Odometry`` CDR of a planar pose (x, y m, yaw rad) with its (3, 3)
     covariance (None: zeros) and the body twist (v m/s, omega rad/s, covariance zeros).
-    Planar: z, roll and pitch are 0."""
+    Planar: z, roll and pitch are 0. Fixed-layout packer (the bytes of
+    :func:`odometry_rosbags`)."""
+    x, y, yaw = pose
+    qx, qy, qz, qw = yaw_quaternion(yaw)
+    c = _Cdr()
+    c.header(stamp_ns, frame_id)
+    c.string(child_frame_id)
+    c.f64s(float(x), float(y), 0.0, qx, qy, qz, qw)
+    c.f64_array(_cov6(covariance))
+    c.f64s(float(v), 0.0, 0.0, 0.0, 0.0, float(omega))
+    c.f64_array(_ZEROS36)
+    return c.bytes()
+
+
+_ZEROS36 = np.zeros(36)
+
+
+def odometry_rosbags(stamp_ns: int, pose: tuple[float, float, float], *,
+                     covariance: npt.ArrayLike | None = None, v: float = 0.0,
+                     omega: float = 0.0, frame_id: str = "odom",
+                     child_frame_id: str = "base_link") -> bytes:
+    """The same bytes as :func:`odometry`, through rosbags' generic serializer."""
     T = _types()
     x, y, yaw = pose
     msg = T["nav_msgs/msg/Odometry"](
