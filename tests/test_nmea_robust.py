@@ -217,3 +217,11 @@ def test_bad_arguments_name_the_value(call: object, match: str) -> None:
 
     with pytest.raises(ConfigurationError, match=match):
         call()  # type: ignore[operator]
+
+
+def test_a_completed_epoch_is_frozen() -> None:
+    import dataclasses
+
+    (e,) = _epochs([GGA_AT.format(t="120000.00")])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        e.latitude = 0.0  # type: ignore[misc]

@@ -61,7 +61,7 @@ def decode_capture(
     last = asm.flush()
     if last is not None:
         epochs.append(last)
-    fill_dates(epochs)
+    epochs = fill_dates(epochs)
     return Capture(epochs, dec.stats, asm.stats)
 
 

@@ -10,8 +10,9 @@ from __future__ import annotations
 import datetime as _dt
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields, replace
 from operator import attrgetter
+from typing import Any
 
 import numpy as np
 
@@ -134,9 +135,9 @@ def _next_date(
         return None
 
 
-@dataclass
+@dataclass(frozen=True, slots=True)
 class Epoch:
-    """Everything one epoch's sentences said, merged.
+    """Everything one epoch's sentences said, merged (frozen: a completed epoch).
 
     Attributes:
         time: time of day, s since midnight UTC (None if no sentence carried one).
@@ -189,9 +190,6 @@ class Epoch:
     claims: dict[str, bool] = field(default_factory=dict)
     bad_fields: list[str] = field(default_factory=list)
     date_inferred: bool = False
-    _source_rank: int = 0
-    _fallback: dict[str, tuple[float, float]] = field(default_factory=dict)
-    _gns_status: NavSatStatus | None = None
 
     @property
     def has_fix(self) -> bool:
@@ -332,6 +330,20 @@ _FIELDS = {  # what _merge reads of each type, in one attrgetter call (fields on
 _GETTERS = {cls: attrgetter(*names) for cls, names in _FIELDS.items()}
 
 
+_Draft = dict[str, Any]
+"""An epoch being assembled: :class:`Epoch`'s fields by name, and the assembler's own."""
+_DRAFT_ONLY = ("source_rank", "fallback", "gns_status")
+_SCALARS = {f.name: f.default for f in fields(Epoch) if f.default is not MISSING}
+
+
+def _draft(t: float | None) -> _Draft:
+    """A new epoch being assembled, at time of day ``t`` (s)."""
+    d = dict(_SCALARS)
+    d.update(time=t, sentences=[], positions={}, claims={}, bad_fields=[],
+             source_rank=0, fallback={}, gns_status=None)
+    return d
+
+
 class FixAssembler:
     """Merge the sentences of each epoch into an :class:`Epoch`.
 
@@ -366,7 +378,7 @@ class FixAssembler:
     """
 
     def __init__(self) -> None:
-        self._cur: Epoch | None = None
+        self._cur: _Draft | None = None
         self._sky: dict[tuple[str, str | None], list[GSV]] = {}
         self._sky_done: dict[tuple[str, str | None], tuple[tuple[GSV, ...], int]] = {}
         self._sky_cache: tuple[SatelliteInView, ...] | None = ()
@@ -404,20 +416,20 @@ class FixAssembler:
         done: Epoch | None = None
         cur = self._cur
         if cur is not None and (
-            (t is not None and cur.time is not None and t != cur.time)
-            or (st in _POSITION_TYPES and st in cur.claims
-                and (t is None or cur.time is None))
-            or len(cur.sentences) >= MAX_EPOCH_SENTENCES
+            (t is not None and cur["time"] is not None and t != cur["time"])
+            or (st in _POSITION_TYPES and st in cur["claims"]
+                and (t is None or cur["time"] is None))
+            or len(cur["sentences"]) >= MAX_EPOCH_SENTENCES
         ):
             done = self._finish(cur)
             cur = None
         if cur is None:
-            if st == "GSV":
-                self._gsv(s)  # type: ignore[arg-type]
+            if isinstance(s, GSV):
+                self._gsv(s)
                 return done
-            cur = self._cur = Epoch(time=t)
-        elif cur.time is None and t is not None:
-            cur.time = t
+            cur = self._cur = _draft(t)
+        elif cur["time"] is None and t is not None:
+            cur["time"] = t
         if bad_time:
             self._bad(cur, st, "time")
         self._merge(cur, s)
@@ -438,53 +450,55 @@ class FixAssembler:
         return out
 
     # -- epochs ------------------------------------------------------------------------------
-    def _bad(self, e: Epoch, st: str, name: str) -> None:
+    def _bad(self, e: _Draft, st: str, name: str) -> None:
         self._bad_fields += 1
-        if len(e.bad_fields) < MAX_EPOCH_SENTENCES:
-            e.bad_fields.append(f"{st}.{name}")
+        if len(e["bad_fields"]) < MAX_EPOCH_SENTENCES:
+            e["bad_fields"].append(f"{st}.{name}")
 
-    def _finish(self, e: Epoch) -> Epoch:
+    def _finish(self, e: _Draft) -> Epoch:
         self._cur = None
         self._date(e)
-        claims = e.claims
-        if e.quality and claims.get("GGA"):
-            e.status = status_from_quality(e.quality)
-        elif e._gns_status is not None:
-            e.status = e._gns_status
+        claims = e["claims"]
+        if e["quality"] and claims.get("GGA"):
+            e["status"] = status_from_quality(e["quality"])
+        elif e["gns_status"] is not None:
+            e["status"] = e["gns_status"]
         elif any(claims.values()):
-            e.status = NavSatStatus.STATUS_FIX
+            e["status"] = NavSatStatus.STATUS_FIX
         else:
-            e.status = NavSatStatus.STATUS_NO_FIX
-        if e.status != NavSatStatus.STATUS_NO_FIX and e.latitude is None and e._fallback:
+            e["status"] = NavSatStatus.STATUS_NO_FIX
+        if e["status"] != NavSatStatus.STATUS_NO_FIX and e["latitude"] is None and e["fallback"]:
             # Some sentence reports a fix, but every position came from a sentence that
             # marked itself invalid: keep the most authoritative of those.
             for src in ("GGA", "GNS", "RMC", "GLL"):
-                if src in e._fallback:
-                    e.latitude, e.longitude = e.positions[src] = e._fallback[src]
+                if src in e["fallback"]:
+                    e["latitude"], e["longitude"] = e["positions"][src] = e["fallback"][src]
                     break
-        if e.status == NavSatStatus.STATUS_NO_FIX or e.latitude is None:
-            e.status = NavSatStatus.STATUS_NO_FIX  # (no sentence gave a position)
-            e.latitude = e.longitude = None
-            e.positions.clear()
-        e._fallback = {}
+        if e["status"] == NavSatStatus.STATUS_NO_FIX or e["latitude"] is None:
+            e["status"] = NavSatStatus.STATUS_NO_FIX  # (no sentence gave a position)
+            e["latitude"] = e["longitude"] = None
+            e["positions"].clear()
+        for private in _DRAFT_ONLY:
+            del e[private]
+        done = Epoch(**e)
         self._epochs += 1
-        self._fixes += e.has_fix
+        self._fixes += done.has_fix
         self._age_skies()
-        return e
+        return done
 
-    def _date(self, e: Epoch) -> None:
+    def _date(self, e: _Draft) -> None:
         """Set the date reference from a dated epoch, or give an undated one its date."""
-        if e.date is not None:
-            if e.time is not None:
-                self._ref = (e.date, e.time, 0.0)
+        if e["date"] is not None:
+            if e["time"] is not None:
+                self._ref = (e["date"], e["time"], 0.0)
             return
         ref = self._ref
-        if ref is None or e.time is None:
+        if ref is None or e["time"] is None:
             return
-        nxt = _next_date(ref[0], ref[1], e.time)
+        nxt = _next_date(ref[0], ref[1], e["time"])
         if nxt is None:  # the calendar ends (year 9999): a data error
             self._bad_fields += 1
-            e.bad_fields.append("date")
+            e["bad_fields"].append("date")
             self._ref = None
             return
         date, dt = nxt
@@ -492,11 +506,11 @@ class FixAssembler:
         if abs(since) > DATE_WINDOW_S:
             self._ref = None  # too far from the dated epoch to trust its day count
             return
-        e.date, e.date_inferred = date, True
-        self._ref = (date, e.time, since)
+        e["date"], e["date_inferred"] = date, True
+        self._ref = (date, e["time"], since)
 
     # -- merging -----------------------------------------------------------------------------
-    def _values(self, e: Epoch, s: Sentence) -> tuple[object, ...]:
+    def _values(self, e: _Draft, s: Sentence) -> tuple[Any, ...]:
         cls = type(s)
         try:
             v = _GETTERS[cls](s)
@@ -512,22 +526,22 @@ class FixAssembler:
         return v if isinstance(v, tuple) else (v,)
 
     def _position(
-        self, e: Epoch, claim: bool, rank: int, src: str, lat: object, lon: object
+        self, e: _Draft, claim: bool, rank: int, src: str, lat: Any, lon: Any
     ) -> None:
         if lat is None or lon is None:
             return
-        p = (float(lat), float(lon))  # type: ignore[arg-type]
+        p = (float(lat), float(lon))
         if not claim:
-            e._fallback[src] = p
+            e["fallback"][src] = p
             return
-        e.positions[src] = p
-        if rank >= e._source_rank:
-            e.latitude, e.longitude, e._source_rank = p[0], p[1], rank
+        e["positions"][src] = p
+        if rank >= e["source_rank"]:
+            e["latitude"], e["longitude"], e["source_rank"] = p[0], p[1], rank
 
-    def _claim(self, e: Epoch, st: str, claim: bool) -> None:
-        e.claims[st] = e.claims.get(st, False) or claim
+    def _claim(self, e: _Draft, st: str, claim: bool) -> None:
+        e["claims"][st] = e["claims"].get(st, False) or claim
 
-    def _merge(self, e: Epoch, s: Sentence) -> None:
+    def _merge(self, e: _Draft, s: Sentence) -> None:
         st = s[1]
         if isinstance(s, GGA):
             q, lat, lon, alt, sep, sats, hdop = self._values(e, s)
@@ -538,26 +552,26 @@ class FixAssembler:
                 # Quality 0 with a 3D solution's worth of satellites and a position and
                 # height: gpsd counts it as a 3D fix, and so do we (said in claims).
                 self._claim(e, "GGA satellites", True)
-            e.quality = q  # type: ignore[assignment]
+            e["quality"] = q
             self._position(e, claim, 4, st, lat, lon)
             if alt is not None:
-                e.altitude = alt  # type: ignore[assignment]
+                e["altitude"] = alt
             if sep is not None:
-                e.geoid_separation = sep  # type: ignore[assignment]
-            if sats is not None or e.satellites_used is None:
-                e.satellites_used = sats  # type: ignore[assignment]
+                e["geoid_separation"] = sep
+            if sats is not None or e["satellites_used"] is None:
+                e["satellites_used"] = sats
             if hdop is not None:
-                e.hdop = hdop  # type: ignore[assignment]
+                e["hdop"] = hdop
         elif isinstance(s, RMC):
             date, speed, course, lat, lon = self._values(e, s)
             valid = s.valid
             self._claim(e, st, valid)
             if date is not None:
-                e.date = date  # type: ignore[assignment]
+                e["date"] = date
             if speed is not None:
-                e.speed = speed  # type: ignore[assignment]
+                e["speed"] = speed
             if course is not None:
-                e.course = course  # type: ignore[assignment]
+                e["course"] = course
             self._position(e, valid, 2, st, lat, lon)
         elif isinstance(s, GLL):
             lat, lon = self._values(e, s)
@@ -573,44 +587,44 @@ class FixAssembler:
                 status = NavSatStatus.STATUS_FIX
                 for c in mode:
                     status = max(status, _GNS_STATUS.get(c, NavSatStatus.STATUS_FIX))
-                e._gns_status = max(status, e._gns_status or status)
-            if e.altitude is None:
-                e.altitude = alt  # type: ignore[assignment]
-            if e.geoid_separation is None:
-                e.geoid_separation = sep  # type: ignore[assignment]
-            if e.satellites_used is None:
-                e.satellites_used = sats  # type: ignore[assignment]
-            if e.hdop is None:
-                e.hdop = hdop  # type: ignore[assignment]
+                e["gns_status"] = max(status, e["gns_status"] or status)
+            if e["altitude"] is None:
+                e["altitude"] = alt
+            if e["geoid_separation"] is None:
+                e["geoid_separation"] = sep
+            if e["satellites_used"] is None:
+                e["satellites_used"] = sats
+            if e["hdop"] is None:
+                e["hdop"] = hdop
         elif isinstance(s, GSA):
             fix_type, hdop, pdop, vdop, prns = self._values(e, s)
             if isinstance(fix_type, int):
                 self._claim(e, st, fix_type >= 2)
-                e.fix_type = fix_type if e.fix_type is None else max(e.fix_type, fix_type)
-            if e.hdop is None:
-                e.hdop = hdop  # type: ignore[assignment]
+                e["fix_type"] = fix_type if e["fix_type"] is None else max(e["fix_type"], fix_type)
+            if e["hdop"] is None:
+                e["hdop"] = hdop
             if pdop is not None:
-                e.pdop = pdop  # type: ignore[assignment]
+                e["pdop"] = pdop
             if vdop is not None:
-                e.vdop = vdop  # type: ignore[assignment]
-            if e.satellites_used is None and prns:
-                e.satellites_used = len(prns)  # type: ignore[arg-type]
+                e["vdop"] = vdop
+            if e["satellites_used"] is None and prns:
+                e["satellites_used"] = len(prns)
         elif isinstance(s, VTG):
             speed, course = self._values(e, s)
-            if e.speed is None:
-                e.speed = speed  # type: ignore[assignment]
-            if e.course is None:
-                e.course = course  # type: ignore[assignment]
+            if e["speed"] is None:
+                e["speed"] = speed
+            if e["course"] is None:
+                e["course"] = course
         elif isinstance(s, ZDA):
             (d,) = self._values(e, s)
             if d is not None:
-                e.date = d  # type: ignore[assignment]
+                e["date"] = d
         elif isinstance(s, GST):
             errs = self._values(e, s)
-            e.latitude_error, e.longitude_error, e.altitude_error = errs  # type: ignore[assignment]
+            e["latitude_error"], e["longitude_error"], e["altitude_error"] = errs
         elif isinstance(s, GSV):
             self._gsv(s)
-        e.sentences.append(st)
+        e["sentences"].append(st)
 
     # -- satellites --------------------------------------------------------------------------
     def _gsv(self, s: GSV) -> None:
@@ -671,20 +685,21 @@ class FixAssembler:
         return self._sky_cache
 
 
-def fill_dates(epochs: list[Epoch]) -> int:
-    """Give the epochs before the first dated one its date, moved across midnight as their
-    times of day say, within 12 h of it (:data:`DATE_WINDOW_S`); a whole capture's
-    counterpart of the assembler's forward inference. Returns how many epochs got a date."""
+def fill_dates(epochs: list[Epoch]) -> list[Epoch]:
+    """The epochs, those before the first dated one given its date, moved across midnight
+    as their times of day say, within 12 h of it (:data:`DATE_WINDOW_S`); a whole capture's
+    counterpart of the assembler's forward inference (``date_inferred`` is set on them)."""
     first = next((k for k, e in enumerate(epochs)
                   if e.date is not None and e.time is not None and not e.date_inferred), None)
     if first is None:
-        return 0
+        return list(epochs)
+    out = list(epochs)
     ref_date, ref_tod = epochs[first].date, epochs[first].time
     assert ref_date is not None
     assert ref_tod is not None
     since = 0.0
-    n = 0
-    for e in reversed(epochs[:first]):
+    for k in range(first - 1, -1, -1):
+        e = epochs[k]
         if e.time is None or e.date is not None:
             continue
         nxt = _next_date(ref_date, ref_tod, e.time)
@@ -694,6 +709,5 @@ def fill_dates(epochs: list[Epoch]) -> int:
         if abs(since) > DATE_WINDOW_S:
             break
         ref_date, ref_tod = nxt[0], e.time
-        e.date, e.date_inferred = ref_date, True
-        n += 1
-    return n
+        out[k] = replace(e, date=ref_date, date_inferred=True)
+    return out
