@@ -300,6 +300,33 @@ def test_a_drive_closed_first_is_forgotten_by_the_master(
     assert m.stats.bytes_sent == sent  # no second stop from a drive already closed
 
 
+def test_a_board_set_that_owns_its_master_stops_the_drive_before_closing_it(
+    pair: VirtualSerialPair,
+) -> None:
+    with SimulatedBoard(pair.a, SimulatedRobot()) as sim:
+        board = MssrBoard(pair.b, timeout=0.05)
+        board.drive.set_wheel_speeds(0.2, 0.2)
+        assert sim.motor_state(1)[0] == pytest.approx(4.0)
+        board.close()
+        assert sim.motor_state(1)[0] == sim.motor_state(2)[0] == 0.0
+        assert board.master.closed
+        assert board.drive.closed
+
+
+def test_a_drive_dropped_open_warns_and_stops(line: tuple[SimulatedBoard, ModbusRtuMaster]) -> None:
+    import gc
+
+    sim, m = line
+
+    def forget() -> None:
+        DifferentialDrive(m).set_wheel_speeds(0.2, 0.2)  # dropped without close()
+        gc.collect()
+
+    with pytest.warns(ResourceWarning, match="DifferentialDrive was never closed"):
+        forget()
+    assert sim.motor_state(1)[0] == 0.0  # collected: closed, so stopped
+
+
 # -- issue 17 item 11: a dead device on the line -------------------------------------------
 
 
