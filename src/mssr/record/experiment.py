@@ -18,18 +18,29 @@ from __future__ import annotations
 import math
 import os
 import time
-from typing import TYPE_CHECKING, Final
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
+import numpy.typing as npt
 
 from mssr.record.replay import FusionSettings
 from mssr.record.types import BASE_FRAME, ODOM_FRAME
 from mssr.record.writer import Recorder
 
 if TYPE_CHECKING:
-    from mssr.sim.experiment import Recording
+    from mssr.control.source import Reading
+    from mssr.fusion.pipeline import FusionStep
+    from mssr.sim.experiment import ExperimentConfig, Recording
 
-__all__ = ["GPS_DATUM", "experiment_settings", "write_experiment"]
+__all__ = [
+    "GPS_DATUM",
+    "ExperimentLive",
+    "chain",
+    "experiment_settings",
+    "write_experiment",
+    "write_poses",
+]
 
 #: the ENU origin the experiment's fixes are given in (that of the simulated GPS), deg, m
 GPS_DATUM: Final = (48.1371, 11.5754, 520.0)
@@ -137,3 +148,114 @@ def write_experiment(
                 out.odometry("/ground_truth", t_ns, r.truth, child_frame_id="base_link_truth")
             prev = r
     return settings
+
+
+class ExperimentLive:
+    """The experiment's steps on a live view while it runs (``mssr demo --live``): a
+    progress callback ``(step, reading, fusion step)`` writing ``/joint_states``,
+    ``/compass``, ``/scan``, ``/sonar/<n>``, ``/odom``, ``/odometry/filtered`` (the pose;
+    the covariance is not part of a step), ``/tf`` and ``/ground_truth``, stamped with the
+    simulated time plus the wall clock at the start.
+
+    Args:
+        recorder: the live view (and/or file) to write to.
+        config: the experiment's settings (geometry, laser).
+        laser_angles: the scans' beam angles in the robot frame, rad (None: no laser).
+    """
+
+    def __init__(self, recorder: Recorder, config: ExperimentConfig,
+                 laser_angles: npt.NDArray[np.float64] | None = None) -> None:
+        self.recorder = recorder
+        self.config = config
+        self.laser_angles = laser_angles
+        self._offset = time.time_ns()
+        self._k_rad = 2.0 * math.pi / (config.ticks_per_rev * config.gear_ratio)
+        self._started = False
+
+    def __call__(self, k: int, r: Reading, st: FusionStep) -> None:
+        """Publish step ``k``."""
+        from mssr.messages import Header, Heading, LaserScan
+
+        out = self.recorder
+        t = round(r.t * 1e9) + self._offset - out.time_offset_ns
+        if not self._started:
+            out.tf_static(t, [(BASE_FRAME, "laser", 0.0, 0.0, 0.0, 0.0),
+                              (BASE_FRAME, "compass", 0.0, 0.0, 0.0, 0.0)])
+            self._started = True
+        out.joint_states(t, _JOINTS, (r.ticks_right * self._k_rad, r.ticks_left * self._k_rad))
+        if math.isfinite(r.compass_yaw):
+            out.compass(Heading(Header(t, "compass"), r.compass_yaw,
+                                st.r33 if math.isfinite(st.r33) else 0.0))
+        a = self.laser_angles
+        if r.laser is not None and a is not None and a.shape[0] > 1:
+            out.scan(LaserScan(Header(t, "laser"), float(a[0]), float(a[-1]),
+                               float(a[1] - a[0]), 0.0, self.config.dt, 0.0, 80.0,
+                               np.asarray(r.laser, dtype=np.float32)))
+        out.odometry("/odom", t, st.odometry)
+        out.odometry("/odometry/filtered", t, st.ekf)
+        out.tf(t, [(ODOM_FRAME, BASE_FRAME, st.ekf[0], st.ekf[1], 0.0, st.ekf[2])])
+        if r.truth is not None:
+            out.odometry("/ground_truth", t, r.truth, child_frame_id="base_link_truth")
+
+
+def chain(*callbacks: Callable[..., Any] | None) -> Callable[..., None] | None:
+    """One callback calling each of ``callbacks`` that is not None, in order (None when
+    there is none)."""
+    live = [c for c in callbacks if c is not None]
+    if not live:
+        return None
+
+    def call(*args: Any) -> None:
+        for c in live:
+            c(*args)
+
+    return call
+
+
+def write_poses(
+    path: str | os.PathLike[str],
+    series: Mapping[str, tuple[npt.ArrayLike, npt.ArrayLike]],
+    *,
+    commands: tuple[npt.ArrayLike, npt.ArrayLike, npt.ArrayLike] | None = None,
+    tf_from: str | None = "/odometry/filtered",
+    overwrite: bool = False,
+    metadata: Mapping[str, Mapping[str, str]] | None = None,
+) -> None:
+    """Write pose histories as ``nav_msgs/Odometry`` topics (e.g. ``examples/mrclam.py``:
+    ``/odometry/filtered`` the EKF, ``/odom`` dead reckoning, ``/ground_truth`` the motion
+    capture), in time order across topics.
+
+    Args:
+        path: the ``.mcap`` file.
+        series: topic -> (times (N,) in s of the recording's clock, e.g. UNIX time; poses
+            (N, 3) x, y m, theta rad in the ``odom`` frame).
+        commands: (times s, v m/s, omega rad/s) written as ``/cmd_vel``.
+        tf_from: the topic whose poses also go to ``/tf`` (odom -> base_link), or None.
+        overwrite: replace an existing file.
+        metadata: MCAP metadata records.
+    """
+    events: list[tuple[int, int, str, tuple[float, float, float]]] = []
+    for order, (topic, (times, poses)) in enumerate(series.items()):
+        ts = np.asarray(times, dtype=np.float64).reshape(-1)
+        ps = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+        if ts.shape[0] != ps.shape[0]:
+            from mssr.errors import ConfigurationError
+
+            raise ConfigurationError(f"{topic}: {ts.shape[0]} times but {ps.shape[0]} poses")
+        for when, pose in zip(ts, ps, strict=True):
+            events.append((round(float(when) * 1e9), order, topic,
+                           (float(pose[0]), float(pose[1]), float(pose[2]))))
+    cmd: list[tuple[int, int, str, tuple[float, float, float]]] = []
+    if commands is not None:
+        ct, cv, cw = (np.asarray(c, dtype=np.float64).reshape(-1) for c in commands)
+        cmd = [(round(float(when) * 1e9), len(series), "/cmd_vel", (float(v), float(w), 0.0))
+               for when, v, w in zip(ct, cv, cw, strict=True)]
+    with Recorder(path, overwrite=overwrite, metadata=metadata) as out:
+        for t, _order, topic, value in sorted(events + cmd, key=lambda e: (e[0], e[1])):
+            if topic == "/cmd_vel":
+                out.cmd_vel(t, value[0], value[1])
+                continue
+            child = "base_link_truth" if topic == "/ground_truth" else BASE_FRAME
+            out.odometry(topic, t, value, child_frame_id=child)
+            if topic == tf_from:
+                out.tf(t, [(ODOM_FRAME, BASE_FRAME, value[0], value[1], 0.0, value[2])])

@@ -1,0 +1,157 @@
+"""``--record FILE.mcap`` and ``--live [HOST:PORT]`` for the commands that run something
+(``mssr run``, ``mssr demo``), and the MCAP side of ``mssr replay``.
+
+Each command adds the options with :func:`add_arguments`, checks them before any work with
+:func:`check_arguments` (one line naming the option: a directory, a missing parent, a
+``.npz`` name, a bad address) and wraps its run in :func:`runtime_recording` (the runtime)
+or writes the experiment with :func:`mssr.record.experiment.write_experiment`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import sys
+from collections.abc import Iterator
+from typing import TYPE_CHECKING, Any, TextIO
+
+from mssr.errors import ConfigurationError
+from mssr.record.writer import DEFAULT_LIVE, Recorder, parse_live_address
+
+if TYPE_CHECKING:
+    from mssr.robot.loop import Runtime
+
+__all__ = [
+    "add_arguments",
+    "add_replay_arguments",
+    "check_arguments",
+    "check_record_path",
+    "is_mcap",
+    "replay_command",
+    "runtime_recording",
+]
+
+
+def add_arguments(p: argparse.ArgumentParser, *, live: bool = True) -> None:
+    """Add ``--record FILE.mcap`` (and ``--live [HOST:PORT]``) to a command's parser."""
+    p.add_argument("--record", metavar="FILE.mcap",
+                   help="record every topic as ROS 2 messages in an MCAP file (rosbag2 "
+                   "layout: ros2 bag play, Foxglove and rosbags read it; mssr replay "
+                   "re-runs the fusion over it)")
+    if live:
+        p.add_argument("--live", nargs="?", const=DEFAULT_LIVE, default=None,
+                       metavar="HOST:PORT",
+                       help="serve the topics to Foxglove while it runs (Foxglove WebSocket, "
+                       f"default {DEFAULT_LIVE}; layout: docs/foxglove-layout.json)")
+
+
+def check_record_path(path: str, option: str = "--record") -> str:
+    """Check that an MCAP recording can be written at ``path`` (before any work).
+
+    Raises:
+        ConfigurationError: naming ``option`` and ``path``: not ``.mcap``, a directory, a
+            missing parent directory, no permission.
+    """
+    if not path.endswith(".mcap"):
+        hint = " (the .npz format is gone; recordings are MCAP)" if path.endswith(".npz") \
+            else ""
+        raise ConfigurationError(f"{option} {path!r}: the name must end in .mcap{hint}")
+    if os.path.isdir(path):
+        raise ConfigurationError(f"{option} {path!r} is a directory, not a file")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise ConfigurationError(f"{option} {path!r}: the directory {parent!r} does not exist")
+    if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise ConfigurationError(f"{option} {path!r}: cannot write the file (permission)")
+    return path
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Check ``args.record`` and ``args.live`` (when present) before the run."""
+    record = getattr(args, "record", None)
+    if record:
+        check_record_path(record)
+    live = getattr(args, "live", None)
+    if live is not None:
+        try:
+            parse_live_address(live)
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"--live: {exc}") from None
+
+
+@contextlib.contextmanager
+def runtime_recording(runtime: Runtime, record: str | None, live: str | None,
+                      *, status: TextIO | None = None) -> Iterator[Recorder | None]:
+    """Record and/or serve ``runtime``'s cycles while the block runs (nothing when both
+    are None); the file is finished when the block ends, however it ends."""
+    if not record and live is None:
+        yield None
+        return
+    from mssr.record.robot import open_runtime_recorder
+
+    recorder, publisher = open_runtime_recorder(runtime, record or None, live, overwrite=True)
+    out = sys.stderr if status is None else status
+    with recorder:
+        if recorder.server is not None:
+            print(f"live view: ws://{parse_live_address(live)[0]}:{recorder.live_port} "
+                  "(Foxglove: Open connection > Foxglove WebSocket)", file=out, flush=True)
+        runtime.publishers.append(publisher)
+        try:
+            yield recorder
+        finally:
+            runtime.publishers.remove(publisher)
+    if record:
+        print(f"recorded to {record}", file=out, flush=True)
+
+
+def is_mcap(path: str) -> bool:
+    """True when ``path`` starts with the MCAP magic (an MCAP recording, even if cut)."""
+    from mssr.record.reader import MCAP_MAGIC
+
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+    except OSError:
+        return False
+
+
+def add_replay_arguments(p: argparse.ArgumentParser) -> None:
+    """``mssr replay FILE.mcap``'s options: ``--config`` and ``--record``."""
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="replay with other fusion settings (MCAP recordings): a TOML file "
+                   "with delta, r33_window, r33_floor, r33_reference, adaptive_r33, "
+                   "fixed_r33, gps_variance (top level, [fusion] or a robot config's "
+                   "[noise]; compass_std sets r33_floor)")
+    p.add_argument("--record", metavar="FILE.mcap",
+                   help="write a new recording with the replayed estimate (MCAP recordings)")
+
+
+def replay_command(args: argparse.Namespace) -> int:
+    """``mssr replay FILE.mcap [--config FILE.toml] [--record OUT.mcap] [--json]``."""
+    from mssr.record.replay import load_overrides, replay_recording
+
+    if getattr(args, "record", None):
+        check_record_path(args.record)
+        if os.path.abspath(args.record) == os.path.abspath(args.file):
+            raise ConfigurationError(f"--record {args.record!r} is the recording replayed")
+    overrides: dict[str, Any] | None = None
+    if getattr(args, "config", None):
+        overrides = load_overrides(args.config)
+    res = replay_recording(args.file, overrides=overrides, record=args.record or None,
+                           overwrite=True)
+    if getattr(args, "json", False):
+        print(json.dumps({
+            "cycles": len(res.replayed), "producer": res.settings.producer,
+            "max_position_diff_m": res.max_position_diff,
+            "max_heading_diff_rad": res.max_heading_diff,
+            "final_pose": list(res.replayed[-1]) if len(res.replayed) else None,
+            "settings": json.loads(res.settings.to_json()),
+            "recorded_to": args.record or None,
+        }))
+    else:
+        print(res.text())
+        if args.record:
+            print(f"recorded to {args.record}")
+    return 0

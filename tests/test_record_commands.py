@@ -1,0 +1,145 @@
+"""The command-line side: --record/--live checks, the runtime's recording context, the
+experiment's live publisher, pose histories (MRCLAM) and ``mssr replay FILE.mcap``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mssr.errors import ConfigurationError
+from mssr.record.cli import (
+    add_arguments,
+    check_arguments,
+    check_record_path,
+    is_mcap,
+    replay_command,
+)
+from mssr.record.experiment import ExperimentLive, chain, write_experiment, write_poses
+from mssr.record.reader import RecordingFile
+from mssr.record.writer import Recorder
+from mssr.sim.experiment import ExperimentConfig, run_experiment
+
+
+def test_record_and_live_options(tmp_path: Path) -> None:
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    a = p.parse_args(["--record", str(tmp_path / "r.mcap"), "--live"])
+    assert a.live == "127.0.0.1:8765"
+    check_arguments(a)
+    assert p.parse_args(["--live", "0.0.0.0:9000"]).live == "0.0.0.0:9000"
+    assert p.parse_args([]).live is None
+    with pytest.raises(ConfigurationError, match="--live: live address"):
+        check_arguments(p.parse_args(["--live", "host:nope"]))
+
+
+@pytest.mark.parametrize(("name", "message"), [
+    ("run.npz", r"must end in .mcap \(the .npz format is gone"),
+    ("run.bag", "must end in .mcap"),
+    ("missing/run.mcap", "does not exist"),
+])
+def test_bad_record_paths(tmp_path: Path, name: str, message: str) -> None:
+    with pytest.raises(ConfigurationError, match=message):
+        check_record_path(str(tmp_path / name))
+    (tmp_path / "d.mcap").mkdir()
+    with pytest.raises(ConfigurationError, match="is a directory"):
+        check_record_path(str(tmp_path / "d.mcap"))
+
+
+def test_runtime_recording_context(tmp_path: Path) -> None:
+    from mssr.record.cli import runtime_recording
+    from mssr.robot.config import paper_config
+    from mssr.robot.control import ScriptedCommands
+    from mssr.robot.loop import Runtime
+
+    path = tmp_path / "run.mcap"
+    lines: list[str] = []
+
+    class Out:
+        def write(self, s: str) -> None:
+            lines.append(s)
+
+        def flush(self) -> None:
+            pass
+
+    with Runtime(paper_config().all_simulated(),
+                 commands=ScriptedCommands([(5.0, 0.1, 0.0)])) as rt:
+        with runtime_recording(rt, str(path), None, status=Out()) as rec:  # type: ignore[arg-type]
+            assert rec is not None
+            summary = rt.run(0.6)
+        assert rt.publishers == []  # taken off again
+        with runtime_recording(rt, None, None) as none:
+            assert none is None
+    assert "".join(lines).strip() == f"recorded to {path}"
+    info = RecordingFile(path).info()
+    assert info.complete
+    odo = info.topic("/odometry/filtered")
+    assert odo is not None
+    assert odo.count == summary.cycles
+
+
+def test_experiment_live_publisher(tmp_path: Path) -> None:
+    cfg = ExperimentConfig(laps=1, max_time=3.0)
+    path = tmp_path / "live.mcap"
+    with Recorder(path) as rec:  # a file stands in for the live view: the same writes
+        calls: list[int] = []
+        live = ExperimentLive(rec, cfg, np.linspace(-math.pi / 2, math.pi / 2, 181))
+        res = run_experiment(cfg, progress=chain(None, live, lambda k, r, st: calls.append(k)))
+    assert calls == list(range(1, len(res.recording)))
+    info = RecordingFile(path).info()
+    for topic in ("/joint_states", "/compass", "/odom", "/odometry/filtered", "/tf",
+                  "/ground_truth", "/scan", "/tf_static"):
+        assert info.topic(topic) is not None, topic
+    last = [m for m in RecordingFile(path).messages(["/odometry/filtered"])][-1]
+    assert last.msg.pose.pose.position.x == res.estimates.ekf[-1, 0]
+    assert chain(None, None) is None
+
+
+def test_pose_histories(tmp_path: Path) -> None:
+    path = tmp_path / "mrclam.mcap"
+    t = 1_248_272_272.0 + np.arange(5) * 0.1  # UNIX seconds, as MRCLAM logs
+    ekf = np.column_stack([np.arange(5.0), np.zeros(5), np.full(5, 0.5)])
+    truth = ekf + 0.01
+    write_poses(path, {"/odometry/filtered": (t, ekf), "/ground_truth": (t[::2], truth[::2])},
+                commands=(t, np.full(5, 0.2), np.zeros(5)))
+    info = RecordingFile(path).info()
+    counts = {x.topic: x.count for x in info.topics}
+    assert counts == {"/odometry/filtered": 5, "/ground_truth": 3, "/tf": 5, "/cmd_vel": 5}
+    assert info.start_ns == round(t[0] * 1e9)
+    msgs = list(RecordingFile(path).messages())
+    assert [m.log_time_ns for m in msgs] == sorted(m.log_time_ns for m in msgs)
+    gt = [m.msg for m in msgs if m.topic == "/ground_truth"]
+    assert gt[1].pose.pose.position.x == truth[2, 0]
+    assert gt[0].child_frame_id == "base_link_truth"
+    with pytest.raises(ConfigurationError, match="5 times but 2 poses"):
+        write_poses(tmp_path / "bad.mcap", {"/odom": (t, ekf[:2])})
+
+
+def test_replay_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    res = run_experiment(ExperimentConfig(laps=1, max_time=5.0))
+    src = tmp_path / "demo.mcap"
+    write_experiment(res.recording, src)
+    assert is_mcap(str(src))
+    assert not is_mcap(str(tmp_path / "none.mcap"))
+    ns = argparse.Namespace(file=str(src), config=None, record=None, json=True)
+    assert replay_command(ns) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cycles"] == len(res.recording) - 1
+    assert out["max_position_diff_m"] <= 1e-9
+    assert out["final_pose"][0] == pytest.approx(res.estimates.ekf[-1, 0], abs=1e-9)
+    tune = tmp_path / "tune.toml"
+    tune.write_text("delta = 0.3\n")
+    new = tmp_path / "tuned.mcap"
+    ns = argparse.Namespace(file=str(src), config=str(tune), record=str(new), json=False)
+    assert replay_command(ns) == 0
+    text = capsys.readouterr().out
+    assert "replayed" in text
+    assert f"recorded to {new}" in text
+    assert RecordingFile(new).json_metadata("mssr/fusion")["delta"] == 0.3  # type: ignore[index]
+    with pytest.raises(ConfigurationError, match="is the recording replayed"):
+        replay_command(argparse.Namespace(file=str(src), config=None, record=str(src),
+                                          json=False))
