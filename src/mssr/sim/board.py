@@ -628,7 +628,7 @@ class SimulatedBoard(SerialSimulator):
                     m.control(h, self.t, load)
                 right = self._motors[self.right_id]
                 left = self._motors[self.left_id]
-                self.robot.set_wheel_speeds(right.omega, left.omega)
+                self.robot.set_wheel_rates(right.omega, left.omega)
                 self.robot.advance(h)
                 self.t += h
                 self._fire_due()

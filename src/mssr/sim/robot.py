@@ -142,7 +142,7 @@ class SimulatedRobot:
         self._w_r = self._w_l = 0.0
         self._t = 0.0
 
-    def set_wheel_speeds(self, omega_right: float, omega_left: float) -> None:
+    def set_wheel_rates(self, omega_right: float, omega_left: float) -> None:
         """Set the wheels' angular speeds, rad/s (positive drives forward)."""
         if not (math.isfinite(omega_right) and math.isfinite(omega_left)):
             raise ConfigurationError(

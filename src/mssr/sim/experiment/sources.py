@@ -92,7 +92,7 @@ class InProcessSource:
         """Drive at (v_right, v_left) m/s for one dt and read the sensors."""
         c = self.config
         e = self._rng.uniform(-c.speed_noise, c.speed_noise, 2) if c.speed_noise else (0.0, 0.0)
-        self.robot.set_wheel_speeds(
+        self.robot.set_wheel_rates(
             v_right / c.wheel_radius * (1.0 + float(e[0])),
             v_left / c.wheel_radius * (1.0 + float(e[1])),
         )
