@@ -60,7 +60,7 @@ def fixes_from_receiver(port: str, baudrate: int, duration: float) -> Iterator[N
 def fixes_from_simulation(duration: float) -> Iterator[NavSatFix]:
     """A simulated receiver (1 Hz) on a robot driving a circle of radius ~10 m."""
     robot = SimulatedRobot(World.rectangle(40.0, 40.0), pose=(20.0, 10.0, 0.0))
-    robot.set_wheel_speeds(6.0, 5.82)  # 0.3 / 0.291 m/s over a 0.6 m wheelbase
+    robot.set_wheel_rates(6.0, 5.82)  # 0.3 / 0.291 m/s over a 0.6 m wheelbase
     with virtual_serial_pair() as pair, \
             SimulatedGps(pair.a, robot, clock_driven=True, seed=4) as sim, \
             GpsReceiver(pair.b) as gps:

@@ -429,7 +429,7 @@ def test_simulated_cmps03_measures_on_its_clock() -> None:
     sim = SimulatedCmps03(robot, noise_std_deg=0.0, update_period=0.1)
     with RegisterFileBus({0x60: sim}) as bus, Cmps03(bus) as compass:
         assert compass.bearing_deg() == pytest.approx(90.0)
-        robot.set_wheel_speeds(1.0, -1.0)
+        robot.set_wheel_rates(1.0, -1.0)
         robot.advance(0.5)  # the robot turns; the module has not measured since
         assert compass.bearing_deg() == pytest.approx(90.0)
         sim.advance(0.05)

@@ -112,7 +112,7 @@ def test_follower_tracks_a_rounded_rectangle_with_true_feedback() -> None:
         v_r, v_l = follower.command(robot.pose)
         if follower.done:
             break
-        robot.set_wheel_speeds(v_r / geo.wheel_radius, v_l / geo.wheel_radius)
+        robot.set_wheel_rates(v_r / geo.wheel_radius, v_l / geo.wheel_radius)
         robot.advance(0.1)
         x, y, _ = robot.pose
         worst = max(worst, float(np.min(np.hypot(*(path.points - (x, y)).T))))

@@ -441,7 +441,7 @@ class _Drive:
         v = 0.3
         om = 0.35 * math.sin(0.05 * t) + 0.1
         b = self.robot.wheelbase
-        self.robot.set_wheel_speeds((v + 0.5 * b * om) / self.r, (v - 0.5 * b * om) / self.r)
+        self.robot.set_wheel_rates((v + 0.5 * b * om) / self.r, (v - 0.5 * b * om) / self.r)
         st = self.robot.advance(0.1)
         dr = (st.phi_right - self.phi[0]) * self.r
         dl = (st.phi_left - self.phi[1]) * self.r

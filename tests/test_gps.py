@@ -50,7 +50,7 @@ def test_receiver_recovers_the_true_position(pair: VirtualSerialPair) -> None:
         assert R[0, 0] == pytest.approx((0.9 * 5.0) ** 2)
         assert fix.altitude == pytest.approx(50.0, abs=0.1)
         assert len(rx.satellites) == 12
-        robot.set_wheel_speeds(10.0, 10.0)
+        robot.set_wheel_rates(10.0, 10.0)
         robot.advance(1.0)
         sim.advance(1.0)
         epoch = rx.read_epoch(3.0)

@@ -55,7 +55,7 @@ def _write_video(
 @pytest.fixture
 def video(tmp_path: Path) -> tuple[Path, list[dict[int, float]]]:
     robot = SimulatedRobot(ROOM, pose=(3.0, 2.5, 0.3))
-    robot.set_wheel_speeds(4.0, -4.0)  # turn on the spot: bearings change frame to frame
+    robot.set_wheel_rates(4.0, -4.0)  # turn on the spot: bearings change frame to frame
     path = tmp_path / "omni.avi"
     with SimulatedOmniCamera(
         robot, default_geometry(SIZE), image_size=SIZE, noise_std=2.0

@@ -132,7 +132,7 @@ def _drive(
     ekf = DiffDriveEKF(wheelbase=robot.wheelbase, delta=0.01, x0=[4.0, 1.5, 0.0],
                        P0=np.diag([1e-4, 1e-4, 1e-4]))
     v, omega, L, r = 0.3, 0.15, robot.wheelbase, robot.wheel_radius
-    robot.set_wheel_speeds((v + omega * L / 2) / r, (v - omega * L / 2) / r)
+    robot.set_wheel_rates((v + omega * L / 2) / r, (v - omega * L / 2) / r)
     dt, errs, accepted = 0.1, [], 0
     prev = robot.state
     for k in range(1, 401):
@@ -202,7 +202,7 @@ def _check_random_poses(
 
 def test_advance_renders_each_frame_that_falls_due_at_the_pose_of_its_time() -> None:
     robot = SimulatedRobot(ROOM, pose=(3.0, 2.5, 0.0))
-    robot.set_wheel_speeds(4.0, -4.0)  # turning on the spot: every frame differs
+    robot.set_wheel_rates(4.0, -4.0)  # turning on the spot: every frame differs
     geometry = default_geometry((320, 240))
     with SimulatedOmniCamera(robot, geometry, image_size=(320, 240), fps=10.0,
                              buffer=3, frame_id="omni_top") as cam:

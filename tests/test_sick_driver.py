@@ -253,7 +253,7 @@ def test_clock_driven_streaming_sends_one_scan_per_scan_time(rig: Callable[..., 
     lms = r.driver(stream=True)
     with pytest.raises(MssrTimeoutError, match="streaming"):
         lms.read(timeout=0.15)
-    r.robot.set_wheel_speeds(2.0, 2.0)  # 0.1 m/s forward
+    r.robot.set_wheel_rates(2.0, 2.0)  # 0.1 m/s forward
     before = lms.status()
     assert before.operating_mode == Mode.STREAM
     assert advance_one_scan(r.sim) == 1
