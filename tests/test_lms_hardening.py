@@ -29,6 +29,7 @@ from mssr.drivers.sick_lms import (
     TelegramDecoder,
     TelegramStats,
     build_reply,
+    build_telegram,
     crc16,
     encode_measured_values,
     mode_request,
@@ -52,7 +53,8 @@ FAST: dict[str, Any] = {
 
 
 # -- a plain-Python reference of the stream decoder ----------------------------------------
-def _plausible_header(frame: bytes, address: int | None, max_length: int) -> int:
+def _plausible_header(frame: bytes, address: int | None, max_length: int,
+                      unknown_requests: bool) -> int:
     """1 plausible (so far), 0 needs more bytes, -1 implausible (as the kernel decides)."""
     if len(frame) < 2:
         return 0
@@ -71,8 +73,12 @@ def _plausible_header(frame: bytes, address: int | None, max_length: int) -> int
         if cmd not in REPLY_LENGTHS:
             return -1
         lo, hi = REPLY_LENGTHS[cmd]
+    elif cmd in REQUEST_LENGTHS:
+        lo, hi = REQUEST_LENGTHS[cmd]
+    elif unknown_requests:
+        lo, hi = 1, 0xFFFF
     else:
-        lo, hi = REQUEST_LENGTHS.get(cmd, (1, 0xFFFF))
+        return -1
     if not lo <= length <= hi:
         return -1
     if a & 0x80 and cmd == ReplyCode.VALUES:
@@ -88,14 +94,17 @@ def _plausible_header(frame: bytes, address: int | None, max_length: int) -> int
 class ReferenceDecoder:
     """The stream decoder's rules written out in plain Python (quadratic, for tests)."""
 
-    def __init__(self, address: int | None = 0, max_length: int = MAX_LENGTH) -> None:
+    def __init__(self, address: int | None = 0, max_length: int = MAX_LENGTH,
+                 unknown_requests: bool = False) -> None:
         self.address = address
         self.max_length = max_length
+        self.unknown_requests = unknown_requests
         self.buf = b""
         self.skipped = self.acks = self.naks = self.crc = 0
 
     def _frame_at(self, j: int) -> int:
-        head = _plausible_header(self.buf[j : j + 7], self.address, self.max_length)
+        head = _plausible_header(self.buf[j : j + 7], self.address, self.max_length,
+                                 self.unknown_requests)
         if head < 0:
             return -1
         if head == 0:
@@ -126,8 +135,16 @@ class ReferenceDecoder:
             i = j
             n = self._frame_at(j)
             if n > 0:
-                out.append(self.buf[j : j + n])
-                i = j + n
+                # A complete telegram starting inside this one supersedes it.
+                cand, end, k = j, j + n, j + 1
+                while (k := self.buf.find(STX, k, end)) >= 0:
+                    m = self._frame_at(k)
+                    if m > 0:
+                        cand, end = k, k + m
+                    k += 1
+                self._skip(j, cand)
+                out.append(self.buf[cand:end])
+                i = end
             elif n == 0:
                 k = self.buf.find(STX, j + 1)
                 while k >= 0 and self._frame_at(k) <= 0:
@@ -167,6 +184,12 @@ def _random_stream(rng: np.random.Generator) -> bytes:
             parts.append(b"\x06" + build_reply(0xA0, bytes((int(rng.integers(0, 3)),))))
         elif kind == 6:
             parts.append(status_request())
+        elif kind == 7 and rng.integers(0, 2):
+            inner = status_request() if rng.integers(0, 2) else build_reply(0xA0, b"\x00")
+            pad = bytes(int(rng.integers(0, 5)))
+            body = inner + pad + bytes((len(inner) + len(pad)) % 2)
+            n = len(body) // 2 + 1
+            parts.append(build_reply(0xB0, n.to_bytes(2, "little") + b"\x01\x00" + body))
         elif kind == 7:
             parts.append(bytes((0x02, 0x80)) + (726).to_bytes(2, "little") + b"\xb0"
                          + (361 | 0x4000).to_bytes(2, "little"))  # plausible header only
@@ -175,13 +198,16 @@ def _random_stream(rng: np.random.Generator) -> bytes:
     return b"".join(parts)
 
 
-@pytest.mark.parametrize("address", [0, None])
-def test_stream_decoder_equals_the_plain_python_reference(address: int | None) -> None:
+@pytest.mark.parametrize(("address", "unknown"), [(0, False), (None, False), (0, True)])
+def test_stream_decoder_equals_the_plain_python_reference(
+    address: int | None, unknown: bool
+) -> None:
     rng = np.random.default_rng(1234)
     for _ in range(120):
         stream = _random_stream(rng)
         chunk = int(rng.integers(1, 700))
-        dec, ref = TelegramDecoder(address=address), ReferenceDecoder(address)
+        dec = TelegramDecoder(address=address, unknown_requests=unknown)
+        ref = ReferenceDecoder(address, unknown_requests=unknown)
         got: list[bytes] = []
         want: list[bytes] = []
         for i in range(0, len(stream), chunk):
@@ -221,6 +247,29 @@ def test_garbage_that_matches_a_crc_costs_no_valid_telegram(
     got = dec.feed(outer + status_request())
     # The old decoder took the outer telegram (its CRC matches) and lost the scan inside.
     assert [t.raw for t in got] == [inner, status_request()]
+
+
+def test_a_plausible_crc_match_around_a_telegram_gives_way_to_it() -> None:
+    # A scan cut short, then bytes that happen to complete it with a matching CRC (here
+    # made so on purpose): the telegram inside it is the real one.
+    inner = status_request()
+    data = (10).to_bytes(2, "little") + b"\x07\x00" + inner + bytes(20 - 2 - len(inner) + 2)
+    outer = build_reply(0xB0, data[: 2 + 2 * 10])
+    assert inner in outer
+    after = build_reply(0xA0, b"\x00")
+    for chunk in (1, 7, len(outer) + len(after)):
+        dec = TelegramDecoder()
+        stream = outer + after
+        got = [t.raw for i in range(0, len(stream), chunk) for t in dec.feed(stream[i : i + chunk])]
+        # Before, the outer telegram was taken and the status request inside it lost.
+        assert got == [inner, after], chunk
+        assert dec.stats.bytes_skipped == len(outer) - len(inner)
+
+
+def test_unknown_requests_only_for_a_scanner() -> None:
+    unknown = build_telegram(0x99)
+    assert TelegramDecoder().feed(unknown) == []
+    assert [t.raw for t in TelegramDecoder(unknown_requests=True).feed(unknown)] == [unknown]
 
 
 def test_stats_are_frozen_snapshots() -> None:

@@ -175,7 +175,7 @@ class SimulatedLms(SerialSimulator):
         self.silent = False
         self._write_lock = threading.Lock()
         self._state_lock = threading.RLock()
-        self._decoder = TelegramDecoder(address=address)
+        self._decoder = TelegramDecoder(address=address, unknown_requests=True)
         self._ser = self._open_port(port, baudrate=baudrate, timeout=0.02)
         self._next_scan = time.monotonic()
         #: simulated time of a clock-driven simulator, s

@@ -1,9 +1,13 @@
-"""numba kernels of the SICK LMS 2xx package (the codec's CRC and value decoding, the 3D
-conversion of the pitching scanner).
+"""numba kernels of the SICK LMS 2xx package: the codec's CRC, stream scan and value
+decoding, and the 3D conversion of the pitching scanner.
 
-Every kernel works on whole buffers in one call; the typed wrappers in :mod:`.codec` and
-:mod:`.pitching` validate shapes and dtypes before calling them. Run with
+Every kernel works on whole buffers in one call; the typed wrappers in :mod:`.frame`,
+:mod:`.scan` and :mod:`.pitching` validate shapes and dtypes before calling them. Run with
 ``NUMBA_DISABLE_JIT=1`` to execute them as plain Python (for coverage).
+
+Cache rule: every jitted function that another one calls lives in this file, and no kernel
+here calls a jitted function of another file, so numba's on-disk cache (keyed by this
+file's source) can never hold a kernel compiled with a stale copy of a callee.
 """
 
 from __future__ import annotations
@@ -235,7 +239,11 @@ def scan_stream(
     complete candidate whose CRC matches is a telegram, taken whole; an implausible or
     CRC-mismatching one costs one byte (a telegram may start inside it); an incomplete one
     waits for more bytes unless a complete telegram starts later in the buffer (which proves
-    it garbage: the bytes up to that telegram are skipped).
+    it garbage: the bytes up to that telegram are skipped). A telegram found is searched for
+    a complete telegram starting inside it; if there is one, the outer one was garbage that
+    matched a CRC by chance (1 in 65536) and the inner one takes its place, so such a
+    collision costs no valid telegram (inner candidates that are incomplete are not waited
+    for).
 
     Each CRC costs O(1): with ``reg[k]`` the running register after the first k bytes (each
     step xoring ``b | prev << 8``), the CRC of ``buf[j:j+m]`` is
@@ -255,13 +263,26 @@ def scan_stream(
         reg[k + 1] = c
     i = 0  # bytes before i are done (taken or counted)
     pend = -1  # the first incomplete plausible candidate, while looking ahead
+    cand = -1  # a telegram found, while looking inside it for one that supersedes it
+    cand_end = 0
     found = 0
     j = 0
     while True:
-        while j < n and buf[j] != 0x02:
+        limit = cand_end if cand >= 0 else n
+        while j < limit and buf[j] != 0x02:
             j += 1
-        if j >= n:
-            break
+        if j >= limit:
+            if cand < 0:
+                break
+            _skip(buf, i, cand, counts)  # garbage before it (or a superseded candidate)
+            frames[found, 0] = cand
+            frames[found, 1] = cand_end - cand
+            found += 1
+            pend = -1
+            i = cand_end
+            j = i
+            cand = -1
+            continue
         # -- the candidate at j: r > 0 its length, else INCOMPLETE/IMPLAUSIBLE/CRC_MISMATCH
         r = INCOMPLETE
         avail = n - j
@@ -302,14 +323,18 @@ def scan_stream(
                             want = int(buf[j + m]) | (int(buf[j + m + 1]) << 8)
                             r = length + 6 if crc == want else CRC_MISMATCH
         # -- act on it
-        if r > 0:
-            _skip(buf, i, j, counts)  # garbage before it (or the unfinished candidate)
-            frames[found, 0] = j
-            frames[found, 1] = r
-            found += 1
-            pend = -1
-            i = j + r
-            j = i
+        if cand >= 0:
+            # Inside a telegram found: a complete telegram starting here means the outer
+            # one was garbage that matched a CRC by chance (a real telegram does not hold
+            # another one); the inner one takes its place and is searched in turn.
+            if r > 0:
+                cand = j
+                cand_end = j + r
+            j += 1
+        elif r > 0:
+            cand = j
+            cand_end = j + r
+            j += 1
         elif r == INCOMPLETE:
             if pend < 0:
                 _skip(buf, i, j, counts)

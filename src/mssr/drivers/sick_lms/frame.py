@@ -21,7 +21,7 @@ from typing import Final
 import numpy as np
 import numpy.typing as npt
 
-from mssr._validate import check_int
+from mssr._validate import check_bool, check_int
 from mssr.drivers.sick_lms import _kernels
 from mssr.errors import ConfigurationError, FrameError
 
@@ -99,7 +99,8 @@ REPLY_LENGTHS: Final[dict[int, tuple[int, int]]] = {
     ReplyCode.CONFIGURED: (3, MAX_LENGTH),
 }
 #: LEN bounds of the host requests the codec knows; a request with another command is
-#: plausible at any length (a scanner answers it with 0x92).
+#: garbage unless the decoder is made with ``unknown_requests=True`` (a scanner, which
+#: answers it with 0x92).
 REQUEST_LENGTHS: Final[dict[int, tuple[int, int]]] = {
     Command.MODE: (2, 10),
     Command.REQUEST_VALUES: (2, 6),
@@ -110,7 +111,8 @@ REQUEST_LENGTHS: Final[dict[int, tuple[int, int]]] = {
     Command.CONFIGURE: (8, MAX_LENGTH),
 }
 _REPLY_TABLE: Final = _length_table(REPLY_LENGTHS, (-1, -1))
-_REQUEST_TABLE: Final = _length_table(REQUEST_LENGTHS, (1, 0xFFFF))
+_REQUEST_TABLE: Final = _length_table(REQUEST_LENGTHS, (-1, -1))
+_ANY_REQUEST_TABLE: Final = _length_table(REQUEST_LENGTHS, (1, 0xFFFF))
 
 
 @functools.cache
@@ -277,12 +279,19 @@ class TelegramDecoder:
     Args:
         max_length: the largest LEN field accepted (default :data:`MAX_LENGTH`).
         address: the scanner address (0..127) telegrams must carry; None accepts any.
+        unknown_requests: accept host requests with commands the codec does not know (a
+            scanner's view: it answers them with 0x92); by default they are garbage.
     """
 
-    def __init__(self, *, max_length: int = MAX_LENGTH, address: int | None = 0) -> None:
+    def __init__(
+        self, *, max_length: int = MAX_LENGTH, address: int | None = 0,
+        unknown_requests: bool = False,
+    ) -> None:
         self.max_length = check_int(max_length, "max_length", min=1, max=0xFFFF)
         self.address = None if address is None else check_int(
             address, "address", min=0, max=0x7F)
+        self.unknown_requests = check_bool(unknown_requests, "unknown_requests")
+        self._requests = _ANY_REQUEST_TABLE if self.unknown_requests else _REQUEST_TABLE
         self._table = _shift_table(self.max_length)
         self._buf = bytearray()
         self._counts = np.zeros(5, np.int64)
@@ -332,7 +341,7 @@ class TelegramDecoder:
         before = int(self._counts[_kernels.C_FRAMES])
         done = _kernels.scan_stream(
             arr, -1 if self.address is None else self.address, self.max_length,
-            _REPLY_TABLE, _REQUEST_TABLE, self._table, frames, self._counts,
+            _REPLY_TABLE, self._requests, self._table, frames, self._counts,
         )
         del arr  # release the export before the bytearray is resized
         found = int(self._counts[_kernels.C_FRAMES]) - before
