@@ -12,11 +12,13 @@ from collections.abc import Callable
 
 import pytest
 
+from mssr.errors import ConfigurationError
 from mssr.robot.config import RobotConfig, paper_config, parse_config
 from mssr.robot.control import ScriptedCommands
 from mssr.robot.health import FAILED, OK
 from mssr.robot.loop import RunAbortedError, Runtime
 from mssr.robot.outputs import CycleRecord
+from mssr.robot.paths import load_path
 from mssr.robot.rig import DeviceOpenError
 
 
@@ -275,3 +277,28 @@ def test_a_device_failing_its_check_stops_the_start_before_the_board_opens() -> 
             for d in cfg.devices))
         with pytest.raises(DeviceOpenError, match=r"devices\.gps \(gps on '/dev/"):
             Runtime(cfg)
+
+
+def test_simulated_clock_runs_faster_than_real_time_with_the_same_estimates() -> None:
+    cfg = sim_config().without("gps", "lms")
+    path = load_path("rectangle", cfg.robot.initial_pose)
+    results = []
+    for _ in range(2):
+        watch = Watch()
+        with Runtime(cfg, path=path, publishers=[watch], simulated_clock=True) as rt:
+            summary = rt.run(8.0)
+        results.append((summary, [r.pose for r in watch.records]))
+    (s1, poses1), (s2, poses2) = results
+    assert s1.clock == "simulated"
+    assert s1.cycles == 80
+    assert s1.deadline_misses == 0
+    assert s1.stopped_ack
+    assert poses1 == poses2  # the board is polled after each simulated move: deterministic
+    assert s1.ekf == s2.ekf
+    assert math.hypot(poses1[-1][0], poses1[-1][1]) > 1.0  # 8 simulated s at 0.3 m/s
+
+
+def test_simulated_clock_needs_every_device_simulated() -> None:
+    cfg = paper_config()  # real ports
+    with pytest.raises(ConfigurationError, match="every device simulated"):
+        Runtime(cfg, simulated_clock=True)

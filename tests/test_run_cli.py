@@ -107,3 +107,20 @@ def test_signal_stops_the_wheels_first(sig: signal.Signals, status: int) -> None
     summary = json.loads(out)
     assert summary["stop_reason"] == sig.name
     assert summary["stopped_ack"] is True
+
+
+def test_fast_runs_on_the_simulated_clock(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", "--sim", "--fast", "--duration", "5", "--json", "--quiet"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["clock"] == "simulated"
+    assert summary["cycles"] == 50
+    assert summary["stopped_ack"] is True
+
+
+def test_fast_with_a_real_device_is_a_usage_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = tmp_path / "robot.toml"
+    f.write_text('[devices.board]\nkind = "mssr_board"\nport = "socket://127.0.0.1:9"\n')
+    assert main(["run", str(f), "--fast"]) == 2
+    assert "a simulated clock needs every device simulated" in capsys.readouterr().err

@@ -5,7 +5,8 @@ Opens every device of the config (``--sim``: every device simulated on a virtual
 pair; without a CONFIG the paper's MSSR config), runs the control loop in real time and
 prints a one-line status each second (to stderr with ``--json``) and a summary at the end
 (``--json``: one JSON object on stdout). ``--print-config`` prints the paper's config with
-comments, to start a config file from.
+comments, to start a config file from. ``--fast`` (every device simulated) runs the same
+loop on the simulated clock, faster than real time.
 
 Exit status: 0 after a normal stop (the duration, the end of the path, SIGTERM); 130 after
 Ctrl-C (SIGINT); 2 for a bad config or argument; 1 when a device does not open or answer
@@ -49,6 +50,9 @@ def register(sub: Any) -> None:
     p.add_argument("--path", metavar="NAME|FILE.csv",
                    help="follow a path: 'rectangle' (the paper's), 'line', or a CSV of x,y "
                    "waypoints in m (default: stand still and obey velocity commands)")
+    p.add_argument("--fast", action="store_true",
+                   help="with every device simulated: run on the simulated clock, as fast as "
+                   "the host can (the same estimates on every run of a seed)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no status lines")
     p.add_argument("--print-config", action="store_true",
@@ -106,7 +110,10 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(line, file=out, flush=True)
 
-    with Runtime(cfg, path=path, status=show) as rt, _stop_on_signals(rt.request_stop) as got:
+    with (
+        Runtime(cfg, path=path, status=show, simulated_clock=args.fast) as rt,
+        _stop_on_signals(rt.request_stop) as got,
+    ):
         try:
             summary = rt.run(args.duration)
         except RunAbortedError as exc:

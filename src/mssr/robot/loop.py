@@ -40,7 +40,7 @@ import threading
 import time
 from array import array
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -76,12 +76,37 @@ if TYPE_CHECKING:
     from mssr.messages import BoardPoll
     from mssr.robot.simrig import RealtimeSimRig
 
-__all__ = ["RunAbortedError", "Runtime", "percentiles_ms"]
+__all__ = ["LoopClock", "RunAbortedError", "Runtime", "WallClock", "percentiles_ms"]
 
 #: a wheel command within this of the last one sent is not re-sent, m/s
 COMMAND_DEADBAND = 0.002
 #: the 0.1 deg quantisation of the CMPS03 bearing, as a variance, rad^2
 _COMPASS_QUANTISATION = math.radians(0.1) ** 2 / 12.0
+
+
+class LoopClock(Protocol):
+    """The loop's time: ``now()`` in s, and ``sleep_until(t, stop)``, which returns at ``t``
+    (True when ``stop`` was set first). :class:`WallClock` on a robot;
+    :class:`mssr.robot.simrig.SimulatedClock` moves a simulated rig's time instead."""
+
+    def now(self) -> float: ...
+
+    def sleep_until(self, t: float, stop: threading.Event) -> bool: ...
+
+
+class WallClock:
+    """``time.monotonic``; sleeping waits on the stop event (a signal ends it at once)."""
+
+    def now(self) -> float:
+        """Seconds on the monotonic clock."""
+        return time.monotonic()
+
+    def sleep_until(self, t: float, stop: threading.Event) -> bool:
+        """Wait until ``t`` s; True when ``stop`` was set meanwhile."""
+        wait = t - time.monotonic()
+        if wait > 0:
+            return stop.wait(wait)
+        return stop.is_set()
 
 
 class RunAbortedError(MssrError):
@@ -112,6 +137,12 @@ class Runtime(Resource):
         commands: the velocity command source used without a path (None: stand still).
         publishers: called with every cycle's :class:`CycleRecord`.
         status: called with a one-line status every ``loop.status_period`` s.
+        simulated_clock: run on the simulated rig's clock instead of the wall clock: each
+            wait moves the simulators on in simulated time and returns at once, so the run
+            goes as fast as the host allows (every device must be simulated). The board is
+            polled in the loop's thread after the move, so the estimates are the same on
+            every run of one seed; GPS, LMS and camera still arrive through their reader
+            threads as they come.
 
     Raises:
         ConfigurationError: a device path that does not exist (nothing was opened).
@@ -127,10 +158,17 @@ class Runtime(Resource):
         commands: CommandSource | None = None,
         publishers: Iterable[Publisher] = (),
         status: Callable[[str], object] | None = None,
+        simulated_clock: bool = False,
     ) -> None:
         super().__init__()
         if not isinstance(config, RobotConfig):
             raise ConfigurationError(f"config must be a RobotConfig, got {config!r}")
+        if simulated_clock and not all(d.simulated for d in config.devices):
+            real = next(d for d in config.devices if not d.simulated)
+            raise ConfigurationError(
+                f"a simulated clock needs every device simulated; devices.{real.name}.port = "
+                f"{real.port!r}"
+            )
         check_ports_exist(config)
         self.config = config
         self.geometry = geometry_of(config)
@@ -171,10 +209,13 @@ class Runtime(Resource):
 
         # -- the simulated rig (only when a device is simulated) --------------------------
         self.rig: RealtimeSimRig | None = None
+        self.clock: LoopClock = WallClock()
         if config.simulated:
-            from mssr.robot.simrig import RealtimeSimRig
+            from mssr.robot.simrig import RealtimeSimRig, SimulatedClock
 
-            self.rig = self._own(RealtimeSimRig(config))
+            self.rig = self._own(RealtimeSimRig(config, realtime=not simulated_clock))
+            if simulated_clock:
+                self.clock = SimulatedClock(self.rig)
 
         # -- GPS ----------------------------------------------------------------------------
         self.gps: SupervisedSensor[NavSatFix] | None = None
@@ -191,8 +232,16 @@ class Runtime(Resource):
             tracker = self._tracker(gdev.name, gdev.kind, gdev.stale_after)
             g = gdev
 
+            prime = None
+            if simulated_clock and self.rig is not None:  # its time moves only with the loop
+                sim_rig = self.rig
+
+                def prime() -> None:
+                    sim_rig.power_cycle(g.name)
+
             def open_g(timeout: float = 1.5) -> Any:
-                return open_gps(g, self._port(g.name, g.port), datum, timeout=timeout)
+                return open_gps(g, self._port(g.name, g.port), datum, timeout=timeout,
+                                prime=prime)
 
             # the first open waits for an epoch longer; a reopen gives up sooner, so that a
             # dead receiver holds the reader thread (and a shutdown) only briefly
@@ -349,7 +398,8 @@ class Runtime(Resource):
         misses = 0
         k = 0
         cycles = 0
-        t0 = time.monotonic()
+        clock = self.clock
+        t0 = clock.now()
         self._t0 = t0
         next_status = t0 + self.config.loop.status_period
         status_count = 0
@@ -364,10 +414,9 @@ class Runtime(Resource):
                 if duration is not None and deadline - t0 >= duration - 1e-9:
                     self.request_stop("duration")
                     break
-                wait = deadline - time.monotonic()
-                if wait > 0 and self._stop.wait(wait):
+                if clock.sleep_until(deadline, self._stop):
                     break
-                start = time.monotonic()
+                start = clock.now()
                 if first_start is None:
                     first_start = start
                 last_start = start
@@ -378,7 +427,7 @@ class Runtime(Resource):
                 for pub in self.publishers:
                     pub(rec)
                 cycles += 1
-                end = time.monotonic()
+                end = clock.now()
                 cpu.append(time.thread_time() - c0)
                 k += 1
                 deadline = t0 + k * period
@@ -392,14 +441,14 @@ class Runtime(Resource):
                                                                  .status_period), 1e-9)
                     status_count = cycles
                     next_status = end + self.config.loop.status_period
-                    self.status(status_line(end - t0, rate, rec.pose, self.health(end),
+                    self.status(status_line(end - t0, rate, rec.pose, self.health(),
                                             blocked=rec.guard_blocked))
         except BaseException as exc:
             error = exc
             self.request_stop(f"error: {describe(exc)}")
         finally:
             acked = self._safe_stop()
-        elapsed = time.monotonic() - t0
+        elapsed = clock.now() - t0
         span = 0.0 if first_start is None else last_start - first_start
         summary = self._summary(cycles, elapsed, span, latencies, jitters, cpu, misses, acked)
         if error is not None:
@@ -436,11 +485,13 @@ class Runtime(Resource):
             events=tuple(self.events),
             host_cost_ms=percentiles_ms(cpu),
             bearings_used=self.bearings_used,
+            clock="wall" if isinstance(self.clock, WallClock) else "simulated",
         )
 
     def _cycle(self, n: int, start: float) -> CycleRecord:
         t = start - self._t0
-        poll = self._poll_board(start)
+        wall0 = time.monotonic()
+        poll = self._poll_board(wall0)
         truth = self.rig.truth() if self._truth_from_rig and self.rig is not None else None
         f = self.fusion
         if poll is not None:
@@ -492,7 +543,7 @@ class Runtime(Resource):
         )
         self._target = (v_right, v_left)
         sent = self._command(v_right, v_left, start)
-        latency = time.monotonic() - start
+        latency = time.monotonic() - wall0
         if truth is not None and poll is not None:
             o = f.odometry
             self._errs[0] += (pose[0] - truth[0]) ** 2 + (pose[1] - truth[1]) ** 2

@@ -91,6 +91,8 @@ class RunSummary:
             simulator's truth (simulated board only), else None.
         events: health changes and failures as they happened, one line each.
         bearings_used: landmark bearings the EKF accepted.
+        clock: ``"wall"`` or ``"simulated"`` (then ``duration_s`` and ``rate_hz`` are in
+            simulated time; latencies and host cost are always wall and CPU time).
         host_cost_ms: CPU time of the loop thread per cycle (the host's cost of a cycle,
             without the waits for devices) p50, p99, max, ms.
     """
@@ -110,6 +112,7 @@ class RunSummary:
     events: tuple[str, ...] = field(default=())
     host_cost_ms: dict[str, float] = field(default_factory=dict)
     bearings_used: int = 0
+    clock: str = "wall"
 
     def to_dict(self) -> dict[str, Any]:
         """The ``mssr run --json`` object."""
@@ -127,6 +130,7 @@ class RunSummary:
             "events": list(self.events),
             "host_cost_ms": self.host_cost_ms,
             "bearings_used": self.bearings_used,
+            "clock": self.clock,
         }
         if self.ekf is not None:
             out["ekf"] = self.ekf

@@ -109,9 +109,15 @@ def open_board(
 
 
 def open_gps(
-    dev: GpsDevice, port: str, datum: tuple[float, float, float] | None, *, timeout: float = 2.5
+    dev: GpsDevice,
+    port: str,
+    datum: tuple[float, float, float] | None,
+    *,
+    timeout: float = 2.5,
+    prime: Callable[[], object] | None = None,
 ) -> GpsReceiver:
-    """The GPS on ``port``; its identity check is one complete epoch within ``timeout`` s.
+    """The GPS on ``port``; its identity check is one complete epoch within ``timeout`` s
+    (``prime`` is called once the port is open, before the check: a simulator's cue).
 
     Raises:
         DeviceOpenError: the port does not open, or no NMEA epoch arrives.
@@ -124,6 +130,8 @@ def open_gps(
             port, baudrate=dev.baud, timeout=timeout, frame_id=dev.frame_id, datum=datum,
             uere=dev.uere,
         )
+        if prime is not None:
+            prime()
         gps.read(timeout)
         return gps
     except (MssrError, OSError) as exc:

@@ -50,7 +50,7 @@ from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import Landmark, World
 from mssr.transport import VirtualSerialPair, virtual_serial_pair
 
-__all__ = ["SIM_GPS_DATUM", "RealtimeSimRig", "SimulatedCameraSource"]
+__all__ = ["SIM_GPS_DATUM", "RealtimeSimRig", "SimulatedCameraSource", "SimulatedClock"]
 
 #: (lat deg, lon deg, h m) of the simulated world frame's origin
 SIM_GPS_DATUM = (48.1371, 11.5754, 520.0)
@@ -68,16 +68,21 @@ class RealtimeSimRig(Resource):
             (the simulated wheels are 0.5 % off nominal, as in the paper's experiment) and
             the ``"sim"`` devices.
         step: seconds between two advances of the simulators, > 0.
+        realtime: a pacing thread moves the simulators on by the wall clock; False: only
+            :meth:`advance_to` does (a simulated clock, :class:`SimulatedClock`).
 
     Attributes:
         robot: the ground truth.
         sims: device name -> its running simulator (absent while killed).
     """
 
-    def __init__(self, config: RobotConfig, *, step: float = 0.01) -> None:
+    def __init__(self, config: RobotConfig, *, step: float = 0.01, realtime: bool = True) -> None:
         super().__init__()
         self.config = config
         self.step = check_positive(step, "step")
+        self.realtime = bool(realtime)
+        #: simulated time, s (moved by the pacing thread, or by :meth:`advance_to`)
+        self.t = 0.0
         g = config.robot
         x0, y0, th0 = g.initial_pose
         walls, marks = sim_room(g.initial_pose, config.sim.room)
@@ -119,11 +124,21 @@ class RealtimeSimRig(Resource):
         self._on_close(self._close_sims)
         for name in self._devices:
             self._start(name)
+        self._advance(0.0)  # what falls due at t = 0 (the GPS's first epoch) goes out now
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._pace, name="mssr-sim-rig", daemon=True)
         self.failure: BaseException | None = None
-        self._thread.start()
-        self._on_close(self._stop_thread)
+        if self.realtime:
+            self._thread.start()
+            self._on_close(self._stop_thread)
+
+    def advance_to(self, t: float) -> None:
+        """Move the simulation on to simulated time ``t`` s in steps of ``step`` (only a rig
+        made with ``realtime=False``; the caller's thread does the work)."""
+        if self.realtime:
+            raise ConfigurationError("advance_to() drives only a realtime=False rig")
+        while self.t < t - 1e-12:
+            self._advance(min(self.step, t - self.t))
 
     # -- the runtime's view ------------------------------------------------------------
     def camera(self, name: str) -> SimulatedCameraSource:
@@ -181,6 +196,15 @@ class RealtimeSimRig(Resource):
             self._restarts[name] = self._restarts.get(name, 0) + 1
             self._start(name)
 
+    def power_cycle(self, name: str) -> None:
+        """Restart GPS or LMS ``name`` and let it send what falls due at its power-on (the
+        GPS's first epoch) at once: a driver just opened on a ``realtime=False`` rig gets
+        its identity check answered without the rig's time moving."""
+        with self._lock:
+            self.kill(name)
+            self.restart(name)
+            self.sims[name].advance(0.0)
+
     def _device(self, name: str) -> Any:
         try:
             return self._devices[name]
@@ -234,6 +258,7 @@ class RealtimeSimRig(Resource):
 
     def _advance(self, dt: float) -> None:
         with self._lock:
+            self.t += dt
             sims = sorted(self.sims.values(), key=lambda s: not isinstance(s, SimulatedBoard))
             for sim in sims:  # the board first: it moves the robot the others see
                 if not isinstance(sim, SimulatedOmniCamera):  # renders on request instead
@@ -270,6 +295,27 @@ class RealtimeSimRig(Resource):
 
     def _resource_label(self) -> str:
         return "simulated robot rig"
+
+
+class SimulatedClock:
+    """A runtime's clock on a ``realtime=False`` rig: sleeping until ``t`` moves the
+    simulation to ``t`` and returns at once (a :class:`~mssr.robot.loop.LoopClock`)."""
+
+    def __init__(self, rig: RealtimeSimRig) -> None:
+        if rig.realtime:
+            raise ConfigurationError("a SimulatedClock needs a rig made with realtime=False")
+        self.rig = rig
+
+    def now(self) -> float:
+        """The rig's simulated time, s."""
+        return self.rig.t
+
+    def sleep_until(self, t: float, stop: threading.Event) -> bool:
+        """Advance the rig to ``t`` s; True when ``stop`` is set."""
+        if stop.is_set():
+            return True
+        self.rig.advance_to(t)
+        return stop.is_set()
 
 
 class SimulatedCameraSource:
