@@ -199,8 +199,11 @@ class RealtimeSimRig(Resource):
     def power_cycle(self, name: str) -> None:
         """Restart GPS or LMS ``name`` and let it send what falls due at its power-on (the
         GPS's first epoch) at once: a driver just opened on a ``realtime=False`` rig gets
-        its identity check answered without the rig's time moving."""
+        its identity check answered without the rig's time moving. A killed device stays
+        killed (nothing is sent)."""
         with self._lock:
+            if name not in self.sims:
+                return
             self.kill(name)
             self.restart(name)
             self.sims[name].advance(0.0)
