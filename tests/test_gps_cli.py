@@ -157,3 +157,31 @@ def test_decode_into_a_closed_pipe_ends_quietly() -> None:
     assert proc.wait(60) == 0
     assert first
     assert err == b""
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"outages": [(1.0, "x")]}, "outage end must be a finite number, got 'x'"),
+    ({"outages": [5.0]}, r"outage must be \(start, end\), got 5.0"),
+    ({"outages": [(3.0, 1.0)]}, "start <= end"),
+    ({"seed": -1}, "seed must be an int >= 0, got -1"),
+    ({"rate_hz": 50.0}, r"rate_hz must be in \(0, 20\], got 50.0"),
+    ({"satellites": 3}, "satellites must be an int in 4..12, got 3"),
+    ({"talker": "gp"}, "talker must be two capital letters, got 'gp'"),
+])
+def test_simulator_arguments_name_the_value(kwargs: dict[str, object], match: str) -> None:
+    from mssr.errors import ConfigurationError
+    from mssr.sim.gps import SimulatedGps
+    from mssr.sim.robot import SimulatedRobot
+
+    with pytest.raises(ConfigurationError, match=match):
+        SimulatedGps("loop://", SimulatedRobot(), clock_driven=True, **kwargs)  # type: ignore[arg-type]
+
+
+def test_receiver_arguments_name_the_value() -> None:
+    from mssr.errors import ConfigurationError
+
+    for kwargs, match in [({"epoch_gap": 0.0}, "epoch_gap"), ({"uere": "5"}, "uere"),
+                          ({"baudrate": 0}, "baudrate"), ({"timeout": -1.0}, "timeout"),
+                          ({"strict": "yes"}, "strict")]:
+        with pytest.raises(ConfigurationError, match=match):
+            GpsReceiver("loop://", **kwargs)  # type: ignore[arg-type]

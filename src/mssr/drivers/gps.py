@@ -216,7 +216,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
                     f"no complete NMEA epoch on the GPS port within {timeout:.3g} s "
                     f"({self.decoder.stats.sentences} sentences so far)"
                 )
-            data = self._receive(None)
+            data = self._receive(wait=True)
             if data:
                 started = time.monotonic()
                 self._consume(data)
@@ -225,7 +225,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
 
     def _drain(self) -> None:
         """Decode what is buffered (no waiting) and deliver every epoch it completes."""
-        data = self._receive(0)
+        data = self._receive(wait=False)
         if data:
             self._consume(data)
         if not self._ready and self._pending_position and self._quiet.expired():
@@ -234,12 +234,12 @@ class GpsReceiver(SensorBase[NavSatFix]):
             self._deliver(self._fix(self._ready.popleft()))
 
     # -- bytes to epochs -----------------------------------------------------------------
-    def _receive(self, limit: int | None) -> bytes:
-        """Bytes from the port: what is waiting (``limit=0``: nothing more), else at least
-        one byte or the port's timeout (<= ``epoch_gap``)."""
+    def _receive(self, wait: bool) -> bytes:
+        """Bytes from the port: what is waiting; with ``wait``, at least one byte unless the
+        port's timeout (<= ``epoch_gap``) passes first."""
         try:
             waiting = self._serial.in_waiting
-            if limit == 0:
+            if not wait:
                 return bytes(self._serial.read(waiting)) if waiting else b""
             return bytes(self._serial.read(max(1, min(waiting, 4096))))
         except (serial.SerialException, OSError) as exc:

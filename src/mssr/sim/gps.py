@@ -126,21 +126,30 @@ class SimulatedGps(SerialSimulator):
         talker = check_str(talker, "talker")
         if len(talker) != 2 or not talker.isalpha() or not talker.isupper():
             raise ConfigurationError(f"talker must be two capital letters, got {talker!r}")
+        spans = []
         for iv in outages:
-            if len(iv) != 2 or not iv[0] <= iv[1]:
+            try:
+                a, b = iv
+            except (TypeError, ValueError):
+                raise ConfigurationError(f"outage must be (start, end), got {iv!r}") from None
+            a, b = check_finite(a, "outage start"), check_finite(b, "outage end")
+            if a > b:
                 raise ConfigurationError(f"outage must be (start, end) with start <= end: {iv!r}")
+            spans.append((a, b))
+        seed = check_int(seed, "seed", min=0)
+        baudrate = check_int(baudrate, "baudrate", min=1)
         self.robot = robot
         self.plane = LocalTangentPlane(*datum)
         self.period = 1.0 / float(rate_hz)
         self.clock_driven = check_bool(clock_driven, "clock_driven")
-        self.noise_std = float(noise_std)
-        self.noise_tau = float(noise_tau)
-        self.vertical_noise_std = float(vertical_noise_std)
+        self.noise_std = noise_std
+        self.noise_tau = noise_tau
+        self.vertical_noise_std = vertical_noise_std
         self.hdop = check_positive(hdop, "hdop")
         self.satellites = satellites
         self.geoid_separation = check_finite(geoid_separation, "geoid_separation")
-        self.outages = [(float(a), float(b)) for a, b in outages]
-        self.corrupt_probability = float(corrupt_probability)
+        self.outages = spans
+        self.corrupt_probability = corrupt_probability
         self.talker = talker
         self.start = start or _dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=_dt.UTC)
         self._rng = np.random.default_rng(seed)
