@@ -1,0 +1,60 @@
+"""Internet telecontrol over Eclipse Zenoh: drive and watch the robot from another machine.
+
+* :mod:`mssr.telecontrol.settings`: the Zenoh config file and our settings in its
+  ``metadata/mssr``; ROS 2 topic -> Zenoh key (zenoh-bridge-ros2dds' mapping);
+* :mod:`mssr.telecontrol.wire`: the command payload (``geometry_msgs/Twist`` CDR) and the
+  operator client's attachment;
+* :mod:`mssr.telecontrol.robot`: :class:`RobotLink` (``mssr run --zenoh``): the runtime's
+  topics, the command subscriber, the watchdog and arbiter :class:`RemoteCommands`, the
+  liveliness token and the ``status``/``config`` queryables;
+* :mod:`mssr.telecontrol.operator`: :class:`Operator`, the library API for remote
+  controllers (``mssr teleop``), and :func:`list_robots`.
+
+See ``docs/telecontrol.md``. Names load on first use: importing the package loads neither
+zenoh nor rosbags.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mssr.telecontrol.operator import Operator, list_robots
+    from mssr.telecontrol.robot import CommandStats, RemoteCommands, RobotLink
+    from mssr.telecontrol.settings import TelecontrolSettings, load_settings, topic_key
+
+_HOMES = {
+    "Operator": "operator",
+    "list_robots": "operator",
+    "CommandStats": "robot",
+    "RemoteCommands": "robot",
+    "RobotLink": "robot",
+    "TelecontrolSettings": "settings",
+    "load_settings": "settings",
+    "topic_key": "settings",
+}
+
+__all__ = [
+    "CommandStats",
+    "Operator",
+    "RemoteCommands",
+    "RobotLink",
+    "TelecontrolSettings",
+    "list_robots",
+    "load_settings",
+    "topic_key",
+]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'mssr.telecontrol' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"mssr.telecontrol.{home}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_HOMES))
