@@ -38,6 +38,11 @@ def _send(dev: serial.Serial, *bodies: str) -> None:
 
 def test_one_bad_time_field_costs_that_sentence_only(pair: VirtualSerialPair) -> None:
     with GpsReceiver(pair.b, epoch_gap=0.2) as rx, serial.Serial(pair.a, timeout=1.0) as dev:
+        # An epoch completed by a quiet line first: the driver then checks the time of each
+        # position sentence against it (where a bad time field escaped as a FrameError and
+        # every later epoch was lost).
+        _send(dev, GGA_AT.format(t="120000.00"))
+        assert rx.read_epoch(3.0).time == 43200.0
         _send(dev, "GPGGA,12xx00.00,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,",
               GGA_AT.format(t="120001.00"), GGA_AT.format(t="120002.00"),
               GGA_AT.format(t="120003.00"))
@@ -49,7 +54,7 @@ def test_one_bad_time_field_costs_that_sentence_only(pair: VirtualSerialPair) ->
         st = rx.stats
         assert isinstance(st, GpsStats)
         assert st.bad_fields == 1
-        assert st.messages == 4
+        assert st.messages == 5
 
 
 def test_latest_hands_out_what_arrived_without_waiting(pair: VirtualSerialPair) -> None:
