@@ -190,3 +190,22 @@ def test_receiver_arguments_name_the_value() -> None:
                           ({"strict": "yes"}, "strict")]:
         with pytest.raises(ConfigurationError, match=match):
             GpsReceiver("loop://", **kwargs)  # type: ignore[arg-type]
+
+
+def test_decode_and_read_survive_a_date_past_the_calendar(
+    pair: VirtualSerialPair, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bodies = ["GPZDA,235959.00,31,12,9999,00,00", GGA_AT.format(t="235959.00"),
+              GGA_AT.format(t="000000.00"), GGA_AT.format(t="000001.00")]
+    f = tmp_path / "y9999.nmea"
+    f.write_bytes(b"".join(nmea.format_sentence(b) for b in bodies))
+    status, out, err = _run(capsys, "gps", "decode", str(f), "--json")
+    assert (status, err) == (0, [])
+    rows = [json.loads(x) for x in out.splitlines()]
+    assert [r["date"] for r in rows[:-1]] == ["9999-12-31", None, None]
+    assert all(r["lat"] is not None for r in rows[:-1])
+    assert rows[-1]["summary"]["bad_fields"] == 1
+    with GpsReceiver(pair.b, epoch_gap=0.2) as rx, serial.Serial(pair.a, timeout=1.0) as dev:
+        _send(dev, *bodies)
+        fixes = [rx.read(3.0) for _ in range(3)]
+        assert all(fix.has_fix for fix in fixes)
