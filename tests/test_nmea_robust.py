@@ -225,3 +225,28 @@ def test_a_completed_epoch_is_frozen() -> None:
     (e,) = _epochs([GGA_AT.format(t="120000.00")])
     with pytest.raises(dataclasses.FrozenInstanceError):
         e.latitude = 0.0  # type: ignore[misc]
+
+
+# ----------------------------------------------------------------------------- numba cache
+def test_every_nmea_kernel_is_in_one_cache_unit() -> None:
+    """No cached kernel inlines a jitted function of another file (whose edit would leave
+    this module's on-disk cache stale): every dispatcher the package's kernels refer to is
+    defined in the same module, and only ``framing`` holds kernels."""
+    import inspect
+
+    from numba.core.registry import CPUDispatcher
+
+    from mssr.drivers.nmea import epoch, framing, parser, sentences, stream
+
+    for module in (epoch, parser, sentences, stream):
+        assert not [n for n, v in vars(module).items() if isinstance(v, CPUDispatcher)
+                    and v.py_func.__module__ == module.__name__], module.__name__
+    kernels = {n: v for n, v in vars(framing).items() if isinstance(v, CPUDispatcher)}
+    assert {"line_kernel", "frame_kernel"} <= set(kernels)
+    for name, kernel in kernels.items():
+        assert type(kernel._cache).__name__ == "FunctionCache", name  # @njit(cache=True)
+        for ref in kernel.py_func.__code__.co_names:
+            target = vars(framing).get(ref)
+            if isinstance(target, CPUDispatcher):
+                assert target.py_func.__module__ == framing.__name__, (name, ref)
+                assert inspect.getsourcefile(target.py_func) == inspect.getsourcefile(framing)
