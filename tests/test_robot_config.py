@@ -185,3 +185,12 @@ def test_camera_sources_other_than_dev_paths_are_left_to_opencv() -> None:
     bad = parse_config('[devices.cam]\nkind = "omni"\nport = "/dev/mssr-no-video"\n')
     with pytest.raises(ConfigurationError, match=re.escape("cam.port = '/dev/mssr-no-video'")):
         check_ports_exist(bad)
+
+
+def test_cmps03_table() -> None:
+    cfg = parse_config('[devices.c]\nkind = "cmps03"\nport = "/dev/i2c-1"\naddress = 0x61\n')
+    assert cfg.compass is not None
+    assert cfg.compass.address == 0x61
+    assert parse_config(config_text(cfg)) == cfg
+    with pytest.raises(ConfigurationError, match=re.escape("devices.c.address = 128")):
+        parse_config('[devices.c]\nkind = "cmps03"\nport = "sim"\naddress = 0x80\n')

@@ -302,3 +302,36 @@ def test_simulated_clock_needs_every_device_simulated() -> None:
     cfg = paper_config()  # real ports
     with pytest.raises(ConfigurationError, match="every device simulated"):
         Runtime(cfg, simulated_clock=True)
+
+
+def test_compass_on_i2c_falls_back_to_the_board_relay_and_comes_back() -> None:
+    cfg = dataclasses.replace(
+        sim_config().without("gps", "lms"),
+        devices=(*sim_config().without("gps", "lms").devices,
+                 *parse_config('[devices.compass]\nkind = "cmps03"\nport = "sim"\n').devices),
+    )
+    rt: Runtime
+    seen: dict[str, int] = {}
+
+    def step(rec: CycleRecord) -> None:
+        assert rt.rig is not None
+        h = rt.health()["compass"]
+        if rec.cycle == 10:
+            rt.rig.kill("compass")
+        elif rec.cycle > 10 and h.state == FAILED and "restarted" not in seen:
+            seen["restarted"] = rec.cycle
+            seen["messages"] = h.messages
+            rt.rig.restart("compass")
+        elif "restarted" in seen and h.state == OK and h.messages > seen["messages"]:
+            rt.request_stop("used again")
+
+    with Runtime(cfg, commands=ScriptedCommands([(300.0, 0.2, 0.1)]), publishers=[step],
+                 simulated_clock=True) as rt:
+        summary = rt.run(120.0)
+    assert summary.stop_reason == "used again"
+    c = summary.devices["compass"]
+    assert c.reopens == 1
+    assert c.errors >= 1
+    assert any("compass: failed" in e and "relay" in e for e in summary.events)
+    assert summary.ekf is not None
+    assert summary.ekf["heading_rmse_rad"] < math.radians(2)  # the relay kept the heading

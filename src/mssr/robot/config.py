@@ -8,7 +8,8 @@ Layout (see :func:`paper_config_text` for the paper's MSSR with every key commen
     [limits]    max_wheel_speed, max_speed, max_turn_rate, stop_distance, clear_distance,
                 watchdog
     [sim]       seed, room, gps_noise_std, compass_noise_std  (used by ``port = "sim"``)
-    [devices.NAME]  kind = "mssr_board" | "gps" | "lms2xx", port = ..., and the kind's keys
+    [devices.NAME]  kind = "mssr_board" | "gps" | "lms2xx" | "omni" | "cmps03", port = ...,
+                    and the kind's keys
 
 Every device table has a ``kind`` and a ``port``: a device path (``/dev/ttyUSB0``), any
 pyserial URL (``socket://host:4001``, ``rfc2217://...``) or ``"sim"`` (the runtime starts a
@@ -41,6 +42,7 @@ __all__ = [
     "DEVICE_KINDS",
     "SIM_PORT",
     "BoardDevice",
+    "CompassDevice",
     "DeviceConfig",
     "GeometryConfig",
     "GpsDevice",
@@ -365,12 +367,28 @@ class OmniDevice(DeviceConfig):
         (), _landmarks)
 
 
+@dataclass(frozen=True)
+class CompassDevice(DeviceConfig):
+    """A CMPS03 compass read directly on an I2C bus (instead of the sensor board's relay).
+
+    ``port``: the I2C adapter (``/dev/i2c-1``) or ``"sim"``. Read in the loop every cycle;
+    while it fails the board's relayed bearing is used.
+    """
+
+    address: int = _opt("7-bit I2C address (0x60)", 0x60, _int(lo=0x03, hi=0x77))
+    declination: float = _opt("magnetic declination at the site, rad, east positive", 0.0,
+                              _float(lo=-math.pi, hi=math.pi))
+    frame_id: str = _opt("frame of the headings", "compass", _str())
+    timeout: float = _opt("seconds a read retries a busy module", 0.02, _float(positive=True))
+
+
 #: kind -> the table's dataclass
 DEVICE_KINDS: Final[dict[str, type[DeviceConfig]]] = {
     "mssr_board": BoardDevice,
     "gps": GpsDevice,
     "lms2xx": LmsDevice,
     "omni": OmniDevice,
+    "cmps03": CompassDevice,
 }
 
 
@@ -412,6 +430,12 @@ class RobotConfig:
         """The laser scanner, or None."""
         d = self.device("lms2xx")
         return d if isinstance(d, LmsDevice) else None
+
+    @property
+    def compass(self) -> CompassDevice | None:
+        """The directly read CMPS03, or None (the board's relay)."""
+        d = self.device("cmps03")
+        return d if isinstance(d, CompassDevice) else None
 
     @property
     def omni(self) -> OmniDevice | None:

@@ -13,7 +13,8 @@ missed, counted, rather than run late cycles back to back). Each cycle:
    (their drivers, and the camera's landmark detector, run in reader threads,
    :class:`~mssr.robot.health.SupervisedSensor`, and never block the cycle);
 3. predicts odometry and the EKF with the wheel increments and updates the EKF with the
-   compass (every cycle, adaptive r33 of eq. (13)) and with a GPS fix when one arrived
+   compass (every cycle, adaptive r33 of eq. (13); a ``cmps03`` device read on I2C, else
+   the bearing the sensor board relays) and with a GPS fix when one arrived
    (``noise.gps_variance`` > 0; corrected for the antenna's mounting offset) and with the
    bearing of each known landmark the camera saw (the EKF's gate rejects outliers);
 4. runs the controller: the path follower with a path, else the velocity command source
@@ -61,10 +62,12 @@ from mssr.robot.health import (
 )
 from mssr.robot.outputs import CycleRecord, Publisher, RunSummary, status_line
 from mssr.robot.rig import (
+    CompassOnBus,
     OmniReading,
     geometry_of,
     omni_detector,
     open_board,
+    open_compass,
     open_gps,
     open_lms,
     open_omni,
@@ -291,6 +294,25 @@ class Runtime(Resource):
                 period=1.0 / odev.rate_hz,
             ))
 
+        # -- a CMPS03 read directly on I2C (polled in the loop) ------------------------------
+        self._compass: CompassOnBus | None = None
+        self._compass_reopener: Reopener[CompassOnBus] | None = None
+        cdev = config.compass
+        if cdev is not None:
+            cd = cdev
+            self._compass_tracker = self._tracker(cdev.name, cdev.kind,
+                                                  max(0.5, 3 * self.period))
+            crig = self.rig
+
+            def open_c() -> CompassOnBus:
+                bus = crig.i2c_bus(cd.name) if cd.simulated and crig is not None else None
+                return open_compass(cd, bus)
+
+            self._compass = open_c()
+            self._compass_tracker.opened(time.monotonic())
+            self._on_close(self._close_compass)
+            self._compass_reopener = self._own(Reopener(open_c, self._compass_tracker))
+
         # -- the board set (last: after every sensor passed its check) ---------------------
         self._board: MssrBoard | None = None
         self._reopener: Reopener[MssrBoard] | None = None
@@ -348,6 +370,11 @@ class Runtime(Resource):
     def _join_closers(self) -> None:
         for t in self._closers:
             t.join(10.0)
+
+    def _close_compass(self) -> None:
+        compass, self._compass = self._compass, None
+        if compass is not None:
+            compass.close()
 
     def _close_board(self) -> None:
         board, self._board = self._board, None
@@ -503,11 +530,14 @@ class Runtime(Resource):
                 )
                 f.predict(d_right, d_left)
             self._prev_ticks = ticks
-            if poll.heading is not None:
-                if self.config.noise.adaptive_r33:
-                    f.update_compass(poll.heading.yaw)
-                else:
-                    f.ekf.update_heading(poll.heading.yaw, self._fixed_r33)
+        yaw = self._read_compass(wall0)
+        if yaw is None and poll is not None and poll.heading is not None:
+            yaw = poll.heading.yaw  # the sensor board's relay
+        if yaw is not None:
+            if self.config.noise.adaptive_r33:
+                f.update_compass(yaw)
+            else:
+                f.ekf.update_heading(yaw, self._fixed_r33)
         fix = self.gps.take() if self.gps is not None else None
         if fix is not None:
             self._fuse_gps(fix)
@@ -568,6 +598,32 @@ class Runtime(Resource):
         zb = np.array([z[0] - (math.cos(th) * mx - math.sin(th) * my),
                        z[1] - (math.sin(th) * mx + math.cos(th) * my)])
         self.fusion.ekf.update_position(zb, self._gps_r)
+
+    def _read_compass(self, now: float) -> float | None:
+        """The directly read CMPS03's yaw (rad), or None (absent, failed, reopening)."""
+        compass = self._compass
+        if compass is None:
+            if self._compass_reopener is not None:
+                new = self._compass_reopener.ready()
+                if new is not None:
+                    self._compass = new
+                    self.event(f"{self._compass_tracker.name}: reopened")
+            return None
+        try:
+            heading = compass.read(self.config.compass.timeout if self.config.compass else None)
+        except MssrError as exc:
+            tr = self._compass_tracker
+            tr.error(exc, failed=True)
+            self.event(f"{tr.name}: failed ({describe(exc)}); using the board's compass "
+                       "relay; reopening with back-off")
+            self._compass = None
+            with contextlib.suppress(Exception):
+                compass.close()
+            if self._compass_reopener is not None:
+                self._compass_reopener.start()
+            return None
+        self._compass_tracker.message(now)
+        return float(heading.yaw)
 
     # -- the board ------------------------------------------------------------------------
     def _poll_board(self, now: float) -> BoardPoll | None:

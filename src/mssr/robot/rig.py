@@ -9,6 +9,8 @@ one, or the simulated rig's pty for ``port = "sim"``):
   the read timeout;
 * ``lms2xx``: :class:`~mssr.drivers.sick_lms.Lms2xx` (connects, probing the baud rates,
   sets the variant; on request by default);
+* ``cmps03``: :class:`~mssr.drivers.cmps03.Cmps03` on a Linux I2C adapter (identity = its
+  revision and a bearing in range);
 * ``omni``: :class:`~mssr.drivers.omnicam.OmniCamera` (identity = a first frame within the
   timeout) behind :class:`OmniBearings`, which turns each frame into landmark bearings
   (:class:`~mssr.drivers.omnicam.LandmarkDetector`) in the reader thread.
@@ -27,6 +29,7 @@ from mssr.errors import ConfigurationError, DeviceError, MssrError
 from mssr.kinematics import DiffDriveGeometry
 from mssr.robot.config import (
     BoardDevice,
+    CompassDevice,
     DeviceConfig,
     GpsDevice,
     LimitsConfig,
@@ -37,17 +40,21 @@ from mssr.robot.config import (
 
 if TYPE_CHECKING:
     from mssr.drivers.board import MssrBoard
+    from mssr.drivers.cmps03 import Cmps03
     from mssr.drivers.gps import GpsReceiver
+    from mssr.drivers.i2c import I2cBus
     from mssr.drivers.omnicam import LandmarkDetector
     from mssr.drivers.sick_lms import Lms2xx
-    from mssr.messages import Image, LandmarkBearing
+    from mssr.messages import Heading, Image, LandmarkBearing
 
 __all__ = [
+    "CompassOnBus",
     "DeviceOpenError",
     "OmniBearings",
     "OmniReading",
     "geometry_of",
     "open_board",
+    "open_compass",
     "open_gps",
     "open_lms",
     "open_omni",
@@ -262,4 +269,53 @@ def open_omni(
     except (MssrError, OSError) as exc:
         if source is not None:
             source.close()
+        raise DeviceOpenError(dev, dev.port, exc) from exc
+
+
+class CompassOnBus:
+    """A CMPS03 and the I2C bus it was opened on (closed with it when ``owns_bus``)."""
+
+    def __init__(self, compass: Cmps03, bus: Any, *, owns_bus: bool) -> None:
+        self.compass = compass
+        self.bus = bus
+        self.owns_bus = owns_bus
+
+    def read(self, timeout: float | None = None) -> Heading:
+        """One heading (REP-103 yaw, rad), retrying a busy module up to ``timeout`` s."""
+        return self.compass.read(timeout)
+
+    def close(self) -> None:
+        """Close the compass (and the bus if it is ours)."""
+        try:
+            self.compass.close()
+        finally:
+            if self.owns_bus:
+                self.bus.close()
+
+    @property
+    def stats(self) -> Any:
+        """The compass's counters."""
+        return self.compass.stats
+
+
+def open_compass(dev: CompassDevice, bus: I2cBus | None = None) -> CompassOnBus:
+    """The CMPS03 of ``dev`` on ``bus`` (not closed with it), or on the Linux I2C adapter
+    ``dev.port`` (opened here and closed with it).
+
+    Raises:
+        DeviceOpenError: the adapter does not open, or no CMPS03 answers at the address.
+    """
+    from mssr.drivers.cmps03 import Cmps03
+    from mssr.drivers.i2c import LinuxI2cBus
+
+    own = bus is None
+    b: Any = None
+    try:
+        b = LinuxI2cBus(dev.port) if bus is None else bus
+        compass = Cmps03(b, address=dev.address, declination=dev.declination,
+                         frame_id=dev.frame_id, timeout=dev.timeout)
+        return CompassOnBus(compass, b, owns_bus=own)
+    except (MssrError, OSError) as exc:
+        if own and b is not None:
+            b.close()
         raise DeviceOpenError(dev, dev.port, exc) from exc

@@ -22,11 +22,13 @@ runtime imports it only when a device is simulated.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Any
 
 from mssr._validate import check_positive
+from mssr.drivers.i2c import RegisterFileBus
 from mssr.drivers.omnicam.geometry import OmniGeometry
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.kinematics import DiffDriveGeometry
@@ -34,6 +36,7 @@ from mssr.messages import Header, Image
 from mssr.resource import Resource
 from mssr.robot.config import (
     BoardDevice,
+    CompassDevice,
     GpsDevice,
     LandmarkSpec,
     LmsDevice,
@@ -43,6 +46,7 @@ from mssr.robot.config import (
 from mssr.robot.paths import sim_room
 from mssr.sensor import SensorStats
 from mssr.sim.board import SimulatedBoard
+from mssr.sim.cmps03 import SimulatedCmps03
 from mssr.sim.gps import SimulatedGps
 from mssr.sim.lms import SimulatedLms
 from mssr.sim.omnicam import SimulatedOmniCamera
@@ -117,8 +121,11 @@ class RealtimeSimRig(Resource):
         )
         self._restarts: dict[str, int] = {}
         self.board_silenced = False
+        self._buses: dict[str, RegisterFileBus] = {}
         for name, d in self._devices.items():
-            if not isinstance(d, OmniDevice):  # the camera hands frames over in process
+            if isinstance(d, CompassDevice):  # an I2C device: on a register-file bus
+                self._buses[name] = self._own(RegisterFileBus())
+            elif not isinstance(d, OmniDevice):  # the camera hands frames over in process
                 self._pairs[name] = self._own(virtual_serial_pair())
         # Closed before the pairs (LIFO): the pacing thread, then the simulators.
         self._on_close(self._close_sims)
@@ -146,6 +153,13 @@ class RealtimeSimRig(Resource):
         if not isinstance(self._devices.get(name), OmniDevice):
             raise ConfigurationError(f"device {name!r} is not a simulated camera")
         return SimulatedCameraSource(self, name)
+
+    def i2c_bus(self, name: str) -> RegisterFileBus:
+        """The simulated I2C bus of compass ``name``."""
+        try:
+            return self._buses[name]
+        except KeyError:
+            raise ConfigurationError(f"device {name!r} is not a simulated compass") from None
 
     def port(self, name: str) -> str:
         """The port the runtime opens for simulated device ``name`` (end ``b``)."""
@@ -183,7 +197,10 @@ class RealtimeSimRig(Resource):
                 return
             if sim is not None:
                 del self.sims[name]
-                sim.close()
+                if isinstance(dev, CompassDevice):
+                    self._buses[name].detach(dev.address)  # it stops acknowledging
+                else:
+                    sim.close()
 
     def restart(self, name: str) -> None:
         """Start a fresh simulator for GPS, LMS or camera ``name`` (power cycle)."""
@@ -244,6 +261,12 @@ class RealtimeSimRig(Resource):
                 noise_std=self.config.sim.gps_noise_std,
                 baudrate=d.baud,
             )
+        elif isinstance(d, CompassDevice):
+            sim = SimulatedCmps03(
+                self.robot, declination=d.declination, seed=seed + 4,
+                noise_std_deg=math.degrees(self.config.sim.compass_noise_std),
+            )
+            self._buses[name].attach(d.address, sim)
         elif isinstance(d, OmniDevice):
             geo = OmniGeometry(d.cx, d.cy, d.r_inner, d.r_outer, d.mount.yaw, d.handedness)
             size = (round(2 * d.cx + 1), round(2 * d.cy + 1))
@@ -264,8 +287,8 @@ class RealtimeSimRig(Resource):
             self.t += dt
             sims = sorted(self.sims.values(), key=lambda s: not isinstance(s, SimulatedBoard))
             for sim in sims:  # the board first: it moves the robot the others see
-                if not isinstance(sim, SimulatedOmniCamera):  # renders on request instead
-                    sim.advance(dt)
+                if not isinstance(sim, SimulatedOmniCamera | SimulatedCmps03):
+                    sim.advance(dt)  # (the camera renders, the compass measures, on request)
 
     def _pace(self) -> None:
         last = time.monotonic()
@@ -289,6 +312,8 @@ class RealtimeSimRig(Resource):
             sims, self.sims = list(self.sims.values()), {}
         first: BaseException | None = None
         for sim in sims:
+            if isinstance(sim, SimulatedCmps03):
+                continue  # a register file: nothing to close
             try:
                 sim.close()
             except Exception as exc:
