@@ -359,11 +359,13 @@ def test_latest_returns_what_arrived_without_waiting_and_read_waits_for_a_new_on
         assert lms.stats.timeouts == 1
 
 
-def test_power_cycle_is_survived_by_reinitialising() -> None:
+@pytest.mark.parametrize("stream", [True, False])
+def test_power_cycle_is_survived_by_reinitialising(stream: bool) -> None:
     with virtual_serial_pair(match_speeds=True) as pair:
         robot = SimulatedRobot(World.rectangle(8.0, 6.0), pose=(4.0, 3.0, 0.0))
         sim = SimulatedLms(pair.a, robot)
-        lms = Lms2xx(pair.b, baudrate=38400, variant=(100, 1.0), reconnect_after=0.3, **FAST)
+        lms = Lms2xx(pair.b, baudrate=38400, variant=(100, 1.0), reconnect_after=0.3,
+                     stream=stream, **FAST)
         try:
             assert len(lms.read(timeout=2.0)) == 101
             sim.close()  # power off ...
@@ -381,7 +383,7 @@ def test_power_cycle_is_survived_by_reinitialising() -> None:
             assert [len(s) for s in scans] == [101, 101]
             assert lms.stats.reconnects == 1
             assert (sim.baudrate, sim.streaming, sim.angle_deg, sim.resolution_cdeg) == (
-                38400, True, 100, 100)
+                38400, stream, 100, 100)
             assert lms.baudrate == 38400
         finally:
             lms.close()

@@ -603,8 +603,9 @@ class Lms2xx(SensorBase[LaserScan]):
             self._malformed += 1
             return None
 
-    def _request(self, timeout: float) -> LaserScan:
-        """Request scans until one decodes or ``timeout`` s pass (NAKs: up to ``tries``)."""
+    def _request(self, timeout: float, *, may_recover: bool = True) -> LaserScan:
+        """Request scans until one decodes or ``timeout`` s pass (NAKs: up to ``tries``);
+        a scanner silent for ``reconnect_after`` s is re-initialised once per call."""
         req = rq.scan_request(self.address)
         deadline = Deadline(timeout)
         naks = 0
@@ -612,8 +613,8 @@ class Lms2xx(SensorBase[LaserScan]):
             while True:
                 left = deadline.remaining()
                 if left <= 0:
-                    if self._silent() and self._recover():
-                        return self._request(timeout)
+                    if may_recover and self._silent() and self._recover():
+                        return self._request(timeout, may_recover=False)
                     break
                 try:
                     tg = self._transact(req, ReplyCode.VALUES, min(self.default_timeout, left),

@@ -161,6 +161,7 @@ class MeasuredValues:
 
 
 _MODE_CACHE: Final[dict[int, MeasuringMode]] = dict(MEASURING_MODES)
+_VALUES_CODE: Final = int(ReplyCode.VALUES)  # a plain int compares faster than the enum
 _UNITS: Final = (Unit.CM, Unit.MM)
 
 
@@ -219,7 +220,7 @@ def decode_measured_values(
     mode = _MODE_CACHE.get(measuring_mode_code) if isinstance(measuring_mode_code, int) else None
     if mode is None:
         mode = measuring_mode(measuring_mode_code)
-    if len(frame) < 10 or frame[0] != STX or frame[4] != ReplyCode.VALUES:
+    if len(frame) < 10 or frame[0] != STX or frame[4] != _VALUES_CODE:
         raise FrameError(f"not a 0xB0 telegram: {bytes(frame[:8]).hex(' ')}")
     word = frame[5] | frame[6] << 8
     n = word & 0x3FF
