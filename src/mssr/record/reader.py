@@ -202,31 +202,9 @@ class RecordingFile:
                 if head.startswith(b"PK") else ""
             raise ConfigurationError(f"{name!r} is not an MCAP file (no MCAP magic){hint}")
         self._types_ok: set[str] = set()
+        self._problem: str | None = None
 
     # -- low level ----------------------------------------------------------------------
-    def _records(self) -> Iterator[Any]:
-        """Every record in file order; stops (setting ``self._problem``) at damage."""
-        from mcap.exceptions import McapError
-        from mcap.stream_reader import StreamReader
-
-        self._problem: str | None = "no footer"
-        with open(self.path, "rb") as fh:
-            reader = StreamReader(io.BufferedReader(fh), skip_magic=False, validate_crcs=True)
-            try:
-                for rec in reader.records:
-                    if type(rec).__name__ == "Footer":
-                        self._problem = None
-                    yield rec
-            except EOFError:
-                self._problem = "the file ends inside a record"
-            except (McapError, struct.error, zlib.error, ValueError) as exc:
-                text = str(exc) or type(exc).__name__
-                if type(exc).__name__ == "EndOfFile":
-                    text = "the file ends inside a record"
-                self._problem = text
-            except Exception as exc:  # a decompressor's own error on a damaged chunk
-                self._problem = f"{type(exc).__name__}: {exc}"
-
     def info(self) -> RecordingInfo:
         """Topics, types, counts, rates and times (one pass over the file)."""
         from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
@@ -239,7 +217,7 @@ class RecordingFile:
         chunks = 0
         n = 0
         start = end = 0
-        for rec in self._records_with_chunks():
+        for rec in self._records():
             if isinstance(rec, Message):
                 c = counts.get(rec.channel_id)
                 t = rec.log_time
@@ -281,8 +259,9 @@ class RecordingFile:
             start_ns=start, end_ns=end, chunks=chunks, metadata=tuple(meta),
             complete=self._problem is None, problem=self._problem)
 
-    def _records_with_chunks(self) -> Iterator[Any]:
-        """Records in file order, with an empty Chunk marker before each chunk's records."""
+    def _records(self) -> Iterator[Any]:
+        """Records in file order, each Chunk record before the records it holds; stops at
+        the first damaged or incomplete record (setting :attr:`problem`)."""
         from mcap.exceptions import McapError
         from mcap.records import Chunk
         from mcap.stream_reader import StreamReader, breakup_chunk
@@ -312,7 +291,7 @@ class RecordingFile:
     @property
     def problem(self) -> str | None:
         """Why the last pass stopped early (None: it read the footer)."""
-        return getattr(self, "_problem", None)
+        return self._problem
 
     def metadata(self) -> dict[str, dict[str, str]]:
         """The metadata records, name -> {key: value} (a later record of a name wins)."""
