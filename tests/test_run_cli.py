@@ -124,3 +124,56 @@ def test_fast_with_a_real_device_is_a_usage_error(
     f.write_text('[devices.board]\nkind = "mssr_board"\nport = "socket://127.0.0.1:9"\n')
     assert main(["run", str(f), "--fast"]) == 2
     assert "a simulated clock needs every device simulated" in capsys.readouterr().err
+
+
+def test_record_writes_an_mcap_of_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run.mcap"
+    assert main(["run", "--sim", "--fast", "--duration", "2", "--json", "--quiet",
+                 "--record", str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["cycles"] == 20
+    assert out.stat().st_size > 0
+    from mssr.record.reader import RecordingFile
+
+    odo = RecordingFile(out).info().topic("/odometry/filtered")
+    assert odo is not None
+    assert odo.count == 20
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--record", "run.npz"], "--record 'run.npz': the name must end in .mcap"),
+        (["--robot", "r1"], "--robot names the robot on Zenoh: give --zenoh too"),
+    ],
+)
+def test_record_and_zenoh_options_are_checked_first(
+    capsys: pytest.CaptureFixture[str], args: list[str], expected: str
+) -> None:
+    assert main(["run", "--sim", *args]) == 2
+    assert expected in capsys.readouterr().err
+
+
+def test_zenoh_telecontrol_session_opens_and_closes(tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cfg = tmp_path / "robot.json5"
+    cfg.write_text(json.dumps({
+        "mode": "peer", "listen": {"endpoints": [f"tcp/127.0.0.1:{port}"]},
+        "scouting": {"multicast": {"enabled": False}},
+        "metadata": {"mssr": {"robot": "test1"}},
+    }))
+    proc = subprocess.run(
+        [sys.executable, "-m", "mssr", "run", "--sim", "--fast", "--duration", "2", "--json",
+         "--quiet", "--zenoh", str(cfg)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["stopped_ack"] is True
+    assert summary["cycles"] == 20

@@ -8,6 +8,10 @@ prints a one-line status each second (to stderr with ``--json``) and a summary a
 comments, to start a config file from. ``--fast`` (every device simulated) runs the same
 loop on the simulated clock, faster than real time.
 
+``--record FILE.mcap`` / ``--live`` record or serve every cycle (:mod:`mssr.record`);
+``--zenoh CONFIG.json5`` puts the topics on Zenoh and takes velocity commands from it
+(:mod:`mssr.telecontrol`; without ``--path``).
+
 Exit status: 0 after a normal stop (the duration, the end of the path, SIGTERM); 130 after
 Ctrl-C (SIGINT); 2 for a bad config or argument; 1 when a device does not open or answer
 its identity check, when the stop was not acknowledged by the motor controllers, or after
@@ -57,6 +61,13 @@ def register(sub: Any) -> None:
     p.add_argument("--quiet", action="store_true", help="no status lines")
     p.add_argument("--print-config", action="store_true",
                    help="print the paper's MSSR config with comments and exit")
+    p.add_argument("--zenoh", metavar="CONFIG.json5",
+                   help="telecontrol: publish the topics and take velocity commands on Zenoh "
+                   "(a Zenoh config file; see docs/zenoh)")
+    p.add_argument("--robot", metavar="NAME", help="the robot's name on Zenoh (with --zenoh)")
+    from mssr.record.cli import add_arguments
+
+    add_arguments(p)  # --record FILE.mcap, --live [HOST:PORT]
     p.set_defaults(func=run)
 
 
@@ -89,6 +100,11 @@ def run(args: argparse.Namespace) -> int:
         check_positive(args.duration, "--duration (s)")
     if args.config is None and not args.sim:
         raise ConfigurationError("give a CONFIG.toml (see --print-config), or --sim")
+    if args.robot is not None and args.zenoh is None:
+        raise ConfigurationError("--robot names the robot on Zenoh: give --zenoh too")
+    from mssr.record.cli import check_arguments, runtime_recording
+
+    check_arguments(args)  # --record / --live, before any work
     cfg = paper_config() if args.config is None else load_config(args.config)
     if args.sim:
         cfg = cfg.all_simulated()
@@ -110,10 +126,18 @@ def run(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(line, file=out, flush=True)
 
-    with (
-        Runtime(cfg, path=path, status=show, simulated_clock=args.fast) as rt,
-        _stop_on_signals(rt.request_stop) as got,
-    ):
+    with contextlib.ExitStack() as stack:
+        rt = stack.enter_context(
+            Runtime(cfg, path=path, status=show, simulated_clock=args.fast))
+        if args.zenoh is not None:
+            from mssr.telecontrol.robot import RobotLink
+
+            link = stack.enter_context(RobotLink(args.zenoh, robot=args.robot))
+            if path is None:
+                rt.commands = link.commands  # an operator's commands, clamped and guarded
+            rt.publishers.append(link.publisher(rt))
+        stack.enter_context(runtime_recording(rt, args.record, args.live, status=out))
+        got = stack.enter_context(_stop_on_signals(rt.request_stop))
         try:
             summary = rt.run(args.duration)
         except RunAbortedError as exc:

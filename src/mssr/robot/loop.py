@@ -584,7 +584,7 @@ class Runtime(Resource):
         return CycleRecord(
             cycle=n, t=t, pose=pose, odometry=f.odometry, command=sent,
             wheel_target=self._target, guard_blocked=blocked, board=poll, gps=fix, scan=scan,
-            omni=omni, truth=truth, latency_s=latency,
+            omni=omni, compass_yaw=yaw, truth=truth, latency_s=latency,
         )
 
     def _fuse_gps(self, fix: NavSatFix) -> None:

@@ -44,6 +44,8 @@ class CycleRecord:
         gps: a GPS fix that arrived since the last cycle, or None.
         scan: a laser scan that arrived since the last cycle, or None.
         omni: the landmark bearings of a camera frame processed since the last cycle, or None.
+        compass_yaw: the compass heading the EKF fused this cycle (REP-103 yaw, rad: from a
+            ``cmps03`` device, else the board's relay), or None.
         truth: the simulator's true pose when the board is simulated, else None.
         latency_s: cycle start to wheel command sent, s.
     """
@@ -59,6 +61,7 @@ class CycleRecord:
     gps: NavSatFix | None = None
     scan: LaserScan | None = None
     omni: OmniReading | None = None
+    compass_yaw: float | None = None
     truth: Pose | None = None
     latency_s: float = 0.0
 
