@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -87,7 +86,7 @@ def test_experiment_live_publisher(tmp_path: Path) -> None:
     path = tmp_path / "live.mcap"
     with Recorder(path) as rec:  # a file stands in for the live view: the same writes
         calls: list[int] = []
-        live = ExperimentLive(rec, cfg, np.linspace(-math.pi / 2, math.pi / 2, 181))
+        live = ExperimentLive(rec, cfg)
         res = run_experiment(cfg, progress=chain(None, live, lambda k, r, st: calls.append(k)))
     assert calls == list(range(1, len(res.recording)))
     info = RecordingFile(path).info()

@@ -159,20 +159,22 @@ def test_settings_round_trip_exactly() -> None:
         FusionSettings.from_json({**json.loads(s.to_json()), "colour": 1})
 
 
-def test_runtime_recording_replays(tmp_path: Path) -> None:
+@pytest.mark.parametrize("adaptive", [True, False])
+def test_runtime_recording_replays(tmp_path: Path, adaptive: bool) -> None:
     from mssr.record.robot import open_runtime_recorder
     from mssr.robot.config import paper_config
     from mssr.robot.control import ScriptedCommands
     from mssr.robot.loop import Runtime
 
     cfg = paper_config().all_simulated()
-    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, gps_variance=4.0))
+    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(
+        cfg.noise, gps_variance=4.0, adaptive_r33=adaptive))
     path = tmp_path / "run.mcap"
     with Runtime(cfg, commands=ScriptedCommands([(10.0, 0.2, 0.15)])) as rt:
         rec, pub = open_runtime_recorder(rt, str(path), None)
         rt.publishers.append(pub)
         with rec:
-            summary = rt.run(2.5)
+            summary = rt.run(2.2)
     info = RecordingFile(path).info()
     odo = info.topic("/odometry/filtered")
     assert odo is not None
@@ -186,3 +188,4 @@ def test_runtime_recording_replays(tmp_path: Path) -> None:
     assert res.max_heading_diff <= 1e-9
     assert res.settings.producer == "mssr run"
     assert res.settings.gps_variance == 4.0
+    assert res.settings.adaptive_r33 is adaptive

@@ -160,7 +160,8 @@ class ExperimentLive:
     Args:
         recorder: the live view (and/or file) to write to.
         config: the experiment's settings (geometry, laser).
-        laser_angles: the scans' beam angles in the robot frame, rad (None: no laser).
+        laser_angles: the scans' beam angles in the robot frame, rad (None, or not as many
+            as a scan's ranges: the scan spans 180 deg, -pi/2 to pi/2, as the experiment's).
     """
 
     def __init__(self, recorder: Recorder, config: ExperimentConfig,
@@ -187,6 +188,8 @@ class ExperimentLive:
             out.compass(Heading(Header(t, "compass"), r.compass_yaw,
                                 st.r33 if math.isfinite(st.r33) else 0.0))
         a = self.laser_angles
+        if r.laser is not None and (a is None or a.shape[0] != len(r.laser)):
+            a = np.linspace(-0.5 * math.pi, 0.5 * math.pi, len(r.laser))
         if r.laser is not None and a is not None and a.shape[0] > 1:
             out.scan(LaserScan(Header(t, "laser"), float(a[0]), float(a[-1]),
                                float(a[1] - a[0]), 0.0, self.config.dt, 0.0, 80.0,
