@@ -89,6 +89,8 @@ def check_finite(
 
     An integer too large for a float (``10**400``) is refused like any non-finite value.
     """
+    if type(value) is float and math.isfinite(value) and min is None and max is None:
+        return value  # the common case, without the ABC checks (~1 us) below
     if _is_bool(value) or not isinstance(value, numbers.Real):
         raise exc(f"{name} must be a finite number{_range_text(min, max)}, got {value!r}")
     try:

@@ -74,7 +74,9 @@ _predict_delta = _k.predict_delta
 _pose_update = _k.pose_update
 _predict_pose_update = _k.predict_pose_update
 _update = _k.update
-_NO_ARRAY = np.zeros(0)  # the z and R of a scalar measurement (not used by the kernel)
+_HEADING, _POSITION, _LANDMARK, _BEARING = _k.HEADING, _k.POSITION, _k.LANDMARK, _k.BEARING
+# what a measurement without z, R or landmark passes (the kernel does not read them)
+_NO_ARRAY = np.zeros(0)
 _NO_MATRIX = np.zeros((0, 0))
 
 _ERRORS = {
@@ -84,7 +86,7 @@ _ERRORS = {
     _k.ERR_R_NOT_PD: "the measurement covariance R={R} is not positive definite",
     _k.ERR_DEGENERATE: "the robot is at the landmark {landmark}: range and bearing are undefined",
     _k.ERR_S_SINGULAR: "the innovation covariance H P H^T + R is singular (R={R})",
-    _k.ERR_SHAPE: "z={z} or R={R} has the wrong shape",
+    _k.ERR_SHAPE: "z={z} or R={R}{at} has the wrong shape",
     _k.ERR_Z_BOUNDS: (
         "the measurement {z}{at} is beyond the filter's bounds "
         "(max_distance={dmax!r} m, max_angle={amax!r} rad; the constructor's max_distance "
@@ -129,6 +131,16 @@ _set_innovation = UpdateResult.__dict__["innovation"].__set__
 
 def _vector(name: str, v: ArrayLike, n: int) -> FloatArray:
     return check_array(v, name, ((n,),))
+
+
+def _shown(v: object) -> object:
+    """An argument as an error message shows it: arrays as lists, the rest as they are."""
+    if v is _NO_ARRAY:
+        return None
+    try:
+        return np.asarray(v, dtype=np.float64).tolist()
+    except (TypeError, ValueError, OverflowError):
+        return v
 
 
 def _gate2(m: int, probability: float | None, distance: float | None) -> float:
@@ -352,10 +364,6 @@ class EKFBase:
                 + ("" if Q is None else f" with Q={Q!r}")
                 + " would make the state or its covariance overflow; state left unchanged"
             )
-        if code == _k.ERR_NOT_NUMBER:
-            raise ConfigurationError(
-                f"increments must be numbers, not bools, got {step}; state left unchanged"
-            )
         raise ConfigurationError(f"increments must be finite, got {step}; state left unchanged")
 
     # ------------------------------------------------------------------ updates
@@ -365,11 +373,6 @@ class EKFBase:
         at = "" if landmark is None else f" (landmark {landmark})"
         message = _ERRORS[code].format(at=at, dmax=self.max_distance, amax=self.max_angle, **ctx)
         raise ConfigurationError(message + "; state left unchanged")
-
-    def _result(self, code: float, m: int, gate2: float, **ctx: object) -> UpdateResult:
-        if code < 0.0:
-            self._raise(code, **ctx)
-        return _new_result(code <= gate2, code, self._innov[m - 1].copy())
 
     def update_pose(
         self,
@@ -385,7 +388,10 @@ class EKFBase:
             ConfigurationError: z not finite or beyond the bounds, R not finite symmetric
                 positive definite, or a bad gate (x and P untouched).
         """
-        gate2 = _gate2(3, gate_probability, gate_distance)
+        if gate_probability is None and gate_distance is None:  # inline: a hot path
+            gate2 = _INF
+        else:
+            gate2 = gate_threshold(3, gate_probability, gate_distance)
         if _FAST:
             try:
                 code = _pose_update(self._s, z, R, gate2)  # type: ignore[arg-type]
@@ -394,7 +400,7 @@ class EKFBase:
         else:
             code = _pose_update(self._s, _vector("z", z, 3), _matrix("R", R, 3), gate2)
         if code < 0.0:
-            self._raise(code, z=np.asarray(z).tolist(), R=np.asarray(R).tolist())
+            self._raise(code, z=_shown(z), R=_shown(R))
         return _new_result(code <= gate2, code, self._innov[2].copy())
 
     def predict_update_pose(
@@ -419,7 +425,10 @@ class EKFBase:
         error neither step happens. (An update the gate rejects is no error: the predict
         stays, and the result says ``accepted=False``.)
         """
-        gate2 = _gate2(3, gate_probability, gate_distance)
+        if gate_probability is None and gate_distance is None:  # inline: a hot path
+            gate2 = _INF
+        else:
+            gate2 = gate_threshold(3, gate_probability, gate_distance)
         if _FAST:
             try:
                 code = _predict_pose_update(
@@ -435,9 +444,9 @@ class EKFBase:
         else:
             code = self._predict_pose_slow(d_right, d_left, z, R, gate2)
         if code < 0.0:
-            if code in (_k.ERR_U_INVALID, _k.ERR_OVERFLOW, _k.ERR_NOT_NUMBER):
+            if code in (_k.ERR_U_INVALID, _k.ERR_OVERFLOW):
                 self._predict_error(code, d_right, d_left, None)
-            self._raise(code, z=np.asarray(z).tolist(), R=np.asarray(R).tolist())
+            self._raise(code, z=_shown(z), R=_shown(R))
         return _new_result(code <= gate2, code, self._innov[2].copy())
 
     def _predict_pose_slow(
@@ -462,8 +471,7 @@ class EKFBase:
         th = check_finite(theta, "theta")
         var = check_finite(variance, "variance")
         gate2 = _gate2(1, gate_probability, gate_distance)
-        code = _update(self._s, _k.HEADING, th, var, _NO_ARRAY, _NO_MATRIX, 0.0, 0.0, gate2)
-        return self._result(code, 1, gate2, z=theta, R=variance)
+        return self._measure(1, _HEADING, th, var, _NO_ARRAY, _NO_MATRIX, _NO_ARRAY, gate2, "")
 
     def update_position(
         self,
@@ -475,11 +483,8 @@ class EKFBase:
     ) -> UpdateResult:
         """Position measurement z = (x, y), m, in the filter's frame (e.g. GPS in a local ENU
         frame), R 2x2, m^2; H = [[1 0 0 | 0], [0 1 0 | 0]]."""
-        za = _vector("z_xy", z_xy, 2)
-        Ra = _matrix("R", R, 2)
         gate2 = _gate2(2, gate_probability, gate_distance)
-        code = _update(self._s, _k.POSITION, 0.0, 0.0, za, Ra, 0.0, 0.0, gate2)
-        return self._result(code, 2, gate2, z=za.tolist(), R=Ra.tolist())
+        return self._measure(2, _POSITION, 0.0, 0.0, z_xy, R, _NO_ARRAY, gate2, "z_xy")
 
     def update_landmark(
         self,
@@ -497,12 +502,10 @@ class EKFBase:
             ConfigurationError: invalid z/R/landmark, a negative range, values beyond the
                 bounds, or the robot standing on the landmark (x and P untouched).
         """
-        za = _vector("z_range_bearing", z_range_bearing, 2)
-        Ra = _matrix("R", R, 2)
-        lm = _vector("landmark_xy", landmark_xy, 2)
         gate2 = _gate2(2, gate_probability, gate_distance)
-        code = _update(self._s, _k.LANDMARK, 0.0, 0.0, za, Ra, lm[0], lm[1], gate2)
-        return self._result(code, 2, gate2, z=za.tolist(), R=Ra.tolist(), landmark=lm.tolist())
+        return self._measure(
+            2, _LANDMARK, 0.0, 0.0, z_range_bearing, R, landmark_xy, gate2, "z_range_bearing"
+        )
 
     def update_bearing(
         self,
@@ -515,12 +518,58 @@ class EKFBase:
     ) -> UpdateResult:
         """Bearing only (rad, robot frame) to a known landmark at ``landmark_xy`` (m), with its
         variance (rad^2): h = wrap(atan2(ly - y, lx - x) - theta), innovation wrapped."""
-        lm = _vector("landmark_xy", landmark_xy, 2)
         b = check_finite(bearing, "bearing")
         var = check_finite(variance, "variance")
         gate2 = _gate2(1, gate_probability, gate_distance)
-        code = _update(self._s, _k.BEARING, b, var, _NO_ARRAY, _NO_MATRIX, lm[0], lm[1], gate2)
-        return self._result(code, 1, gate2, z=bearing, R=variance, landmark=lm.tolist())
+        return self._measure(1, _BEARING, b, var, _NO_ARRAY, _NO_MATRIX, landmark_xy, gate2, "")
+
+    def _measure(
+        self,
+        m: int,
+        model: int,
+        a: float,
+        b: float,
+        z: ArrayLike,
+        R: ArrayLike,
+        landmark: ArrayLike,
+        gate2: float,
+        z_name: str,
+    ) -> UpdateResult:
+        """Run :func:`mssr.fusion.kernels.update` (an m-dimensional measurement): first with
+        the caller's objects, then, if they are not float64 C-contiguous arrays, checked and
+        converted; raise on an error code."""
+        if _FAST:
+            try:
+                code = _update(self._s, model, a, b, z, R, landmark, gate2)  # type: ignore[arg-type]
+            except TypeError:
+                code = self._measure_checked(m, model, a, b, z, R, landmark, gate2, z_name)
+        else:
+            code = self._measure_checked(m, model, a, b, z, R, landmark, gate2, z_name)
+        if code < 0.0:
+            if z is _NO_ARRAY:
+                self._raise(code, z=a, R=b, landmark=_shown(landmark))
+            self._raise(code, z=_shown(z), R=_shown(R), landmark=_shown(landmark))
+        return _new_result(code <= gate2, code, self._innov[m - 1].copy())
+
+    def _measure_checked(
+        self,
+        m: int,
+        model: int,
+        a: float,
+        b: float,
+        z: ArrayLike,
+        R: ArrayLike,
+        landmark: ArrayLike,
+        gate2: float,
+        z_name: str,
+    ) -> float:
+        if z is not _NO_ARRAY:
+            z = _vector(z_name, z, m)
+            R = _matrix("R", R, m)
+        if landmark is not _NO_ARRAY:
+            landmark = _vector("landmark_xy", landmark, 2)
+        code: float = _update(self._s, model, a, b, z, R, landmark, gate2)  # type: ignore[arg-type]
+        return code
 
     def __repr__(self) -> str:
         x = self._x_view

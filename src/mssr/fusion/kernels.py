@@ -37,8 +37,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange, types
-from numba.extending import overload
+from numba import njit, prange
 from numpy.typing import NDArray
 
 __all__ = [
@@ -51,7 +50,6 @@ __all__ = [
     "CAL_N",
     "CAL_STATE_SIZE",
     "ERR_DEGENERATE",
-    "ERR_NOT_NUMBER",
     "ERR_OVERFLOW",
     "ERR_R_NONFINITE",
     "ERR_R_NOT_PD",
@@ -112,7 +110,6 @@ ERR_SHAPE = -7.0  # z or R has the wrong length / shape
 ERR_U_INVALID = -8.0  # wheel increments (or Q) not finite
 ERR_OVERFLOW = -9.0  # the step would make the state or covariance overflow (too large)
 ERR_Z_BOUNDS = -10.0  # finite, but beyond the filter's measurement bounds (s[-2], s[-1])
-ERR_NOT_NUMBER = -11.0  # a bool where a number is asked (the explicit bool signatures)
 
 # The measurement models of :func:`update` (pose updates have their own kernels)
 HEADING = 0
@@ -120,17 +117,14 @@ POSITION = 1
 LANDMARK = 2
 BEARING = 3
 
-# Explicit signatures of the hot kernels Python calls step by step (predict, pose update):
-# calling them with anything else raises TypeError at once (the wrapper then converts and
-# validates), and their machine code is loaded from the cache at import. The other kernels
-# are called with arrays the wrapper already converted, and load lazily. The predicts also
-# have signatures for bools (numba would otherwise take True for 1.0): they return
-# ERR_NOT_NUMBER, at no cost to the float64 call.
+# Explicit signatures of the kernels Python calls step by step (predict, the updates): calling
+# them with anything else raises TypeError at once (the wrapper then converts and validates),
+# and their machine code is loaded from the cache at import. One signature each: every extra
+# one costs a numba dispatch ~30 ns per call. (So the predicts take what numba converts to
+# float64, bools included; the wrapper's checking path refuses bools.)
 _S = "float64[::1]"
 _V = "Array(float64, 1, 'C', readonly=True)"
 _M = "Array(float64, 2, 'C', readonly=True)"
-_BOOL_PAIRS = (("float64", "float64"), ("boolean", "float64"), ("float64", "boolean"),
-               ("boolean", "boolean"))  # fmt: skip
 
 # The kernels that run the predict and pose-update maths (the Python-facing ones and the batch
 # runners, so that both give bit-identical results) let LLVM contract a * b + c into fused
@@ -146,27 +140,6 @@ _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 _EYE3 = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 _ZERO3 = (0.0, 0.0, 0.0)
-
-
-def _is_bool(x: object) -> bool:
-    """True for a bool (compiled: decided from the type, see the overload below)."""
-    return isinstance(x, (bool, np.bool_))
-
-
-@overload(_is_bool, inline="always")
-def _is_bool_typed(x: types.Type) -> object:
-    # numba wants the implementation's signature, annotations included, equal to this one's
-    if isinstance(x, types.Boolean):
-
-        def yes(x: types.Type) -> object:
-            return True
-
-        return yes
-
-    def no(x: types.Type) -> object:
-        return False
-
-    return no
 
 
 # --------------------------------------------------------------------------- the angle wrap
@@ -191,13 +164,9 @@ def _wrap(a: float) -> float:
         return w
     if not np.isfinite(a):
         return np.nan
-    w = float(np.fmod(t, _TWO_PI))
-    if w <= 0.0:
-        w += _TWO_PI
-    w -= _PI
-    if w <= -_PI:
-        w = _PI
-    return w
+    w = float(np.fmod(t, _TWO_PI))  # the general case, as mssr.units.wrap_angle
+    w = (w + _TWO_PI if w <= 0.0 else w) - _PI
+    return _PI if w <= -_PI else w
 
 
 # --------------------------------------------------------------------------- sin and cos
@@ -265,20 +234,26 @@ def _load(s: FloatArray) -> State:
 
 
 @njit(cache=True, inline="always")
+def _put3(s: FloatArray, i: int, a: float, b: float, c: float) -> None:
+    """s[i:i + 3] = (a, b, c)."""
+    s[i] = a
+    s[i + 1] = b
+    s[i + 2] = c
+
+
+@njit(cache=True, inline="always")
+def _put_p(po: FloatArray, i: int, st: State) -> None:
+    """Write the state's P as a full row-major 3x3 at po[i:i + 9]."""
+    _put3(po, i, st[3], st[4], st[5])
+    _put3(po, i + 3, st[4], st[6], st[7])
+    _put3(po, i + 6, st[5], st[7], st[8])
+
+
+@njit(cache=True, inline="always")
 def _store(s: FloatArray, st: State) -> None:
     """Write a state tuple into a state buffer, P mirrored into the full 3x3."""
-    s[0] = st[0]
-    s[1] = st[1]
-    s[2] = st[2]
-    s[3] = st[3]
-    s[4] = st[4]
-    s[5] = st[5]
-    s[6] = st[4]
-    s[7] = st[6]
-    s[8] = st[7]
-    s[9] = st[5]
-    s[10] = st[7]
-    s[11] = st[8]
+    _put3(s, 0, st[0], st[1], st[2])
+    _put_p(s, 3, st)
 
 
 @njit(cache=True, inline="always")
@@ -653,6 +628,15 @@ def _pose_core(st: State, inn: Vec3, r: Sym3, gate2: float) -> tuple[float, bool
 # exploits. The kernels work in place on the buffer (work space in it).
 
 
+@njit(cache=True, inline="always")
+def _put_row6(
+    s: FloatArray, i: int, v0: float, v1: float, v2: float, v3: float, v4: float, v5: float
+) -> None:
+    """s[i:i + 6] = (v0, ..., v5): one row of a 3x6 work matrix."""
+    _put3(s, i, v0, v1, v2)
+    _put3(s, i + 3, v3, v4, v5)
+
+
 @njit(cache=True)
 def _cal_predict(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: float) -> float:
     """x = f(x, u), P = F P F^T + J V J^T + random walks; Q = [[q00, q01], [q01, q11]] m^2.
@@ -675,24 +659,9 @@ def _cal_predict(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q1
     a1 = ds * c  # d y / d theta
     # F rows 0-2 (rows 3-5 are the identity)
     f = _CW_F
-    s[f + 0] = 1.0
-    s[f + 1] = 0.0
-    s[f + 2] = a0
-    s[f + 3] = ds_c * c
-    s[f + 4] = 0.5 * a0 * dth_c
-    s[f + 5] = 0.5 * a0 * ds_c
-    s[f + 6] = 0.0
-    s[f + 7] = 1.0
-    s[f + 8] = a1
-    s[f + 9] = ds_c * sn
-    s[f + 10] = 0.5 * a1 * dth_c
-    s[f + 11] = 0.5 * a1 * ds_c
-    s[f + 12] = 0.0
-    s[f + 13] = 0.0
-    s[f + 14] = 1.0
-    s[f + 15] = 0.0
-    s[f + 16] = dth_c
-    s[f + 17] = ds_c
+    _put_row6(s, f, 1.0, 0.0, a0, ds_c * c, 0.5 * a0 * dth_c, 0.5 * a0 * ds_c)
+    _put_row6(s, f + 6, 0.0, 1.0, a1, ds_c * sn, 0.5 * a1 * dth_c, 0.5 * a1 * ds_c)
+    _put_row6(s, f + 12, 0.0, 0.0, 1.0, 0.0, dth_c, ds_c)
     # M = F[0:3, :] P (3x6)
     for i in range(3):
         for col in range(CAL_N):
@@ -892,29 +861,21 @@ def _predict_any(s: FloatArray, dr: float, dl: float, q: tuple[float, float, flo
     return 0.0
 
 
-@njit(
-    ["float64(" + _S + ", " + a + ", " + b + ")" for a, b in _BOOL_PAIRS],
-    cache=True,
-    fastmath=_FM,
-)
+@njit("float64(" + _S + ", float64, float64)", cache=True, fastmath=_FM)
 def predict_delta(s: FloatArray, dr: float, dl: float) -> float:
     """Predict (either filter) with the delta model Q = diag(delta dR^2, delta dL^2), eq (12).
 
-    dr, dl: wheel increments, m. Returns 0.0, ERR_U_INVALID, ERR_OVERFLOW or ERR_NOT_NUMBER
-    (nothing changed). For the 6-state filter dR == dL == 0 changes nothing (a parked robot).
+    dr, dl: wheel increments, m. Returns 0.0, ERR_U_INVALID or ERR_OVERFLOW (nothing
+    changed). For the 6-state filter dR == dL == 0 changes nothing (a parked robot).
     """
-    if _is_bool(dr) or _is_bool(dl):
-        return ERR_NOT_NUMBER
-    u0 = 1.0 * dr  # float64 (exactly dr) for every signature
-    u1 = 1.0 * dl
-    if not (np.isfinite(u0) and np.isfinite(u1)):
+    if not (np.isfinite(dr) and np.isfinite(dl)):
         return ERR_U_INVALID
     if _is_cal(s):
-        if u0 == 0.0 and u1 == 0.0:
+        if dr == 0.0 and dl == 0.0:
             return 0.0
-        return _predict_any(s, u0, u1, delta_q(u0, u1, s[CAL_I_DELTA]))
+        return _predict_any(s, dr, dl, delta_q(dr, dl, s[CAL_I_DELTA]))
     inv_L = s[I_INV_L]
-    st = _predict(_load(s), u0, u1, inv_L, _v_delta(u0, u1, inv_L, s[I_DELTA]))
+    st = _predict(_load(s), dr, dl, inv_L, _v_delta(dr, dl, inv_L, s[I_DELTA]))
     if not _finite_state(st):
         return ERR_OVERFLOW
     _store(s, st)
@@ -941,6 +902,16 @@ def predict_q(s: FloatArray, dr: float, dl: float, q00: float, q01: float, q11: 
 # innovation y = z - h(x) (angles wrapped), the Jacobian H = dh/d(pose) (padded to 3x3, see
 # above; the 6-state filter's H is [H | 0]) and the padded R. Only the pose (s[0:3], the
 # same in both buffers) enters h. Every model returns (status, y, H, R); status < 0: ERR_*.
+
+
+@njit(cache=True)
+def _scalar_r(variance: float) -> tuple[float, Mat3]:
+    """Validate a scalar variance; (0.0, padded R) or (ERR_* code, identity)."""
+    if not np.isfinite(variance):
+        return ERR_R_NONFINITE, _EYE3
+    if not variance > 0.0:
+        return ERR_R_NOT_PD, _EYE3
+    return 0.0, (variance, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 @njit(cache=True, inline="always")
@@ -1001,6 +972,15 @@ def _position(s: FloatArray, z: FloatArray, R: FloatArray) -> tuple[float, Vec3,
 
 
 @njit(cache=True, inline="always")
+def _to_landmark(s: FloatArray, lx: float, ly: float) -> tuple[float, float, float, float]:
+    """The landmark at (lx, ly) m seen from the pose in s: (dx, dy) = landmark - (x, y) m,
+    q = dx^2 + dy^2 m^2 (0: the robot is on it) and its bearing atan2(dy, dx) - theta, rad."""
+    dx = lx - s[0]
+    dy = ly - s[1]
+    return dx, dy, dx * dx + dy * dy, math.atan2(dy, dx) - s[2]
+
+
+@njit(cache=True, inline="always")
 def _landmark(
     s: FloatArray, z: FloatArray, R: FloatArray, lx: float, ly: float
 ) -> tuple[float, Vec3, Mat3, Mat3]:
@@ -1016,15 +996,11 @@ def _landmark(
     if not (z[0] <= dmax and abs(z[1]) <= amax):
         return _z_error(z[0], z[1], 0.0), _ZERO3, _EYE3, _EYE3
     err, Rt = _sym_r(R, 2)
-    if err < 0.0:
-        return err, _ZERO3, _EYE3, Rt
-    dx = lx - s[0]
-    dy = ly - s[1]
-    q = dx * dx + dy * dy
-    if not q > 0.0:
-        return ERR_DEGENERATE, _ZERO3, _EYE3, Rt
+    dx, dy, q, phi = _to_landmark(s, lx, ly)
+    if err < 0.0 or not q > 0.0:
+        return (err if err < 0.0 else ERR_DEGENERATE), _ZERO3, _EYE3, Rt
     rng = math.sqrt(q)
-    y = (z[0] - rng, _wrap(z[1] - (math.atan2(dy, dx) - s[2])), 0.0)
+    y = (z[0] - rng, _wrap(z[1] - phi), 0.0)
     H = (-dx / rng, -dy / rng, 0.0, dy / q, -dx / q, -1.0, 0.0, 0.0, 0.0)
     return 0.0, y, H, Rt
 
@@ -1039,14 +1015,10 @@ def _bearing(
     if not (abs(bearing) <= amax and abs(lx) <= dmax and abs(ly) <= dmax):
         return _z_error(bearing, lx, ly), _ZERO3, _EYE3, _EYE3
     err, Rt = _scalar_r(variance)
-    if err < 0.0:
-        return err, _ZERO3, _EYE3, Rt
-    dx = lx - s[0]
-    dy = ly - s[1]
-    q = dx * dx + dy * dy
-    if not q > 0.0:
-        return ERR_DEGENERATE, _ZERO3, _EYE3, Rt
-    y = (_wrap(bearing - (math.atan2(dy, dx) - s[2])), 0.0, 0.0)
+    dx, dy, q, phi = _to_landmark(s, lx, ly)
+    if err < 0.0 or not q > 0.0:
+        return (err if err < 0.0 else ERR_DEGENERATE), _ZERO3, _EYE3, Rt
+    y = (_wrap(bearing - phi), 0.0, 0.0)
     H = (dy / q, -dx / q, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     return 0.0, y, H, Rt
 
@@ -1092,10 +1064,7 @@ def pose_update(s: FloatArray, z: FloatArray, R: FloatArray, gate2: float) -> fl
 
 
 @njit(
-    [
-        "float64(" + _S + ", " + a + ", " + b + ", " + _V + ", " + _M + ", float64)"
-        for a, b in _BOOL_PAIRS
-    ],
+    "float64(" + _S + ", float64, float64, " + _V + ", " + _M + ", float64)",
     cache=True,
     fastmath=_FM,
 )
@@ -1107,20 +1076,16 @@ def predict_pose_update(
     Everything is checked first, and a failed update undoes the predict: on any error code
     nothing was changed. (A gate's rejection is no error: the predict stays.)
     """
-    if _is_bool(dr) or _is_bool(dl):
-        return ERR_NOT_NUMBER
-    u0 = 1.0 * dr  # float64 (exactly dr) for every signature
-    u1 = 1.0 * dl
-    if not (np.isfinite(u0) and np.isfinite(u1)):
+    if not (np.isfinite(dr) and np.isfinite(dl)):
         return ERR_U_INVALID
     err, Rt = _pose_check(s, z, R)
     if err < 0.0:
         return err
     if _is_cal(s):
         _cal_save(s)
-        if not (u0 == 0.0 and u1 == 0.0):
-            q00, q01, q11 = delta_q(u0, u1, s[CAL_I_DELTA])
-            err = _cal_predict(s, u0, u1, q00, q01, q11)
+        if not (dr == 0.0 and dl == 0.0):
+            q00, q01, q11 = delta_q(dr, dl, s[CAL_I_DELTA])
+            err = _cal_predict(s, dr, dl, q00, q01, q11)
             if err < 0.0:
                 return err
         inn = _pose_h(s[0], s[1], s[2], z[0], z[1], z[2])
@@ -1129,13 +1094,16 @@ def predict_pose_update(
             _cal_restore(s)
         return err
     inv_L = s[I_INV_L]
-    st = _predict(_load(s), u0, u1, inv_L, _v_delta(u0, u1, inv_L, s[I_DELTA]))
+    st = _predict(_load(s), dr, dl, inv_L, _v_delta(dr, dl, inv_L, s[I_DELTA]))
     if not _finite_state(st):
         return ERR_OVERFLOW
     return _pose_apply(s, st, _pose_h(st[0], st[1], st[2], z[0], z[1], z[2]), Rt, gate2)
 
 
-@njit(cache=True)
+@njit(
+    "float64(" + _S + ", int64, float64, float64, " + _V + ", " + _M + ", " + _V + ", float64)",
+    cache=True,
+)
 def update(
     s: FloatArray,
     model: int,
@@ -1143,37 +1111,29 @@ def update(
     b: float,
     z: FloatArray,
     R: FloatArray,
-    lx: float,
-    ly: float,
+    landmark: FloatArray,
     gate2: float,
 ) -> float:
     """One measurement update of either filter, with the model ``model``:
 
     - HEADING: a compass heading a = theta (rad) with its variance b (rad^2);
     - POSITION: z = (x, y), m, in the filter's frame (e.g. local ENU), R 2x2, m^2;
-    - LANDMARK: z = (range m, bearing rad) of a known landmark at (lx, ly) m, R 2x2;
-    - BEARING: the bearing a (rad, robot frame) of a known landmark at (lx, ly) m, with its
-      variance b (rad^2).
+    - LANDMARK: z = (range m, bearing rad) of a known landmark at ``landmark`` = (x, y) m,
+      R 2x2;
+    - BEARING: the bearing a (rad, robot frame) of a known landmark at ``landmark``, with
+      its variance b (rad^2).
 
     Arguments a model does not use are ignored. Returns the NIS or an ERR_* code.
     """
     if model == HEADING:
         return _apply(s, _heading(s, a, b), gate2)
-    if model == LANDMARK:
-        return _apply(s, _landmark(s, z, R, lx, ly), gate2)
     if model == POSITION:
         return _apply(s, _position(s, z, R), gate2)
-    return _apply(s, _bearing(s, a, b, lx, ly), gate2)
-
-
-@njit(cache=True)
-def _scalar_r(variance: float) -> tuple[float, Mat3]:
-    """Validate a scalar variance; (0.0, padded R) or (ERR_* code, identity)."""
-    if not np.isfinite(variance):
-        return ERR_R_NONFINITE, _EYE3
-    if not variance > 0.0:
-        return ERR_R_NOT_PD, _EYE3
-    return 0.0, (variance, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+    if landmark.shape[0] != 2:
+        return ERR_SHAPE
+    if model == LANDMARK:
+        return _apply(s, _landmark(s, z, R, landmark[0], landmark[1]), gate2)
+    return _apply(s, _bearing(s, a, b, landmark[0], landmark[1]), gate2)
 
 
 # --------------------------------------------------------------------------- batch sequences
@@ -1259,20 +1219,6 @@ def run_sequence(
     s[13] = inn[1]
     s[14] = inn[2]
     return bad
-
-
-@njit(cache=True, inline="always")
-def _put_p(po: FloatArray, i: int, st: State) -> None:
-    """Write the state's P as a full row-major 3x3 at po[i:i + 9]."""
-    po[i] = st[3]
-    po[i + 1] = st[4]
-    po[i + 2] = st[5]
-    po[i + 3] = st[4]
-    po[i + 4] = st[6]
-    po[i + 5] = st[7]
-    po[i + 6] = st[5]
-    po[i + 7] = st[7]
-    po[i + 8] = st[8]
 
 
 @njit(cache=True, parallel=True, fastmath=_FM)

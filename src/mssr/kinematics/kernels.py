@@ -42,13 +42,9 @@ def wrap_angle_nb(a: float) -> float:
         return w
     if not np.isfinite(a):
         return np.nan
-    w = float(np.fmod(t, _TWO_PI))
-    if w <= 0.0:
-        w += _TWO_PI
-    w -= _PI
-    if w <= -_PI:
-        w = _PI
-    return w
+    w = float(np.fmod(t, _TWO_PI))  # the general case, as mssr.units.wrap_angle
+    w = (w + _TWO_PI if w <= 0.0 else w) - _PI
+    return _PI if w <= -_PI else w
 
 
 @njit(cache=True)
