@@ -65,11 +65,11 @@ def test_runtime_recording_context(tmp_path: Path) -> None:
         def flush(self) -> None:
             pass
 
-    with Runtime(paper_config().all_simulated(),
-                 commands=ScriptedCommands([(5.0, 0.1, 0.0)])) as rt:
+    with Runtime(paper_config().all_simulated(), commands=ScriptedCommands([(5.0, 0.1, 0.0)]),
+                 simulated_clock=True) as rt:
         with runtime_recording(rt, str(path), None, status=Out()) as rec:  # type: ignore[arg-type]
             assert rec is not None
-            summary = rt.run(0.6)
+            summary = rt.run(2.0)
         assert rt.publishers == []  # taken off again
         with runtime_recording(rt, None, None) as none:
             assert none is None

@@ -159,28 +159,45 @@ def test_settings_round_trip_exactly() -> None:
         FusionSettings.from_json({**json.loads(s.to_json()), "colour": 1})
 
 
-@pytest.mark.parametrize("adaptive", [True, False])
-def test_runtime_recording_replays(tmp_path: Path, adaptive: bool) -> None:
+_EXTRA = {
+    "omni": '[devices.omni]\nkind = "omni"\nport = "sim"\n',
+    "cmps03": '[devices.compass]\nkind = "cmps03"\nport = "sim"\n',
+}
+
+
+@pytest.mark.parametrize(("adaptive", "extra"), [
+    (True, ()), (False, ()), (True, ("omni", "cmps03")),
+])
+def test_runtime_recording_replays(tmp_path: Path, adaptive: bool,
+                                   extra: tuple[str, ...]) -> None:
+    """The runtime on the simulated clock (every device simulated, faster than real time),
+    GPS fused; with the compass variance adaptive or fixed; with the camera's landmark
+    bearings and a CMPS03 read directly."""
     from mssr.record.robot import open_runtime_recorder
-    from mssr.robot.config import paper_config
+    from mssr.robot.config import paper_config, parse_config
     from mssr.robot.control import ScriptedCommands
     from mssr.robot.loop import Runtime
 
     cfg = paper_config().all_simulated()
     cfg = dataclasses.replace(cfg, noise=dataclasses.replace(
         cfg.noise, gps_variance=4.0, adaptive_r33=adaptive))
+    if extra:
+        more = parse_config("".join(_EXTRA[e] for e in extra)).devices
+        cfg = dataclasses.replace(cfg, devices=(*cfg.devices, *more))
     path = tmp_path / "run.mcap"
-    with Runtime(cfg, commands=ScriptedCommands([(10.0, 0.2, 0.15)])) as rt:
+    with Runtime(cfg, commands=ScriptedCommands([(30.0, 0.2, 0.15)]),
+                 simulated_clock=True) as rt:
         rec, pub = open_runtime_recorder(rt, str(path), None)
         rt.publishers.append(pub)
         with rec:
-            summary = rt.run(2.2)
+            summary = rt.run(6.0)
     info = RecordingFile(path).info()
     odo = info.topic("/odometry/filtered")
     assert odo is not None
     assert odo.count == summary.cycles
     for topic in ("/joint_states", "/compass", "/fix", "/scan", "/tf", "/tf_static", "/odom",
-                  "/cmd_vel", "/diagnostics", "/ground_truth", "/sonar/0", "/sonar/7"):
+                  "/cmd_vel", "/diagnostics", "/ground_truth", "/sonar/0", "/sonar/7",
+                  *(["/omni/bearings"] if "omni" in extra else [])):
         assert info.topic(topic) is not None, topic
     res = replay_recording(path)
     assert len(res.replayed) == summary.cycles
@@ -189,3 +206,7 @@ def test_runtime_recording_replays(tmp_path: Path, adaptive: bool) -> None:
     assert res.settings.producer == "mssr run"
     assert res.settings.gps_variance == 4.0
     assert res.settings.adaptive_r33 is adaptive
+    if "omni" in extra:
+        assert rt.bearings_used > 0  # the bearings moved the estimate, and were replayed
+        assert [lm[0] for lm in res.settings.landmarks] == ["pole1", "pole2", "pole3",
+                                                            "pole4"]

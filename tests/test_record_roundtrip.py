@@ -328,9 +328,13 @@ def test_metadata_record(tmp_path: Path) -> None:
     assert meta == {"mssr/x": {"json": "{}"}}
 
 
-@pytest.mark.parametrize("frame", ["", "l", "la", "las", "laser", "laser_front_12"])
-@pytest.mark.parametrize("n", [0, 1, 2, 361])
-def test_fixed_layout_packers_match_rosbags(frame: str, n: int) -> None:
+def test_fixed_layout_packers_match_rosbags() -> None:
+    for frame in ("", "l", "la", "las", "laser", "laser_front_12"):  # every CDR padding
+        for n in (0, 1, 2, 361):
+            _packers_match(frame, n)
+
+
+def _packers_match(frame: str, n: int) -> None:
     stamp = T0 + 987
     for inten in (False, True):
         s = _scan(n, frame, intensities=inten)

@@ -13,6 +13,8 @@ they were written**, which is the order the live estimator consumed them:
   or the fixed variance);
 * ``/fix``: with GPS fusion on, the fix in the local ENU plane (corrected for the
   antenna's mounting offset) updates the position;
+* ``/omni/bearings``: each bearing to a known landmark (the settings' map) updates the EKF
+  (bearing only, its gate);
 * ``/odometry/filtered``: ends one cycle; the replayed pose is compared with it.
 
 So the replay reproduces the recorded ``/odometry/filtered`` (to float rounding of the
@@ -54,6 +56,7 @@ REPLAY_TOPICS: Final[dict[str, str]] = {
     "/joint_states": "sensor_msgs/msg/JointState",
     "/compass": "sensor_msgs/msg/Imu",
     "/fix": "sensor_msgs/msg/NavSatFix",
+    "/omni/bearings": "mssr_msgs/msg/LandmarkBearingArray",
     "/odometry/filtered": "nav_msgs/msg/Odometry",
 }
 #: settings ``--config`` may change (the filter's tuning, not the robot's geometry)
@@ -76,6 +79,7 @@ class FusionSettings:
         wheel_radius: m. ticks_per_rev, gear_ratio: encoder counts per wheel revolution =
             ticks_per_rev * gear_ratio.
         joints: the /joint_states names of the (right, left) wheels.
+        landmarks: the known landmarks (label, x m, y m) whose bearings update the EKF.
         producer: what recorded it (``mssr run``, ``mssr demo``, ...).
     """
 
@@ -95,6 +99,7 @@ class FusionSettings:
     ticks_per_rev: int = 500
     gear_ratio: float = 1.0
     joints: tuple[str, str] = ("right_wheel_joint", "left_wheel_joint")
+    landmarks: tuple[tuple[str, float, float], ...] = ()
     producer: str = field(default="")
 
     @property
@@ -280,6 +285,7 @@ def replay_recording(
     mx, my = settings.gps_mount
     right_name, left_name = settings.joints
     cpr = settings.counts_per_rad
+    landmarks = {label: (x, y) for label, x, y in settings.landmarks}
     prev: tuple[int, int] | None = None
     joint_seen = False
     replayed: list[tuple[float, float, float]] = []
@@ -330,6 +336,11 @@ def replay_recording(
                         zb = np.array([z[0] - (math.cos(th) * mx - math.sin(th) * my),
                                        z[1] - (math.sin(th) * mx + math.cos(th) * my)])
                         fusion.ekf.update_position(zb, gps_r)
+            elif m.topic == "/omni/bearings":
+                for b in msg.bearings:
+                    xy = landmarks.get(str(b.label))
+                    if xy is not None:
+                        fusion.ekf.update_bearing(float(b.bearing), float(b.variance), xy)
             elif m.topic == "/odometry/filtered":
                 p = msg.pose.pose
                 recorded.append((float(p.position.x), float(p.position.y),

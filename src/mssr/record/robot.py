@@ -3,8 +3,9 @@
 :class:`RuntimePublisher` is a :class:`mssr.robot.Publisher` (called with each cycle's
 :class:`~mssr.robot.CycleRecord`, in the loop's thread). Per cycle it writes, in the order
 the estimator consumed them (what ``mssr replay`` relies on): ``/joint_states`` (from the
-board poll), ``/compass`` (its yaw variance: the r33 the EKF used), ``/sonar/<n>`` and
-``/sonar/cones``, ``/fix``, ``/scan``, then ``/odom`` (odometry
+board poll), ``/sonar/<n>`` and ``/sonar/cones``, ``/compass`` (the heading the EKF fused,
+from a ``cmps03`` or the board's relay; its yaw variance: the r33 the EKF used), ``/fix``,
+``/scan``, ``/omni/bearings`` (the camera's landmark bearings), then ``/odom`` (odometry
 alone), ``/odometry/filtered`` (the EKF with its covariance), ``/tf`` (odom -> base_link
 from the EKF), ``/cmd_vel`` (the wheel speeds in force as a body twist), ``/ground_truth``
 (simulated board only) and, once a second, ``/diagnostics``. ``/tf_static`` (the sensors'
@@ -22,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mssr.messages import Heading
+from mssr.messages import Header, Heading
 from mssr.record.convert import Transform
 from mssr.record.replay import FusionSettings
 from mssr.record.types import BASE_FRAME, ODOM_FRAME
@@ -51,6 +52,12 @@ def runtime_settings(runtime: Runtime) -> FusionSettings:
             datum = runtime.rig.gps_datum
         elif gps.datum != (0.0, 0.0, 0.0):
             datum = gps.datum
+    marks: tuple[Any, ...] = ()
+    omni = cfg.omni
+    if omni is not None:  # the map the runtime fuses bearings with
+        marks = omni.landmarks
+        if not marks and omni.simulated and runtime.rig is not None:
+            marks = runtime.rig.landmarks
     P0 = np.array(f.ekf.P, dtype=np.float64)
     return FusionSettings(
         pose0=f.pose, P0=tuple(tuple(float(v) for v in row) for row in P0),
@@ -59,7 +66,8 @@ def runtime_settings(runtime: Runtime) -> FusionSettings:
         fixed_r33=f.r33.floor,  # the runtime's fixed r33 is the same floor
         gps_variance=cfg.noise.gps_variance, gps_datum=datum, gps_mount=mount,
         wheel_radius=g.wheel_radius, ticks_per_rev=g.ticks_per_rev, gear_ratio=g.gear_ratio,
-        joints=_JOINTS, producer="mssr run",
+        joints=_JOINTS, landmarks=tuple((m.label, m.x, m.y) for m in marks),
+        producer="mssr run",
     )
 
 
@@ -68,11 +76,11 @@ def _static_transforms(runtime: Runtime) -> list[Transform]:
 
     cfg = runtime.config
     out: list[Transform] = []
-    for dev in (cfg.lms, cfg.gps):
+    for dev in (cfg.lms, cfg.gps, cfg.omni):
         if dev is not None:
             m = dev.mount
             out.append((BASE_FRAME, dev.frame_id, m.x, m.y, m.z, m.yaw))
-    if cfg.board is not None:
+    if cfg.board is not None or cfg.compass is not None:
         out.append((BASE_FRAME, "compass", 0.0, 0.0, 0.0, 0.0))
         out += [(BASE_FRAME, s.name, s.x, s.y, 0.0, s.yaw) for s in SONAR_MOUNTS]
     return out
@@ -130,17 +138,22 @@ class RuntimePublisher:
             w_r, w_l = board.right.speed, board.left.speed
             rec.joint_states(stamp, _JOINTS, (counts[0] * k, counts[1] * k), (w_r, w_l))
             v, omega = rt.geometry.twist(w_r * self._radius, w_l * self._radius)
-            if board.heading is not None:  # its variance: the r33 the EKF used
-                h = board.heading
-                r33 = rt.fusion.r33.value if rt.config.noise.adaptive_r33 else math.nan
-                rec.compass(Heading(h.header, h.yaw, r33 if math.isfinite(r33)
-                                    else rt.fusion.r33.floor), "compass")
             if board.sonar is not None:
                 rec.sonar(board.sonar)
+        yaw = record.compass_yaw  # the heading the EKF fused (a cmps03, or the board relay)
+        if yaw is not None:  # its variance: the r33 the EKF used
+            relay = board.heading if board is not None else None
+            t = relay.header.stamp_ns if relay is not None and relay.yaw == yaw else now
+            r33 = rt.fusion.r33.value if rt.config.noise.adaptive_r33 else math.nan
+            rec.compass(Heading(Header(t, "compass"), yaw,
+                                r33 if math.isfinite(r33) else rt.fusion.r33.floor))
         if record.gps is not None:
             rec.fix(record.gps)
         if record.scan is not None:
             rec.scan(record.scan)
+        if record.omni is not None:
+            frame = rt.config.omni.frame_id if rt.config.omni is not None else "omni"
+            rec.bearings(record.omni.stamp_ns, record.omni.bearings, frame)
         P = np.array(rt.fusion.ekf.P, dtype=np.float64)
         rec.odometry("/odom", stamp, record.odometry, v=v, omega=omega)
         rec.odometry("/odometry/filtered", stamp, record.pose, covariance=P, v=v, omega=omega)
