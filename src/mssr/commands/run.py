@@ -30,7 +30,7 @@ from collections.abc import Iterator
 from types import FrameType
 from typing import Any
 
-from mssr._validate import check_positive
+from mssr._validate import check_int, check_positive
 from mssr.errors import ConfigurationError
 
 __all__ = ["register", "run"]
@@ -57,6 +57,8 @@ def register(sub: Any) -> None:
     p.add_argument("--fast", action="store_true",
                    help="with every device simulated: run on the simulated clock, as fast as "
                    "the host can (the same estimates on every run of a seed)")
+    p.add_argument("--laps", type=int, default=1, metavar="N",
+                   help="drive a closed path (rectangle) N times (default 1)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no status lines")
     p.add_argument("--print-config", action="store_true",
@@ -100,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
         check_positive(args.duration, "--duration (s)")
     if args.config is None and not args.sim:
         raise ConfigurationError("give a CONFIG.toml (see --print-config), or --sim")
+    check_int(args.laps, "--laps", min=1)
     if args.robot is not None and args.zenoh is None:
         raise ConfigurationError("--robot names the robot on Zenoh: give --zenoh too")
     from mssr.record.cli import check_arguments, runtime_recording
@@ -113,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     if args.path is not None:
         from mssr.robot.paths import load_path
 
-        path = load_path(args.path, cfg.robot.initial_pose)
+        path = load_path(args.path, cfg.robot.initial_pose, laps=args.laps)
 
     from mssr.robot.loop import RunAbortedError, Runtime
 

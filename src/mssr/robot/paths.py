@@ -23,6 +23,7 @@ import os
 import numpy as np
 import numpy.typing as npt
 
+from mssr._validate import check_int
 from mssr.control import Path
 from mssr.errors import ConfigurationError
 
@@ -45,16 +46,18 @@ def to_world(points: FloatArray, pose0: tuple[float, float, float]) -> FloatArra
     return np.column_stack([x0 + c * p[:, 0] - s * p[:, 1], y0 + s * p[:, 0] + c * p[:, 1]])
 
 
-def load_path(spec: str, pose0: tuple[float, float, float]) -> Path:
-    """A named path from ``pose0`` (m, rad), or the waypoints of a CSV file.
+def load_path(spec: str, pose0: tuple[float, float, float], *, laps: int = 1) -> Path:
+    """A named path from ``pose0`` (m, rad), or the waypoints of a CSV file; a closed path
+    (``rectangle``) is driven ``laps`` times.
 
     Raises:
         ConfigurationError: neither a known name nor a readable path file.
     """
+    laps = check_int(laps, "laps", min=1)
     if spec == "rectangle":
         w, h = _RECT
         rect = Path.rounded_rectangle(w, h, center=(0.0, h / 2.0))
-        return Path(to_world(rect.points, pose0), closed=True, name="rectangle").repeated(1)
+        return Path(to_world(rect.points, pose0), closed=True, name="rectangle").repeated(laps)
     if spec == "line":
         pts = np.column_stack([np.linspace(0.0, 3.0, 61), np.zeros(61)])
         return Path(to_world(pts, pose0), name="line")
