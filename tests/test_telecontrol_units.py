@@ -6,12 +6,13 @@ from __future__ import annotations
 import json
 import math
 import struct
+from typing import Any
 
 import pytest
 
 from mssr.errors import ConfigurationError, FrameError
 from mssr.record.convert import twist
-from mssr.telecontrol.robot import ANONYMOUS, RemoteCommands
+from mssr.telecontrol.robot import RemoteCommands
 from mssr.telecontrol.settings import load_settings, topic_key
 from mssr.telecontrol.wire import (
     CommandMeta,
@@ -47,7 +48,7 @@ def test_attachment_round_trip_and_refusals() -> None:
             decode_attachment(bad)
 
 
-def _cfg(table: dict[str, object], acl: bool = False) -> object:
+def _cfg(table: dict[str, object], acl: bool = False) -> Any:
     import zenoh
 
     cfg: dict[str, object] = {"metadata": {"mssr": table}}
@@ -136,9 +137,8 @@ def test_take_over_and_release() -> None:
     assert rc.stats.take_overs == 1
     assert not rc.offer(0.0, 0.0, CommandMeta("alice", release=True))
     assert rc.offer(0.0, 0.0, CommandMeta("bob", release=True))
-    assert rc.holder is None
+    assert rc.stats.holder is None
     assert rc.command(0.0) is None
     assert not rc.offer(0.1, 0.0)  # anonymous commands are off
     assert rc.stats.last_refusal is not None
     assert "anonymous" in rc.stats.last_refusal
-    assert ANONYMOUS == "anonymous"

@@ -14,7 +14,8 @@
 password, TLS root certificate, the robot's or the router's endpoint), waits until the
 robot's liveliness token ``<prefix>/alive`` is visible (else :class:`~mssr.errors.DeviceError`:
 wrong user or password, no route, robot off), declares its own token
-``<prefix>/operators/<session id>`` (its loss stops the robot at once) and subscribes to
+``<prefix>/operators/<session id>`` (its loss stops the robot at once; the constructor
+returns once the robot's status lists it, so the first command is obeyed) and subscribes to
 ``<prefix>/odometry/filtered``. :meth:`Operator.send` puts one command (the robot's
 watchdog stops it after ``command_timeout``, 0.5 s by default); :meth:`Operator.hold`
 repeats a command at ``repeat_hz`` in a thread until changed, :meth:`Operator.stop` or
@@ -38,6 +39,7 @@ from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutE
 from mssr.resource import Resource
 from mssr.telecontrol.settings import load_settings, load_zenoh_config
 from mssr.telecontrol.wire import CommandMeta, encode_attachment
+from mssr.timing import poll_until
 
 if TYPE_CHECKING:
     import zenoh
@@ -90,7 +92,9 @@ class Operator(Resource):
 
     Raises:
         ConfigurationError: a bad config or argument.
-        DeviceError: the connection was refused, or no robot answered within ``timeout``.
+        DeviceError: the connection was refused, no robot answered within ``timeout``, or
+            (``drive``) the robot did not see this operator's liveliness token within
+            ``timeout`` (the access control does not let this user drive).
     """
 
     def __init__(self, config: str | os.PathLike[str] | zenoh.Config, robot: str | None = None,
@@ -140,6 +144,18 @@ class Operator(Resource):
             self._token = self.session.liveliness().declare_token(
                 f"{s.prefix}/operators/{self.id}")
             self._on_close(self._token.undeclare)
+            # the robot obeys an operator only once it sees its token: wait for that
+            if poll_until(self._seen, t, 0.02) is None:
+                raise DeviceError(
+                    f"{s.prefix} does not see this operator's liveliness token within "
+                    f"{t:g} s: this user may not drive (a viewer?); watch with drive=False")
+
+    def _seen(self) -> bool | None:
+        try:
+            ops = self.status(1.0).get("control", {}).get("operators", [])
+        except MssrTimeoutError:
+            return None
+        return True if self.id in ops else None
 
     def _only_robot(self, timeout: float) -> str:
         names = sorted({k.split("/")[1] for k in

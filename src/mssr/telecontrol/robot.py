@@ -64,7 +64,7 @@ if TYPE_CHECKING:
     import zenoh
 
     from mssr.robot.loop import Runtime
-    from mssr.robot.outputs import CycleRecord
+    from mssr.robot.outputs import CycleRecord, Publisher
 
 __all__ = [
     "ANONYMOUS",
@@ -219,6 +219,12 @@ class RemoteCommands:
             if self._holder == ANONYMOUS and self._clock() - self._at > self.command_timeout:
                 return None
             return self._holder
+
+    @property
+    def operators(self) -> list[str]:
+        """The session ids of the operators whose liveliness token is alive, sorted."""
+        with self._lock:
+            return sorted(self._live)
 
     @property
     def stats(self) -> CommandStats:
@@ -424,10 +430,11 @@ class RobotLink(Resource):
                           "watchdog_stops": st.watchdog_stops,
                           "operator_losses": st.operator_losses, "take_overs": st.take_overs,
                           "last_refusal": st.last_refusal,
-                          "command_timeout_s": self.commands.command_timeout}
+                          "command_timeout_s": self.commands.command_timeout,
+                          "operators": self.commands.operators}
         return out
 
-    def publisher(self, runtime: Runtime) -> Callable[[CycleRecord], None]:
+    def publisher(self, runtime: Runtime) -> Publisher:
         """The :class:`mssr.robot.Publisher` that puts ``runtime``'s cycles on Zenoh (add it
         to ``runtime.publishers`` before the run; ``runtime.commands`` should be
         :attr:`commands`)."""
