@@ -4,6 +4,7 @@ experiment's live publisher, pose histories (MRCLAM) and ``mssr replay FILE.mcap
 from __future__ import annotations
 
 import argparse
+import io
 import json
 from pathlib import Path
 
@@ -118,27 +119,72 @@ def test_pose_histories(tmp_path: Path) -> None:
         write_poses(tmp_path / "bad.mcap", {"/odom": (t, ekf[:2])})
 
 
-def test_replay_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    res = run_experiment(ExperimentConfig(laps=1, max_time=5.0))
+def test_replay_command_on_a_demo_recording(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    from mssr.record.experiment import read_experiment
+    from mssr.sim.experiment import replay
+
+    res = run_experiment(ExperimentConfig(laps=1, max_time=5.0, seed=4))
     src = tmp_path / "demo.mcap"
     write_experiment(res.recording, src)
     assert is_mcap(str(src))
     assert not is_mcap(str(tmp_path / "none.mcap"))
+    found = read_experiment(src)
+    assert found is not None
     ns = argparse.Namespace(file=str(src), config=None, record=None, json=True)
     assert replay_command(ns) == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out["cycles"] == len(res.recording) - 1
-    assert out["max_position_diff_m"] <= 1e-9
-    assert out["final_pose"][0] == pytest.approx(res.estimates.ekf[-1, 0], abs=1e-9)
+    assert capsys.readouterr().out == json.dumps(res.to_json_dict()) + "\n"  # digit for digit
+    ns.json = False
+    assert replay_command(ns) == 0
+    text = capsys.readouterr().out
+    assert text.startswith(res.table())
+    assert "largest difference from the recorded /odometry/filtered" in text
     tune = tmp_path / "tune.toml"
-    tune.write_text("delta = 0.3\n")
+    tune.write_text("delta = 0.3\ncompass_std = 0.02\n")
     new = tmp_path / "tuned.mcap"
     ns = argparse.Namespace(file=str(src), config=str(tune), record=str(new), json=False)
     assert replay_command(ns) == 0
-    text = capsys.readouterr().out
-    assert "replayed" in text
-    assert f"recorded to {new}" in text
-    assert RecordingFile(new).json_metadata("mssr/fusion")["delta"] == 0.3  # type: ignore[index]
+    assert f"recorded to {new}" in capsys.readouterr().out
+    tuned = read_experiment(new)
+    assert tuned is not None
+    assert tuned.recording.config.delta == 0.3
+    assert tuned.recording.config.compass_sigma == 0.02
+    assert tuned.time_offset_ns == found.time_offset_ns  # the same stamps
+    settings = RecordingFile(new).json_metadata("mssr/fusion")
+    assert settings is not None
+    assert settings["delta"] == 0.3
+    again = argparse.Namespace(file=str(new), config=None, record=None, json=True)
+    assert replay_command(again) == 0
+    assert json.loads(capsys.readouterr().out) == json.loads(json.dumps(
+        replay(tuned.recording).to_json_dict()))
+    tune.write_text("adaptive_r33 = false\n")
+    with pytest.raises(ConfigurationError, match="cannot change for a demo recording"):
+        replay_command(argparse.Namespace(file=str(src), config=str(tune), record=None,
+                                          json=False))
     with pytest.raises(ConfigurationError, match="is the recording replayed"):
         replay_command(argparse.Namespace(file=str(src), config=None, record=str(src),
                                           json=False))
+
+
+def test_replay_command_on_a_runtime_recording(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    from mssr.record.cli import runtime_recording
+    from mssr.robot.config import paper_config
+    from mssr.robot.control import ScriptedCommands
+    from mssr.robot.loop import Runtime
+
+    path = tmp_path / "run.mcap"
+    cfg = paper_config().all_simulated()
+    with (Runtime(cfg, commands=ScriptedCommands([(5.0, 0.2, 0.1)]), simulated_clock=True) as rt,
+          runtime_recording(rt, str(path), None, status=io.StringIO())):
+        summary = rt.run(1.5)
+    ns = argparse.Namespace(file=str(path), config=None, record=None, json=True)
+    assert replay_command(ns) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["cycles"] == summary.cycles
+    assert out["producer"] == "mssr run"
+    assert out["max_position_diff_m"] <= 1e-9
+    assert out["max_heading_diff_rad"] <= 1e-9
+    with pytest.raises(ConfigurationError, match="figures are drawn for demo recordings"):
+        replay_command(argparse.Namespace(file=str(path), config=None, record=None,
+                                          json=False, plot_dir=str(tmp_path)))

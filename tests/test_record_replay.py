@@ -98,9 +98,7 @@ def test_overrides_from_toml(tmp_path: Path) -> None:
     cfg = tmp_path / "tune.toml"
     cfg.write_text("[noise]\ndelta = 0.05\ncompass_std = 0.01\n[fusion]\nr33_window = 4\n")
     got = load_overrides(cfg)
-    assert got["delta"] == 0.05
-    assert got["r33_window"] == 4
-    assert got["r33_floor"] == got["fixed_r33"] == pytest.approx(1e-4 + math.radians(0.1) ** 2 / 12)
+    assert got == {"delta": 0.05, "compass_std": 0.01, "r33_window": 4}
     cfg.write_text("wheelbase = 2.0\n")
     with pytest.raises(ConfigurationError, match="'wheelbase' is not a fusion setting"):
         load_overrides(cfg)

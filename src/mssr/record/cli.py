@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import os
 import sys
@@ -128,30 +129,98 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
                    help="write a new recording with the replayed estimate (MCAP recordings)")
 
 
+#: --config keys an experiment recording takes, and its ExperimentConfig field
+_EXPERIMENT_TUNABLE = {"delta": "delta", "r33_window": "r33_window",
+                       "r33_reference": "r33_reference", "gps_variance": "gps_variance",
+                       "compass_std": "compass_sigma"}
+
+
+def _experiment_config(config: Any, overrides: dict[str, Any]) -> Any:
+    """An experiment's settings with ``--config`` overrides (the keys it has)."""
+    bad = sorted(set(overrides) - set(_EXPERIMENT_TUNABLE))
+    if bad:
+        raise ConfigurationError(
+            f"--config: {', '.join(bad)} cannot change for a demo recording (its fusion "
+            f"always adapts r33; give {', '.join(_EXPERIMENT_TUNABLE)})")
+    kw = {_EXPERIMENT_TUNABLE[k]: v for k, v in overrides.items()}
+    if kw.get("gps_variance") == 0:
+        kw["gps_variance"] = None  # 0: do not fuse, as the runtime's setting
+    try:
+        return dataclasses.replace(config, **kw)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"--config: {exc}") from None
+
+
 def replay_command(args: argparse.Namespace) -> int:
-    """``mssr replay FILE.mcap [--config FILE.toml] [--record OUT.mcap] [--json]``."""
+    """``mssr replay FILE.mcap [--config FILE.toml] [--record OUT.mcap] [--json]
+    [--plot-dir DIR]``.
+
+    A demo recording (``mssr/experiment`` metadata) is scored again from its exact
+    measurements: the same table (or JSON) as the run, digit for digit (other settings with
+    ``--config``); a runtime recording is replayed from its topics
+    (:func:`mssr.record.replay.replay_recording`). Either way the text ends with the largest
+    difference between the replayed and the recorded ``/odometry/filtered``.
+    """
+    from mssr.record.experiment import read_experiment, write_experiment
     from mssr.record.replay import load_overrides, replay_recording
 
-    if getattr(args, "record", None):
-        check_record_path(args.record)
-        if os.path.abspath(args.record) == os.path.abspath(args.file):
-            raise ConfigurationError(f"--record {args.record!r} is the recording replayed")
-    overrides: dict[str, Any] | None = None
+    record = getattr(args, "record", None) or None
+    plot_dir = getattr(args, "plot_dir", None) or None
+    as_json = bool(getattr(args, "json", False))
+    if record:
+        check_record_path(record)
+        if os.path.abspath(record) == os.path.abspath(args.file):
+            raise ConfigurationError(f"--record {record!r} is the recording replayed")
+    if plot_dir:
+        from mssr.commands.demo import check_output_dir
+
+        check_output_dir(plot_dir, "--plot-dir")
+    overrides: dict[str, Any] = {}
     if getattr(args, "config", None):
         overrides = load_overrides(args.config)
-    res = replay_recording(args.file, overrides=overrides, record=args.record or None,
-                           overwrite=True)
-    if getattr(args, "json", False):
-        print(json.dumps({
-            "cycles": len(res.replayed), "producer": res.settings.producer,
-            "max_position_diff_m": res.max_position_diff,
-            "max_heading_diff_rad": res.max_heading_diff,
-            "final_pose": list(res.replayed[-1]) if len(res.replayed) else None,
-            "settings": json.loads(res.settings.to_json()),
-            "recorded_to": args.record or None,
-        }))
+    found = read_experiment(args.file)
+    if found is not None:
+        from mssr.sim.experiment import replay as score
+
+        rec = found.recording
+        if overrides:
+            rec = dataclasses.replace(rec, config=_experiment_config(rec.config, overrides))
+        result = score(rec)
+        if record:
+            write_experiment(rec, record, time_offset_ns=found.time_offset_ns,
+                             overwrite=True)
+        check = None if overrides else replay_recording(args.file)
+        figures: list[str] = []
+        if plot_dir:
+            from mssr.commands.demo import write_outputs
+
+            figures = write_outputs(result, plot_dir)
+        if as_json:
+            print(json.dumps(result.to_json_dict()))
+            return 0
+        print(result.table())
+        if check is not None:
+            print(check.text().splitlines()[-1])
     else:
+        if plot_dir:
+            raise ConfigurationError("--plot-dir: figures are drawn for demo recordings only "
+                                     f"({args.file!r} was recorded by another producer)")
+        res = replay_recording(args.file, overrides=overrides or None, record=record,
+                               overwrite=True)
+        figures = []
+        if as_json:
+            print(json.dumps({
+                "cycles": len(res.replayed), "producer": res.settings.producer,
+                "max_position_diff_m": res.max_position_diff,
+                "max_heading_diff_rad": res.max_heading_diff,
+                "final_pose": list(res.replayed[-1]) if len(res.replayed) else None,
+                "settings": json.loads(res.settings.to_json()),
+                "recorded_to": record,
+            }))
+            return 0
         print(res.text())
-        if args.record:
-            print(f"recorded to {args.record}")
+    if record:
+        print(f"recorded to {record}")
+    for f in figures:
+        print(f"wrote {f}")
     return 0

@@ -11,14 +11,23 @@ longitude about :data:`GPS_DATUM`), then ``/odom``, ``/odometry/filtered``, ``/t
 
 Stamps: the step's simulated time plus ``time_offset_ns`` (default: the wall clock when the
 file is written, so tools show a real date).
+
+The file also holds, in the ``mssr/experiment`` metadata record (JSON), the experiment's
+settings and the measurement table its fusion consumed, exactly (times, encoder counts,
+compass headings, GPS fixes, truth, path): :func:`read_experiment` gives the
+:class:`~mssr.sim.experiment.Recording` back, so ``mssr replay`` scores a demo run bit for
+bit as the run did (the ROS 2 topics carry the headings as quaternions, whose yaw comes
+back to the last bit only almost always).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
@@ -34,19 +43,90 @@ if TYPE_CHECKING:
     from mssr.sim.experiment import ExperimentConfig, Recording
 
 __all__ = [
+    "EXPERIMENT_METADATA",
     "GPS_DATUM",
+    "ExperimentFile",
     "ExperimentLive",
     "chain",
     "experiment_settings",
+    "read_experiment",
     "write_experiment",
     "write_poses",
 ]
 
 #: the ENU origin the experiment's fixes are given in (that of the simulated GPS), deg, m
 GPS_DATUM: Final = (48.1371, 11.5754, 520.0)
+#: the metadata record holding the experiment's settings and exact measurement table
+EXPERIMENT_METADATA: Final = "mssr/experiment"
+#: the Recording arrays kept exactly in that record (the laser and sonars are the topics)
+_EXACT = ("t", "ticks_left", "ticks_right", "compass_yaw", "gps_xy", "truth", "laser_steps",
+          "laser_angles", "path_points")
 _JOINTS = ("right_wheel_joint", "left_wheel_joint")
 #: the sonars' limits when a recording does not say (the MSSR's SRF sonars), m and rad
 _SONAR_LIMITS = (0.04, 4.0, math.radians(30.0))
+
+
+@dataclass(frozen=True)
+class ExperimentFile:
+    """What :func:`read_experiment` finds: the ``recording`` and the ``time_offset_ns`` its
+    stamps carry (simulated time + offset = the file's clock)."""
+
+    recording: Recording
+    time_offset_ns: int
+
+
+def read_experiment(path: str | os.PathLike[str]) -> ExperimentFile | None:
+    """The :class:`~mssr.sim.experiment.Recording` a :func:`write_experiment` file holds
+    (None when it holds none: another producer): the settings and the measurements the
+    fusion consumed exactly (``mssr/experiment`` metadata, so a replay scores the run bit
+    for bit), the laser scans and sonars from ``/scan`` and ``/sonar/<n>`` (float32).
+
+    Raises:
+        ConfigurationError: not an MCAP recording, or a damaged ``mssr/experiment`` record.
+    """
+    from mssr.errors import ConfigurationError
+    from mssr.record.reader import RecordingFile
+    from mssr.sim.experiment import ExperimentConfig, Recording
+
+    f = RecordingFile(path)
+    data = f.json_metadata(EXPERIMENT_METADATA)
+    if data is None:
+        return None
+    arrays: dict[str, Any]
+    try:
+        offset = int(data["time_offset_ns"])
+        arrays = {name: np.array(data[name], dtype=np.int64 if name.startswith(
+            ("ticks", "laser_steps")) else np.float64) for name in _EXACT}
+        n, width = arrays["t"].shape[0], int(data["sonars"])
+        arrays["gps_xy"] = arrays["gps_xy"].reshape(n, 2)
+        arrays["truth"] = arrays["truth"].reshape(n, 3)
+        arrays["path_points"] = arrays["path_points"].reshape(-1, 2)
+        config = ExperimentConfig.from_dict(data["config"])
+        p = data["pose0"]
+        pose0 = (float(p[0]), float(p[1]), float(p[2]))
+        meta = dict(data["meta"])
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ConfigurationError(
+            f"{f.path!r}: damaged {EXPERIMENT_METADATA!r} metadata ({exc!r})") from None
+    scans: list[npt.NDArray[np.float64]] = []
+    sonar = np.full((n, width), np.nan)
+    step_of = {round(float(t) * 1e9) + offset: k for k, t in enumerate(arrays["t"])}
+    for m in f.messages(["/scan", *(f"/sonar/{i}" for i in range(width))]):
+        if m.topic == "/scan":
+            scans.append(np.asarray(m.msg.ranges, dtype=np.float64))
+            continue
+        k = step_of.get(m.log_time_ns)
+        if k is not None:
+            sonar[k, int(m.topic.rsplit("/", 1)[1])] = float(m.msg.range)
+    beams = arrays["laser_angles"].shape[0]
+    if len(scans) != arrays["laser_steps"].shape[0] or any(len(r) != beams for r in scans):
+        raise ConfigurationError(
+            f"{f.path!r}: /scan holds {len(scans)} scans, the experiment "
+            f"{arrays['laser_steps'].shape[0]} of {beams} beams")
+    return ExperimentFile(Recording(
+        config=config, pose0=pose0,
+        laser_ranges=np.array(scans, dtype=np.float64).reshape(len(scans), beams),
+        sonar=sonar, meta=meta, **arrays), offset)
 
 
 def experiment_settings(rec: Recording, producer: str = "mssr demo") -> FusionSettings:
@@ -89,18 +169,22 @@ def write_experiment(
     )
 
     settings = experiment_settings(rec, producer)
+    offset = time.time_ns() if time_offset_ns is None else int(time_offset_ns)
+    meta = settings.metadata()
+    meta[EXPERIMENT_METADATA] = {"json": json.dumps({
+        "config": rec.config.to_dict(), "pose0": list(rec.pose0), "meta": rec.meta,
+        "sonars": int(rec.sonar.shape[1]), "time_offset_ns": offset,
+        **{name: np.asarray(getattr(rec, name)).tolist() for name in _EXACT}})}
     c = rec.config
     geo = c.geometry
     bits = c.encoder_bits
     fusion = c.fusion(rec.pose0)
-    offset = time.time_ns() if time_offset_ns is None else int(time_offset_ns)
     k_rad = 2.0 * math.pi / (c.ticks_per_rev * c.gear_ratio)
     laser_at = {int(s): i for i, s in enumerate(rec.laser_steps)}
     angles = rec.laser_angles
     lo, hi, fov = _SONAR_LIMITS
     plane = LocalTangentPlane(*GPS_DATUM)
-    with Recorder(path, time_offset_ns=offset, overwrite=overwrite,
-                  metadata=settings.metadata()) as out:
+    with Recorder(path, time_offset_ns=offset, overwrite=overwrite, metadata=meta) as out:
         out.tf_static(0, [(BASE_FRAME, "laser", 0.0, 0.0, 0.0, 0.0),
                           (BASE_FRAME, "compass", 0.0, 0.0, 0.0, 0.0),
                           (BASE_FRAME, "gps", 0.0, 0.0, 0.0, 0.0)])

@@ -61,7 +61,9 @@ REPLAY_TOPICS: Final[dict[str, str]] = {
 }
 #: settings ``--config`` may change (the filter's tuning, not the robot's geometry)
 TUNABLE: Final = ("delta", "r33_window", "r33_floor", "r33_reference", "adaptive_r33",
-                  "fixed_r33", "gps_variance")
+                  "fixed_r33", "gps_variance", "compass_std")
+#: the quantisation of the compass's 0.1 deg bearings, as a variance, rad^2
+_QUANTISATION: Final = math.radians(0.1) ** 2 / 12.0
 
 
 @dataclass(frozen=True)
@@ -152,7 +154,7 @@ def _tuples(v: Any) -> Any:
 def load_overrides(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Fusion settings to change, from a TOML file: keys of :data:`TUNABLE` at the top
     level, in a ``[fusion]`` table, or in a robot config's ``[noise]`` table
-    (``compass_std`` there sets ``r33_floor`` and ``fixed_r33``).
+    (``compass_std``, rad, sets ``r33_floor`` and ``fixed_r33`` unless they are given).
 
     Raises:
         ConfigurationError: the file does not parse, or a key is not a tunable setting.
@@ -171,17 +173,26 @@ def load_overrides(path: str | os.PathLike[str]) -> dict[str, Any]:
         if isinstance(sub, dict):
             table.update(sub)
     table.update({k: v for k, v in data.items() if not isinstance(v, dict)})
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        if k == "compass_std":
-            q = math.radians(0.1) ** 2 / 12.0
-            out["r33_floor"] = out["fixed_r33"] = float(v) ** 2 + q
-        elif k in TUNABLE:
-            out[k] = v
-        else:
+    for k in table:
+        if k not in TUNABLE:
             raise ConfigurationError(
                 f"--config {name!r}: {k!r} is not a fusion setting (one of "
-                f"{', '.join((*TUNABLE, 'compass_std'))})")
+                f"{', '.join(TUNABLE)})")
+    return table
+
+
+def _settings_overrides(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Overrides as :class:`FusionSettings` fields (``compass_std`` m -> ``r33_floor`` and
+    ``fixed_r33``: its square plus the compass's quantisation, as the runtime sets them)."""
+    out = {k: v for k, v in overrides.items() if k != "compass_std"}
+    if "compass_std" in overrides:
+        try:
+            floor = float(overrides["compass_std"]) ** 2 + _QUANTISATION
+        except (TypeError, ValueError):
+            raise ConfigurationError(
+                f"compass_std must be a number, got {overrides['compass_std']!r}") from None
+        out.setdefault("r33_floor", floor)
+        out.setdefault("fixed_r33", floor)
     return out
 
 
@@ -266,8 +277,8 @@ def replay_recording(
         bad = sorted(set(overrides) - set(TUNABLE))
         if bad:
             raise ConfigurationError(f"not tunable fusion settings: {bad}")
-        settings = FusionSettings.from_json({**json.loads(settings.to_json()), **overrides},
-                                            "--config")
+        settings = FusionSettings.from_json(
+            {**json.loads(settings.to_json()), **_settings_overrides(overrides)}, "--config")
     for topic in ("/joint_states", "/odometry/filtered"):
         if info.topic(topic) is None:
             raise ConfigurationError(f"{rec.path!r} has no {topic} topic: nothing to replay")
