@@ -90,8 +90,9 @@ def test_full_run_with_every_device() -> None:
 
 def test_without_commands_the_robot_stands_still() -> None:
     watch = Watch()
-    with Runtime(sim_config().without("gps", "lms"), publishers=[watch]) as rt:
-        summary = rt.run(1.0)
+    with Runtime(sim_config().without("gps", "lms"), publishers=[watch],
+                 simulated_clock=True) as rt:
+        summary = rt.run(2.0)
     assert summary.stopped_ack
     assert all(r.wheel_target == (0.0, 0.0) for r in watch.records)
     t = watch.records[-1].truth
@@ -103,8 +104,9 @@ def test_without_commands_the_robot_stands_still() -> None:
 def test_each_device_absent(absent: str) -> None:
     watch = Watch()
     cfg = sim_config().without(absent)
-    with Runtime(cfg, commands=ScriptedCommands([(5.0, 0.2, 0.0)]), publishers=[watch]) as rt:
-        summary = rt.run(1.5)
+    with Runtime(cfg, commands=ScriptedCommands([(5.0, 0.2, 0.0)]), publishers=[watch],
+                 simulated_clock=True) as rt:
+        summary = rt.run(3.0)
     assert absent not in summary.devices
     assert all(h.state == OK for h in summary.devices.values())
     if absent == "board":
@@ -200,7 +202,8 @@ def test_sonar_guard_stops_before_the_wall() -> None:
             rt.request_stop("held")  # blocked for a whole second: held at the wall
 
     watch = Watch(step)
-    with Runtime(cfg, commands=ScriptedCommands([(30.0, 0.3, 0.0)]), publishers=[watch]) as rt:
+    with Runtime(cfg, commands=ScriptedCommands([(30.0, 0.3, 0.0)]), publishers=[watch],
+                 simulated_clock=True) as rt:
         summary = rt.run(8.0)
     assert summary.stop_reason == "held"
     assert summary.guard_stops >= 1
