@@ -420,6 +420,9 @@ def secured(zenoh_runtime: None,
         return c
 
     with RobotLink(cfg) as link:
+        # the first TLS link may start more of Zenoh's runtime: before the leak checks too
+        with zenoh.open(operator("alice", "alice-pw")) as warm:
+            assert warm.info.routers_zid() or warm.info.peers_zid()
         yield {"link": link, "operator": operator, "dir": d}
 
 

@@ -40,6 +40,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "record": ("mssr.commands.record", "inspect MCAP recordings: topics, types, counts, rates"),
     "board": ("mssr.commands.board", "check the MSSR boards' identity and print one full poll"),
     "run": ("mssr.commands.run", "run the robot (or the simulated one) in real time from a config"),
+    "teleop": ("mssr.commands.teleop", "drive or watch a robot over Zenoh from the keyboard"),
     "lms": ("mssr.commands.lms", "SICK LMS 2xx laser: decode captures, read scans"),
     "gps": ("mssr.commands.gps", "decode NMEA captures, read a GPS"),
     "omni": (
