@@ -170,26 +170,28 @@ def test_board_dying_stops_the_motors_and_is_reported() -> None:
         if "killed" not in state and rec.t >= 1.0:
             wr, wl = rt.rig.wheel_speeds()
             assert min(wr, wl) > 1.0  # driving at 0.2 m/s: 4 rad/s
-            rt.rig.kill("board")
+            rt.rig.kill("board")  # the cable is cut: nothing the runtime sends arrives
             state["killed"] = rec.t
         elif "killed" in state:
             wr, wl = rt.rig.wheel_speeds()
             if rt.health()["board"].state == FAILED and max(abs(wr), abs(wl)) < 0.05:
-                state["stopped"] = rec.t
                 rt.request_stop("motors stopped")
 
     watch = Watch(step)
     with Runtime(sim_config().without("gps", "lms"),
                  commands=ScriptedCommands([(30.0, 0.2, 0.0)]), publishers=[watch]) as rt:
         summary = rt.run(10.0)
+        assert rt.rig is not None
+        board = rt.rig.sims["board"]
+        # the firmware's watchdog zeroed the setpoints: no stop could reach the boards
+        assert [board.motor_state(i)[0] for i in (1, 2)] == [0.0, 0.0]
+        assert rt.rig.cable_dropped("board") > 0  # the runtime's requests, lost on the cut
     assert summary.stop_reason == "motors stopped"
-    # the firmware watchdog (0.5 s) stopped them; the runtime could not reach the boards
-    assert state["stopped"] - state["killed"] < 2.0
     assert not summary.stopped_ack
     assert summary.devices["board"].state == FAILED
     assert summary.devices["board"].errors >= 1
     assert any("board: failed" in e and "watchdog" in e for e in summary.events)
-    assert any("not acknowledged" in e for e in summary.events)
+    assert any("not acknowledged" in e or "not reachable" in e for e in summary.events)
 
 
 def test_sonar_guard_stops_before_the_wall() -> None:

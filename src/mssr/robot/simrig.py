@@ -23,13 +23,16 @@ runtime imports it only when a device is simulated.
 from __future__ import annotations
 
 import math
+import selectors
 import threading
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from mssr._validate import check_positive
 from mssr.drivers.i2c import RegisterFileBus
 from mssr.drivers.omnicam.geometry import OmniGeometry
+from mssr.drivers.sick_lms.frame import build_telegram
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.kinematics import DiffDriveGeometry
 from mssr.messages import Header, Image
@@ -112,7 +115,7 @@ class RealtimeSimRig(Resource):
             seed=config.sim.seed,
         )
         self._lock = threading.RLock()
-        self._pairs: dict[str, VirtualSerialPair] = {}
+        self._pairs: dict[str, VirtualSerialPair | _SplitPair] = {}
         self.sims: dict[str, Any] = {}
         self._devices = {d.name: d for d in config.devices if d.simulated}
         #: the room's poles as the omni camera's landmarks (labels "pole1".."pole4")
@@ -122,9 +125,17 @@ class RealtimeSimRig(Resource):
         self._restarts: dict[str, int] = {}
         self.board_silenced = False
         self._buses: dict[str, RegisterFileBus] = {}
+        self._cables: dict[str, _Cable] = {}
         for name, d in self._devices.items():
             if isinstance(d, CompassDevice):  # an I2C device: on a register-file bus
                 self._buses[name] = self._own(RegisterFileBus())
+            elif isinstance(d, BoardDevice):
+                # the board's line runs through a cable that kill() cuts: requests then
+                # never reach the boards, whose watchdog stops the motors
+                sim_side = self._own(virtual_serial_pair())
+                host_side = self._own(virtual_serial_pair())
+                self._cables[name] = self._own(_Cable(sim_side.b, host_side.a))
+                self._pairs[name] = _SplitPair(sim_side.a, host_side.b)
             elif not isinstance(d, OmniDevice):  # the camera hands frames over in process
                 self._pairs[name] = self._own(virtual_serial_pair())
         # Closed before the pairs (LIFO): the pacing thread, then the simulators.
@@ -184,16 +195,15 @@ class RealtimeSimRig(Resource):
 
     # -- failures ----------------------------------------------------------------------
     def kill(self, name: str) -> None:
-        """Make device ``name`` fail: a GPS or LMS simulator stops (silent line), a camera is
-        unplugged; the board stops answering on the line while its firmware runs on
-        (watchdog, motors)."""
+        """Make device ``name`` fail: a GPS or LMS simulator stops (silent line), a camera or
+        compass is unplugged; the board's cable is cut (no request reaches the boards, whose
+        firmware runs on: the watchdog stops the motors)."""
         dev = self._device(name)
         with self._lock:
             sim = self.sims.get(name)
             if isinstance(dev, BoardDevice):
-                if isinstance(sim, SimulatedBoard) and not self.board_silenced:
-                    sim.inject_fault("silence", 1 << 30)
-                    self.board_silenced = True
+                self._cables[name].cut = True
+                self.board_silenced = True
                 return
             if sim is not None:
                 del self.sims[name]
@@ -224,6 +234,13 @@ class RealtimeSimRig(Resource):
             self.kill(name)
             self.restart(name)
             self.sims[name].advance(0.0)
+
+    def cable_dropped(self, name: str) -> int:
+        """Bytes the cut cable of board ``name`` dropped (0 while intact)."""
+        try:
+            return self._cables[name].dropped
+        except KeyError:
+            raise ConfigurationError(f"device {name!r} has no simulated cable") from None
 
     def _device(self, name: str) -> Any:
         try:
@@ -273,6 +290,9 @@ class RealtimeSimRig(Resource):
             sim = SimulatedOmniCamera(self.robot, geo, image_size=size, seed=seed + 3,
                                       frame_id=d.frame_id, noise_std=2.0)
         elif isinstance(d, LmsDevice):
+            # Compile the telegram CRC kernel here, not in the simulator's first reply: from
+            # a cold numba cache that takes longer than the driver waits for the reply.
+            build_telegram(0x20, b"\x25")
             mount = (d.mount.x, d.mount.y, d.mount.yaw)
             sim = SimulatedLms(
                 port, self.robot, self.world, mount=mount, seed=seed + 1, range_noise=0.01,
@@ -323,6 +343,65 @@ class RealtimeSimRig(Resource):
 
     def _resource_label(self) -> str:
         return "simulated robot rig"
+
+
+@dataclass(frozen=True)
+class _SplitPair:
+    """The two far ends of a line that runs through a :class:`_Cable`."""
+
+    a: str
+    b: str
+
+
+class _Cable(Resource):
+    """Two serial ports joined by a relay thread that can be cut, like a pulled cable:
+    while cut, every byte in either direction is dropped (nothing reaches the far end).
+
+    Args:
+        one, other: the two device paths to join (ends of two virtual pairs).
+    """
+
+    def __init__(self, one: str, other: str) -> None:
+        super().__init__()
+        from mssr.transport import open_serial
+
+        self.cut = False
+        #: bytes dropped while cut
+        self.dropped = 0
+        self._ports = [self._own(open_serial(one, timeout=0)),
+                       self._own(open_serial(other, timeout=0))]
+        self._stop = threading.Event()
+        self.failure: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="mssr-sim-cable", daemon=True)
+        self._thread.start()
+        self._on_close(self._stop_thread)
+
+    def _run(self) -> None:
+        a, b = self._ports
+        peer = {a.fileno(): b, b.fileno(): a}
+        src = {a.fileno(): a, b.fileno(): b}
+        try:
+            with selectors.DefaultSelector() as sel:
+                for port in (a, b):
+                    sel.register(port.fileno(), selectors.EVENT_READ)
+                while not self._stop.is_set():
+                    for key, _ in sel.select(timeout=0.05):
+                        data = src[key.fd].read(4096)
+                        if not data:
+                            continue
+                        if self.cut:
+                            self.dropped += len(data)
+                        else:
+                            peer[key.fd].write(data)
+        except BaseException as exc:  # kept and re-raised at close, never only printed
+            if not self._stop.is_set():
+                self.failure = exc
+
+    def _stop_thread(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        if self.failure is not None:
+            raise DeviceError(f"the simulated cable failed: {self.failure!r}") from self.failure
 
 
 class SimulatedClock:
