@@ -266,34 +266,64 @@ def test_status_config_and_list(robot: Robot) -> None:
             viewer.send(0.1, 0.0)
 
 
-def test_many_viewers_do_not_slow_the_loop(robot: Robot) -> None:
-    """50 viewer sessions subscribed to the scan: each gets scans, the loop keeps its
-    deadlines (the runtime's own miss counter)."""
-    import zenoh
+VIEWERS_SCRIPT = r"""
+import json, sys, threading
+import zenoh
 
+cfg, n, want = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+counts = [0] * n
+lock = threading.Lock()
+ready, done = threading.Event(), threading.Event()
+
+def counter(i):
+    def count(sample):
+        with lock:
+            counts[i] += 1
+            if min(counts) >= 1:
+                ready.set()
+            if min(counts) >= want:
+                done.set()
+    return count
+
+sessions = [zenoh.open(zenoh.Config.from_file(cfg)) for _ in range(n)]
+subs = [s.declare_subscriber("mssr/r1/scan", counter(i)) for i, s in enumerate(sessions)]
+ok = ready.wait(30)
+print("ready" if ok else "not ready", flush=True)
+ok = ok and done.wait(60)
+with lock:
+    print(json.dumps({"ok": ok, "counts": counts}), flush=True)
+for s in sessions:
+    s.close()
+"""
+
+
+def test_many_viewers_do_not_slow_the_loop(robot: Robot, tmp_path: Path) -> None:
+    """50 viewer sessions (in another process) subscribed to the scan: each gets 15 scans
+    (5 Hz, ~3 s), and the loop runs at least 80 % of its deadlines meanwhile (a loose
+    bound: this shared VM's speed drifts; benchmarks/bench_telecontrol.py measures costs)."""
     n = 50
-    counts = [0] * n
-    sessions: list[Any] = []
-    cfg = json.dumps(operator_cfg(robot.port))
+    proc = subprocess.Popen([sys.executable, "-c", VIEWERS_SCRIPT,
+                             str(robot.operator_file(tmp_path)), str(n), "15"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        for i in range(n):
-            s = zenoh.open(zenoh.Config.from_json5(cfg))
-            sessions.append(s)
-
-            def count(sample: Any, i: int = i) -> None:
-                counts[i] += 1
-
-            s.declare_subscriber("mssr/r1/scan", count)
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "ready"
         first = robot.last
-        assert first is not None
-        wait_for(lambda: min(counts) >= 5 or None, "five scans at every viewer", 20.0)
+        result = json.loads(proc.stdout.readline())
         last = robot.last
-        assert last is not None
+        assert proc.wait(30) == 0
     finally:
-        for s in sessions:
-            s.close()
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate()
+    assert result["ok"], result
+    assert len(result["counts"]) == n
+    assert min(result["counts"]) >= 15
+    assert first is not None
+    assert last is not None
     deadlines = round((last.t - first.t) / robot.rt.period)
     ran = last.cycle - first.cycle
+    assert deadlines >= 25
     assert ran >= 0.8 * deadlines, (ran, deadlines)
 
 

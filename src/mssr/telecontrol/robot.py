@@ -314,7 +314,8 @@ class LatencySample:
     Attributes:
         sent_ns: the operator put it (None: the command carried no send time).
         arrived_ns: the robot's subscriber got it.
-        published_ns: the end of the first cycle that commanded the wheels with it.
+        published_ns: the first cycle that commanded the wheels with it handed its record
+            to the publishers (just after the wheel command).
         cycle_s: that cycle's start to its wheel command, s (the runtime's latency).
     """
 
@@ -452,8 +453,7 @@ class RobotLink(Resource):
         def publish(record: CycleRecord) -> None:
             if self.closed:
                 return
-            topics(record)
-            now_ns = time.monotonic_ns()
+            now_ns = time.monotonic_ns()  # just after this cycle's wheel command
             pending = self.commands.pending
             if pending is not None and record.command is not None:
                 self.commands.pending = None
@@ -472,6 +472,7 @@ class RobotLink(Resource):
             }
             with self._status_lock:
                 self._status = snapshot
+            topics(record)
 
         return publish
 
