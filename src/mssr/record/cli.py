@@ -15,7 +15,7 @@ import dataclasses
 import json
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any, TextIO
 
 from mssr.errors import ConfigurationError
@@ -29,6 +29,7 @@ __all__ = [
     "add_replay_arguments",
     "check_arguments",
     "check_record_path",
+    "experiment_live",
     "is_mcap",
     "replay_command",
     "runtime_recording",
@@ -55,15 +56,15 @@ def check_record_path(path: str, option: str = "--record") -> str:
         ConfigurationError: naming ``option`` and ``path``: not ``.mcap``, a directory, a
             missing parent directory, no permission.
     """
-    if not path.endswith(".mcap"):
-        hint = " (the .npz format is gone; recordings are MCAP)" if path.endswith(".npz") \
-            else ""
-        raise ConfigurationError(f"{option} {path!r}: the name must end in .mcap{hint}")
     if os.path.isdir(path):
         raise ConfigurationError(f"{option} {path!r} is a directory, not a file")
     parent = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(parent):
         raise ConfigurationError(f"{option} {path!r}: the directory {parent!r} does not exist")
+    if not path.endswith(".mcap"):
+        hint = " (the .npz format is gone; recordings are MCAP)" if path.endswith(".npz") \
+            else ""
+        raise ConfigurationError(f"{option} {path!r}: the name must end in .mcap{hint}")
     if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
         raise ConfigurationError(f"{option} {path!r}: cannot write the file (permission)")
     return path
@@ -105,6 +106,24 @@ def runtime_recording(runtime: Runtime, record: str | None, live: str | None,
             runtime.publishers.remove(publisher)
     if record:
         print(f"recorded to {record}", file=out, flush=True)
+
+
+@contextlib.contextmanager
+def experiment_live(live: str | None, status: TextIO | None = None
+                    ) -> Iterator[Callable[[Any], Callable[..., None] | None]]:
+    """``mssr demo --live``: while the block runs, a live view (None: none); yields
+    ``factory(config)`` -> the progress callback publishing the steps of a run with that
+    :class:`~mssr.sim.experiment.ExperimentConfig` (None without a live view)."""
+    if live is None:
+        yield lambda config: None
+        return
+    from mssr.record.experiment import ExperimentLive
+
+    with Recorder(live=live) as rec:
+        if status is not None:
+            print(f"live view: ws://{parse_live_address(live)[0]}:{rec.live_port} "
+                  "(Foxglove: Open connection > Foxglove WebSocket)", file=status, flush=True)
+        yield lambda config: ExperimentLive(rec, config)
 
 
 def is_mcap(path: str) -> bool:
