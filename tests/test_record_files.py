@@ -75,7 +75,8 @@ _CHILD = textwrap.dedent("""
     from mssr.record import convert
     from mssr.record.writer import Recorder
 
-    rec = Recorder(sys.argv[1], chunk_size=16384, flush_period=0.05)
+    rec = Recorder(sys.argv[1], chunk_size=16384, flush_period=0.05,
+                   metadata={"mssr/fusion": {"json": "{}"}})
     k = 0
     while True:
         t = k * 13_333_333
@@ -107,6 +108,7 @@ def test_a_recording_cut_by_sigkill_reads_up_to_its_last_chunk(tmp_path: Path) -
     info = RecordingFile(path).info()
     assert not info.complete
     assert info.problem
+    assert info.metadata == ("mssr/fusion",)  # written at the start: a cut file keeps it
     scan = info.topic("/scan")
     assert scan is not None
     assert scan.count >= 300
