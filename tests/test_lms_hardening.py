@@ -135,14 +135,22 @@ class ReferenceDecoder:
             i = j
             n = self._frame_at(j)
             if n > 0:
-                # A complete telegram starting inside this one supersedes it.
+                # A complete telegram starting inside this one supersedes it; one still
+                # incomplete leaves it undecided.
                 cand, end, k = j, j + n, j + 1
+                undecided = False
                 while (k := self.buf.find(STX, k, end)) >= 0:
                     m = self._frame_at(k)
                     if m > 0:
                         cand, end = k, k + m
+                    elif m == 0:
+                        undecided = True
+                        break
                     k += 1
                 self._skip(j, cand)
+                if undecided:
+                    i = cand
+                    break
                 out.append(self.buf[cand:end])
                 i = end
             elif n == 0:
@@ -264,6 +272,34 @@ def test_a_plausible_crc_match_around_a_telegram_gives_way_to_it() -> None:
         # Before, the outer telegram was taken and the status request inside it lost.
         assert got == [inner, after], chunk
         assert dec.stats.bytes_skipped == len(outer) - len(inner)
+
+
+def _collision_ending_inside(v: bytes) -> bytes:
+    """A plausible 0xB0 header (27 values) + 10 pad bytes + the start of ``v``, whose CRC
+    field falls on ``v``'s bytes and matches: a chance CRC match whose telegram ends inside
+    ``v``. (The last two pad bytes were searched for, once, offline: SICK's CRC reaches only
+    half the values from a given first byte, so not every split point has a solution.)"""
+    n, pad = 27, bytes(8) + bytes((128, 120))
+    head = bytes((STX, 0x80)) + (2 * n + 4).to_bytes(2, "little") + b"\xb0"
+    head += n.to_bytes(2, "little")
+    k = 2 * n + 10 - len(head) - len(pad)  # bytes of v inside the outer telegram
+    outer = head + pad + v[:k]
+    assert crc16(outer[:-2]) == outer[-2] | outer[-1] << 8
+    return outer
+
+
+def test_a_chance_crc_match_ending_inside_a_telegram_waits_for_it() -> None:
+    v = encode_measured_values(np.arange(181) + 300)
+    w = build_reply(0xA0, b"\x00")
+    outer = _collision_ending_inside(v)
+    stream = outer[:17] + v + w  # v starts 17 bytes into the outer telegram
+    assert stream.startswith(outer)
+    dec = TelegramDecoder()
+    got = [t.raw for t in dec.feed(stream[: len(outer) + 10])]  # the outer whole, v not yet
+    assert got == []  # undecided; before, the outer was taken and v lost
+    got += [t.raw for t in dec.feed(stream[len(outer) + 10 :])]
+    assert got == [v, w]
+    assert dec.stats.bytes_skipped == 17
 
 
 def test_unknown_requests_only_for_a_scanner() -> None:

@@ -242,8 +242,8 @@ def scan_stream(
     it garbage: the bytes up to that telegram are skipped). A telegram found is searched for
     a complete telegram starting inside it; if there is one, the outer one was garbage that
     matched a CRC by chance (1 in 65536) and the inner one takes its place, so such a
-    collision costs no valid telegram (inner candidates that are incomplete are not waited
-    for).
+    collision costs no valid telegram; while an inner candidate is incomplete, the outer
+    one waits for more bytes.
 
     Each CRC costs O(1): with ``reg[k]`` the running register after the first k bytes (each
     step xoring ``b | prev << 8``), the CRC of ``buf[j:j+m]`` is
@@ -265,6 +265,7 @@ def scan_stream(
     pend = -1  # the first incomplete plausible candidate, while looking ahead
     cand = -1  # a telegram found, while looking inside it for one that supersedes it
     cand_end = 0
+    undecided = False
     found = 0
     j = 0
     while True:
@@ -326,10 +327,16 @@ def scan_stream(
         if cand >= 0:
             # Inside a telegram found: a complete telegram starting here means the outer
             # one was garbage that matched a CRC by chance (a real telegram does not hold
-            # another one); the inner one takes its place and is searched in turn.
+            # another one); the inner one takes its place and is searched in turn. An
+            # inner one still incomplete leaves the outer undecided until more bytes come.
             if r > 0:
                 cand = j
                 cand_end = j + r
+            elif r == INCOMPLETE:
+                _skip(buf, i, cand, counts)
+                i = cand
+                undecided = True
+                break
             j += 1
         elif r > 0:
             cand = j
@@ -348,7 +355,7 @@ def scan_stream(
                 _skip(buf, i, j + 1, counts)
                 i = j + 1
             j += 1
-    if pend < 0:
+    if pend < 0 and not undecided:
         _skip(buf, i, n, counts)
         i = n
     counts[C_FRAMES] += found
