@@ -135,7 +135,9 @@ def test_take_over_and_release() -> None:
     assert rc.offer(0.2, 0.0, CommandMeta("bob", take_over=True))
     assert rc.holder == "bob"
     assert rc.stats.take_overs == 1
-    assert not rc.offer(0.0, 0.0, CommandMeta("alice", release=True))
+    assert rc.offer(0.0, 0.0, CommandMeta("alice", release=True))  # not hers: no-op
+    assert rc.holder == "bob"
+    assert rc.stats.refused == 1
     assert rc.offer(0.0, 0.0, CommandMeta("bob", release=True))
     assert rc.stats.holder is None
     assert rc.command(0.0) is None

@@ -155,14 +155,15 @@ class RemoteCommands:
         now = self._clock()
         with self._lock:
             who = meta.operator or ANONYMOUS
+            if meta.release:  # giving back control one does not hold changes nothing
+                if self._holder == who:
+                    self._holder, self._cmd = None, None
+                return True
             refusal = self._refusal(who, meta, now)
             if refusal is not None:
                 self._n["refused"] += 1
                 self._last_refusal = refusal
                 return False
-            if meta.release:
-                self._holder, self._cmd = None, None
-                return True
             self._holder = who
             self._cmd, self._at = cmd, now
             self._n["accepted"] += 1
@@ -180,8 +181,6 @@ class RemoteCommands:
             holder = self._holder = None  # anonymous control lapses with its commands
         if holder is None or holder == who:
             return None
-        if meta.release:
-            return f"operator {who} cannot release control held by {holder}"
         if meta.take_over and self.take_over:
             self._n["take_overs"] += 1
             return None
