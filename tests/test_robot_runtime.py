@@ -104,9 +104,8 @@ def test_without_commands_the_robot_stands_still() -> None:
 def test_each_device_absent(absent: str) -> None:
     watch = Watch()
     cfg = sim_config().without(absent)
-    with Runtime(cfg, commands=ScriptedCommands([(5.0, 0.2, 0.0)]), publishers=[watch],
-                 simulated_clock=True) as rt:
-        summary = rt.run(3.0)
+    with Runtime(cfg, commands=ScriptedCommands([(5.0, 0.2, 0.0)]), publishers=[watch]) as rt:
+        summary = rt.run(1.5)  # real time: the health states are the wall clock's
     assert absent not in summary.devices
     assert all(h.state == OK for h in summary.devices.values())
     if absent == "board":
