@@ -171,7 +171,7 @@ def test_runtime_recording_replays(tmp_path: Path, adaptive: bool,
     """The runtime on the simulated clock (every device simulated, faster than real time),
     GPS fused; with the compass variance adaptive or fixed; with the camera's landmark
     bearings and a CMPS03 read directly."""
-    from mssr.record.robot import open_runtime_recorder
+    from mssr.record.robot import RuntimePublisher, runtime_settings
     from mssr.robot.config import paper_config, parse_config
     from mssr.robot.control import ScriptedCommands
     from mssr.robot.loop import Runtime
@@ -183,12 +183,12 @@ def test_runtime_recording_replays(tmp_path: Path, adaptive: bool,
         more = parse_config("".join(_EXTRA[e] for e in extra)).devices
         cfg = dataclasses.replace(cfg, devices=(*cfg.devices, *more))
     path = tmp_path / "run.mcap"
-    with Runtime(cfg, commands=ScriptedCommands([(30.0, 0.2, 0.15)]),
-                 simulated_clock=True) as rt:
-        rec, pub = open_runtime_recorder(rt, str(path), None)
-        rt.publishers.append(pub)
-        with rec:
-            summary = rt.run(6.0)
+    commands = ScriptedCommands([(30.0, 0.2, 0.15)])
+    # small chunks: a file cut in the middle (below) still has complete ones
+    with (Runtime(cfg, commands=commands, simulated_clock=True) as rt,
+          Recorder(path, chunk_size=16384, metadata=runtime_settings(rt).metadata()) as rec):
+        rt.publishers.append(RuntimePublisher(rec, rt))
+        summary = rt.run(6.0)
     info = RecordingFile(path).info()
     odo = info.topic("/odometry/filtered")
     assert odo is not None
@@ -204,6 +204,13 @@ def test_runtime_recording_replays(tmp_path: Path, adaptive: bool,
     assert res.settings.producer == "mssr run"
     assert res.settings.gps_variance == 4.0
     assert res.settings.adaptive_r33 is adaptive
+    if not extra:  # a file cut in the middle replays up to its last complete chunk
+        cut = tmp_path / "cut.mcap"
+        data = path.read_bytes()
+        cut.write_bytes(data[: len(data) // 2])
+        part = replay_recording(cut)
+        assert 0 < len(part.replayed) < summary.cycles
+        np.testing.assert_array_equal(part.replayed, res.replayed[: len(part.replayed)])
     if "omni" in extra:
         assert rt.bearings_used > 0  # the bearings moved the estimate, and were replayed
         assert [lm[0] for lm in res.settings.landmarks] == ["pole1", "pole2", "pole3",
