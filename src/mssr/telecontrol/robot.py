@@ -443,6 +443,7 @@ class RobotLink(Resource):
         from mssr.robot.config import config_text
 
         self.sink.time_offset_ns = unix_offset_ns()
+        _warm_serializers()
         topics = RuntimePublisher(self.sink, runtime,
                                   diagnostics_period=self.settings.diagnostics_period)
         self._runtime = runtime
@@ -474,6 +475,18 @@ class RobotLink(Resource):
             topics(record)
 
         return publish
+
+
+def _warm_serializers() -> None:
+    """Serialize one message of the per-cycle types that need no measurement to build, so
+    that rosbags generates their serializers now (~0.1 s for TFMessage) and not in the
+    first cycles of the run."""
+    from mssr.record import convert
+
+    convert.tf_message(0, [("odom", "base_link", 0.0, 0.0, 0.0, 0.0)])
+    convert.odometry(0, (0.0, 0.0, 0.0))
+    convert.joint_states(0, ("right", "left"), (0.0, 0.0), (0.0, 0.0))
+    convert.diagnostics(0, {})
 
 
 class _RateMeter:
