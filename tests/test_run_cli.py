@@ -67,8 +67,7 @@ def test_device_failing_its_identity_check_exits_1(
 
 
 def test_simulated_run_json_summary(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["run", "--sim", "--duration", "1.5", "--json", "--path", "rectangle",
-                 "--fast"]) == 0
+    assert main(["run", "--sim", "--duration", "1.5", "--json", "--path", "rectangle"]) == 0
     cap = capsys.readouterr()
     summary = json.loads(cap.out)
     assert summary["stopped_ack"] is True
@@ -80,7 +79,7 @@ def test_simulated_run_json_summary(capsys: pytest.CaptureFixture[str]) -> None:
     assert set(summary["ekf"]) == {"position_rmse_m", "heading_rmse_rad"}
     assert set(summary["odometry"]) == {"position_rmse_m", "heading_rmse_rad"}
     assert "t=" in cap.err  # the status lines go to stderr with --json
-    assert summary["clock"] == "simulated"
+    assert summary["clock"] == "wall"
 
 
 @pytest.mark.parametrize(("sig", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 0)])
