@@ -65,7 +65,7 @@ def test_full_run_with_every_device() -> None:
     assert {n: h.state for n, h in summary.devices.items()} == {
         "gps": OK, "lms": OK, "board": OK}
     assert summary.devices["board"].messages == summary.cycles
-    assert summary.devices["gps"].messages >= 2  # 1 Hz
+    assert summary.devices["gps"].messages >= 1  # 1 Hz (the first epoch answered the check)
     assert summary.devices["lms"].messages >= 5  # 5 Hz on request
     assert any(r.gps is not None for r in watch.records)
     assert any(r.scan is not None for r in watch.records)
