@@ -523,3 +523,37 @@ def test_shipped_configs_load() -> None:
             assert s.robot == "mssr1"
     assert load_settings(zenoh.Config.from_file(DOCS / "robot-tls-users-roles.json5")) \
         .access_control
+
+
+def test_through_a_router(zenoh_runtime: None) -> None:
+    """The shipped 'robot behind a router' configs, with a Zenoh router run in this process
+    (the Python package in router mode standing in for zenohd): the robot and the operator
+    both connect out to it; commands, the pose queries and the liveliness loss cross it."""
+    import zenoh
+
+    port = free_port()
+    router_cfg = zenoh.Config.from_file(DOCS / "router.json5")
+    router_cfg.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    router_cfg.insert_json5("transport/shared_memory/enabled", "false")
+
+    def through(name: str) -> Any:
+        c = zenoh.Config.from_file(DOCS / name)
+        c.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+        c.insert_json5("transport/shared_memory/enabled", "false")
+        return c
+
+    with zenoh.open(router_cfg), RobotLink(through("robot-behind-router.json5")) as link:
+        assert link.settings.prefix == "mssr/mssr1"
+        assert list_robots(through("operator-via-router.json5")) == ["mssr1"]
+        op = Operator(through("operator-via-router.json5"))
+        try:
+            op.send(0.2, 0.0)
+            wait_for(lambda: link.commands.holder == op.id or None, "the operator in control")
+            assert op.in_control()
+            losses = link.commands.stats.operator_losses
+            op.session.close()  # type: ignore[no-untyped-call]  # gone without a goodbye
+            wait_for(lambda: link.commands.stats.operator_losses > losses or None,
+                     "the loss seen through the router")
+        finally:
+            op.close()
+        assert link.commands.command(0.0) is None
