@@ -143,6 +143,19 @@ def _shown(v: object) -> object:
         return v
 
 
+def _checked(
+    m: int, z: ArrayLike, R: ArrayLike, landmark: ArrayLike, z_name: str
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """z (m,), R (m, m) and the landmark (2,) of an update, checked and converted (the
+    placeholders of a measurement without them pass as they are)."""
+    if z is not _NO_ARRAY:
+        z = _vector(z_name, z, m)
+        R = _matrix("R", R, m)
+    if landmark is not _NO_ARRAY:
+        landmark = _vector("landmark_xy", landmark, 2)
+    return z, R, landmark  # type: ignore[return-value]
+
+
 def _gate2(m: int, probability: float | None, distance: float | None) -> float:
     if probability is None and distance is None:
         return _INF
@@ -542,34 +555,14 @@ class EKFBase:
             try:
                 code = _update(self._s, model, a, b, z, R, landmark, gate2)  # type: ignore[arg-type]
             except TypeError:
-                code = self._measure_checked(m, model, a, b, z, R, landmark, gate2, z_name)
+                code = _update(self._s, model, a, b, *_checked(m, z, R, landmark, z_name), gate2)
         else:
-            code = self._measure_checked(m, model, a, b, z, R, landmark, gate2, z_name)
+            code = _update(self._s, model, a, b, *_checked(m, z, R, landmark, z_name), gate2)
         if code < 0.0:
             if z is _NO_ARRAY:
                 self._raise(code, z=a, R=b, landmark=_shown(landmark))
             self._raise(code, z=_shown(z), R=_shown(R), landmark=_shown(landmark))
         return _new_result(code <= gate2, code, self._innov[m - 1].copy())
-
-    def _measure_checked(
-        self,
-        m: int,
-        model: int,
-        a: float,
-        b: float,
-        z: ArrayLike,
-        R: ArrayLike,
-        landmark: ArrayLike,
-        gate2: float,
-        z_name: str,
-    ) -> float:
-        if z is not _NO_ARRAY:
-            z = _vector(z_name, z, m)
-            R = _matrix("R", R, m)
-        if landmark is not _NO_ARRAY:
-            landmark = _vector("landmark_xy", landmark, 2)
-        code: float = _update(self._s, model, a, b, z, R, landmark, gate2)  # type: ignore[arg-type]
-        return code
 
     def __repr__(self) -> str:
         x = self._x_view
