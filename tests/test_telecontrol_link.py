@@ -264,6 +264,26 @@ def test_status_config_and_list(robot: Robot) -> None:
         assert "[devices.board]" in conf["robot_config"]
         with pytest.raises(MssrError, match="watches only"):
             viewer.send(0.1, 0.0)
+        # what a ROS 2 node behind zenoh-bridge-ros2dds gets: plain CDR of the ROS type
+        scans: list[bytes] = []
+        got = threading.Event()
+
+        def keep(sample: Any) -> None:
+            scans.append(sample.payload.to_bytes())
+            got.set()
+
+        sub = viewer.session.declare_subscriber("mssr/r1/scan", keep)
+        try:
+            assert got.wait(10.0)
+        finally:
+            sub.undeclare()  # type: ignore[no-untyped-call]
+    from mssr.record.types import typestore
+
+    scan = typestore().deserialize_cdr(scans[0], "sensor_msgs/msg/LaserScan")
+    assert scan.header.frame_id == "laser"
+    n = round((scan.angle_max - scan.angle_min) / scan.angle_increment) + 1
+    assert len(scan.ranges) == n
+    assert n >= 181  # the simulated LMS: 180 deg at 1 deg or finer
 
 
 VIEWERS_SCRIPT = r"""
