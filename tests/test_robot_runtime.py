@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 from collections.abc import Callable
 
 import pytest
@@ -339,3 +340,38 @@ def test_compass_on_i2c_falls_back_to_the_board_relay_and_comes_back() -> None:
     assert any("compass: failed" in e and "relay" in e for e in summary.events)
     assert summary.ekf is not None
     assert summary.ekf["heading_rmse_rad"] < math.radians(2)  # the relay kept the heading
+
+
+class FakeClock:
+    """A loop clock that moves only when the loop sleeps or a test says so."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, t: float, stop: threading.Event) -> bool:
+        self.t = max(self.t, t)
+        return stop.is_set()
+
+
+def test_overruns_skip_the_missed_deadlines_on_the_absolute_schedule() -> None:
+    clock = FakeClock()
+    starts: list[float] = []
+
+    def step(rec: CycleRecord) -> None:
+        starts.append(rec.t)
+        if rec.cycle == 3:
+            clock.t += 0.35  # cycle 3 (at 0.3 s) ends at 0.65 s: 0.4, 0.5, 0.6 are missed
+        if rec.cycle == 6:
+            clock.t += 0.5  # the last cycle overruns past the end: not a miss
+
+    with Runtime(RobotConfig(), publishers=[step]) as rt:  # no devices at all
+        rt.clock = clock
+        summary = rt.run(1.0)
+    assert starts == pytest.approx([0.0, 0.1, 0.2, 0.3, 0.7, 0.8, 0.9])  # no drift
+    assert summary.cycles == 7
+    assert summary.deadline_misses == 3
+    assert summary.jitter_ms["max"] == 0.0  # every cycle started on its deadline
+    assert not summary.stopped_ack  # no board: nothing to stop

@@ -431,6 +431,8 @@ class Runtime(Resource):
         next_status = t0 + self.config.loop.status_period
         status_count = 0
         deadline = t0
+        #: deadlines within ``duration`` (t0 + k * period < t0 + duration)
+        n_deadlines = None if duration is None else math.ceil(duration / period - 1e-9)
         first_start: float | None = None
         last_start = t0
         error: BaseException | None = None
@@ -460,7 +462,9 @@ class Runtime(Resource):
                 deadline = t0 + k * period
                 if end > deadline:  # overran: skip the deadlines already passed
                     skipped = math.floor((end - deadline) / period) + 1
-                    misses += skipped
+                    # (deadlines after the end of the run are not misses)
+                    misses += skipped if n_deadlines is None else max(
+                        0, min(skipped, n_deadlines - k))
                     k += skipped
                     deadline = t0 + k * period
                 if end >= next_status and self.status is not None:
