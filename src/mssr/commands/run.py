@@ -75,13 +75,16 @@ def register(sub: Any) -> None:
 
 @contextlib.contextmanager
 def _stop_on_signals(request_stop: Any) -> Iterator[dict[str, str]]:
-    """SIGINT and SIGTERM end the run at the next cycle (the wheels are stopped)."""
+    """SIGINT and SIGTERM end the run at the next cycle (the wheels are stopped); a second
+    SIGINT raises KeyboardInterrupt at once (the boards' watchdog still stops the motors)."""
     got: dict[str, str] = {}
 
     def handler(signum: int, frame: FrameType | None) -> None:
         name = signal.Signals(signum).name
         got.setdefault("signal", name)
         request_stop(name)
+        if signum == signal.SIGINT:  # a second Ctrl-C interrupts even a stuck shutdown
+            signal.signal(signal.SIGINT, signal.default_int_handler)
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
