@@ -143,7 +143,9 @@ class ReferenceDecoder:
                     m = self._frame_at(k)
                     if m > 0:
                         cand, end = k, k + m
-                    elif m == 0:
+                    elif m == 0 and _plausible_header(
+                        self.buf[k : k + 7], self.address, self.max_length,
+                        self.unknown_requests) == 1:
                         undecided = True
                         break
                     k += 1
@@ -300,6 +302,16 @@ def test_a_chance_crc_match_ending_inside_a_telegram_waits_for_it() -> None:
     got += [t.raw for t in dec.feed(stream[len(outer) + 10 :])]
     assert got == [v, w]
     assert dec.stats.bytes_skipped == 17
+
+
+def test_a_telegram_ending_in_stx_bytes_is_delivered_at_once() -> None:
+    # Every 256th telegram ends in an 0x02 byte (a CRC byte, the status): the candidate it
+    # starts cannot be checked yet, and must not hold the telegram back.
+    for status in (0x02, 0x10):
+        for tail in (b"", b"\x02", b"\x02\x80", b"\x02\x80\x03\x00"):
+            tg = build_reply(0xBA, b"LMS221", status=status)
+            dec = TelegramDecoder()
+            assert [t.raw for t in dec.feed(tg + tail)] == [tg], (status, tail)
 
 
 def test_unknown_requests_only_for_a_scanner() -> None:

@@ -242,8 +242,8 @@ def scan_stream(
     it garbage: the bytes up to that telegram are skipped). A telegram found is searched for
     a complete telegram starting inside it; if there is one, the outer one was garbage that
     matched a CRC by chance (1 in 65536) and the inner one takes its place, so such a
-    collision costs no valid telegram; while an inner candidate is incomplete, the outer
-    one waits for more bytes.
+    collision costs no valid telegram; while an inner candidate has its plausible header but
+    not its body, the outer one waits for more bytes.
 
     Each CRC costs O(1): with ``reg[k]`` the running register after the first k bytes (each
     step xoring ``b | prev << 8``), the CRC of ``buf[j:j+m]`` is
@@ -286,6 +286,7 @@ def scan_stream(
             continue
         # -- the candidate at j: r > 0 its length, else INCOMPLETE/IMPLAUSIBLE/CRC_MISMATCH
         r = INCOMPLETE
+        header = False  # the whole header was there and plausible (only the body missing)
         avail = n - j
         if avail >= 2:
             a = int(buf[j + 1])
@@ -313,6 +314,7 @@ def scan_stream(
                             need = 2 * (word & 0x3FF) + 4
                             if word >> 14 > 1 or length < need or length > need + B0_EXTRA:
                                 r = IMPLAUSIBLE
+                        header = r != IMPLAUSIBLE
                         if r != IMPLAUSIBLE and avail >= length + 6:
                             m = length + 4
                             w = int(reg[j])
@@ -328,11 +330,13 @@ def scan_stream(
             # Inside a telegram found: a complete telegram starting here means the outer
             # one was garbage that matched a CRC by chance (a real telegram does not hold
             # another one); the inner one takes its place and is searched in turn. An
-            # inner one still incomplete leaves the outer undecided until more bytes come.
+            # inner one whose plausible header is there but not yet its body leaves the
+            # outer undecided until more bytes come (one whose header is cut by the end of
+            # the buffer does not: every 256th telegram ends in an 0x02 byte).
             if r > 0:
                 cand = j
                 cand_end = j + r
-            elif r == INCOMPLETE:
+            elif r == INCOMPLETE and header:
                 _skip(buf, i, cand, counts)
                 i = cand
                 undecided = True
