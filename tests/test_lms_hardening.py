@@ -302,6 +302,11 @@ def test_a_chance_crc_match_ending_inside_a_telegram_waits_for_it() -> None:
     got += [t.raw for t in dec.feed(stream[len(outer) + 10 :])]
     assert got == [v, w]
     assert dec.stats.bytes_skipped == 17
+    # When no more bytes come (a quiet line, the end of a capture) it is taken after all.
+    dec = TelegramDecoder()
+    assert dec.feed(outer) == []
+    assert [t.raw for t in dec.settle()] == [outer]
+    assert dec.settle() == []
 
 
 def test_a_telegram_ending_in_stx_bytes_is_delivered_at_once() -> None:

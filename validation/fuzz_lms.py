@@ -142,6 +142,7 @@ def fuzz_one(rng: np.random.Generator, totals: dict[str, int]) -> None:
                     decode_measured_values(tg.raw, mode)
             except MssrError:
                 totals["parse_errors"] += 1
+    got += [tg.raw for tg in dec.settle()]  # the input ended
     st = dec.stats
     assert st.bytes_in == len(data)
     assert st.bytes_skipped + st.acks + st.naks + st.pending + sum(map(len, got)) == len(data)

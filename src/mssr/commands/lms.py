@@ -259,6 +259,9 @@ def decode_capture(
         for tg in dec.feed(data[start : start + chunk]):
             yield one(tg)
             index += 1
+    for tg in dec.settle():  # the capture ended: nothing more will complete
+        yield one(tg)
+        index += 1
     trailing = dec.pending
     dec.reset()
     st = dec.stats

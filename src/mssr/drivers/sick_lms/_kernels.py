@@ -224,6 +224,7 @@ def _skip(buf: np.ndarray, start: int, stop: int, counts: np.ndarray) -> None:
 def scan_stream(
     buf: np.ndarray, address: int, max_length: int, reply_len: np.ndarray,
     request_len: np.ndarray, table: np.ndarray, frames: np.ndarray, counts: np.ndarray,
+    settle: bool,
 ) -> int:
     """Find the telegrams in ``buf`` (uint8) in one pass, in time linear in its length.
 
@@ -243,7 +244,8 @@ def scan_stream(
     a complete telegram starting inside it; if there is one, the outer one was garbage that
     matched a CRC by chance (1 in 65536) and the inner one takes its place, so such a
     collision costs no valid telegram; while an inner candidate has its plausible header but
-    not its body, the outer one waits for more bytes.
+    not its body, the outer one waits for more bytes, unless ``settle`` (no more bytes are
+    coming: the line is quiet, the capture ended), which takes the outer one.
 
     Each CRC costs O(1): with ``reg[k]`` the running register after the first k bytes (each
     step xoring ``b | prev << 8``), the CRC of ``buf[j:j+m]`` is
@@ -336,7 +338,7 @@ def scan_stream(
             if r > 0:
                 cand = j
                 cand_end = j + r
-            elif r == INCOMPLETE and header:
+            elif r == INCOMPLETE and header and not settle:
                 _skip(buf, i, cand, counts)
                 i = cand
                 undecided = True

@@ -315,7 +315,11 @@ class Lms2xx(SensorBase[LaserScan]):
             chunk = ser.read(max(1, ser.in_waiting))
         except (serial.SerialException, OSError) as exc:
             raise DeviceError(f"LMS on {self.port!r}: read failed: {exc}") from exc
-        return self._feed(chunk, deadline) if chunk else []
+        if chunk:
+            return self._feed(chunk, deadline)
+        # The line was quiet for a port timeout: a telegram held back for more bytes
+        # (see TelegramDecoder.settle) is not going to get them.
+        return self._decoder.settle() if self._decoder.pending else []
 
     def _keep_scan(self, tg: Telegram) -> None:
         self._scans.append((time.monotonic_ns(), tg))

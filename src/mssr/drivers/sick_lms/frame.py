@@ -274,7 +274,10 @@ class TelegramDecoder:
     inside garbage is still found. While a frame is incomplete the decoder looks ahead: a
     complete, valid telegram starting later in the buffer proves the earlier STX was
     garbage. Decoding is one numba pass per feed, linear in the bytes held (an STX flood
-    costs no more than any other garbage).
+    costs no more than any other garbage). A telegram with a candidate starting inside it
+    whose plausible header is there but not its body waits for more bytes (it could be
+    garbage matching a CRC by chance, ending inside a real telegram); :meth:`settle` takes
+    it when no more bytes are coming.
 
     Args:
         max_length: the largest LEN field accepted (default :data:`MAX_LENGTH`).
@@ -331,9 +334,18 @@ class TelegramDecoder:
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Telegram]:
         """Add bytes; return the telegrams completed by them, in order."""
-        buf = self._buf
-        buf += data
+        self._buf += data
         self._bytes_in += len(data)
+        return self._scan(settle=False)
+
+    def settle(self) -> list[Telegram]:
+        """No more bytes are coming for now (the line is quiet, or a capture ended): return
+        the telegram held back because a candidate starting inside it had its header but
+        not yet its body (see above), and what follows it. Incomplete bytes stay pending."""
+        return self._scan(settle=True)
+
+    def _scan(self, *, settle: bool) -> list[Telegram]:
+        buf = self._buf
         if not buf:
             return []
         arr = np.frombuffer(buf, dtype=np.uint8)
@@ -341,7 +353,7 @@ class TelegramDecoder:
         before = int(self._counts[_kernels.C_FRAMES])
         done = _kernels.scan_stream(
             arr, -1 if self.address is None else self.address, self.max_length,
-            _REPLY_TABLE, self._requests, self._table, frames, self._counts,
+            _REPLY_TABLE, self._requests, self._table, frames, self._counts, settle,
         )
         del arr  # release the export before the bytearray is resized
         found = int(self._counts[_kernels.C_FRAMES]) - before
