@@ -95,6 +95,11 @@ def _make_targets() -> set[str]:
 def test_sh_block_commands_exist(page: Path, code: str, tmp_path: Path) -> None:
     for command in _commands(code):
         words = shlex.split(command)
+        # What follows a redirection or a pipe is the shell's, not the command's.
+        for i, word in enumerate(words):
+            if word in (">", ">>", "|", "<") or word.startswith((">", "|")):
+                words = words[:i]
+                break
         if command.startswith(SETUP):
             continue
         if words[0] == "make":
