@@ -12,24 +12,12 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from mssr.errors import (
-    ConfigurationError,
-    DeviceError,
-    FrameError,
-    MssrError,
-    MssrTimeoutError,
-)
+from mssr import errors
+from mssr.errors import *  # noqa: F403 - the error tree is part of the top-level API
 
 try:
     __version__ = version("mssr")
 except PackageNotFoundError:  # running from a source tree that was never installed
     __version__ = "0.0.0+unknown"
 
-__all__ = [
-    "ConfigurationError",
-    "DeviceError",
-    "FrameError",
-    "MssrError",
-    "MssrTimeoutError",
-    "__version__",
-]
+__all__ = [*errors.__all__, "__version__"]
