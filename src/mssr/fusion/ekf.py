@@ -259,7 +259,10 @@ class EKFBase:
 
     Fast path: pass z and R as float64 C-contiguous numpy arrays (other array-likes work but
     are converted on each call); :meth:`predict_update_pose` does both steps in one kernel
-    call.
+    call. Numbers may be any real numbers, numpy scalars included; text, None, complex and
+    integers too large for a float are refused. (One exception, for speed: the predicts'
+    increments are first handed to numba as they are, which converts a bool like a number;
+    everywhere else bools are refused.)
     """
 
     __slots__ = ("_L", "_P_view", "_delta", "_innov", "_s", "_x_view")
