@@ -161,9 +161,9 @@ def _record_case(seconds: int, scans: Callable[[LaserScan, int], bytes], images:
 
 
 def _runtime_case(duration: float) -> dict[str, Any]:
+    from mssr.control import ScriptedCommands
     from mssr.record.robot import open_runtime_recorder
     from mssr.robot.config import paper_config
-    from mssr.robot.control import ScriptedCommands
     from mssr.robot.loop import Runtime
 
     cfg = paper_config().all_simulated()

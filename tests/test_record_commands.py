@@ -51,9 +51,9 @@ def test_bad_record_paths(tmp_path: Path, name: str, message: str) -> None:
 
 
 def test_runtime_recording_context(tmp_path: Path) -> None:
+    from mssr.control import ScriptedCommands
     from mssr.record.cli import runtime_recording
     from mssr.robot.config import paper_config
-    from mssr.robot.control import ScriptedCommands
     from mssr.robot.loop import Runtime
 
     path = tmp_path / "run.mcap"
@@ -168,9 +168,9 @@ def test_replay_command_on_a_demo_recording(tmp_path: Path,
 
 def test_replay_command_on_a_runtime_recording(tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
+    from mssr.control import ScriptedCommands
     from mssr.record.cli import runtime_recording
     from mssr.robot.config import paper_config
-    from mssr.robot.control import ScriptedCommands
     from mssr.robot.loop import Runtime
 
     path = tmp_path / "run.mcap"

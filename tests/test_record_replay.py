@@ -171,9 +171,9 @@ def test_runtime_recording_replays(tmp_path: Path, adaptive: bool,
     """The runtime on the simulated clock (every device simulated, faster than real time),
     GPS fused; with the compass variance adaptive or fixed; with the camera's landmark
     bearings and a CMPS03 read directly."""
+    from mssr.control import ScriptedCommands
     from mssr.record.robot import RuntimePublisher, runtime_settings
     from mssr.robot.config import paper_config, parse_config
-    from mssr.robot.control import ScriptedCommands
     from mssr.robot.loop import Runtime
 
     cfg = paper_config().all_simulated()

@@ -6,16 +6,16 @@ import math
 
 import pytest
 
-from mssr.drivers.board.regmap import SONAR_MOUNTS
-from mssr.errors import ConfigurationError
-from mssr.messages import Header, RadiationType, Range, SonarSweep
-from mssr.robot.control import (
+from mssr.control import (
     LatestCommand,
     ScriptedCommands,
     SonarGuard,
     VelocityCommand,
     clamp_wheel_speeds,
 )
+from mssr.drivers.board.regmap import SONAR_MOUNTS
+from mssr.errors import ConfigurationError
+from mssr.messages import Header, RadiationType, Range, SonarSweep
 
 
 def sweep(front: float, others: float = math.inf) -> SonarSweep:

@@ -13,9 +13,9 @@ from collections.abc import Callable
 
 import pytest
 
+from mssr.control import LatestCommand, ScriptedCommands
 from mssr.errors import ConfigurationError
 from mssr.robot.config import RobotConfig, paper_config, parse_config
-from mssr.robot.control import ScriptedCommands
 from mssr.robot.health import FAILED, OK
 from mssr.robot.loop import RunAbortedError, Runtime
 from mssr.robot.outputs import CycleRecord
@@ -99,6 +99,33 @@ def test_without_commands_the_robot_stands_still() -> None:
     t = watch.records[-1].truth
     assert t is not None
     assert math.hypot(t[0], t[1]) < 0.005
+
+
+@pytest.mark.parametrize("simulated_clock", [False, True])
+def test_a_pushed_command_expires_inside_the_runtime(simulated_clock: bool) -> None:
+    # command(now) gets the loop's clock, the clock LatestCommand stamps its pushes with
+    # (time.monotonic on the wall clock, the default; the rig's time on the simulated one),
+    # so a commander that falls silent stops the robot. (It never expired while the loop
+    # passed the time since the run started.)
+    latest = LatestCommand(hold=0.3)
+
+    def push_once(rec: CycleRecord) -> None:
+        if rec.cycle == 0:
+            latest.push(0.2, 0.0)  # after cycle 0's wheel command: obeyed from cycle 1
+
+    watch = Watch(push_once)
+    with Runtime(sim_config().without("gps", "lms"), commands=latest, publishers=[watch],
+                 simulated_clock=simulated_clock) as rt:
+        if simulated_clock:
+            latest.clock = rt.clock.now
+        summary = rt.run(1.5)
+    assert summary.stopped_ack
+    moving = [r for r in watch.records if r.wheel_target != (0.0, 0.0)]
+    assert moving
+    assert moving[0].cycle == 1
+    assert [r.cycle for r in moving] == list(range(1, 1 + len(moving)))
+    assert moving[-1].t - watch.records[0].t <= 0.3 + 0.1 + 1e-9 + (0 if simulated_clock else 0.2)
+    assert watch.records[-1].wheel_target == (0.0, 0.0)  # the silent commander: stand still
 
 
 @pytest.mark.parametrize("absent", ["gps", "lms", "board"])

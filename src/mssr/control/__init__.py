@@ -10,17 +10,29 @@ uses these with drivers on real ports.
 - :class:`DriverSource`, :class:`Reading`, :class:`MeasurementSource`
   (:mod:`mssr.control.source`): open drivers and a clock as one source of readings.
 - :class:`Clock`, :class:`PeriodicClock` (:mod:`mssr.control.clock`).
+- :class:`VelocityCommand`, :class:`CommandSource`, :class:`LatestCommand`,
+  :class:`ScriptedCommands`, :func:`clamp_wheel_speeds` (:mod:`mssr.control.commands`):
+  velocity command sources (on the loop's clock) and the limits.
+- :class:`SonarGuard` (:mod:`mssr.control.guard`): the sonar obstacle guard.
 """
 
 from __future__ import annotations
 
 from mssr.control.clock import Clock, PeriodicClock
+from mssr.control.commands import (
+    CommandSource,
+    LatestCommand,
+    ScriptedCommands,
+    VelocityCommand,
+    clamp_wheel_speeds,
+)
 from mssr.control.follower import (
     PAPER_CRUISE_SPEED,
     PAPER_INNER_SPEED,
     PathFollower,
     min_turn_radius,
 )
+from mssr.control.guard import SonarGuard
 from mssr.control.path import Path
 from mssr.control.source import DriverSource, DriverSourceStats, MeasurementSource, Reading
 
@@ -28,12 +40,18 @@ __all__ = [
     "PAPER_CRUISE_SPEED",
     "PAPER_INNER_SPEED",
     "Clock",
+    "CommandSource",
     "DriverSource",
     "DriverSourceStats",
+    "LatestCommand",
     "MeasurementSource",
     "Path",
     "PathFollower",
     "PeriodicClock",
     "Reading",
+    "ScriptedCommands",
+    "SonarGuard",
+    "VelocityCommand",
+    "clamp_wheel_speeds",
     "min_turn_radius",
 ]

@@ -4,7 +4,6 @@
   :func:`paper_config_text` for ``mssr run --print-config``);
 * :mod:`mssr.robot.loop`: :class:`Runtime`, which opens the devices and runs the loop;
 * :mod:`mssr.robot.health`: device states (ok / stale / failed), reader threads, reopening;
-* :mod:`mssr.robot.control`: velocity command sources, the sonar guard, the limits;
 * :mod:`mssr.robot.outputs`: the per-cycle record for publishers, the summary;
 * :mod:`mssr.robot.rig`: opening each kind of device through its driver;
 * :mod:`mssr.robot.simrig`: simulated devices on virtual serial pairs (imported only when
@@ -26,13 +25,6 @@ if TYPE_CHECKING:
         paper_config_text,
         parse_config,
     )
-    from mssr.robot.control import (
-        CommandSource,
-        LatestCommand,
-        ScriptedCommands,
-        SonarGuard,
-        VelocityCommand,
-    )
     from mssr.robot.health import DeviceHealth
     from mssr.robot.loop import RunAbortedError, Runtime
     from mssr.robot.outputs import CycleRecord, Publisher, RunSummary
@@ -46,11 +38,6 @@ _HOMES = {
     "paper_config": "config",
     "paper_config_text": "config",
     "parse_config": "config",
-    "CommandSource": "control",
-    "LatestCommand": "control",
-    "ScriptedCommands": "control",
-    "SonarGuard": "control",
-    "VelocityCommand": "control",
     "DeviceHealth": "health",
     "RunAbortedError": "loop",
     "Runtime": "loop",
@@ -61,19 +48,14 @@ _HOMES = {
 }
 
 __all__ = [
-    "CommandSource",
     "CycleRecord",
     "DeviceHealth",
     "DeviceOpenError",
-    "LatestCommand",
     "Publisher",
     "RobotConfig",
     "RunAbortedError",
     "RunSummary",
     "Runtime",
-    "ScriptedCommands",
-    "SonarGuard",
-    "VelocityCommand",
     "load_config",
     "paper_config",
     "paper_config_text",

@@ -45,14 +45,19 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from mssr.control import Path, PathFollower
+from mssr.control import (
+    CommandSource,
+    Path,
+    PathFollower,
+    SonarGuard,
+    clamp_wheel_speeds,
+)
 from mssr.errors import ConfigurationError, MssrError
 from mssr.fusion.geodesy import GpsPositionConverter
 from mssr.fusion.pipeline import Fusion
 from mssr.messages import LaserScan, NavSatFix, NavSatStatus
 from mssr.resource import Resource
 from mssr.robot.config import RobotConfig, check_ports_exist
-from mssr.robot.control import CommandSource, SonarGuard, clamp_wheel_speeds
 from mssr.robot.health import (
     DeviceHealth,
     HealthTracker,
@@ -560,7 +565,7 @@ class Runtime(Resource):
             if self.follower.done:
                 self.request_stop("path done")
         elif self.commands is not None:
-            cmd = self.commands.command(t)
+            cmd = self.commands.command(start)  # the loop's clock (mssr.control.commands)
             if cmd is not None:
                 v_right, v_left = self.geometry.wheel_speeds(cmd.v, cmd.omega)
         blocked = False

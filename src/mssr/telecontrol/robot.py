@@ -48,10 +48,10 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, Final
 
+from mssr.control.commands import VelocityCommand
 from mssr.errors import FrameError, MssrError
 from mssr.record.writer import Recorder, TopicStats
 from mssr.resource import Resource
-from mssr.robot.control import VelocityCommand
 from mssr.telecontrol.settings import (
     TelecontrolSettings,
     load_settings,
@@ -109,7 +109,7 @@ class CommandStats:
 
 class RemoteCommands:
     """Network velocity commands with the watchdog and the control arbitration (see the
-    module docstring). A :class:`mssr.robot.CommandSource`.
+    module docstring). A :class:`mssr.control.CommandSource`.
 
     Args:
         command_timeout: s a command stays in force, > 0.
