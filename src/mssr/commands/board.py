@@ -20,6 +20,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from mssr._validate import check_int, check_port, check_positive
+from mssr.commands._options import add_device_source
 from mssr.drivers.board import regmap as rm
 from mssr.drivers.board.drivers import MssrBoard
 from mssr.errors import ConfigurationError, MssrTimeoutError
@@ -38,9 +39,8 @@ def register(sub: Any) -> None:
     about = "check the MSSR boards' identity and print one full poll"
     p: argparse.ArgumentParser = sub.add_parser("board", help=about, description=about + ": "
         "encoders, speeds, sonar ranges and compass, over MODBUS RTU.")  # fmt: skip
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--port", help="serial device path or pyserial URL of the RS-485 line")
-    src.add_argument("--sim", action="store_true", help="poll a simulated board instead")
+    add_device_source(p, port_help="serial device path or pyserial URL of the RS-485 line",
+                      sim_help="poll a simulated board instead")
     p.add_argument("--baudrate", type=int, default=115200, help="line rate, bit/s")
     p.add_argument("--timeout", type=float, default=0.1, help="reply timeout, s")
     p.add_argument("--retries", type=int, default=1, help="retries after a failed attempt")

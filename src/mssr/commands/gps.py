@@ -22,6 +22,7 @@ import sys
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from mssr._validate import check_int, check_positive
+from mssr.commands._options import add_device_source
 from mssr.drivers.nmea import (
     AssemblerStats,
     Epoch,
@@ -89,9 +90,8 @@ def register(sub: Any) -> None:
     r = _one_line_errors(
         gsub.add_parser("read", help="print fixes from a receiver or the simulator")
     )
-    src = r.add_mutually_exclusive_group(required=True)
-    src.add_argument("--port", help="serial device or pyserial URL")
-    src.add_argument("--sim", action="store_true", help="use the built-in GPS simulator")
+    add_device_source(r, port_help="serial device or pyserial URL",
+                      sim_help="use the built-in GPS simulator")
     r.add_argument("--baud", type=int, default=4800, help="line rate, bit/s (default 4800)")
     r.add_argument("--count", type=int, default=5, help="fixes to print (default 5)")
     r.add_argument("--timeout", type=float, default=3.0, help="seconds to wait per fix")

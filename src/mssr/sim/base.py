@@ -25,7 +25,8 @@ from typing import Any
 
 import serial
 
-from mssr.errors import DeviceError
+from mssr._validate import check_nonnegative
+from mssr.errors import ConfigurationError, DeviceError
 from mssr.resource import Resource
 from mssr.transport import open_serial
 
@@ -97,6 +98,21 @@ class SerialSimulator(Resource, ABC):
     @abstractmethod
     def advance(self, dt: float) -> None:
         """Move the simulated clock on by ``dt`` seconds, sending what falls due."""
+
+    def _clock_step(self, dt: float, *, clock_driven: bool) -> float:
+        """The checks an ``advance(dt)`` of a simulator with a wall-clock mode starts with:
+        returns ``dt`` (s) once it is finite and >= 0, the simulator is ``clock_driven``
+        and no serve thread failed.
+
+        Raises:
+            ConfigurationError: a negative or non-finite ``dt``, or a wall-clock simulator.
+            DeviceError: a serve thread failed (:meth:`check`).
+        """
+        dt = check_nonnegative(dt, "dt")
+        if not clock_driven:
+            raise ConfigurationError("advance() drives only a clock_driven=True simulator")
+        self.check()
+        return dt
 
     # -- lifecycle ---------------------------------------------------------------------
     def _before_close(self) -> None:

@@ -187,11 +187,7 @@ class SimulatedGps(SerialSimulator):
         Raises:
             ConfigurationError: a negative or non-finite ``dt``, or a wall-clock simulator.
         """
-        dt = check_nonnegative(dt, "dt")
-        if not self.clock_driven:
-            raise ConfigurationError("advance() drives only a clock_driven=True simulator")
-        self.check()
-        self._emit_due(self._now + dt)
+        self._emit_due(self._now + self._clock_step(dt, clock_driven=self.clock_driven))
 
     def _emit_due(self, now_s: float) -> None:
         with self._lock:
