@@ -1,4 +1,4 @@
-"""The runtime's controller parts: the sonar guard's hysteresis, the limits, command sources."""
+"""mssr.control's command sources, the sonar guard's hysteresis and the limits."""
 
 from __future__ import annotations
 
