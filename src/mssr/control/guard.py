@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from mssr._validate import check_nonnegative, check_positive
-from mssr.drivers.board.regmap import SONAR_MOUNTS, SonarMount
 from mssr.errors import ConfigurationError
 from mssr.messages import SonarSweep
+
+if TYPE_CHECKING:
+    from mssr.drivers.board.regmap import SonarMount
 
 __all__ = ["SonarGuard"]
 
@@ -31,7 +34,9 @@ class SonarGuard:
 
     Args:
         stop_distance, clear_distance: m, ``clear_distance >= stop_distance``.
-        mounts: the sonars' placement.
+        mounts: the sonars' placement (default: the MSSR's eight,
+            :data:`mssr.drivers.board.regmap.SONAR_MOUNTS`, imported only then: importing
+            :mod:`mssr.control` loads no driver).
         cone: half-angle of "ahead", rad.
     """
 
@@ -40,7 +45,7 @@ class SonarGuard:
         stop_distance: float,
         clear_distance: float,
         *,
-        mounts: Sequence[SonarMount] = SONAR_MOUNTS,
+        mounts: Sequence[SonarMount] | None = None,
         cone: float = math.pi / 4,
     ) -> None:
         self.stop_distance = check_nonnegative(stop_distance, "stop_distance (m)")
@@ -51,6 +56,10 @@ class SonarGuard:
                 f"{stop_distance!r} m"
             )
         c = check_positive(cone, "cone (rad)")
+        if mounts is None:
+            from mssr.drivers.board.regmap import SONAR_MOUNTS
+
+            mounts = SONAR_MOUNTS
         self.ahead = tuple(m.index for m in mounts if abs(math.remainder(m.yaw, math.tau)) <= c)
         self.blocked = False
         #: times the guard went from clear to blocked
