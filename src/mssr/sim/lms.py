@@ -233,11 +233,9 @@ class SimulatedLms(SerialSimulator):
 
         Raises:
             ConfigurationError: a negative or non-finite ``dt``, or a wall-clock simulator.
+            DeviceError: the serve thread failed.
         """
-        dt = check_nonnegative(dt, "dt")
-        if not self.clock_driven:
-            raise ConfigurationError("advance() drives only a clock_driven=True simulator")
-        self.check()
+        dt = self._clock_step(dt, clock_driven=self.clock_driven)
         with self._state_lock:
             self.now += dt
             while self.streaming and self._next_due <= self.now + 1e-9 and not self.closed:
