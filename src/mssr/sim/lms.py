@@ -57,6 +57,7 @@ from mssr.drivers.sick_lms import (
     build_reply,
     encode_measured_values,
     measuring_mode,
+    status_request,
 )
 from mssr.drivers.sick_lms.pitching import PitchSource
 from mssr.errors import ConfigurationError, DeviceError
@@ -182,8 +183,22 @@ class SimulatedLms(SerialSimulator):
         self.now = 0.0
         self._next_due = 0.0
         self._started = False
+        self._warm_up()
         if start:
             self.start()
+
+    def _warm_up(self) -> None:
+        """Compile the codec's numba kernels before serving.
+
+        From a cold cache the first decode and the first CRC compile for seconds on a slow
+        machine; done in the serve thread, that delay would make the driver's baud-rate
+        probe give up, whereas a real scanner answers at once. So one request is decoded and
+        one reply and one scan telegram are built here, before the first byte is served.
+        """
+        probe = TelegramDecoder(address=self.address, unknown_requests=True)
+        probe.feed(status_request(self.address))
+        build_reply(ReplyCode.STATUS, bytes(STATUS_LENGTH), self.status_byte, self.address)
+        self._scan_telegram()
 
     # -- public ----------------------------------------------------------------------
     def start(self) -> None:
