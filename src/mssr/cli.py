@@ -35,7 +35,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     ),
     "replay": (
         "mssr.commands.replay",
-        "re-run the fusion over a recording made by 'mssr demo --record'",
+        "re-run the fusion over a recording made by 'mssr run/demo --record'",
     ),
     "record": ("mssr.commands.record", "inspect MCAP recordings: topics, types, counts, rates"),
     "board": ("mssr.commands.board", "check the MSSR boards' identity and print one full poll"),

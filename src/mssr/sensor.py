@@ -41,15 +41,12 @@ from typing import Generic, Protocol, Self, TypeVar, runtime_checkable
 from mssr._validate import check_positive, check_timeout
 from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
 from mssr.resource import Resource
-from mssr.timing import Deadline
 
 __all__ = [
     "BackgroundReader",
-    "Deadline",
     "Sensor",
     "SensorBase",
     "SensorStats",
-    "check_timeout",
 ]
 
 T = TypeVar("T")

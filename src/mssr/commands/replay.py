@@ -17,7 +17,7 @@ from mssr.sim.experiment import Recording, replay
 def register(sub: Any) -> None:
     """Add the ``replay`` subcommand."""
     p: argparse.ArgumentParser = sub.add_parser(
-        "replay", help="re-run the fusion over a recording made by 'mssr demo --record'"
+        "replay", help="re-run the fusion over a recording made by 'mssr run/demo --record'"
     )
     p.add_argument("file", help="the recording (.npz)")
     p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")

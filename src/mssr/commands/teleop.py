@@ -156,7 +156,9 @@ def _raw_terminal(fd: int) -> Iterator[None]:
 
     old = termios.tcgetattr(fd)
     try:
-        tty.setcbreak(fd)
+        # TCSANOW, not setcbreak's default TCSAFLUSH: keys typed while the session was
+        # connecting are kept, not discarded.
+        tty.setcbreak(fd, termios.TCSANOW)
         yield
     finally:
         termios.tcsetattr(fd, termios.TCSADRAIN, old)

@@ -18,8 +18,9 @@ rosbags nor foxglove.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from mssr._lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from mssr.record.experiment import write_experiment
@@ -59,14 +60,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    home = _HOMES.get(name)
-    if home is None:
-        raise AttributeError(f"module 'mssr.record' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"mssr.record.{home}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_HOMES))
+__getattr__, __dir__ = lazy_attributes(__name__, _HOMES)

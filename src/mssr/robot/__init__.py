@@ -14,8 +14,9 @@ See ``docs/robot.md``.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from mssr._lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from mssr.robot.config import (
@@ -63,14 +64,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    home = _HOMES.get(name)
-    if home is None:
-        raise AttributeError(f"module 'mssr.robot' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"mssr.robot.{home}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_HOMES))
+__getattr__, __dir__ = lazy_attributes(__name__, _HOMES)

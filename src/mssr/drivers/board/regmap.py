@@ -130,8 +130,12 @@ class Identity:
 
 
 def _expect(regs: list[int], n: int, what: str) -> None:
+    """A block of ``n`` registers, each a 16-bit word (an int in 0..65535)."""
     if len(regs) != n:
         raise FrameError(f"{what} needs {n} registers, got {len(regs)}")
+    for i, r in enumerate(regs):
+        if type(r) is not int or not 0 <= r <= 0xFFFF:
+            raise FrameError(f"{what} register {i} is {r!r}, not a 16-bit word (0..65535)")
 
 
 def decode_identity(regs: list[int]) -> Identity:
@@ -222,7 +226,7 @@ def gain_to_register(gain: float, name: str = "gain") -> int:
 
 def gain_from_register(register: int) -> float:
     """A u16 gain register in units of 1e-4 as a float."""
-    return register * _GAIN_SCALE
+    return check_int(register, "gain register", min=0, max=0xFFFF) * _GAIN_SCALE
 
 
 def decode_motor_poll(regs: list[int]) -> MotorSample:
@@ -404,6 +408,7 @@ def echo_to_range(echo_us: int) -> float:
     +inf (no object); otherwise ``echo_us / 5800`` m. Readings below 0.04 m are returned as
     measured: the Range message's ``valid`` flags them.
     """
+    echo_us = check_int(echo_us, "echo time (us)")
     if echo_us <= 0:
         return math.nan
     if echo_us >= ECHO_NO_OBJECT_US:
