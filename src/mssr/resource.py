@@ -28,11 +28,12 @@ import contextlib
 import functools
 import threading
 import warnings
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from types import TracebackType
 from typing import Any, Protocol, Self, TypeVar
 
-__all__ = ["Resource"]
+__all__ = ["ContextManager", "Resource"]
 
 
 class _Closable(Protocol):
@@ -42,7 +43,27 @@ class _Closable(Protocol):
 C = TypeVar("C", bound=_Closable)
 
 
-class Resource:
+class ContextManager(ABC):
+    """The one ``with``-block protocol: ``__enter__`` returns the object, ``__exit__`` calls
+    :meth:`_exit` with whether the block raised (subclasses define what leaving means)."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self._exit(exc_type is not None)
+
+    @abstractmethod
+    def _exit(self, failed: bool) -> None:
+        """Leave the ``with`` block (``failed``: the block raised, its error propagates)."""
+
+
+class Resource(ContextManager):
     """Base of every mssr object that owns resources (see the module docstring)."""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -116,15 +137,7 @@ class Resource:
         if first is not None:
             raise first
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def _exit(self, failed: bool) -> None:
         self.close()
 
     def _resource_label(self) -> str:

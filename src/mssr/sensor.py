@@ -40,7 +40,7 @@ from typing import Generic, Protocol, Self, TypeVar, runtime_checkable
 
 from mssr._validate import check_positive, check_timeout
 from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
-from mssr.resource import Resource
+from mssr.resource import ContextManager, Resource
 
 __all__ = [
     "BackgroundReader",
@@ -225,7 +225,7 @@ class SensorBase(Resource, ABC, Generic[T]):
         return f"<{type(self).__name__} frame_id={self.__dict__.get('_frame_id')!r} {state}>"
 
 
-class BackgroundReader(Generic[T]):
+class BackgroundReader(ContextManager, Generic[T]):
     """Read a sensor in a background thread and hand measurements on.
 
     Each measurement goes to every callback in ``callbacks`` and, when ``queue`` is given
@@ -358,16 +358,8 @@ class BackgroundReader(Generic[T]):
             exc, self.exception = self.exception, None
             raise exc
 
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        if exc_type is None:
+    def _exit(self, failed: bool) -> None:
+        if not failed:
             self.stop()
         else:
             # The block's own exception propagates; the reader's error is secondary.
