@@ -80,6 +80,8 @@ def test_runtime_recording_context(tmp_path: Path) -> None:
     odo = info.topic("/odometry/filtered")
     assert odo is not None
     assert odo.count == summary.cycles
+    # the paper's config has no camera: no image topic at all
+    assert info.topic("/omni/image/compressed") is None
 
 
 def test_experiment_live_publisher(tmp_path: Path) -> None:

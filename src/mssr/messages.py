@@ -24,6 +24,7 @@ Heading            (compass yaw with variance)
 WheelTicks         (raw encoder counters)
 Pose2D             geometry_msgs/PoseWithCovariance (planar)
 Image              sensor_msgs/Image
+CompressedImage    sensor_msgs/CompressedImage
 LandmarkBearing    (a landmark's bearing in a camera image)
 =================  ===================================
 """
@@ -44,6 +45,7 @@ from mssr.errors import ConfigurationError
 
 __all__ = [
     "BoardPoll",
+    "CompressedImage",
     "CovarianceType",
     "Header",
     "Heading",
@@ -430,6 +432,24 @@ class Image:
     def width(self) -> int:
         """Columns, pixels."""
         return int(self.data.shape[1])
+
+
+@dataclass(frozen=True, slots=True)
+class CompressedImage:
+    """A compressed camera image (sensor_msgs/CompressedImage).
+
+    Attributes:
+        header: stamp (the frame's capture time) and frame.
+        format: the compression, ``"jpeg"`` or ``"png"``.
+        data: the compressed bytes.
+    """
+
+    header: Header
+    format: str
+    data: bytes
+
+    def __post_init__(self) -> None:
+        _set(self, "data", bytes(self.data))  # (a bytearray or memoryview: copied)
 
 
 @dataclass(frozen=True, slots=True)

@@ -25,6 +25,7 @@ from typing import Any, Final, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from mssr._validate import check_int
 from mssr.errors import ConfigurationError
 from mssr.messages import (
     Heading,
@@ -43,8 +44,10 @@ __all__ = [
     "Transform",
     "bearings",
     "compass_imu",
+    "compressed",
     "compressed_image",
     "diagnostics",
+    "encode_jpeg",
     "joint_states",
     "laser_scan",
     "laser_scan_rosbags",
@@ -537,10 +540,12 @@ def twist(v: float, omega: float) -> bytes:
     return _serialize(msg, "geometry_msgs/msg/Twist")
 
 
-def compressed_image(image: Image, stamp_ns: int, *, quality: int = 80) -> bytes:
-    """``sensor_msgs/CompressedImage`` CDR of ``image`` as JPEG (``quality`` 1..100)."""
+def encode_jpeg(image: Image, quality: int = 80) -> bytes:
+    """``image`` as JPEG bytes (``quality`` 1..100); colour images are written as BGR,
+    ``mono16`` as its high byte, alpha dropped."""
     import cv2
 
+    q = check_int(quality, "quality", min=1, max=100)
     data = np.asarray(image.data)
     if image.encoding == "rgb8":
         data = data[:, :, ::-1]
@@ -549,14 +554,25 @@ def compressed_image(image: Image, stamp_ns: int, *, quality: int = 80) -> bytes
     elif image.encoding == "mono16":
         data = (data >> 8).astype(np.uint8)
     ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(data),
-                           [int(cv2.IMWRITE_JPEG_QUALITY), int(quality)])
+                           [int(cv2.IMWRITE_JPEG_QUALITY), q])
     if not ok:  # pragma: no cover - OpenCV encodes any uint8 image
         raise ConfigurationError(f"cannot encode an image of shape {data.shape} as JPEG")
+    return bytes(np.asarray(buf, dtype=np.uint8).reshape(-1))
+
+
+def compressed(stamp_ns: int, frame_id: str, fmt: str, data: bytes) -> bytes:
+    """``sensor_msgs/CompressedImage`` CDR of already compressed ``data`` (``fmt``:
+    ``"jpeg"``, ``"png"``)."""
     msg = _types()["sensor_msgs/msg/CompressedImage"](
-        header=_header(stamp_ns, image.header.frame_id), format="jpeg",
-        data=np.asarray(buf, dtype=np.uint8).reshape(-1),
+        header=_header(stamp_ns, frame_id), format=fmt,
+        data=np.frombuffer(data, dtype=np.uint8),
     )
     return _serialize(msg, "sensor_msgs/msg/CompressedImage")
+
+
+def compressed_image(image: Image, stamp_ns: int, *, quality: int = 80) -> bytes:
+    """``sensor_msgs/CompressedImage`` CDR of ``image`` as JPEG (``quality`` 1..100)."""
+    return compressed(stamp_ns, image.header.frame_id, "jpeg", encode_jpeg(image, quality))
 
 
 def bearings(stamp_ns: int, frame_id: str, seen: Iterable[LandmarkBearing]) -> bytes:

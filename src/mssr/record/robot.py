@@ -5,11 +5,12 @@
 the estimator consumed them (what ``mssr replay`` relies on): ``/joint_states`` (from the
 board poll), ``/sonar/<n>`` and ``/sonar/cones``, ``/compass`` (the heading the EKF fused,
 from a ``cmps03`` or the board's relay; its yaw variance: the r33 the EKF used), ``/fix``,
-``/scan``, ``/omni/bearings`` (the camera's landmark bearings), then ``/odom`` (odometry
-alone), ``/odometry/filtered`` (the EKF with its covariance), ``/tf`` (odom -> base_link
-from the EKF), ``/cmd_vel`` (the wheel speeds in force as a body twist), ``/ground_truth``
-(simulated board only) and, once a second, ``/diagnostics``. ``/tf_static`` (the sensors'
-mounting poses) is written before the first cycle.
+``/scan``, ``/omni/bearings`` (the camera's landmark bearings) and
+``/omni/image/compressed`` (its JPEG frames, at the omni device's ``image_rate_hz``), then
+``/odom`` (odometry alone), ``/odometry/filtered`` (the EKF with its covariance), ``/tf``
+(odom -> base_link from the EKF), ``/cmd_vel`` (the wheel speeds in force as a body
+twist), ``/ground_truth`` (simulated board only) and, once a second, ``/diagnostics``.
+``/tf_static`` (the sensors' mounting poses) is written before the first cycle.
 
 Stamps are the measurements' own (monotonic clock, shifted to UNIX time once at the
 start); the estimates carry the stamp of the board poll they were computed from.
@@ -154,6 +155,8 @@ class RuntimePublisher:
         if record.omni is not None:
             frame = rt.config.omni.frame_id if rt.config.omni is not None else "omni"
             rec.bearings(record.omni.stamp_ns, record.omni.bearings, frame)
+            if record.omni.image is not None:
+                rec.image(record.omni.image)
         P = np.array(rt.fusion.ekf.P, dtype=np.float64)
         rec.odometry("/odom", stamp, record.odometry, v=v, omega=omega)
         rec.odometry("/odometry/filtered", stamp, record.pose, covariance=P, v=v, omega=omega)
@@ -174,5 +177,6 @@ def open_runtime_recorder(runtime: Runtime, path: str | None, live: str | None, 
     metadata, and the publisher to hand to the runtime."""
     settings = runtime_settings(runtime)
     recorder = Recorder(path, live=live, time_offset_ns=unix_offset_ns(),
-                        overwrite=overwrite, metadata=settings.metadata())
+                        overwrite=overwrite, image_rate_hz=0.0,  # the omni device's rate
+                        metadata=settings.metadata())
     return recorder, RuntimePublisher(recorder, runtime)

@@ -34,6 +34,7 @@ import numpy.typing as npt
 from mssr._validate import check_int, check_nonnegative, check_positive
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.messages import (
+    CompressedImage,
     Heading,
     Image,
     LandmarkBearing,
@@ -300,17 +301,23 @@ class Recorder(Resource):
         t = self.stamp(fix.header.stamp_ns)
         self.write("/fix", TOPIC_TYPES["/fix"], convert.nav_sat_fix(fix, t), t)
 
-    def image(self, image: Image, *, quality: int = 80) -> bool:
-        """The omni camera's image as JPEG ``sensor_msgs/CompressedImage``, at most
-        ``image_rate_hz`` per second (by stamp); returns True when it was written."""
+    def image(self, image: Image | CompressedImage, *, quality: int = 80) -> bool:
+        """The omni camera's image as ``sensor_msgs/CompressedImage``, at most
+        ``image_rate_hz`` per second (by stamp); returns True when it was written.
+
+        An :class:`~mssr.messages.Image` is encoded as JPEG (``quality`` 1..100); a
+        :class:`~mssr.messages.CompressedImage` is written as it is (``quality`` unused)."""
         t = self.stamp(image.header.stamp_ns)
         last = self._last_image_ns
         if self.image_rate_hz > 0 and last is not None and \
                 t - last < 1e9 / self.image_rate_hz - 1e3:
             return False
         self._last_image_ns = t
-        self.write("/omni/image/compressed", TOPIC_TYPES["/omni/image/compressed"],
-                   convert.compressed_image(image, t, quality=quality), t)
+        if isinstance(image, CompressedImage):
+            data = convert.compressed(t, image.header.frame_id, image.format, image.data)
+        else:
+            data = convert.compressed_image(image, t, quality=quality)
+        self.write("/omni/image/compressed", TOPIC_TYPES["/omni/image/compressed"], data, t)
         return True
 
     def bearings(self, stamp_ns: int, seen: Iterable[LandmarkBearing],

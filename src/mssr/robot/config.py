@@ -359,6 +359,10 @@ class OmniDevice(DeviceConfig):
     handedness: int = _opt("+1: image as seen from above, -1: mirrored", 1, _int(lo=-1, hi=1))
     panorama_width: int = _opt("panorama columns, px", 720, _int(lo=8, hi=8192))
     rate_hz: float = _opt("frames processed per second", 5.0, _float(lo=0.1, hi=100.0))
+    image_rate_hz: float = _opt(
+        "JPEG images per second recorded / published (0: no images)", 5.0,
+        _float(lo=0.0, hi=100.0))
+    image_quality: int = _opt("JPEG quality of those images, 1..100", 80, _int(lo=1, hi=100))
     stale_after: float = _opt("no frame for this long: stale, s", 1.0, _float(positive=True))
     fail_after: float = _opt("no data for this long: failed (closed, reopened), s", 3.0,
                              _float(positive=True))

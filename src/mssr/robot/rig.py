@@ -13,7 +13,8 @@ one, or the simulated rig's pty for ``port = "sim"``):
   revision and a bearing in range);
 * ``omni``: :class:`~mssr.drivers.omnicam.OmniCamera` (identity = a first frame within the
   timeout) behind :class:`OmniBearings`, which turns each frame into landmark bearings
-  (:class:`~mssr.drivers.omnicam.LandmarkDetector`) in the reader thread.
+  (:class:`~mssr.drivers.omnicam.LandmarkDetector`) in the reader thread, and JPEG-encodes
+  frames there at the device's ``image_rate_hz`` (``/omni/image/compressed``).
 
 A device that does not answer raises :class:`DeviceOpenError` naming the device, its port
 and the driver's reason (``mssr run`` exits with status 1).
@@ -45,7 +46,7 @@ if TYPE_CHECKING:
     from mssr.drivers.i2c import I2cBus
     from mssr.drivers.omnicam import LandmarkDetector
     from mssr.drivers.sick_lms import Lms2xx
-    from mssr.messages import Heading, Image, LandmarkBearing
+    from mssr.messages import CompressedImage, Heading, Image, LandmarkBearing
 
 __all__ = [
     "CompassOnBus",
@@ -186,10 +187,13 @@ class OmniReading:
     Attributes:
         stamp_ns: the frame's stamp, ns.
         bearings: every detection (robot-frame bearings, rad, with variances, rad^2).
+        image: the frame as JPEG when it was due for an image (see :class:`OmniBearings`),
+            else None.
     """
 
     stamp_ns: int
     bearings: tuple[LandmarkBearing, ...]
+    image: CompressedImage | None = None
 
 
 class _FrameSource(Protocol):
@@ -206,16 +210,54 @@ class OmniBearings:
 
     Each :meth:`read` waits for the next frame and runs the detector on it, so the
     detection runs in whatever thread reads (the runtime's reader thread, not the loop).
+    Frames are also JPEG-encoded there, ``image_rate_hz`` per second, picked by their
+    capture stamp on a fixed schedule: a frame at or after the due time is encoded and the
+    next is due one period later (so the mean rate is ``image_rate_hz`` whatever the frame
+    rate above it); after a gap of a whole period or more the schedule restarts at the
+    frame.
+
+    Args:
+        frames: the frame source (owned: closed with this).
+        detector: the landmark detector.
+        image_rate_hz: JPEG images per second (0: none).
+        image_quality: JPEG quality, 1..100.
     """
 
-    def __init__(self, frames: _FrameSource, detector: LandmarkDetector) -> None:
+    def __init__(self, frames: _FrameSource, detector: LandmarkDetector, *,
+                 image_rate_hz: float = 0.0, image_quality: int = 80) -> None:
+        from mssr._validate import check_int, check_nonnegative
+
         self.frames = frames
         self.detector = detector
+        self.image_rate_hz = check_nonnegative(image_rate_hz, "image_rate_hz")
+        self.image_quality = check_int(image_quality, "image_quality", min=1, max=100)
+        self._period_ns = round(1e9 / self.image_rate_hz) if self.image_rate_hz > 0 else 0
+        self._due_ns: int | None = None
+
+    def _image_due(self, stamp_ns: int) -> bool:
+        if self._period_ns <= 0:
+            return False
+        due = self._due_ns
+        if due is None or stamp_ns - due >= self._period_ns or stamp_ns < due - self._period_ns:
+            self._due_ns = stamp_ns + self._period_ns  # first frame, or a gap: restart
+            return True
+        if stamp_ns < due:
+            return False
+        self._due_ns = due + self._period_ns
+        return True
 
     def read(self, timeout: float | None = None) -> OmniReading:
-        """The bearings of the next frame (waits at most ``timeout`` s for it)."""
+        """The bearings of the next frame (waits at most ``timeout`` s for it), with its
+        JPEG when an image is due."""
         img = self.frames.read(timeout)
-        return OmniReading(img.header.stamp_ns, tuple(self.detector.detect_image(img)))
+        stamp = img.header.stamp_ns
+        jpeg: CompressedImage | None = None
+        if self._image_due(stamp):
+            from mssr.messages import CompressedImage
+            from mssr.record.convert import encode_jpeg
+
+            jpeg = CompressedImage(img.header, "jpeg", encode_jpeg(img, self.image_quality))
+        return OmniReading(stamp, tuple(self.detector.detect_image(img)), jpeg)
 
     def close(self) -> None:
         """Close the frame source."""
@@ -263,7 +305,8 @@ def open_omni(
 
             port: int | str = int(dev.port) if dev.port.isdigit() else dev.port
             source = OmniCamera(port, timeout=timeout, frame_id=dev.frame_id)
-        sensor = OmniBearings(source, detector)
+        sensor = OmniBearings(source, detector, image_rate_hz=dev.image_rate_hz,
+                              image_quality=dev.image_quality)
         sensor.read(timeout)
         return sensor
     except (MssrError, OSError) as exc:
