@@ -193,7 +193,57 @@ def _runtime_case(duration: float) -> dict[str, Any]:
                              for k in keys}}
 
 
-def run(repeat: int = 5, quick: bool = False, runtime: float = 0.0) -> dict[str, Any]:
+def _images_case(duration: float) -> dict[str, Any]:
+    """``mssr run --sim`` with the simulated omni camera (10 frames/s), recording on, with
+    its JPEG images at 5 Hz and without (``image_rate_hz = 0``): off/on/off/on, medians."""
+    import dataclasses
+
+    from mssr.control import ScriptedCommands
+    from mssr.record.reader import RecordingFile
+    from mssr.record.robot import open_runtime_recorder
+    from mssr.robot.config import paper_config, parse_config
+    from mssr.robot.loop import Runtime
+
+    base = paper_config().all_simulated()
+    cfgs = {}
+    for mode, rate in (("off", 0.0), ("on", 5.0)):
+        omni = parse_config('[devices.omni]\nkind = "omni"\nport = "sim"\nrate_hz = 10.0\n'
+                            f"image_rate_hz = {rate}\n").devices
+        cfgs[mode] = dataclasses.replace(base, devices=(*base.devices, *omni))
+    out: dict[str, list[dict[str, float]]] = {"off": [], "on": []}
+    with tempfile.TemporaryDirectory() as d:
+        for i, mode in enumerate(("off", "on", "off", "on")):
+            path = os.path.join(d, f"{i}.mcap")
+            with Runtime(cfgs[mode], commands=ScriptedCommands([(duration, 0.2, 0.1)])) as rt:
+                rec, pub = open_runtime_recorder(rt, path, None)
+                rt.publishers.append(pub)
+                with rec:
+                    s = rt.run(duration)
+            info = RecordingFile(path).info()
+            img = info.topic("/omni/image/compressed")
+            n = img.count if img is not None else 0
+            size = sum(len(m.msg.data) for m in RecordingFile(path).messages(
+                ["/omni/image/compressed"])) if n else 0
+            out[mode].append({"latency_p50_ms": s.latency_ms["p50"],
+                              "latency_p99_ms": s.latency_ms["p99"],
+                              "cost_p50_ms": s.host_cost_ms["p50"],
+                              "cost_p99_ms": s.host_cost_ms["p99"], "cycles": s.cycles,
+                              "images_per_s": n / duration,
+                              "image_kb": size / n / 1e3 if n else 0.0})
+
+    def med(mode: str, key: str) -> float:
+        return float(np.median([r[key] for r in out[mode]]))
+
+    keys = ("latency_p50_ms", "latency_p99_ms", "cost_p50_ms", "cost_p99_ms")
+    return {"duration_s": duration, "runs": out,
+            "off": {k: med("off", k) for k in keys}, "on": {k: med("on", k) for k in keys},
+            "ratio_on_off": {k: med("on", k) / med("off", k) if med("off", k) else math.nan
+                             for k in keys},
+            "images_per_s": med("on", "images_per_s"), "image_kb": med("on", "image_kb")}
+
+
+def run(repeat: int = 5, quick: bool = False, runtime: float = 0.0,
+        images: float = 0.0) -> dict[str, Any]:
     """Every case; returns the JSON-able result."""
     scan = _scan()
     n = 2000 if quick else 20000
@@ -280,6 +330,8 @@ def run(repeat: int = 5, quick: bool = False, runtime: float = 0.0) -> dict[str,
     }
     if runtime > 0:
         result["runtime"] = _runtime_case(runtime)
+    if images > 0:
+        result["images"] = _images_case(images)
     return result
 
 
@@ -303,6 +355,16 @@ def _table(r: dict[str, Any]) -> str:
             v = rt[mode]
             lines.append(f"{mode:8s} {v['latency_p50_ms']:8.3f} {v['latency_p99_ms']:8.3f} "
                          f"{v['cost_p50_ms']:8.3f} {v['cost_p99_ms']:8.3f}")
+    if "images" in r:
+        im = r["images"]
+        lines += ["", f"runtime with the omni camera, {im['duration_s']:g} s per run, recording "
+                  "on, images off/on/off/on (medians, ms)",
+                  f"{'':8s} {'lat p50':>8s} {'lat p99':>8s} {'cpu p50':>8s} {'cpu p99':>8s}"]
+        for mode in ("off", "on", "ratio_on_off"):
+            v = im[mode]
+            lines.append(f"{mode:8s} {v['latency_p50_ms']:8.3f} {v['latency_p99_ms']:8.3f} "
+                         f"{v['cost_p50_ms']:8.3f} {v['cost_p99_ms']:8.3f}")
+        lines.append(f"images written: {im['images_per_s']:.2f}/s, {im['image_kb']:.1f} kB each")
     return "\n".join(lines)
 
 
@@ -314,8 +376,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="fewer iterations (a smoke run)")
     parser.add_argument("--runtime", type=float, default=0.0, metavar="S",
                         help="also time mssr run --sim cycles for S s with recording off/on")
+    parser.add_argument("--images", type=float, default=0.0, metavar="S",
+                        help="also time mssr run --sim with the omni camera for S s, recording "
+                             "on, its images off/on")
     args = parser.parse_args(argv)
-    result = run(repeat=max(1, args.repeat), quick=args.quick, runtime=args.runtime)
+    result = run(repeat=max(1, args.repeat), quick=args.quick, runtime=args.runtime,
+                 images=args.images)
     print(json.dumps(result, indent=2) if args.json else _table(result))
     return 0
 
