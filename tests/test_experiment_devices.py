@@ -1,4 +1,5 @@
-"""The experiment through the real drivers: SimulatedRig on virtual serial pairs."""
+"""The experiment on simulated devices: mssr.robot.Runtime on the simulated clock
+(run_on_devices, mssr demo's default run) and the ExperimentConfig -> RobotConfig mapping."""
 
 from __future__ import annotations
 
@@ -9,17 +10,16 @@ from pathlib import Path as FsPath
 import numpy as np
 import pytest
 
-from mssr.control import MeasurementSource, Path
-from mssr.errors import ConfigurationError
+from mssr.control import Path
+from mssr.robot.config import GpsDevice, LmsDevice
 from mssr.sim.experiment import (
     ExperimentConfig,
     ExperimentResult,
     Recording,
     replay,
-    run_experiment,
+    robot_config,
+    run_on_devices,
 )
-from mssr.sim.experiment.rig import SimulatedRig, rig_factory
-from mssr.sim.world import World
 
 # An L-shaped drive of ~4.6 m: ~16 s simulated, a few seconds through the device stack.
 L_PATH = Path(np.array([[2.0, 1.5], [4.0, 1.5], [5.0, 2.5], [5.0, 3.5]]), name="L")
@@ -28,16 +28,7 @@ CONFIG = ExperimentConfig(seed=4, laser_every=5)
 
 @pytest.fixture(scope="module")
 def device_run() -> ExperimentResult:
-    return run_experiment(CONFIG, path=L_PATH, source_factory=rig_factory())
-
-
-def test_cmps03_on_the_register_file_bus() -> None:
-    with SimulatedRig(CONFIG, (2.0, 1.5, math.pi / 2), World.rectangle(), laser=False,
-                      gps=False) as src:
-        assert src.cmps03 is not None
-        r = src.reset()
-        assert abs(r.compass_yaw - math.pi / 2) < math.radians(3.0)  # facing north
-        assert src.cmps03.revision == 14
+    return run_on_devices(CONFIG, path=L_PATH)
 
 
 def test_every_device_is_read(device_run: ExperimentResult) -> None:
@@ -49,12 +40,15 @@ def test_every_device_is_read(device_run: ExperimentResult) -> None:
     # Encoders: counts grow as the wheels turn forward (0.5 m/s max: < 160 ticks a step).
     dl = np.diff(rec.ticks_left)
     assert np.all((dl >= 0) & (dl < 160))
-    # Compass: every step, whole tenths of a degree, close to the truth.
-    assert np.all(np.isfinite(rec.compass_yaw))
-    err = (rec.compass_yaw - rec.truth[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    # Compass: every step after the baseline row, whole tenths of a degree, near the truth.
+    assert math.isnan(rec.compass_yaw[0])  # the runtime fuses nothing at the baseline
+    assert np.all(np.isfinite(rec.compass_yaw[1:]))
+    err = (rec.compass_yaw[1:] - rec.truth[1:, 2] + math.pi) % (2 * math.pi) - math.pi
     assert np.max(np.abs(err)) < math.radians(3.0)
-    # Laser: a 181-beam 180 deg scan every 5 steps, ranges within the room.
-    assert rec.laser_ranges.shape == ((n + 4) // 5, 181)
+    # Laser: the streamed 181-beam 180 deg scan kept every 5th step, ranges within the room.
+    assert list(rec.laser_steps[:3]) == [5, 10, 15]
+    assert len(rec.laser_steps) >= (n - 1) // 5 - 2
+    assert rec.laser_ranges.shape[1] == 181
     assert rec.laser_angles[0] == pytest.approx(-math.pi / 2)
     assert rec.laser_angles[-1] == pytest.approx(math.pi / 2)
     finite = rec.laser_ranges[np.isfinite(rec.laser_ranges)]
@@ -71,7 +65,7 @@ def test_every_device_is_read(device_run: ExperimentResult) -> None:
     assert np.all(d < 8.0)
 
 
-def test_ekf_beats_odometry_through_the_drivers(device_run: ExperimentResult) -> None:
+def test_ekf_beats_odometry_through_the_runtime(device_run: ExperimentResult) -> None:
     assert device_run.ekf.heading_rmse_rad < 0.5 * device_run.odometry.heading_rmse_rad
     assert device_run.ekf.position_rmse_m < device_run.odometry.position_rmse_m
     end = device_run.recording.truth[-1, :2]
@@ -89,54 +83,57 @@ def test_device_recording_replays_bit_identically(
     assert again.to_json_dict() == device_run.to_json_dict()
 
 
-def test_counter_wrap_changes_nothing(device_run: ExperimentResult) -> None:
-    near = 2**32 - 2000  # both counters wrap within the first few metres
-    wrapped = run_experiment(
-        CONFIG, path=L_PATH, source_factory=rig_factory(encoder_start=(near, near))
-    )
-    ticks = wrapped.recording.ticks_right
-    assert ticks[0] >= near
-    assert ticks[-1] < 10_000  # it did wrap
-    np.testing.assert_array_equal(wrapped.estimates.ekf, device_run.estimates.ekf)
-    np.testing.assert_array_equal(wrapped.estimates.odometry, device_run.estimates.odometry)
+def test_gps_fusion_and_the_r33_reference_replay_exactly() -> None:
+    cfg = dataclasses.replace(CONFIG, gps_variance=2.25, r33_reference="prediction",
+                              max_time=6.0)
+    run = run_on_devices(cfg, path=L_PATH)
+    assert run.recording.config.gps_variance == 2.25
+    assert run.recording.config.r33_reference == "prediction"
+    assert np.isfinite(run.recording.gps_xy).all(axis=1).sum() >= 4
+    again = replay(run.recording)
+    np.testing.assert_array_equal(again.estimates.ekf, run.estimates.ekf)
+    unfused = replay(dataclasses.replace(
+        run.recording, config=dataclasses.replace(run.recording.config, gps_variance=None)))
+    assert not np.array_equal(unfused.estimates.ekf, run.estimates.ekf)
+    np.testing.assert_array_equal(unfused.estimates.odometry, run.estimates.odometry)
 
 
-def test_gps_fusion_is_optional(device_run: ExperimentResult) -> None:
-    fused = replay(
-        dataclasses.replace(
-            device_run.recording,
-            config=dataclasses.replace(device_run.recording.config, gps_variance=2.25),
-        )
-    )
-    assert not np.array_equal(fused.estimates.ekf, device_run.estimates.ekf)
-    np.testing.assert_array_equal(fused.estimates.odometry, device_run.estimates.odometry)
+def test_steering_by_odometry_drives_another_trajectory(device_run: ExperimentResult) -> None:
+    odo = run_on_devices(dataclasses.replace(CONFIG, steer_by="odometry"), path=L_PATH)
+    assert odo.recording.meta["completed"] is True
+    a, b = odo.recording.truth, device_run.recording.truth
+    m = min(len(a), len(b))
+    assert np.max(np.hypot(*(a[:m, :2] - b[:m, :2]).T)) > 0.01
+    # steered by odometry, the robot's dead-reckoned pose follows the path's end
+    assert math.hypot(odo.estimates.odometry[-1, 0] - 5.0,
+                      odo.estimates.odometry[-1, 1] - 3.5) < 0.15
 
 
-def test_source_without_laser_and_gps_and_bad_options() -> None:
-    world = World.rectangle()
-    with SimulatedRig(
-        CONFIG, (2.0, 1.5, 0.0), world, laser=False, gps=False, compass="board"
-    ) as src:
-        assert isinstance(src, MeasurementSource)
-        assert src.cmps03 is None
-        r0 = src.reset()
-        r1 = src.step(0.3, 0.3)
-        assert r1.laser is None
-        assert r1.gps_xy is None
-        # The sensor board's relayed bearing: east is 90.0 deg, so yaw ~ 0.
-        assert abs(r1.compass_yaw) < math.radians(3.0)
-        assert r1.ticks_right > r0.ticks_right
-        assert src.stats.commands_sent == 1
-        src.step(0.3, 0.3)  # the same command within the deadband: not re-sent ...
-        src.step(0.3, 0.301)
-        assert src.stats.commands_sent == 1
-        src.step(0.3, 0.3)  # ... until the watchdog needs feeding (every 3rd step)
-        assert src.stats.commands_sent == 2
-        src.step(0.25, 0.3)  # a real change goes out at once
-        assert src.stats.commands_sent == 3
-    with pytest.raises(ConfigurationError, match="'magnetometer'"):
-        SimulatedRig(CONFIG, (2.0, 1.5, 0.0), world, compass="magnetometer")
-    with pytest.raises(ConfigurationError, match="command_deadband"):
-        SimulatedRig(CONFIG, (2.0, 1.5, 0.0), world, command_deadband=-1.0)
-    with pytest.raises(ConfigurationError, match="refresh_steps"):
-        SimulatedRig(CONFIG, (2.0, 1.5, 0.0), world, refresh_steps=0)
+def test_progress_is_called_per_step() -> None:
+    seen: list[int] = []
+    run = run_on_devices(dataclasses.replace(CONFIG, max_time=2.0), path=L_PATH,
+                         progress=lambda k, r, st: seen.append(k))
+    assert seen == list(range(1, len(run.recording)))
+    assert run.recording.meta["completed"] is False
+
+
+def test_robot_config_maps_the_experiment() -> None:
+    cfg = ExperimentConfig(seed=7, dt=0.05, wheelbase=0.5, wheel_radius=0.06, room=(9.0, 7.0),
+                           delta=0.02, r33_window=12, compass_sigma=0.01, gps_variance=1.0)
+    rc = robot_config(cfg, (1.0, 2.0, 0.5))
+    assert all(d.simulated for d in rc.devices)
+    assert [d.name for d in rc.devices] == ["board", "gps", "lms"]
+    assert rc.loop.period == pytest.approx(0.05)
+    assert rc.robot.wheelbase == 0.5
+    assert rc.robot.wheel_diameter == pytest.approx(0.12)
+    assert rc.robot.initial_pose == (1.0, 2.0, 0.5)
+    assert (rc.sim.seed, rc.sim.room) == (7, (9.0, 7.0))
+    assert (rc.noise.delta, rc.noise.r33_window, rc.noise.compass_std) == (0.02, 12, 0.01)
+    assert rc.noise.gps_variance == 1.0
+    gps = next(d for d in rc.devices if isinstance(d, GpsDevice))
+    assert (gps.mount.x, gps.mount.y) == (0.0, 0.0)  # the fix is the robot's position
+    lms = next(d for d in rc.devices if isinstance(d, LmsDevice))
+    assert lms.stream
+    assert (lms.angle_deg, lms.resolution_deg) == (180, 1.0)
+    no_laser = robot_config(dataclasses.replace(cfg, laser_every=0), (0.0, 0.0, 0.0))
+    assert [d.name for d in no_laser.devices] == ["board", "gps"]

@@ -6,10 +6,11 @@ r33). ``--plot-dir`` writes the paper's figures and the laser map, ``--record`` 
 measurements for ``mssr replay``, ``--json`` prints one JSON object with keys ``odometry``
 and ``ekf``.
 
-``--source devices`` (the default) starts the simulated MSSR boards, LMS 221 and GPS on
-virtual serial pairs and reads everything through the real drivers
-(:class:`mssr.sim.experiment.rig.SimulatedRig`); ``--source inprocess`` simulates the sensors
-directly (:class:`mssr.sim.experiment.InProcessSource`).
+``--source devices`` (the default) runs :class:`mssr.robot.Runtime` (the runtime a real
+robot runs) on the simulated clock: the simulated MSSR boards, LMS 221 and GPS on virtual
+serial pairs, read through the real drivers, with the experiment's filter and room
+(:func:`mssr.sim.experiment.devices.run_on_devices`); ``--source inprocess`` simulates the
+sensors directly (:class:`mssr.sim.experiment.InProcessSource`).
 """
 
 from __future__ import annotations
@@ -88,8 +89,9 @@ def register(sub: Any) -> None:
         "--source",
         choices=SOURCES,
         default=SOURCES[0],
-        help="devices: real drivers talking to device simulators on virtual serial pairs "
-        "(default); inprocess: sensors simulated directly",
+        help="devices: the robot runtime (mssr run's loop) on the simulated clock, real "
+        "drivers talking to device simulators on virtual serial pairs (default); "
+        "inprocess: sensors simulated directly",
     )
     p.add_argument(
         "--compare-steering",
@@ -284,16 +286,14 @@ def run(args: argparse.Namespace) -> int:
     guess = int(path.length * laps / PAPER_CRUISE_SPEED / config.dt * 1.15)
     if not args.quiet:
         print(f"mssr demo: {path.name}, {laps} lap(s), source {args.source}", file=sys.stderr)
-    factory = None
-    if args.source == "devices":
-        from mssr.sim.experiment.rig import rig_factory
-
-        factory = rig_factory()
-
     def run_once(cfg: ExperimentConfig) -> ExperimentResult:
         progress = None if args.quiet else Progress(guess)
         try:
-            return run_experiment(cfg, path=path, source_factory=factory, progress=progress)
+            if args.source == "devices":  # mssr.robot.Runtime on simulated devices
+                from mssr.sim.experiment.devices import run_on_devices
+
+                return run_on_devices(cfg, path=path, progress=progress)
+            return run_experiment(cfg, path=path, progress=progress)
         finally:
             if progress is not None:
                 progress.close()

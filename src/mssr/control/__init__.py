@@ -1,15 +1,14 @@
-"""Control: the paths a robot follows, the follower that steers it, and its control loop's
-measurement source and clock. Nothing here imports :mod:`mssr.sim`: a real robot's script
-uses these with drivers on real ports.
+"""Control: the paths a robot follows, the follower that steers it, velocity commands, the
+sonar guard and what a measurement source hands out. Nothing here imports :mod:`mssr.sim`:
+a real robot's script uses these with drivers on real ports.
 
 - :class:`Path` (:mod:`mssr.control.path`): polylines of waypoints, the paper's rounded
   rectangle, CSV curves.
 - :class:`PathFollower`, :func:`min_turn_radius`, :data:`PAPER_CRUISE_SPEED`,
   :data:`PAPER_INNER_SPEED` (:mod:`mssr.control.follower`): pure pursuit at the paper's
   wheel speeds.
-- :class:`DriverSource`, :class:`Reading`, :class:`MeasurementSource`
-  (:mod:`mssr.control.source`): open drivers and a clock as one source of readings.
-- :class:`Clock`, :class:`PeriodicClock` (:mod:`mssr.control.clock`).
+- :class:`Reading`, :class:`MeasurementSource` (:mod:`mssr.control.source`): a step's
+  readings and the protocol of a source of them.
 - :class:`VelocityCommand`, :class:`CommandSource`, :class:`LatestCommand`,
   :class:`ScriptedCommands`, :func:`clamp_wheel_speeds` (:mod:`mssr.control.commands`):
   velocity command sources (on the loop's clock) and the limits.
@@ -18,7 +17,6 @@ uses these with drivers on real ports.
 
 from __future__ import annotations
 
-from mssr.control.clock import Clock, PeriodicClock
 from mssr.control.commands import (
     CommandSource,
     LatestCommand,
@@ -34,20 +32,16 @@ from mssr.control.follower import (
 )
 from mssr.control.guard import SonarGuard
 from mssr.control.path import Path
-from mssr.control.source import DriverSource, DriverSourceStats, MeasurementSource, Reading
+from mssr.control.source import MeasurementSource, Reading
 
 __all__ = [
     "PAPER_CRUISE_SPEED",
     "PAPER_INNER_SPEED",
-    "Clock",
     "CommandSource",
-    "DriverSource",
-    "DriverSourceStats",
     "LatestCommand",
     "MeasurementSource",
     "Path",
     "PathFollower",
-    "PeriodicClock",
     "Reading",
     "ScriptedCommands",
     "SonarGuard",

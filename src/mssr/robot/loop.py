@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
+from mssr._validate import check_choice
 from mssr.control import (
     CommandSource,
     Path,
@@ -83,6 +84,7 @@ if TYPE_CHECKING:
     from mssr.drivers.board import MssrBoard
     from mssr.messages import BoardPoll
     from mssr.robot.simrig import RealtimeSimRig
+    from mssr.sim.world import World
 
 __all__ = ["LoopClock", "RunAbortedError", "Runtime", "WallClock", "percentiles_ms"]
 
@@ -151,6 +153,14 @@ class Runtime(Resource):
             polled in the loop's thread after the move, so the estimates are the same on
             every run of one seed; GPS, LMS and camera still arrive through their reader
             threads as they come.
+        pace: with ``simulated_clock``, simulated seconds per wall second (1.0: real time;
+            None: flat out), :class:`~mssr.robot.simrig.SimulatedClock`.
+        fusion: the estimator to run (odometry and the EKF, its filter settings); None: one
+            made from ``config.noise``. Given, every compass heading goes through
+            :meth:`~mssr.fusion.pipeline.Fusion.update_compass` and every GPS fix through
+            :meth:`~mssr.fusion.pipeline.Fusion.update_position` (its own GPS variance).
+        steer_by: the estimate the path follower steers by: ``"ekf"`` or ``"odometry"``.
+        sim_world: the room the simulated rig simulates (None: ``config.sim.room``).
 
     Raises:
         ConfigurationError: a device path that does not exist (nothing was opened).
@@ -167,6 +177,10 @@ class Runtime(Resource):
         publishers: Iterable[Publisher] = (),
         status: Callable[[str], object] | None = None,
         simulated_clock: bool = False,
+        pace: float | None = None,
+        fusion: Fusion | None = None,
+        steer_by: str = "ekf",
+        sim_world: World | None = None,
     ) -> None:
         super().__init__()
         if not isinstance(config, RobotConfig):
@@ -177,8 +191,12 @@ class Runtime(Resource):
                 f"a simulated clock needs every device simulated; devices.{real.name}.port = "
                 f"{real.port!r}"
             )
+        check_choice(steer_by, "steer_by", ("ekf", "odometry"))
+        if pace is not None and not simulated_clock:
+            raise ConfigurationError(f"pace={pace!r} needs simulated_clock=True")
         check_ports_exist(config)
         self.config = config
+        self.steer_by = steer_by
         self.geometry = geometry_of(config)
         self.period = config.loop.period
         self.publishers: list[Publisher] = list(publishers)
@@ -200,7 +218,8 @@ class Runtime(Resource):
         lim = config.limits
         self.guard = SonarGuard(lim.stop_distance, lim.clear_distance)
         n = config.noise
-        self.fusion = Fusion(
+        self._own_fusion = fusion is None
+        self.fusion = fusion if fusion is not None else Fusion(
             pose0,
             wheelbase=config.robot.wheelbase,
             delta=n.delta,
@@ -221,9 +240,11 @@ class Runtime(Resource):
         if config.simulated:
             from mssr.robot.simrig import RealtimeSimRig, SimulatedClock
 
-            self.rig = self._own(RealtimeSimRig(config, realtime=not simulated_clock))
+            self.rig = self._own(
+                RealtimeSimRig(config, realtime=not simulated_clock, world=sim_world)
+            )
             if simulated_clock:
-                self.clock = SimulatedClock(self.rig)
+                self.clock = SimulatedClock(self.rig, pace=pace)
 
         # -- GPS ----------------------------------------------------------------------------
         self.gps: SupervisedSensor[NavSatFix] | None = None
@@ -530,6 +551,10 @@ class Runtime(Resource):
         poll = self._poll_board(wall0)
         truth = self.rig.truth() if self._truth_from_rig and self.rig is not None else None
         f = self.fusion
+        # the cycle that takes the encoder baseline (the first poll, the first after a
+        # reopen) fuses nothing: the first compass update follows the first prediction, and
+        # a GPS fix or camera frame waiting then is taken (and fused) by the next cycle
+        baseline = False
         if poll is not None:
             ticks = poll.ticks
             prev = self._prev_ticks
@@ -538,20 +563,26 @@ class Runtime(Resource):
                     prev.left, prev.right, ticks.left, ticks.right, ticks.bits
                 )
                 f.predict(d_right, d_left)
+            else:
+                baseline = True
             self._prev_ticks = ticks
         yaw = self._read_compass(wall0)
         if yaw is None and poll is not None and poll.heading is not None:
             yaw = poll.heading.yaw  # the sensor board's relay
-        if yaw is not None:
-            if self.config.noise.adaptive_r33:
-                f.update_compass(yaw)
+        r33, accepted = math.nan, False
+        if baseline:
+            yaw = None
+        elif yaw is not None:
+            if self.config.noise.adaptive_r33 or not self._own_fusion:
+                r33, accepted = f.update_compass(yaw)
             else:
-                f.ekf.update_heading(yaw, self._fixed_r33)
-        fix = self.gps.take() if self.gps is not None else None
+                r33 = self._fixed_r33
+                accepted = bool(f.ekf.update_heading(yaw, r33).accepted)
+        fix = self.gps.take() if self.gps is not None and not baseline else None
         if fix is not None:
             self._fuse_gps(fix)
         scan = self.lms.take() if self.lms is not None else None
-        omni = self.omni.take() if self.omni is not None else None
+        omni = self.omni.take() if self.omni is not None and not baseline else None
         if omni is not None:
             for b in omni.bearings:
                 xy = self._landmarks.get(b.label)
@@ -561,7 +592,9 @@ class Runtime(Resource):
         # -- control --------------------------------------------------------------------
         v_right, v_left = 0.0, 0.0
         if self.follower is not None:
-            v_right, v_left = self.follower.command(pose)
+            v_right, v_left = self.follower.command(
+                pose if self.steer_by == "ekf" else f.odometry
+            )
             if self.follower.done:
                 self.request_stop("path done")
         elif self.commands is not None:
@@ -594,19 +627,31 @@ class Runtime(Resource):
             cycle=n, t=t, pose=pose, odometry=f.odometry, command=sent,
             wheel_target=self._target, guard_blocked=blocked, board=poll, gps=fix, scan=scan,
             omni=omni, compass_yaw=yaw, truth=truth, latency_s=latency,
+            compass_r33=r33, compass_accepted=accepted,
         )
 
-    def _fuse_gps(self, fix: NavSatFix) -> None:
+    def gps_position(self, fix: NavSatFix) -> tuple[float, float] | None:
+        """The antenna's (east, north) position of ``fix`` in the world frame, m, or None
+        (no GPS device, or the fix has no position)."""
         conv = self._gps_converter
-        if self._gps_r is None or conv is None or fix.status == NavSatStatus.STATUS_NO_FIX:
-            return
+        if conv is None or fix.status == NavSatStatus.STATUS_NO_FIX:
+            return None
         z, _ = conv(fix)
+        return float(z[0]), float(z[1])
+
+    def _fuse_gps(self, fix: NavSatFix) -> None:
+        z = self.gps_position(fix)
+        if z is None:
+            return
         # the antenna sits at `mount` in base_link: base_link = antenna - Rot(yaw) @ mount
         th = self.fusion.pose[2]
         mx, my = self._gps_mount
-        zb = np.array([z[0] - (math.cos(th) * mx - math.sin(th) * my),
-                       z[1] - (math.sin(th) * mx + math.cos(th) * my)])
-        self.fusion.ekf.update_position(zb, self._gps_r)
+        zb = (z[0] - (math.cos(th) * mx - math.sin(th) * my),
+              z[1] - (math.sin(th) * mx + math.cos(th) * my))
+        if not self._own_fusion:
+            self.fusion.update_position(zb)
+        elif self._gps_r is not None:
+            self.fusion.ekf.update_position(np.array(zb), self._gps_r)
 
     def _read_compass(self, now: float) -> float | None:
         """The directly read CMPS03's yaw (rad), or None (absent, failed, reopening)."""

@@ -48,6 +48,9 @@ class CycleRecord:
             ``cmps03`` device, else the board's relay), or None.
         truth: the simulator's true pose when the board is simulated, else None.
         latency_s: cycle start to wheel command sent, s.
+        compass_r33: the compass variance the EKF used for ``compass_yaw``, rad^2 (NaN:
+            no compass update this cycle).
+        compass_accepted: the EKF accepted this cycle's compass update.
     """
 
     cycle: int
@@ -64,6 +67,8 @@ class CycleRecord:
     compass_yaw: float | None = None
     truth: Pose | None = None
     latency_s: float = 0.0
+    compass_r33: float = math.nan
+    compass_accepted: bool = False
 
 
 @runtime_checkable

@@ -77,13 +77,22 @@ class RealtimeSimRig(Resource):
         step: seconds between two advances of the simulators, > 0.
         realtime: a pacing thread moves the simulators on by the wall clock; False: only
             :meth:`advance_to` does (a simulated clock, :class:`SimulatedClock`).
+        world: the room to simulate instead (walls and landmark poles, world frame, m;
+            ``mssr demo`` passes its experiment's room); None: the room of ``sim.room``.
 
     Attributes:
         robot: the ground truth.
         sims: device name -> its running simulator (absent while killed).
     """
 
-    def __init__(self, config: RobotConfig, *, step: float = 0.01, realtime: bool = True) -> None:
+    def __init__(
+        self,
+        config: RobotConfig,
+        *,
+        step: float = 0.01,
+        realtime: bool = True,
+        world: World | None = None,
+    ) -> None:
         super().__init__()
         self.config = config
         self.step = check_positive(step, "step")
@@ -92,13 +101,15 @@ class RealtimeSimRig(Resource):
         self.t = 0.0
         g = config.robot
         x0, y0, th0 = g.initial_pose
-        walls, marks = sim_room(g.initial_pose, config.sim.room)
-        colours = ((0, 0, 255), (0, 255, 0), (255, 0, 0), (0, 255, 255))
-        self.world = World(
-            walls,
-            [Landmark(i + 1, float(x), float(y), color=colours[i])
-             for i, (x, y) in enumerate(marks)],
-        )
+        if world is None:
+            walls, marks = sim_room(g.initial_pose, config.sim.room)
+            colours = ((0, 0, 255), (0, 255, 0), (255, 0, 0), (0, 255, 255))
+            world = World(
+                walls,
+                [Landmark(i + 1, float(x), float(y), color=colours[i])
+                 for i, (x, y) in enumerate(marks)],
+            )
+        self.world = world
         self.geometry = DiffDriveGeometry(
             wheel_radius=g.wheel_diameter / 2.0,
             wheelbase=g.wheelbase,
@@ -406,12 +417,22 @@ class _Cable(Resource):
 
 class SimulatedClock:
     """A runtime's clock on a ``realtime=False`` rig: sleeping until ``t`` moves the
-    simulation to ``t`` and returns at once (a :class:`~mssr.robot.loop.LoopClock`)."""
+    simulation to ``t`` and returns at once (a :class:`~mssr.robot.loop.LoopClock`).
 
-    def __init__(self, rig: RealtimeSimRig) -> None:
+    ``pace``: simulated seconds per wall second (1.0: real time, 2.0: twice as fast): each
+    wait first sleeps until the wall clock catches up; None runs flat out. The estimates do
+    not depend on it (the board is polled after each move).
+    """
+
+    def __init__(self, rig: RealtimeSimRig, *, pace: float | None = None) -> None:
         if rig.realtime:
             raise ConfigurationError("a SimulatedClock needs a rig made with realtime=False")
+        if pace is not None:
+            check_positive(pace, "pace")
         self.rig = rig
+        #: simulated seconds per wall second (None: flat out)
+        self.pace = pace
+        self._wall0: float | None = None
 
     def now(self) -> float:
         """The rig's simulated time, s."""
@@ -421,6 +442,12 @@ class SimulatedClock:
         """Advance the rig to ``t`` s; True when ``stop`` is set."""
         if stop.is_set():
             return True
+        if self.pace is not None:  # wall = sim / pace since the first wait
+            if self._wall0 is None:
+                self._wall0 = time.monotonic() - self.rig.t / self.pace
+            wait = self._wall0 + t / self.pace - time.monotonic()
+            if wait > 0 and stop.wait(wait):
+                return True
         self.rig.advance_to(t)
         return stop.is_set()
 

@@ -8,10 +8,11 @@ The pieces, each usable on its own (each in its own module):
 * A *measurement source* (:class:`~mssr.control.source.MeasurementSource`): something that
   takes wheel speed commands and returns what the sensors report after each step.
   :class:`InProcessSource` (``sources``) simulates the sensors directly from the
-  :class:`~mssr.sim.robot.SimulatedRobot`; :class:`SimulatedRig` (``rig``) starts the device
-  simulators on virtual serial pairs and reads them through the real drivers with the
-  :class:`~mssr.control.source.DriverSource` a real robot uses. The loop cannot tell them
-  apart.
+  :class:`~mssr.sim.robot.SimulatedRobot`.
+* :func:`run_on_devices` (``devices``): the run on simulated devices (``mssr demo``'s
+  default) through :class:`mssr.robot.Runtime`, the runtime a real robot runs, on the
+  simulated clock; :func:`robot_config` maps an :class:`ExperimentConfig` onto the paper's
+  all-simulated :class:`~mssr.robot.config.RobotConfig`.
 * The estimators are :class:`mssr.fusion.pipeline.Fusion` (odometry, the EKF with the
   compass and the adaptive r33 of eq. (13)); the steering is
   :class:`mssr.control.follower.PathFollower`.
@@ -29,6 +30,7 @@ Units: metres, seconds, radians, REP-103 (x east/forward, yaw counter-clockwise 
 from __future__ import annotations
 
 from mssr.sim.experiment.config import ExperimentConfig
+from mssr.sim.experiment.devices import robot_config, run_on_devices
 from mssr.sim.experiment.figures import draw_figures, write_figures, write_trajectory_comparison
 from mssr.sim.experiment.laser_map import (
     laser_map_points,
@@ -70,7 +72,9 @@ __all__ = [
     "laser_map_points",
     "laser_occupancy_grid",
     "replay",
+    "robot_config",
     "run_experiment",
+    "run_on_devices",
     "write_figures",
     "write_laser_map",
     "write_trajectory_comparison",

@@ -3,9 +3,9 @@
 A source is a :class:`~mssr.control.source.MeasurementSource`: it takes wheel speed
 commands and returns what the sensors report after each step. :class:`InProcessSource`
 simulates the sensors directly from the :class:`~mssr.sim.robot.SimulatedRobot`;
-:class:`~mssr.sim.experiment.rig.SimulatedRig` reads them through the real drivers from
-device simulators. The loop cannot tell them apart. A :data:`SourceFactory` makes one for
-a run.
+the run on simulated devices goes through :class:`mssr.robot.Runtime` instead
+(:func:`mssr.sim.experiment.devices.run_on_devices`). A :data:`SourceFactory` makes a source
+for a run.
 """
 
 from __future__ import annotations

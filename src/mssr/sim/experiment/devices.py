@@ -1,0 +1,172 @@
+"""The experiment on simulated devices: the demo's run through :class:`mssr.robot.Runtime`.
+
+:func:`run_on_devices` is ``mssr demo``'s default run (``--source devices``): the runtime a
+real robot runs (the real drivers over virtual serial pairs, the runtime's control loop),
+on the simulated rig's clock, with the experiment's own filter (:meth:`ExperimentConfig.fusion`)
+and room (:meth:`ExperimentConfig.world`). Each cycle becomes one row of the demo's
+:class:`~mssr.sim.experiment.recording.Recording`; :func:`~mssr.sim.experiment.run.replay`
+of it reproduces the run's estimates exactly. :func:`robot_config` is the mapping of an
+:class:`ExperimentConfig` onto the paper's :class:`~mssr.robot.config.RobotConfig` with
+every device simulated.
+
+Units: metres, seconds, radians, REP-103.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import TYPE_CHECKING
+
+import numpy as np
+import numpy.typing as npt
+
+from mssr.control.follower import PathFollower
+from mssr.control.path import Path
+from mssr.control.source import Reading
+from mssr.fusion.pipeline import FusionStep
+from mssr.robot.config import GpsDevice, LmsDevice, Mount, RobotConfig, paper_config
+from mssr.sim.experiment.config import ExperimentConfig
+from mssr.sim.experiment.metrics import Estimates, ExperimentResult
+from mssr.sim.experiment.recording import Recording
+from mssr.sim.experiment.run import ProgressCallback, max_time
+
+if TYPE_CHECKING:
+    from mssr.messages import LaserScan
+    from mssr.robot.outputs import CycleRecord
+
+__all__ = ["robot_config", "run_on_devices"]
+
+FloatArray = npt.NDArray[np.float64]
+
+#: the width of the simulated board's encoder counters (the MSSR motor controllers')
+_BOARD_ENCODER_BITS = 32
+
+
+def robot_config(config: ExperimentConfig, pose0: tuple[float, float, float]) -> RobotConfig:
+    """The paper's robot (board, GPS, LMS) with every device simulated, set up as
+    ``config``: its geometry, period, seed, room, compass noise and filter settings; the
+    robot starts at ``pose0`` (x, y m, theta rad). The GPS antenna sits at the robot's
+    centre (the experiment's fusion takes a fix as the robot's position); the LMS streams
+    its 180 deg / 1 deg scans (it is left out with ``laser_every = 0``)."""
+    base = paper_config().all_simulated()
+    devices = []
+    for d in base.devices:
+        if isinstance(d, GpsDevice):
+            d = dataclasses.replace(d, mount=Mount(z=d.mount.z))
+        elif isinstance(d, LmsDevice):
+            if not config.laser_every:
+                continue
+            d = dataclasses.replace(d, stream=True, angle_deg=180, resolution_deg=1.0)
+        devices.append(d)
+    return dataclasses.replace(
+        base,
+        loop=dataclasses.replace(base.loop, rate_hz=1.0 / config.dt),
+        robot=dataclasses.replace(
+            base.robot,
+            wheel_diameter=2.0 * config.wheel_radius,
+            wheelbase=config.wheelbase,
+            ticks_per_rev=config.ticks_per_rev,
+            gear_ratio=config.gear_ratio,
+            initial_pose=(float(pose0[0]), float(pose0[1]), float(pose0[2])),
+        ),
+        sim=dataclasses.replace(
+            base.sim, seed=config.seed, room=config.room,
+            compass_noise_std=config.compass_noise_std,
+        ),
+        noise=dataclasses.replace(
+            base.noise, delta=config.delta, r33_window=config.r33_window,
+            compass_std=config.compass_sigma,
+            gps_variance=0.0 if config.gps_variance is None else config.gps_variance,
+        ),
+        devices=tuple(devices),
+    )
+
+
+def run_on_devices(
+    config: ExperimentConfig | None = None,
+    *,
+    path: Path | None = None,
+    progress: ProgressCallback | None = None,
+) -> ExperimentResult:
+    """Drive ``path`` (default: the rounded rectangle, ``config.laps`` laps when closed)
+    through :class:`mssr.robot.Runtime` on simulated devices and score it.
+
+    The runtime runs ``config.fusion`` (the experiment's filter, ``r33_reference`` and
+    ``gps_variance`` included) in ``config.world()``, steers by ``config.steer_by``, on the
+    simulated clock paced by ``config.realtime_factor`` (0: flat out); the run lasts until
+    the path is done or :func:`~mssr.sim.experiment.run.max_time` of simulated time.
+    Every ``laser_every``-th cycle keeps the newest LMS scan. ``progress`` is called after
+    every cycle from the second with (step, reading, fusion step).
+    """
+    from mssr.robot.loop import Runtime
+
+    cfg = config or ExperimentConfig()
+    base = path if path is not None else cfg.default_path()
+    route = base.repeated(cfg.laps)
+    pose0 = route.start_pose
+    limit = max_time(cfg, PathFollower(route, wheelbase=cfg.wheelbase))
+    cfg = dataclasses.replace(cfg, encoder_bits=_BOARD_ENCODER_BITS)
+    fusion = cfg.fusion(pose0)
+    readings: list[Reading] = []
+    steps: list[FusionStep] = []
+    angles: list[FloatArray] = []
+    holder: list[Runtime] = []
+    latest: list[LaserScan | None] = [None, None]  # the newest scan, the last one kept
+
+    def publish(record: CycleRecord) -> None:
+        if record.board is None:  # no board poll: no row (the encoders give the time base)
+            return
+        rt = holder[0]
+        k = len(readings)
+        if record.scan is not None:
+            latest[0] = record.scan
+        laser = None
+        scan = latest[0]
+        if (cfg.laser_every and k % cfg.laser_every == 0 and scan is not None
+                and scan is not latest[1]):
+            latest[1] = scan
+            laser = np.asarray(scan.ranges, dtype=np.float64)
+            if not angles:
+                angles.append(scan.angle_min + scan.angle_increment
+                              * np.arange(laser.shape[0], dtype=np.float64))
+        gps_xy = None
+        if record.gps is not None and k > 0:
+            gps_xy = rt.gps_position(record.gps)
+        ticks = record.board.ticks
+        r = Reading(
+            t=record.t, ticks_left=int(ticks.left), ticks_right=int(ticks.right),
+            compass_yaw=math.nan if record.compass_yaw is None else float(record.compass_yaw),
+            truth=record.truth, gps_xy=gps_xy, laser=laser,
+            sonar=None if record.board.sonar is None else record.board.sonar.distances,
+        )
+        readings.append(r)
+        if k > 0:
+            st = FusionStep(record.odometry, record.pose, record.compass_r33,
+                            record.compass_accepted)
+            steps.append(st)
+            if progress is not None:
+                progress(k, r, st)
+
+    t0 = time.perf_counter()
+    pace = cfg.realtime_factor if cfg.realtime_factor > 0 else None
+    with Runtime(
+        robot_config(cfg, pose0), path=route, publishers=[publish], simulated_clock=True,
+        pace=pace, fusion=fusion, steer_by=cfg.steer_by, sim_world=cfg.world(),
+    ) as rt:
+        holder.append(rt)
+        summary = rt.run(limit)
+    meta = {
+        "source": "devices",
+        "path": base.name,
+        "path_closed": base.closed,
+        "completed": summary.stop_reason == "path done",
+    }
+    rec = Recording.from_readings(
+        cfg, pose0, readings, laser_angles=angles[0] if angles else None,
+        path_points=base.points, meta=meta,
+    )
+    return ExperimentResult.from_estimates(
+        rec, Estimates.from_steps(pose0, steps), time.perf_counter() - t0
+    )
