@@ -717,6 +717,24 @@ def run_robot(
     return replace(result, run_time_s=time.perf_counter() - started)
 
 
+def record_replay(path: str, directory: Path, robot: int, duration: float | None,
+                  model: NoiseModel, start_error: tuple[float, float, float]) -> None:
+    """Replay one robot and record it (MCAP, ROS 2 messages): the EKF, dead reckoning, the
+    Vicon ground truth (its own topic) and the commands, in the dataset's UNIX times."""
+    from mssr.record.experiment import write_poses
+
+    log = load_robot(directory, robot)
+    _, trace = replay(log, model, duration=duration, start_error=start_error)
+    t0, t1 = float(trace.times[0]), float(trace.times[-1])
+    gt = log.ground_truth[(log.ground_truth[:, 0] >= t0) & (log.ground_truth[:, 0] <= t1)]
+    od = log.odometry[(log.odometry[:, 0] >= t0) & (log.odometry[:, 0] <= t1)]
+    write_poses(path, {"/odometry/filtered": (trace.times, trace.ekf),
+                       "/odom": (trace.times, trace.dead_reckoning),
+                       "/ground_truth": (gt[:, 0], gt[:, 1:4])},
+                commands=(od[:, 0], od[:, 1], od[:, 2]), overwrite=True)
+    print(f"recorded to {path}", file=sys.stderr)
+
+
 def format_table(dataset: str, results: list[ReplayResult]) -> str:
     """A plain-text table of the results."""
     lines = [
@@ -771,6 +789,9 @@ def main(argv: list[str] | None = None) -> int:
         help="replay only the first S seconds (default: everything)",
     )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--record", metavar="FILE.mcap",
+                        help="record the replay as ROS 2 messages (MCAP): /odometry/filtered "
+                        "(EKF), /odom (dead reckoning), /ground_truth (Vicon), /cmd_vel")
     parser.add_argument(
         "--no-calibration",
         action="store_true",
@@ -805,11 +826,20 @@ def main(argv: list[str] | None = None) -> int:
 
     robots = list(ROBOTS) if args.all else [args.robot]
     try:
+        if args.record:
+            from mssr.record.cli import check_record_path
+
+            check_record_path(args.record)
+            if args.all:
+                raise ConfigurationError("--record records one robot: give --robot N")
         start_error = tuple(args.start_error)
         results = [
             run_robot(args.dataset, n, args.duration, model, start_error)
             for n in robots
         ]
+        if args.record:
+            record_replay(args.record, args.dataset, robots[0], args.duration, model,
+                          start_error)
     except MssrError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -33,7 +33,7 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
 def test_demo_json_and_bit_identical_replay(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
-    rec = tmp_path / "run.npz"
+    rec = tmp_path / "run.mcap"
     out = _run(capsys, "demo", "--laps", "1", "--seed", "5", "--json", "--quiet",
                "--record", str(rec))
     live = json.loads(out)
@@ -115,7 +115,7 @@ def matplotlib_warm(tmp_path_factory: pytest.TempPathFactory) -> None:
 
 @pytest.mark.usefixtures("matplotlib_warm")
 def test_demo_and_replay_write_figures(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    rec = tmp_path / "r.npz"
+    rec = tmp_path / "r.mcap"
     out = _run(capsys, "demo", "--laps", "1", "--quiet", "--record", str(rec),
                "--plot-dir", str(tmp_path / "live"))
     assert f"measurements recorded to {rec}" in out
@@ -135,7 +135,7 @@ def test_demo_through_the_device_stack(
 ) -> None:
     f = tmp_path / "short.csv"
     f.write_text("x,y\n2.0,1.5\n3.5,1.5\n4.5,2.2\n")
-    rec = tmp_path / "dev.npz"
+    rec = tmp_path / "dev.mcap"
     args = _parse("demo", "--path", str(f), "--json", "--record", str(rec))
     assert args.source == "devices"  # the default
     assert args.func(args) == 0
@@ -210,7 +210,7 @@ def test_replay_of_bad_files_and_outputs(
     status, err = _cli(capsys, "replay", str(empty))
     assert status == 2
     _one_line(err, "empty.npz", "the file is empty")
-    rec = tmp_path / "r.npz"
+    rec = tmp_path / "r.mcap"
     _run(capsys, "demo", "--laps", "1", "--quiet", "--record", str(rec), "--seed", "1")
     afile = tmp_path / "plain.txt"
     afile.write_text("x")

@@ -29,6 +29,7 @@ from typing import Any, TextIO
 from mssr.control import PAPER_CRUISE_SPEED, Path, Reading
 from mssr.errors import ConfigurationError
 from mssr.fusion.pipeline import FusionStep
+from mssr.record.experiment import chain
 from mssr.sim.experiment import (
     ExperimentConfig,
     ExperimentResult,
@@ -84,7 +85,9 @@ def register(sub: Any) -> None:
         help="pace simulated time: 1 = real time, 2 = twice as fast (default 0: flat out)",
     )
     p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")
-    p.add_argument("--record", metavar="FILE", help="save the measurements (.npz) for replay")
+    from mssr.record.cli import add_arguments
+
+    add_arguments(p)  # --record FILE.mcap (for mssr replay), --live [HOST:PORT]
     p.add_argument(
         "--source",
         choices=SOURCES,
@@ -270,8 +273,9 @@ def run(args: argparse.Namespace) -> int:
     """
     if args.plot_dir:
         check_output_dir(args.plot_dir, "--plot-dir")
-    if args.record:
-        check_output_file(args.record, "--record")
+    from mssr.record.cli import check_arguments, experiment_live
+
+    check_arguments(args)  # --record FILE.mcap / --live, before the run
     config = ExperimentConfig(
         seed=args.seed,
         laps=args.laps,
@@ -289,23 +293,27 @@ def run(args: argparse.Namespace) -> int:
     def run_once(cfg: ExperimentConfig) -> ExperimentResult:
         progress = None if args.quiet else Progress(guess)
         try:
+            steps = chain(progress, live(cfg))  # the bar, and --live's publisher
             if args.source == "devices":  # mssr.robot.Runtime on simulated devices
                 from mssr.sim.experiment.devices import run_on_devices
 
-                return run_on_devices(cfg, path=path, progress=progress)
-            return run_experiment(cfg, path=path, progress=progress)
+                return run_on_devices(cfg, path=path, progress=steps)
+            return run_experiment(cfg, path=path, progress=steps)
         finally:
             if progress is not None:
                 progress.close()
 
-    result = run_once(config)
-    without = None
-    if args.compare_steering:
-        if not args.quiet:
-            print("mssr demo: again, steered by odometry alone", file=sys.stderr)
-        without = run_once(replace(config, steer_by="odometry"))
+    with experiment_live(args.live, None if args.quiet else sys.stderr) as live:
+        result = run_once(config)
+        without = None
+        if args.compare_steering:
+            if not args.quiet:
+                print("mssr demo: again, steered by odometry alone", file=sys.stderr)
+            without = run_once(replace(config, steer_by="odometry"))
     if args.record:
-        result.recording.save(args.record)
+        from mssr.record.experiment import write_experiment
+
+        write_experiment(result.recording, args.record, overwrite=True)
     figures = write_outputs(result, args.plot_dir) if args.plot_dir else []
     if without is not None and args.plot_dir:
         try:

@@ -11,6 +11,7 @@ import json
 from typing import Any
 
 from mssr.commands import demo
+from mssr.errors import ConfigurationError
 from mssr.sim.experiment import Recording, replay
 
 
@@ -19,7 +20,10 @@ def register(sub: Any) -> None:
     p: argparse.ArgumentParser = sub.add_parser(
         "replay", help="re-run the fusion over a recording made by 'mssr run/demo --record'"
     )
-    p.add_argument("file", help="the recording (.npz)")
+    p.add_argument("file", help="the recording (.mcap; an old .npz is still read)")
+    from mssr.record.cli import add_replay_arguments
+
+    add_replay_arguments(p)  # --config FILE.toml, --record OUT.mcap
     p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     p.set_defaults(func=run)
@@ -27,6 +31,13 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Replay ``args.file`` and print the table (or JSON); returns 0."""
+    from mssr.record.cli import is_mcap, replay_command
+
+    if is_mcap(args.file):  # MCAP: mssr.record (docs/recording.md)
+        return replay_command(args)
+    if args.config or args.record:
+        raise ConfigurationError(f"--config and --record replay MCAP recordings; "
+                                 f"{args.file!r} is not one")
     if args.plot_dir:
         demo.check_output_dir(args.plot_dir, "--plot-dir")
     result = replay(Recording.load(args.file))
