@@ -87,7 +87,10 @@ def register(sub: Any) -> None:
     wsrc = w.add_mutually_exclusive_group(required=True)
     wsrc.add_argument("--port", help="device path or pyserial URL of the scanner")
     wsrc.add_argument("--sim", action="store_true", help="use a simulated pitching LMS 221")
-    w.add_argument("--ply", required=True, help="write the point cloud to this PLY file")
+    w.add_argument("--ply", help="write the point cloud to this PLY file")
+    w.add_argument("--record", metavar="FILE.mcap",
+                   help="write the sweep as ROS 2 messages in an MCAP file: every scan on "
+                   "/scan, the finished cloud on /points (sensor_msgs/PointCloud2)")
     w.add_argument("--baud", type=int, default=38400, help="session rate (default 38400)")
     w.add_argument("--period", type=float, default=2.0,
                    help="period of the triangular pitch sweep, s (default 2)")
@@ -423,7 +426,14 @@ def _run_sweep(args: argparse.Namespace) -> int:
     _check_baud(args.baud)
     check_positive(args.period, "--period")
     check_finite(args.dz, "--dz")
-    _check_output(args.ply, "--ply")
+    if args.ply is None and args.record is None:
+        raise ConfigurationError("mssr lms sweep needs --ply FILE.ply and/or --record FILE.mcap")
+    if args.ply is not None:
+        _check_output(args.ply, "--ply")
+    if args.record is not None:
+        from mssr.record.cli import check_record_path
+
+        check_record_path(args.record)
     half = math.radians(args.sweep_deg) / 2.0
     # The mount is assumed to start at the bottom of its sweep when the command starts
     # (for hardware: start the external drive together with this command).
@@ -451,20 +461,34 @@ def _run_sweep(args: argparse.Namespace) -> int:
                    baud_settle=settle)
         )
         deadline = Deadline(2.0 * args.period + 5.0)
+        scans: list[LaserScan] = []
         while not acc.complete:
             if deadline.expired():
                 raise MssrTimeoutError(
                     f"the sweep did not cover {args.sweep_deg} deg within "
                     f"{2.0 * args.period + 5.0:g} s"
                 )
-            acc.add(lms.read())
+            scan = lms.read()
+            acc.add(scan)
+            scans.append(scan)
     cloud = acc.cloud()
-    n = write_ply(args.ply, cloud)
+    n = cloud.points.shape[0]
+    if args.ply is not None:
+        n = write_ply(args.ply, cloud)
+    if args.record is not None:
+        from mssr.record.writer import Recorder
+
+        with Recorder(args.record, overwrite=True) as rec:
+            for scan in scans:
+                rec.scan(scan)
+            rec.points(cloud)
+    outputs = [str(o) for o in (args.ply, args.record) if o is not None]
     summary = {"scans": len(acc), "points": n, "span_deg": math.degrees(acc.span),
-               "ply": str(args.ply)}
+               "ply": args.ply, "record": args.record}
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f"{len(acc)} scans over {summary['span_deg']:.1f} deg: {n} points -> {args.ply}")
+        print(f"{len(acc)} scans over {summary['span_deg']:.1f} deg: {n} points -> "
+              + ", ".join(outputs))
     return 0
 
