@@ -31,6 +31,7 @@ from mssr.messages import (
 )
 from mssr.record import convert
 from mssr.record.writer import Recorder, parse_live_address
+from mssr.robot.health import DeviceHealth
 
 T0 = 1_797_000_000_123_456_789  # ns, a 2026 UNIX time
 
@@ -116,11 +117,8 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> FileReader:
         rec.tf(26, [("odom", "base_link", 1.0, 2.0, 0.0, -3.0)])
         rec.cmd_vel(27, 0.25, -0.5)
 
-        class Health:
-            name, kind, state, rate_hz = "gps", "gps", "stale", 0.5
-            messages, errors, reopens, last_error = 12, 3, 1, "no fix"
-
-        rec.diagnostics(28, {"gps": Health()})
+        health = DeviceHealth("gps", "gps", "stale", 0.5, 12, 3, 1, "no fix", 2.0)
+        rec.diagnostics(28, {"gps": health})
         stats = rec.stats()
     assert stats["/scan"].messages == 1
     assert stats["/scan"].bytes == len(convert.laser_scan(_scan(intensities=True), 5 + T0))

@@ -20,7 +20,7 @@ import functools
 import math
 import struct
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any, Final, Protocol
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -38,9 +38,11 @@ from mssr.messages import (
 )
 from mssr.record.types import typestore
 
+if TYPE_CHECKING:
+    from mssr.robot.health import DeviceHealth
+
 __all__ = [
     "UNKNOWN_VARIANCE",
-    "DeviceStatus",
     "Transform",
     "bearings",
     "compass_imu",
@@ -73,28 +75,6 @@ _FLOAT32: Final = 7  # sensor_msgs/PointField.FLOAT32
 
 #: (parent frame, child frame, x, y, z, yaw): a planar transform, m and rad
 Transform = tuple[str, str, float, float, float, float]
-
-
-class DeviceStatus(Protocol):
-    """What :func:`diagnostics` reads of a device's health
-    (:class:`mssr.robot.health.DeviceHealth` has it)."""
-
-    @property
-    def name(self) -> str: ...
-    @property
-    def kind(self) -> str: ...
-    @property
-    def state(self) -> str: ...
-    @property
-    def rate_hz(self) -> float: ...
-    @property
-    def messages(self) -> int: ...
-    @property
-    def errors(self) -> int: ...
-    @property
-    def reopens(self) -> int: ...
-    @property
-    def last_error(self) -> str | None: ...
 
 
 def _ts() -> Any:
@@ -591,7 +571,7 @@ def bearings(stamp_ns: int, frame_id: str, seen: Iterable[LandmarkBearing]) -> b
 DIAGNOSTIC_LEVELS: Final[dict[str, int]] = {"ok": 0, "stale": 1, "failed": 2}
 
 
-def diagnostics(stamp_ns: int, devices: Mapping[str, DeviceStatus]) -> bytes:
+def diagnostics(stamp_ns: int, devices: Mapping[str, DeviceHealth]) -> bytes:
     """``diagnostic_msgs/DiagnosticArray`` CDR: one status per device (level OK / WARN /
     ERROR for ok / stale / failed), its counters as key-value pairs."""
     T = _types()

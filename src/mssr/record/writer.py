@@ -27,7 +27,7 @@ import threading
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy.typing as npt
 
@@ -46,6 +46,9 @@ from mssr.messages import (
 from mssr.record import convert
 from mssr.record.types import BASE_FRAME, ODOM_FRAME, TOPIC_TYPES, msgdef, sonar_topic
 from mssr.resource import Resource
+
+if TYPE_CHECKING:
+    from mssr.robot.health import DeviceHealth
 
 __all__ = [
     "COMPRESSIONS",
@@ -361,8 +364,9 @@ class Recorder(Resource):
         t = self.stamp(stamp_ns)
         self.write("/cmd_vel", TOPIC_TYPES["/cmd_vel"], convert.twist(v, omega), t)
 
-    def diagnostics(self, stamp_ns: int, devices: Mapping[str, convert.DeviceStatus]) -> None:
-        """Device health as ``diagnostic_msgs/DiagnosticArray``."""
+    def diagnostics(self, stamp_ns: int, devices: Mapping[str, DeviceHealth]) -> None:
+        """Device health (:meth:`mssr.robot.Runtime.health`) as
+        ``diagnostic_msgs/DiagnosticArray``."""
         t = self.stamp(stamp_ns)
         self.write("/diagnostics", TOPIC_TYPES["/diagnostics"],
                    convert.diagnostics(t, devices), t)
