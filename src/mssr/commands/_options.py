@@ -3,8 +3,23 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
-__all__ = ["add_device_source"]
+__all__ = ["add_command", "add_device_source"]
+
+
+def add_command(
+    sub: Any, name: str, *, description: str | None = None
+) -> argparse.ArgumentParser:
+    """The parser of subcommand ``name`` in ``sub`` (what ``add_subparsers`` returned): its
+    one-line help is the one ``mssr --help`` lists (:data:`mssr.cli.SUBCOMMANDS`, the one
+    place it is written), ``description`` the longer text of ``mssr NAME --help``."""
+    from mssr.cli import SUBCOMMANDS
+
+    parser: argparse.ArgumentParser = sub.add_parser(
+        name, help=SUBCOMMANDS[name][1], description=description
+    )
+    return parser
 
 
 def add_device_source(

@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import mssr
+from mssr.commands._options import add_command
 from mssr.errors import ConfigurationError
 
 __all__ = [
@@ -51,9 +52,7 @@ __all__ = [
 
 def register(sub: Any) -> None:
     """Add the ``bench`` subcommand."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "bench", help="run the benchmarks (benchmarks/bench_*.py) and print their tables"
-    )
+    p = add_command(sub, "bench")
     p.add_argument("names", nargs="*", metavar="NAME", help="areas to run (default: all)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--quick", action="store_true",

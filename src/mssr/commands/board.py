@@ -20,7 +20,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from mssr._validate import check_int, check_port, check_positive
-from mssr.commands._options import add_device_source
+from mssr.commands._options import add_command, add_device_source
 from mssr.drivers.board import regmap as rm
 from mssr.drivers.board.drivers import MssrBoard
 from mssr.errors import ConfigurationError, MssrTimeoutError
@@ -36,9 +36,8 @@ _ID_OPTIONS = (
 
 def register(sub: Any) -> None:
     """Add the ``board`` subcommand."""
-    about = "check the MSSR boards' identity and print one full poll"
-    p: argparse.ArgumentParser = sub.add_parser("board", help=about, description=about + ": "
-        "encoders, speeds, sonar ranges and compass, over MODBUS RTU.")  # fmt: skip
+    p = add_command(sub, "board", description="Check the MSSR boards' identity and print "
+                    "one full poll: encoders, speeds, sonar ranges and compass, over MODBUS RTU.")
     add_device_source(p, port_help="serial device path or pyserial URL of the RS-485 line",
                       sim_help="poll a simulated board instead")
     p.add_argument("--baudrate", type=int, default=115200, help="line rate, bit/s")

@@ -26,6 +26,7 @@ from collections.abc import Callable
 from dataclasses import replace
 from typing import Any, TextIO
 
+from mssr.commands._options import add_command
 from mssr.control import PAPER_CRUISE_SPEED, Path, Reading
 from mssr.errors import ConfigurationError
 from mssr.fusion.pipeline import FusionStep
@@ -44,9 +45,7 @@ SOURCES = ("devices", "inprocess")
 
 def register(sub: Any) -> None:
     """Add the ``demo`` subcommand."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "demo", help="simulate the paper's experiment: odometry alone vs EKF with compass"
-    )
+    p = add_command(sub, "demo")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--laps", type=int, default=3, help="laps of the closed path (default 3)")
     p.add_argument(

@@ -22,7 +22,7 @@ import sys
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from mssr._validate import check_int, check_positive
-from mssr.commands._options import add_device_source
+from mssr.commands._options import add_command, add_device_source
 from mssr.drivers.nmea import (
     AssemblerStats,
     Epoch,
@@ -78,7 +78,7 @@ def _one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
 
 def register(sub: Any) -> None:
     """Add the ``gps`` subcommand group."""
-    p: argparse.ArgumentParser = sub.add_parser("gps", help="decode NMEA captures, read a GPS")
+    p = add_command(sub, "gps")
     gsub = p.add_subparsers(dest="gps_command", metavar="ACTION")
     d = _one_line_errors(
         gsub.add_parser("decode", help="decode an NMEA capture file into fix epochs")

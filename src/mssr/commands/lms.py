@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from mssr._validate import check_choice, check_finite, check_int, check_positive
+from mssr.commands._options import add_command, add_device_source
 from mssr.drivers.sick_lms import (
     BAUD_CODES,
     MEASURING_MODES,
@@ -57,9 +58,7 @@ _HEX = set(string.hexdigits)
 
 def register(sub: Any) -> None:
     """Add the ``lms`` subcommand group."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "lms", help="SICK LMS 2xx laser: decode captures, read scans"
-    )
+    p = add_command(sub, "lms")
     lsub = p.add_subparsers(dest="lms_command", metavar="ACTION")
     d = lsub.add_parser("decode", help="decode a capture file (raw bytes or hex text)")
     d.add_argument("file", help="capture file")
@@ -73,9 +72,8 @@ def register(sub: Any) -> None:
         "follow the capture, else 0)",
     )
     s = lsub.add_parser("scan", help="read scans from a scanner or the simulator")
-    src = s.add_mutually_exclusive_group(required=True)
-    src.add_argument("--port", help="device path or pyserial URL of the scanner")
-    src.add_argument("--sim", action="store_true", help="use a simulated LMS 221")
+    add_device_source(s, port_help="device path or pyserial URL of the scanner",
+                      sim_help="use a simulated LMS 221")
     s.add_argument("--baud", type=int, default=38400, help="session rate (default 38400)")
     s.add_argument("--variant", default=None, help="ANGLE:RESOLUTION, e.g. 180:0.5")
     s.add_argument("--units", choices=("cm", "mm"), default=None, help="set the units")
@@ -84,9 +82,8 @@ def register(sub: Any) -> None:
     s.add_argument("--on-request", action="store_true",
                    help="request each scan instead of streaming")
     w = lsub.add_parser("sweep", help="record one vertical sweep of the pitching 3D scanner")
-    wsrc = w.add_mutually_exclusive_group(required=True)
-    wsrc.add_argument("--port", help="device path or pyserial URL of the scanner")
-    wsrc.add_argument("--sim", action="store_true", help="use a simulated pitching LMS 221")
+    add_device_source(w, port_help="device path or pyserial URL of the scanner",
+                      sim_help="use a simulated pitching LMS 221")
     w.add_argument("--ply", help="write the point cloud to this PLY file")
     w.add_argument("--record", metavar="FILE.mcap",
                    help="write the sweep as ROS 2 messages in an MCAP file: every scan on "

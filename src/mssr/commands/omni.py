@@ -20,6 +20,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from mssr.commands._options import add_command
 from mssr.drivers.omnicam import (
     HsvRange,
     LandmarkDetector,
@@ -68,9 +69,7 @@ def _hsv(text: str) -> tuple[str, HsvRange]:
 
 def register(sub: Any) -> None:
     """Add the ``omni`` subcommand group."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "omni", help="omnidirectional camera: unwarp, landmark bearings, mirror calibration"
-    )
+    p = add_command(sub, "omni")
     osub = p.add_subparsers(dest="omni_command", metavar="ACTION", required=True)
 
     def ring(q: argparse.ArgumentParser) -> None:

@@ -12,17 +12,16 @@ import argparse
 import json
 from typing import Any
 
+from mssr.commands._options import add_command
+
 __all__ = ["register", "run"]
 
 
 def register(sub: Any) -> None:
     """Add the ``record`` subcommand (with its ``info`` action)."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "record",
-        help="inspect MCAP recordings (ROS 2 messages) made by mssr run/demo --record",
-        description="Inspect recordings: 'mssr record info FILE.mcap' prints the topics, "
-        "types, message counts, rates and duration (like 'ros2 bag info').",
-    )
+    p = add_command(sub, "record", description="Inspect the MCAP recordings (ROS 2 messages) "
+                    "of 'mssr run/demo --record': 'mssr record info FILE.mcap' prints the "
+                    "topics, types, message counts, rates and duration (like 'ros2 bag info').")
     actions = p.add_subparsers(dest="record_command", metavar="ACTION", required=True)
     info = actions.add_parser("info", help="topics, types, counts, rates, duration")
     info.add_argument("file", metavar="FILE.mcap", help="the recording")

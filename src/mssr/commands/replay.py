@@ -11,15 +11,14 @@ import json
 from typing import Any
 
 from mssr.commands import demo
+from mssr.commands._options import add_command
 from mssr.errors import ConfigurationError
 from mssr.sim.experiment import Recording, replay
 
 
 def register(sub: Any) -> None:
     """Add the ``replay`` subcommand."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "replay", help="re-run the fusion over a recording made by 'mssr run/demo --record'"
-    )
+    p = add_command(sub, "replay")
     p.add_argument("file", help="the recording (.mcap; an old .npz is still read)")
     from mssr.record.cli import add_replay_arguments
 

@@ -31,6 +31,7 @@ from types import FrameType
 from typing import Any
 
 from mssr._validate import check_int, check_positive
+from mssr.commands._options import add_command
 from mssr.errors import ConfigurationError
 
 __all__ = ["register", "run"]
@@ -38,13 +39,9 @@ __all__ = ["register", "run"]
 
 def register(sub: Any) -> None:
     """Add the ``run`` subcommand."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "run",
-        help="run the robot (or the simulated one) in real time from a config",
-        description="Open every device of CONFIG.toml, localise (odometry + EKF with "
-        "compass), steer (a path, or velocity commands), stay safe (sonar guard, limits, "
-        "stop on exit) and report each device's health.",
-    )
+    p = add_command(sub, "run", description="Open every device of CONFIG.toml, localise "
+                    "(odometry + EKF with compass), steer (a path, or velocity commands), stay "
+                    "safe (sonar guard, limits, stop on exit) and report each device's health.")
     p.add_argument("config", nargs="?", metavar="CONFIG.toml",
                    help="the robot's config (default with --sim: the paper's MSSR)")
     p.add_argument("--sim", action="store_true",

@@ -30,6 +30,7 @@ from collections.abc import Iterator
 from typing import Any, TextIO
 
 from mssr._validate import check_positive
+from mssr.commands._options import add_command
 from mssr.errors import ConfigurationError
 
 __all__ = ["KEYS", "register", "status_text", "teleop"]
@@ -48,12 +49,9 @@ HELP = ("w/s or up/down: forward/backward, a/d or left/right: turn, +/-: speed +
 
 def register(sub: Any) -> None:
     """Add the ``teleop`` subcommand."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "teleop",
-        help="drive or watch a robot over Zenoh from the keyboard (like teleop_twist_keyboard)",
-        description="Keyboard teleoperation of a robot running 'mssr run --zenoh', with its "
-        "pose, speed, nearest sonar and health refreshed live. " + HELP + ".",
-    )
+    p = add_command(sub, "teleop", description="Keyboard teleoperation (like "
+                    "teleop_twist_keyboard) of a robot running 'mssr run --zenoh', with its "
+                    "pose, speed, nearest sonar and health refreshed live. " + HELP + ".")
     p.add_argument("config", metavar="CONFIG.json5", help="the operator's Zenoh config")
     p.add_argument("--robot", metavar="NAME",
                    help="the robot's name (default: the config's, else the one alive)")

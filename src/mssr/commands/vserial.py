@@ -13,14 +13,13 @@ import signal
 import threading
 from typing import Any
 
+from mssr.commands._options import add_command
 from mssr.transport import virtual_serial_pair
 
 
 def register(sub: Any) -> None:
     """Add the ``vserial`` subcommand."""
-    p: argparse.ArgumentParser = sub.add_parser(
-        "vserial", help="create a linked pair of pseudo-terminals and keep it open"
-    )
+    p = add_command(sub, "vserial")
     p.add_argument("--json", action="store_true", help="print the two paths as JSON")
     p.set_defaults(func=run)
 
