@@ -22,15 +22,15 @@ import contextlib
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, fields
+from typing import Any, Final, TypeVar
 
 import serial
 
 from mssr._validate import check_bool, check_choice, check_int, check_positive, check_timeout
 from mssr.drivers.sick_lms import requests as rq
-from mssr.drivers.sick_lms.frame import ReplyCode, Telegram, TelegramDecoder
+from mssr.drivers.sick_lms.frame import ReplyCode, Telegram, TelegramDecoder, TelegramStats
 from mssr.drivers.sick_lms.replies import (
     ConfigReply,
     LmsConfig,
@@ -59,6 +59,8 @@ __all__ = ["POWER_ON_BAUDRATE", "Lms2xx", "LmsStats"]
 #: The rate an LMS 2xx talks at after power-on, bit/s.
 POWER_ON_BAUDRATE = 9600
 _PROBE_ORDER = (9600, 19200, 38400, 500000)
+
+_ReplyT = TypeVar("_ReplyT")
 
 
 class _NakError(DeviceError):
@@ -90,6 +92,16 @@ class LmsStats(SensorStats):
     naks: int = 0
     malformed: int = 0
     reconnects: int = 0
+
+
+#: The stream decoder's counters an :class:`LmsStats` carries as they are: the fields it
+#: shares with :class:`~.frame.TelegramStats` beyond the :class:`~mssr.sensor.SensorStats`
+#: ones (``messages`` and ``errors`` there count scans and the driver's own errors too).
+_DECODER_COUNTERS: Final = tuple(
+    f.name for f in fields(LmsStats)
+    if f.name in TelegramStats.__dataclass_fields__
+    and f.name not in SensorStats.__dataclass_fields__
+)
 
 
 class Lms2xx(SensorBase[LaserScan]):
@@ -249,13 +261,9 @@ class Lms2xx(SensorBase[LaserScan]):
             messages=self._messages,
             errors=self._errors + d.errors + self._malformed,
             timeouts=self._timeouts,
-            bytes_in=d.bytes_in,
-            bytes_skipped=d.bytes_skipped,
-            crc_failures=d.crc_failures,
-            acks=d.acks,
-            naks=d.naks,
             malformed=self._malformed,
             reconnects=self._reconnects,
+            **{name: getattr(d, name) for name in _DECODER_COUNTERS},
         )
 
     # -- link ------------------------------------------------------------------------
@@ -370,11 +378,31 @@ class Lms2xx(SensorBase[LaserScan]):
                 f"{timeout:g} s, {n} tries, at {self._baudrate} Bd"
             )
 
+    def _ask(
+        self, request: bytes, reply_code: int, kind: type[_ReplyT], timeout: float,
+        tries: int | None = None,
+    ) -> _ReplyT:
+        """Send ``request`` (see :meth:`_transact`) and return its ``reply_code`` reply,
+        which must parse as a ``kind`` (FrameError otherwise)."""
+        tg = self._transact(request, reply_code, timeout, tries)
+        return expect_reply(parse_reply(tg), kind)
+
+    @contextlib.contextmanager
+    def _stream_paused(self) -> Iterator[None]:
+        """Hold the lock with continuous output off for the block, and turn it back on
+        after the block if it was on (not after a failing block: that leaves it off)."""
+        with self._lock:
+            was_streaming = self._streaming
+            if was_streaming:
+                self.stop_streaming()
+            yield
+            if was_streaming:
+                self.start_streaming()
+
     def _mode(self, mode: int, timeout: float | None = None, password: str | None = None,
               tries: int | None = None) -> None:
         req = rq.mode_request(mode, password, self.address)
-        tg = self._transact(req, ReplyCode.MODE, timeout or self.mode_timeout, tries)
-        reply = expect_reply(parse_reply(tg), ModeReply)
+        reply = self._ask(req, ReplyCode.MODE, ModeReply, timeout or self.mode_timeout, tries)
         if not reply.accepted:
             hint = " (wrong password?)" if mode == rq.Mode.INSTALLATION else ""
             raise DeviceError(
@@ -451,12 +479,8 @@ class Lms2xx(SensorBase[LaserScan]):
             DeviceError: the scanner refused; MssrTimeoutError: no answer at the new rate.
         """
         req = rq.baud_request(baudrate, self.address)
-        with self._lock:
-            was_streaming = self._streaming
-            if was_streaming:
-                self.stop_streaming()
-            tg = self._transact(req, ReplyCode.MODE, self.mode_timeout)
-            reply = expect_reply(parse_reply(tg), ModeReply)
+        with self._stream_paused():
+            reply = self._ask(req, ReplyCode.MODE, ModeReply, self.mode_timeout)
             if not reply.accepted:
                 raise DeviceError(
                     f"LMS on {self.port!r} refused {rq.describe(req)} [{req.hex(' ')}]: "
@@ -470,8 +494,6 @@ class Lms2xx(SensorBase[LaserScan]):
             self._open(baudrate)
             self._mode(rq.Mode.ON_REQUEST)  # proves the link at the new rate
             self.session_baudrate = baudrate
-            if was_streaming:
-                self.start_streaming()
 
     def set_variant(self, angle_deg: int, resolution_deg: float) -> None:
         """Set the scan angle (100 or 180 deg) and resolution (1, 0.5 or 0.25 deg).
@@ -481,10 +503,7 @@ class Lms2xx(SensorBase[LaserScan]):
             DeviceError: the scanner refused, or echoed an impossible variant.
         """
         req = rq.variant_request(angle_deg, resolution_deg, self.address)
-        with self._lock:
-            was_streaming = self._streaming
-            if was_streaming:
-                self.stop_streaming()
+        with self._stream_paused():
             tg = self._transact(req, ReplyCode.VARIANT, self.mode_timeout)
             reply = expect_reply(parse_reply(tg), VariantReply)
             if not reply.accepted:
@@ -501,14 +520,11 @@ class Lms2xx(SensorBase[LaserScan]):
                 )
             self._variant = (reply.angle_deg, reply.resolution_deg)
             self._want_variant = self._variant
-            if was_streaming:
-                self.start_streaming()
 
     def read_config(self) -> LmsConfig:
         """Read the configuration block (0x74 -> 0xF4)."""
-        tg = self._transact(rq.read_config_request(self.address), ReplyCode.CONFIG,
-                            self.default_timeout)
-        reply = expect_reply(parse_reply(tg), ConfigReply)
+        reply = self._ask(rq.read_config_request(self.address), ReplyCode.CONFIG, ConfigReply,
+                          self.default_timeout)
         if reply.config is None:
             raise FrameError(f"LMS on {self.port!r} sent a configuration reply without a block")
         return reply.config
@@ -524,18 +540,15 @@ class Lms2xx(SensorBase[LaserScan]):
         Raises:
             ConfigurationError: bad units or mode; DeviceError: refused (or wrong password).
         """
-        with self._lock:
-            was_streaming = self._streaming
-            if was_streaming:
-                self.stop_streaming()
+        with self._stream_paused():
             current = self.read_config()
             new = current.replace(units=units, measuring_mode=measuring_mode)
             if new != current:
                 self._mode(rq.Mode.INSTALLATION, password=self.password)
                 req = rq.configure_request(new, self.address)
                 try:
-                    tg = self._transact(req, ReplyCode.CONFIGURED, self.config_timeout)
-                    reply = expect_reply(parse_reply(tg), ConfigReply)
+                    reply = self._ask(req, ReplyCode.CONFIGURED, ConfigReply,
+                                      self.config_timeout)
                     # Some firmware answers 0x00 on success (UNCONFIRMED): check.
                     if not reply.accepted and self.read_config().raw[:7] != new.raw[:7]:
                         raise DeviceError(
@@ -550,8 +563,6 @@ class Lms2xx(SensorBase[LaserScan]):
                 self._want_units = Unit.parse(units)
             if measuring_mode is not None:
                 self._want_mode = measuring_mode
-            if was_streaming:
-                self.start_streaming()
             return current
 
     def start_streaming(self) -> None:
@@ -571,15 +582,13 @@ class Lms2xx(SensorBase[LaserScan]):
 
     def status(self) -> StatusReply:
         """Read the status block (0x31 -> 0xB1)."""
-        tg = self._transact(rq.status_request(self.address), ReplyCode.STATUS,
-                            self.default_timeout)
-        return expect_reply(parse_reply(tg), StatusReply)
+        return self._ask(rq.status_request(self.address), ReplyCode.STATUS, StatusReply,
+                         self.default_timeout)
 
     def device_type(self) -> str:
         """Read the type string (0x3A -> 0xBA), e.g. ``"LMS221;30206;V02.10 "``."""
-        tg = self._transact(rq.type_request(self.address), ReplyCode.TYPE,
-                            self.default_timeout)
-        return expect_reply(parse_reply(tg), TypeReply).type_string
+        return self._ask(rq.type_request(self.address), ReplyCode.TYPE, TypeReply,
+                         self.default_timeout).type_string
 
     def request_scan(self, timeout: float | None = None) -> LaserScan:
         """Request one scan (0x30 0x01) and return it; only outside continuous output.

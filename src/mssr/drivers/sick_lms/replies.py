@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Final, TypeVar
+from typing import Final, TypeVar, overload
 
 from mssr.drivers.sick_lms.frame import ReplyCode, Telegram
 from mssr.drivers.sick_lms.scan import (
@@ -38,6 +38,32 @@ CONFIG_LENGTH: Final = 33
 STATUS_LENGTH: Final = 152
 
 
+class _ConfigField:
+    """A read-only unsigned little-endian field of :class:`LmsConfig`'s block: ``width``
+    bytes at ``offset`` after the command byte; ``doc`` is what ``help()`` shows for it."""
+
+    def __init__(self, offset: int, doc: str, *, width: int = 1) -> None:
+        self.offset = offset
+        self.width = width
+        self.__doc__ = doc
+
+    @overload
+    def __get__(self, obj: None, owner: type[LmsConfig] | None = None) -> _ConfigField: ...
+
+    @overload
+    def __get__(self, obj: LmsConfig, owner: type[LmsConfig] | None = None) -> int: ...
+
+    def __get__(
+        self, obj: LmsConfig | None, owner: type[LmsConfig] | None = None
+    ) -> int | _ConfigField:
+        if obj is None:
+            return self
+        return int.from_bytes(obj.raw[self.offset : self.offset + self.width], "little")
+
+    def __set__(self, obj: LmsConfig, value: object) -> None:
+        raise AttributeError("LmsConfig fields are read-only (see LmsConfig.replace)")
+
+
 @dataclass(frozen=True, slots=True)
 class LmsConfig:
     """The 33-byte configuration block (0x74 reply 0xF4, 0x77 request).
@@ -49,6 +75,14 @@ class LmsConfig:
 
     raw: bytes
 
+    blanking = _ConfigField(0, "Blanking value (raw LE16).", width=2)
+    stop_threshold = _ConfigField(2, "Stop threshold byte.")
+    sensitivity = _ConfigField(3, "Peak threshold / sensitivity byte.")
+    availability = _ConfigField(4, "Availability byte.")
+    measuring_mode = _ConfigField(
+        5, "Measuring mode byte (see :data:`~.scan.MEASURING_MODES`).")
+    units = _ConfigField(6, "Units byte: 0 cm, 1 mm.")
+
     def __post_init__(self) -> None:
         if not isinstance(self.raw, bytes) or len(self.raw) < 7:
             raise FrameError(
@@ -59,40 +93,10 @@ class LmsConfig:
     def default(cls) -> LmsConfig:
         """A factory-like block: no blanking, measuring mode 0, units mm."""
         raw = bytearray(CONFIG_LENGTH)
-        raw[2] = 70  # stop threshold
-        raw[5] = 0x00
-        raw[6] = Unit.MM
+        raw[cls.stop_threshold.offset] = 70
+        raw[cls.measuring_mode.offset] = 0x00
+        raw[cls.units.offset] = Unit.MM
         return cls(bytes(raw))
-
-    @property
-    def blanking(self) -> int:
-        """Blanking value (raw LE16)."""
-        return self.raw[0] | self.raw[1] << 8
-
-    @property
-    def stop_threshold(self) -> int:
-        """Stop threshold byte."""
-        return self.raw[2]
-
-    @property
-    def sensitivity(self) -> int:
-        """Peak threshold / sensitivity byte."""
-        return self.raw[3]
-
-    @property
-    def availability(self) -> int:
-        """Availability byte."""
-        return self.raw[4]
-
-    @property
-    def measuring_mode(self) -> int:
-        """Measuring mode byte (see :data:`~.scan.MEASURING_MODES`)."""
-        return self.raw[5]
-
-    @property
-    def units(self) -> int:
-        """Units byte: 0 cm, 1 mm."""
-        return self.raw[6]
 
     def replace(
         self, *, units: Unit | str | int | None = None, measuring_mode: int | None = None
@@ -100,9 +104,9 @@ class LmsConfig:
         """A copy with new units and/or measuring mode (validated)."""
         raw = bytearray(self.raw)
         if units is not None:
-            raw[6] = Unit.parse(units)
+            raw[LmsConfig.units.offset] = Unit.parse(units)
         if measuring_mode is not None:
-            raw[5] = _mode_code(measuring_mode)
+            raw[LmsConfig.measuring_mode.offset] = _mode_code(measuring_mode)
         return LmsConfig(bytes(raw))
 
 
