@@ -33,7 +33,7 @@ import os
 import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Final
+from typing import Any, Final, Generic, TypedDict, TypeVar, overload
 
 from mssr._validate import check_bool, check_finite, check_int, check_str
 from mssr.errors import ConfigurationError, MssrError
@@ -257,6 +257,23 @@ class BoardDevice(DeviceConfig):
     declination: float = _opt("magnetic declination at the site, rad, east positive", 0.0,
                               _float(lo=-math.pi, hi=math.pi))
 
+    @property
+    def line(self) -> _BoardLine:
+        """The line's rate and the three device ids, as the keywords that the driver
+        (:class:`~mssr.drivers.board.MssrBoard`) and the simulator
+        (:class:`~mssr.sim.board.SimulatedBoard`) both take."""
+        return _BoardLine(baudrate=self.baud, right_id=self.right_id, left_id=self.left_id,
+                          sensor_id=self.sensor_id)
+
+
+class _BoardLine(TypedDict):
+    """A board set's RS-485 line as constructor keywords (:attr:`BoardDevice.line`)."""
+
+    baudrate: int
+    right_id: int
+    left_id: int
+    sensor_id: int
+
 
 @dataclass(frozen=True)
 class GpsDevice(DeviceConfig):
@@ -395,6 +412,30 @@ DEVICE_KINDS: Final[dict[str, type[DeviceConfig]]] = {
     "cmps03": CompassDevice,
 }
 
+_D = TypeVar("_D", bound=DeviceConfig)
+
+
+class _DeviceOf(Generic[_D]):
+    """A read-only :class:`RobotConfig` attribute: its device of one table class (looked up
+    by that class's kind), or None when absent."""
+
+    def __init__(self, cls: type[_D], doc: str) -> None:
+        self.cls = cls
+        self.kind = next(k for k, c in DEVICE_KINDS.items() if c is cls)
+        self.__doc__ = doc
+
+    @overload
+    def __get__(self, obj: None, owner: type | None = None) -> _DeviceOf[_D]: ...
+
+    @overload
+    def __get__(self, obj: RobotConfig, owner: type | None = None) -> _D | None: ...
+
+    def __get__(self, obj: RobotConfig | None, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        d = obj.device(self.kind)
+        return d if isinstance(d, self.cls) else None
+
 
 # -- the whole file ------------------------------------------------------------------------
 
@@ -417,35 +458,11 @@ class RobotConfig:
                 return d
         return None
 
-    @property
-    def board(self) -> BoardDevice | None:
-        """The board set, or None."""
-        d = self.device("mssr_board")
-        return d if isinstance(d, BoardDevice) else None
-
-    @property
-    def gps(self) -> GpsDevice | None:
-        """The GPS, or None."""
-        d = self.device("gps")
-        return d if isinstance(d, GpsDevice) else None
-
-    @property
-    def lms(self) -> LmsDevice | None:
-        """The laser scanner, or None."""
-        d = self.device("lms2xx")
-        return d if isinstance(d, LmsDevice) else None
-
-    @property
-    def compass(self) -> CompassDevice | None:
-        """The directly read CMPS03, or None (the board's relay)."""
-        d = self.device("cmps03")
-        return d if isinstance(d, CompassDevice) else None
-
-    @property
-    def omni(self) -> OmniDevice | None:
-        """The omnidirectional camera, or None."""
-        d = self.device("omni")
-        return d if isinstance(d, OmniDevice) else None
+    board = _DeviceOf(BoardDevice, "The board set, or None.")
+    gps = _DeviceOf(GpsDevice, "The GPS, or None.")
+    lms = _DeviceOf(LmsDevice, "The laser scanner, or None.")
+    compass = _DeviceOf(CompassDevice, "The directly read CMPS03, or None (the board's relay).")
+    omni = _DeviceOf(OmniDevice, "The omnidirectional camera, or None.")
 
     @property
     def simulated(self) -> bool:

@@ -41,7 +41,7 @@ import threading
 import time
 from array import array
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -92,6 +92,8 @@ __all__ = ["LoopClock", "RunAbortedError", "Runtime", "WallClock", "percentiles_
 COMMAND_DEADBAND = 0.002
 #: the 0.1 deg quantisation of the CMPS03 bearing, as a variance, rad^2
 _COMPASS_QUANTISATION = math.radians(0.1) ** 2 / 12.0
+
+_T = TypeVar("_T")
 
 
 class LoopClock(Protocol):
@@ -653,15 +655,21 @@ class Runtime(Resource):
         elif self._gps_r is not None:
             self.fusion.ekf.update_position(np.array(zb), self._gps_r)
 
+    def _reopened(self, reopener: Reopener[_T] | None) -> _T | None:
+        """The device ``reopener`` opened again in the background (recorded as an event),
+        or None (none yet, or no reopener)."""
+        if reopener is None:
+            return None
+        new = reopener.ready()
+        if new is not None:
+            self.event(f"{reopener.health.name}: reopened")
+        return new
+
     def _read_compass(self, now: float) -> float | None:
         """The directly read CMPS03's yaw (rad), or None (absent, failed, reopening)."""
         compass = self._compass
         if compass is None:
-            if self._compass_reopener is not None:
-                new = self._compass_reopener.ready()
-                if new is not None:
-                    self._compass = new
-                    self.event(f"{self._compass_tracker.name}: reopened")
+            self._compass = self._reopened(self._compass_reopener)
             return None
         try:
             heading = compass.read(self.config.compass.timeout if self.config.compass else None)
@@ -683,13 +691,11 @@ class Runtime(Resource):
     def _poll_board(self, now: float) -> BoardPoll | None:
         board = self._board
         if board is None:
-            if self._reopener is not None:
-                new = self._reopener.ready()
-                if new is not None:
-                    self._board = new
-                    self._prev_ticks = None  # a new baseline: no increment across the gap
-                    self._sent = None
-                    self.event(f"{self._board_tracker.name}: reopened")
+            new = self._reopened(self._reopener)
+            if new is not None:
+                self._board = new
+                self._prev_ticks = None  # a new baseline: no increment across the gap
+                self._sent = None
             return None
         try:
             poll = board.read()

@@ -100,13 +100,10 @@ def open_board(
     try:
         return MssrBoard(
             port,
-            baudrate=dev.baud,
+            **dev.line,
             timeout=dev.timeout,
             retries=dev.retries,
             frame_id=dev.frame_id,
-            right_id=dev.right_id,
-            left_id=dev.left_id,
-            sensor_id=dev.sensor_id,
             geometry=geometry,
             max_wheel_speed=limits.max_wheel_speed,
             watchdog=limits.watchdog,

@@ -26,15 +26,15 @@ import math
 import selectors
 import threading
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from mssr._validate import check_positive
 from mssr.drivers.i2c import RegisterFileBus
 from mssr.drivers.omnicam.geometry import OmniGeometry
 from mssr.drivers.sick_lms.frame import build_telegram
 from mssr.errors import ConfigurationError, DeviceError
-from mssr.kinematics import DiffDriveGeometry
 from mssr.messages import Header, Image
 from mssr.resource import Resource
 from mssr.robot.config import (
@@ -47,6 +47,7 @@ from mssr.robot.config import (
     RobotConfig,
 )
 from mssr.robot.paths import sim_room
+from mssr.robot.rig import geometry_of
 from mssr.sensor import SensorStats
 from mssr.sim.board import SimulatedBoard
 from mssr.sim.cmps03 import SimulatedCmps03
@@ -61,6 +62,16 @@ __all__ = ["SIM_GPS_DATUM", "RealtimeSimRig", "SimulatedCameraSource", "Simulate
 
 #: (lat deg, lon deg, h m) of the simulated world frame's origin
 SIM_GPS_DATUM = (48.1371, 11.5754, 520.0)
+
+_V = TypeVar("_V")
+
+
+def _entry(table: Mapping[str, _V], name: str, what: str) -> _V:
+    """``table[name]``; a ConfigurationError "device ``name`` ``what``" when it has none."""
+    try:
+        return table[name]
+    except KeyError:
+        raise ConfigurationError(f"device {name!r} {what}") from None
 
 
 class RealtimeSimRig(Resource):
@@ -110,12 +121,7 @@ class RealtimeSimRig(Resource):
                  for i, (x, y) in enumerate(marks)],
             )
         self.world = world
-        self.geometry = DiffDriveGeometry(
-            wheel_radius=g.wheel_diameter / 2.0,
-            wheelbase=g.wheelbase,
-            ticks_per_rev=g.ticks_per_rev,
-            gear_ratio=g.gear_ratio,
-        )
+        self.geometry = geometry_of(config)
         self.robot = SimulatedRobot(
             self.world,
             pose=(x0, y0, th0),
@@ -178,17 +184,11 @@ class RealtimeSimRig(Resource):
 
     def i2c_bus(self, name: str) -> RegisterFileBus:
         """The simulated I2C bus of compass ``name``."""
-        try:
-            return self._buses[name]
-        except KeyError:
-            raise ConfigurationError(f"device {name!r} is not a simulated compass") from None
+        return _entry(self._buses, name, "is not a simulated compass")
 
     def port(self, name: str) -> str:
         """The port the runtime opens for simulated device ``name`` (end ``b``)."""
-        try:
-            return self._pairs[name].b
-        except KeyError:
-            raise ConfigurationError(f"device {name!r} is not simulated") from None
+        return _entry(self._pairs, name, "is not simulated").b
 
     @property
     def gps_datum(self) -> tuple[float, float, float]:
@@ -248,16 +248,10 @@ class RealtimeSimRig(Resource):
 
     def cable_dropped(self, name: str) -> int:
         """Bytes the cut cable of board ``name`` dropped (0 while intact)."""
-        try:
-            return self._cables[name].dropped
-        except KeyError:
-            raise ConfigurationError(f"device {name!r} has no simulated cable") from None
+        return _entry(self._cables, name, "has no simulated cable").dropped
 
     def _device(self, name: str) -> Any:
-        try:
-            return self._devices[name]
-        except KeyError:
-            raise ConfigurationError(f"device {name!r} is not simulated") from None
+        return _entry(self._devices, name, "is not simulated")
 
     # -- the simulators ----------------------------------------------------------------
     def _start(self, name: str) -> None:
@@ -271,10 +265,7 @@ class RealtimeSimRig(Resource):
                 port,
                 self.robot,
                 seed=seed,
-                baudrate=d.baud,
-                right_id=d.right_id,
-                left_id=d.left_id,
-                sensor_id=d.sensor_id,
+                **d.line,
                 geometry=self.geometry,
                 compass_declination=d.declination,
                 compass_noise=self.config.sim.compass_noise_std,
