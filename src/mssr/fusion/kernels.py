@@ -394,16 +394,19 @@ def _mul(a: Mat3, b: Mat3) -> Mat3:
 
 
 @njit(cache=True, inline="always")
+def _t(a: Mat3) -> Mat3:
+    """a^T for row-major 3x3 (a reordering: no arithmetic)."""
+    return (a[0], a[3], a[6], a[1], a[4], a[7], a[2], a[5], a[8])
+
+
+@njit(cache=True, inline="always")
 def _mul_bt_sym(a: Mat3, b: Mat3) -> tuple[float, float, float, float, float, float]:
-    """Upper triangle (00, 01, 02, 11, 12, 22) of a b^T, for products known to be symmetric."""
-    return (
-        a[0] * b[0] + a[1] * b[1] + a[2] * b[2],
-        a[0] * b[3] + a[1] * b[4] + a[2] * b[5],
-        a[0] * b[6] + a[1] * b[7] + a[2] * b[8],
-        a[3] * b[3] + a[4] * b[4] + a[5] * b[5],
-        a[3] * b[6] + a[4] * b[7] + a[5] * b[8],
-        a[6] * b[6] + a[7] * b[7] + a[8] * b[8],
-    )
+    """Upper triangle (00, 01, 02, 11, 12, 22) of a b^T, for products known to be symmetric.
+
+    :func:`_mul` of a and b^T; inlined, the lower triangle it also forms is never computed.
+    """
+    m = _mul(a, _t(b))
+    return (m[0], m[1], m[2], m[4], m[5], m[8])
 
 
 @njit(cache=True)
