@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from mssr.drivers.sick_lms import (
@@ -513,6 +513,9 @@ def test_fuzz_decoder_never_raises_on_garbage(data: bytes, chunk: int) -> None:
 @given(st.lists(st.tuples(_NOISE, _VALID), min_size=1, max_size=8), _GARBAGE,
        st.integers(1, 97))
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# a scan whose data holds 02 00 08 00, a plausible header of a candidate inside it: held
+# back until settle() (hypothesis found it)
+@example(parts=[(b"\x06", encode_measured_values([8, 119], unit="cm"))], tail=b"", chunk=1)
 def test_fuzz_all_valid_telegrams_around_garbage_are_recovered(
     parts: list[tuple[bytes, bytes]], tail: bytes, chunk: int
 ) -> None:
@@ -521,6 +524,8 @@ def test_fuzz_all_valid_telegrams_around_garbage_are_recovered(
     got: list[bytes] = []
     for i in range(0, len(stream), chunk):
         got += [t.raw for t in dec.feed(stream[i : i + chunk])]
+    # The stream ends: a telegram held back for a candidate inside it comes out now.
+    got += [t.raw for t in dec.settle()]
     want = [frame for _, frame in parts]
     # Every valid telegram comes out, in order (garbage may add extra telegrams only if
     # it happens to hold a valid one itself).
