@@ -26,7 +26,7 @@ from mssr._validate import (
     check_timeout,
 )
 from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
-from mssr.resource import Resource
+from mssr.resource import Resource, Worker
 from mssr.sensor import SensorBase, SensorStats
 from mssr.sim.base import SerialSimulator
 from mssr.timing import Deadline, poll_until
@@ -258,6 +258,47 @@ def test_resource_close_errors_are_raised_after_every_callback() -> None:
         b.close()
     assert ran == ["outer"]
     assert b.closed
+
+
+def test_worker_runs_until_stopped_and_close_joins_it() -> None:
+    started = threading.Event()
+    seen: list[bool] = []
+
+    def body(stop: threading.Event) -> None:
+        started.set()
+        seen.append(stop.wait(10.0))
+
+    w = Worker(body, name="mssr-test-worker", what="the test loop")
+    assert started.wait(5.0)
+    w.close()  # sets stop, joins
+    assert seen == [True]
+    assert not any(t.name == "mssr-test-worker" for t in threading.enumerate())
+    w.close()  # idempotent
+
+
+def test_worker_failure_is_kept_and_raised_at_close() -> None:
+    w = Worker(lambda stop: 1 / 0, name="mssr-test-worker", what="the test loop")
+    assert poll_until(lambda: w.failure, 5.0, 0.005) is not None
+    assert isinstance(w.failure, ZeroDivisionError)
+    with pytest.raises(DeviceError, match="the test loop failed: ZeroDivisionError"):
+        w.close()
+    assert w.failure is None
+    assert w.closed
+
+
+def test_worker_wake_runs_and_a_thread_that_does_not_stop_is_reported() -> None:
+    release = threading.Event()
+    woken: list[bool] = []
+    w = Worker(lambda stop: release.wait(10.0), name="mssr-test-worker", what="the test loop",
+               wake=lambda: woken.append(True), join_timeout=0.05)
+    with pytest.raises(DeviceError, match=r"the test loop did not stop within 0\.05 s"):
+        w.close()  # the body ignores stop: the join gives up
+    assert woken == [True]
+    release.set()  # now it ends; no thread is left behind
+    assert poll_until(
+        lambda: not any(t.name == "mssr-test-worker" for t in threading.enumerate()) or None,
+        5.0, 0.005,
+    )
 
 
 # -- timing ---------------------------------------------------------------------------

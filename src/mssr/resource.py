@@ -20,6 +20,9 @@ and gets, written once here (after python-can's ``BusABC``):
 
 Every error raised by a close callback is kept until all callbacks ran; the first one is
 then re-raised.
+
+:class:`Worker` is a background thread owned the same way: ``self._own(Worker(...))``
+stops and joins it at close and re-raises what escaped it there, never only printed.
 """
 
 from __future__ import annotations
@@ -33,7 +36,9 @@ from collections.abc import Callable
 from types import TracebackType
 from typing import Any, Protocol, Self, TypeVar
 
-__all__ = ["ContextManager", "Resource"]
+from mssr.errors import DeviceError
+
+__all__ = ["ContextManager", "Resource", "Worker"]
 
 
 class _Closable(Protocol):
@@ -163,3 +168,65 @@ class Resource(ContextManager):
         except Exception:
             label = type(self).__name__
         return f"<{label} {state}>"
+
+
+class Worker(Resource):
+    """One daemon thread, owned like a port: it runs ``target(stop)`` until that returns.
+
+    :meth:`close` sets :attr:`stop`, calls ``wake`` (for a loop that blocks on something
+    other than the event, e.g. a wake-up pipe), waits for the thread at most
+    ``join_timeout`` s, and then raises :class:`~mssr.errors.DeviceError`
+    ``"{what} failed: ..."`` if an exception escaped ``target`` (kept in :attr:`failure`
+    meanwhile), or ``"{what} did not stop within ..."`` if the thread is still running.
+
+    Args:
+        target: the thread's body, given the stop event; it should return soon after the
+            event is set.
+        name: the thread's name.
+        what: how errors name the work (``"the simulated rig"``).
+        wake: called at close after ``stop`` is set, before the join.
+        join_timeout: how long close waits for the thread, s.
+    """
+
+    def __init__(
+        self,
+        target: Callable[[threading.Event], object],
+        *,
+        name: str,
+        what: str,
+        wake: Callable[[], object] | None = None,
+        join_timeout: float = 5.0,
+    ) -> None:
+        super().__init__()
+        self.what = what
+        #: set by close(); the target should return once it sees it
+        self.stop = threading.Event()
+        #: the exception that escaped the target, if any
+        self.failure: BaseException | None = None
+        self._wake = wake
+        self._join_timeout = join_timeout
+        self._thread = threading.Thread(target=self._run, args=(target,), name=name,
+                                        daemon=True)
+        self._thread.start()
+        self._on_close(self._stop_thread)
+
+    def _run(self, target: Callable[[threading.Event], object]) -> None:
+        try:
+            target(self.stop)
+        except BaseException as exc:  # kept and re-raised at close, never only printed
+            self.failure = exc
+
+    def _stop_thread(self) -> None:
+        self.stop.set()
+        if self._wake is not None:
+            self._wake()
+        if self._thread is not threading.current_thread():
+            self._thread.join(self._join_timeout)
+        exc, self.failure = self.failure, None
+        if exc is not None:
+            raise DeviceError(f"{self.what} failed: {exc!r}") from exc
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            raise DeviceError(f"{self.what} did not stop within {self._join_timeout:g} s")
+
+    def _resource_label(self) -> str:
+        return f"Worker {self._thread.name!r}"

@@ -31,7 +31,6 @@ import os
 import selectors
 import struct
 import termios
-import threading
 import time
 import tty
 from typing import Any, Literal
@@ -40,7 +39,7 @@ import serial
 
 from mssr._validate import check_bool, check_int, check_port
 from mssr.errors import ConfigurationError, DeviceError
-from mssr.resource import Resource
+from mssr.resource import Resource, Worker
 
 __all__ = ["VirtualSerialPair", "open_serial", "virtual_serial_pair"]
 
@@ -129,8 +128,6 @@ class VirtualSerialPair(Resource):
         self.baudrate = None if baudrate is None else check_int(baudrate, "baudrate", min=1)
         self.bytes_relayed = {"a->b": 0, "b->a": 0}
         self.bytes_garbled = 0
-        #: the exception that stopped the relay thread, if any
-        self.failure: BaseException | None = None
         self._fds: list[int] = []
         self._on_close(self._close_fds)  # last: after the relay thread has stopped
         self._ma, self._sa = self._open_pty()
@@ -141,9 +138,10 @@ class VirtualSerialPair(Resource):
         self._fds += [self._wake_r, self._wake_w]
         for fd in (self._ma, self._mb, self._wake_r):
             os.set_blocking(fd, False)
-        self._thread = threading.Thread(target=self._run, name="mssr-vserial", daemon=True)
-        self._thread.start()
-        self._on_close(self._stop_relay)
+        self._relay_thread = self._own(Worker(
+            lambda stop: self._relay(), name="mssr-vserial",
+            what="the virtual serial pair's relay", wake=self._wake_relay,
+        ))
 
     def _open_pty(self) -> tuple[int, int]:
         master, slave = os.openpty()
@@ -163,13 +161,12 @@ class VirtualSerialPair(Resource):
             raise DeviceError("virtual serial pair is closed")
         return _speed_of(self._sa if end == "a" else self._sb)
 
-    # -- relay ---------------------------------------------------------------------------
-    def _run(self) -> None:
-        try:
-            self._relay()
-        except BaseException as exc:  # kept and re-raised by close(), never lost
-            self.failure = exc
+    @property
+    def failure(self) -> BaseException | None:
+        """The exception that stopped the relay thread, if any (re-raised by close)."""
+        return self._relay_thread.failure
 
+    # -- relay ---------------------------------------------------------------------------
     def _relay(self) -> None:
         sel = selectors.DefaultSelector()
         pending = {self._ma: bytearray(), self._mb: bytearray()}  # bytes waiting to go to fd
@@ -239,15 +236,9 @@ class VirtualSerialPair(Resource):
                 os.close(fd)
         self._fds.clear()
 
-    def _stop_relay(self) -> None:
+    def _wake_relay(self) -> None:
         with contextlib.suppress(OSError):
             os.write(self._wake_w, b"x")
-        self._thread.join(5.0)
-        if self._thread.is_alive():
-            raise DeviceError("the virtual serial pair's relay did not stop within 5 s")
-        exc, self.failure = self.failure, None
-        if exc is not None:
-            raise DeviceError(f"the virtual serial pair's relay failed: {exc!r}") from exc
 
     def _resource_label(self) -> str:
         return "VirtualSerialPair"

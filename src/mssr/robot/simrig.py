@@ -36,7 +36,7 @@ from mssr.drivers.omnicam.geometry import OmniGeometry
 from mssr.drivers.sick_lms.frame import build_telegram
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.messages import Header, Image
-from mssr.resource import Resource
+from mssr.resource import Resource, Worker
 from mssr.robot.config import (
     BoardDevice,
     CompassDevice,
@@ -160,12 +160,8 @@ class RealtimeSimRig(Resource):
         for name in self._devices:
             self._start(name)
         self._advance(0.0)  # what falls due at t = 0 (the GPS's first epoch) goes out now
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._pace, name="mssr-sim-rig", daemon=True)
-        self.failure: BaseException | None = None
         if self.realtime:
-            self._thread.start()
-            self._on_close(self._stop_thread)
+            self._own(Worker(self._pace, name="mssr-sim-rig", what="the simulated rig"))
 
     def advance_to(self, t: float) -> None:
         """Move the simulation on to simulated time ``t`` s in steps of ``step`` (only a rig
@@ -312,22 +308,13 @@ class RealtimeSimRig(Resource):
                 if not isinstance(sim, SimulatedOmniCamera | SimulatedCmps03):
                     sim.advance(dt)  # (the camera renders, the compass measures, on request)
 
-    def _pace(self) -> None:
+    def _pace(self, stop: threading.Event) -> None:
         last = time.monotonic()
-        try:
-            while not self._stop.wait(self.step):
-                now = time.monotonic()
-                dt, last = now - last, now
-                # a stalled process (a paused VM) must not fling the robot across the room
-                self._advance(min(dt, 0.25))
-        except BaseException as exc:  # kept and re-raised at close, never only printed
-            self.failure = exc
-
-    def _stop_thread(self) -> None:
-        self._stop.set()
-        self._thread.join(5.0)
-        if self.failure is not None:
-            raise DeviceError(f"the simulated rig failed: {self.failure!r}") from self.failure
+        while not stop.wait(self.step):
+            now = time.monotonic()
+            dt, last = now - last, now
+            # a stalled process (a paused VM) must not fling the robot across the room
+            self._advance(min(dt, 0.25))
 
     def _close_sims(self) -> None:
         with self._lock:
@@ -372,38 +359,24 @@ class _Cable(Resource):
         self.dropped = 0
         self._ports = [self._own(open_serial(one, timeout=0)),
                        self._own(open_serial(other, timeout=0))]
-        self._stop = threading.Event()
-        self.failure: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="mssr-sim-cable", daemon=True)
-        self._thread.start()
-        self._on_close(self._stop_thread)
+        self._own(Worker(self._run, name="mssr-sim-cable", what="the simulated cable"))
 
-    def _run(self) -> None:
+    def _run(self, stop: threading.Event) -> None:
         a, b = self._ports
         peer = {a.fileno(): b, b.fileno(): a}
         src = {a.fileno(): a, b.fileno(): b}
-        try:
-            with selectors.DefaultSelector() as sel:
-                for port in (a, b):
-                    sel.register(port.fileno(), selectors.EVENT_READ)
-                while not self._stop.is_set():
-                    for key, _ in sel.select(timeout=0.05):
-                        data = src[key.fd].read(4096)
-                        if not data:
-                            continue
-                        if self.cut:
-                            self.dropped += len(data)
-                        else:
-                            peer[key.fd].write(data)
-        except BaseException as exc:  # kept and re-raised at close, never only printed
-            if not self._stop.is_set():
-                self.failure = exc
-
-    def _stop_thread(self) -> None:
-        self._stop.set()
-        self._thread.join(5.0)
-        if self.failure is not None:
-            raise DeviceError(f"the simulated cable failed: {self.failure!r}") from self.failure
+        with selectors.DefaultSelector() as sel:
+            for port in (a, b):
+                sel.register(port.fileno(), selectors.EVENT_READ)
+            while not stop.is_set():
+                for key, _ in sel.select(timeout=0.05):
+                    data = src[key.fd].read(4096)
+                    if not data:
+                        continue
+                    if self.cut:
+                        self.dropped += len(data)
+                    else:
+                        peer[key.fd].write(data)
 
 
 class SimulatedClock:
