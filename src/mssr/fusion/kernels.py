@@ -422,18 +422,7 @@ def _update(s: FloatArray, y: Vec3, H: Mat3, R: Mat3, gate2: float) -> float:
     s[13] = y[1]
     s[14] = y[2]
     P = (s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11])
-    # U = P H^T (3x3: column a is P h_a)
-    U = (
-        P[0] * H[0] + P[1] * H[1] + P[2] * H[2],
-        P[0] * H[3] + P[1] * H[4] + P[2] * H[5],
-        P[0] * H[6] + P[1] * H[7] + P[2] * H[8],
-        P[3] * H[0] + P[4] * H[1] + P[5] * H[2],
-        P[3] * H[3] + P[4] * H[4] + P[5] * H[5],
-        P[3] * H[6] + P[4] * H[7] + P[5] * H[8],
-        P[6] * H[0] + P[7] * H[1] + P[8] * H[2],
-        P[6] * H[3] + P[7] * H[4] + P[8] * H[5],
-        P[6] * H[6] + P[7] * H[7] + P[8] * H[8],
-    )
+    U = _mul(P, _t(H))  # P H^T (3x3: column a is P h_a)
     # S = H P H^T + R (eq 9 with V = I)
     HU = _mul(H, U)
     s01 = 0.5 * (HU[1] + HU[3]) + R[1]
