@@ -27,7 +27,11 @@ def _open_fds() -> dict[int, str]:
 
 
 def _threads() -> set[threading.Thread]:
-    return {t for t in threading.enumerate() if t.is_alive()}
+    """Python's threads. A "dummy" thread is a foreign one that called into Python (the
+    foxglove-sdk runtime's worker calling a server listener): Python neither started it
+    nor can join it, and its library keeps it for the process's lifetime."""
+    return {t for t in threading.enumerate()
+            if t.is_alive() and not isinstance(t, threading._DummyThread)}
 
 
 @pytest.fixture(autouse=True)

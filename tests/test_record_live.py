@@ -19,6 +19,7 @@ from mssr.errors import DeviceError, FrameError
 from mssr.messages import Header, LaserScan
 from mssr.record import convert
 from mssr.record.live import SUBPROTOCOL, decode_message_data, subscribe_request
+from mssr.record.reader import RecordingFile
 from mssr.record.writer import Recorder
 
 SCAN = LaserScan(Header(1_000, "laser"), -math.pi / 2, math.pi / 2, math.pi / 360, 0.0,
@@ -103,3 +104,43 @@ def test_message_data_frames() -> None:
         decode_message_data(b"\x01\x00")
     with pytest.raises(FrameError, match="opcode 0x02"):
         decode_message_data(b"\x02" + bytes(12))
+
+
+
+async def _subscriber(rec: Recorder, topic: str, quiet: float) -> list[bytes]:
+    """Connect to the live view, subscribe to ``topic`` and return the payloads that arrive
+    until none has come for ``quiet`` s (nothing is written meanwhile)."""
+    url = f"ws://127.0.0.1:{rec.live_port}"
+    async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:  # type: ignore[list-item]
+        channels: dict[str, Any] = {}
+        while topic not in channels:
+            msg = json.loads(await asyncio.wait_for(ws.recv(), 10.0))
+            if msg["op"] == "advertise":
+                channels.update({c["topic"]: c for c in msg["channels"]})
+        await ws.send(subscribe_request({1: channels[topic]["id"]}))
+        got: list[bytes] = []
+        while True:
+            try:
+                frame = await asyncio.wait_for(ws.recv(), quiet)
+            except TimeoutError:
+                return got
+            if isinstance(frame, bytes):
+                got.append(decode_message_data(frame)[2])
+
+
+def test_a_late_subscriber_gets_tf_static_and_the_file_holds_it_once(tmp_path: Path) -> None:
+    mounts = [("base_link", "laser", 0.2, 0.0, 0.3, 0.0),
+              ("base_link", "gps", -0.1, 0.0, 0.9, 0.0)]
+    path = tmp_path / "late.mcap"
+    with Recorder(path, live="127.0.0.1:0") as rec:
+        rec.tf_static(5_000, mounts)  # written once, before any client is there
+        _publish(rec)  # /scan too
+        # each client that subscribes later is sent /tf_static at once, as it was written
+        for _ in range(2):
+            assert asyncio.run(_subscriber(rec, "/tf_static", 2.0)) == [
+                convert.tf_message(5_000, mounts)]
+        # an ordinary topic is not latched: a late subscriber waits for new data
+        assert asyncio.run(_subscriber(rec, "/scan", 0.5)) == []
+    counts = {t.topic: t.count for t in RecordingFile(path).info().topics}
+    assert counts["/tf_static"] == 1  # the live view's re-sends stay out of the file
+    assert counts["/scan"] == 1

@@ -14,7 +14,7 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from mssr.errors import ConfigurationError, MssrError
+from mssr.errors import ConfigurationError, FrameError, MssrError
 from mssr.messages import (
     CovarianceType,
     Header,
@@ -392,3 +392,17 @@ def test_live_addresses(text: str | None, want: tuple[str, int]) -> None:
 def test_bad_live_addresses(text: str) -> None:
     with pytest.raises(ConfigurationError, match="live address"):
         parse_live_address(text)
+
+
+def test_tf_transforms_reads_back_what_tf_message_wrote() -> None:
+    mounts = [("base_link", "laser", 0.25, -0.05, 0.4, 0.0),
+              ("base_link", "sonar_front", 0.3, 0.0, 0.0, math.radians(20.0)),
+              ("base_link", "camera", 0.0, 0.0, 1.2, -3.0)]
+    data = convert.tf_message(7_000, mounts)
+    back = convert.tf_transforms(data)
+    assert [b[:2] for b in back] == [m[:2] for m in mounts]
+    for b, m in zip(back, mounts, strict=True):
+        assert b[2:] == pytest.approx(m[2:], abs=1e-12)
+    assert convert.tf_transforms(convert.tf_message(0, [])) == []
+    with pytest.raises(FrameError, match="not a tf2_msgs/TFMessage \\(5 bytes\\)"):
+        convert.tf_transforms(b"\x00\x01\x00\x00\xff")

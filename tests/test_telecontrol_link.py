@@ -264,6 +264,18 @@ def test_status_config_and_list(robot: Robot) -> None:
         assert "[devices.board]" in conf["robot_config"]
         with pytest.raises(MssrError, match="watches only"):
             viewer.send(0.1, 0.0)
+        # tf_static was put once, before the first cycle, long before this viewer came:
+        # it gets the mounting poses with a get, exactly as the recording writes them
+        mounts = viewer.static_transforms()
+        cfg_ = robot.rt.config
+        assert cfg_.lms is not None
+        laser = next(m for m in mounts if m[1] == cfg_.lms.frame_id)
+        assert laser[0] == "base_link"
+        assert laser[2:5] == pytest.approx((cfg_.lms.mount.x, cfg_.lms.mount.y,
+                                            cfg_.lms.mount.z))
+        assert laser[5] == pytest.approx(cfg_.lms.mount.yaw)
+        assert {"compass", "gps"} <= {m[1] for m in mounts}
+        assert sum(m[1].startswith("sonar") for m in mounts) == 8
         # what a ROS 2 node behind zenoh-bridge-ros2dds gets: plain CDR of the ROS type
         scans: list[bytes] = []
         got = threading.Event()

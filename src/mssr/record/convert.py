@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mssr._validate import check_int
-from mssr.errors import ConfigurationError
+from mssr.errors import ConfigurationError, FrameError
 from mssr.messages import (
     Heading,
     Image,
@@ -64,6 +64,7 @@ __all__ = [
     "sonar_cones",
     "sonar_cones_rosbags",
     "tf_message",
+    "tf_transforms",
     "twist",
     "yaw_quaternion",
 ]
@@ -510,6 +511,25 @@ def tf_message(stamp_ns: int, transforms: Iterable[Transform]) -> bytes:
                 translation=_vec3(float(x), float(y), float(z)), rotation=_quat(yaw)),
         ))
     return _serialize(T["tf2_msgs/msg/TFMessage"](transforms=out), "tf2_msgs/msg/TFMessage")
+
+
+def tf_transforms(data: bytes) -> list[Transform]:
+    """The planar transforms (parent, child, x, y, z m, yaw rad) of ``tf2_msgs/TFMessage``
+    CDR, as :func:`tf_message` takes them (the yaw of each rotation; roll and pitch dropped).
+
+    Raises:
+        FrameError: ``data`` is not a TFMessage.
+    """
+    try:
+        msg = _ts().deserialize_cdr(bytes(data), "tf2_msgs/msg/TFMessage")
+    except Exception as exc:  # rosbags raises its own errors (and struct/index errors)
+        raise FrameError(f"not a tf2_msgs/TFMessage ({len(data)} bytes): {exc}") from None
+    out: list[Transform] = []
+    for ts in msg.transforms:
+        t, q = ts.transform.translation, ts.transform.rotation
+        out.append((str(ts.header.frame_id), str(ts.child_frame_id), float(t.x), float(t.y),
+                    float(t.z), quaternion_yaw(q.x, q.y, q.z, q.w)))
+    return out
 
 
 def twist(v: float, omega: float) -> bytes:

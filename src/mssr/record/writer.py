@@ -1,11 +1,17 @@
 """The recorder: ROS 2 messages to an MCAP file and to the Foxglove live view, one ``log`` each.
 
-:class:`Recorder` owns a ``foxglove.Context``: every topic is a ``foxglove.Channel`` with
-message encoding ``cdr`` and a ``ros2msg`` schema (the message definition rosbag2 writes),
-so one :meth:`Recorder.write` goes to the MCAP file (``foxglove.open_mcap``, profile
-``ros2``, chunked, zstd) and to every client of the live view (``foxglove.start_server``)
-with the same bytes. The file is laid out like a rosbag2 MCAP: ``ros2 bag play``, rosbags'
-readers and Foxglove open it.
+:class:`Recorder` owns a ``foxglove.Context`` for the file and one for the live view:
+every topic is a ``foxglove.Channel`` in each, with message encoding ``cdr`` and a
+``ros2msg`` schema (the message definition rosbag2 writes), so one :meth:`Recorder.write`
+goes to the MCAP file (``foxglove.open_mcap``, profile ``ros2``, chunked, zstd) and to every
+client of the live view (``foxglove.start_server``) with the same bytes. The file is laid
+out like a rosbag2 MCAP: ``ros2 bag play``, rosbags' readers and Foxglove open it.
+
+Latched topics (:data:`LATCHED_TOPICS`: ``/tf_static``, written once at the start): in the
+file they carry rosbag2's transient-local QoS, so ``ros2 bag play`` republishes them to late
+subscribers; a live-view client that subscribes to one after it was written is sent its
+last message at once (in the live view only: the file holds each message once), so a
+Foxglove 3D panel opened mid-run still places the laser and the sonars.
 
 Flush policy: chunks are finished when they reach ``chunk_size`` bytes (uncompressed) and,
 whatever their size, every ``flush_period`` seconds of wall time (the chunk is finished and
@@ -25,6 +31,7 @@ import math
 import os
 import threading
 import time
+import weakref
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Final
@@ -53,11 +60,15 @@ if TYPE_CHECKING:
 __all__ = [
     "COMPRESSIONS",
     "DEFAULT_LIVE",
+    "LATCHED_TOPICS",
     "Recorder",
     "TopicStats",
     "parse_live_address",
     "unix_offset_ns",
 ]
+
+#: topics a late subscriber gets the last message of (see the module docstring)
+LATCHED_TOPICS: Final = frozenset({"/tf_static"})
 
 #: where ``--live`` serves without an address
 DEFAULT_LIVE: Final = "127.0.0.1:8765"
@@ -116,6 +127,21 @@ class TopicStats:
     bytes: int
 
 
+def _late_subscribers(recorder: weakref.ref[Recorder]) -> Any:
+    """The live view's server listener (a ``foxglove.websocket.ServerListener``, whose other
+    callbacks do nothing): a client subscribing to a latched topic is sent its last message
+    (:data:`LATCHED_TOPICS`). It holds its recorder weakly (no reference cycle)."""
+    from foxglove.websocket import ChannelView, Client, ServerListener
+
+    class LateSubscribers(ServerListener):
+        def on_subscribe(self, client: Client, channel: ChannelView) -> None:
+            rec = recorder()
+            if rec is not None and channel.topic in LATCHED_TOPICS:
+                rec._resend_latched(channel.topic)
+
+    return LateSubscribers()
+
+
 class Recorder(Resource):
     """ROS 2 messages (CDR) to an MCAP file and/or the Foxglove live view.
 
@@ -163,9 +189,15 @@ class Recorder(Resource):
         if path is None and live is None:
             raise ConfigurationError("a recorder needs a file, a live view, or both")
         self._fg = foxglove
-        self._ctx = foxglove.Context()
+        # one context per sink, so that a latched message re-sent to a live client that
+        # subscribes late does not go into the file a second time
+        self._contexts: list[Any] = []
         self._lock = threading.Lock()
-        self._channels: dict[str, tuple[Any, str]] = {}
+        # topic -> (its channels, one per context; its ROS 2 type)
+        self._channels: dict[str, tuple[list[Any], str]] = {}
+        # latched topic -> (its live-view channel, last CDR bytes, their log time ns)
+        self._latched: dict[str, tuple[Any, bytes, int]] = {}
+        self._live_slot: int | None = None  # the live view's index in _contexts
         self._stats: dict[str, list[int]] = {}
         self._last_flush = time.monotonic()
         self._last_image_ns: int | None = None
@@ -184,12 +216,14 @@ class Recorder(Resource):
             comp = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
             options = MCAPWriteOptions(compression=comp[compression], profile="ros2",
                                        chunk_size=self._chunk_size, compression_threads=0)
+            ctx = foxglove.Context()
             try:
                 self._writer = foxglove.open_mcap(name, allow_overwrite=overwrite,
-                                                  context=self._ctx, writer_options=options)
+                                                  context=ctx, writer_options=options)
             except Exception as exc:  # foxglove raises its own error types
                 raise DeviceError(f"cannot record to {name!r}: {exc}") from exc
             self._own(self._writer)
+            self._contexts.append(ctx)
             self.path = name
             for rec_name, values in (metadata or {}).items():
                 self._writer.write_metadata(rec_name, {str(k): str(v)
@@ -197,13 +231,18 @@ class Recorder(Resource):
         self.server: Any = None
         if live is not None:
             host, port = parse_live_address(live or None)
+            ctx = foxglove.Context()
             try:
-                self.server = foxglove.start_server(name="mssr", host=host, port=port,
-                                                    context=self._ctx)
+                self.server = foxglove.start_server(
+                    name="mssr", host=host, port=port, context=ctx,
+                    server_listener=_late_subscribers(weakref.ref(self)),
+                )
             except Exception as exc:
                 raise DeviceError(f"cannot serve the live view on {host}:{port}: {exc}") \
                     from exc
             self._on_close(self.server.stop)
+            self._live_slot = len(self._contexts)
+            self._contexts.append(ctx)
 
     def _resource_label(self) -> str:
         where = [self.path or "", f"live :{self.live_port}" if self.server else ""]
@@ -230,13 +269,18 @@ class Recorder(Resource):
                 raise MssrError(f"{self._resource_label()} is closed")
             entry = self._channels.get(topic)
             if entry is None:
-                entry = (self._channel(topic, msgtype), msgtype)
+                entry = ([self._channel(topic, msgtype, ctx) for ctx in self._contexts],
+                         msgtype)
                 self._channels[topic] = entry
                 self._stats[topic] = [0, 0]
             elif entry[1] != msgtype:
                 raise ConfigurationError(
                     f"topic {topic!r} carries {entry[1]}, cannot write a {msgtype} on it")
-            entry[0].log(data, log_time=int(log_time_ns))
+            t = int(log_time_ns)
+            for channel in entry[0]:
+                channel.log(data, log_time=t)
+            if topic in LATCHED_TOPICS and self._live_slot is not None:
+                self._latched[topic] = (entry[0][self._live_slot], bytes(data), t)
             st = self._stats[topic]
             st[0] += 1
             st[1] += len(data)
@@ -246,12 +290,19 @@ class Recorder(Resource):
                     self._last_flush = now
                     self._writer.flush()
 
-    def _channel(self, topic: str, msgtype: str) -> Any:
+    def _channel(self, topic: str, msgtype: str, ctx: Any) -> Any:
         fg = self._fg
-        meta = {"offered_qos_profiles": _LATCHED_QOS} if topic == "/tf_static" else None
+        meta = {"offered_qos_profiles": _LATCHED_QOS} if topic in LATCHED_TOPICS else None
         schema = fg.Schema(name=msgtype, encoding="ros2msg", data=msgdef(msgtype))
-        return fg.Channel(topic, message_encoding="cdr", schema=schema, context=self._ctx,
+        return fg.Channel(topic, message_encoding="cdr", schema=schema, context=ctx,
                           metadata=meta)
+
+    def _resend_latched(self, topic: str) -> None:
+        """Log ``topic``'s last message again on the live view (a client just subscribed)."""
+        entry = self._latched.get(topic)  # one atomic read: no lock on the server's thread
+        if entry is not None and not self.closed:
+            channel, data, t = entry
+            channel.log(data, log_time=t)
 
     def flush(self) -> None:
         """Finish the current chunk and flush the file now."""

@@ -44,6 +44,8 @@ from mssr.timing import poll_until
 if TYPE_CHECKING:
     import zenoh
 
+    from mssr.record.convert import Transform
+
 __all__ = ["Operator", "list_robots", "open_session"]
 
 Pose = tuple[float, float, float]
@@ -222,13 +224,30 @@ class Operator(Resource):
         return pose
 
     # -- queries --------------------------------------------------------------------------
-    def _query(self, name: str, timeout: float) -> dict[str, Any]:
+    def _get(self, name: str, timeout: float) -> bytes:
+        """The payload of the first answer to a get on ``<prefix>/<name>``."""
         key = self.settings.key(name)
         for reply in self.session.get(key, timeout=check_positive(timeout, "timeout (s)")):
             if reply.ok is not None:
-                data: dict[str, Any] = json.loads(reply.ok.payload.to_bytes())
-                return data
+                return bytes(reply.ok.payload.to_bytes())
         raise MssrTimeoutError(f"no answer from {key} within {timeout:g} s")
+
+    def _query(self, name: str, timeout: float) -> dict[str, Any]:
+        data: dict[str, Any] = json.loads(self._get(name, timeout))
+        return data
+
+    def static_transforms(self, timeout: float = 1.0) -> list[Transform]:
+        """The robot's ``tf_static``: its sensors' mounting poses (parent, child, x, y, z m,
+        yaw rad), asked for with a get (it is put once, before the first cycle, so an
+        operator that joins later would never see it on the subscriber).
+
+        Raises:
+            MssrTimeoutError: no answer within ``timeout`` s (no runtime publishes yet).
+            FrameError: the answer is not a ``tf2_msgs/TFMessage``.
+        """
+        from mssr.record.convert import tf_transforms
+
+        return tf_transforms(self._get("tf_static", timeout))
 
     def status(self, timeout: float = 1.0) -> dict[str, Any]:
         """The robot's ``<prefix>/status`` (health, pose, speed, nearest sonar, control).

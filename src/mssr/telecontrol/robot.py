@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 from mssr.control.commands import VelocityCommand
 from mssr.errors import FrameError, MssrError
-from mssr.record.writer import Recorder, TopicStats
+from mssr.record.writer import LATCHED_TOPICS, Recorder, TopicStats
 from mssr.resource import Resource
 from mssr.telecontrol.settings import (
     TelecontrolSettings,
@@ -261,6 +261,8 @@ class ZenohTopicSink(Recorder):
         self._lock = threading.Lock()
         self._pubs: dict[str, tuple[Any, str]] = {}
         self._stats: dict[str, list[int]] = {}
+        # latched topic -> (its queryable, the last CDR bytes put)
+        self._answers: dict[str, tuple[Any, bytes]] = {}
         self.path = None
         self.server = None
         self._on_close(self._undeclare)
@@ -271,8 +273,11 @@ class ZenohTopicSink(Recorder):
     def _undeclare(self) -> None:
         with self._lock:
             pubs, self._pubs = self._pubs, {}
+            answers, self._answers = self._answers, {}
         for pub, _ in pubs.values():
             pub.undeclare()
+        for queryable, _ in answers.values():
+            queryable.undeclare()
 
     def write(self, topic: str, msgtype: str, data: bytes, log_time_ns: int) -> None:
         """Put CDR ``data`` (ROS 2 type ``msgtype``) on ``<prefix>/<topic>``; never blocks
@@ -295,7 +300,27 @@ class ZenohTopicSink(Recorder):
             st = self._stats[topic]
             st[0] += 1
             st[1] += len(data)
+            if topic in LATCHED_TOPICS:
+                self._latch(topic, bytes(data))
         entry[0].put(data)
+
+    def _latch(self, topic: str, data: bytes) -> None:
+        """Keep ``data`` as ``topic``'s answer to a get on its key (declared on first use);
+        called with the lock held."""
+        entry = self._answers.get(topic)
+        if entry is None:
+            import zenoh
+
+            def answer(query: zenoh.Query) -> None:  # Zenoh's thread: one atomic read
+                last = self._answers.get(topic)
+                if last is not None:
+                    query.reply(query.key_expr, last[1],
+                                encoding=zenoh.Encoding.APPLICATION_CDR)
+
+            queryable = self._session.declare_queryable(topic_key(self.prefix, topic), answer)
+        else:
+            queryable = entry[0]
+        self._answers[topic] = (queryable, data)
 
     def flush(self) -> None:
         """Nothing to flush (Zenoh batches and sends on its own)."""
