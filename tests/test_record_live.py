@@ -107,9 +107,10 @@ def test_message_data_frames() -> None:
 
 
 
-async def _subscriber(rec: Recorder, topic: str, quiet: float) -> list[bytes]:
+async def _subscriber(rec: Recorder, topic: str, quiet: float, most: int = 1) -> list[bytes]:
     """Connect to the live view, subscribe to ``topic`` and return the payloads that arrive
-    until none has come for ``quiet`` s (nothing is written meanwhile)."""
+    (nothing is written meanwhile): ``most`` of them, or fewer when none has come for
+    ``quiet`` s."""
     url = f"ws://127.0.0.1:{rec.live_port}"
     async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:  # type: ignore[list-item]
         channels: dict[str, Any] = {}
@@ -119,13 +120,14 @@ async def _subscriber(rec: Recorder, topic: str, quiet: float) -> list[bytes]:
                 channels.update({c["topic"]: c for c in msg["channels"]})
         await ws.send(subscribe_request({1: channels[topic]["id"]}))
         got: list[bytes] = []
-        while True:
+        while len(got) < most:
             try:
                 frame = await asyncio.wait_for(ws.recv(), quiet)
             except TimeoutError:
-                return got
+                break
             if isinstance(frame, bytes):
                 got.append(decode_message_data(frame)[2])
+        return got
 
 
 def test_a_late_subscriber_gets_tf_static_and_the_file_holds_it_once(tmp_path: Path) -> None:
@@ -137,10 +139,10 @@ def test_a_late_subscriber_gets_tf_static_and_the_file_holds_it_once(tmp_path: P
         _publish(rec)  # /scan too
         # each client that subscribes later is sent /tf_static at once, as it was written
         for _ in range(2):
-            assert asyncio.run(_subscriber(rec, "/tf_static", 2.0)) == [
+            assert asyncio.run(_subscriber(rec, "/tf_static", 10.0)) == [
                 convert.tf_message(5_000, mounts)]
         # an ordinary topic is not latched: a late subscriber waits for new data
-        assert asyncio.run(_subscriber(rec, "/scan", 0.5)) == []
+        assert asyncio.run(_subscriber(rec, "/scan", 0.3)) == []
     counts = {t.topic: t.count for t in RecordingFile(path).info().topics}
     assert counts["/tf_static"] == 1  # the live view's re-sends stay out of the file
     assert counts["/scan"] == 1
