@@ -30,6 +30,7 @@ from mssr.sim.board import MotorModel, SimulatedBoard
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
 from mssr.transport import VirtualSerialPair, virtual_serial_pair
+from support import rtu
 
 GEOM = DiffDriveGeometry()
 
@@ -523,16 +524,6 @@ def test_sonar_cone_sees_an_off_axis_pole() -> None:
     assert front_left.valid
 
 
-def _rtu(hexstr: str) -> bytes:
-    body = bytes.fromhex(hexstr)
-    crc = 0xFFFF
-    for byte in body:
-        crc ^= byte
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
-    return body + bytes([crc & 0xFF, crc >> 8])
-
-
 def test_sim_replies_are_byte_exact_and_unknown_ids_silent() -> None:
     from mssr.transport import open_serial
 
@@ -542,16 +533,16 @@ def test_sim_replies_are_byte_exact_and_unknown_ids_silent() -> None:
     ):
         link = open_serial(pair.b, baudrate=115200, timeout=0.3)
         try:
-            for request in (_rtu("01 05 00 01 FF 00"), _rtu("02 06 00 01 01 F4")):
+            for request in (rtu("01 05 00 01 FF 00"), rtu("02 06 00 01 01 F4")):
                 link.write(request)
                 assert link.read(len(request)) == request  # writes are echoed exactly
-            link.write(_rtu("03 04 00 00 00 01"))
-            assert link.read(7) == _rtu("03 04 02 53 42")  # firmware id "SB"
-            link.write(_rtu("01 01 00 00 00 02"))
-            assert link.read(6) == _rtu("01 01 01 01")  # DRIVE_ENABLE on, FAULT_RESET 0
-            link.write(_rtu("03 01 00 00 00 01"))
-            assert link.read(5) == _rtu("03 81 01")  # no coils on the sensor board
-            link.write(_rtu("09 03 00 00 00 01"))
+            link.write(rtu("03 04 00 00 00 01"))
+            assert link.read(7) == rtu("03 04 02 53 42")  # firmware id "SB"
+            link.write(rtu("01 01 00 00 00 02"))
+            assert link.read(6) == rtu("01 01 01 01")  # DRIVE_ENABLE on, FAULT_RESET 0
+            link.write(rtu("03 01 00 00 00 01"))
+            assert link.read(5) == rtu("03 81 01")  # no coils on the sensor board
+            link.write(rtu("09 03 00 00 00 01"))
             assert link.read(5) == b""  # not on this line: silence, not exception 4
             assert sim.requests_ignored == 1
         finally:

@@ -8,7 +8,6 @@ import dataclasses
 import math
 import subprocess
 import sys
-import threading
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -24,37 +23,8 @@ from mssr.sensor import Sensor
 from mssr.sim.board import SimulatedBoard
 from mssr.sim.robot import SimulatedRobot
 from mssr.timing import poll_until
-from mssr.transport import VirtualSerialPair, open_serial, virtual_serial_pair
-
-
-def rtu(hexstr: str) -> bytes:
-    """A frame with its CRC-16/MODBUS (written out bit by bit), low byte first."""
-    body = bytes.fromhex(hexstr)
-    crc = 0xFFFF
-    for byte in body:
-        crc ^= byte
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
-    return body + bytes([crc & 0xFF, crc >> 8])
-
-
-class ScriptedDevice:
-    """Reads each expected request on end A and answers with the scripted reply."""
-
-    def __init__(self, port: str, script: list[tuple[bytes, bytes]]) -> None:
-        self.link = open_serial(port, baudrate=115200, timeout=2.0)
-        self.script = script
-        self.thread = threading.Thread(target=self._run, name="scripted-device")
-        self.thread.start()
-
-    def _run(self) -> None:
-        for request, reply in self.script:
-            if self.link.read(len(request)) == request:
-                self.link.write(reply)
-
-    def close(self) -> None:
-        self.thread.join(5.0)
-        self.link.close()
+from mssr.transport import VirtualSerialPair, virtual_serial_pair
+from support import ScriptedDevice, rtu
 
 
 @pytest.fixture
@@ -92,7 +62,7 @@ def line(pair: VirtualSerialPair) -> Iterator[tuple[SimulatedBoard, ModbusRtuMas
 def test_a_reply_with_a_wrong_byte_count_is_a_frame_error(
     pair: VirtualSerialPair, request_hex: str, reply_hex: str, call: str
 ) -> None:
-    dev = ScriptedDevice(pair.a, [(rtu(request_hex), rtu(reply_hex))])
+    dev = ScriptedDevice(pair.a, [(rtu(request_hex), rtu(reply_hex))], only_on_match=True)
     master = ModbusRtuMaster(pair.b, timeout=0.5, retries=0)
     reads: dict[str, Callable[[], object]] = {
         "coils": lambda: master.read_coils(0x11, 0, 3),
@@ -112,7 +82,7 @@ def test_a_reply_with_a_wrong_byte_count_is_a_frame_error(
 
 def test_a_right_byte_count_passes(pair: VirtualSerialPair) -> None:
     script = [(rtu("11 01 00 00 00 0A"), rtu("11 01 02 CD 01"))]
-    dev = ScriptedDevice(pair.a, script)
+    dev = ScriptedDevice(pair.a, script, only_on_match=True)
     master = ModbusRtuMaster(pair.b, timeout=0.5, retries=0)
     try:
         bits = master.read_coils(0x11, 0, 10)

@@ -42,14 +42,7 @@ from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
 from mssr.timing import poll_until
 from mssr.transport import VirtualSerialPair, virtual_serial_pair
-
-FAST: dict[str, Any] = {
-    "baud_settle": 0.02,
-    "timeout": 0.4,
-    "mode_timeout": 0.4,
-    "config_timeout": 0.8,
-    "probe_timeout": 0.25,
-}
+from support import LMS_FAST
 
 
 # -- a plain-Python reference of the stream decoder ----------------------------------------
@@ -373,7 +366,7 @@ def _rig(sim_cls: type[SimulatedLms] = SimulatedLms, **sim_kw: Any
 
 
 def test_an_impossible_variant_reply_is_a_device_error_naming_it() -> None:
-    with _rig(_BadVariantLms) as (pair, _, _sim), Lms2xx(pair.b, stream=False, **FAST) as lms:
+    with _rig(_BadVariantLms) as (pair, _, _sim), Lms2xx(pair.b, stream=False, **LMS_FAST) as lms:
         assert lms.variant == (180, 0.5)
         with pytest.raises(DeviceError, match=r"impossible variant reply .*resolution 0") as e:
             lms.set_variant(180, 1.0)
@@ -382,7 +375,7 @@ def test_an_impossible_variant_reply_is_a_device_error_naming_it() -> None:
         # Before the fix the variant became (180, 0.0) and every read divided by zero.
         assert len(lms.request_scan()) == 361
         with pytest.raises(DeviceError, match="impossible variant"):
-            Lms2xx(pair.b, stream=False, variant=(100, 1.0), **FAST)
+            Lms2xx(pair.b, stream=False, variant=(100, 1.0), **LMS_FAST)
 
 
 def test_an_impossible_configuration_is_a_device_error() -> None:
@@ -391,11 +384,11 @@ def test_an_impossible_configuration_is_a_device_error() -> None:
         raw[6] = 7  # units neither cm nor mm
         sim.config = LmsConfig(bytes(raw))
         with pytest.raises(DeviceError, match="impossible configuration"):
-            Lms2xx(pair.b, stream=False, **FAST)
+            Lms2xx(pair.b, stream=False, **LMS_FAST)
 
 
 def test_latest_returns_what_arrived_without_waiting_and_read_waits_for_a_new_one() -> None:
-    with _rig(clock_driven=True) as (pair, _robot, sim), Lms2xx(pair.b, **FAST) as lms:
+    with _rig(clock_driven=True) as (pair, _robot, sim), Lms2xx(pair.b, **LMS_FAST) as lms:
         assert lms.latest() is None
         sim.advance(sim.scan_time)
         first = lms.read(timeout=2.0)  # waits for it
@@ -418,7 +411,7 @@ def test_power_cycle_is_survived_by_reinitialising(stream: bool) -> None:
         robot = SimulatedRobot(World.rectangle(8.0, 6.0), pose=(4.0, 3.0, 0.0))
         sim = SimulatedLms(pair.a, robot)
         lms = Lms2xx(pair.b, baudrate=38400, variant=(100, 1.0), reconnect_after=0.3,
-                     stream=stream, **FAST)
+                     stream=stream, **LMS_FAST)
         try:
             assert len(lms.read(timeout=2.0)) == 101
             sim.close()  # power off ...
@@ -444,7 +437,7 @@ def test_power_cycle_is_survived_by_reinitialising(stream: bool) -> None:
 
 
 def test_no_reconnect_when_it_is_off() -> None:
-    with _rig() as (pair, _, sim), Lms2xx(pair.b, reconnect_after=None, **FAST) as lms:
+    with _rig() as (pair, _, sim), Lms2xx(pair.b, reconnect_after=None, **LMS_FAST) as lms:
         assert len(lms.read(timeout=2.0)) == 361
         sim.silent = True
         for _ in range(3):

@@ -24,49 +24,13 @@ from mssr.sim.board import SimulatedBoard
 from mssr.sim.robot import SimulatedRobot
 from mssr.transport import VirtualSerialPair, open_serial, virtual_serial_pair
 from mssr.units import from_s16, from_s32, from_u32, to_s16, to_s32, to_u32
+from support import ScriptedDevice, crc16_modbus, rtu
 
 # -- an independent CRC and a scripted raw device ----------------------------------------
 
 
-def crc16_modbus(frame: bytes) -> bytes:
-    """CRC-16/MODBUS written out bit by bit (poly 0xA001 reflected, init 0xFFFF), low byte first."""
-    crc = 0xFFFF
-    for byte in frame:
-        crc ^= byte
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
-    return bytes([crc & 0xFF, crc >> 8])
-
-
-def rtu(hexstr: str) -> bytes:
-    body = bytes.fromhex(hexstr)
-    return body + crc16_modbus(body)
-
-
 def test_crc_reference_vector() -> None:
     assert crc16_modbus(bytes.fromhex("01 03 00 00 00 0A")) == bytes.fromhex("C5 CD")
-
-
-class RawDevice:
-    """A scripted device on end A: reads each expected request, checks it, sends a reply."""
-
-    def __init__(self, port: str, script: list[tuple[bytes, bytes]]) -> None:
-        self.link = open_serial(port, baudrate=115200, timeout=2.0)
-        self.script = script
-        self.received: list[bytes] = []
-        self.thread = threading.Thread(target=self._run, name="raw-device")
-        self.thread.start()
-
-    def _run(self) -> None:
-        for request, reply in self.script:
-            got = self.link.read(len(request))
-            self.received.append(got)
-            if reply:
-                self.link.write(reply)
-
-    def close(self) -> None:
-        self.thread.join(5.0)
-        self.link.close()
 
 
 @pytest.fixture
@@ -77,8 +41,8 @@ def pair() -> Iterator[VirtualSerialPair]:
 
 def run_script(
     pair: VirtualSerialPair, script: list[tuple[bytes, bytes]], **kw: float
-) -> tuple[RawDevice, ModbusRtuMaster]:
-    dev = RawDevice(pair.a, script)
+) -> tuple[ScriptedDevice, ModbusRtuMaster]:
+    dev = ScriptedDevice(pair.a, script)
     master = ModbusRtuMaster(pair.b, timeout=kw.get("timeout", 0.5), retries=0)
     return dev, master
 
@@ -217,7 +181,7 @@ def test_local_echo_of_an_rs485_adapter(pair: VirtualSerialPair, local_echo: boo
     # The adapter hears its own request before the device's reply.
     request, reply = rtu("11 03 00 6B 00 03"), rtu("11 03 06 AE 41 56 52 43 40")
     script = [(request, request + reply), (request, request + reply)]  # echo, then reply
-    dev = RawDevice(pair.a, script)
+    dev = ScriptedDevice(pair.a, script)
     master = ModbusRtuMaster(pair.b, timeout=0.2, retries=1, local_echo=local_echo)
     try:
         if local_echo:

@@ -33,14 +33,7 @@ from mssr.sim.lms import Fault, SimulatedLms
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
 from mssr.transport import VirtualSerialPair, open_serial, virtual_serial_pair
-
-FAST: dict[str, Any] = {
-    "baud_settle": 0.02,
-    "timeout": 0.4,
-    "mode_timeout": 0.4,
-    "config_timeout": 0.8,
-    "probe_timeout": 0.25,
-}
+from support import LMS_FAST
 
 
 class Rig:
@@ -56,7 +49,7 @@ class Rig:
         )
 
     def driver(self, **kwargs: Any) -> Lms2xx:
-        opts = {**FAST, **kwargs}
+        opts = {**LMS_FAST, **kwargs}
         return self.stack.enter_context(Lms2xx(self.pair.b, **opts))
 
     def sent(self, command: int) -> list[bytes]:
