@@ -3,6 +3,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 DEMO_DIR ?= demo-output
+# pytest processes (pytest-xdist; each test file runs whole in one of them)
+TEST_WORKERS ?= 2
 
 .PHONY: test demo bench lint clean
 
@@ -33,7 +35,7 @@ $(VENV)/.demo-installed: pyproject.toml | $(BIN)/python
 test: $(VENV)/.dev-installed
 	$(BIN)/ruff check .
 	$(BIN)/mypy --strict src
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -m kernel -p no:cacheprovider
 
 demo: $(VENV)/.demo-installed
