@@ -453,3 +453,18 @@ def test_slow_decoding_does_not_time_out_a_waiting_reply(
     assert [t.raw for t in r.sim.requests].count(mode_request(Mode.ON_REQUEST)) == 1
     assert calls[0] == 1
     assert lms.request_scan().ranges.shape == (361,)
+
+
+def test_lms_stats_carries_exactly_the_decoders_stream_counters() -> None:
+    """Lms2xx.stats copies the stream decoder's counters by name (the fields LmsStats shares
+    with TelegramStats beyond SensorStats'): a field added to either class must not change
+    that set by accident (a silent copy, or a keyword given twice)."""
+    from dataclasses import fields
+
+    from mssr.drivers.sick_lms import LmsStats
+    from mssr.drivers.sick_lms.frame import TelegramStats
+    from mssr.sensor import SensorStats
+
+    base = {f.name for f in fields(SensorStats)}
+    shared = {f.name for f in fields(LmsStats)} & {f.name for f in fields(TelegramStats)}
+    assert shared - base == {"bytes_in", "bytes_skipped", "crc_failures", "acks", "naks"}

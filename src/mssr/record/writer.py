@@ -9,9 +9,11 @@ out like a rosbag2 MCAP: ``ros2 bag play``, rosbags' readers and Foxglove open i
 
 Latched topics (:data:`LATCHED_TOPICS`: ``/tf_static``, written once at the start): in the
 file they carry rosbag2's transient-local QoS, so ``ros2 bag play`` republishes them to late
-subscribers; a live-view client that subscribes to one after it was written is sent its
-last message at once (in the live view only: the file holds each message once), so a
-Foxglove 3D panel opened mid-run still places the laser and the sonars.
+subscribers; when a live-view client subscribes to one after it was written, its last
+message is sent again at once (in the live view only: the file holds each message once), so
+a Foxglove 3D panel opened mid-run still places the laser and the sonars. foxglove-sdk has no
+send to one client: the clients already subscribed get the copy too (harmless for
+``/tf_static``, whose transforms do not change).
 
 Flush policy: chunks are finished when they reach ``chunk_size`` bytes (uncompressed) and,
 whatever their size, every ``flush_period`` seconds of wall time (the chunk is finished and
@@ -277,10 +279,12 @@ class Recorder(Resource):
                 raise ConfigurationError(
                     f"topic {topic!r} carries {entry[1]}, cannot write a {msgtype} on it")
             t = int(log_time_ns)
+            if topic in LATCHED_TOPICS and self._live_slot is not None:
+                # kept before it is logged: a client subscribing meanwhile gets it twice
+                # (harmless) rather than never
+                self._latched[topic] = (entry[0][self._live_slot], bytes(data), t)
             for channel in entry[0]:
                 channel.log(data, log_time=t)
-            if topic in LATCHED_TOPICS and self._live_slot is not None:
-                self._latched[topic] = (entry[0][self._live_slot], bytes(data), t)
             st = self._stats[topic]
             st[0] += 1
             st[1] += len(data)

@@ -160,8 +160,10 @@ class RealtimeSimRig(Resource):
         for name in self._devices:
             self._start(name)
         self._advance(0.0)  # what falls due at t = 0 (the GPS's first epoch) goes out now
+        self._pacer: Worker | None = None
         if self.realtime:
-            self._own(Worker(self._pace, name="mssr-sim-rig", what="the simulated rig"))
+            self._pacer = self._own(Worker(self._pace, name="mssr-sim-rig",
+                                           what="the simulated rig"))
 
     def advance_to(self, t: float) -> None:
         """Move the simulation on to simulated time ``t`` s in steps of ``step`` (only a rig
@@ -185,6 +187,11 @@ class RealtimeSimRig(Resource):
     def port(self, name: str) -> str:
         """The port the runtime opens for simulated device ``name`` (end ``b``)."""
         return _entry(self._pairs, name, "is not simulated").b
+
+    @property
+    def failure(self) -> BaseException | None:
+        """The exception that stopped the pacing thread, if any (re-raised by close)."""
+        return None if self._pacer is None else self._pacer.failure
 
     @property
     def gps_datum(self) -> tuple[float, float, float]:
