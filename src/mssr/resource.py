@@ -220,12 +220,14 @@ class Worker(Resource):
         self.stop.set()
         if self._wake is not None:
             self._wake()
+        stuck = False
         if self._thread is not threading.current_thread():
             self._thread.join(self._join_timeout)
+            stuck = self._thread.is_alive()
         exc, self.failure = self.failure, None
         if exc is not None:
             raise DeviceError(f"{self.what} failed: {exc!r}") from exc
-        if self._thread.is_alive() and self._thread is not threading.current_thread():
+        if stuck:
             raise DeviceError(f"{self.what} did not stop within {self._join_timeout:g} s")
 
     def _resource_label(self) -> str:

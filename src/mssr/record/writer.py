@@ -195,11 +195,10 @@ class Recorder(Resource):
         # subscribes late does not go into the file a second time
         self._contexts: list[Any] = []
         self._lock = threading.Lock()
-        # topic -> (its channels, one per context; its ROS 2 type)
+        # topic -> (its channels, one per context, the live view's last; its ROS 2 type)
         self._channels: dict[str, tuple[list[Any], str]] = {}
-        # latched topic -> (its live-view channel, last CDR bytes, their log time ns)
-        self._latched: dict[str, tuple[Any, bytes, int]] = {}
-        self._live_slot: int | None = None  # the live view's index in _contexts
+        # latched topic -> (its last CDR bytes, their log time ns), with a live view only
+        self._latched: dict[str, tuple[bytes, int]] = {}
         self._stats: dict[str, list[int]] = {}
         self._last_flush = time.monotonic()
         self._last_image_ns: int | None = None
@@ -243,8 +242,7 @@ class Recorder(Resource):
                 raise DeviceError(f"cannot serve the live view on {host}:{port}: {exc}") \
                     from exc
             self._on_close(self.server.stop)
-            self._live_slot = len(self._contexts)
-            self._contexts.append(ctx)
+            self._contexts.append(ctx)  # the last: see _resend_latched
 
     def _resource_label(self) -> str:
         where = [self.path or "", f"live :{self.live_port}" if self.server else ""]
@@ -279,10 +277,10 @@ class Recorder(Resource):
                 raise ConfigurationError(
                     f"topic {topic!r} carries {entry[1]}, cannot write a {msgtype} on it")
             t = int(log_time_ns)
-            if topic in LATCHED_TOPICS and self._live_slot is not None:
+            if topic in LATCHED_TOPICS and self.server is not None:
                 # kept before it is logged: a client subscribing meanwhile gets it twice
                 # (harmless) rather than never
-                self._latched[topic] = (entry[0][self._live_slot], bytes(data), t)
+                self._latched[topic] = (bytes(data), t)
             for channel in entry[0]:
                 channel.log(data, log_time=t)
             st = self._stats[topic]
@@ -303,10 +301,10 @@ class Recorder(Resource):
 
     def _resend_latched(self, topic: str) -> None:
         """Log ``topic``'s last message again on the live view (a client just subscribed)."""
-        entry = self._latched.get(topic)  # one atomic read: no lock on the server's thread
-        if entry is not None and not self.closed:
-            channel, data, t = entry
-            channel.log(data, log_time=t)
+        # atomic reads, no lock, on the server's thread; _latched is set after _channels
+        last = self._latched.get(topic)
+        if last is not None and not self.closed:
+            self._channels[topic][0][-1].log(last[0], log_time=last[1])
 
     def flush(self) -> None:
         """Finish the current chunk and flush the file now."""

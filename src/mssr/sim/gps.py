@@ -47,7 +47,6 @@ from mssr._validate import (
 from mssr.drivers.nmea import KNOT, format_sentence
 from mssr.errors import ConfigurationError
 from mssr.fusion.geodesy import LocalTangentPlane
-from mssr.messages import FloatArray
 from mssr.sim.base import SerialSimulator
 from mssr.sim.robot import SimulatedRobot
 
@@ -154,7 +153,7 @@ class SimulatedGps(SerialSimulator):
         self.talker = talker
         self.start = start or _dt.datetime(2024, 6, 1, 12, 0, 0, tzinfo=_dt.UTC)
         self._rng = np.random.default_rng(seed)
-        self._err: FloatArray = np.zeros(3)
+        self._err = np.zeros(3)
         self._err_t: float | None = None
         self._next_t = 0.0
         self._last_xy: tuple[float, float, float] | None = None
@@ -208,20 +207,18 @@ class SimulatedGps(SerialSimulator):
         """True when simulation time ``t`` (s) falls in an outage."""
         return any(a <= t < b for a, b in self.outages)
 
-    def _error(self, t: float) -> FloatArray:
+    def _error(self, t: float) -> np.ndarray:
         """Gauss-Markov position error (e, n, u), m, advanced to time t."""
         sig = np.array([self.noise_std, self.noise_std, self.vertical_noise_std], dtype=np.float64)
-        err: FloatArray
         if self._err_t is None:
-            err = self._rng.normal(0.0, 1.0, 3) * sig
+            self._err = self._rng.normal(0.0, 1.0, 3) * sig
         else:
             a = math.exp(-(t - self._err_t) / self.noise_tau)
-            err = a * self._err + math.sqrt(max(0.0, 1 - a * a)) * sig * self._rng.normal(
+            self._err = a * self._err + math.sqrt(max(0.0, 1 - a * a)) * sig * self._rng.normal(
                 0.0, 1.0, 3
             )
-        self._err = err
         self._err_t = t
-        return err
+        return self._err
 
     def epoch_sentences(self, t: float) -> list[str]:
         """The sentence bodies (no ``$``/``*HH``) of the epoch at simulation time ``t``."""
