@@ -1251,6 +1251,24 @@ def run_many(
         )
 
 
+@njit(cache=True, inline="always")
+def _row_kind(z: FloatArray, r: FloatArray, k: int) -> int:
+    """The one validity rule for row k of a sequence's z and r (N, 3), branch-free:
+    0 valid (a row whose z holds a NaN has no measurement, so r is not looked at), 3 z holds
+    an infinite value, 4 r is not three positive finite variances (the kinds of
+    :func:`first_invalid`)."""
+    z0 = z[k, 0]
+    z1 = z[k, 1]
+    z2 = z[k, 2]
+    r0 = r[k, 0]
+    r1 = r[k, 1]
+    r2 = r[k, 2]
+    finite = ((z0 - z0) + (z1 - z1) + (z2 - z2)) == 0.0  # x - x: 0 if finite, NaN if not
+    has_nan = (z0 != z0) | (z1 != z1) | (z2 != z2)
+    r_ok = (((r0 - r0) + (r1 - r1) + (r2 - r2)) == 0.0) & (min(min(r0, r1), r2) > 0.0)
+    return 3 * int((finite | has_nan) ^ True) + 4 * int(finite & (r_ok ^ True))
+
+
 @njit(cache=True)
 def _all_valid(d_right: FloatArray, d_left: FloatArray, z: FloatArray, r: FloatArray) -> bool:
     """True iff :func:`first_invalid` finds nothing: the same conditions, branch-free.
@@ -1280,16 +1298,7 @@ def _all_valid(d_right: FloatArray, d_left: FloatArray, z: FloatArray, r: FloatA
         zf = z[f % z.shape[0]]
         rf = r[f % r.shape[0]]
         for i in range(zf.shape[0]):
-            z0 = zf[i, 0]
-            z1 = zf[i, 1]
-            z2 = zf[i, 2]
-            r0 = rf[i, 0]
-            r1 = rf[i, 1]
-            r2 = rf[i, 2]
-            finite = ((z0 - z0) + (z1 - z1) + (z2 - z2)) == 0.0
-            has_nan = (z0 != z0) | (z1 != z1) | (z2 != z2)
-            r_ok = (((r0 - r0) + (r1 - r1) + (r2 - r2)) == 0.0) & (min(min(r0, r1), r2) > 0.0)
-            n_bad += int(finite & (r_ok ^ True)) + int((finite | has_nan) ^ True)
+            n_bad += _row_kind(zf, rf, i)
     return n_bad == 0
 
 
@@ -1314,22 +1323,13 @@ def first_invalid(
         for k in range(d_left.shape[1]):
             if not np.isfinite(d_left[f, k]):
                 return 2, f, k
-    n_f = max(z.shape[0], r.shape[0])
-    for f in range(n_f):
+    for f in range(max(z.shape[0], r.shape[0])):
         zf = z[f % z.shape[0]]
         rf = r[f % r.shape[0]]
         for k in range(zf.shape[0]):
-            z0 = zf[k, 0]
-            z1 = zf[k, 1]
-            z2 = zf[k, 2]
-            if np.isnan(z0) or np.isnan(z1) or np.isnan(z2):
-                continue
-            if not (np.isfinite(z0) and np.isfinite(z1) and np.isfinite(z2)):
-                return 3, f % z.shape[0], k
-            for j in range(3):
-                v = rf[k, j]
-                if not (v > 0.0 and np.isfinite(v)):
-                    return 4, f % r.shape[0], k
+            kind = _row_kind(zf, rf, k)
+            if kind != 0:
+                return kind, f % (z.shape[0] if kind == 3 else r.shape[0]), k
     return 0, 0, 0
 
 
