@@ -22,6 +22,7 @@ from mssr._validate import (
     check_nonnegative,
     check_port,
     check_positive,
+    check_serial_kwargs,
     check_str,
     check_timeout,
 )
@@ -109,6 +110,18 @@ def test_check_port_str_choice() -> None:
         check_choice("km", "unit", ("cm", "mm"))
     with pytest.raises(ConfigurationError, match="unit must be one of"):
         check_choice([1], "unit", {"cm"})  # unhashable
+
+
+def test_check_serial_kwargs() -> None:
+    assert check_serial_kwargs(None) == {}
+    given = {"rtscts": True}
+    got = check_serial_kwargs(given)
+    assert got == given
+    assert got is not given  # a copy: the caller's dict may change later
+    with pytest.raises(ConfigurationError, match=r"must not set baudrate, parity: .*'parity'"):
+        check_serial_kwargs({"parity": "E", "baudrate": 9600}, own=("baudrate", "parity"))
+    with pytest.raises(ConfigurationError, match=r"^settings must be a mapping .* got 3$"):
+        check_serial_kwargs(3, name="settings")
 
 
 def test_bottom_layer_imports_nothing_heavy() -> None:

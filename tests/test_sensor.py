@@ -246,3 +246,42 @@ def test_deadline_gives_back_stalls_only_and_at_most_the_cap(
     now[0] = d.at
     assert d.expired()
     assert d.remaining() == 0.0
+
+
+# -- serial_kwargs: one check on every driver that opens a port ----------------------------
+
+
+def _port_drivers() -> list[object]:
+    from mssr.drivers.gps import GpsReceiver
+    from mssr.drivers.modbus import ModbusRtuMaster
+    from mssr.drivers.sick_lms import Lms2xx
+
+    line = ("baudrate", "timeout", "write_timeout", "bytesize", "parity", "stopbits")
+    return [
+        pytest.param(GpsReceiver, ("baudrate", "timeout"), id="gps"),
+        pytest.param(Lms2xx, ("baudrate", "timeout"), id="lms"),
+        pytest.param(ModbusRtuMaster, line, id="modbus"),
+    ]
+
+
+@pytest.mark.parametrize(("cls", "own"), _port_drivers())
+def test_serial_kwargs_are_checked_the_same_way_by_every_driver(
+    pair: VirtualSerialPair, cls: type, own: tuple[str, ...]
+) -> None:
+    for bad in ([("exclusive", False)], "exclusive", {1: True}):
+        with pytest.raises(ConfigurationError, match=r"^serial_kwargs must be a mapping"):
+            cls(pair.b, serial_kwargs=bad)
+    for key in own:  # a setting the driver takes as its own argument is never overridden
+        with pytest.raises(ConfigurationError, match=rf"serial_kwargs must not set {key}\b"):
+            cls(pair.b, serial_kwargs={key: 1})
+    with pytest.raises(ConfigurationError, match="no_such_setting"):
+        cls(pair.b, serial_kwargs={"no_such_setting": 1})  # refused when the port opens
+
+
+def test_serial_kwargs_reach_the_gps_port(pair: VirtualSerialPair) -> None:
+    from types import MappingProxyType
+
+    from mssr.drivers.gps import GpsReceiver
+
+    with GpsReceiver(pair.b, serial_kwargs=MappingProxyType({"write_timeout": 2.5})) as gps:
+        assert gps._serial.write_timeout == 2.5

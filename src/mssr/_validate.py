@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Collection
+from collections.abc import Collection, Mapping
 from typing import Any, TypeVar
 
 from mssr.errors import ConfigurationError, MssrError
@@ -31,6 +31,7 @@ __all__ = [
     "check_nonnegative",
     "check_port",
     "check_positive",
+    "check_serial_kwargs",
     "check_str",
     "check_timeout",
 ]
@@ -144,6 +145,30 @@ def check_port(port: Any, name: str = "port") -> str:
             f"{name} must be a non-empty device path or pyserial URL, got {port!r}"
         )
     return port
+
+
+def check_serial_kwargs(
+    value: Any, own: Collection[str] = ("baudrate", "timeout"), name: str = "serial_kwargs"
+) -> dict[str, Any]:
+    """A driver's further pyserial settings, as a new dict (``None``: none).
+
+    ``value`` must be a mapping with str keys; a key in ``own`` (a setting the driver takes
+    as an argument of its own, e.g. ``baudrate``) is refused rather than silently overridden.
+    Unknown setting names are left to :func:`mssr.transport.open_serial`, which refuses them.
+    """
+    if value is None:
+        return {}
+    if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
+        raise ConfigurationError(
+            f"{name} must be a mapping of pyserial settings (str keys) or None, got {value!r}"
+        )
+    taken = sorted(k for k in value if k in own)
+    if taken:
+        raise ConfigurationError(
+            f"{name} must not set {', '.join(taken)}: the driver's own argument of that "
+            f"name does, got {dict(value)!r}"
+        )
+    return dict(value)
 
 
 def check_str(value: Any, name: str, *, empty: bool = False) -> str:

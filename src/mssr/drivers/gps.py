@@ -38,7 +38,13 @@ import numpy as np
 import numpy.typing as npt
 import serial
 
-from mssr._validate import check_bool, check_finite, check_int, check_positive
+from mssr._validate import (
+    check_bool,
+    check_finite,
+    check_int,
+    check_positive,
+    check_serial_kwargs,
+)
 from mssr.drivers.nmea import Epoch, FixAssembler, NmeaStreamDecoder, format_sentence, time_of
 from mssr.errors import DeviceError, MssrTimeoutError
 from mssr.fusion.geodesy import GpsPositionConverter
@@ -92,7 +98,8 @@ class GpsReceiver(SensorBase[NavSatFix]):
             unconfirmed for that exact model, hence configurable).
         timeout: s a ``read()`` waits by default (more than one epoch: 2.5 s at 1 Hz).
         frame_id: frame of the fixes.
-        serial_kwargs: further settings for :func:`mssr.transport.open_serial`.
+        serial_kwargs: further settings for :func:`mssr.transport.open_serial` (not
+            ``baudrate`` or ``timeout``: they are arguments here).
         uere: user equivalent range error, m (1 sigma), for the HDOP covariance.
         strict: reject sentences without a checksum.
         epoch_gap: quiet time, s, after which an epoch with a position is complete (0..1).
@@ -120,6 +127,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
     ) -> None:
         super().__init__(frame_id=frame_id, default_timeout=timeout)
         baudrate = check_int(baudrate, "baudrate", min=1)
+        extra = check_serial_kwargs(serial_kwargs)
         self.uere = check_positive(uere, "uere")
         self.epoch_gap = check_finite(epoch_gap, "epoch_gap", min=0.001, max=1.0)
         self.decoder = NmeaStreamDecoder(strict=check_bool(strict, "strict"))
@@ -138,7 +146,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
         self._quiet = Deadline(self.epoch_gap)
         self._serial: serial.Serial = self._own(
             open_serial(port, baudrate=baudrate, timeout=min(self.epoch_gap, 0.05),
-                        **dict(serial_kwargs or {}))
+                        **extra)
         )
 
     @property

@@ -53,7 +53,7 @@ import logging
 import threading
 import time
 import weakref
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -69,6 +69,7 @@ from mssr._validate import (
     check_nonnegative,
     check_port,
     check_positive,
+    check_serial_kwargs,
 )
 from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
 from mssr.resource import Resource
@@ -188,6 +189,9 @@ class _Backoff:
 #: to their 16 ms latency timer apart.
 ERROR_SILENCE_S = 0.02
 
+#: Line settings the master takes as arguments of its own; ``serial_kwargs`` may not set them.
+_OWN_SETTINGS = ("baudrate", "timeout", "write_timeout", "bytesize", "parity", "stopbits")
+
 
 class _CountingSerialClient(ModbusSerialClient):
     """pymodbus's sync serial client, counting the bytes it moves."""
@@ -271,7 +275,8 @@ class ModbusRtuMaster(Resource):
         baudrate: line rate, bit/s.
         timeout: seconds to wait for each reply, > 0.
         serial_kwargs: further settings for :func:`mssr.transport.open_serial` (pyserial
-            options such as ``rs485_mode``); the line settings below win over it.
+            options such as ``rs485_mode``); it may not set ``baudrate``, ``timeout``,
+            ``write_timeout`` or the line settings below (they are arguments here).
         parity: ``"N"``, ``"E"`` or ``"O"`` (MODBUS RTU's default is even parity; the MSSR
             boards use ``"N"`` with one stop bit, which the MODBUS spec allows with two
             stop bits: set ``stopbits=2`` for a strictly conforming line).
@@ -301,7 +306,7 @@ class ModbusRtuMaster(Resource):
         *,
         baudrate: int = 115200,
         timeout: float = 0.1,
-        serial_kwargs: dict[str, Any] | None = None,
+        serial_kwargs: Mapping[str, Any] | None = None,
         parity: str = "N",
         stopbits: int = 1,
         retries: int = 1,
@@ -328,11 +333,7 @@ class ModbusRtuMaster(Resource):
             raise ConfigurationError(
                 f"backoff_max must be >= backoff ({self.backoff} s), got {backoff_max!r}"
             )
-        if serial_kwargs is not None and not isinstance(serial_kwargs, dict):
-            raise ConfigurationError(
-                f"serial_kwargs must be a dict of pyserial settings or None, got {serial_kwargs!r}"
-            )
-        extra = dict(serial_kwargs or {})
+        extra = check_serial_kwargs(serial_kwargs, _OWN_SETTINGS)
         self._counters: _Counters = dict.fromkeys(_COUNTED, 0)
         self._idle_since = 0.0
         self._down: dict[int, _Backoff] = {}

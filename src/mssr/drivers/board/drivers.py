@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -729,7 +729,7 @@ class MssrBoard(SensorBase[BoardPoll]):
         baudrate: int = 115200,
         timeout: float = 0.1,
         frame_id: str = "base_link",
-        serial_kwargs: dict[str, Any] | None = None,
+        serial_kwargs: Mapping[str, Any] | None = None,
         retries: int = 1,
         right_id: int = rm.DEFAULT_RIGHT_ID,
         left_id: int = rm.DEFAULT_LEFT_ID,

@@ -22,13 +22,20 @@ import contextlib
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any, Final, TypeVar
 
 import serial
 
-from mssr._validate import check_bool, check_choice, check_int, check_positive, check_timeout
+from mssr._validate import (
+    check_bool,
+    check_choice,
+    check_int,
+    check_positive,
+    check_serial_kwargs,
+    check_timeout,
+)
 from mssr.drivers.sick_lms import requests as rq
 from mssr.drivers.sick_lms.frame import ReplyCode, Telegram, TelegramDecoder, TelegramStats
 from mssr.drivers.sick_lms.replies import (
@@ -114,7 +121,8 @@ class Lms2xx(SensorBase[LaserScan]):
         timeout: seconds a :meth:`read` waits by default, and for the reply to an ordinary
             request (1 s).
         frame_id: frame of the scans.
-        serial_kwargs: further settings for :func:`mssr.transport.open_serial`.
+        serial_kwargs: further settings for :func:`mssr.transport.open_serial` (not
+            ``baudrate`` or ``timeout``: they are arguments here).
         variant: ``(scan angle deg, resolution deg)`` to set, e.g. ``(180, 0.5)``; None
             keeps the scanner's. 0.25 deg needs 100 deg.
         units: ``"cm"`` or ``"mm"`` to set (through installation mode); None keeps them.
@@ -148,7 +156,7 @@ class Lms2xx(SensorBase[LaserScan]):
         baudrate: int = 38400,
         timeout: float = 1.0,
         frame_id: str = "laser",
-        serial_kwargs: dict[str, Any] | None = None,
+        serial_kwargs: Mapping[str, Any] | None = None,
         variant: tuple[int, float] | None = None,
         units: str | Unit | None = None,
         measuring_mode: int | None = None,
@@ -187,7 +195,7 @@ class Lms2xx(SensorBase[LaserScan]):
             else check_positive(reconnect_after, "reconnect_after")
         )
         stream = check_bool(stream, "stream")
-        self._serial_kwargs = dict(serial_kwargs or {})
+        self._serial_kwargs = check_serial_kwargs(serial_kwargs)
         self._rates = [POWER_ON_BAUDRATE] + [r for r in rates if r != POWER_ON_BAUDRATE]
         self._lock = threading.RLock()
         self._decoder = TelegramDecoder(address=self.address)
