@@ -265,7 +265,8 @@ def test_close_releases_and_is_idempotent(video: tuple[Path, list[dict[int, floa
         ({"stamp": "wall"}, "stamp"),
         ({"width": 0}, "width"),
         ({"fps": -3.0}, "fps"),
-        ({"timeout": 0.0}, "default_timeout"),
+        ({"timeout": 0.0}, "^timeout must"),  # the keyword the user gave
+        ({"frame_id": ""}, "^frame_id must be a non-empty str"),
         ({"open_timeout": 0.0}, "open_timeout"),
     ],
 )

@@ -285,3 +285,19 @@ def test_serial_kwargs_reach_the_gps_port(pair: VirtualSerialPair) -> None:
 
     with GpsReceiver(pair.b, serial_kwargs=MappingProxyType({"write_timeout": 2.5})) as gps:
         assert gps._serial.write_timeout == 2.5
+
+
+def _framed_drivers() -> list[object]:
+    from mssr.drivers.board import MssrBoard
+    from mssr.drivers.gps import GpsReceiver
+    from mssr.drivers.sick_lms import Lms2xx
+
+    return [pytest.param(c, id=c.__name__) for c in (GpsReceiver, Lms2xx, MssrBoard)]
+
+
+@pytest.mark.parametrize("cls", _framed_drivers())
+def test_frame_id_and_timeout_errors_name_the_keyword(pair: VirtualSerialPair, cls: type) -> None:
+    with pytest.raises(ConfigurationError, match=r"^frame_id must be a non-empty str, got ''$"):
+        cls(pair.b, frame_id="")  # no tf frame has an empty name
+    with pytest.raises(ConfigurationError, match=r"^timeout must be a finite number > 0, got -1$"):
+        cls(pair.b, timeout=-1)

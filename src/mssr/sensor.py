@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Generic, Protocol, Self, TypeVar, runtime_checkable
 
-from mssr._validate import check_positive, check_timeout
+from mssr._validate import check_positive, check_str, check_timeout
 from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
 from mssr.resource import ContextManager, Resource
 
@@ -117,17 +117,17 @@ class SensorBase(Resource, ABC, Generic[T]):
     that :meth:`latest` can hand out what already arrived without waiting.
 
     Args:
-        frame_id: coordinate frame of the measurements.
-        default_timeout: seconds a ``read()`` without a timeout waits, > 0.
+        frame_id: coordinate frame of the measurements (a non-empty str).
+        default_timeout: seconds a ``read()`` without a timeout waits, > 0 (errors name it
+            ``timeout``: the keyword every driver takes it as).
     """
 
     def __init__(self, *, frame_id: str, default_timeout: float = 1.0) -> None:
         super().__init__()
-        if not isinstance(frame_id, str):
-            raise ConfigurationError(f"frame_id must be a str, got {frame_id!r}")
-        self._frame_id = frame_id
+        # a tf frame name cannot be empty; a driver's users pass these as frame_id= and timeout=
+        self._frame_id = check_str(frame_id, "frame_id")
         #: seconds a ``read()`` without a timeout waits
-        self.default_timeout: float = check_positive(default_timeout, "default_timeout")
+        self.default_timeout: float = check_positive(default_timeout, "timeout")
         self.__io = threading.RLock()
         self.__latest: T | None = None
         #: counters behind :attr:`stats` (drivers may read them for their own stats)
