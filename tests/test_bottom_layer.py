@@ -490,3 +490,61 @@ def test_iteration_waits_through_timeouts_until_closed() -> None:
             assert s.stats.timeouts >= 2
         finally:
             dev.close()
+
+
+# -- lazy packages (mssr._lazy) ----------------------------------------------------------
+
+_LAZY_PACKAGES = ("mssr.drivers.omnicam", "mssr.record", "mssr.robot", "mssr.telecontrol")
+
+
+def _type_checking_imports(package: str) -> dict[str, str]:
+    """name -> submodule, from the package's ``if TYPE_CHECKING:`` block (what mypy sees)."""
+    import ast
+    import importlib.util
+    import pathlib
+
+    spec = importlib.util.find_spec(package)
+    assert spec is not None
+    assert spec.origin is not None
+    tree = ast.parse(pathlib.Path(spec.origin).read_text(encoding="utf-8"))
+    found: dict[str, str] = {}
+    for node in tree.body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            for imp in node.body:
+                assert isinstance(imp, ast.ImportFrom)
+                assert imp.module is not None
+                assert imp.module.startswith(package + "."), imp.module
+                for alias in imp.names:
+                    found[alias.asname or alias.name] = imp.module[len(package) + 1 :]
+    return found
+
+
+@pytest.mark.parametrize("package", _LAZY_PACKAGES)
+def test_lazy_package_lists_agree_and_every_name_loads(package: str) -> None:
+    import importlib
+
+    mod = importlib.import_module(package)
+    homes: dict[str, str] = mod._HOMES
+    # the three lists a lazy package keeps: __all__, the homes, the names mypy sees
+    assert sorted(mod.__all__) == sorted(homes)
+    assert _type_checking_imports(package) == homes
+    for name, home in homes.items():
+        value = getattr(mod, name)
+        assert value is getattr(importlib.import_module(f"{package}.{home}"), name)
+    assert set(homes) <= set(dir(mod))
+    with pytest.raises(AttributeError, match=rf"module '{package}' has no attribute 'nope'"):
+        mod.nope  # noqa: B018
+
+
+def test_every_lazy_package_is_checked() -> None:
+    import pathlib
+
+    import mssr
+
+    root = pathlib.Path(mssr.__file__).parent
+    users = {
+        ".".join(("mssr", *p.parent.relative_to(root).parts))
+        for p in root.rglob("__init__.py")
+        if "lazy_attributes(__name__" in p.read_text(encoding="utf-8")
+    }
+    assert users == set(_LAZY_PACKAGES)
