@@ -173,7 +173,11 @@ class SensorBase(Resource, ABC, Generic[T]):
             except MssrTimeoutError:
                 self._timeouts += 1
                 raise
-            except Exception:
+            except Exception as exc:
+                if self.closed:  # closed by another thread while this read waited on the port
+                    raise DeviceError(
+                        f"{type(self).__name__} ({self._frame_id!r}) was closed during the read"
+                    ) from exc
                 self._errors += 1
                 raise
             self.__latest = msg

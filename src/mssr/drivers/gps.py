@@ -219,16 +219,18 @@ class GpsReceiver(SensorBase[NavSatFix]):
             if self._pending_position and self._quiet.expired():
                 self._flush_current()
                 break
-            if deadline.expired():
-                raise MssrTimeoutError(
-                    f"no complete NMEA epoch on the GPS port within {timeout:.3g} s "
-                    f"({self.decoder.stats.sentences} sentences so far)"
-                )
-            data = self._receive(wait=True)
+            # once the deadline has passed, what is buffered is still taken (read(0))
+            last = deadline.expired()
+            data = self._receive(wait=not last)
             if data:
                 started = time.monotonic()
                 self._consume(data)
                 deadline.excuse(time.monotonic() - started)  # a stall of ours is not the GPS's
+            if last and not self._ready:
+                raise MssrTimeoutError(
+                    f"no complete NMEA epoch on the GPS port within {timeout:.3g} s "
+                    f"({self.decoder.stats.sentences} sentences so far)"
+                )
         return self._fix(self._ready.popleft())
 
     def _drain(self) -> None:

@@ -320,22 +320,30 @@ class Lms2xx(SensorBase[LaserScan]):
             self._last_rx = time.monotonic()
         return telegrams
 
-    def _receive(self, deadline: Deadline) -> list[Telegram]:
-        """Read what arrives within one port timeout (50 ms) and decode it; a decode that
-        stalled is given back to ``deadline`` (the first bytes in a process may compile the
-        decoder's kernels while the reply waits in the port's buffer)."""
+    def _chunk(self, wait: bool) -> bytes:
+        """The bytes the port holds; with ``wait``, at least one unless a port timeout
+        (50 ms) passes first."""
         ser = self._port()
-        if deadline.expired():
-            return []
         try:
-            chunk = ser.read(max(1, ser.in_waiting))
+            waiting = ser.in_waiting
+            if not wait:
+                return bytes(ser.read(waiting)) if waiting else b""
+            return bytes(ser.read(max(1, waiting)))
         except (serial.SerialException, OSError) as exc:
             raise DeviceError(f"LMS on {self.port!r}: read failed: {exc}") from exc
+
+    def _receive(self, deadline: Deadline) -> list[Telegram]:
+        """Read what arrives within one port timeout (50 ms), or only what is buffered once
+        ``deadline`` has expired, and decode it; a decode that stalled is given back to
+        ``deadline`` (the first bytes in a process may compile the decoder's kernels while
+        the reply waits in the port's buffer)."""
+        wait = not deadline.expired()
+        chunk = self._chunk(wait)
         if chunk:
             return self._feed(chunk, deadline)
         # The line was quiet for a port timeout: a telegram held back for more bytes
         # (see TelegramDecoder.settle) is not going to get them.
-        return self._decoder.settle() if self._decoder.pending else []
+        return self._decoder.settle() if wait and self._decoder.pending else []
 
     def _keep_scan(self, tg: Telegram) -> None:
         self._scans.append((time.monotonic_ns(), tg))
@@ -673,12 +681,15 @@ class Lms2xx(SensorBase[LaserScan]):
             return self._request(timeout)
         deadline = Deadline(timeout)
         with self._lock:
+            last = False
             while True:
                 scan = self._next_kept()
                 if scan is not None:
                     return scan
-                if deadline.expired():
+                if last:
                     break
+                # once the deadline has passed, what is buffered is still taken (read(0))
+                last = deadline.expired()
                 self._keep_scans(self._receive(deadline))
             if self._silent() and self._recover():
                 deadline = Deadline(timeout)
@@ -697,11 +708,7 @@ class Lms2xx(SensorBase[LaserScan]):
         if self._ser is None or not self._streaming or not self._lock.acquire(blocking=False):
             return
         try:
-            try:
-                waiting = self._ser.in_waiting
-                chunk = self._ser.read(waiting) if waiting else b""
-            except (serial.SerialException, OSError) as exc:
-                raise DeviceError(f"LMS on {self.port!r}: read failed: {exc}") from exc
+            chunk = self._chunk(wait=False)
             if chunk:
                 self._keep_scans(self._feed(chunk, None))
             while (scan := self._next_kept()) is not None:
