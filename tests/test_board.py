@@ -94,6 +94,63 @@ def test_mssr_board_checks_identity_and_polls_in_three_transactions(rig: Rig) ->
     assert not rig.master.closed  # a shared master is not closed by the board
 
 
+def test_frame_id_reaches_every_part_of_the_poll(rig: Rig) -> None:
+    # a tf prefix (multi-robot) must reach the encoders, the compass heading and the sweep
+    with MssrBoard(rig.master, frame_id="robot1/base_link") as board:
+        rig.run(0.3)
+        poll = board.read()
+        assert poll.ticks.header.frame_id == "robot1/base_link"
+        assert poll.heading is not None
+        assert poll.heading.header.frame_id == "robot1/base_link"
+        assert poll.sonar is not None
+        assert poll.sonar.header.frame_id == "robot1/base_link"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"timeout": 5.0}, r"^timeout=5\.0: a given ModbusRtuMaster keeps its own line settings"),
+        ({"baudrate": 9600, "retries": 3}, r"^baudrate=9600, retries=3: a given ModbusRtuMaster"),
+        ({"serial_kwargs": {"rtscts": True}}, r"^serial_kwargs=\{'rtscts': True\}: a given"),
+        ({"right_id": 0}, r"^right_id \(a device id\) must be an int in 1\.\.247, got 0$"),
+        ({"right_id": 2}, r"^right_id and left_id must differ .* got 2 for both$"),
+        ({"sensor_id": 1}, r"^sensor_id must differ from the motor controllers' ids .* got 1$"),
+        ({"geometry": "x"}, r"^geometry must be a DiffDriveGeometry or None, got 'x'$"),
+    ],
+)
+def test_board_arguments_are_checked_before_the_line_is_used(
+    rig: Rig, kwargs: dict[str, object], match: str
+) -> None:
+    before = rig.master.stats.transactions
+    with pytest.raises(ConfigurationError, match=match):
+        MssrBoard(rig.master, **kwargs)  # type: ignore[arg-type]
+    assert rig.master.stats.transactions == before  # nothing was sent
+
+
+def test_board_drivers_refuse_what_is_not_a_master_or_a_geometry(rig: Rig) -> None:
+    for cls in (WheelEncoders, DifferentialDrive, Srf05Array, BoardCompass):
+        with pytest.raises(ConfigurationError, match=r"^master must be a ModbusRtuMaster"):
+            cls("/dev/ttyUSB0")  # type: ignore[arg-type]
+    for cls in (WheelEncoders, DifferentialDrive):
+        with pytest.raises(ConfigurationError, match="geometry must be a DiffDriveGeometry"):
+            cls(rig.master, geometry="x")  # type: ignore[arg-type]
+        with pytest.raises(ConfigurationError, match="right_id and left_id must differ"):
+            cls(rig.master, right_id=1, left_id=1)
+    with pytest.raises(ConfigurationError, match=r"^mounts must be a sequence of 8 SonarMount"):
+        Srf05Array(rig.master, mounts=None)  # type: ignore[arg-type]
+    with WheelEncoders(rig.master, timeout=2.0) as enc:
+        assert enc.default_timeout == 2.0  # the same keyword as the other board sensors
+
+
+def test_line_defaults_match_the_signature() -> None:
+    import inspect
+
+    from mssr.drivers.board.drivers import _LINE_DEFAULTS
+
+    params = inspect.signature(MssrBoard).parameters
+    assert {k: params[k].default for k in _LINE_DEFAULTS} == _LINE_DEFAULTS
+
+
 def test_identity_mismatch_is_a_clear_error(rig: Rig) -> None:
     with pytest.raises(IdentityError, match=r"device 3 .* is a sensor board, expected a motor"):
         MssrBoard(rig.master, right_id=3, sensor_id=1)

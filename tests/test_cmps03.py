@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import errno
 import math
+import threading
 
 import pytest
 from hypothesis import given
@@ -148,6 +149,54 @@ def test_simulator_arguments() -> None:
 
 
 # ----------------------------------------------------------------------------- buses
+def test_a_closed_bus_fails_at_once_and_ends_iteration() -> None:
+    # a closed bus is not a busy module: no retrying for the timeout, and no endless loop
+    robot = SimulatedRobot()
+    bus, _ = _bus(robot)
+    with Cmps03(bus, timeout=5.0) as c:
+        c.read()
+        bus.close()
+        with pytest.raises(DeviceError, match="closed"):
+            c.read()
+        assert c.stats.timeouts == 0
+        ended: list[BaseException] = []
+
+        def iterate() -> None:
+            try:
+                next(iter(c))
+            except BaseException as exc:  # reported below
+                ended.append(exc)
+
+        t = threading.Thread(target=iterate)
+        t.start()
+        t.join(10.0)  # bounded: the old code looped here for ever
+        assert not t.is_alive()
+        assert len(ended) == 1
+        assert isinstance(ended[0], DeviceError)
+
+
+def test_what_is_not_a_bus_is_refused() -> None:
+    for bad in ("/dev/i2c-1", 1, None):
+        with pytest.raises(ConfigurationError, match=r"^bus must be an I2C bus"):
+            Cmps03(bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("length", [True, 1.5, "2", 0, 8193])
+def test_bus_read_length_is_an_int(length: object) -> None:
+    bus = i2c.RegisterFileBus({0x21: i2c.RegisterFile(8)})
+    with pytest.raises(ConfigurationError, match=r"^I2C read length must be an int in 1\.\.8192"):
+        bus.read(0x21, length)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("data", ["ab", [1, 2], None, 7])
+def test_bus_write_data_is_bytes(data: object) -> None:
+    bus = i2c.RegisterFileBus({0x21: i2c.RegisterFile(8)})
+    with pytest.raises(ConfigurationError, match=r"^I2C write data must be bytes"):
+        bus.write(0x21, data)  # type: ignore[arg-type]
+    bus.write(0x21, bytearray([1, 2]))  # bytes-like is fine
+    bus.write(0x21, memoryview(b"\x01\x02"))
+
+
 def test_register_file_bus_basics() -> None:
     rf = i2c.RegisterFile(8, read_only=[0])
     bus = i2c.RegisterFileBus({0x21: rf})

@@ -33,7 +33,7 @@ from typing import TypeVar
 
 from mssr._validate import check_finite, check_positive
 from mssr.drivers.i2c import I2cBus, check_address
-from mssr.errors import DeviceError, FrameError, MssrTimeoutError
+from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeoutError
 from mssr.messages import Header, Heading
 from mssr.sensor import SensorBase
 from mssr.timing import Deadline
@@ -89,6 +89,11 @@ class Cmps03(SensorBase[Heading]):
             RESOLUTION**2 / 12.0 if variance is None else check_positive(variance, "variance")
         )
         self.retry_delay = check_finite(retry_delay, "retry_delay (s)", min=0.0, max=0.999)
+        if not callable(getattr(bus, "write_read", None)):
+            raise ConfigurationError(
+                f"bus must be an I2C bus (mssr.drivers.i2c: LinuxI2cBus('/dev/i2c-1'), "
+                f"TinyUsbI2cBus, RegisterFileBus), got {bus!r}"
+            )
         self.bus = bus
         try:
             self.revision = self._retry(self.software_revision, self.default_timeout)
@@ -106,6 +111,8 @@ class Cmps03(SensorBase[Heading]):
             try:
                 return fn()
             except (DeviceError, FrameError) as exc:
+                if getattr(self.bus, "closed", False):
+                    raise  # a closed bus does not come back: no retrying
                 if deadline.remaining() < self.retry_delay:
                     raise MssrTimeoutError(
                         f"CMPS03 at 0x{self.address:02X} gave no valid answer within "

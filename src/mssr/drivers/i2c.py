@@ -71,13 +71,15 @@ class I2cMessage:
 
     @classmethod
     def write_msg(cls, address: int, data: bytes) -> I2cMessage:
-        """A write of ``data`` to ``address``."""
+        """A write of ``data`` (bytes, bytearray or memoryview) to ``address``."""
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise ConfigurationError(f"I2C write data must be bytes, got {data!r}")
         return cls(address, False, bytes(data), 0)
 
     @classmethod
     def read_msg(cls, address: int, length: int) -> I2cMessage:
         """A read of ``length`` bytes from ``address``."""
-        return cls(address, True, b"", length)
+        return cls(address, True, b"", check_int(length, "I2C read length", min=1, max=8192))
 
 
 def check_address(address: int) -> int:

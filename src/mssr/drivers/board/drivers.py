@@ -109,6 +109,35 @@ def _device_id(value: int, name: str) -> int:
     return check_int(value, f"{name} (a device id)", min=1, max=247)
 
 
+def _wheel_ids(right_id: int, left_id: int) -> tuple[int, int]:
+    """The two motor controllers' device ids, checked and distinct."""
+    right, left = _device_id(right_id, "right_id"), _device_id(left_id, "left_id")
+    if right == left:
+        raise ConfigurationError(
+            f"right_id and left_id must differ (one motor controller per wheel), got {right} "
+            "for both"
+        )
+    return right, left
+
+
+def _master_of(master: object) -> ModbusRtuMaster:
+    """The line a board driver talks on."""
+    if not isinstance(master, ModbusRtuMaster):
+        raise ConfigurationError(
+            f"master must be a ModbusRtuMaster (open one on the port, or give MssrBoard the "
+            f"port), got {master!r}"
+        )
+    return master
+
+
+def _geometry_of(geometry: object) -> DiffDriveGeometry:
+    if geometry is None:
+        return DiffDriveGeometry()
+    if not isinstance(geometry, DiffDriveGeometry):
+        raise ConfigurationError(f"geometry must be a DiffDriveGeometry or None, got {geometry!r}")
+    return geometry
+
+
 def _sensor_poll(master: ModbusRtuMaster, sensor_id: int) -> tuple[rm.SensorSample, int]:
     """One sensor-board poll, decoded, and the time it arrived (ns)."""
     regs = master.read_input_registers(sensor_id, rm.SENSOR_POLL_ADDRESS, rm.SENSOR_POLL_COUNT)
@@ -149,6 +178,7 @@ class WheelEncoders(SensorBase[WheelTicks]):
         right_id, left_id: motor controller device ids.
         geometry: converts counts to metres in :meth:`increments`.
         frame_id: frame of the readings.
+        timeout: default read timeout, s (None: 4 x the master's reply timeout, at least 1 s).
     """
 
     def __init__(
@@ -159,12 +189,16 @@ class WheelEncoders(SensorBase[WheelTicks]):
         left_id: int = rm.DEFAULT_LEFT_ID,
         geometry: DiffDriveGeometry | None = None,
         frame_id: str = "base_link",
+        timeout: float | None = None,
     ) -> None:
-        super().__init__(frame_id=frame_id, default_timeout=max(1.0, master.timeout * 4))
+        master = _master_of(master)
+        super().__init__(
+            frame_id=frame_id,
+            default_timeout=max(1.0, master.timeout * 4) if timeout is None else timeout,
+        )
         self.master = master
-        self.geometry = geometry if geometry is not None else DiffDriveGeometry()
-        self.right_id = _device_id(right_id, "right_id")
-        self.left_id = _device_id(left_id, "left_id")
+        self.geometry = _geometry_of(geometry)
+        self.right_id, self.left_id = _wheel_ids(right_id, left_id)
         self.last_right: MotorSample | None = None
         self.last_left: MotorSample | None = None
 
@@ -266,11 +300,10 @@ class DifferentialDrive(Resource):
         super().__init__()
         self._commands = self._errors = self._stops = 0
         self._last = (0.0, 0.0)
-        self.master = master
-        self.geometry = geometry if geometry is not None else DiffDriveGeometry()
+        self.master = _master_of(master)
+        self.geometry = _geometry_of(geometry)
         self.max_wheel_speed = check_positive(max_wheel_speed, "max_wheel_speed (m/s)")
-        self.right_id = _device_id(right_id, "right_id")
-        self.left_id = _device_id(left_id, "left_id")
+        self.right_id, self.left_id = _wheel_ids(right_id, left_id)
         self.unsafe_no_watchdog = check_bool(unsafe_no_watchdog, "unsafe_no_watchdog")
         enable = check_bool(enable, "enable")
         wd_ms: int | None = None
@@ -479,7 +512,7 @@ class _SensorBoardReader(SensorBase[_T]):
         poll_period: float,
     ) -> None:
         super().__init__(frame_id=frame_id, default_timeout=timeout)
-        self.master = master
+        self.master = _master_of(master)
         self.sensor_id = _device_id(sensor_id, "sensor_id")
         self.poll_period = check_positive(poll_period, "poll_period (s)")
         self._last_counter: int | None = None
@@ -518,8 +551,14 @@ class Srf05Array(_SensorBoardReader[SonarSweep]):
     ) -> None:
         super().__init__(master, sensor_id=sensor_id, frame_id=frame_id, timeout=timeout,
                          poll_period=poll_period)  # fmt: skip
-        if len(mounts) != rm.SONAR_COUNT:
-            raise ConfigurationError(f"mounts must list {rm.SONAR_COUNT} sonars, got {len(mounts)}")
+        if (
+            not isinstance(mounts, Sequence)
+            or len(mounts) != rm.SONAR_COUNT
+            or not all(isinstance(m, rm.SonarMount) for m in mounts)
+        ):
+            raise ConfigurationError(
+                f"mounts must be a sequence of {rm.SONAR_COUNT} SonarMount, got {mounts!r}"
+            )
         self.mounts = tuple(mounts)
 
     def sweep_from(self, sample: rm.SensorSample, stamp_ns: int) -> SonarSweep:
@@ -691,6 +730,12 @@ class BoardStats(SensorStats):
     compass_missing: int = 0
 
 
+#: MssrBoard's line settings for the master it opens (refused with a given master)
+_LINE_DEFAULTS: dict[str, object] = {
+    "baudrate": 115200, "timeout": 0.1, "serial_kwargs": None, "retries": 1,
+}  # fmt: skip
+
+
 class MssrBoard(SensorBase[BoardPoll]):
     """The MSSR board set on one line: a Sensor of :class:`~mssr.messages.BoardPoll`.
 
@@ -705,7 +750,8 @@ class MssrBoard(SensorBase[BoardPoll]):
         port: a device path / pyserial URL (a master is opened and owned), or an existing
             :class:`ModbusRtuMaster` (shared, not closed by :meth:`close`).
         baudrate, timeout, serial_kwargs, retries: for the master when ``port`` is a
-            string (``timeout``: each reply's timeout, s).
+            string (``timeout``: each reply's timeout, s); with a given master they stay at
+            their defaults (a ConfigurationError names any other value).
         frame_id: frame of the polls (and of the encoders' and sonars' readings).
         right_id, left_id, sensor_id: device ids.
         geometry, max_wheel_speed, watchdog, unsafe_no_watchdog: for the
@@ -741,11 +787,27 @@ class MssrBoard(SensorBase[BoardPoll]):
         declination: float = 0.0,
         enable_drive: bool = True,
     ) -> None:
-        reply_timeout = port.timeout if isinstance(port, ModbusRtuMaster) else timeout
-        super().__init__(
-            frame_id=frame_id,
-            default_timeout=max(1.0, 8.0 * check_positive(reply_timeout, "timeout")),
-        )
+        if isinstance(port, ModbusRtuMaster):
+            line = {"baudrate": baudrate, "timeout": timeout, "serial_kwargs": serial_kwargs,
+                    "retries": retries}  # fmt: skip
+            given = [f"{k}={v!r}" for k, v in line.items() if v != _LINE_DEFAULTS[k]]
+            if given:
+                raise ConfigurationError(
+                    f"{', '.join(given)}: a given ModbusRtuMaster keeps its own line settings "
+                    f"(set them when opening it, or pass MssrBoard the port name)"
+                )
+            reply_timeout = port.timeout
+        else:
+            reply_timeout = check_positive(timeout, "timeout")
+        right_id, left_id = _wheel_ids(right_id, left_id)
+        sensor_id = _device_id(sensor_id, "sensor_id")
+        geometry = _geometry_of(geometry)
+        if sensor_id in (right_id, left_id):
+            raise ConfigurationError(
+                f"sensor_id must differ from the motor controllers' ids ({right_id}, {left_id}), "
+                f"got {sensor_id}"
+            )
+        super().__init__(frame_id=frame_id, default_timeout=max(1.0, 8.0 * reply_timeout))
         self._sonar_missing = self._compass_missing = 0
         if isinstance(port, ModbusRtuMaster):
             self.master = port
@@ -771,7 +833,9 @@ class MssrBoard(SensorBase[BoardPoll]):
             )
         )
         self.sonars = self._own(Srf05Array(m, sensor_id=sensor_id, frame_id=frame_id))
-        self.compass = self._own(BoardCompass(m, sensor_id=sensor_id, declination=declination))
+        self.compass = self._own(
+            BoardCompass(m, sensor_id=sensor_id, declination=declination, frame_id=frame_id)
+        )
         self.drive = self._own(
             DifferentialDrive(
                 m,
