@@ -18,6 +18,7 @@ from mssr._validate import (
     check_bool,
     check_choice,
     check_finite,
+    check_finite_tuple,
     check_int,
     check_nonnegative,
     check_port,
@@ -110,6 +111,24 @@ def test_check_port_str_choice() -> None:
         check_choice("km", "unit", ("cm", "mm"))
     with pytest.raises(ConfigurationError, match="unit must be one of"):
         check_choice([1], "unit", {"cm"})  # unhashable
+
+
+def test_check_finite_tuple() -> None:
+    assert check_finite_tuple([1, np.float32(2.5), np.int64(3)], "pose", 3) == (1.0, 2.5, 3.0)
+    assert check_finite_tuple(np.array([1.0, 2.0]), "xy", 2) == (1.0, 2.0)
+    for bad in ((1.0, 2.0), (1.0, 2.0, math.nan), (1.0, "2", 3.0), 5, "abc", None, (1, True, 2)):
+        with pytest.raises(ConfigurationError, match=r"^pose must be three finite numbers \(x"):
+            check_finite_tuple(bad, "pose", 3, form="(x m, y m, theta rad)")
+
+
+def test_tuple_arguments_use_the_one_check() -> None:
+    from mssr.fusion.geodesy import GpsPositionConverter
+    from mssr.sim.robot import SimulatedRobot
+
+    with pytest.raises(ConfigurationError, match=r"^pose must be three finite numbers"):
+        SimulatedRobot(pose=(0.0, "a", 0.0))  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match=r"^map_origin must be two finite numbers"):
+        GpsPositionConverter(map_origin=(1.0,))  # type: ignore[arg-type]
 
 
 def test_check_serial_kwargs() -> None:

@@ -123,6 +123,15 @@ def test_bad_arguments() -> None:
         GpsReceiver("/dev/nonexistent-gps")
     with pytest.raises(ConfigurationError, match="uere"):
         GpsReceiver("loop://", uere=-1.0)
+    for datum in ((52.0, 4.0, 0.0, 1.0), 0, "x", (52.0, "4", 0.0)):
+        with pytest.raises(ConfigurationError, match=r"^datum must be three finite numbers"):
+            GpsReceiver("loop://", datum=datum)  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match=r"^lat0 must be a finite number in -90"):
+        GpsReceiver("loop://", datum=(95.0, 4.0, 0.0))
+    with pytest.raises(ConfigurationError, match=r"on_satellites must be a list of callables"):
+        GpsReceiver("loop://", on_satellites=print)  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match=r"on_satellites holds None, which is not"):
+        GpsReceiver("loop://", on_satellites=[None])  # type: ignore[list-item]
     with pytest.raises(ConfigurationError, match="rate_hz"):
         SimulatedGps("loop://", SimulatedRobot(), rate_hz=0.0)
     with pytest.raises(ConfigurationError, match="advance"), SimulatedGps(

@@ -285,6 +285,35 @@ def test_bad_arguments_are_named() -> None:
         Lms2xx("/nonexistent/tty")
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"variant": 180}, r"^variant must be two finite numbers \(scan angle deg"),
+        ({"variant": (180,)}, r"^variant must be two finite numbers"),
+        ({"variant": (180, True)}, r"^variant must be two finite numbers .* got \(180, True\)$"),
+        ({"password": 12345678}, r"^installation password must be 8 ASCII characters, got 1234"),
+        ({"probe_rates": 9600}, r"^probe_rates must be a non-empty sequence of LMS rates"),
+        ({"probe_rates": ()}, r"^probe_rates must be a non-empty sequence"),
+        ({"probe_rates": (9600, 57600)}, r"^probe_rates\[1\] must be one of 9600, "),
+        ({"measuring_mode": True}, r"^unknown measuring mode True"),
+    ],
+)
+def test_bad_arguments_of_every_kind_are_configuration_errors(
+    kwargs: dict[str, object], match: str
+) -> None:
+    # refused before the port is opened (/dev/null would otherwise time out the probe)
+    with pytest.raises(ConfigurationError, match=match):
+        Lms2xx("/dev/null", **kwargs)  # type: ignore[arg-type]
+
+
+def test_set_variant_refuses_a_bool_resolution(rig: Callable[..., Rig]) -> None:
+    lms = rig().driver(stream=False)
+    with pytest.raises(ConfigurationError, match=r"resolution must be 1, 0\.5 or 0\.25 deg"):
+        lms.set_variant(180, True)  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match="unknown measuring mode True"):
+        lms.configure(measuring_mode=True)  # type: ignore[arg-type]
+
+
 def test_only_mssr_errors_escape_when_the_link_dies(rig: Callable[..., Rig]) -> None:
     r = rig()
     lms = r.driver(stream=True)

@@ -27,6 +27,7 @@ __all__ = [
     "check_bool",
     "check_choice",
     "check_finite",
+    "check_finite_tuple",
     "check_int",
     "check_nonnegative",
     "check_port",
@@ -103,6 +104,30 @@ def check_finite(
     if not math.isfinite(v) or (min is not None and v < min) or (max is not None and v > max):
         raise exc(f"{name} must be a finite number{_range_text(min, max)}, got {value!r}")
     return v
+
+
+_COUNT_WORDS = {1: "one", 2: "two", 3: "three", 4: "four"}
+
+
+def check_finite_tuple(value: Any, name: str, n: int, *, form: str = "") -> tuple[float, ...]:
+    """``n`` finite real numbers (a tuple, list or 1-D array; not text), as a tuple of floats.
+
+    ``form`` describes them in the error, e.g. ``"(lat deg, lon deg, h m)"``.
+    """
+    count = _COUNT_WORDS.get(n, str(n))
+    problem = f"{name} must be {count} finite numbers{' ' + form if form else ''}, got {value!r}"
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise ConfigurationError(problem)
+    try:
+        items = list(value)
+    except TypeError:
+        raise ConfigurationError(problem) from None
+    if len(items) != n:
+        raise ConfigurationError(problem)
+    try:
+        return tuple(check_finite(v, name) for v in items)
+    except ConfigurationError:
+        raise ConfigurationError(problem) from None
 
 
 def check_positive(value: Any, name: str, *, exc: type[MssrError] = ConfigurationError) -> float:

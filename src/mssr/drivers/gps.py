@@ -46,7 +46,7 @@ from mssr._validate import (
     check_serial_kwargs,
 )
 from mssr.drivers.nmea import Epoch, FixAssembler, NmeaStreamDecoder, format_sentence, time_of
-from mssr.errors import DeviceError, MssrTimeoutError
+from mssr.errors import ConfigurationError, DeviceError, MssrTimeoutError
 from mssr.fusion.geodesy import GpsPositionConverter
 from mssr.messages import NavSatFix, SatelliteInView
 from mssr.sensor import SensorBase, SensorStats
@@ -133,9 +133,16 @@ class GpsReceiver(SensorBase[NavSatFix]):
         self.decoder = NmeaStreamDecoder(strict=check_bool(strict, "strict"))
         self.assembler = FixAssembler()
         self.position_update = GpsPositionConverter(datum)
+        if callable(on_satellites) or not isinstance(on_satellites, Iterable):
+            raise ConfigurationError(
+                f"on_satellites must be a list of callables (one: [fn]), got {on_satellites!r}"
+            )
         self.on_satellites: list[Callable[[tuple[SatelliteInView, ...]], object]] = list(
             on_satellites
         )
+        for cb in self.on_satellites:
+            if not callable(cb):
+                raise ConfigurationError(f"on_satellites holds {cb!r}, which is not callable")
         self.last_epoch: Epoch | None = None
         """The epoch of the newest fix returned by ``read``/``latest``."""
         self._ready: collections.deque[Epoch] = collections.deque()

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 from numpy.typing import ArrayLike
 
-from mssr._validate import check_finite, check_positive
+from mssr._validate import check_finite, check_finite_tuple, check_positive
 from mssr.errors import ConfigurationError
 from mssr.messages import NavSatFix
 
@@ -238,9 +238,11 @@ class GpsPositionConverter:
         self.default_variance = check_positive(default_variance, "default_variance")
         self.plane: LocalTangentPlane | None = None
         if datum is not None:
-            self.plane = LocalTangentPlane(*datum)
-        ox, oy = map_origin
-        self.map_origin = (check_finite(ox, "map_origin[0]"), check_finite(oy, "map_origin[1]"))
+            self.plane = LocalTangentPlane(
+                *check_finite_tuple(datum, "datum", 3, form="(lat deg, lon deg, h m)")
+            )
+        ox, oy = check_finite_tuple(map_origin, "map_origin", 2, form="(x m, y m)")
+        self.map_origin = (ox, oy)
 
     def __call__(self, fix: NavSatFix) -> tuple[FloatArray, FloatArray]:
         """``(z, R)`` of ``fix``: z (2,) in m, R (2, 2) in m^2.

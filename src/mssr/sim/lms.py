@@ -39,7 +39,14 @@ from enum import Enum
 import numpy as np
 import serial
 
-from mssr._validate import check_bool, check_choice, check_int, check_nonnegative, check_positive
+from mssr._validate import (
+    check_bool,
+    check_choice,
+    check_finite_tuple,
+    check_int,
+    check_nonnegative,
+    check_positive,
+)
 from mssr.drivers.sick_lms import (
     ACK,
     BAUD_CODES,
@@ -138,8 +145,7 @@ class SimulatedLms(SerialSimulator):
                 f"ceiling must be above the scanner height {height!r} m, got {ceiling!r}"
             )
         check_choice(baudrate, "baudrate", tuple(BAUD_CODES))
-        if len(mount) != 3 or not all(math.isfinite(m) for m in mount):
-            raise ConfigurationError(f"mount must be three finite numbers, got {mount!r}")
+        mx, my, myaw = check_finite_tuple(mount, "mount", 3, form="(x m, y m, yaw rad)")
         range_noise = check_nonnegative(range_noise, "range_noise")
         check_int(address, "address", min=0, max=0x7F)
         check_int(status_byte, "status_byte", min=0, max=0xFF)
@@ -148,7 +154,7 @@ class SimulatedLms(SerialSimulator):
         self.world = world if world is not None else (
             robot.world if robot is not None else World.rectangle()
         )
-        self.mount = (float(mount[0]), float(mount[1]), float(mount[2]))
+        self.mount = (mx, my, myaw)
         self.clock_driven = check_bool(clock_driven, "clock_driven")
         self.range_noise = float(range_noise)
         self.type_string = type_string

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mssr._validate import check_finite_tuple
 from mssr.errors import ConfigurationError
 from mssr.kinematics.geometry import wrap_angle
 from mssr.sim.world import World
@@ -128,8 +129,7 @@ class SimulatedRobot:
             )
         if not (slip_std >= 0 and math.isfinite(slip_std)):
             raise ConfigurationError(f"slip_std must be >= 0, got {slip_std!r}")
-        if len(pose) != 3 or not all(math.isfinite(p) for p in pose):
-            raise ConfigurationError(f"pose must be three finite numbers, got {pose!r}")
+        x, y, theta = check_finite_tuple(pose, "pose", 3, form="(x m, y m, theta rad)")
         self.world = world if world is not None else World.rectangle()
         self.wheel_radius = float(wheel_radius)
         self.wheelbase = float(wheelbase)
@@ -137,7 +137,7 @@ class SimulatedRobot:
         self.slip_std = float(slip_std)
         self._rng = np.random.default_rng(seed)
         self._lock = threading.Lock()
-        self._x, self._y, self._theta = float(pose[0]), float(pose[1]), wrap_angle(float(pose[2]))
+        self._x, self._y, self._theta = x, y, wrap_angle(theta)
         self._phi_r = self._phi_l = 0.0
         self._w_r = self._w_l = 0.0
         self._t = 0.0

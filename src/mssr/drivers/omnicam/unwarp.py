@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mssr._validate import check_bool, check_finite, check_int
+from mssr._validate import check_bool, check_finite, check_finite_tuple, check_int
 from mssr.drivers.omnicam.geometry import OmniGeometry
 from mssr.drivers.omnicam.ocam import OcamModel
 from mssr.errors import ConfigurationError
@@ -104,10 +104,7 @@ class Unwarper:
         interpolation: int = cv2.INTER_LINEAR,
         fixed_point: bool = True,
     ) -> None:
-        try:
-            cx, cy = center
-        except (TypeError, ValueError):
-            raise ConfigurationError(f"center must be a pair (cx, cy), got {center!r}") from None
+        cx, cy = check_finite_tuple(center, "center", 2, form="(cx, cy) px")
         geometry = OmniGeometry(
             cx, cy, r_inner, r_outer, mounting_yaw, handedness, elevation_inner, elevation_outer
         )

@@ -31,6 +31,7 @@ import serial
 from mssr._validate import (
     check_bool,
     check_choice,
+    check_finite_tuple,
     check_int,
     check_positive,
     check_serial_kwargs,
@@ -173,9 +174,21 @@ class Lms2xx(SensorBase[LaserScan]):
     ) -> None:
         super().__init__(frame_id=frame_id, default_timeout=check_positive(timeout, "timeout"))
         self.session_baudrate = check_choice(baudrate, "baudrate", tuple(rq.BAUD_CODES))
-        rates = [check_choice(r, "probe rate", tuple(rq.BAUD_CODES)) for r in probe_rates]
+        if isinstance(probe_rates, (str, bytes)) or not isinstance(probe_rates, Sequence) or (
+            not probe_rates
+        ):
+            raise ConfigurationError(
+                f"probe_rates must be a non-empty sequence of LMS rates "
+                f"{tuple(rq.BAUD_CODES)}, got {probe_rates!r}"
+            )
+        rates = [
+            check_choice(r, f"probe_rates[{i}]", tuple(rq.BAUD_CODES))
+            for i, r in enumerate(probe_rates)
+        ]
         if variant is not None:
-            rq.check_variant(*variant)
+            rq.check_variant(
+                *check_finite_tuple(variant, "variant", 2, form="(scan angle deg, resolution deg)")
+            )
         unit = None if units is None else Unit.parse(units)
         if measuring_mode is not None:
             find_measuring_mode(measuring_mode)

@@ -66,6 +66,10 @@ def mode_request(mode: int, password: str | None = None, address: int = 0) -> by
     data = bytes((mode,))
     if mode == Mode.INSTALLATION:
         pw = DEFAULT_PASSWORD if password is None else password
+        if not isinstance(pw, str):
+            raise ConfigurationError(
+                f"installation password must be 8 ASCII characters, got {pw!r}"
+            )
         raw = pw.encode("ascii", "replace")
         if len(raw) != 8:
             raise ConfigurationError(f"installation password must be 8 ASCII bytes, got {pw!r}")
@@ -87,15 +91,17 @@ def baud_request(baudrate: int, address: int = 0) -> bytes:
     return build_telegram(Command.MODE, bytes((code,)), address)
 
 
-def check_variant(angle_deg: int, resolution_deg: float) -> tuple[int, int]:
+def check_variant(angle_deg: float, resolution_deg: float) -> tuple[int, int]:
     """Validate a variant; returns (angle in deg, resolution in 1/100 deg).
 
     Raises:
         ConfigurationError: not 180 or 100 deg, not 1, 0.5 or 0.25 deg, or 0.25 deg at 180 deg
             (the LMS 2xx offers 0.25 deg only over 100 deg).
     """
-    if angle_deg not in (100, 180):
+    if isinstance(angle_deg, bool) or angle_deg not in (100, 180):
         raise ConfigurationError(f"scan angle must be 100 or 180 deg, got {angle_deg!r}")
+    if isinstance(resolution_deg, bool):
+        raise ConfigurationError(f"resolution must be 1, 0.5 or 0.25 deg, got {resolution_deg!r}")
     try:
         res = round(float(resolution_deg) * 100)
     except (TypeError, ValueError, OverflowError):

@@ -119,6 +119,8 @@ def measuring_mode(mode: int | MeasuringMode) -> MeasuringMode:
     if isinstance(mode, MeasuringMode):
         return mode
     try:
+        if isinstance(mode, bool):  # True == 1 would find mode 0x01
+            raise TypeError
         return MEASURING_MODES[mode]
     except (KeyError, TypeError):
         raise ConfigurationError(
