@@ -305,6 +305,23 @@ def test_every_method_round_trips(line: tuple[SimulatedBoard, ModbusRtuMaster]) 
     assert m.stats.failures == 0
 
 
+def test_multiple_writes_take_sequences_only(line: tuple[SimulatedBoard, ModbusRtuMaster]) -> None:
+    import numpy as np
+
+    _, m = line
+    m.write_registers(1, rm.MotorHolding.KP, np.array([900, 12000, 5], dtype=np.uint16))
+    assert m.read_holding_registers(1, rm.MotorHolding.KP, 3) == [900, 12000, 5]
+    before = m.stats.transactions
+    for bad in (None, 5, "ab", {1: 2}):
+        with pytest.raises(ConfigurationError, match=r"^register values must be a sequence"):
+            m.write_registers(1, 0, bad)  # type: ignore[arg-type]
+        with pytest.raises(ConfigurationError, match=r"^coil values must be a sequence"):
+            m.write_coils(1, 0, bad)  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match=r"^close callback must be callable, got 5"):
+        m.add_close_callback(5)  # type: ignore[arg-type]
+    assert m.stats.transactions == before
+
+
 def test_exception_codes_1_to_4(line: tuple[SimulatedBoard, ModbusRtuMaster]) -> None:
     board, m = line
     cases = [

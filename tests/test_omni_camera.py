@@ -268,6 +268,8 @@ def test_close_releases_and_is_idempotent(video: tuple[Path, list[dict[int, floa
         ({"timeout": 0.0}, "^timeout must"),  # the keyword the user gave
         ({"frame_id": ""}, "^frame_id must be a non-empty str"),
         ({"open_timeout": 0.0}, "open_timeout"),
+        ({"api_preference": "x"}, r"^api_preference \(a cv2\.CAP_\* backend\) must be an int"),
+        ({"api_preference": True}, r"^api_preference"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, object], word: str) -> None:
@@ -275,6 +277,12 @@ def test_bad_arguments(kwargs: dict[str, object], word: str) -> None:
     args.update(kwargs)
     with pytest.raises(ConfigurationError, match=word):
         OmniCamera(**args)  # type: ignore[arg-type]
+
+
+def test_a_numpy_device_index_is_an_index() -> None:
+    # refused as a type before; now it is opened like 99 (and there is no camera 99 here)
+    with pytest.raises(DeviceError, match="cannot open video source 99"):
+        OmniCamera(np.int64(99), open_timeout=0.5)
 
 
 def test_video_backends_lists_what_this_build_has() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +93,27 @@ def test_shapes_and_values_are_checked() -> None:
         pitching_to_points([math.nan], [0.0], [[1.0]])
     with pytest.raises(ConfigurationError, match="dz"):
         MountGeometry(0.0, 0.0, math.inf)
+
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: SweepProfile(alpha_min="0"), r"^alpha_min \(rad\) must be a finite number"),
+        (lambda: SweepProfile(period=True), r"^period \(s\) must be a finite number"),
+        (lambda: SweepProfile(t0_ns=1.5), r"^t0_ns must be an int"),
+        (lambda: MountGeometry(dx=None), r"^mount offset dx \(m\) must be a finite number"),
+        (lambda: MountGeometry(dz=True), r"^mount offset dz \(m\) must be a finite number"),
+        (lambda: SweepAccumulator(sweep="1"), r"^sweep \(rad\) must be a finite number"),
+        (lambda: SweepAccumulator(sweep=True), r"^sweep \(rad\) must be a finite number"),
+        (lambda: SweepAccumulator(tolerance=None), r"^tolerance \(rad\) must be a finite"),
+        (lambda: SweepAccumulator(frame_id=""), r"^frame_id must be a non-empty str"),
+        (lambda: SweepAccumulator(geometry="x"), r"^geometry must be a MountGeometry or None"),
+    ],
+)
+def test_pitching_arguments_are_refused(make: Callable[[], object], match: str) -> None:
+    with pytest.raises(ConfigurationError, match=match):
+        make()
 
 
 def test_sweep_profile_is_a_triangle() -> None:

@@ -193,6 +193,16 @@ ERROR_SILENCE_S = 0.02
 _OWN_SETTINGS = ("baudrate", "timeout", "write_timeout", "bytesize", "parity", "stopbits")
 
 
+def _values(values: object, name: str) -> list[object]:
+    """The values of a multiple write: a sequence (list, tuple, numpy array), not text, a
+    mapping or a scalar."""
+    if isinstance(values, (str, bytes, Mapping)) or not (
+        hasattr(values, "__len__") and hasattr(values, "__iter__")
+    ):
+        raise ConfigurationError(f"{name} must be a sequence, got {values!r}")
+    return list(values)
+
+
 class _CountingSerialClient(ModbusSerialClient):
     """pymodbus's sync serial client, counting the bytes it moves."""
 
@@ -400,6 +410,8 @@ class ModbusRtuMaster(Resource):
         motors). A bound method is held weakly: its object may be collected first. Runs
         last registered first; an exception is logged and the others still run.
         """
+        if not callable(callback):
+            raise ConfigurationError(f"close callback must be callable, got {callback!r}")
         ref: Callable[[], Callable[[], object] | None]
         if hasattr(callback, "__self__") and hasattr(callback, "__func__"):
             ref = weakref.WeakMethod(callback)
@@ -638,7 +650,10 @@ class ModbusRtuMaster(Resource):
     def write_coils(self, device_id: int, address: int, values: Sequence[bool]) -> None:
         """Write consecutive coils from ``address`` (function 0x0F)."""
         dev = self._check_device(device_id)
-        vals = [check_bool(v, f"coil value [{i}] (a bool)") for i, v in enumerate(values)]
+        vals = [
+            check_bool(v, f"coil value [{i}] (a bool)")
+            for i, v in enumerate(_values(values, "coil values"))
+        ]
         a, _ = self._check_span(address, len(vals), _MAX_WRITE_COILS, "coils")
         self._write(dev, 0x0F, lambda: self._client.write_coils(a, vals, device_id=dev))
 
@@ -653,7 +668,8 @@ class ModbusRtuMaster(Resource):
         """Write consecutive holding registers from ``address`` (function 0x10)."""
         dev = self._check_device(device_id)
         vals = [
-            check_int(v, f"register value [{i}]", min=0, max=0xFFFF) for i, v in enumerate(values)
+            check_int(v, f"register value [{i}]", min=0, max=0xFFFF)
+            for i, v in enumerate(_values(values, "register values"))
         ]
         a, _ = self._check_span(address, len(vals), _MAX_WRITE_REGISTERS, "registers")
         self._write(dev, 0x10, lambda: self._client.write_registers(a, vals, device_id=dev))

@@ -111,12 +111,13 @@ class OmniCamera(SensorBase[Image]):
         super().__init__(frame_id=frame_id, default_timeout=timeout)
         if isinstance(source, str):
             source = check_str(source, "source")
-        elif isinstance(source, int) and not isinstance(source, bool):
+        elif isinstance(source, (int, np.integer)) and not isinstance(source, bool):
             source = check_int(source, "source (device index)", min=0)
         else:
             raise ConfigurationError(
                 f"source must be a device index or a path/URL/pipeline string, got {source!r}"
             )
+        api_preference = check_int(api_preference, "api_preference (a cv2.CAP_* backend)", min=0)
         check_choice(stamp, "stamp", ("monotonic", "stream"))
         if width is not None:
             width = check_int(width, "width", min=1)

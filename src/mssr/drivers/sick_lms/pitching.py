@@ -30,6 +30,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
+from mssr._validate import check_finite, check_int, check_positive, check_str
 from mssr.drivers.sick_lms import _kernels
 from mssr.errors import ConfigurationError
 from mssr.messages import Header, LaserScan, PointCloud
@@ -75,16 +76,16 @@ class SweepProfile:
     t0_ns: int = 0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.alpha_min) and math.isfinite(self.alpha_max)):
-            raise ConfigurationError(
-                f"sweep limits must be finite, got {self.alpha_min!r}, {self.alpha_max!r}"
-            )
-        if not self.alpha_max > self.alpha_min:
+        lo = check_finite(self.alpha_min, "alpha_min (rad)")
+        hi = check_finite(self.alpha_max, "alpha_max (rad)")
+        if not hi > lo:
             raise ConfigurationError(
                 f"alpha_max {self.alpha_max!r} must exceed alpha_min {self.alpha_min!r}"
             )
-        if not (self.period > 0 and math.isfinite(self.period)):
-            raise ConfigurationError(f"period must be > 0 s, got {self.period!r}")
+        object.__setattr__(self, "alpha_min", lo)
+        object.__setattr__(self, "alpha_max", hi)
+        object.__setattr__(self, "period", check_positive(self.period, "period (s)"))
+        object.__setattr__(self, "t0_ns", check_int(self.t0_ns, "t0_ns"))
 
     def pitch_at(self, stamp_ns: int) -> float:
         """Pitch at ``stamp_ns``, rad."""
@@ -108,9 +109,17 @@ class MountGeometry:
 
     def __post_init__(self) -> None:
         for name in ("dx", "dy", "dz"):
-            v = getattr(self, name)
-            if not math.isfinite(v):
-                raise ConfigurationError(f"mount offset {name} must be finite, got {v!r}")
+            object.__setattr__(
+                self, name, check_finite(getattr(self, name), f"mount offset {name} (m)")
+            )
+
+
+def _mount_geometry(geometry: object) -> MountGeometry:
+    if geometry is None:
+        return MountGeometry()
+    if not isinstance(geometry, MountGeometry):
+        raise ConfigurationError(f"geometry must be a MountGeometry or None, got {geometry!r}")
+    return geometry
 
 
 def _f64(value: npt.ArrayLike, name: str, ndim: int) -> FloatArray:
@@ -137,7 +146,7 @@ def pitching_to_points(
     Raises:
         ConfigurationError: shapes that do not fit (named).
     """
-    g = MountGeometry() if geometry is None else geometry
+    g = _mount_geometry(geometry)
     a = _f64(alphas, "alphas", 1)
     b = _f64(betas, "betas", 1)
     r = _f64(ranges, "ranges", 2)
@@ -176,17 +185,15 @@ class SweepAccumulator:
     ) -> None:
         if pitch_source is not None and not isinstance(pitch_source, PitchSource):
             raise ConfigurationError(f"{pitch_source!r} has no pitch_at(stamp_ns) method")
-        if not (sweep > 0 and math.isfinite(sweep)):
-            raise ConfigurationError(f"sweep must be > 0 rad, got {sweep!r}")
-        if not (0.0 <= tolerance < sweep):
+        self.sweep = check_positive(sweep, "sweep (rad)")
+        self.tolerance = check_finite(tolerance, "tolerance (rad)", min=0.0)
+        if not self.tolerance < self.sweep:
             raise ConfigurationError(
                 f"tolerance must be >= 0 and below the sweep {sweep!r} rad, got {tolerance!r}"
             )
-        self.tolerance = float(tolerance)
         self.pitch_source = pitch_source
-        self.geometry = MountGeometry() if geometry is None else geometry
-        self.sweep = float(sweep)
-        self.frame_id = frame_id
+        self.geometry = _mount_geometry(geometry)
+        self.frame_id = check_str(frame_id, "frame_id")
         self._alphas: list[float] = []
         self._ranges: list[npt.NDArray[np.float32]] = []
         self._layout: tuple[int, float, float] | None = None
