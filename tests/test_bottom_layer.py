@@ -19,6 +19,7 @@ from mssr._validate import (
     check_choice,
     check_finite,
     check_finite_tuple,
+    check_instance,
     check_int,
     check_nonnegative,
     check_port,
@@ -129,6 +130,21 @@ def test_tuple_arguments_use_the_one_check() -> None:
         SimulatedRobot(pose=(0.0, "a", 0.0))  # type: ignore[arg-type]
     with pytest.raises(ConfigurationError, match=r"^map_origin must be two finite numbers"):
         GpsPositionConverter(map_origin=(1.0,))  # type: ignore[arg-type]
+
+
+def test_check_instance() -> None:
+    from mssr.kinematics import DiffDriveGeometry
+
+    g = DiffDriveGeometry()
+    assert check_instance(g, "geometry", DiffDriveGeometry) is g
+    assert isinstance(
+        check_instance(None, "geometry", DiffDriveGeometry, default=DiffDriveGeometry),
+        DiffDriveGeometry,
+    )
+    with pytest.raises(ConfigurationError, match=r"^geometry must be a DiffDriveGeometry, got No"):
+        check_instance(None, "geometry", DiffDriveGeometry)
+    with pytest.raises(ConfigurationError, match=r"^model must be an Exception or None \(hint\)"):
+        check_instance("x", "model", Exception, default=Exception, hint=" (hint)")
 
 
 def test_check_serial_kwargs() -> None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Collection, Mapping
+from collections.abc import Callable, Collection, Mapping
 from typing import Any, TypeVar
 
 from mssr.errors import ConfigurationError, MssrError
@@ -28,6 +28,7 @@ __all__ = [
     "check_choice",
     "check_finite",
     "check_finite_tuple",
+    "check_instance",
     "check_int",
     "check_nonnegative",
     "check_port",
@@ -194,6 +195,28 @@ def check_serial_kwargs(
             f"name does, got {dict(value)!r}"
         )
     return dict(value)
+
+
+def check_instance(
+    value: Any,
+    name: str,
+    cls: type[T],
+    *,
+    default: Callable[[], T] | None = None,
+    hint: str = "",
+) -> T:
+    """``value`` if it is a ``cls``; with ``default``, ``None`` gives ``default()``.
+
+    ``hint`` follows the type in the error, e.g. ``" (open one on the port)"``.
+    """
+    if value is None and default is not None:
+        return default()
+    if not isinstance(value, cls):
+        kind = cls.__name__
+        article = "an" if kind[:1] in "AEIOU" else "a"
+        optional = " or None" if default is not None else ""
+        raise ConfigurationError(f"{name} must be {article} {kind}{optional}{hint}, got {value!r}")
+    return value
 
 
 def check_str(value: Any, name: str, *, empty: bool = False) -> str:

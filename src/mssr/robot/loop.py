@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 
-from mssr._validate import check_choice
+from mssr._validate import check_choice, check_instance
 from mssr.control import (
     CommandSource,
     Path,
@@ -185,8 +185,7 @@ class Runtime(Resource):
         sim_world: World | None = None,
     ) -> None:
         super().__init__()
-        if not isinstance(config, RobotConfig):
-            raise ConfigurationError(f"config must be a RobotConfig, got {config!r}")
+        check_instance(config, "config", RobotConfig)
         if simulated_clock and not all(d.simulated for d in config.devices):
             real = next(d for d in config.devices if not d.simulated)
             raise ConfigurationError(

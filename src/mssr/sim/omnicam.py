@@ -33,7 +33,14 @@ from collections import deque
 import numpy as np
 import numpy.typing as npt
 
-from mssr._validate import check_finite, check_int, check_nonnegative, check_positive, check_str
+from mssr._validate import (
+    check_finite,
+    check_instance,
+    check_int,
+    check_nonnegative,
+    check_positive,
+    check_str,
+)
 from mssr.drivers.omnicam.geometry import OmniGeometry
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.messages import Header, Image
@@ -108,8 +115,7 @@ class SimulatedOmniCamera(Resource):
         frame_id: str = "omnicam",
     ) -> None:
         super().__init__()
-        if not isinstance(robot, SimulatedRobot):
-            raise ConfigurationError(f"robot must be a SimulatedRobot, got {robot!r}")
+        check_instance(robot, "robot", SimulatedRobot)
         try:
             w, h = image_size
         except (TypeError, ValueError):
@@ -119,9 +125,9 @@ class SimulatedOmniCamera(Resource):
         w = check_int(w, "image_size width", min=32, max=16384)
         h = check_int(h, "image_size height", min=32, max=16384)
         self.robot = robot
-        self.geometry = geometry if geometry is not None else default_geometry((w, h))
-        if not isinstance(self.geometry, OmniGeometry):
-            raise ConfigurationError(f"geometry must be an OmniGeometry, got {geometry!r}")
+        self.geometry = check_instance(
+            geometry, "geometry", OmniGeometry, default=lambda: default_geometry((w, h))
+        )
         g = self.geometry
         if not (0.0 <= g.cx < w and 0.0 <= g.cy < h):
             raise ConfigurationError(

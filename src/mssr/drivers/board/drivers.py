@@ -28,7 +28,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-from mssr._validate import check_bool, check_finite, check_int, check_positive
+from mssr._validate import check_bool, check_finite, check_instance, check_int, check_positive
 from mssr.drivers.board import regmap as rm
 from mssr.drivers.modbus import ModbusRtuMaster
 from mssr.errors import (
@@ -122,20 +122,12 @@ def _wheel_ids(right_id: int, left_id: int) -> tuple[int, int]:
 
 def _master_of(master: object) -> ModbusRtuMaster:
     """The line a board driver talks on."""
-    if not isinstance(master, ModbusRtuMaster):
-        raise ConfigurationError(
-            f"master must be a ModbusRtuMaster (open one on the port, or give MssrBoard the "
-            f"port), got {master!r}"
-        )
-    return master
+    hint = " (open one on the port, or give MssrBoard the port)"
+    return check_instance(master, "master", ModbusRtuMaster, hint=hint)
 
 
 def _geometry_of(geometry: object) -> DiffDriveGeometry:
-    if geometry is None:
-        return DiffDriveGeometry()
-    if not isinstance(geometry, DiffDriveGeometry):
-        raise ConfigurationError(f"geometry must be a DiffDriveGeometry or None, got {geometry!r}")
-    return geometry
+    return check_instance(geometry, "geometry", DiffDriveGeometry, default=DiffDriveGeometry)
 
 
 def _sensor_poll(master: ModbusRtuMaster, sensor_id: int) -> tuple[rm.SensorSample, int]:

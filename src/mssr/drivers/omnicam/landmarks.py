@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from mssr._validate import check_finite, check_int
+from mssr._validate import check_finite, check_instance, check_int
 from mssr.drivers.omnicam.unwarp import Unwarper
 from mssr.errors import ConfigurationError
 from mssr.messages import Image, LandmarkBearing
@@ -121,8 +121,7 @@ class LandmarkDetector:
         sigma_calibration: float = math.radians(0.3),
         open_kernel: int = 3,
     ) -> None:
-        if not isinstance(unwarper, Unwarper):
-            raise ConfigurationError(f"unwarper must be an Unwarper, got {unwarper!r}")
+        check_instance(unwarper, "unwarper", Unwarper)
         if not ranges:
             raise ConfigurationError("ranges must name at least one landmark colour")
         self.unwarper = unwarper

@@ -30,7 +30,13 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mssr._validate import check_bool, check_finite, check_finite_tuple, check_int
+from mssr._validate import (
+    check_bool,
+    check_finite,
+    check_finite_tuple,
+    check_instance,
+    check_int,
+)
 from mssr.drivers.omnicam.geometry import OmniGeometry
 from mssr.drivers.omnicam.ocam import OcamModel
 from mssr.errors import ConfigurationError
@@ -157,8 +163,7 @@ class Unwarper:
             ConfigurationError: a value is out of range, or the model has no ROI radii and no
                 ``elevation_range`` is given; the message names the value.
         """
-        if not isinstance(model, OcamModel):
-            raise ConfigurationError(f"model must be an OcamModel, got {model!r}")
+        check_instance(model, "model", OcamModel)
         if elevation_range is None:
             if model.roi is None:
                 raise ConfigurationError(
@@ -202,8 +207,7 @@ class Unwarper:
         fixed_point: bool,
         ocam: OcamModel | None = None,
     ) -> None:
-        if not isinstance(geometry, OmniGeometry):
-            raise ConfigurationError(f"geometry must be an OmniGeometry, got {geometry!r}")
+        check_instance(geometry, "geometry", OmniGeometry)
         width = check_int(width, "width", min=8, max=MAX_SIDE)
         if height is None:
             ring = geometry.r_outer - geometry.r_inner

@@ -30,7 +30,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
-from mssr._validate import check_finite, check_int, check_positive, check_str
+from mssr._validate import check_finite, check_instance, check_int, check_positive, check_str
 from mssr.drivers.sick_lms import _kernels
 from mssr.errors import ConfigurationError
 from mssr.messages import Header, LaserScan, PointCloud
@@ -114,14 +114,6 @@ class MountGeometry:
             )
 
 
-def _mount_geometry(geometry: object) -> MountGeometry:
-    if geometry is None:
-        return MountGeometry()
-    if not isinstance(geometry, MountGeometry):
-        raise ConfigurationError(f"geometry must be a MountGeometry or None, got {geometry!r}")
-    return geometry
-
-
 def _f64(value: npt.ArrayLike, name: str, ndim: int) -> FloatArray:
     arr = np.ascontiguousarray(value, dtype=np.float64)
     if arr.ndim != ndim:
@@ -146,7 +138,7 @@ def pitching_to_points(
     Raises:
         ConfigurationError: shapes that do not fit (named).
     """
-    g = _mount_geometry(geometry)
+    g = check_instance(geometry, "geometry", MountGeometry, default=MountGeometry)
     a = _f64(alphas, "alphas", 1)
     b = _f64(betas, "betas", 1)
     r = _f64(ranges, "ranges", 2)
@@ -192,7 +184,7 @@ class SweepAccumulator:
                 f"tolerance must be >= 0 and below the sweep {sweep!r} rad, got {tolerance!r}"
             )
         self.pitch_source = pitch_source
-        self.geometry = _mount_geometry(geometry)
+        self.geometry = check_instance(geometry, "geometry", MountGeometry, default=MountGeometry)
         self.frame_id = check_str(frame_id, "frame_id")
         self._alphas: list[float] = []
         self._ranges: list[npt.NDArray[np.float32]] = []
