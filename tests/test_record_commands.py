@@ -166,6 +166,16 @@ def test_replay_command_on_a_demo_recording(tmp_path: Path,
     with pytest.raises(ConfigurationError, match="is the recording replayed"):
         replay_command(argparse.Namespace(file=str(src), config=None, record=str(src),
                                           json=False))
+    before = src.read_bytes()
+    link = tmp_path / "link.mcap"
+    link.symlink_to(src)
+    hard = tmp_path / "hard.mcap"
+    hard.hardlink_to(src)
+    for other in (link, hard):  # another name for the same file: refused too
+        with pytest.raises(ConfigurationError, match="is the recording replayed"):
+            replay_command(argparse.Namespace(file=str(src), config=None, record=str(other),
+                                              json=False))
+    assert src.read_bytes() == before
 
 
 def test_replay_command_on_a_runtime_recording(tmp_path: Path,

@@ -170,6 +170,14 @@ def _experiment_config(config: Any, overrides: dict[str, Any]) -> Any:
         raise ConfigurationError(f"--config: {exc}") from None
 
 
+def _same_file(a: str, b: str) -> bool:
+    """True when paths ``a`` and ``b`` name one file (through links too)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet)
+        return os.path.abspath(a) == os.path.abspath(b)
+
+
 def replay_command(args: argparse.Namespace) -> int:
     """``mssr replay FILE.mcap [--config FILE.toml] [--record OUT.mcap] [--json]
     [--plot-dir DIR]``.
@@ -188,7 +196,7 @@ def replay_command(args: argparse.Namespace) -> int:
     as_json = bool(getattr(args, "json", False))
     if record:
         check_record_path(record)
-        if os.path.abspath(record) == os.path.abspath(args.file):
+        if _same_file(record, args.file):
             raise ConfigurationError(f"--record {record!r} is the recording replayed")
     if plot_dir:
         from mssr.commands.demo import check_output_dir
