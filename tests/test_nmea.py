@@ -298,11 +298,19 @@ def test_stream_glued_sentences_cr_only_and_final_flush() -> None:
     data = (GGA + RMC + "\r" + GGA).encode()  # glued, CR-only, last without line end
     dec = nmea.NmeaStreamDecoder()
     assert _types(dec.feed(data)) == ["GPGGA", "GPRMC", "GPGGA"]
-    bare = GGA[: GGA.index("*")].encode()
-    assert dec.feed(bare) == []
-    tail = dec.flush()
-    assert _types(tail) == ["GPGGA"]
-    assert not tail[0].checksum_present
+    terminated = dec.feed(GGA[: GGA.index("*")].encode() + b"\r\n")  # no checksum, but whole
+    assert _types(terminated) == ["GPGGA"]
+    assert not terminated[0].checksum_present
+    # A capture that stops mid-sentence: no checksum and no line end is a cut sentence (its
+    # last field may be short: 545 for 545.4), never a valid one
+    cut = GGA[: GGA.index("M,") - 2].encode()
+    before = dec.stats
+    assert dec.feed(cut) == []
+    assert dec.flush() == []
+    assert dec.stats.truncated == before.truncated + 1
+    assert dec.stats.sentences == before.sentences
+    # with its checksum the last sentence is whole, line end or not
+    assert _types(nmea.NmeaStreamDecoder().decode(GGA.encode())) == ["GPGGA"]
 
 
 def test_stream_encapsulation_sentences() -> None:

@@ -196,9 +196,9 @@ def frame_kernel(
             nxt = j
             break
         if end < 0:
-            if final:
+            if final:  # neither a checksum nor a line end: cut off, not a whole sentence
                 end = n
-                flag = NO_CHECKSUM
+                flag = TRUNCATED
                 nxt = n
             else:  # wait for more bytes
                 return k, start, skipped, line, n_mismatch, n_cut, cut_bytes

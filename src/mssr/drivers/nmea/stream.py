@@ -29,7 +29,8 @@ class StreamStats:
         sentences: valid sentences decoded.
         checksum_failures: sentences whose checksum did not match (or was missing, strict).
         malformed: sentences framed correctly but with a bad address field or too few fields.
-        truncated: candidates cut off by a new ``$`` or a non-text byte, or overlong.
+        truncated: candidates cut off by a new ``$``, a non-text byte or the end of the
+            stream (no checksum and no line end), or overlong.
         bytes_skipped: bytes that were not part of any valid sentence (CR/LF excluded).
         missing_checksum: valid sentences accepted without a checksum.
     """
@@ -124,7 +125,8 @@ class NmeaStreamDecoder:
                          final=False)
 
     def flush(self) -> list[NmeaSentence]:
-        """End of stream: decode a final sentence that lacked its line end."""
+        """End of stream: decode a final sentence that lacked its line end (one that lacks
+        its checksum too is cut off: counted in ``truncated``, not returned)."""
         buf, self._partial = self._partial, b""
         return self._run(buf, final=True) if buf else []
 
