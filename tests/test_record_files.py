@@ -148,9 +148,47 @@ def test_a_truncated_file_reads_its_complete_chunks(tmp_path: Path) -> None:
         assert not info.complete
         assert info.problem
         counts.append(info.messages)
-        assert "CUT SHORT" in info.text()
+        assert "INCOMPLETE: cut short" in info.text()
     assert counts[0] == 40  # only the summary was cut
     assert 40 > counts[1] > counts[2] > 0
+
+
+def _chunk_spans(data: bytes) -> list[tuple[int, int]]:
+    """(start, end) of each Chunk record's content, from the MCAP framing (opcode, length)."""
+    spans, i = [], 8  # after the magic
+    while i + 9 <= len(data):
+        op, length = data[i], int.from_bytes(data[i + 1 : i + 9], "little")
+        if op == 0x06:
+            spans.append((i + 9, i + 9 + length))
+        if op == 0x0F:  # DataEnd: the summary follows
+            break
+        i += 9 + length
+    return spans
+
+
+@pytest.mark.parametrize("which", [0, 2])
+def test_a_damaged_chunk_is_skipped_and_the_chunks_after_it_are_read(
+    tmp_path: Path, which: int
+) -> None:
+    full = tmp_path / "full.mcap"
+    _chunked(full)
+    data = bytearray(full.read_bytes())
+    spans = _chunk_spans(bytes(data))
+    assert len(spans) == RecordingFile(full).info().chunks
+    start, end = spans[which]
+    data[end - 20] ^= 0xFF  # inside the chunk's records: its CRC (or decompression) fails
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    info = RecordingFile(bad).info()
+    assert not info.complete
+    assert info.problem is not None
+    assert info.problem.startswith("1 damaged chunk(s) skipped (")
+    assert "cut short" not in info.problem  # the footer is there
+    assert info.chunks == len(spans) - 1
+    lost = 40 - info.messages
+    assert 0 < lost < 40 // 2  # one chunk's worth, not everything after it
+    last = list(RecordingFile(bad).messages(["/scan"]))[-1]  # from the last chunk
+    np.testing.assert_array_equal(last.msg.ranges, SCAN.ranges)
 
 
 def _error(capsys: pytest.CaptureFixture[str], path: Path | str) -> tuple[int, str]:

@@ -15,6 +15,7 @@ that cannot be decoded.
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import os
 import re
@@ -73,8 +74,9 @@ class RecordingInfo:
         start_ns, end_ns: first and last log time, ns (0 without messages).
         chunks: chunks read.
         metadata: the metadata record names.
-        complete: the file ends with its summary and footer (False: cut short).
-        problem: why the reading stopped early (None when complete).
+        complete: every chunk was whole and the file ends with its footer.
+        problem: what could not be read: damaged chunks skipped, a file cut short (None
+            when complete).
     """
 
     path: str
@@ -118,8 +120,7 @@ class RecordingInfo:
 
     def text(self) -> str:
         """Several lines, like ``ros2 bag info``."""
-        state = "complete" if self.complete else f"CUT SHORT ({self.problem}); read up to " \
-            "the last complete chunk"
+        state = "complete" if self.complete else f"INCOMPLETE: {self.problem}"
         lines = [
             f"Files:             {self.path}",
             f"Bag size:          {_size(self.size)}",
@@ -154,6 +155,10 @@ class DecodedMessage:
     log_time_ns: int
     data: bytes
     msg: Any
+
+
+def _reason(exc: BaseException) -> str:
+    return str(exc) or type(exc).__name__
 
 
 def _size(n: int) -> str:
@@ -209,8 +214,9 @@ class RecordingFile:
         """Topics, types, counts, rates and times (one pass over the file)."""
         from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 
-        schemas: dict[int, Any] = {}
-        channels: dict[int, Any] = {}
+        summary = self._summary()
+        schemas: dict[int, Any] = dict(summary.schemas) if summary is not None else {}
+        channels: dict[int, Any] = dict(summary.channels) if summary is not None else {}
         counts: dict[int, list[int]] = {}
         meta: list[str] = []
         profile = library = ""
@@ -260,37 +266,70 @@ class RecordingFile:
             complete=self._problem is None, problem=self._problem)
 
     def _records(self) -> Iterator[Any]:
-        """Records in file order, each Chunk record before the records it holds; stops at
-        the first damaged or incomplete record (setting :attr:`problem`)."""
+        """Records in file order, each Chunk record before the records it holds.
+
+        A chunk whose content is damaged (its CRC or compression fails) is skipped and the
+        records after it are read; the first damaged record framing (or the end of a cut
+        file) stops the pass. Either sets :attr:`problem`.
+        """
         from mcap.exceptions import McapError
         from mcap.records import Chunk
         from mcap.stream_reader import StreamReader, breakup_chunk
 
         self._problem = "no footer"
-        with open(self.path, "rb") as fh:
-            reader = StreamReader(io.BufferedReader(fh), skip_magic=False, emit_chunks=True,
-                                  validate_crcs=True)
-            try:
-                for rec in reader.records:
-                    if isinstance(rec, Chunk):
-                        inner = breakup_chunk(rec, validate_crc=True)
+        stop: str | None = "cut short: no footer; read up to the last complete chunk"
+        damaged: list[str] = []
+        try:
+            with open(self.path, "rb") as fh:
+                reader = StreamReader(io.BufferedReader(fh), skip_magic=False,
+                                      emit_chunks=True, validate_crcs=True)  # fmt: skip
+                try:
+                    for rec in reader.records:
+                        if isinstance(rec, Chunk):
+                            try:
+                                inner = breakup_chunk(rec, validate_crc=True)
+                            except Exception as exc:  # CRC, or the decompressor's own error
+                                damaged.append(_reason(exc))
+                                continue
+                            yield rec
+                            yield from inner
+                            continue
+                        if type(rec).__name__ == "Footer":
+                            stop = None
                         yield rec
-                        yield from inner
-                        continue
-                    if type(rec).__name__ == "Footer":
-                        self._problem = None
-                    yield rec
-            except (McapError, EOFError, struct.error, zlib.error, ValueError) as exc:
-                text = str(exc) or type(exc).__name__
-                if type(exc).__name__ == "EndOfFile" or isinstance(exc, EOFError):
-                    text = "the file ends inside a record"
-                self._problem = text
-            except Exception as exc:  # a decompressor's own error on a damaged chunk
-                self._problem = f"{type(exc).__name__}: {exc}"
+                except (McapError, EOFError, struct.error, zlib.error, ValueError) as exc:
+                    if type(exc).__name__ == "EndOfFile" or isinstance(exc, (EOFError,
+                                                                             struct.error)):
+                        stop = "cut short: the file ends inside a record; read up to the " \
+                            "last complete chunk"  # fmt: skip
+                    elif damaged and "DataEnd" in str(exc):
+                        stop = None  # the data section's CRC covers the damaged chunks
+                    else:
+                        stop = f"a damaged record ({_reason(exc)}); read up to it"
+        finally:
+            parts = []
+            if damaged:
+                parts.append(f"{len(damaged)} damaged chunk(s) skipped ({damaged[0]})")
+            if stop is not None:
+                parts.append(stop)
+            self._problem = "; ".join(parts) or None
+
+    def _summary(self) -> Any:
+        """The summary section (its schemas and channels), None when the file has none or it
+        cannot be read (a cut file): a damaged first chunk then does not take the topics'
+        definitions with it."""
+        from mcap.reader import SeekingReader
+
+        try:
+            with open(self.path, "rb") as fh:
+                return SeekingReader(fh, validate_crcs=True).get_summary()
+        except Exception:  # no footer, a damaged summary: read without it
+            return None
 
     @property
     def problem(self) -> str | None:
-        """Why the last pass stopped early (None: it read the footer)."""
+        """What the last pass could not read: damaged chunks it skipped, and why it stopped
+        early (None: every chunk was whole and it read the footer)."""
         return self._problem
 
     def metadata(self) -> dict[str, dict[str, str]]:
@@ -336,7 +375,9 @@ class RecordingFile:
         schemas: dict[int, Any] = {}
         chans: dict[int, tuple[str, str] | None] = {}
         ts = typestore()
-        for rec in self._records():
+        summary = self._summary()
+        known = [] if summary is None else [*summary.schemas.values(), *summary.channels.values()]
+        for rec in itertools.chain(known, self._records()):
             if isinstance(rec, Message):
                 entry = chans.get(rec.channel_id)
                 if entry is None:
