@@ -195,7 +195,10 @@ def test_cli_decode_text_and_missing_file(capsys: pytest.CaptureFixture[str],
     out = capsys.readouterr().out
     assert "38.9084" in out
     assert "sentences=" in out
-    assert main(["gps", "decode", str(tmp_path / "nope.log")]) == 1
+    assert main(["gps", "decode", str(tmp_path / "nope.log")]) == 2  # a bad argument
+    assert "nope.log' does not exist" in capsys.readouterr().err
+    assert main(["gps", "decode", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
 
 
 def test_cli_read_sim(capsys: pytest.CaptureFixture[str]) -> None:
@@ -269,7 +272,8 @@ def test_cli_usage_and_stdin(capsys: pytest.CaptureFixture[str],
     out, err = capsys.readouterr()
     assert out == ""
     assert err.splitlines() == [
-        "mssr gps decode: error: no NMEA sentences found in standard input (975 bytes)"]
+        "mssr gps decode: error: no valid NMEA sentences in standard input (975 bytes): "
+        "rejected 13 with a missing or bad checksum (--strict)"]
     monkeypatch.setattr(sys, "stdin", io.TextIOWrapper(io.BytesIO(data)))
     assert main(["gps", "decode", "-", "--json"]) == 0
 
@@ -354,3 +358,45 @@ def test_close_from_another_thread_ends_iteration_quietly(pair: VirtualSerialPai
         t.join(10.0)
         assert not t.is_alive()
         assert failures == []
+
+
+def test_cli_decode_streams_standard_input() -> None:
+    # a live receiver piped in: each epoch is printed when it completes, not at EOF
+    import select
+    import subprocess
+    import sys
+
+    from mssr.drivers.nmea import checksum
+
+    def sentence(body: str) -> bytes:
+        return f"${body}*{checksum(body):02X}\r\n".encode()
+
+    def epoch(t: str) -> bytes:
+        return sentence(f"GPRMC,{t},A,4807.038,N,01131.000,E,000.0,084.4,230394,003.1,W") + \
+            sentence(f"GPGGA,{t},4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
+
+    child = subprocess.Popen(
+        [sys.executable, "-m", "mssr", "gps", "decode", "-", "--json"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+    try:
+        assert child.stdin is not None
+        assert child.stdout is not None
+        child.stdin.write(epoch("123519") + epoch("123520"))  # the second ends the first
+        child.stdin.flush()
+        ready, _, _ = select.select([child.stdout], [], [], 60.0)  # bounded wait
+        assert ready, "no epoch printed while standard input stayed open"
+        first = json.loads(child.stdout.readline())
+        assert first["time"].startswith("12:35:19")
+        assert first["date"] == "1994-03-23"
+        child.stdin.close()
+        rest = child.stdout.read().decode().splitlines()
+        assert child.wait(60) == 0
+        assert json.loads(rest[0])["time"].startswith("12:35:20")
+        assert json.loads(rest[-1])["summary"]["epochs"] == 2
+    finally:
+        child.kill()
+        child.wait(10)
+        for f in (child.stdin, child.stdout, child.stderr):
+            if f is not None:
+                f.close()

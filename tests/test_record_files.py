@@ -175,7 +175,7 @@ def test_a_damaged_chunk_is_skipped_and_the_chunks_after_it_are_read(
     data = bytearray(full.read_bytes())
     spans = _chunk_spans(bytes(data))
     assert len(spans) == RecordingFile(full).info().chunks
-    start, end = spans[which]
+    _, end = spans[which]
     data[end - 20] ^= 0xFF  # inside the chunk's records: its CRC (or decompression) fails
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))

@@ -4,8 +4,11 @@
   With ``--json`` each epoch is a JSON object (``time``, ``date``, ``lat``, ``lon``, ``alt``,
   ``status``, ``quality``, ``fix_type``, ``satellites_used``, ``hdop``; ``lat``/``lon`` are
   null without a valid fix) and the summary is ``{"summary": {...}}`` with the sentence,
-  checksum-failure and skipped-byte counts. ``FILE`` may be ``-`` for standard input. A
-  file holding no NMEA sentence at all (garbage, or empty) is an error (exit 1).
+  checksum-failure and skipped-byte counts. ``FILE`` may be ``-`` for standard input, decoded
+  as it arrives (a pipe from a live receiver prints each epoch when it completes; epochs wait
+  for the first date, at most :data:`DATE_HOLD` of them). A missing file is a bad argument
+  (exit 2); a file holding no valid NMEA sentence (garbage, empty, or every sentence
+  rejected: the error says why) is an error (exit 1).
 * ``mssr gps read --port URL [--baud N] [--count N] [--timeout S] [--json]``: fixes from a
   receiver, with the receiver's UTC time, positions to 1e-7 deg (1e-9 in JSON).
 * ``mssr gps read --sim [--count N]``: the same from the built-in simulator (a virtual
@@ -17,7 +20,9 @@ Arguments are checked before any work starts; every error is one line (see :mod:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -36,7 +41,7 @@ from mssr.errors import ConfigurationError, FrameError
 if TYPE_CHECKING:
     from mssr.drivers.gps import GpsReceiver
 
-__all__ = ["Capture", "decode_capture", "register"]
+__all__ = ["DATE_HOLD", "Capture", "CaptureDecoder", "decode_capture", "register"]
 
 
 class Capture(NamedTuple):
@@ -45,6 +50,46 @@ class Capture(NamedTuple):
     epochs: list[Epoch]
     stream: StreamStats
     assembler: AssemblerStats
+
+
+class CaptureDecoder:
+    """Raw receiver bytes, chunk by chunk, to fix epochs, ready to print as they complete.
+
+    Epochs before the first dated one are held back until it arrives, to be given its
+    date (:func:`~mssr.drivers.nmea.fill_dates`, within 12 h); with ``hold`` at most that
+    many are held (a receiver that never sends a date still streams), None: all of them.
+    """
+
+    def __init__(
+        self, *, strict: bool = False, max_length: int = 255, hold: int | None = None
+    ) -> None:
+        self.decoder = NmeaStreamDecoder(strict=strict, max_length=max_length)
+        self.assembler = FixAssembler()
+        self.hold = None if hold is None else check_int(hold, "hold", min=1)
+        self._held: list[Epoch] | None = []  # None once a date came (or the hold was full)
+
+    def feed(self, data: bytes) -> list[Epoch]:
+        """The epochs that ``data`` completes and that need not wait for a date."""
+        return self._ready(self.assembler.feed(self.decoder.feed(data)))
+
+    def finish(self) -> list[Epoch]:
+        """End of the capture: every epoch still held or unfinished."""
+        epochs = self.assembler.feed(self.decoder.flush())
+        last = self.assembler.flush()
+        if last is not None:
+            epochs.append(last)
+        held, self._held = self._held, None
+        return fill_dates(held + epochs) if held is not None else epochs
+
+    def _ready(self, epochs: list[Epoch]) -> list[Epoch]:
+        if self._held is None:
+            return epochs
+        self._held += epochs
+        dated = any(e.date is not None and not e.date_inferred for e in epochs)
+        if not dated and (self.hold is None or len(self._held) < self.hold):
+            return []
+        held, self._held = self._held, None
+        return fill_dates(held)
 
 
 def decode_capture(
@@ -56,14 +101,9 @@ def decode_capture(
     before the first dated one get its date when they are within 12 h of it
     (:func:`~mssr.drivers.nmea.fill_dates`).
     """
-    dec = NmeaStreamDecoder(strict=strict, max_length=max_length)
-    asm = FixAssembler()
-    epochs = asm.feed(dec.decode(data))
-    last = asm.flush()
-    if last is not None:
-        epochs.append(last)
-    epochs = fill_dates(epochs)
-    return Capture(epochs, dec.stats, asm.stats)
+    cap = CaptureDecoder(strict=strict, max_length=max_length)
+    epochs = cap.feed(data) + cap.finish()
+    return Capture(epochs, cap.decoder.stats, cap.assembler.stats)
 
 
 def _one_line_errors(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -112,41 +152,79 @@ def _epoch_line(e: Epoch) -> str:
             f"q={j['quality']} sats={j['satellites_used']} hdop={j['hdop']}")
 
 
+#: Epochs ``mssr gps decode`` holds back waiting for a date (an hour at 1 Hz).
+DATE_HOLD = 3600
+
+
 def run_decode(args: argparse.Namespace) -> int:
-    """Decode a capture; print epochs and a summary. Returns 0.
+    """Decode a capture as it is read (a pipe from a live receiver prints each epoch as it
+    completes); print epochs and a summary. Returns 0.
 
     Raises:
-        OSError: the file cannot be read. FrameError: it holds no NMEA sentence.
+        ConfigurationError: the file does not exist or is a directory. OSError: it cannot
+            be read. FrameError: it holds no valid NMEA sentence (the message says what
+            was rejected, if anything).
     """
-    if args.file == "-":
-        data = sys.stdin.buffer.read()
-    else:
-        with open(args.file, "rb") as fh:
-            data = fh.read()
-    cap = decode_capture(data, strict=args.strict)
-    st = cap.stream
+    live = args.file == "-"
+    where = "standard input" if live else repr(args.file)
+    if not live and not os.path.isfile(args.file):
+        what = "is a directory" if os.path.isdir(args.file) else "does not exist"
+        raise ConfigurationError(f"{where} {what}")
+    cap = CaptureDecoder(strict=args.strict, hold=DATE_HOLD)
+    out = sys.stdout
+    epochs = fixes = size = 0
+
+    def emit(batch: list[Epoch]) -> None:
+        nonlocal epochs, fixes
+        for e in batch:
+            out.write((json.dumps(e.to_json()) if args.json else _epoch_line(e)) + "\n")
+            epochs += 1
+            fixes += e.has_fix
+        if batch and live:
+            out.flush()
+
+    with contextlib.ExitStack() as stack:
+        src = sys.stdin.buffer if live else stack.enter_context(open(args.file, "rb"))
+        # read1: what a pipe holds now (a live receiver's lines arrive a few at a time)
+        read = getattr(src, "read1", src.read) if live else src.read
+        while True:
+            chunk = read(1 << 16 if live else 1 << 20)
+            if not chunk:
+                break
+            size += len(chunk)
+            emit(cap.feed(chunk))
+        emit(cap.finish())
+    st = cap.decoder.stats
     if st.sentences == 0:
-        where = "standard input" if args.file == "-" else repr(args.file)
-        raise FrameError(f"no NMEA sentences found in {where} ({len(data)} bytes)")
+        why = _rejected(st, args.strict)
+        raise FrameError(f"no valid NMEA sentences in {where} ({size} bytes){why}")
     summary = {
-        "epochs": len(cap.epochs),
-        "fixes": sum(1 for e in cap.epochs if e.has_fix),
+        "epochs": epochs,
+        "fixes": fixes,
         "sentences": st.sentences,
         "checksum_failures": st.checksum_failures,
-        "malformed": st.malformed + cap.assembler.malformed,
-        "bad_fields": cap.assembler.bad_fields,
+        "malformed": st.malformed + cap.assembler.stats.malformed,
+        "bad_fields": cap.assembler.stats.bad_fields,
         "truncated": st.truncated,
         "missing_checksum": st.missing_checksum,
         "bytes_skipped": st.bytes_skipped,
     }
-    out = sys.stdout
-    for e in cap.epochs:
-        out.write((json.dumps(e.to_json()) if args.json else _epoch_line(e)) + "\n")
     if args.json:
         out.write(json.dumps({"summary": summary}) + "\n")
     else:
         out.write(" ".join(f"{k}={v}" for k, v in summary.items()) + "\n")
     return 0
+
+
+def _rejected(st: StreamStats, strict: bool) -> str:
+    """What the decoder refused, for the 'no valid sentences' error."""
+    checksum = "with a missing or bad checksum (--strict)" if strict else "with a bad checksum"
+    parts = [f"{n} {what}" for n, what in (
+        (st.checksum_failures, checksum),
+        (st.malformed, "malformed"),
+        (st.truncated, "cut off"),
+    ) if n]
+    return f": rejected {', '.join(parts)}" if parts else ""
 
 
 def fix_record(rx: GpsReceiver) -> dict[str, object]:
