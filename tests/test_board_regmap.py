@@ -108,6 +108,22 @@ def test_gain_scaling() -> None:
         rm.gain_to_register(7.0)
 
 
+def test_huge_values_are_configuration_errors_not_overflows() -> None:
+    # 1e308 is finite, but scaled for a register it is not
+    with pytest.raises(ConfigurationError, match="does not fit"):
+        rm.speed_to_register(1e308)
+    with pytest.raises(ConfigurationError, match=r"6\.5535"):
+        rm.gain_to_register(1e308)
+    with pytest.raises(ConfigurationError, match=r"^yaw \(rad\) must be a finite number in"):
+        rm.yaw_to_bearing_tenths(1e308)
+    assert rm.speed_to_register(32.767) == 0x7FFF  # the edges still fit
+    assert rm.speed_to_register(-32.768) == 0x8000
+    assert rm.gain_to_register(6.5535) == 0xFFFF
+    for bad in (None, 5, "abc"):
+        with pytest.raises(FrameError, match="needs a list of"):
+            rm.decode_motor_poll(bad)  # type: ignore[arg-type]
+
+
 def test_echo_conversion_follows_rep117() -> None:
     assert math.isnan(rm.echo_to_range(0))  # never measured
     assert rm.echo_to_range(rm.ECHO_NO_OBJECT_US) == math.inf

@@ -30,6 +30,9 @@ __all__ = [
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
+#: the largest |angle| (rad) a conversion takes: beyond it degrees() overflows to inf, and
+#: such an angle is a unit error (the EKF bounds its angles the same way)
+_ANGLE_BOUND = 1e6
 
 
 def wrap_angle(a: float) -> float:
@@ -71,9 +74,10 @@ def bearing_deg_to_yaw(bearing_deg: float, declination: float = 0.0) -> float:
 
 def yaw_to_bearing_deg(yaw: float, declination: float = 0.0) -> float:
     """Compass bearing in degrees clockwise from magnetic north, in [0, 360), of a REP-103 yaw
-    (rad, counter-clockwise from true east); ``declination`` in rad, east positive."""
-    y = check_finite(yaw, "yaw")
-    d = check_finite(declination, "declination")
+    (rad, counter-clockwise from true east, at most 1e6 in size); ``declination`` in rad,
+    east positive."""
+    y = check_finite(yaw, "yaw (rad)", min=-_ANGLE_BOUND, max=_ANGLE_BOUND)
+    d = check_finite(declination, "declination (rad)", min=-_ANGLE_BOUND, max=_ANGLE_BOUND)
     deg = math.degrees(_PI / 2.0 - y - d) % 360.0
     return 0.0 if deg >= 360.0 else deg
 

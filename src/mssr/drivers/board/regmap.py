@@ -131,6 +131,8 @@ class Identity:
 
 def _expect(regs: list[int], n: int, what: str) -> None:
     """A block of ``n`` registers, each a 16-bit word (an int in 0..65535)."""
+    if not isinstance(regs, (list, tuple)):
+        raise FrameError(f"{what} needs a list of {n} registers, got {regs!r}")
     if len(regs) != n:
         raise FrameError(f"{what} needs {n} registers, got {len(regs)}")
     for i, r in enumerate(regs):
@@ -205,10 +207,10 @@ def speed_to_register(omega: float, name: str = "wheel speed") -> int:
     Raises:
         ConfigurationError: not a finite number, or beyond +-32.767 rad/s.
     """
-    value = round(check_finite(omega, f"{name} (rad/s)") * _MRAD)
-    if not -0x8000 <= value <= 0x7FFF:
+    scaled = check_finite(omega, f"{name} (rad/s)") * _MRAD
+    if not -0x8000 - 0.5 < scaled < 0x7FFF + 0.5:  # before round(): 1e308 * 1000 is inf
         raise ConfigurationError(f"{name} {omega!r} rad/s does not fit -32.768..32.767 rad/s")
-    return from_s16(value)
+    return from_s16(round(scaled))
 
 
 def speed_from_register(register: int) -> float:
@@ -218,10 +220,10 @@ def speed_from_register(register: int) -> float:
 
 def gain_to_register(gain: float, name: str = "gain") -> int:
     """A PID gain (duty per rad/s, per rad, or per rad/s^2) as a u16 in units of 1e-4."""
-    value = round(check_nonnegative(gain, name) / _GAIN_SCALE)
-    if value > 0xFFFF:
+    scaled = check_nonnegative(gain, name) / _GAIN_SCALE
+    if not scaled < 0xFFFF + 0.5:  # before round(): 1e308 / 1e-4 is inf
         raise ConfigurationError(f"{name} {gain!r} exceeds the register limit 6.5535")
-    return value
+    return round(scaled)
 
 
 def gain_from_register(register: int) -> float:
