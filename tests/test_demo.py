@@ -102,6 +102,9 @@ def test_replay_rejects_a_non_recording(tmp_path: Path) -> None:
     args = _parse("replay", str(f))
     with pytest.raises(ConfigurationError, match="not an mssr recording"):
         args.func(args)
+    f.write_bytes(bytes(range(256)) * 4)  # garbage: numpy would call it a pickle
+    with pytest.raises(ConfigurationError, match=r"neither an MCAP recording nor an \.npz"):
+        args.func(args)
 
 
 @pytest.fixture(scope="module")

@@ -176,6 +176,10 @@ def test_replay_command_on_a_demo_recording(tmp_path: Path,
             replay_command(argparse.Namespace(file=str(src), config=None, record=str(other),
                                               json=False))
     assert src.read_bytes() == before
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(before[: len(before) * 2 // 3])
+    with pytest.raises(ConfigurationError, match=r"scans.*\(the file is incomplete: cut short"):
+        read_experiment(cut)
 
 
 def test_replay_command_on_a_runtime_recording(tmp_path: Path,

@@ -120,9 +120,10 @@ def read_experiment(path: str | os.PathLike[str]) -> ExperimentFile | None:
             sonar[k, int(m.topic.rsplit("/", 1)[1])] = float(m.msg.range)
     beams = arrays["laser_angles"].shape[0]
     if len(scans) != arrays["laser_steps"].shape[0] or any(len(r) != beams for r in scans):
+        why = "" if f.problem is None else f" (the file is incomplete: {f.problem})"
         raise ConfigurationError(
             f"{f.path!r}: /scan holds {len(scans)} scans, the experiment "
-            f"{arrays['laser_steps'].shape[0]} of {beams} beams")
+            f"{arrays['laser_steps'].shape[0]} of {beams} beams{why}")
     return ExperimentFile(Recording(
         config=config, pose0=pose0,
         laser_ranges=np.array(scans, dtype=np.float64).reshape(len(scans), beams),

@@ -153,6 +153,10 @@ class Recording:
         """Read a file written by :meth:`save` (ConfigurationError when it is not one)."""
         try:
             with open(file, "rb") as fh:
+                head = fh.read(4)
+                if head and head != b"PK\x03\x04":
+                    raise ValueError("it is neither an MCAP recording nor an .npz archive")
+                fh.seek(0)
                 z = np.load(fh, allow_pickle=False)
                 if not isinstance(z, np.lib.npyio.NpzFile):  # a bare .npy array
                     raise ValueError("not an .npz archive")
