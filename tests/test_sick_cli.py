@@ -21,7 +21,7 @@ from mssr.drivers.sick_lms import (
     read_config_request,
     status_request,
 )
-from mssr.errors import ConfigurationError, DeviceError
+from mssr.errors import ConfigurationError
 
 
 def _run(argv: list[str]) -> int:
@@ -116,7 +116,7 @@ def test_decode_follows_the_capture_measuring_mode(tmp_path: Path,
 
 
 def test_decode_errors(tmp_path: Path) -> None:
-    with pytest.raises(DeviceError, match="nothere"):
+    with pytest.raises(ConfigurationError, match="nothere' does not exist"):  # exit 2
         _run(["lms", "decode", str(tmp_path / "nothere")])
     path = tmp_path / "x.bin"
     path.write_bytes(b"")
@@ -138,6 +138,13 @@ def test_read_capture_tells_hex_from_raw(tmp_path: Path) -> None:
     assert lms_cmd.read_capture(p) == b"\x02\x00\x01"
     p.write_text("not hex at all")
     assert lms_cmd.read_capture(p) == b"not hex at all"
+    p.write_text("# status request, by hand\n02 00 01 00 31 15 12  # CRC\n")
+    assert lms_cmd.read_capture(p) == status_request()
+    p.write_text("02 00 01 00 31 15 12 0")  # a dump cut inside its last byte
+    assert lms_cmd.read_capture(p) == status_request()
+    p.write_text("02 00 1 00 31 15 12")
+    with pytest.raises(ConfigurationError, match=r"hex word 3 \('1'\) has an odd number"):
+        lms_cmd.read_capture(p)
 
 
 def test_decode_capture_of_a_long_stream_in_chunks() -> None:

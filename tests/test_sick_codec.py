@@ -412,6 +412,16 @@ def test_garbage_between_telegrams_is_skipped_and_counted() -> None:
     assert dec.stats.bytes_skipped == 3 * len(junk)
 
 
+def test_reset_counts_a_cut_telegram_as_skipped_not_as_acks() -> None:
+    # its data holds 0x06 and 0x15 bytes: they are not the scanner's ACK/NAK
+    tg = build_telegram(0x30, bytes([0x06, 0x15, 0x06, 0x01]))
+    dec = TelegramDecoder()
+    assert dec.feed(b"\x06" + tg[:-2]) == []  # one real ACK, then a cut telegram
+    dec.reset()
+    st = dec.stats
+    assert (st.acks, st.naks, st.bytes_skipped) == (1, 0, len(tg) - 2)
+
+
 def test_corrupt_crc_is_counted_and_the_next_telegram_kept() -> None:
     _, frames = _sample_stream()
     bad = bytearray(frames[1])

@@ -132,11 +132,17 @@ def run(args: argparse.Namespace) -> int:
 # -- decode ----------------------------------------------------------------------------
 def read_capture(path: str | os.PathLike[str]) -> bytes:
     """The bytes of a capture: hex text (any whitespace or commas between bytes, optional
-    ``0x`` prefixes) is converted, anything else is taken as raw bytes.
+    ``0x`` prefixes, ``#`` comments to the end of a line) is converted, anything else is
+    taken as raw bytes. A hex dump cut inside its last byte loses that half byte.
 
     Raises:
+        ConfigurationError: the file does not exist, or hex text has a word of an odd
+            number of digits before its end.
         DeviceError: the file cannot be read.
     """
+    if not os.path.isfile(path):
+        what = "is a directory" if os.path.isdir(path) else "does not exist"
+        raise ConfigurationError(f"capture {os.fspath(path)!r} {what}")
     try:
         with open(path, "rb") as f:
             data = f.read()
@@ -146,14 +152,21 @@ def read_capture(path: str | os.PathLike[str]) -> bytes:
         text = data.decode("ascii")
     except UnicodeDecodeError:
         return data
-    words = text.replace(",", " ").split()
-    if not words:
+    # '#' starts a comment to the end of its line (a dump's own notes)
+    words = " ".join(line.split("#", 1)[0] for line in text.splitlines()).replace(",", " ")
+    hexwords = [w[2:] if w[:2].lower() == "0x" else w for w in words.split()]
+    if not hexwords or not all(w and set(w) <= _HEX for w in hexwords):
         return data
-    words = [w[2:] if w[:2].lower() == "0x" else w for w in words]
-    joined = "".join(words)
-    if joined and len(joined) % 2 == 0 and set(joined) <= _HEX:
-        return bytes.fromhex(joined)
-    return data
+    odd = [i for i, w in enumerate(hexwords) if len(w) % 2]
+    joined = "".join(hexwords)
+    if odd and odd != [len(hexwords) - 1]:
+        raise ConfigurationError(
+            f"capture {os.fspath(path)!r}: hex word {odd[0] + 1} ({hexwords[odd[0]]!r}) has "
+            "an odd number of digits"
+        )
+    if odd:  # a dump cut inside its last byte: that half byte is dropped
+        joined = joined[:-1]
+    return bytes.fromhex(joined)
 
 
 def _finite(values: Any, decimals: int | None = None) -> list[float | None]:

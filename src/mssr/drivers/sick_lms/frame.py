@@ -322,15 +322,11 @@ class TelegramDecoder:
         )
 
     def reset(self) -> None:
-        """Drop buffered bytes (counted as skipped, or as ACK/NAK); counters are kept."""
-        buf = self._buf
-        c = self._counts
-        acks = buf.count(ACK)
-        naks = buf.count(NAK)
-        c[_kernels.C_ACKS] += acks
-        c[_kernels.C_NAKS] += naks
-        c[_kernels.C_SKIPPED] += len(buf) - acks - naks
-        buf.clear()
+        """Drop buffered bytes, counted as skipped (they are the start of a telegram that
+        never completed: a 0x06 or 0x15 among them is its data, not an ACK or NAK);
+        counters are kept."""
+        self._counts[_kernels.C_SKIPPED] += len(self._buf)
+        self._buf.clear()
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Telegram]:
         """Add bytes; return the telegrams completed by them, in order."""
