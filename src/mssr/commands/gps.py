@@ -167,7 +167,7 @@ def run_decode(args: argparse.Namespace) -> int:
     """
     live = args.file == "-"
     where = "standard input" if live else repr(args.file)
-    if not live and not os.path.isfile(args.file):
+    if not live and (not os.path.exists(args.file) or os.path.isdir(args.file)):
         what = "is a directory" if os.path.isdir(args.file) else "does not exist"
         raise ConfigurationError(f"{where} {what}")
     cap = CaptureDecoder(strict=args.strict, hold=DATE_HOLD)

@@ -51,7 +51,7 @@ from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrTimeout
 from mssr.messages import LaserScan
 from mssr.timing import Deadline
 
-__all__ = ["decode_capture", "read_capture", "register", "run"]
+__all__ = ["MAX_CAPTURE", "decode_capture", "read_capture", "register", "run"]
 
 _HEX = set(string.hexdigits)
 
@@ -130,6 +130,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 # -- decode ----------------------------------------------------------------------------
+#: The largest capture ``mssr lms decode`` reads, bytes (about an hour of 75 Hz scans).
+MAX_CAPTURE = 256 << 20
+
+
 def read_capture(path: str | os.PathLike[str]) -> bytes:
     """The bytes of a capture: hex text (any whitespace or commas between bytes, optional
     ``0x`` prefixes, ``#`` comments to the end of a line) is converted, anything else is
@@ -140,14 +144,19 @@ def read_capture(path: str | os.PathLike[str]) -> bytes:
             number of digits before its end.
         DeviceError: the file cannot be read.
     """
-    if not os.path.isfile(path):
+    if not os.path.exists(path) or os.path.isdir(path):
         what = "is a directory" if os.path.isdir(path) else "does not exist"
         raise ConfigurationError(f"capture {os.fspath(path)!r} {what}")
     try:
         with open(path, "rb") as f:
-            data = f.read()
+            data = f.read(MAX_CAPTURE + 1)
     except OSError as exc:
         raise DeviceError(f"cannot read capture {os.fspath(path)!r}: {exc}") from exc
+    if len(data) > MAX_CAPTURE:
+        raise ConfigurationError(
+            f"capture {os.fspath(path)!r} is larger than {MAX_CAPTURE >> 20} MiB (an endless "
+            "device?); decode it in parts"
+        )
     try:
         text = data.decode("ascii")
     except UnicodeDecodeError:
