@@ -178,6 +178,21 @@ def test_unwarp_refuses_radii_beyond_the_image(
     assert "--radii" in err
 
 
+
+@pytest.mark.parametrize("center", ["1e9,1e9", "-5000,-5000", "960,10"])
+def test_unwarp_refuses_a_centre_outside_the_image(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], center: str
+) -> None:
+    # the ring is measured from the centre: outside the image it gave an all-black panorama
+    out = tmp_path / "p.png"
+    rc, err = _cli(["unwarp", str(FIXTURE), f"--center={center}", "--radii", "100,400",
+                    "-o", str(out)], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1
+    assert "is outside the 960x540 image (0..959, 0..539)" in err
+    assert not out.exists()
+
+
 def test_unwarp_library_bounds_name_the_size() -> None:
     from mssr.drivers.omnicam.unwarp import MAX_PIXELS, MAX_SIDE, Unwarper
 

@@ -104,6 +104,7 @@ def test_shapes_and_values_are_checked() -> None:
         (lambda: SweepProfile(t0_ns=1.5), r"^t0_ns must be an int"),
         (lambda: MountGeometry(dx=None), r"^mount offset dx \(m\) must be a finite number"),
         (lambda: MountGeometry(dz=True), r"^mount offset dz \(m\) must be a finite number"),
+        (lambda: MountGeometry(dz=1e308), r"^mount offset dz \(m\) must be a finite number in -10"),
         (lambda: SweepAccumulator(sweep="1"), r"^sweep \(rad\) must be a finite number"),
         (lambda: SweepAccumulator(sweep=True), r"^sweep \(rad\) must be a finite number"),
         (lambda: SweepAccumulator(tolerance=None), r"^tolerance \(rad\) must be a finite"),

@@ -170,8 +170,14 @@ def _check_sizes(args: argparse.Namespace, image: np.ndarray) -> None:
             f"--width {args.width} x --height {args.height} is {args.width * args.height} px, "
             f"more than the {MAX_PIXELS} px a panorama may have"
         )
+    h, w = image.shape[:2]
+    if args.center is not None:
+        cx, cy = args.center
+        if not (0.0 <= cx <= w - 1 and 0.0 <= cy <= h - 1):
+            raise ConfigurationError(
+                f"--center {cx:g},{cy:g} is outside the {w}x{h} image (0..{w - 1}, 0..{h - 1})"
+            )
     if args.radii is not None:
-        h, w = image.shape[:2]
         r_in, r_out = args.radii
         cx, cy = args.center if args.center is not None else ((w - 1) / 2, (h - 1) / 2)
         reach = max(math.hypot(x - cx, y - cy) for x in (0, w - 1) for y in (0, h - 1))

@@ -100,7 +100,7 @@ class MountGeometry:
 
     Attributes:
         dx, dy, dz: offset of the mirror centre from the pitch axis, in the pitching frame
-            (x along the 0-deg beam, z normal to the scan plane), m.
+            (x along the 0-deg beam, z normal to the scan plane), m, at most 10 in size.
     """
 
     dx: float = 0.0
@@ -108,10 +108,10 @@ class MountGeometry:
     dz: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("dx", "dy", "dz"):
-            object.__setattr__(
-                self, name, check_finite(getattr(self, name), f"mount offset {name} (m)")
-            )
+        for name in ("dx", "dy", "dz"):  # centimetres on a real mount; 10 m is a unit error
+            value = check_finite(getattr(self, name), f"mount offset {name} (m)", min=-10.0,
+                                 max=10.0)  # fmt: skip
+            object.__setattr__(self, name, value)
 
 
 def _f64(value: npt.ArrayLike, name: str, ndim: int) -> FloatArray:
