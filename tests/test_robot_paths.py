@@ -40,3 +40,37 @@ def test_line_and_unknown_names() -> None:
         load_path("zigzag", (0.0, 0.0, 0.0))
     with pytest.raises(ConfigurationError, match="laps"):
         load_path("rectangle", (0.0, 0.0, 0.0), laps=0)
+
+
+# -- bounds: a huge number is a clear error, not a hang or an allocation of gigabytes ------
+
+
+def test_path_bounds_are_configuration_errors() -> None:
+    from mssr.control.path import MAX_WAYPOINTS, Path
+
+    with pytest.raises(ConfigurationError, match=r"waypoint 1 \[1e\+300, 0\.0\] is more than"):
+        Path(np.array([[0.0, 0.0], [1e300, 0.0]]))
+    with pytest.raises(ConfigurationError, match="width must be at most"):
+        Path.rounded_rectangle(1e300, 1e300)
+    with pytest.raises(ConfigurationError, match="has more than 10000000 waypoints"):
+        Path.rounded_rectangle(1e5, 1e5, spacing=0.01)
+    lap = Path.rounded_rectangle()
+    assert lap.repeated(3).points.shape[0] == 3 * lap.points.shape[0] + 1
+    with pytest.raises(ConfigurationError, match=r"^laps: 100000000 laps of a"):
+        lap.repeated(100_000_000)
+    assert 1000 * lap.points.shape[0] <= MAX_WAYPOINTS  # a thousand laps still fit
+
+
+@pytest.mark.parametrize(
+    ("room", "match"),
+    [
+        ((1e300, 1e300), r"^room must be \(width, height\), each > 0 and at most 1000 m"),
+        ((0.0, 6.0), r"^room must be"),
+        ((1.0, 1.0), r"^room 1\.0 x 1\.0 m is too small for the default path"),
+    ],
+)
+def test_experiment_room_bounds(room: tuple[float, float], match: str) -> None:
+    from mssr.sim.experiment import ExperimentConfig
+
+    with pytest.raises(ConfigurationError, match=match):
+        ExperimentConfig(room=room).default_path()

@@ -18,9 +18,15 @@ import numpy.typing as npt
 
 from mssr.errors import ConfigurationError
 
-__all__ = ["Path", "arc_lengths"]
+__all__ = ["MAX_EXTENT", "MAX_WAYPOINTS", "Path", "arc_lengths"]
 
 FloatArray = npt.NDArray[np.float64]
+
+#: How far from the origin a waypoint may be, m (1000 km: beyond it a path is a unit error,
+#: and the follower's geometry loses its precision).
+MAX_EXTENT = 1e6
+#: The most waypoints a path may have (80 MB of them; a lap of the paper's path has 400).
+MAX_WAYPOINTS = 10_000_000
 
 
 def arc_lengths(points: FloatArray) -> FloatArray:
@@ -48,6 +54,16 @@ class Path:
             raise ConfigurationError(f"path points must have shape (M >= 2, 2), got {p.shape}")
         if not np.all(np.isfinite(p)):
             raise ConfigurationError("path points must be finite")
+        far = np.max(np.abs(p), axis=1)
+        if far.max() > MAX_EXTENT:
+            i = int(np.argmax(far))
+            raise ConfigurationError(
+                f"path waypoint {i} {p[i].tolist()} is more than {MAX_EXTENT:g} m from the origin"
+            )
+        if p.shape[0] > MAX_WAYPOINTS:
+            raise ConfigurationError(
+                f"a path may have at most {MAX_WAYPOINTS} waypoints, got {p.shape[0]}"
+            )
         seg = np.hypot(*np.diff(p, axis=0).T)
         if np.any(seg <= 0):
             i = int(np.argmin(seg))
@@ -83,6 +99,14 @@ class Path:
             )
         if not (spacing > 0 and math.isfinite(spacing)):
             raise ConfigurationError(f"spacing must be positive, got {spacing!r}")
+        for name, side in (("width", width), ("height", height)):
+            if not side <= MAX_EXTENT:
+                raise ConfigurationError(f"{name} must be at most {MAX_EXTENT:g} m, got {side!r}")
+        if 2.0 * (width + height) / spacing > MAX_WAYPOINTS:  # before making them
+            raise ConfigurationError(
+                f"a {width!r} x {height!r} m rectangle at {spacing!r} m spacing has more than "
+                f"{MAX_WAYPOINTS} waypoints"
+            )
         cx, cy = center
         hx, hy = width / 2 - r, height / 2 - r
         pts: list[tuple[float, float]] = []
@@ -167,6 +191,11 @@ class Path:
             raise ConfigurationError(f"laps must be a positive integer, got {laps!r}")
         if not self.closed:
             return self
+        if laps * self.points.shape[0] > MAX_WAYPOINTS:
+            raise ConfigurationError(
+                f"laps: {laps} laps of a {self.points.shape[0]}-waypoint path are more than "
+                f"{MAX_WAYPOINTS} waypoints"
+            )
         p = np.vstack([np.tile(self.points, (laps, 1)), self.points[:1]])
         return Path(p, closed=False, name=self.name)
 

@@ -15,6 +15,7 @@ from mssr._validate import (
     check_nonnegative,
     check_positive,
 )
+from mssr.control.follower import min_turn_radius
 from mssr.control.path import Path
 from mssr.errors import ConfigurationError
 from mssr.fusion.pipeline import R33_REFERENCES, Fusion
@@ -22,7 +23,10 @@ from mssr.kinematics import DiffDriveGeometry
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
 
-__all__ = ["ExperimentConfig"]
+__all__ = ["MAX_ROOM", "ExperimentConfig"]
+
+#: The largest side of the simulated room, m.
+MAX_ROOM = 1000.0
 
 
 @dataclass(frozen=True)
@@ -113,9 +117,12 @@ class ExperimentConfig:
         if self.max_time is not None:
             check_positive(self.max_time, "max_time")
         if len(self.room) != 2 or not all(
-            isinstance(v, (int, float)) and v > 0 and math.isfinite(v) for v in self.room
+            isinstance(v, (int, float)) and 0 < v <= MAX_ROOM for v in self.room
         ):
-            raise ConfigurationError(f"room must be (width, height) > 0 m, got {self.room!r}")
+            raise ConfigurationError(
+                f"room must be (width, height), each > 0 and at most {MAX_ROOM:g} m, "
+                f"got {self.room!r}"
+            )
         for name, n, check in (("radius_scale", 2, check_positive),
                                ("p0_std", 3, check_nonnegative)):
             v = getattr(self, name)
@@ -144,6 +151,13 @@ class ExperimentConfig:
         """The paper's rounded rectangle, centred in the room, 1.5 m (sides) and 1.25 m (ends)
         in from the walls (5 x 3.5 m in the default 8 x 6 m room)."""
         w, h = self.room
+        need_w, need_h = 3.0 + 2 * min_turn_radius(), 2.5 + 2 * min_turn_radius()
+        if not (w > need_w and h > need_h):
+            raise ConfigurationError(
+                f"room {w!r} x {h!r} m is too small for the default path (1.5 m from the side "
+                f"walls, 1.25 m from the ends, turns of {min_turn_radius():.2f} m): it needs "
+                f"more than {need_w:.2f} x {need_h:.2f} m, or a path of your own"
+            )
         return Path.rounded_rectangle(w - 3.0, h - 2.5, center=(w / 2, h / 2))
 
     @property
