@@ -153,8 +153,10 @@ class Recording:
         """Read a file written by :meth:`save` (ConfigurationError when it is not one)."""
         try:
             with open(file, "rb") as fh:
-                head = fh.read(4)
-                if head and head != b"PK\x03\x04":
+                head = fh.read(6)
+                if head == b"\x93NUMPY":
+                    raise ValueError("a bare .npy array, not an .npz archive")
+                if head and not head.startswith(b"PK\x03\x04"):
                     raise ValueError("it is neither an MCAP recording nor an .npz archive")
                 fh.seek(0)
                 z = np.load(fh, allow_pickle=False)
