@@ -18,15 +18,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any, TextIO
 
-from mssr.commands._options import add_command
+from mssr.commands._options import add_command, check_output_dir
 from mssr.control import PAPER_CRUISE_SPEED, Path, Reading
 from mssr.errors import ConfigurationError
 from mssr.fusion.pipeline import FusionStep
@@ -203,65 +201,6 @@ def write_outputs(result: ExperimentResult, directory: str) -> list[str]:
     except ConfigurationError as exc:  # matplotlib missing: the map and tables still stand
         print(f"mssr: figures skipped: {exc}", file=sys.stderr)
     return written
-
-
-def check_output_dir(path: str, option: str) -> str:
-    """Make sure ``path`` is a directory we can write into, before a run: an existing
-    writable directory, or a new one made now in an existing directory.
-
-    Raises:
-        ConfigurationError: naming ``option`` and ``path`` (a file, a missing parent, no
-            permission).
-    """
-    if os.path.exists(path):
-        if not os.path.isdir(path):
-            raise ConfigurationError(f"{option} {path!r} is not a directory")
-        try:  # a real write: permission bits say nothing for root or a read-only mount
-            with tempfile.TemporaryFile(dir=path):
-                pass
-        except OSError as exc:
-            raise ConfigurationError(
-                f"{option} {path!r}: cannot write into the directory: {exc.strerror or exc}"
-            ) from exc
-        return path
-    parent = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(parent):
-        raise ConfigurationError(f"{option} {path!r}: the directory {parent!r} does not exist")
-    try:
-        os.mkdir(path)
-    except OSError as exc:
-        raise ConfigurationError(
-            f"{option} {path!r}: cannot create the directory: {exc.strerror or exc}"
-        ) from exc
-    return path
-
-
-def check_output_file(path: str, option: str) -> str:
-    """Make sure a file can be written at ``path``, before a run (a new file is created and
-    removed again to prove it).
-
-    Raises:
-        ConfigurationError: naming ``option`` and ``path`` (a directory, a missing parent,
-            no permission).
-    """
-    if os.path.isdir(path):
-        raise ConfigurationError(f"{option} {path!r} is a directory, not a file")
-    parent = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(parent):
-        raise ConfigurationError(f"{option} {path!r}: the directory {parent!r} does not exist")
-    try:
-        if os.path.exists(path):
-            with open(path, "ab"):
-                pass
-        else:
-            with open(path, "xb"):
-                pass
-            os.remove(path)
-    except OSError as exc:
-        raise ConfigurationError(
-            f"{option} {path!r}: cannot write the file: {exc.strerror or exc}"
-        ) from exc
-    return path
 
 
 def run(args: argparse.Namespace) -> int:

@@ -24,7 +24,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from mssr._validate import check_choice, check_finite, check_int, check_positive
-from mssr.commands._options import add_command, add_device_source
+from mssr.commands._options import add_command, add_device_source, check_output_file
 from mssr.drivers.sick_lms import (
     BAUD_CODES,
     MEASURING_MODES,
@@ -387,18 +387,6 @@ def _check_baud(baud: int) -> int:
     return check_choice(baud, "--baud", tuple(BAUD_CODES))
 
 
-def _check_output(path: str, name: str) -> None:
-    """Refuse an output file that cannot be written, before any long work."""
-    target = os.path.abspath(path)
-    parent = os.path.dirname(target)
-    if os.path.isdir(target):
-        raise ConfigurationError(f"{name} {path!r} is a directory, not a file")
-    if not os.path.isdir(parent):
-        raise ConfigurationError(f"{name} {path!r}: directory {parent!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise ConfigurationError(f"{name} {path!r}: directory {parent!r} is not writable")
-
-
 def _run_scan(args: argparse.Namespace) -> int:
     from mssr.drivers.sick_lms.driver import Lms2xx
 
@@ -448,7 +436,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if args.ply is None and args.record is None:
         raise ConfigurationError("mssr lms sweep needs --ply FILE.ply and/or --record FILE.mcap")
     if args.ply is not None:
-        _check_output(args.ply, "--ply")
+        check_output_file(args.ply, "--ply")
     if args.record is not None:
         from mssr.record.cli import check_record_path
 

@@ -20,7 +20,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from mssr.commands._options import add_command
+from mssr.commands._options import add_command, check_output_file
 from mssr.drivers.omnicam import (
     HsvRange,
     LandmarkDetector,
@@ -144,16 +144,12 @@ def check_output_image(path: Path, option: str = "-o/--out") -> Path:
             f"{option} {str(path)!r} is a directory; give an image file name "
             f"(e.g. {str(path / 'panorama.png')!r})"
         )
-    where = f"{option} {str(path)!r}: directory {str(path.parent)!r}"
-    if not path.parent.is_dir():
-        raise ConfigurationError(f"{where} does not exist")
-    if not os.access(path.parent, os.W_OK):
-        raise ConfigurationError(f"{where} is not writable")
-    if not path.suffix or not cv2.haveImageWriter(str(path)):
+    if path.parent.is_dir() and (not path.suffix or not cv2.haveImageWriter(str(path))):
         raise ConfigurationError(
             f"{option} {str(path)!r}: OpenCV has no image writer for "
             f"{path.suffix or 'a name without an extension'!r} (use .png, .jpg, .bmp or .tif)"
         )
+    check_output_file(str(path), option)
     return path
 
 

@@ -11,7 +11,7 @@ import json
 from typing import Any
 
 from mssr.commands import demo
-from mssr.commands._options import add_command
+from mssr.commands._options import add_command, check_output_dir
 from mssr.errors import ConfigurationError
 from mssr.sim.experiment import Recording, replay
 
@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError(f"--config and --record replay MCAP recordings; "
                                  f"{args.file!r} is not one")
     if args.plot_dir:
-        demo.check_output_dir(args.plot_dir, "--plot-dir")
+        check_output_dir(args.plot_dir, "--plot-dir")
     result = replay(Recording.load(args.file))
     figures = demo.write_outputs(result, args.plot_dir) if args.plot_dir else []
     if args.json:

@@ -65,9 +65,9 @@ def check_record_path(path: str, option: str = "--record") -> str:
         hint = " (the .npz format is gone; recordings are MCAP)" if path.endswith(".npz") \
             else ""
         raise ConfigurationError(f"{option} {path!r}: the name must end in .mcap{hint}")
-    if not os.access(parent, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
-        raise ConfigurationError(f"{option} {path!r}: cannot write the file (permission)")
-    return path
+    from mssr.commands._options import check_output_file
+
+    return check_output_file(path, option)  # a real write: root passes os.access on /proc
 
 
 def check_arguments(args: argparse.Namespace) -> None:
@@ -199,7 +199,7 @@ def replay_command(args: argparse.Namespace) -> int:
         if _same_file(record, args.file):
             raise ConfigurationError(f"--record {record!r} is the recording replayed")
     if plot_dir:
-        from mssr.commands.demo import check_output_dir
+        from mssr.commands._options import check_output_dir
 
         check_output_dir(plot_dir, "--plot-dir")
     overrides: dict[str, Any] = {}
