@@ -50,6 +50,16 @@ def test_bad_record_paths(tmp_path: Path, name: str, message: str) -> None:
         check_record_path(str(tmp_path / "d.mcap"))
 
 
+
+def test_record_path_is_checked_by_a_real_write(tmp_path: Path) -> None:
+    # /proc takes no new files, even from root (whom os.access lets through)
+    with pytest.raises(ConfigurationError, match=r"^--record '/proc/x\.mcap': cannot write the"):
+        check_record_path("/proc/x.mcap")
+    ok = tmp_path / "ok.mcap"
+    assert check_record_path(str(ok)) == str(ok)
+    assert not ok.exists()  # the probe leaves nothing behind
+
+
 def test_runtime_recording_context(tmp_path: Path) -> None:
     from mssr.control import ScriptedCommands
     from mssr.record.cli import runtime_recording
