@@ -92,7 +92,7 @@ def test_decode_of_nothing_exits_1_in_one_line(
         status, out, err = _run(capsys, "gps", "decode", str(f), *flags)
         assert (status, out) == (1, "")
         assert len(err) == 1
-        assert err[0].startswith("mssr gps decode: error: no NMEA sentences found in ")
+        assert err[0].startswith("mssr gps decode: error: no valid NMEA sentences in ")
         assert str(f) in err[0]
 
 
@@ -113,8 +113,8 @@ def test_decode_keeps_exit_0_when_something_decoded(
     (["gps", "read", "--sim", "--baud", "-5"], 2, r"--baud must be an int >= 1, got -5"),
     (["gps", "read"], 2, r"one of the arguments --port --sim is required"),
     (["gps", "decode"], 2, r"the following arguments are required: file"),
-    (["gps", "decode", "/nonexistent/x.nmea"], 1, r"No such file.*'/nonexistent/x.nmea'"),
-    (["gps", "decode", "/"], 1, r"Is a directory"),
+    (["gps", "decode", "/nonexistent/x.nmea"], 2, r"'/nonexistent/x.nmea' does not exist"),
+    (["gps", "decode", "/"], 2, r"'/' is a directory"),
     (["gps", "read", "--port", "/dev/nonexistent-gps"], 1, r"/dev/nonexistent-gps"),
 ])
 def test_bad_arguments_are_one_line(
