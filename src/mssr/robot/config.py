@@ -125,6 +125,13 @@ def _floats(n: int) -> Check:
     return check
 
 
+def _datum(value: Any, where: str) -> tuple[float, ...]:
+    lat, lon, h = _floats(3)(value, where)
+    if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        raise _bad(where, value, "must be [lat deg in -90..90, lon deg in -180..180, h m]")
+    return (lat, lon, h)
+
+
 def _port(value: Any, where: str) -> str:
     if not isinstance(value, str) or not value.strip():
         raise _bad(where, value, 'must be a device path, a pyserial URL or "sim"')
@@ -140,14 +147,19 @@ def _opt(doc: str, default: Any, check: Check) -> Any:
 # -- sections ------------------------------------------------------------------------------
 
 
+#: How far from base_link a sensor may be mounted, m (a robot, not a building).
+_MOUNT_REACH = 100.0
+
+
 @dataclass(frozen=True)
 class Mount:
     """A sensor's pose relative to ``base_link``: x, y, z in m, yaw in rad (REP-103)."""
 
-    x: float = _opt("forward offset, m", 0.0, _float())
-    y: float = _opt("leftward offset, m", 0.0, _float())
-    z: float = _opt("height above base_link, m", 0.0, _float())
-    yaw: float = _opt("rotation about z, rad, counter-clockwise", 0.0, _float())
+    x: float = _opt("forward offset, m", 0.0, _float(lo=-_MOUNT_REACH, hi=_MOUNT_REACH))
+    y: float = _opt("leftward offset, m", 0.0, _float(lo=-_MOUNT_REACH, hi=_MOUNT_REACH))
+    z: float = _opt("height above base_link, m", 0.0, _float(lo=-_MOUNT_REACH, hi=_MOUNT_REACH))
+    yaw: float = _opt("rotation about z, rad, counter-clockwise", 0.0,
+                      _float(lo=-2 * math.pi, hi=2 * math.pi))
 
 
 def _mount(value: Any, where: str) -> Mount:
@@ -248,7 +260,8 @@ class BoardDevice(DeviceConfig):
     """The MSSR board set (two motor controllers, the sensor board) on one RS-485 line."""
 
     baud: int = _opt("line rate, bit/s", 115200, _int(lo=1))
-    timeout: float = _opt("reply timeout per MODBUS transaction, s", 0.1, _float(positive=True))
+    timeout: float = _opt("reply timeout per MODBUS transaction, s", 0.1,
+                          _float(positive=True, hi=60.0))
     retries: int = _opt("repeats of a failed transaction", 1, _int(lo=0, hi=10))
     right_id: int = _opt("MODBUS id of the right motor controller", 1, _int(lo=1, hi=247))
     left_id: int = _opt("MODBUS id of the left motor controller", 2, _int(lo=1, hi=247))
@@ -284,7 +297,7 @@ class GpsDevice(DeviceConfig):
     mount: Mount = _opt("antenna position on the robot", Mount(z=0.5), _mount)  # noqa: RUF009
     datum: tuple[float, float, float] = _opt(
         "[lat deg, lon deg, h m] of the world frame's origin ([0, 0, 0]: the first fix)",
-        (0.0, 0.0, 0.0), _floats(3))
+        (0.0, 0.0, 0.0), _datum)
     uere: float = _opt("user equivalent range error, m (1 sigma)", 5.0, _float(positive=True))
     stale_after: float = _opt("no fix for this long: stale, s", 3.0, _float(positive=True))
     fail_after: float = _opt("no data for this long: failed (closed, reopened), s", 5.0,
@@ -400,7 +413,8 @@ class CompassDevice(DeviceConfig):
     declination: float = _opt("magnetic declination at the site, rad, east positive", 0.0,
                               _float(lo=-math.pi, hi=math.pi))
     frame_id: str = _opt("frame of the headings", "compass", _str())
-    timeout: float = _opt("seconds a read retries a busy module", 0.02, _float(positive=True))
+    timeout: float = _opt("seconds a read retries a busy module", 0.02,
+                          _float(positive=True, hi=60.0))
 
 
 #: kind -> the table's dataclass
