@@ -194,6 +194,7 @@ def test_bad_forwarded_options_are_one_line_errors(bench_dir: Path) -> None:
     for argv, word in (
         (["--repeat", "0"], "--repeat"),
         (["--data", str(bench_dir / "absent")], "--data"),
+        (["--data", str(next(bench_dir.iterdir()))], "is not a directory"),
         (["--args", "'unclosed"], "--args"),
     ):
         args = _parse("toy", "--dir", str(bench_dir), *argv)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import struct
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -144,3 +145,12 @@ def test_take_over_and_release() -> None:
     assert not rc.offer(0.1, 0.0)  # anonymous commands are off
     assert rc.stats.last_refusal is not None
     assert "anonymous" in rc.stats.last_refusal
+
+
+def test_zenoh_config_path_errors_say_what_is_wrong(tmp_path: Path) -> None:
+    from mssr.telecontrol.settings import load_zenoh_config
+
+    with pytest.raises(ConfigurationError, match=r"Zenoh config .*: no such file$"):
+        load_zenoh_config(tmp_path / "absent.json5")
+    with pytest.raises(ConfigurationError, match=r"Zenoh config .*: is a directory, not a file$"):
+        load_zenoh_config(tmp_path)

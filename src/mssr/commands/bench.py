@@ -74,7 +74,8 @@ def find_benchmarks_dir(explicit: str | None = None) -> Path:
     if explicit is not None:
         d = Path(explicit)
         if not d.is_dir():
-            raise ConfigurationError(f"benchmarks directory {explicit!r} does not exist")
+            what = "is not a directory" if d.exists() else "does not exist"
+            raise ConfigurationError(f"benchmarks directory {explicit!r} {what}")
         return d
     here = Path(mssr.__file__).resolve().parent  # <repo>/src/mssr
     for d in (here.parent.parent / "benchmarks", Path.cwd() / "benchmarks"):
@@ -193,8 +194,9 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.repeat is not None and args.repeat < 1:
         raise ConfigurationError(f"--repeat must be >= 1, got {args.repeat}")
-    if args.data is not None and not Path(args.data).exists():
-        raise ConfigurationError(f"--data {args.data!r} does not exist")
+    if args.data is not None and not Path(args.data).is_dir():
+        what = "is not a directory" if Path(args.data).exists() else "does not exist"
+        raise ConfigurationError(f"--data {args.data!r} {what} (a directory of captures)")
     try:
         extra = shlex.split(args.args)
     except ValueError as exc:

@@ -112,7 +112,8 @@ def load_zenoh_config(source: str | os.PathLike[str] | zenoh.Config) -> zenoh.Co
         return source
     name = os.fspath(source)
     if not os.path.isfile(name):
-        raise ConfigurationError(f"Zenoh config {name!r}: no such file")
+        what = "is a directory, not a file" if os.path.isdir(name) else "no such file"
+        raise ConfigurationError(f"Zenoh config {name!r}: {what}")
     try:
         return zenoh.Config.from_file(name)
     except zenoh.ZError as exc:
