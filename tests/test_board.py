@@ -604,3 +604,10 @@ def test_sim_replies_are_byte_exact_and_unknown_ids_silent() -> None:
             assert sim.requests_ignored == 1
         finally:
             link.close()
+
+
+def test_a_given_master_accepts_its_own_settings_and_empty_serial_kwargs(rig: Rig) -> None:
+    m = rig.master
+    with MssrBoard(m, serial_kwargs={}, timeout=m.timeout, retries=m.retries,
+                   baudrate=m.baudrate, watchdog=None, enable_drive=False) as board:
+        assert board.master is m

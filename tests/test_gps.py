@@ -400,3 +400,40 @@ def test_cli_decode_streams_standard_input() -> None:
         for f in (child.stdin, child.stdout, child.stderr):
             if f is not None:
                 f.close()
+
+
+def test_cli_decode_of_a_file_dates_every_epoch_before_the_first_date(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # a regular file is one capture: the hold of live input does not apply (a 10 Hz cold
+    # start may run far more than DATE_HOLD epochs before its first dated RMC)
+    from mssr.drivers.nmea import checksum
+
+    def sentence(body: str) -> str:
+        return f"${body}*{checksum(body):02X}\r\n"
+
+    def hms(t: int) -> str:
+        return f"{t // 3600:02d}{t // 60 % 60:02d}{t % 60:02d}"
+
+    n = gps_cmd.DATE_HOLD + 100
+    lines = [sentence(f"GPGGA,{hms(43200 + k)},4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,")
+             for k in range(n)]
+    lines.append(sentence(f"GPRMC,{hms(43200 + n)},A,4807.038,N,01131.000,E,000.0,084.4,230394,"
+                          "003.1,W"))
+    f = tmp_path / "cold.nmea"
+    f.write_text("".join(lines))
+    assert main(["gps", "decode", str(f), "--json"]) == 0
+    rows = [json.loads(x) for x in capsys.readouterr().out.splitlines()[:-1]]
+    assert len(rows) == gps_cmd.DATE_HOLD + 101
+    assert all(r["date"] == "1994-03-23" for r in rows)
+
+
+def test_regular_files_and_fifos_are_told_apart(tmp_path: Path) -> None:
+    import os
+
+    f = tmp_path / "capture.nmea"
+    f.write_bytes(b"")
+    fifo = tmp_path / "live"
+    os.mkfifo(fifo)
+    assert gps_cmd._regular_file(str(f))
+    assert not gps_cmd._regular_file(str(fifo))  # a FIFO is live: streamed, epochs held

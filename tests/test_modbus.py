@@ -570,3 +570,14 @@ def test_helper_values() -> None:
         to_s16(65536)
     with pytest.raises(ConfigurationError):
         from_u32(-1)
+
+
+def test_write_timeout_is_a_pyserial_setting_and_sets_are_refused(
+    line: tuple[SimulatedBoard, ModbusRtuMaster], pair: VirtualSerialPair
+) -> None:
+    _, m = line
+    with pytest.raises(ConfigurationError, match=r"^register values must be a sequence"):
+        m.write_registers(1, 0, {1, 2})  # type: ignore[arg-type]
+    m.close()
+    with ModbusRtuMaster(pair.b, serial_kwargs={"write_timeout": 2.5}) as other:
+        assert other._client.socket.write_timeout == 2.5  # not overridden by the default

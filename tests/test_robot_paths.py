@@ -74,3 +74,10 @@ def test_experiment_room_bounds(room: tuple[float, float], match: str) -> None:
 
     with pytest.raises(ConfigurationError, match=match):
         ExperimentConfig(room=room).default_path()
+
+
+def test_a_path_in_a_utm_map_frame_is_a_path() -> None:
+    from mssr.control.path import Path
+
+    p = Path(np.array([[448_000.0, 5_411_000.0], [448_010.0, 5_411_000.0]]))
+    assert p.length == pytest.approx(10.0)

@@ -256,7 +256,7 @@ def _port_drivers() -> list[object]:
     from mssr.drivers.modbus import ModbusRtuMaster
     from mssr.drivers.sick_lms import Lms2xx
 
-    line = ("baudrate", "timeout", "write_timeout", "bytesize", "parity", "stopbits")
+    line = ("baudrate", "timeout", "bytesize", "parity", "stopbits")
     return [
         pytest.param(GpsReceiver, ("baudrate", "timeout"), id="gps"),
         pytest.param(Lms2xx, ("baudrate", "timeout"), id="lms"),

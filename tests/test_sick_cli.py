@@ -143,8 +143,11 @@ def test_read_capture_tells_hex_from_raw(tmp_path: Path) -> None:
     p.write_text("02 00 01 00 31 15 12 0")  # a dump cut inside its last byte
     assert lms_cmd.read_capture(p) == status_request()
     p.write_text("02 00 1 00 31 15 12")
-    with pytest.raises(ConfigurationError, match=r"hex word 3 \('1'\) has an odd number"):
+    with pytest.raises(ConfigurationError, match=r"hex word 3 \('1'\) is one digit, not a b"):
         lms_cmd.read_capture(p)
+    dump = status_request().hex() * 3
+    p.write_text("\n".join(dump[i : i + 15] for i in range(0, len(dump), 15)))  # odd wrap
+    assert lms_cmd.read_capture(p) == status_request() * 3
 
 
 def test_decode_capture_of_a_long_stream_in_chunks() -> None:

@@ -4,11 +4,12 @@
   With ``--json`` each epoch is a JSON object (``time``, ``date``, ``lat``, ``lon``, ``alt``,
   ``status``, ``quality``, ``fix_type``, ``satellites_used``, ``hdop``; ``lat``/``lon`` are
   null without a valid fix) and the summary is ``{"summary": {...}}`` with the sentence,
-  checksum-failure and skipped-byte counts. ``FILE`` may be ``-`` for standard input, decoded
-  as it arrives (a pipe from a live receiver prints each epoch when it completes; epochs wait
-  for the first date, at most :data:`DATE_HOLD` of them). A missing file is a bad argument
-  (exit 2); a file holding no valid NMEA sentence (garbage, empty, or every sentence
-  rejected: the error says why) is an error (exit 1).
+  checksum-failure and skipped-byte counts. ``FILE`` may be ``-`` for standard input. A pipe,
+  FIFO or serial device is decoded as it arrives (each epoch is printed when it completes;
+  epochs wait for the first date, at most :data:`DATE_HOLD` of them); a regular file is one
+  capture (every epoch before its first date gets that date, within 12 h). A missing file
+  is a bad argument (exit 2); a file holding no valid NMEA sentence (garbage, empty, or
+  every sentence rejected: the error says why) is an error (exit 1).
 * ``mssr gps read --port URL [--baud N] [--count N] [--timeout S] [--json]``: fixes from a
   receiver, with the receiver's UTC time, positions to 1e-7 deg (1e-9 in JSON).
 * ``mssr gps read --sim [--count N]``: the same from the built-in simulator (a virtual
@@ -23,6 +24,7 @@ import argparse
 import contextlib
 import json
 import os
+import stat
 import sys
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -165,12 +167,15 @@ def run_decode(args: argparse.Namespace) -> int:
             be read. FrameError: it holds no valid NMEA sentence (the message says what
             was rejected, if anything).
     """
-    live = args.file == "-"
-    where = "standard input" if live else repr(args.file)
-    if not live and (not os.path.exists(args.file) or os.path.isdir(args.file)):
+    stdin = args.file == "-"
+    where = "standard input" if stdin else repr(args.file)
+    if not stdin and (not os.path.exists(args.file) or os.path.isdir(args.file)):
         what = "is a directory" if os.path.isdir(args.file) else "does not exist"
         raise ConfigurationError(f"{where} {what}")
-    cap = CaptureDecoder(strict=args.strict, hold=DATE_HOLD)
+    # A pipe, FIFO or device is live: print epochs as they complete, hold few for a date.
+    # A regular file is a whole capture: every epoch before the first date gets it.
+    live = not _regular_file(sys.stdin.buffer if stdin else args.file)
+    cap = CaptureDecoder(strict=args.strict, hold=DATE_HOLD if live else None)
     out = sys.stdout
     epochs = fixes = size = 0
 
@@ -184,7 +189,7 @@ def run_decode(args: argparse.Namespace) -> int:
             out.flush()
 
     with contextlib.ExitStack() as stack:
-        src = sys.stdin.buffer if live else stack.enter_context(open(args.file, "rb"))
+        src = sys.stdin.buffer if stdin else stack.enter_context(open(args.file, "rb"))
         # read1: what a pipe holds now (a live receiver's lines arrive a few at a time)
         read = getattr(src, "read1", src.read) if live else src.read
         while True:
@@ -214,6 +219,17 @@ def run_decode(args: argparse.Namespace) -> int:
     else:
         out.write(" ".join(f"{k}={v}" for k, v in summary.items()) + "\n")
     return 0
+
+
+def _regular_file(source: Any) -> bool:
+    """Whether ``source`` (a path, or an open stream) is a regular file (not a pipe, FIFO or
+    device); a stream without a file descriptor counts as a pipe."""
+    try:
+        mode = os.stat(source).st_mode if isinstance(source, str) else os.fstat(
+            source.fileno()).st_mode
+    except (OSError, AttributeError, ValueError):
+        return False
+    return stat.S_ISREG(mode)
 
 
 def _rejected(st: StreamStats, strict: bool) -> str:

@@ -166,14 +166,15 @@ def read_capture(path: str | os.PathLike[str]) -> bytes:
     hexwords = [w[2:] if w[:2].lower() == "0x" else w for w in words.split()]
     if not hexwords or not all(w and set(w) <= _HEX for w in hexwords):
         return data
-    odd = [i for i, w in enumerate(hexwords) if len(w) % 2]
     joined = "".join(hexwords)
-    if odd and odd != [len(hexwords) - 1]:
-        raise ConfigurationError(
-            f"capture {os.fspath(path)!r}: hex word {odd[0] + 1} ({hexwords[odd[0]]!r}) has "
-            "an odd number of digits"
-        )
-    if odd:  # a dump cut inside its last byte: that half byte is dropped
+    if all(len(w) <= 2 for w in hexwords):  # one byte a word: a 1-digit word is a typo...
+        odd = [i for i, w in enumerate(hexwords[:-1]) if len(w) == 1]
+        if odd:
+            raise ConfigurationError(
+                f"capture {os.fspath(path)!r}: hex word {odd[0] + 1} "
+                f"({hexwords[odd[0]]!r}) is one digit, not a byte"
+            )
+    if len(joined) % 2:  # ...but a dump cut inside its last byte loses that half byte
         joined = joined[:-1]
     return bytes.fromhex(joined)
 

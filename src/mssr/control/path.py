@@ -22,9 +22,9 @@ __all__ = ["MAX_EXTENT", "MAX_WAYPOINTS", "Path", "arc_lengths"]
 
 FloatArray = npt.NDArray[np.float64]
 
-#: How far from the origin a waypoint may be, m (1000 km: beyond it a path is a unit error,
-#: and the follower's geometry loses its precision).
-MAX_EXTENT = 1e6
+#: How far from the origin a waypoint may be, m: the EKF's bound on distances (1e8 m, so a
+#: UTM or ECEF map frame fits; beyond it a path is a unit error).
+MAX_EXTENT = 1e8
 #: The most waypoints a path may have (80 MB of them; a lap of the paper's path has 400).
 MAX_WAYPOINTS = 10_000_000
 

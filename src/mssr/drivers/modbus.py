@@ -54,6 +54,7 @@ import threading
 import time
 import weakref
 from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Set as AbstractSet
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -190,13 +191,13 @@ class _Backoff:
 ERROR_SILENCE_S = 0.02
 
 #: Line settings the master takes as arguments of its own; ``serial_kwargs`` may not set them.
-_OWN_SETTINGS = ("baudrate", "timeout", "write_timeout", "bytesize", "parity", "stopbits")
+_OWN_SETTINGS = ("baudrate", "timeout", "bytesize", "parity", "stopbits")
 
 
 def _values(values: object, name: str) -> list[object]:
-    """The values of a multiple write: a sequence (list, tuple, numpy array), not text, a
-    mapping or a scalar."""
-    if isinstance(values, (str, bytes, Mapping)) or not (
+    """The values of a multiple write, in order: a sequence (list, tuple, numpy array), not
+    text, a mapping, a set or a scalar."""
+    if isinstance(values, (str, bytes, Mapping, AbstractSet)) or not (
         hasattr(values, "__len__") and hasattr(values, "__iter__")
     ):
         raise ConfigurationError(f"{name} must be a sequence, got {values!r}")
@@ -285,8 +286,9 @@ class ModbusRtuMaster(Resource):
         baudrate: line rate, bit/s.
         timeout: seconds to wait for each reply, > 0.
         serial_kwargs: further settings for :func:`mssr.transport.open_serial` (pyserial
-            options such as ``rs485_mode``); it may not set ``baudrate``, ``timeout``,
-            ``write_timeout`` or the line settings below (they are arguments here).
+            options such as ``rs485_mode``, or ``write_timeout``, default max(1 s,
+            ``timeout``)); it may not set ``baudrate``, ``timeout`` or the line settings
+            below (they are arguments here).
         parity: ``"N"``, ``"E"`` or ``"O"`` (MODBUS RTU's default is even parity; the MSSR
             boards use ``"N"`` with one stop bit, which the MODBUS spec allows with two
             stop bits: set ``stopbits=2`` for a strictly conforming line).
@@ -369,13 +371,8 @@ class ModbusRtuMaster(Resource):
         self._client.framer = self._framer
         self._client.transaction.framer = self._framer
         # Open with the project's one serial opener, then hand the port to pymodbus.
-        extra.update(
-            timeout=self.timeout,
-            write_timeout=max(1.0, self.timeout),
-            bytesize=bytesize,
-            parity=parity,
-            stopbits=stopbits,
-        )
+        extra.update(timeout=self.timeout, bytesize=bytesize, parity=parity, stopbits=stopbits)
+        extra.setdefault("write_timeout", max(1.0, self.timeout))
         extra.setdefault("exclusive", True)  # one master per line
         link = open_serial(port, baudrate=self.baudrate, **extra)
         link.inter_byte_timeout = self._client.inter_byte_timeout or None

@@ -742,8 +742,9 @@ class MssrBoard(SensorBase[BoardPoll]):
         port: a device path / pyserial URL (a master is opened and owned), or an existing
             :class:`ModbusRtuMaster` (shared, not closed by :meth:`close`).
         baudrate, timeout, serial_kwargs, retries: for the master when ``port`` is a
-            string (``timeout``: each reply's timeout, s); with a given master they stay at
-            their defaults (a ConfigurationError names any other value).
+            string (``timeout``: each reply's timeout, s); with a given master they are
+            left at their defaults or the master's own values (a ConfigurationError names
+            any other).
         frame_id: frame of the polls (and of the encoders' and sonars' readings).
         right_id, left_id, sensor_id: device ids.
         geometry, max_wheel_speed, watchdog, unsafe_no_watchdog: for the
@@ -782,7 +783,11 @@ class MssrBoard(SensorBase[BoardPoll]):
         if isinstance(port, ModbusRtuMaster):
             line = {"baudrate": baudrate, "timeout": timeout, "serial_kwargs": serial_kwargs,
                     "retries": retries}  # fmt: skip
-            given = [f"{k}={v!r}" for k, v in line.items() if v != _LINE_DEFAULTS[k]]
+            own = {"baudrate": port.baudrate, "timeout": port.timeout, "retries": port.retries}
+            given = [
+                f"{k}={v!r}" for k, v in line.items()
+                if (v or None) != _LINE_DEFAULTS[k] and v != own.get(k)  # {} sets nothing
+            ]  # fmt: skip
             if given:
                 raise ConfigurationError(
                     f"{', '.join(given)}: a given ModbusRtuMaster keeps its own line settings "
