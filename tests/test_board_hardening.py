@@ -353,11 +353,14 @@ def test_a_backed_off_device_is_probed_once_and_recovers(pair: VirtualSerialPair
         assert m.stats.down == ()
 
 
-def test_a_dead_sensor_board_costs_the_encoders_nothing(
-    line: tuple[SimulatedBoard, ModbusRtuMaster],
-) -> None:
-    sim, m = line
-    with MssrBoard(m, watchdog=None, enable_drive=False) as board:
+def test_a_dead_sensor_board_costs_the_encoders_nothing(pair: VirtualSerialPair) -> None:
+    # a back-off longer than the five polls can take on any machine (the default 0.1 s let
+    # a slow run probe the dead board again: skipped 3, not 4)
+    with (
+        SimulatedBoard(pair.a, SimulatedRobot(pose=(2.0, 3.0, 0.0)), seed=5) as sim,
+        ModbusRtuMaster(pair.b, timeout=0.05, retries=1, backoff=60.0, backoff_max=60.0) as m,
+        MssrBoard(m, watchdog=None, enable_drive=False) as board,
+    ):
         sim.advance(0.3)
         assert board.read().sonar is not None
         sim.set_present(3, False)
