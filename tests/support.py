@@ -11,7 +11,14 @@ from typing import Any, Final
 
 from mssr.transport import open_serial
 
-__all__ = ["LMS_FAST", "ScriptedDevice", "crc16_modbus", "rtu"]
+__all__ = [
+    "LMS_FAST",
+    "ScriptedDevice",
+    "close_while_iterating",
+    "crc16_modbus",
+    "poll_read0",
+    "rtu",
+]
 
 
 def crc16_modbus(frame: bytes) -> bytes:
@@ -29,6 +36,44 @@ def rtu(hexstr: str) -> bytes:
     """An RTU frame from its hex body, with its CRC appended."""
     body = bytes.fromhex(hexstr)
     return body + crc16_modbus(body)
+
+
+def poll_read0(sensor: Any, timeout: float = 10.0) -> Any:
+    """``sensor.read(0)`` until it returns a measurement (None after ``timeout`` s): what a
+    polling main loop does."""
+    from mssr.errors import MssrTimeoutError
+    from mssr.timing import poll_until
+
+    def once() -> Any:
+        try:
+            return sensor.read(0)
+        except MssrTimeoutError:
+            return None
+
+    return poll_until(once, timeout, 0.005)
+
+
+def close_while_iterating(sensor: Any) -> list[BaseException]:
+    """Run ``for msg in sensor`` in a thread, close the sensor once that loop is waiting in
+    its reads (two timeouts counted), join the thread; what escaped the loop."""
+    from mssr.timing import poll_until
+
+    escaped: list[BaseException] = []
+
+    def iterate() -> None:
+        try:
+            for _msg in sensor:
+                pass
+        except BaseException as exc:  # reported to the caller
+            escaped.append(exc)
+
+    t = threading.Thread(target=iterate, name="iterate-until-closed")
+    t.start()
+    assert poll_until(lambda: sensor.stats.timeouts >= 2 or None, 10.0, 0.01)
+    sensor.close()  # lands inside a port read almost every time
+    t.join(10.0)
+    assert not t.is_alive(), "iteration did not end when the sensor was closed"
+    return escaped
 
 
 class ScriptedDevice:

@@ -22,6 +22,7 @@ from mssr.sensor import Sensor
 from mssr.sim.gps import SimulatedGps
 from mssr.sim.robot import SimulatedRobot
 from mssr.transport import VirtualSerialPair, virtual_serial_pair
+from support import close_while_iterating, poll_read0
 
 DATUM = (52.0, 4.0, 50.0)
 FIXTURES = Path(__file__).parent / "fixtures" / "gpsd"
@@ -310,19 +311,6 @@ def test_slow_decoding_does_not_time_out_a_waiting_epoch(
         assert calls[0] == 1
 
 
-def _poll_read0(sensor: GpsReceiver) -> object:
-    """read(0) until something is returned (bounded): what a polling main loop does."""
-    from mssr.timing import poll_until
-
-    def once() -> object:
-        try:
-            return sensor.read(0)
-        except MssrTimeoutError:
-            return None
-
-    return poll_until(once, 10.0, 0.005)
-
-
 def test_read_with_zero_timeout_takes_what_arrived(pair: VirtualSerialPair) -> None:
     # read(0) is a poll: it decodes what the port holds, then times out if nothing is whole
     with SimulatedGps(pair.a, SimulatedRobot(), datum=DATUM, clock_driven=True) as sim, \
@@ -330,34 +318,15 @@ def test_read_with_zero_timeout_takes_what_arrived(pair: VirtualSerialPair) -> N
         with pytest.raises(MssrTimeoutError):
             rx.read(0)
         sim.advance(0.0)
-        fix = _poll_read0(rx)
+        fix = poll_read0(rx)
         assert fix is not None, "read(0) never read the port"
         assert rx.stats.sentences >= 3
 
 
 def test_close_from_another_thread_ends_iteration_quietly(pair: VirtualSerialPair) -> None:
-    import threading
-
-    from mssr.timing import poll_until
-
     for _ in range(3):
         rx = GpsReceiver(pair.b, timeout=0.05)  # nothing sends: the loop waits on the port
-        failures: list[BaseException] = []
-
-        def iterate(rx: GpsReceiver = rx, failures: list[BaseException] = failures) -> None:
-            try:
-                for _fix in rx:
-                    pass
-            except BaseException as exc:  # reported below
-                failures.append(exc)
-
-        t = threading.Thread(target=iterate)
-        t.start()
-        assert poll_until(lambda rx=rx: rx.stats.timeouts >= 2 or None, 10.0, 0.01)
-        rx.close()  # lands inside a port read almost every time
-        t.join(10.0)
-        assert not t.is_alive()
-        assert failures == []
+        assert close_while_iterating(rx) == []
 
 
 def test_cli_decode_streams_standard_input() -> None:

@@ -33,7 +33,7 @@ from mssr.sim.lms import Fault, SimulatedLms
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
 from mssr.transport import VirtualSerialPair, open_serial, virtual_serial_pair
-from support import LMS_FAST
+from support import LMS_FAST, close_while_iterating, poll_read0
 
 
 class Rig:
@@ -500,45 +500,17 @@ def test_lms_stats_carries_exactly_the_decoders_stream_counters() -> None:
 
 
 def test_read_with_zero_timeout_takes_buffered_scans(rig: Callable[..., Rig]) -> None:
-    from mssr.timing import poll_until
-
     r = rig(clock_driven=True)
     lms = r.driver(stream=True)
     with pytest.raises(MssrTimeoutError):
         lms.read(timeout=0)
     assert advance_one_scan(r.sim) == 1
-
-    def once() -> LaserScan | None:
-        try:
-            return lms.read(timeout=0)
-        except MssrTimeoutError:
-            return None
-
-    scan = poll_until(once, 10.0, 0.005)
+    scan = poll_read0(lms)
     assert scan is not None, "read(0) never read the port"
     assert len(scan) == 361
 
 
 def test_close_from_another_thread_ends_iteration_quietly(rig: Callable[..., Rig]) -> None:
-    import threading
-
-    from mssr.timing import poll_until
-
     r = rig(clock_driven=True)
     lms = r.driver(stream=True, timeout=0.05, reconnect_after=None)  # no scans: it waits
-    failures: list[BaseException] = []
-
-    def iterate() -> None:
-        try:
-            for _scan in lms:
-                pass
-        except BaseException as exc:  # reported below
-            failures.append(exc)
-
-    t = threading.Thread(target=iterate)
-    t.start()
-    assert poll_until(lambda: lms.stats.timeouts >= 2 or None, 10.0, 0.01)
-    lms.close()
-    t.join(10.0)
-    assert not t.is_alive()
-    assert failures == []
+    assert close_while_iterating(lms) == []

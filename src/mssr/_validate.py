@@ -117,17 +117,11 @@ def check_finite_tuple(value: Any, name: str, n: int, *, form: str = "") -> tupl
     """
     count = _COUNT_WORDS.get(n, str(n))
     problem = f"{name} must be {count} finite numbers{' ' + form if form else ''}, got {value!r}"
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-        raise ConfigurationError(problem)
     try:
-        items = list(value)
-    except TypeError:
-        raise ConfigurationError(problem) from None
-    if len(items) != n:
-        raise ConfigurationError(problem)
-    try:
-        return tuple(check_finite(v, name) for v in items)
-    except ConfigurationError:
+        if isinstance(value, (str, bytes)) or len(value) != n:
+            raise ConfigurationError(problem)
+        return tuple(check_finite(v, name) for v in value)
+    except (TypeError, ConfigurationError):  # no len(), not iterable, or a bad number
         raise ConfigurationError(problem) from None
 
 

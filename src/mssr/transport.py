@@ -41,7 +41,7 @@ from mssr._validate import check_bool, check_int, check_port
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.resource import Resource, Worker
 
-__all__ = ["VirtualSerialPair", "open_serial", "virtual_serial_pair"]
+__all__ = ["VirtualSerialPair", "open_serial", "read_available", "virtual_serial_pair"]
 
 
 def open_serial(
@@ -82,6 +82,25 @@ def open_serial(
     except (serial.SerialException, OSError, termios.error) as exc:
         # termios.error: the port exists but refuses a setting (e.g. parity on a pty).
         raise DeviceError(f"cannot open serial port {port!r}: {exc}") from exc
+
+
+def read_available(
+    link: serial.Serial, *, wait: bool, what: str, limit: int | None = None
+) -> bytes:
+    """The bytes ``link`` holds now, without waiting; with ``wait``, at least one unless the
+    link's read timeout passes first (then at most ``limit`` bytes, when given).
+
+    Raises:
+        DeviceError: the port failed (the message starts with ``what``).
+    """
+    try:
+        waiting = link.in_waiting
+        if not wait:
+            return bytes(link.read(waiting)) if waiting else b""
+        n = max(1, waiting if limit is None else min(waiting, limit))
+        return bytes(link.read(n))
+    except (serial.SerialException, OSError) as exc:
+        raise DeviceError(f"{what}: read failed: {exc}") from exc
 
 
 # Linux termios2 access for rates without a B-constant (BOTHER).

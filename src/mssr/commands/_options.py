@@ -9,7 +9,13 @@ from typing import Any
 
 from mssr.errors import ConfigurationError
 
-__all__ = ["add_command", "add_device_source", "check_output_dir", "check_output_file"]
+__all__ = [
+    "add_command",
+    "add_device_source",
+    "check_input_file",
+    "check_output_dir",
+    "check_output_file",
+]
 
 
 def add_command(
@@ -35,6 +41,20 @@ def add_device_source(
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--port", help=port_help)
     src.add_argument("--sim", action="store_true", help=sim_help)
+
+
+def check_input_file(path: str | os.PathLike[str], what: str) -> str:
+    """An input that exists and is not a directory (a file, FIFO or device), before a run.
+
+    Raises:
+        ConfigurationError: ``what`` and the path, and which of the two it is not.
+    """
+    name = os.fspath(path)
+    if os.path.isdir(name):
+        raise ConfigurationError(f"{what} {name!r} is a directory")
+    if not os.path.exists(name):
+        raise ConfigurationError(f"{what} {name!r} does not exist")
+    return name
 
 
 def check_output_dir(path: str, option: str) -> str:

@@ -29,7 +29,7 @@ import sys
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from mssr._validate import check_int, check_positive
-from mssr.commands._options import add_command, add_device_source
+from mssr.commands._options import add_command, add_device_source, check_input_file
 from mssr.drivers.nmea import (
     AssemblerStats,
     Epoch,
@@ -169,9 +169,8 @@ def run_decode(args: argparse.Namespace) -> int:
     """
     stdin = args.file == "-"
     where = "standard input" if stdin else repr(args.file)
-    if not stdin and (not os.path.exists(args.file) or os.path.isdir(args.file)):
-        what = "is a directory" if os.path.isdir(args.file) else "does not exist"
-        raise ConfigurationError(f"{where} {what}")
+    if not stdin:
+        check_input_file(args.file, "capture")
     # A pipe, FIFO or device is live: print epochs as they complete, hold few for a date.
     # A regular file is a whole capture: every epoch before the first date gets it.
     live = not _regular_file(sys.stdin.buffer if stdin else args.file)

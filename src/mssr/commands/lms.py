@@ -24,7 +24,12 @@ from collections.abc import Iterator
 from typing import Any
 
 from mssr._validate import check_choice, check_finite, check_int, check_positive
-from mssr.commands._options import add_command, add_device_source, check_output_file
+from mssr.commands._options import (
+    add_command,
+    add_device_source,
+    check_input_file,
+    check_output_file,
+)
 from mssr.drivers.sick_lms import (
     BAUD_CODES,
     MEASURING_MODES,
@@ -140,13 +145,11 @@ def read_capture(path: str | os.PathLike[str]) -> bytes:
     taken as raw bytes. A hex dump cut inside its last byte loses that half byte.
 
     Raises:
-        ConfigurationError: the file does not exist, or hex text has a word of an odd
-            number of digits before its end.
+        ConfigurationError: the file does not exist, is larger than :data:`MAX_CAPTURE`,
+            or is a dump of one hex byte a word with a one-digit word before its end.
         DeviceError: the file cannot be read.
     """
-    if not os.path.exists(path) or os.path.isdir(path):
-        what = "is a directory" if os.path.isdir(path) else "does not exist"
-        raise ConfigurationError(f"capture {os.fspath(path)!r} {what}")
+    check_input_file(path, "capture")
     try:
         with open(path, "rb") as f:
             data = f.read(MAX_CAPTURE + 1)

@@ -51,7 +51,7 @@ from mssr.fusion.geodesy import GpsPositionConverter
 from mssr.messages import NavSatFix, SatelliteInView
 from mssr.sensor import SensorBase, SensorStats
 from mssr.timing import Deadline
-from mssr.transport import open_serial
+from mssr.transport import open_serial, read_available
 
 __all__ = ["GpsReceiver", "GpsStats"]
 
@@ -254,13 +254,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
     def _receive(self, wait: bool) -> bytes:
         """Bytes from the port: what is waiting; with ``wait``, at least one byte unless the
         port's timeout (<= ``epoch_gap``) passes first."""
-        try:
-            waiting = self._serial.in_waiting
-            if not wait:
-                return bytes(self._serial.read(waiting)) if waiting else b""
-            return bytes(self._serial.read(max(1, min(waiting, 4096))))
-        except (serial.SerialException, OSError) as exc:
-            raise DeviceError(f"GPS port failed: {exc}") from exc
+        return read_available(self._serial, wait=wait, what="GPS port", limit=4096)
 
     def _consume(self, data: bytes) -> None:
         asm = self.assembler

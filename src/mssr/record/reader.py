@@ -273,8 +273,8 @@ class RecordingFile:
         file) stops the pass. Either sets :attr:`problem`.
         """
         from mcap.exceptions import McapError
-        from mcap.records import Chunk
-        from mcap.stream_reader import StreamReader, breakup_chunk
+        from mcap.records import Chunk, DataEnd
+        from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
         self._problem = "no footer"
         stop: str | None = "cut short: no footer; read up to the last complete chunk"
@@ -302,7 +302,9 @@ class RecordingFile:
                                                                              struct.error)):
                         stop = "cut short: the file ends inside a record; read up to the " \
                             "last complete chunk"  # fmt: skip
-                    elif damaged and "DataEnd" in str(exc):
+                    elif damaged and isinstance(exc, CRCValidationError) and isinstance(
+                        exc.record, DataEnd
+                    ):
                         stop = None  # the data section's CRC covers the damaged chunks
                     else:
                         stop = f"a damaged record ({_reason(exc)}); read up to it"

@@ -60,7 +60,7 @@ from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrError, 
 from mssr.messages import Header, LaserScan
 from mssr.sensor import SensorBase, SensorStats
 from mssr.timing import Deadline
-from mssr.transport import open_serial
+from mssr.transport import open_serial, read_available
 
 __all__ = ["POWER_ON_BAUDRATE", "Lms2xx", "LmsStats"]
 
@@ -336,14 +336,7 @@ class Lms2xx(SensorBase[LaserScan]):
     def _chunk(self, wait: bool) -> bytes:
         """The bytes the port holds; with ``wait``, at least one unless a port timeout
         (50 ms) passes first."""
-        ser = self._port()
-        try:
-            waiting = ser.in_waiting
-            if not wait:
-                return bytes(ser.read(waiting)) if waiting else b""
-            return bytes(ser.read(max(1, waiting)))
-        except (serial.SerialException, OSError) as exc:
-            raise DeviceError(f"LMS on {self.port!r}: read failed: {exc}") from exc
+        return read_available(self._port(), wait=wait, what=f"LMS on {self.port!r}")
 
     def _receive(self, deadline: Deadline) -> list[Telegram]:
         """Read what arrives within one port timeout (50 ms), or only what is buffered once
