@@ -23,6 +23,7 @@ from mssr.control.commands import (
     ScriptedCommands,
     VelocityCommand,
     clamp_wheel_speeds,
+    command_wheel_speeds,
 )
 from mssr.control.follower import (
     PAPER_CRUISE_SPEED,
@@ -47,5 +48,6 @@ __all__ = [
     "SonarGuard",
     "VelocityCommand",
     "clamp_wheel_speeds",
+    "command_wheel_speeds",
     "min_turn_radius",
 ]

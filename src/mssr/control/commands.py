@@ -6,7 +6,10 @@ the limits every wheel command is clamped to.
   newest pushed command for a while (``hold`` s: a silent commander stops the robot);
   :class:`ScriptedCommands` plays a fixed list (tests, demonstrations).
 * :func:`clamp_wheel_speeds`: the configured limits, scaling both wheels together so that
-  the commanded curvature is kept.
+  the commanded curvature is kept; :func:`command_wheel_speeds`: the one way from a
+  :class:`VelocityCommand` to wheel speeds (the body velocity clamped first, so that any
+  finite command, 1e308 m/s included, gives finite clamped wheel speeds: no command, from
+  any source, can end the run).
 
 **One clock.** ``command(now)`` is called by the control loop with ``now`` on the loop's
 clock, in s: the reading the cycle started at (:attr:`mssr.robot.Runtime.clock`'s
@@ -34,7 +37,9 @@ __all__ = [
     "LatestCommand",
     "ScriptedCommands",
     "VelocityCommand",
+    "clamp_body_velocity",
     "clamp_wheel_speeds",
+    "command_wheel_speeds",
 ]
 
 
@@ -138,11 +143,17 @@ def clamp_wheel_speeds(
     ``max_speed`` m/s, its turn rate within ``max_turn_rate`` rad/s and each wheel within
     ``max_wheel_speed`` m/s (one factor for both wheels keeps the curvature).
 
+    Any finite input gives finite output: the wheels are scaled to ``max_wheel_speed``
+    first, by a division, so no sum or difference of two huge speeds overflows.
+
     Raises:
         ConfigurationError: a speed that is not a finite number.
     """
     vr = check_finite(v_right, "v_right (m/s)")
     vl = check_finite(v_left, "v_left (m/s)")
+    peak = max(abs(vr), abs(vl))
+    if peak > max_wheel_speed:
+        vr, vl = vr / peak * max_wheel_speed, vl / peak * max_wheel_speed
     v = 0.5 * (vr + vl)
     omega = (vr - vl) / wheelbase
     k = 1.0
@@ -150,7 +161,43 @@ def clamp_wheel_speeds(
         k = min(k, max_speed / abs(v))
     if abs(omega) > max_turn_rate:
         k = min(k, max_turn_rate / abs(omega))
-    peak = max(abs(vr), abs(vl))
-    if peak > max_wheel_speed:
-        k = min(k, max_wheel_speed / peak)
     return vr * k, vl * k
+
+
+def clamp_body_velocity(v: float, omega: float, *, max_speed: float,
+                        max_turn_rate: float) -> tuple[float, float]:
+    """``(v m/s, omega rad/s)`` scaled down together (the curvature kept) until
+    ``|v| <= max_speed`` and ``|omega| <= max_turn_rate``; finite for any finite input.
+
+    Raises:
+        ConfigurationError: a component that is not a finite number.
+    """
+    vv = check_finite(v, "v (m/s)")
+    ww = check_finite(omega, "omega (rad/s)")
+    k = 1.0
+    if abs(vv) > max_speed:
+        k = max_speed / abs(vv)
+    if abs(ww) * k > max_turn_rate:
+        k = min(k, max_turn_rate / abs(ww))
+    return vv * k, ww * k
+
+
+def command_wheel_speeds(
+    cmd: VelocityCommand,
+    *,
+    wheelbase: float,
+    max_wheel_speed: float,
+    max_speed: float,
+    max_turn_rate: float,
+) -> tuple[float, float]:
+    """The wheel speeds ``(v_right, v_left)`` m/s of ``cmd``, within every limit: the body
+    velocity clamped (:func:`clamp_body_velocity`), turned into wheel speeds, then
+    :func:`clamp_wheel_speeds`. The runtime's one path from a command to the wheels: every
+    command source (local, remote, scripted) gets the same clamps, and a command of any
+    finite size gives finite wheel speeds."""
+    v, omega = clamp_body_velocity(cmd.v, cmd.omega, max_speed=max_speed,
+                                   max_turn_rate=max_turn_rate)
+    half = 0.5 * wheelbase
+    return clamp_wheel_speeds(v + omega * half, v - omega * half, wheelbase=wheelbase,
+                              max_wheel_speed=max_wheel_speed, max_speed=max_speed,
+                              max_turn_rate=max_turn_rate)

@@ -52,6 +52,7 @@ from mssr.control import (
     PathFollower,
     SonarGuard,
     clamp_wheel_speeds,
+    command_wheel_speeds,
 )
 from mssr.errors import ConfigurationError, MssrError
 from mssr.fusion.geodesy import GpsPositionConverter
@@ -600,8 +601,12 @@ class Runtime(Resource):
                 self.request_stop("path done")
         elif self.commands is not None:
             cmd = self.commands.command(start)  # the loop's clock (mssr.control.commands)
-            if cmd is not None:
-                v_right, v_left = self.geometry.wheel_speeds(cmd.v, cmd.omega)
+            if cmd is not None:  # clamped on the way: any finite command stays finite
+                lim = self.config.limits
+                v_right, v_left = command_wheel_speeds(
+                    cmd, wheelbase=self.config.robot.wheelbase,
+                    max_wheel_speed=lim.max_wheel_speed, max_speed=lim.max_speed,
+                    max_turn_rate=lim.max_turn_rate)
         blocked = False
         if self._board is not None:
             blocked = self.guard.update(poll.sonar if poll is not None else None)
