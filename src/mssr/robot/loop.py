@@ -36,12 +36,13 @@ Units: m, s, rad, m/s.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import threading
 import time
 from array import array
 from collections.abc import Callable, Iterable
-from typing import TYPE_CHECKING, Any, Protocol, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -57,9 +58,18 @@ from mssr.control import (
 from mssr.errors import ConfigurationError, MssrError
 from mssr.fusion.geodesy import GpsPositionConverter
 from mssr.fusion.pipeline import Fusion
-from mssr.messages import LaserScan, NavSatFix, NavSatStatus
+from mssr.messages import NavSatFix, NavSatStatus
 from mssr.resource import Resource
-from mssr.robot.config import RobotConfig, check_ports_exist
+from mssr.robot.config import GpsDevice, OmniDevice, RobotConfig, check_ports_exist
+from mssr.robot.devices import (
+    DEVICES,
+    DeviceKind,
+    Polled,
+    Site,
+    Threaded,
+    gps_datum,
+    omni_landmarks,
+)
 from mssr.robot.health import (
     DeviceHealth,
     HealthTracker,
@@ -68,22 +78,12 @@ from mssr.robot.health import (
     describe,
 )
 from mssr.robot.outputs import CycleRecord, Publisher, RunSummary, status_line
-from mssr.robot.rig import (
-    CompassOnBus,
-    OmniReading,
-    geometry_of,
-    omni_detector,
-    open_board,
-    open_compass,
-    open_gps,
-    open_lms,
-    open_omni,
-)
+from mssr.robot.rig import geometry_of
 from mssr.units import wrap_angle
 
 if TYPE_CHECKING:
     from mssr.drivers.board import MssrBoard
-    from mssr.messages import BoardPoll
+    from mssr.messages import BoardPoll, Heading
     from mssr.robot.simrig import RealtimeSimRig
     from mssr.sim.world import World
 
@@ -93,9 +93,6 @@ __all__ = ["LoopClock", "RunAbortedError", "Runtime", "WallClock", "percentiles_
 COMMAND_DEADBAND = 0.002
 #: the 0.1 deg quantisation of the CMPS03 bearing, as a variance, rad^2
 _COMPASS_QUANTISATION = math.radians(0.1) ** 2 / 12.0
-
-_T = TypeVar("_T")
-
 
 class LoopClock(Protocol):
     """The loop's time: ``now()`` in s, and ``sleep_until(t, stop)``, which returns at ``t``
@@ -220,7 +217,8 @@ class Runtime(Resource):
         lim = config.limits
         self.guard = SonarGuard(lim.stop_distance, lim.clear_distance)
         n = config.noise
-        self._own_fusion = fusion is None
+        #: the runtime made its estimator (None given): fuse by ``config.noise``
+        self.owns_fusion = fusion is None
         self.fusion = fusion if fusion is not None else Fusion(
             pose0,
             wheelbase=config.robot.wheelbase,
@@ -231,7 +229,6 @@ class Runtime(Resource):
         )
         self._warm_up()
         self._fixed_r33 = n.compass_std**2 + _COMPASS_QUANTISATION
-        self._gps_r = None if n.gps_variance <= 0 else np.eye(2) * n.gps_variance
         self.trackers: dict[str, HealthTracker] = {}
         self._closers: list[threading.Thread] = []
         self._on_close(self._join_closers)
@@ -248,115 +245,39 @@ class Runtime(Resource):
             if simulated_clock:
                 self.clock = SimulatedClock(self.rig, pace=pace)
 
-        # -- GPS ----------------------------------------------------------------------------
-        self.gps: SupervisedSensor[NavSatFix] | None = None
+        # -- the devices, in the table's order (the board set last) ------------------------
+        site = Site(self.rig, simulated_clock, self.geometry, lim)
+        #: kind -> the supervised reader of a threaded device (GPS, LMS, camera)
+        self.sensors: dict[str, SupervisedSensor[Any]] = {}
+        self._polled: dict[str, _PolledDevice] = {}
         self._gps_converter: GpsPositionConverter | None = None
-        gdev = config.gps
-        if gdev is not None:
-            datum: tuple[float, float, float] | None
-            if gdev.simulated and self.rig is not None:
-                datum = self.rig.gps_datum
+        #: the camera's known landmarks, label -> (x, y) in the world frame, m
+        self.landmarks: dict[str, tuple[float, float]] = {}
+        for kind, entry in DEVICES.items():
+            dev = config.device(kind)
+            if dev is None:
+                continue
+            if isinstance(dev, GpsDevice):
+                self._gps_converter = GpsPositionConverter(gps_datum(site, dev))
+            elif isinstance(dev, OmniDevice):
+                self.landmarks = {m.label: (m.x, m.y) for m in omni_landmarks(site, dev)}
+            opener = entry.opener(site, dev)
+            sup = entry.supervision
+            tracker = self._tracker(dev.name, kind, sup.stale_after(dev, self.period))
+            if isinstance(sup, Threaded):
+                self.sensors[kind] = self._own(SupervisedSensor(
+                    opener(True), functools.partial(opener, False), tracker,
+                    read_timeout=sup.read_timeout, fail_after=sup.fail_after(dev),
+                    period=sup.period(dev),
+                ))
             else:
-                datum = None if gdev.datum == (0.0, 0.0, 0.0) else gdev.datum
-            self._gps_converter = GpsPositionConverter(datum)
-            self._gps_mount = (gdev.mount.x, gdev.mount.y)
-            tracker = self._tracker(gdev.name, gdev.kind, gdev.stale_after)
-            g = gdev
-
-            prime = None
-            if simulated_clock and self.rig is not None:  # its time moves only with the loop
-                sim_rig = self.rig
-
-                def prime() -> None:
-                    sim_rig.power_cycle(g.name)
-
-            def open_g(timeout: float = 1.5) -> Any:
-                return open_gps(g, self._port(g.name, g.port), datum, timeout=timeout,
-                                prime=prime)
-
-            # the first open waits for an epoch longer; a reopen gives up sooner, so that a
-            # dead receiver holds the reader thread (and a shutdown) only briefly
-            self.gps = self._own(SupervisedSensor(
-                open_g(2.5), open_g, tracker, read_timeout=0.25, fail_after=gdev.fail_after,
-            ))
-
-        # -- LMS ----------------------------------------------------------------------------
-        self.lms: SupervisedSensor[LaserScan] | None = None
-        ldev = config.lms
-        if ldev is not None:
-            lm = ldev
-            tracker = self._tracker(ldev.name, ldev.kind, ldev.stale_after)
-
-            def open_l(probe: float = 0.5, tries: int = 1) -> Any:
-                return open_lms(lm, self._port(lm.name, lm.port), simulated=lm.simulated,
-                                probe_timeout=probe, tries=tries)
-
-            self.lms = self._own(SupervisedSensor(
-                open_l(1.0, 2), open_l, tracker, read_timeout=0.5, fail_after=ldev.fail_after,
-                period=0.0 if ldev.stream else 1.0 / ldev.rate_hz,
-            ))
-
-        # -- the omnidirectional camera ------------------------------------------------------
-        self.omni: SupervisedSensor[OmniReading] | None = None
-        self._landmarks: dict[str, tuple[float, float]] = {}
-        odev = config.omni
-        if odev is not None:
-            od = odev
-            marks = odev.landmarks
-            if not marks and odev.simulated and self.rig is not None:
-                marks = self.rig.landmarks
-            self._landmarks = {lm.label: (lm.x, lm.y) for lm in marks}
-            detector = omni_detector(odev, marks)
-            tracker = self._tracker(odev.name, odev.kind, odev.stale_after)
-            rig = self.rig
-
-            def open_o() -> Any:
-                frames = None
-                if od.simulated and rig is not None:
-                    def frames() -> Any:
-                        return rig.camera(od.name)
-                return open_omni(od, detector, frames)
-
-            self.omni = self._own(SupervisedSensor(
-                open_o(), open_o, tracker, read_timeout=0.5, fail_after=odev.fail_after,
-                period=1.0 / odev.rate_hz,
-            ))
-
-        # -- a CMPS03 read directly on I2C (polled in the loop) ------------------------------
-        self._compass: CompassOnBus | None = None
-        self._compass_reopener: Reopener[CompassOnBus] | None = None
-        cdev = config.compass
-        if cdev is not None:
-            cd = cdev
-            self._compass_tracker = self._tracker(cdev.name, cdev.kind,
-                                                  max(0.5, 3 * self.period))
-            crig = self.rig
-
-            def open_c() -> CompassOnBus:
-                bus = crig.i2c_bus(cd.name) if cd.simulated and crig is not None else None
-                return open_compass(cd, bus)
-
-            self._compass = open_c()
-            self._compass_tracker.opened(time.monotonic())
-            self._on_close(self._close_compass)
-            self._compass_reopener = self._own(Reopener(open_c, self._compass_tracker))
-
-        # -- the board set (last: after every sensor passed its check) ---------------------
-        self._board: MssrBoard | None = None
-        self._reopener: Reopener[MssrBoard] | None = None
-        bdev = config.board
-        self._truth_from_rig = bdev is not None and bdev.simulated and self.rig is not None
-        if bdev is not None:
-            b = bdev
-            self._board_tracker = self._tracker(bdev.name, bdev.kind, max(0.5, 3 * self.period))
-
-            def open_b() -> MssrBoard:
-                return open_board(b, self._port(b.name, b.port), self.geometry, lim)
-
-            self._board = open_b()
-            self._board_tracker.opened(time.monotonic())
-            self._on_close(self._close_board)
-            self._reopener = self._own(Reopener(open_b, self._board_tracker))
+                polled = _PolledDevice(entry, opener(True), tracker)
+                tracker.opened(time.monotonic())
+                self._polled[kind] = polled
+                self._on_close(polled.close)
+                polled.reopener = self._own(Reopener(functools.partial(opener, False), tracker))
+        self._truth_from_rig = (config.board is not None and config.board.simulated
+                                and self.rig is not None)
         # run state
         self._prev_ticks: Any = None
         self._sent: tuple[float, float] | None = None
@@ -383,13 +304,6 @@ class Runtime(Resource):
         warm.ekf.update_position(np.array([0.01, 0.0]), np.eye(2))
         warm.ekf.update_bearing(0.5, 1e-3, (2.0, 1.0))
 
-    def _port(self, name: str, port: str) -> str:
-        if port == "sim":
-            if self.rig is None:  # pragma: no cover - the rig exists whenever a port is "sim"
-                raise ConfigurationError(f"devices.{name}.port = 'sim' without a simulated rig")
-            return self.rig.port(name)
-        return port
-
     def _tracker(self, name: str, kind: str, stale_after: float) -> HealthTracker:
         t = HealthTracker(name, kind, stale_after=stale_after)
         self.trackers[name] = t
@@ -398,16 +312,6 @@ class Runtime(Resource):
     def _join_closers(self) -> None:
         for t in self._closers:
             t.join(10.0)
-
-    def _close_compass(self) -> None:
-        compass, self._compass = self._compass, None
-        if compass is not None:
-            compass.close()
-
-    def _close_board(self) -> None:
-        board, self._board = self._board, None
-        if board is not None:
-            board.close()
 
     # -- control from outside -------------------------------------------------------------
     def request_stop(self, reason: str = "stopped") -> None:
@@ -431,7 +335,13 @@ class Runtime(Resource):
     @property
     def board(self) -> MssrBoard | None:
         """The board set, or None (absent or failed)."""
-        return self._board
+        board: MssrBoard | None = self._driver("mssr_board")
+        return board
+
+    def _driver(self, kind: str) -> Any:
+        """The open driver of polled device ``kind``, or None (absent, failed)."""
+        p = self._polled.get(kind)
+        return None if p is None else p.driver
 
     # -- the loop -------------------------------------------------------------------------
     def run(self, duration: float | None = None) -> RunSummary:
@@ -550,7 +460,7 @@ class Runtime(Resource):
     def _cycle(self, n: int, start: float) -> CycleRecord:
         t = start - self._t0
         wall0 = time.monotonic()
-        poll = self._poll_board(wall0)
+        poll: BoardPoll | None = self._poll("mssr_board", wall0)
         truth = self.rig.truth() if self._truth_from_rig and self.rig is not None else None
         f = self.fusion
         # the cycle that takes the encoder baseline (the first poll, the first after a
@@ -568,28 +478,29 @@ class Runtime(Resource):
             else:
                 baseline = True
             self._prev_ticks = ticks
-        yaw = self._read_compass(wall0)
+        heading: Heading | None = self._poll("cmps03", wall0)
+        yaw = None if heading is None else float(heading.yaw)
         if yaw is None and poll is not None and poll.heading is not None:
             yaw = poll.heading.yaw  # the sensor board's relay
         r33, accepted = math.nan, False
         if baseline:
             yaw = None
         elif yaw is not None:
-            if self.config.noise.adaptive_r33 or not self._own_fusion:
+            if self.config.noise.adaptive_r33 or not self.owns_fusion:
                 r33, accepted = f.update_compass(yaw)
             else:
                 r33 = self._fixed_r33
                 accepted = bool(f.ekf.update_heading(yaw, r33).accepted)
-        fix = self.gps.take() if self.gps is not None and not baseline else None
-        if fix is not None:
-            self._fuse_gps(fix)
-        scan = self.lms.take() if self.lms is not None else None
-        omni = self.omni.take() if self.omni is not None and not baseline else None
-        if omni is not None:
-            for b in omni.bearings:
-                xy = self._landmarks.get(b.label)
-                if xy is not None and f.ekf.update_bearing(b.bearing, b.variance, xy).accepted:
-                    self.bearings_used += 1
+        # the threaded devices' newest data: fused (not on a baseline cycle), handed on
+        taken: dict[str, Any] = {}
+        for kind, sensor in self.sensors.items():
+            entry = DEVICES[kind]
+            if entry.fuse is not None and baseline:
+                continue
+            m = sensor.take()
+            if m is not None and entry.fuse is not None:
+                entry.fuse(self, m)
+            taken[entry.record] = m
         pose = f.pose
         # -- control --------------------------------------------------------------------
         v_right, v_left = 0.0, 0.0
@@ -608,7 +519,7 @@ class Runtime(Resource):
                     max_wheel_speed=lim.max_wheel_speed, max_speed=lim.max_speed,
                     max_turn_rate=lim.max_turn_rate)
         blocked = False
-        if self._board is not None:
+        if self.board is not None:
             blocked = self.guard.update(poll.sonar if poll is not None else None)
             if blocked:
                 v, omega = self.guard.apply(*self.geometry.twist(v_right, v_left))
@@ -631,9 +542,9 @@ class Runtime(Resource):
             self._n_truth += 1
         return CycleRecord(
             cycle=n, t=t, pose=pose, odometry=f.odometry, command=sent,
-            wheel_target=self._target, guard_blocked=blocked, board=poll, gps=fix, scan=scan,
-            omni=omni, compass_yaw=yaw, truth=truth, latency_s=latency,
-            compass_r33=r33, compass_accepted=accepted,
+            wheel_target=self._target, guard_blocked=blocked, board=poll, compass_yaw=yaw,
+            truth=truth, latency_s=latency, compass_r33=r33, compass_accepted=accepted,
+            **taken,
         )
 
     def gps_position(self, fix: NavSatFix) -> tuple[float, float] | None:
@@ -645,97 +556,56 @@ class Runtime(Resource):
         z, _ = conv(fix)
         return float(z[0]), float(z[1])
 
-    def _fuse_gps(self, fix: NavSatFix) -> None:
-        z = self.gps_position(fix)
-        if z is None:
-            return
-        # the antenna sits at `mount` in base_link: base_link = antenna - Rot(yaw) @ mount
-        th = self.fusion.pose[2]
-        mx, my = self._gps_mount
-        zb = (z[0] - (math.cos(th) * mx - math.sin(th) * my),
-              z[1] - (math.sin(th) * mx + math.cos(th) * my))
-        if not self._own_fusion:
-            self.fusion.update_position(zb)
-        elif self._gps_r is not None:
-            self.fusion.ekf.update_position(np.array(zb), self._gps_r)
-
-    def _reopened(self, reopener: Reopener[_T] | None) -> _T | None:
-        """The device ``reopener`` opened again in the background (recorded as an event),
-        or None (none yet, or no reopener)."""
-        if reopener is None:
+    def _poll(self, kind: str, now: float) -> Any:
+        """The reading of polled device ``kind`` this cycle, or None (absent, failed,
+        reopening: a device reopened in the background is taken up here)."""
+        p = self._polled.get(kind)
+        if p is None:
             return None
-        new = reopener.ready()
-        if new is not None:
-            self.event(f"{reopener.health.name}: reopened")
-        return new
-
-    def _read_compass(self, now: float) -> float | None:
-        """The directly read CMPS03's yaw (rad), or None (absent, failed, reopening)."""
-        compass = self._compass
-        if compass is None:
-            self._compass = self._reopened(self._compass_reopener)
-            return None
-        try:
-            heading = compass.read(self.config.compass.timeout if self.config.compass else None)
-        except MssrError as exc:
-            tr = self._compass_tracker
-            tr.error(exc, failed=True)
-            self.event(f"{tr.name}: failed ({describe(exc)}); using the board's compass "
-                       "relay; reopening with back-off")
-            self._compass = None
-            with contextlib.suppress(Exception):
-                compass.close()
-            if self._compass_reopener is not None:
-                self._compass_reopener.start()
-            return None
-        self._compass_tracker.message(now)
-        return float(heading.yaw)
-
-    # -- the board ------------------------------------------------------------------------
-    def _poll_board(self, now: float) -> BoardPoll | None:
-        board = self._board
-        if board is None:
-            new = self._reopened(self._reopener)
+        driver = p.driver
+        if driver is None:
+            new = p.reopener.ready() if p.reopener is not None else None
             if new is not None:
-                self._board = new
-                self._prev_ticks = None  # a new baseline: no increment across the gap
-                self._sent = None
+                self.event(f"{p.tracker.name}: reopened")
+                p.driver = new
+                if p.entry.role == "drive":
+                    self._prev_ticks = None  # a new baseline: no increment across the gap
+                    self._sent = None
             return None
         try:
-            poll = board.read()
+            reading = driver.read()
         except MssrError as exc:
-            self._board_failed(exc)
+            self._failed(p, exc)
             return None
-        self._board_tracker.message(now)
-        return poll
+        p.tracker.message(now)
+        return reading
 
-    def _board_failed(self, exc: BaseException) -> None:
-        tr = self._board_tracker
+    def _failed(self, p: _PolledDevice, exc: BaseException) -> None:
+        """Polled device ``p`` failed: report it, retire and close its driver (in the
+        background if its entry says so) and start reopening it."""
+        tr = p.tracker
+        sup = p.entry.supervision
+        assert isinstance(sup, Polled)
         tr.error(exc, failed=True)
-        self.event(
-            f"{tr.name}: failed ({describe(exc)}); the boards' command watchdog stops the "
-            f"motors within {self.config.limits.watchdog:g} s; reopening with back-off"
-        )
-        board, self._board = self._board, None
-        self._prev_ticks = None
-        if board is not None:
-            with contextlib.suppress(Exception):
-                board.drive.stop()
-            # closing talks to a silent line (bounded by its timeouts): not in the loop
-            closer = threading.Thread(target=self._quiet_close, args=(board,), daemon=True,
-                                      name="mssr-robot-close-board")
-            self._closers.append(closer)
-            closer.start()
-        if self._reopener is not None:
-            self._reopener.start()
-
-    @staticmethod
-    def _quiet_close(board: MssrBoard) -> None:
-        with contextlib.suppress(Exception):
-            board.close()
+        self.event(f"{tr.name}: failed ({describe(exc)}); {sup.on_failure(self.config)}")
+        driver, p.driver = p.driver, None
+        if p.entry.role == "drive":
+            self._prev_ticks = None
+        if driver is not None:
+            if sup.retire is not None:
+                sup.retire(driver)
+            if sup.close_in_background:
+                closer = threading.Thread(target=_quiet_close, args=(driver,), daemon=True,
+                                          name=f"mssr-robot-close-{tr.name}")
+                self._closers.append(closer)
+                closer.start()
+            else:
+                _quiet_close(driver)
+        if p.reopener is not None:
+            p.reopener.start()
 
     def _command(self, v_right: float, v_left: float, now: float) -> tuple[float, float] | None:
-        board = self._board
+        board = self.board
         if board is None:
             return None
         last = self._sent
@@ -747,14 +617,14 @@ class Runtime(Resource):
         try:
             sent = board.drive.set_wheel_speeds(v_right, v_left)
         except MssrError as exc:
-            self._board_failed(exc)
+            self._failed(self._polled["mssr_board"], exc)
             return None
         self._sent, self._sent_at = sent, now
         return sent
 
     def _safe_stop(self) -> bool:
         """Command zero wheel speeds; True when both controllers acknowledged."""
-        board = self._board
+        board = self.board
         if board is None:
             if self.config.board is not None:
                 self.event("the board is not reachable: the stop was not acknowledged (the "
@@ -767,3 +637,25 @@ class Runtime(Resource):
             return False
         self._target = (0.0, 0.0)
         return True
+
+
+def _quiet_close(driver: Any) -> None:
+    with contextlib.suppress(Exception):
+        driver.close()
+
+
+class _PolledDevice:
+    """A device the loop reads itself each cycle (the board set, a CMPS03): its entry, its
+    open driver (None while failed) and the reopener that brings it back."""
+
+    def __init__(self, entry: DeviceKind[Any], driver: Any, tracker: HealthTracker) -> None:
+        self.entry = entry
+        self.driver: Any = driver
+        self.tracker = tracker
+        self.reopener: Reopener[Any] | None = None
+
+    def close(self) -> None:
+        """Close the driver (the runtime's close, after the reopener stopped)."""
+        driver, self.driver = self.driver, None
+        if driver is not None:
+            driver.close()

@@ -16,13 +16,14 @@ starts a fresh one on the same line (a power cycle); :meth:`RealtimeSimRig.kill`
 board silences its MODBUS replies while its firmware keeps running, so the boards' command
 watchdog stops the motors as on the robot.
 
-This module is the only part of :mod:`mssr.robot` that imports :mod:`mssr.sim`; the
-runtime imports it only when a device is simulated.
+Each kind's simulator and link come from its entry in :data:`mssr.robot.devices.DEVICES`.
+This module and those entries' simulator factories (which import their simulator when
+called) are the only parts of :mod:`mssr.robot` that import :mod:`mssr.sim`; the runtime
+imports this module only when a device is simulated.
 """
 
 from __future__ import annotations
 
-import math
 import selectors
 import threading
 import time
@@ -32,27 +33,14 @@ from typing import Any, TypeVar
 
 from mssr._validate import check_positive
 from mssr.drivers.i2c import RegisterFileBus
-from mssr.drivers.omnicam.geometry import OmniGeometry
-from mssr.drivers.sick_lms.frame import build_telegram
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.messages import Header, Image
 from mssr.resource import Resource, Worker
-from mssr.robot.config import (
-    BoardDevice,
-    CompassDevice,
-    GpsDevice,
-    LandmarkSpec,
-    LmsDevice,
-    OmniDevice,
-    RobotConfig,
-)
+from mssr.robot.config import LandmarkSpec, OmniDevice, RobotConfig
+from mssr.robot.devices import DEVICES
 from mssr.robot.paths import sim_room
 from mssr.robot.rig import geometry_of
 from mssr.sensor import SensorStats
-from mssr.sim.board import SimulatedBoard
-from mssr.sim.cmps03 import SimulatedCmps03
-from mssr.sim.gps import SimulatedGps
-from mssr.sim.lms import SimulatedLms
 from mssr.sim.omnicam import SimulatedOmniCamera
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import Landmark, World
@@ -144,16 +132,17 @@ class RealtimeSimRig(Resource):
         self._buses: dict[str, RegisterFileBus] = {}
         self._cables: dict[str, _Cable] = {}
         for name, d in self._devices.items():
-            if isinstance(d, CompassDevice):  # an I2C device: on a register-file bus
+            link = DEVICES[d.kind].link
+            if link == "i2c":  # an I2C device: on a register-file bus
                 self._buses[name] = self._own(RegisterFileBus())
-            elif isinstance(d, BoardDevice):
+            elif link == "cable":
                 # the board's line runs through a cable that kill() cuts: requests then
                 # never reach the boards, whose watchdog stops the motors
                 sim_side = self._own(virtual_serial_pair())
                 host_side = self._own(virtual_serial_pair())
                 self._cables[name] = self._own(_Cable(sim_side.b, host_side.a))
                 self._pairs[name] = _SplitPair(sim_side.a, host_side.b)
-            elif not isinstance(d, OmniDevice):  # the camera hands frames over in process
+            elif link == "serial":  # (in process: the camera hands frames over)
                 self._pairs[name] = self._own(virtual_serial_pair())
         # Closed before the pairs (LIFO): the pacing thread, then the simulators.
         self._on_close(self._close_sims)
@@ -215,13 +204,14 @@ class RealtimeSimRig(Resource):
         dev = self._device(name)
         with self._lock:
             sim = self.sims.get(name)
-            if isinstance(dev, BoardDevice):
+            link = DEVICES[dev.kind].link
+            if link == "cable":
                 self._cables[name].cut = True
                 self.board_silenced = True
                 return
             if sim is not None:
                 del self.sims[name]
-                if isinstance(dev, CompassDevice):
+                if link == "i2c":
                     self._buses[name].detach(dev.address)  # it stops acknowledging
                 else:
                     sim.close()
@@ -229,7 +219,7 @@ class RealtimeSimRig(Resource):
     def restart(self, name: str) -> None:
         """Start a fresh simulator for GPS, LMS or camera ``name`` (power cycle)."""
         dev = self._device(name)
-        if isinstance(dev, BoardDevice):
+        if DEVICES[dev.kind].link == "cable":
             raise ConfigurationError("the simulated board cannot be restarted once killed")
         with self._lock:
             if name in self.sims:
@@ -262,57 +252,16 @@ class RealtimeSimRig(Resource):
         pair = self._pairs.get(name)
         port = "" if pair is None else pair.a  # the camera has no link
         seed = self.config.sim.seed * 10 + self._restarts.get(name, 0)
-        sim: Any
-        if isinstance(d, BoardDevice):
-            sim = SimulatedBoard(
-                port,
-                self.robot,
-                seed=seed,
-                **d.line,
-                geometry=self.geometry,
-                compass_declination=d.declination,
-                compass_noise=self.config.sim.compass_noise_std,
-            )
-        elif isinstance(d, GpsDevice):
-            sim = SimulatedGps(
-                port,
-                self.robot,
-                datum=SIM_GPS_DATUM,
-                seed=seed + 2,
-                clock_driven=True,
-                noise_std=self.config.sim.gps_noise_std,
-                baudrate=d.baud,
-            )
-        elif isinstance(d, CompassDevice):
-            sim = SimulatedCmps03(
-                self.robot, declination=d.declination, seed=seed + 4,
-                noise_std_deg=math.degrees(self.config.sim.compass_noise_std),
-            )
-            self._buses[name].attach(d.address, sim)
-        elif isinstance(d, OmniDevice):
-            geo = OmniGeometry(d.cx, d.cy, d.r_inner, d.r_outer, d.mount.yaw, d.handedness)
-            size = (round(2 * d.cx + 1), round(2 * d.cy + 1))
-            sim = SimulatedOmniCamera(self.robot, geo, image_size=size, seed=seed + 3,
-                                      frame_id=d.frame_id, noise_std=2.0)
-        elif isinstance(d, LmsDevice):
-            # Compile the telegram CRC kernel here, not in the simulator's first reply: from
-            # a cold numba cache that takes longer than the driver waits for the reply.
-            build_telegram(0x20, b"\x25")
-            mount = (d.mount.x, d.mount.y, d.mount.yaw)
-            sim = SimulatedLms(
-                port, self.robot, self.world, mount=mount, seed=seed + 1, range_noise=0.01,
-                clock_driven=True,
-            )
-        else:  # pragma: no cover - parse_config knows only these kinds
-            raise ConfigurationError(f"devices.{name}.kind = {d.kind!r}: cannot simulate it")
+        sim = DEVICES[d.kind].simulator(self, d, port, seed)  # (an I2C one: on its bus)
         self.sims[name] = sim
 
     def _advance(self, dt: float) -> None:
         with self._lock:
             self.t += dt
-            sims = sorted(self.sims.values(), key=lambda s: not isinstance(s, SimulatedBoard))
-            for sim in sims:  # the board first: it moves the robot the others see
-                if not isinstance(sim, SimulatedOmniCamera | SimulatedCmps03):
+            kinds = [(DEVICES[self._devices[name].kind], sim) for name, sim in self.sims.items()]
+            kinds.sort(key=lambda ks: ks[0].role != "drive")
+            for entry, sim in kinds:  # the board first: it moves the robot the others see
+                if entry.link in ("serial", "cable"):
                     sim.advance(dt)  # (the camera renders, the compass measures, on request)
 
     def _pace(self, stop: threading.Event) -> None:
@@ -325,10 +274,10 @@ class RealtimeSimRig(Resource):
 
     def _close_sims(self) -> None:
         with self._lock:
-            sims, self.sims = list(self.sims.values()), {}
+            sims, self.sims = list(self.sims.items()), {}
         first: BaseException | None = None
-        for sim in sims:
-            if isinstance(sim, SimulatedCmps03):
+        for name, sim in sims:
+            if DEVICES[self._devices[name].kind].link == "i2c":
                 continue  # a register file: nothing to close
             try:
                 sim.close()
