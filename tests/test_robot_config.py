@@ -201,3 +201,15 @@ def test_cmps03_table() -> None:
     assert parse_config(config_text(cfg)) == cfg
     with pytest.raises(ConfigurationError, match=re.escape("devices.c.address = 128")):
         parse_config('[devices.c]\nkind = "cmps03"\nport = "sim"\naddress = 0x80\n')
+
+
+def test_every_config_kind_has_one_entry_in_the_runtime_device_table() -> None:
+    from mssr.robot.config import DEVICE_KINDS
+    from mssr.robot.devices import DEVICES
+
+    assert list(DEVICES)[-1] == "mssr_board"  # opened last, after every sensor's check
+    assert set(DEVICES) == set(DEVICE_KINDS)
+    for kind, entry in DEVICES.items():
+        assert entry.kind == kind
+        assert entry.config is DEVICE_KINDS[kind]
+        assert (entry.role in ("fuse", "hand_on")) == bool(entry.record)
