@@ -39,6 +39,8 @@ from mssr.messages import (
 from mssr.record.types import typestore
 
 if TYPE_CHECKING:
+    from mssr.perception.boundaries import Boundaries
+    from mssr.perception.grid import GridMap
     from mssr.robot.health import DeviceHealth
 
 __all__ = [
@@ -53,7 +55,10 @@ __all__ = [
     "joint_states",
     "laser_scan",
     "laser_scan_rosbags",
+    "nav_path",
     "nav_sat_fix",
+    "obstacle_markers",
+    "occupancy_grid",
     "odometry",
     "odometry_rosbags",
     "point_cloud",
@@ -608,3 +613,77 @@ def diagnostics(stamp_ns: int, devices: Mapping[str, DeviceHealth]) -> bytes:
         ))
     msg = T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp_ns, ""), status=status)
     return _serialize(msg, "diagnostic_msgs/msg/DiagnosticArray")
+
+
+# -- navigation (issue 22): /map, /obstacles, /plan --------------------------------------
+
+
+def occupancy_grid(grid: GridMap, stamp_ns: int) -> bytes:
+    """``nav_msgs/OccupancyGrid`` CDR of ``grid`` (values -1 / 0..100, row 0 at the origin
+    cell, origin the lower-left corner, frame ``grid.frame_id``: REP-105 ``map``)."""
+    T = _types()
+    ox, oy = grid.origin
+    info = T["nav_msgs/msg/MapMetaData"](
+        map_load_time=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
+        resolution=float(grid.resolution), width=grid.width, height=grid.height,
+        origin=T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](
+            x=float(ox), y=float(oy), z=0.0), orientation=_quat(0.0)))
+    msg = T["nav_msgs/msg/OccupancyGrid"](header=_header(stamp_ns, grid.frame_id), info=info,
+                                          data=np.ascontiguousarray(grid.data).reshape(-1))
+    return _serialize(msg, "nav_msgs/msg/OccupancyGrid")
+
+
+def nav_path(points: npt.ArrayLike, stamp_ns: int, frame_id: str = "map") -> bytes:
+    """``nav_msgs/Path`` CDR of (N, 2) world points (m); each pose faces the next point."""
+    T = _types()
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    header = _header(stamp_ns, frame_id)
+    poses = []
+    for i in range(pts.shape[0]):
+        j = min(i + 1, pts.shape[0] - 1)
+        k = j - 1 if j == i and i > 0 else i
+        yaw = math.atan2(pts[j, 1] - pts[k, 1], pts[j, 0] - pts[k, 0]) if j != k else 0.0
+        poses.append(T["geometry_msgs/msg/PoseStamped"](header=header, pose=T[
+            "geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](
+                x=float(pts[i, 0]), y=float(pts[i, 1]), z=0.0), orientation=_quat(yaw))))
+    return _serialize(T["nav_msgs/msg/Path"](header=header, poses=poses), "nav_msgs/msg/Path")
+
+
+def obstacle_markers(bounds: Boundaries, stamp_ns: int) -> bytes:
+    """``visualization_msgs/MarkerArray`` CDR of one scan's object boundaries (frame
+    ``bounds.frame_id``): a DELETEALL, then the segments as one LINE_LIST (ns
+    ``segments``, orange) and each cluster as a CYLINDER of its radius (ns ``clusters``)."""
+    T = _types()
+    point, rgba = T["geometry_msgs/msg/Point"], T["std_msgs/msg/ColorRGBA"]
+    header = _header(stamp_ns, bounds.frame_id)
+
+    def marker(ns: str, ident: int, kind: int, action: int, pts: list[Any],
+               pos: tuple[float, float], scale: tuple[float, float, float],
+               color: tuple[float, float, float, float]) -> Any:
+        return T["visualization_msgs/msg/Marker"](
+            header=header, ns=ns, id=ident, type=kind, action=action,
+            pose=T["geometry_msgs/msg/Pose"](position=point(x=pos[0], y=pos[1], z=0.0),
+                                             orientation=_quat(0.0)),
+            scale=_vec3(*scale), color=rgba(r=color[0], g=color[1], b=color[2], a=color[3]),
+            lifetime=T["builtin_interfaces/msg/Duration"](sec=1, nanosec=0),
+            frame_locked=False, points=pts, colors=[], texture_resource="",
+            texture=T["sensor_msgs/msg/CompressedImage"](
+                header=_header(0, ""), format="", data=np.zeros(0, dtype=np.uint8)),
+            uv_coordinates=[], text="", mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
+                                                           data=np.zeros(0, dtype=np.uint8)),
+            mesh_use_embedded_materials=False)
+
+    markers = [marker("", 0, 0, 3, [], (0.0, 0.0), (1.0, 1.0, 1.0), (0, 0, 0, 0))]
+    seg_pts = []
+    for s in bounds.segments:
+        seg_pts += [point(x=s.x1, y=s.y1, z=0.0), point(x=s.x2, y=s.y2, z=0.0)]
+    if seg_pts:
+        markers.append(marker("segments", 0, 5, 0, seg_pts, (0.0, 0.0), (0.04, 0.0, 0.0),
+                              (1.0, 0.5, 0.0, 1.0)))
+    for i, c in enumerate(bounds.clusters):
+        d = max(2.0 * c.radius, 0.05)
+        markers.append(marker("clusters", i, 3, 0, [], (c.cx, c.cy), (d, d, 0.3),
+                              (0.2, 0.4, 1.0, 0.4)))
+    return _serialize(T["visualization_msgs/msg/MarkerArray"](markers=markers),
+                      "visualization_msgs/msg/MarkerArray")

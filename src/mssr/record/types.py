@@ -19,6 +19,7 @@ from typing import Any, Final
 
 __all__ = [
     "BASE_FRAME",
+    "MAP_FRAME",
     "MSSR_MSG_DEFINITIONS",
     "ODOM_FRAME",
     "TOPIC_TYPES",
@@ -29,6 +30,8 @@ __all__ = [
 
 #: the world frame of the EKF and the odometry (REP-105 ``odom``)
 ODOM_FRAME: Final = "odom"
+#: the frame of the occupancy map and the plan (REP-105 ``map``)
+MAP_FRAME: Final = "map"
 #: the robot's body frame
 BASE_FRAME: Final = "base_link"
 
@@ -69,6 +72,9 @@ TOPIC_TYPES: Final[dict[str, str]] = {
     "/omni/bearings": "mssr_msgs/msg/LandmarkBearingArray",
     "/cmd_vel": "geometry_msgs/msg/Twist",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/map": "nav_msgs/msg/OccupancyGrid",
+    "/plan": "nav_msgs/msg/Path",
+    "/obstacles": "visualization_msgs/msg/MarkerArray",
 }
 
 
