@@ -52,6 +52,7 @@ from mssr.control.commands import VelocityCommand
 from mssr.errors import FrameError, MssrError
 from mssr.record.writer import LATCHED_TOPICS, Recorder, TopicStats
 from mssr.resource import Resource
+from mssr.telecontrol.ros2 import ROS2_OPERATOR_PREFIX, Ros2Node
 from mssr.telecontrol.settings import (
     TelecontrolSettings,
     load_settings,
@@ -79,6 +80,12 @@ __all__ = [
 ANONYMOUS: Final = "anonymous"
 #: topics of the recording that are not put on the network
 _NOT_PUBLISHED: Final = frozenset({"/cmd_vel"})
+
+
+def _lapses(holder: str | None) -> bool:
+    """Control held by plain (anonymous) or ROS 2 commands lapses with their commands."""
+    return holder == ANONYMOUS or (holder is not None
+                                   and holder.startswith(ROS2_OPERATOR_PREFIX))
 
 
 @dataclass(frozen=True, slots=True)
@@ -177,8 +184,8 @@ class RemoteCommands:
         if who != ANONYMOUS and who not in self._live:
             return f"operator {who} has no liveliness token"
         holder = self._holder
-        if holder == ANONYMOUS and now - self._at > self.command_timeout:
-            holder = self._holder = None  # anonymous control lapses with its commands
+        if _lapses(holder) and now - self._at > self.command_timeout:
+            holder = self._holder = None  # anonymous or ROS 2 control lapses with its commands
         if holder is None or holder == who:
             return None
         if meta.take_over and self.take_over:
@@ -215,7 +222,7 @@ class RemoteCommands:
     def holder(self) -> str | None:
         """Who holds control now (an operator's session id, :data:`ANONYMOUS`, or None)."""
         with self._lock:
-            if self._holder == ANONYMOUS and self._clock() - self._at > self.command_timeout:
+            if _lapses(self._holder) and self._clock() - self._at > self.command_timeout:
                 return None
             return self._holder
 
@@ -265,6 +272,8 @@ class ZenohTopicSink(Recorder):
         self._answers: dict[str, tuple[Any, bytes]] = {}
         self.path = None
         self.server = None
+        #: also called with each message put (the ROS 2 node's publish), or None
+        self.mirror: Callable[[str, str, bytes], None] | None = None
         self._on_close(self._undeclare)
 
     def _resource_label(self) -> str:
@@ -303,6 +312,8 @@ class ZenohTopicSink(Recorder):
             if topic in LATCHED_TOPICS:
                 self._latch(topic, bytes(data))
         entry[0].put(data)
+        if self.mirror is not None:
+            self.mirror(topic, msgtype, data)
 
     def _latch(self, topic: str, data: bytes) -> None:
         """Keep ``data`` as ``topic``'s answer to a get on its key (declared on first use);
@@ -391,6 +402,11 @@ class RobotLink(Resource):
         self._on_close(self.session.close)
         self.sink = self._own(ZenohTopicSink(self.session, s.prefix,
                                              image_rate_hz=s.image_rate_hz))
+        #: the robot as an rmw_zenoh ROS 2 node (docs/ros2.md), or None
+        self.ros2: Ros2Node | None = None
+        if s.ros2 is not None:
+            self.ros2 = self._own(Ros2Node(self.session, s.ros2, self.commands))
+            self.sink.mirror = self.ros2.publish
         self._cmd_sub = self._own_undeclare(
             self.session.declare_subscriber(s.key("cmd_vel"), self._on_command))
         self._op_sub = self._own_undeclare(self.session.liveliness().declare_subscriber(
@@ -457,6 +473,8 @@ class RobotLink(Resource):
                           "last_refusal": st.last_refusal,
                           "command_timeout_s": self.commands.command_timeout,
                           "operators": self.commands.operators}
+        if self.ros2 is not None:
+            out["ros2"] = self.ros2.status()
         return out
 
     def publisher(self, runtime: Runtime) -> Publisher:

@@ -18,7 +18,9 @@ Keys (all optional):
   session (what a ROS 2 teleop node behind zenoh-bridge-ros2dds sends); default: true
   unless the config enables ``access_control`` (then only identified operators drive);
 * ``image_rate_hz``: most camera images per second put on the network (default 1.0);
-* ``diagnostics_period``: s between two ``diagnostics`` messages (default 1.0).
+* ``diagnostics_period``: s between two ``diagnostics`` messages (default 1.0);
+* ``ros2``: ``{domain_id, namespace, distro, node, commands}``: the robot is also a ROS 2
+  node in rmw_zenoh's wire format (:mod:`mssr.telecontrol.ros2`, ``docs/ros2.md``).
 
 Key names follow zenoh-bridge-ros2dds: ROS 2 topic ``/scan`` is key ``<prefix>/scan``,
 ``/odometry/filtered`` is ``<prefix>/odometry/filtered`` (:func:`topic_key`).
@@ -33,6 +35,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 from mssr._validate import check_bool, check_nonnegative, check_positive, check_str
 from mssr.errors import ConfigurationError
+from mssr.telecontrol.ros2 import Ros2Settings, load_ros2_settings
 
 if TYPE_CHECKING:
     import zenoh
@@ -48,7 +51,8 @@ __all__ = [
 #: the robot's name when the config names none
 DEFAULT_ROBOT: Final = "mssr"
 _KEYS: Final = frozenset({"robot", "prefix", "command_timeout", "take_over",
-                          "anonymous_commands", "image_rate_hz", "diagnostics_period"})
+                          "anonymous_commands", "image_rate_hz", "diagnostics_period",
+                          "ros2"})
 _BAD_KEY_CHARS: Final = frozenset("*$?#/ ")
 
 
@@ -65,6 +69,8 @@ class TelecontrolSettings:
     diagnostics_period: float = 1.0
     #: the config enables Zenoh's access control
     access_control: bool = False
+    #: the robot is also an rmw_zenoh ROS 2 node (None: not)
+    ros2: Ros2Settings | None = None
 
     def key(self, topic: str) -> str:
         """The Zenoh key of ROS 2 topic ``topic`` under this robot's prefix."""
@@ -169,4 +175,5 @@ def load_settings(config: zenoh.Config, *, robot: str | None = None) -> Telecont
         diagnostics_period=check_positive(table.get("diagnostics_period", 1.0),
                                           "metadata.mssr.diagnostics_period (s)"),
         access_control=acl_on,
+        ros2=load_ros2_settings(table.get("ros2"), name),
     )

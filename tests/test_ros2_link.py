@@ -1,0 +1,331 @@
+"""The robot as an rmw_zenoh ROS 2 node, on loopback: plain eclipse-zenoh sessions act as a
+ROS 2 node on rmw_zenoh would (its keys, tokens, attachments, and for a transient-local
+subscription the zenoh-ext advanced subscriber rmw_zenoh declares).
+
+What a ROS 2 node does is rebuilt here from rmw_zenoh's design doc with plain string
+splitting and struct, and type hashes come from rosbags directly, so the checks do not
+lean on the parser under test. Zenoh runs in-process; ports are chosen at run time; waits
+are for events, bounded.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import threading
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from typing import Any, TypeVar
+
+import pytest
+
+from mssr.record.convert import twist
+from mssr.robot.config import paper_config
+from mssr.robot.loop import Runtime
+from mssr.robot.outputs import CycleRecord
+from mssr.telecontrol import RobotLink
+from mssr.telecontrol.ros2 import entity_gid
+from mssr.timing import poll_until
+
+T = TypeVar("T")
+NS = "mssr1"
+BASE: dict[str, Any] = {
+    "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+    "transport": {"shared_memory": {"enabled": False}},
+}
+TWIST_DDS = "geometry_msgs::msg::dds_::Twist_"
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def zconfig(cfg: dict[str, Any]) -> Any:
+    import zenoh
+
+    return zenoh.Config.from_json5(json.dumps(cfg))
+
+
+def peer_cfg(port: int, *, listen: bool, **mssr: Any) -> dict[str, Any]:
+    cfg: dict[str, Any] = json.loads(json.dumps(BASE))
+    ep = {"endpoints": [f"tcp/127.0.0.1:{port}"]}
+    cfg.update({"mode": "peer", "listen" if listen else "connect": ep})
+    if mssr:
+        cfg["metadata"] = {"mssr": mssr}
+    return cfg
+
+
+def wait_for(fn: Callable[[], T | None], what: str, timeout: float = 15.0) -> T:
+    value = poll_until(fn, timeout, 0.01)
+    if value is None:
+        pytest.fail(f"timed out waiting for {what}")
+    return value
+
+
+def jazzy_store() -> Any:
+    """rosbags' Jazzy types with mssr_msgs, built here (not the module's cache)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from mssr.record.types import MSSR_MSG_DEFINITIONS
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    for name, text in MSSR_MSG_DEFINITIONS.items():
+        ts.register(get_types_from_msg(text, name))
+    return ts
+
+
+def ros_type(dds: str) -> str:
+    pkg, kind, dds_, name = dds.split("::")
+    assert dds_ == "dds_", dds
+    assert name.endswith("_"), dds
+    return f"{pkg}/{kind}/{name[:-1]}"
+
+
+def split_token(key: str) -> dict[str, Any]:
+    """A liveliness token's parts, as docs/design.md lists them."""
+    p = key.split("/")
+    out = {"domain": p[1], "zid": p[2], "nid": p[3], "id": p[4], "kind": p[5],
+           "enclave": p[6], "ns": p[7], "node": p[8]}
+    if p[5] != "NN":
+        out.update(topic=p[9].replace("%", "/"), type=p[10], hash=p[11], qos=p[12])
+    return out
+
+
+class Robot:
+    """The runtime with every device simulated, its RobotLink with the ros2 setting."""
+
+    def __init__(self) -> None:
+        self.port = free_port()
+        self.link = RobotLink(zconfig(peer_cfg(self.port, listen=True, robot=NS,
+                                               ros2={"namespace": f"/{NS}"})))
+        self.rt = Runtime(paper_config().all_simulated(), commands=self.link.commands)
+        self.rt.publishers.append(self.link.publisher(self.rt))
+        self.last: CycleRecord | None = None
+        self.rt.publishers.append(self._keep)
+        self.thread = threading.Thread(target=self.rt.run, name="test-ros2-runtime")
+        self.thread.start()
+
+    def _keep(self, record: CycleRecord) -> None:
+        self.last = record
+
+    def moving(self) -> bool | None:
+        rec = self.last
+        return True if rec is not None and rec.wheel_target != (0.0, 0.0) else None
+
+    def still(self) -> bool | None:
+        rec = self.last
+        return True if rec is not None and rec.wheel_target == (0.0, 0.0) else None
+
+    def close(self) -> None:
+        self.rt.request_stop("test over")
+        self.thread.join(10.0)
+        self.rt.close()
+        self.link.close()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def zenoh_runtime() -> None:
+    """Zenoh's runtime threads and their file descriptors start with the first listening
+    and the first connecting session, then live as long as the process: start them before
+    the leak checks (tests/conftest.py) take their first snapshot."""
+    import zenoh
+
+    port = free_port()
+    with zenoh.open(zconfig(peer_cfg(port, listen=True))) as listener, \
+            zenoh.open(zconfig(peer_cfg(port, listen=False))) as other:
+        other.put("mssr/warm-up", b"")
+        assert str(listener.zid()) in {str(z) for z in other.info.peers_zid()}
+
+
+@pytest.fixture(scope="module")
+def robot(zenoh_runtime: None) -> Iterator[Robot]:
+    r = Robot()
+    wait_for(lambda: r.last, "the first cycle", 20.0)
+    yield r
+    r.close()
+
+
+@pytest.fixture
+def ros_node(robot: Robot) -> Iterator[Any]:
+    """A Zenoh session in rmw_zenoh's place: a peer connected to the robot."""
+    import zenoh
+
+    with zenoh.open(zconfig(peer_cfg(robot.port, listen=False))) as session:
+        yield session
+
+
+def tokens(session: Any) -> dict[str, dict[str, Any]]:
+    return {str(r.ok.key_expr): split_token(str(r.ok.key_expr))
+            for r in session.liveliness().get("@ros2_lv/0/**", timeout=2.0) if r.ok}
+
+
+def robot_tokens(session: Any, want: set[str]) -> dict[str, dict[str, Any]] | None:
+    found = {k: t for k, t in tokens(session).items() if t["ns"] == f"%{NS}"}
+    topics = {t.get("topic") for t in found.values()}
+    return found if want <= topics else None
+
+
+def test_the_graph_shows_the_node_its_publishers_and_cmd_vel(robot: Robot,
+                                                              ros_node: Any) -> None:
+    want = {f"/{NS}/{t}" for t in ("odometry/filtered", "odom", "tf", "tf_static",
+                                   "joint_states", "scan", "sonar/sonar_0", "diagnostics",
+                                   "cmd_vel")}
+    found = wait_for(lambda: robot_tokens(ros_node, want), "the robot's tokens")
+    ts = jazzy_store()
+    nodes = [t for t in found.values() if t["kind"] == "NN"]
+    assert [(t["node"], t["enclave"], t["nid"], t["id"]) for t in nodes] == [
+        ("mssr", "%", "0", "0")]
+    subs = [t for t in found.values() if t["kind"] == "MS"]
+    assert [(t["topic"], t["type"], t["qos"]) for t in subs] == [
+        (f"/{NS}/cmd_vel", TWIST_DDS, "::,10:,:,:,,")]
+    pubs = {t["topic"]: t for t in found.values() if t["kind"] == "MP"}
+    assert f"/{NS}/cmd_vel" not in pubs  # the command in force is not put back
+    for topic, t in pubs.items():
+        assert t["hash"] == ts.hash_rihs01(ros_type(t["type"])), topic
+        assert t["zid"] == nodes[0]["zid"]
+        assert t["node"] == "mssr"
+    assert pubs[f"/{NS}/tf_static"]["qos"] == ":1:,1:,:,:,,"  # transient local, depth 1
+    assert pubs[f"/{NS}/scan"]["qos"] == "2::,5:,:,:,,"  # best effort: sensor data
+    assert pubs[f"/{NS}/odometry/filtered"]["type"] == "nav_msgs::msg::dds_::Odometry_"
+    ids = [int(t["id"]) for t in found.values() if t["kind"] != "NN"]
+    assert len(set(ids)) == len(ids)
+
+
+def test_every_sample_is_in_rmw_zenohs_format(robot: Robot, ros_node: Any) -> None:
+    samples: dict[str, list[tuple[bytes, bytes | None]]] = defaultdict(list)
+    lock = threading.Lock()
+
+    def keep(sample: Any) -> None:
+        att = sample.attachment
+        with lock:
+            samples[str(sample.key_expr)].append(
+                (sample.payload.to_bytes(), None if att is None else att.to_bytes()))
+
+    def enough() -> bool | None:
+        with lock:
+            n = {k.split("/")[-3]: len(v) for k, v in samples.items()}
+        return True if n.get("filtered", 0) >= 5 and n.get("scan", 0) >= 2 \
+            and n.get("sonar_0", 0) >= 2 else None
+
+    sub = ros_node.declare_subscriber("0/**", keep)
+    try:
+        wait_for(enough, "odometry, scans and sonar ranges")
+    finally:
+        sub.undeclare()
+    gids = {t["topic"]: entity_gid(k) for k, t in tokens(ros_node).items() if t["kind"] == "MP"}
+    ts = jazzy_store()
+    now = time.time_ns()
+    with lock:
+        seen = dict(samples)
+    assert len(seen) >= 5
+    for key, got in seen.items():
+        parts = key.split("/")
+        domain, topic, dds, hash_ = parts[0], "/" + "/".join(parts[1:-2]), parts[-2], parts[-1]
+        assert domain == "0", key
+        assert topic.startswith(f"/{NS}/"), key
+        msgtype = ros_type(dds)
+        assert hash_ == ts.hash_rihs01(msgtype), key
+        seqs = []
+        for payload, att in got:
+            ts.deserialize_cdr(payload, msgtype)  # a Jazzy node decodes it
+            assert att is not None, key
+            assert len(att) == 33, key
+            seq, stamp, n, gid = struct.unpack("<qqB16s", att)
+            assert n == 16, key
+            assert gid == gids[topic], key  # the GID of the topic's MP token
+            assert abs(stamp - now) < 120e9, key  # Unix time, ns
+            seqs.append(seq)
+        assert seqs == sorted(set(seqs)), (key, seqs)  # rising (DROP may skip one)
+        assert seqs[0] >= 1, (key, seqs)
+
+
+def test_tf_static_reaches_a_late_transient_local_subscriber(robot: Robot,
+                                                              ros_node: Any) -> None:
+    import zenoh.ext
+
+    got: list[Any] = []
+    event = threading.Event()
+
+    def keep(sample: Any) -> None:
+        got.append(sample)
+        event.set()
+
+    ts = jazzy_store()
+    msgtype = "tf2_msgs/msg/TFMessage"
+    key = f"0/{NS}/tf_static/tf2_msgs::msg::dds_::TFMessage_/{ts.hash_rihs01(msgtype)}"
+    # what rmw_zenoh declares for a transient-local, reliable subscription of depth 1
+    sub = zenoh.ext.declare_advanced_subscriber(
+        ros_node, key, keep, subscriber_detection=True,
+        history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1),
+        recovery=zenoh.ext.RecoveryConfig(heartbeat=True))
+    try:
+        assert event.wait(10.0), "no /tf_static for a late subscriber"
+    finally:
+        sub.undeclare()
+    msg = ts.deserialize_cdr(got[0].payload.to_bytes(), msgtype)
+    frames = {t.child_frame_id for t in msg.transforms}
+    assert {"laser", "gps"} <= frames
+    assert got[0].attachment is not None
+    assert len(got[0].attachment.to_bytes()) == 33
+
+
+def test_a_ros2_twist_drives_the_robot_and_its_tokens_loss_stops_it(robot: Robot,
+                                                                    ros_node: Any) -> None:
+    zid = str(ros_node.zid())
+    h = jazzy_store().hash_rihs01("geometry_msgs/msg/Twist")
+    key = f"0/{NS}/cmd_vel/{TWIST_DDS}/{h}"
+    mp = (f"@ros2_lv/0/{zid}/0/10/MP/%/%/teleop_twist_keyboard/%{NS}%cmd_vel/{TWIST_DDS}/"
+          f"{h}/::,10:,:,:,,")
+    ms = (f"@ros2_lv/0/{zid}/0/11/MS/%/%/teleop_twist_keyboard/%{NS}%odom/"
+          f"nav_msgs::msg::dds_::Odometry_/{jazzy_store().hash_rihs01('nav_msgs/msg/Odometry')}"
+          "/::,10:,:,:,,")
+    gid = entity_gid(mp)
+    link = robot.link
+    seq = [0]
+
+    def put(v: float, *, attachment: bool = True) -> None:
+        seq[0] += 1
+        att = struct.pack("<qqB16s", seq[0], time.time_ns(), 16, gid) if attachment else None
+        ros_node.put(key, twist(v, 0.0), attachment=att)
+
+    def control() -> dict[str, Any]:
+        return dict(link.status()["control"])
+
+    wait_for(lambda: link.status()["ros2"]["peers"] is not None or None, "status")
+    before = control()
+    malformed = link.status()["ros2"]["malformed"]
+    put(0.2, attachment=False)  # rmw_zenoh always attaches: without one it is not a command
+    wait_for(lambda: link.status()["ros2"]["malformed"] > malformed or None, "a malformed")
+    put(0.2)  # no MP token yet: a put alone does not drive
+    wait_for(lambda: control()["refused"] > before["refused"] or None, "a refusal")
+    assert "no liveliness token" in str(control()["last_refusal"])
+    assert robot.still()
+
+    token = ros_node.liveliness().declare_token(mp)
+    reader = ros_node.liveliness().declare_token(ms)
+    try:
+        def drive() -> bool | None:
+            put(0.2)
+            return robot.moving()
+
+        wait_for(drive, "the robot moving on a ROS 2 Twist")
+        status = link.status()
+        assert status["control"]["holder"] == f"ros2:/{NS}/cmd_vel"
+        peers = status["ros2"]["peers"]
+        assert "/teleop_twist_keyboard" in peers["nodes"]
+        assert peers["commanders"] == ["/teleop_twist_keyboard"]
+        assert status["ros2"]["last_commander"] == "/teleop_twist_keyboard"
+        wait_for(lambda: link.status()["ros2"]["peers"]["subscriptions"].get(f"/{NS}/odom"),
+                 "the subscription in the graph")
+        losses = control()["operator_losses"]
+    finally:
+        token.undeclare()  # teleop quits: its publisher's token goes
+    wait_for(robot.still, "the robot stopping when the ROS 2 publisher vanishes", 5.0)
+    assert control()["operator_losses"] == losses + 1
+    assert control()["holder"] is None
+    reader.undeclare()
