@@ -13,6 +13,8 @@ a real robot's script uses these with drivers on real ports.
   :class:`ScriptedCommands`, :func:`clamp_wheel_speeds` (:mod:`mssr.control.commands`):
   velocity command sources (on the loop's clock) and the limits.
 - :class:`SonarGuard` (:mod:`mssr.control.guard`): the sonar obstacle guard.
+- :class:`CollisionMonitor`, :class:`MonitorParams`, :class:`MonitorState`
+  (:mod:`mssr.control.monitor`): stop / slowdown / approach against obstacle points.
 """
 
 from __future__ import annotations
@@ -32,15 +34,19 @@ from mssr.control.follower import (
     min_turn_radius,
 )
 from mssr.control.guard import SonarGuard
+from mssr.control.monitor import CollisionMonitor, MonitorParams, MonitorState
 from mssr.control.path import Path
 from mssr.control.source import MeasurementSource, Reading
 
 __all__ = [
     "PAPER_CRUISE_SPEED",
     "PAPER_INNER_SPEED",
+    "CollisionMonitor",
     "CommandSource",
     "LatestCommand",
     "MeasurementSource",
+    "MonitorParams",
+    "MonitorState",
     "Path",
     "PathFollower",
     "Reading",
