@@ -3,11 +3,14 @@
 Layout (see :func:`paper_config_text` for the paper's MSSR with every key commented)::
 
     [loop]      rate_hz, status_period
-    [robot]     wheel_diameter, wheelbase, ticks_per_rev, gear_ratio, initial_pose
+    [robot]     wheel_diameter, wheelbase, ticks_per_rev, gear_ratio, initial_pose, footprint
     [noise]     delta, compass_std, adaptive_r33, r33_window, gps_variance
     [limits]    max_wheel_speed, max_speed, max_turn_rate, stop_distance, clear_distance,
                 watchdog
-    [sim]       seed, room, gps_noise_std, compass_noise_std  (used by ``port = "sim"``)
+    [sim]       seed, room, gps_noise_std, compass_noise_std, world, obstacles
+                (used by ``port = "sim"``)
+    [navigation]  map, resolution, size, inflation, goal and recovery parameters
+    [monitor]   the collision monitor: stop and slowdown margins, approach time
     [devices.NAME]  kind = "mssr_board" | "gps" | "lms2xx" | "omni" | "cmps03", port = ...,
                     and the kind's keys
 
@@ -50,7 +53,9 @@ __all__ = [
     "LimitsConfig",
     "LmsDevice",
     "LoopConfig",
+    "MonitorConfig",
     "Mount",
+    "NavigationConfig",
     "NoiseConfig",
     "OmniDevice",
     "RobotConfig",
@@ -125,6 +130,50 @@ def _floats(n: int) -> Check:
     return check
 
 
+#: The MSSR's body: 0.7 m x 0.7 m around base_link (the sonars sit on its edges), m.
+MSSR_FOOTPRINT: Final = ((0.35, 0.35), (-0.35, 0.35), (-0.35, -0.35), (0.35, -0.35))
+
+
+def _footprint(value: Any, where: str) -> tuple[tuple[float, float], ...]:
+    form = "must be a polygon: a list of >= 3 [x, y] points in base_link, m"
+    if not isinstance(value, list | tuple) or len(value) < 3:
+        raise _bad(where, value, form)
+    pts: list[tuple[float, float]] = []
+    for i, p in enumerate(value):
+        if not isinstance(p, list | tuple) or len(p) != 2:
+            raise _bad(f"{where}[{i}]", p, "must be [x, y] (m)")
+        x, y = _float(lo=-_MOUNT_REACH, hi=_MOUNT_REACH)(p[0], f"{where}[{i}][0]"), \
+            _float(lo=-_MOUNT_REACH, hi=_MOUNT_REACH)(p[1], f"{where}[{i}][1]")
+        pts.append((x, y))
+    xs = [p[0] for p in pts]
+    ys = [p[1] for p in pts]
+    n = len(pts)
+    area = 0.5 * sum(xs[i] * ys[(i + 1) % n] - xs[(i + 1) % n] * ys[i] for i in range(n))
+    if not abs(area) > 1e-6:
+        raise _bad(where, value, "encloses no area (" + form.removeprefix("must be ") + ")")
+    for i in range(n):  # a simple polygon: no two non-adjacent edges cross
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue
+            if _edges_cross(pts[i], pts[(i + 1) % n], pts[j], pts[(j + 1) % n]):
+                raise _bad(where, value, f"edges {i} and {j} cross (not a simple polygon)")
+    return tuple(pts)
+
+
+def _edges_cross(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float],
+                 d: tuple[float, float]) -> bool:
+    def side(p: tuple[float, float], q: tuple[float, float], r: tuple[float, float]) -> float:
+        return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+
+    return (side(a, b, c) * side(a, b, d) < 0) and (side(c, d, a) * side(c, d, b) < 0)
+
+
+def _path(value: Any, where: str) -> str:
+    if not isinstance(value, str):
+        raise _bad(where, value, 'must be a file path (or "" for none)')
+    return value
+
+
 def _datum(value: Any, where: str) -> tuple[float, ...]:
     lat, lon, h = _floats(3)(value, where)
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
@@ -194,6 +243,9 @@ class GeometryConfig:
                              _float(positive=True))
     initial_pose: tuple[float, float, float] = _opt(
         "start pose [x m, y m, yaw rad] in the world frame", (0.0, 0.0, 0.0), _floats(3))
+    footprint: tuple[tuple[float, float], ...] = _opt(
+        "the body's outline [[x, y], ...] in base_link, m (collision monitor, planner, "
+        "the simulated bumper)", MSSR_FOOTPRINT, _footprint)
 
 
 @dataclass(frozen=True)
@@ -236,6 +288,67 @@ class SimConfig:
     gps_noise_std: float = _opt("simulated GPS error per axis, 1 sigma, m", 1.5, _float(lo=0.0))
     compass_noise_std: float = _opt("simulated compass noise, rad", round(math.radians(0.5), 6),
                                     _float(lo=0.0))
+    world: str = _opt(
+        'a map_server map (YAML) to simulate instead of the room: its occupied cells are '
+        'obstacles ("": the room; relative to this file)', "", _path)
+    obstacles: int = _opt(
+        "seeded random boxes and cylinders in the world, some below the laser's plane",
+        0, _int(lo=0, hi=1000))
+
+
+@dataclass(frozen=True)
+class NavigationConfig:
+    """Navigation to a goal: the occupancy grid, the planners and recovery."""
+
+    map: str = _opt('a prior map_server map (YAML; "": none; relative to this file)', "",
+                    _path)
+    resolution: float = _opt("occupancy grid cell size, m", 0.05, _float(lo=0.005, hi=5.0))
+    size: tuple[float, float] = _opt(
+        "the grid's extent [x m, y m] around the start pose (without a prior map)",
+        (20.0, 20.0), _floats(2))
+    inflation: float = _opt("clearance the planner keeps beyond the footprint, m", 0.1,
+                            _float(lo=0.0, hi=10.0))
+    replan_period: float = _opt("longest time between two global plans, s", 1.0,
+                                _float(lo=0.05, hi=60.0))
+    goal_tolerance: float = _opt("reached within this distance of the goal, m", 0.15,
+                                 _float(lo=0.01, hi=10.0))
+    yaw_tolerance: float = _opt("and within this of a goal's yaw, rad", 0.2,
+                                _float(lo=0.001, hi=math.pi))
+    horizon: float = _opt("local planner: time each candidate command is simulated, s", 1.5,
+                          _float(lo=0.1, hi=10.0))
+    progress_timeout: float = _opt("no progress for this long starts a recovery, s", 5.0,
+                                   _float(lo=0.5, hi=600.0))
+    progress_distance: float = _opt("progress: this much closer to the goal, m", 0.1,
+                                    _float(lo=0.001, hi=10.0))
+    recoveries: int = _opt("recoveries (turn, back off, replan) before navigation fails", 3,
+                           _int(lo=0, hi=100))
+    timeout: float = _opt("navigation fails after this long without reaching the goal, s "
+                          "(0: never)", 0.0, _float(lo=0.0))
+    map_period: float = _opt("seconds between /map messages (<= 1: at least 1 Hz)", 1.0,
+                             _float(lo=0.05, hi=1.0))
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """The collision monitor that filters every command (Nav2 collision_monitor's zones)."""
+
+    stop_margin: float = _opt(
+        "stop zone: the footprint grown by this, m (an obstacle inside it stops the robot)",
+        0.05, _float(lo=0.0, hi=5.0))
+    slowdown_margin: float = _opt(
+        "slowdown zone: the footprint grown by this, m (>= stop_margin)", 0.35,
+        _float(lo=0.0, hi=10.0))
+    slowdown_ratio: float = _opt("speed factor inside the slowdown zone", 0.4,
+                                 _float(lo=0.0, hi=1.0))
+    approach_time: float = _opt(
+        "approach check: each command is simulated this far ahead and scaled so that the "
+        "footprint touches nothing within it, s (0: off)", 1.0, _float(lo=0.0, hi=10.0))
+    sonar: bool = _opt("sonar ranges enter the obstacles (cones)", True, _bool())
+    laser: bool = _opt("laser points (2D scan and 3D sweep) enter the obstacles", True, _bool())
+    max_height: float = _opt("3D points above this height are not obstacles, m", 1.5,
+                             _float(positive=True, hi=100.0))
+    min_height: float = _opt("3D points below this height are the floor, m", 0.05,
+                             _float(lo=0.0, hi=100.0))
 
 
 # -- devices -------------------------------------------------------------------------------
@@ -463,6 +576,8 @@ class RobotConfig:
     noise: NoiseConfig = field(default_factory=NoiseConfig)
     limits: LimitsConfig = field(default_factory=LimitsConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    navigation: NavigationConfig = field(default_factory=NavigationConfig)
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
     devices: tuple[DeviceConfig, ...] = ()
 
     def device(self, kind: str) -> DeviceConfig | None:
@@ -501,6 +616,8 @@ _SECTIONS: Final[dict[str, type]] = {
     "noise": NoiseConfig,
     "limits": LimitsConfig,
     "sim": SimConfig,
+    "navigation": NavigationConfig,
+    "monitor": MonitorConfig,
 }
 
 
@@ -557,8 +674,11 @@ def _device(name: str, table: Any) -> DeviceConfig:
     return dev
 
 
-def parse_config(text: str, *, source: str = "<config>") -> RobotConfig:
-    """A :class:`RobotConfig` from TOML text.
+def parse_config(
+    text: str, *, source: str = "<config>", base_dir: str | None = None
+) -> RobotConfig:
+    """A :class:`RobotConfig` from TOML text; relative file paths in it (``sim.world``,
+    ``navigation.map``) are taken from ``base_dir`` (default: the working directory).
 
     Raises:
         ConfigurationError: not TOML, an unknown table or key, a value of the wrong type or
@@ -570,7 +690,8 @@ def parse_config(text: str, *, source: str = "<config>") -> RobotConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigurationError(f"{source}: not valid TOML: {exc}") from None
     try:
-        return _from_tables(data)
+        return _resolve_paths(_from_tables(data), base_dir if base_dir is not None
+                              else os.getcwd())
     except ConfigurationError as exc:
         raise ConfigurationError(f"{source}: {exc}") from None
 
@@ -600,7 +721,37 @@ def _from_tables(data: Mapping[str, Any]) -> RobotConfig:
     if lim.clear_distance < lim.stop_distance:
         raise _bad("limits.clear_distance", lim.clear_distance,
                    f"must be >= limits.stop_distance ({lim.stop_distance})")
+    mon = cfg.monitor
+    if mon.slowdown_margin < mon.stop_margin:
+        raise _bad("monitor.slowdown_margin", mon.slowdown_margin,
+                   f"must be >= monitor.stop_margin ({mon.stop_margin})")
+    if mon.max_height <= mon.min_height:
+        raise _bad("monitor.max_height", mon.max_height,
+                   f"must be > monitor.min_height ({mon.min_height})")
+    nav = cfg.navigation
+    if not all(v > 0 for v in nav.size) or nav.size[0] * nav.size[1] / nav.resolution ** 2 > 4e7:
+        raise _bad("navigation.size", list(nav.size),
+                   f"must be two positive extents, m, of at most 4e7 cells of "
+                   f"{nav.resolution} m")
     return cfg
+
+
+def _resolve_paths(cfg: RobotConfig, base: str) -> RobotConfig:
+    """The config with its file paths (``sim.world``, ``navigation.map``) taken relative to
+    the directory ``base`` and checked to exist."""
+    def fix(value: str, where: str) -> str:
+        if not value:
+            return value
+        path = value if os.path.isabs(value) else os.path.normpath(os.path.join(base, value))
+        if not os.path.isfile(path):
+            raise _bad(where, value, f"no such file ({path})")
+        return path
+
+    return replace(
+        cfg,
+        sim=replace(cfg.sim, world=fix(cfg.sim.world, "sim.world")),
+        navigation=replace(cfg.navigation, map=fix(cfg.navigation.map, "navigation.map")),
+    )
 
 
 def load_config(path: str | os.PathLike[str]) -> RobotConfig:
@@ -617,7 +768,7 @@ def load_config(path: str | os.PathLike[str]) -> RobotConfig:
         raise ConfigurationError(f"cannot read config {name!r}: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
         raise ConfigurationError(f"config {name!r} is not UTF-8 text: {exc}") from None
-    return parse_config(text, source=name)
+    return parse_config(text, source=name, base_dir=os.path.dirname(os.path.abspath(name)))
 
 
 def check_ports_exist(cfg: RobotConfig) -> None:

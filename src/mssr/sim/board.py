@@ -18,7 +18,8 @@ wall clock instead):
   them near the wrap with ``encoder_start``);
 * the command watchdog: a non-zero setpoint not refreshed within WATCHDOG_MS is forced to 0;
 * eight SRF05 sonars fired two at a time in four slots 50 ms apart, ranges ray-cast in the
-  robot's :class:`~mssr.sim.world.World` (several rays across the beam, nearest wins), with
+  robot's :class:`~mssr.sim.world.World` (a cone of rays, across and up and down the beam,
+  from the sonars' height: nearest wins, so a box lower than the laser's plane echoes), with
   seeded noise, no echo beyond 4 m;
 * the CMPS03 bearing relayed by the sensor board, from the robot's true heading, with a
   configurable magnetic declination and noise, in tenths of a degree clockwise from north.
@@ -219,6 +220,8 @@ class SimulatedBoard(SerialSimulator):
         sonar_mounts: sonar placement on the robot.
         sonar_rays: rays cast across each sonar's beam (nearest hit wins).
         sonar_fov: beam full cone angle, rad.
+        sonar_height: the sonars' height above the floor, m.
+        sonar_elevations: rays cast up and down the cone (1: a level fan).
         map_version: register map version the simulated firmware reports (to test the
             host's identity check).
 
@@ -250,6 +253,8 @@ class SimulatedBoard(SerialSimulator):
         sonar_mounts: Sequence[rm.SonarMount] = rm.SONAR_MOUNTS,
         sonar_rays: int = 9,
         sonar_fov: float = rm.SONAR_FIELD_OF_VIEW,
+        sonar_height: float = 0.2,
+        sonar_elevations: int = 5,
         map_version: int = rm.MAP_VERSION,
     ) -> None:
         super().__init__(name="simulated MSSR board")
@@ -279,6 +284,8 @@ class SimulatedBoard(SerialSimulator):
                 f"sonar_mounts must describe {rm.SONAR_COUNT} sonars, got {len(sonar_mounts)}"
             )
         sonar_rays = check_int(sonar_rays, "sonar_rays", min=1)
+        sonar_elevations = check_int(sonar_elevations, "sonar_elevations", min=1)
+        self.sonar_height = check_nonnegative(sonar_height, "sonar_height (m)")
         self.port = port
         self.robot = robot
         self.map_version = int(map_version)
@@ -294,7 +301,14 @@ class SimulatedBoard(SerialSimulator):
         self.sonar_noise = float(sonar_noise)
         self.sonar_mounts = tuple(sonar_mounts)
         half = 0.5 * sonar_fov
-        self._ray_offsets = np.linspace(-half, half, sonar_rays) if sonar_rays > 1 else np.zeros(1)
+        across = np.linspace(-half, half, sonar_rays) if sonar_rays > 1 else np.zeros(1)
+        up = np.linspace(-half, half, sonar_elevations) if sonar_elevations > 1 else np.zeros(1)
+        # one ray per (direction across, elevation) that lies within the cone
+        a, e = np.meshgrid(across, up)
+        inside = np.hypot(a, e) <= half + 1e-9
+        inside |= (a == 0.0) | (e == 0.0)
+        self._ray_offsets = np.ascontiguousarray(a[inside])
+        self._ray_slopes = np.ascontiguousarray(np.tan(e[inside]))
         self._rng = np.random.default_rng(seed)
         self._lock = threading.RLock()
         model = motor if motor is not None else MotorModel()
@@ -653,7 +667,8 @@ class SimulatedBoard(SerialSimulator):
         c, s = math.cos(th), math.sin(th)
         sx = x + c * mount.x - s * mount.y
         sy = y + s * mount.x + c * mount.y
-        hits = self.robot.world.raycast(sx, sy, th + mount.yaw + self._ray_offsets)
+        hits = self.robot.world.raycast(sx, sy, th + mount.yaw + self._ray_offsets,
+                                        z=self.sonar_height, slopes=self._ray_slopes)
         r = float(np.min(hits))
         if math.isfinite(r) and self.sonar_noise:
             r = max(0.0, r + float(self._rng.normal(0.0, self.sonar_noise)))

@@ -16,7 +16,9 @@ codec as the driver (:mod:`mssr.drivers.sick_lms`):
 
 Scans are ray-cast in the :class:`~mssr.sim.world.World` from the robot's true pose plus
 the laser's ``mount`` (x, y, yaw on the robot); with a ``pitch`` source the scan plane is
-pitched (the paper's 3D scanner) and beams meet walls, floor or ceiling. In continuous
+pitched (the paper's 3D scanner) and beams meet walls, obstacles (their sides and tops),
+floor or ceiling; a level scan sees the obstacles at least as tall as the scanner's
+``height``. In continuous
 output a scan goes out every ``scan_time`` seconds of wall clock, or, with
 ``clock_driven=True``, when :meth:`SimulatedLms.advance` moves the simulated clock past the
 time it falls due (one scan per ``scan_time`` s of simulated time). Faults are injected on
@@ -287,7 +289,7 @@ class SimulatedLms(SerialSimulator):
             alpha = self.pitch.pitch_at(time.monotonic_ns())
         self.last_alpha = 0.0 if alpha is None else float(alpha)
         if not self.last_alpha:
-            r = self.world.raycast(lx, ly, lyaw + beams, max_range)
+            r = self.world.raycast(lx, ly, lyaw + beams, max_range, z=self.height)
         else:
             r = self._pitched_ranges(lx, ly, lyaw, beams, self.last_alpha, max_range)
         if self.range_noise:
@@ -306,7 +308,9 @@ class SimulatedLms(SerialSimulator):
         hx, hy, vz = ca * cb, sb, -sa * cb  # beam direction in the level laser frame
         h = np.hypot(hx, hy)
         with np.errstate(divide="ignore", invalid="ignore"):
-            wall = self.world.raycast(lx, ly, lyaw + np.arctan2(hy, hx)) / h
+            slopes = np.where(h > 0, vz / np.where(h > 0, h, 1.0), 0.0)
+            wall = self.world.raycast(lx, ly, lyaw + np.arctan2(hy, hx), z=self.height,
+                                      slopes=slopes) / h
             floor = np.where(vz < 0, self.height / -vz, np.inf)
             ceiling = (
                 np.where(vz > 0, (self.ceiling - self.height) / vz, np.inf)

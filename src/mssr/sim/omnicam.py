@@ -13,8 +13,10 @@ What is drawn, per pixel, from the robot's true pose (the camera sits on the rob
 * outside the mirror rim: black (the mirror's mount);
 * inside ``reflection_radius``: the camera's own dark reflection;
 * elsewhere the scene along the pixel's ray: a landmark pole (``Landmark.color``, BGR) when
-  one is nearer than the wall in that direction and the elevation falls on it, else the wall
-  (shaded by distance) between the floor and ``wall_height``, else floor or ceiling.
+  one is nearer than what stands behind it in that direction and the elevation falls on it,
+  else the nearest obstacle of the world in that direction (a box, a cylinder, an occupied
+  map cell; shaded brown-grey) when the elevation falls on its side, else the wall (shaded
+  by distance) between the floor and ``wall_height``, else floor or ceiling.
 
 Seeded Gaussian pixel noise can be added.
 
@@ -46,7 +48,6 @@ from mssr.errors import ConfigurationError, DeviceError
 from mssr.messages import Header, Image
 from mssr.resource import Resource
 from mssr.sim.robot import SimulatedRobot
-from mssr.sim.world import World
 from mssr.units import wrap_angle
 
 __all__ = ["SimulatedOmniCamera", "default_geometry"]
@@ -58,6 +59,9 @@ _FLOOR = np.array([105, 110, 115], dtype=np.float64)
 _CEILING = np.array([215, 215, 210], dtype=np.float64)
 _WALL = np.array([190, 200, 205], dtype=np.float64)
 _REFLECTION = np.array([30, 30, 30], dtype=np.float64)
+_OBSTACLE = np.array([95, 110, 135], dtype=np.float64)
+#: a ray origin above every obstacle of finite height: what it meets is full height
+_ABOVE_ALL = 1e9
 
 
 def default_geometry(
@@ -161,7 +165,7 @@ class SimulatedOmniCamera(Resource):
         self._next_frame = 0  # index of the next frame to fall due, at t = index / fps
         self._on_close(self._frames.clear)
         self._rng = np.random.default_rng(seed)
-        self._walls_only = World(robot.world.walls)
+        self._scenery = robot.world.without_landmarks()
         # Per-pixel rays, computed once.
         ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
         r = np.hypot(xs - g.cx, ys - g.cy)
@@ -180,7 +184,8 @@ class SimulatedOmniCamera(Resource):
         bins = np.minimum(
             (world_bearing * (self.bearing_bins / _TWO_PI)).astype(np.intp), self.bearing_bins - 1
         )
-        d_wall_bins = self._walls_only.raycast(x, y, self._bin_angles)
+        d_wall_bins = self._scenery.raycast(x, y, self._bin_angles, z=_ABOVE_ALL)
+        d_near_bins, h_near_bins = self._scenery.raycast_heights(x, y, self._bin_angles)
         d_wall = d_wall_bins[bins]
         # Height of the ray's hit on a vertical surface at distance d: h_cam + d tan(e).
         with np.errstate(invalid="ignore", over="ignore"):
@@ -194,6 +199,17 @@ class SimulatedOmniCamera(Resource):
         colour[ceiling] = _CEILING
         shade = np.clip(1.0 - 0.05 * np.nan_to_num(d_wall, posinf=10.0), 0.5, 1.0)
         colour[on_wall] = _WALL * shade[on_wall, None]
+        # The nearest obstacle in front of the wall, where the ray meets its side.
+        d_front = d_wall
+        nearer = d_near_bins < d_wall_bins
+        if np.any(nearer):
+            d_near = d_near_bins[bins]
+            with np.errstate(invalid="ignore", over="ignore"):
+                z_near = self.camera_height + d_near * self._tan_e
+            on_obstacle = nearer[bins] & (z_near >= 0.0) & (z_near <= h_near_bins[bins])
+            shade_o = np.clip(1.0 - 0.05 * d_near, 0.5, 1.0)
+            colour[on_obstacle] = _OBSTACLE * shade_o[on_obstacle, None]
+            d_front = np.where(on_obstacle, d_near, d_wall)
         # Landmark poles, far to near (painter's algorithm), hidden behind nearer walls.
         poles = []
         for lm in self.robot.world.landmarks:
@@ -207,7 +223,7 @@ class SimulatedOmniCamera(Resource):
             half = math.asin(min(1.0, max(lm.radius, 1e-3) / d))
             diff = np.abs(np.mod(world_bearing - phi + math.pi, _TWO_PI) - math.pi)
             z = self.camera_height + d * self._tan_e
-            hit = (diff <= half) & (z >= 0.0) & (z <= self.pole_height) & (d < d_wall)
+            hit = (diff <= half) & (z >= 0.0) & (z <= self.pole_height) & (d < d_front)
             b, gr, rd = lm.color
             colour[hit] = (b, gr, rd)
         img = np.zeros((h, w, 3), dtype=np.float64)

@@ -9,6 +9,13 @@ its rotation times its *true* radius (which may differ from the nominal radius t
 odometry assumes: the systematic error) times a random slip factor (the non-systematic
 error), so dead reckoning from the encoders drifts exactly as the paper describes.
 
+Given a ``footprint`` (the body's polygon in base_link), the robot has a body: a step that
+would make it touch anything in the world (a wall, a pole, an obstacle, an occupied map
+cell) does not happen, as if a bumper had stopped it there (the wheels stall, so the
+encoders stop too). Each new contact is counted in :attr:`SimulatedRobot.collisions` and
+described in :attr:`SimulatedRobot.contacts`; moving away (reversing out, turning free) is
+possible at once.
+
 :class:`SimClock` steps simulated time by ``dt`` (the paper's dT = 100 ms) and can run
 faster than real time or paced to the wall clock.
 """
@@ -21,13 +28,14 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from mssr._validate import check_finite_tuple
 from mssr.errors import ConfigurationError
 from mssr.kinematics.geometry import wrap_angle
-from mssr.sim.world import World
+from mssr.sim.world import World, footprint_array
 
-__all__ = ["RobotState", "SimClock", "SimulatedRobot"]
+__all__ = ["Contact", "RobotState", "SimClock", "SimulatedRobot"]
 
 
 class SimClock:
@@ -80,6 +88,8 @@ class RobotState:
         phi_right, phi_left: accumulated wheel shaft angles, rad.
         omega_right, omega_left: wheel angular speeds, rad/s.
         t: simulated time, s.
+        collisions: contacts of the body with the world so far (0 without a footprint).
+        contact: what the body is pressed against now (``"wall"``, ``"box"``, ...), or None.
     """
 
     x: float
@@ -90,6 +100,26 @@ class RobotState:
     omega_right: float
     omega_left: float
     t: float
+    collisions: int = 0
+    contact: str | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Contact:
+    """One collision of the simulated body: where the robot stopped and what it touched.
+
+    Attributes:
+        t: simulated time, s.
+        x, y, theta: the pose it stopped at, m and rad.
+        what: ``"wall"``, ``"cylinder"`` (a pole or a cylinder), ``"box"`` or
+            ``"occupied cell"``.
+    """
+
+    t: float
+    x: float
+    y: float
+    theta: float
+    what: str
 
 
 class SimulatedRobot:
@@ -105,6 +135,12 @@ class SimulatedRobot:
         slip_std: standard deviation of the per-step relative slip of each wheel
             (0.02 = 2 %): the non-systematic error.
         seed: seed of the slip noise.
+        footprint: the body's polygon (P, 2) in base_link, m; None: a point robot that
+            passes through everything (no collisions).
+
+    Raises:
+        ConfigurationError: a bad argument, or a footprint that touches the world at the
+            start pose.
 
     Thread-safe: simulators read it from their own threads while a driver loop steps it.
     """
@@ -119,6 +155,7 @@ class SimulatedRobot:
         radius_scale: tuple[float, float] = (1.0, 1.0),
         slip_std: float = 0.0,
         seed: int = 0,
+        footprint: npt.ArrayLike | None = None,
     ) -> None:
         for name, v in (("wheel_radius", wheel_radius), ("wheelbase", wheelbase)):
             if not (v > 0 and math.isfinite(v)):
@@ -141,6 +178,18 @@ class SimulatedRobot:
         self._phi_r = self._phi_l = 0.0
         self._w_r = self._w_l = 0.0
         self._t = 0.0
+        self.footprint = None if footprint is None else footprint_array(footprint)
+        #: every collision so far, oldest first (at most the last 1000)
+        self.contacts: list[Contact] = []
+        self._collisions = 0
+        self._contact: str | None = None
+        if self.footprint is not None:
+            what = self.world.contact(self.footprint, (x, y, theta))
+            if what is not None:
+                raise ConfigurationError(
+                    f"the robot's footprint at its start pose ({x:g}, {y:g}, {theta:g}) "
+                    f"touches a {what} of the world: start it in free space"
+                )
 
     def set_wheel_rates(self, omega_right: float, omega_left: float) -> None:
         """Set the wheels' angular speeds, rad/s (positive drives forward)."""
@@ -166,20 +215,33 @@ class SimulatedRobot:
             # Exact arc (the true motion, not the midpoint approximation odometry uses).
             if abs(dth) > 1e-12:
                 rad = ds / dth
-                self._x += rad * (math.sin(self._theta + dth) - math.sin(self._theta))
-                self._y -= rad * (math.cos(self._theta + dth) - math.cos(self._theta))
+                x = self._x + rad * (math.sin(self._theta + dth) - math.sin(self._theta))
+                y = self._y - rad * (math.cos(self._theta + dth) - math.cos(self._theta))
             else:
-                self._x += ds * math.cos(self._theta)
-                self._y += ds * math.sin(self._theta)
-            self._theta = wrap_angle(self._theta + dth)
+                x = self._x + ds * math.cos(self._theta)
+                y = self._y + ds * math.sin(self._theta)
+            theta = wrap_angle(self._theta + dth)
+            self._t += dt
+            if self.footprint is not None and (ds_r or ds_l):
+                what = self.world.contact(self.footprint, (x, y, theta))
+                if what is not None:  # the bumper: no motion, the wheels stall
+                    if self._contact is None:
+                        self._collisions += 1
+                        self.contacts.append(Contact(self._t, self._x, self._y, self._theta,
+                                                     what))
+                        del self.contacts[:-1000]
+                    self._contact = what
+                    return self._state()
+                self._contact = None
+            self._x, self._y, self._theta = x, y, theta
             self._phi_r += dphi_r
             self._phi_l += dphi_l
-            self._t += dt
             return self._state()
 
     def _state(self) -> RobotState:
         return RobotState(
-            self._x, self._y, self._theta, self._phi_r, self._phi_l, self._w_r, self._w_l, self._t
+            self._x, self._y, self._theta, self._phi_r, self._phi_l, self._w_r, self._w_l,
+            self._t, self._collisions, self._contact,
         )
 
     @property
@@ -193,3 +255,15 @@ class SimulatedRobot:
         """The current true (x, y, theta), m and rad."""
         with self._lock:
             return self._x, self._y, self._theta
+
+    @property
+    def collisions(self) -> int:
+        """Contacts of the body with the world so far (a contact held is counted once)."""
+        with self._lock:
+            return self._collisions
+
+    @property
+    def contact(self) -> str | None:
+        """What the body is pressed against now, or None."""
+        with self._lock:
+            return self._contact
