@@ -33,7 +33,7 @@ def test_print_config_parses_back(capsys: pytest.CaptureFixture[str]) -> None:
         ('[devices.board]\nkind = "mssr_board"\nport = "/dev/mssr-no-such-tty"\n', [],
          "devices.board.port = '/dev/mssr-no-such-tty': no such device"),
         ("", ["--duration", "-1"], "--duration (s) must be a finite number > 0"),
-        ("", ["--path", "nowhere.csv"], "--path 'nowhere.csv': neither a path name"),
+        ("[devices]\n", ["--path", "nowhere.csv"], "--path 'nowhere.csv': neither a path name"),
     ],
 )
 def test_bad_config_exits_2_with_one_line(

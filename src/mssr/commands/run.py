@@ -54,8 +54,8 @@ def register(sub: Any) -> None:
     p.add_argument("--fast", action="store_true",
                    help="with every device simulated: run on the simulated clock, as fast as "
                    "the host can (the same estimates on every run of a seed)")
-    p.add_argument("--laps", type=int, default=1, metavar="N",
-                   help="drive a closed path (rectangle) N times (default 1)")
+    p.add_argument("--laps", type=int, default=None, metavar="N",
+                   help="with --path: drive a closed path (rectangle) N times (default 1)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no status lines")
     p.add_argument("--print-config", action="store_true",
@@ -102,13 +102,18 @@ def run(args: argparse.Namespace) -> int:
         check_positive(args.duration, "--duration (s)")
     if args.config is None and not args.sim:
         raise ConfigurationError("give a CONFIG.toml (see --print-config), or --sim")
-    check_int(args.laps, "--laps", min=1)
+    if args.laps is not None:
+        check_int(args.laps, "--laps", min=1)
+        if args.path is None:
+            raise ConfigurationError("--laps counts the laps of a path: give --path too")
     if args.robot is not None and args.zenoh is None:
         raise ConfigurationError("--robot names the robot on Zenoh: give --zenoh too")
     from mssr.record.cli import check_arguments, runtime_recording
 
     check_arguments(args)  # --record / --live, before any work
     cfg = paper_config() if args.config is None else load_config(args.config)
+    if args.config is not None and not cfg.devices:
+        _check_no_devices_meant(args.config)
     if args.sim:
         cfg = cfg.all_simulated()
     check_ports_exist(cfg)  # before the drivers and the EKF are even imported
@@ -116,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     if args.path is not None:
         from mssr.robot.paths import load_path
 
-        path = load_path(args.path, cfg.robot.initial_pose, laps=args.laps)
+        path = load_path(args.path, cfg.robot.initial_pose, laps=args.laps or 1)
 
     from mssr.robot.loop import RunAbortedError, Runtime
 
@@ -152,6 +157,23 @@ def run(args: argparse.Namespace) -> int:
     if cfg.board is not None and not summary.stopped_ack:
         return 1
     return 0
+
+
+def _check_no_devices_meant(config: str) -> None:
+    """A config without devices runs only when it says so: an empty ``[devices]`` table.
+
+    Raises:
+        ConfigurationError: the file has no ``[devices]`` table at all (a forgotten or
+            misnamed table would otherwise run a loop that drives and senses nothing).
+    """
+    import tomllib
+
+    with open(config, "rb") as fh:  # load_config read it already: it is valid TOML
+        tables = tomllib.load(fh)
+    if "devices" not in tables:
+        raise ConfigurationError(
+            f"{config}: no devices (no [devices.NAME] table, see --print-config); to run the "
+            "loop without any device, say so with an empty [devices] table")
 
 
 def _print_summary(summary: Any, as_json: bool) -> None:

@@ -3,7 +3,8 @@
 :class:`SonarGuard` stops forward motion while an obstacle ahead is nearer than
 ``stop_distance`` and allows it again once it is farther than ``clear_distance``
 (hysteresis: no chattering at the threshold); turning on the spot and reversing stay
-allowed. No sonar data (sensor board silent) counts as blocked: the guard fails safe.
+allowed. No sonar data (before the first sweep, or the sensor board silent) counts as
+blocked: the guard fails safe; :attr:`SonarGuard.stops` counts obstacles only.
 
 Units: m, rad, m/s, rad/s; REP-103.
 """
@@ -62,8 +63,9 @@ class SonarGuard:
             mounts = SONAR_MOUNTS
         self.ahead = tuple(m.index for m in mounts if abs(math.remainder(m.yaw, math.tau)) <= c)
         self.blocked = False
-        #: times the guard went from clear to blocked
+        #: times an obstacle ahead blocked forward motion (missing data blocks too, uncounted)
         self.stops = 0
+        self._obstacle = False
         #: the nearest range ahead in the last sweep, m (+inf: nothing; NaN: no data)
         self.nearest = math.nan
 
@@ -84,15 +86,17 @@ class SonarGuard:
             vals = [d[i] for i in self.ahead if i < len(d) and not math.isnan(d[i])]
             near = min(vals) if vals else math.nan
         self.nearest = near
-        was = self.blocked
         if math.isnan(near):
-            self.blocked = True  # no data: fail safe
-        elif self.blocked:
-            self.blocked = near <= self.clear_distance
+            self.blocked = True  # no data: fail safe (no obstacle seen, not a stop)
+            return True
+        was = self._obstacle
+        if was:
+            self._obstacle = near <= self.clear_distance
         else:
-            self.blocked = near < self.stop_distance
-        if self.blocked and not was:
+            self._obstacle = near < self.stop_distance
+        if self._obstacle and not was:
             self.stops += 1
+        self.blocked = self._obstacle
         return self.blocked
 
     def apply(self, v: float, omega: float) -> tuple[float, float]:

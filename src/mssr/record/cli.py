@@ -19,7 +19,13 @@ from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING, Any, TextIO
 
 from mssr.errors import ConfigurationError
-from mssr.record.writer import DEFAULT_LIVE, Recorder, parse_live_address
+from mssr.record.writer import (
+    DEFAULT_LIVE,
+    Recorder,
+    check_live_port,
+    live_urls,
+    parse_live_address,
+)
 
 if TYPE_CHECKING:
     from mssr.robot.loop import Runtime
@@ -31,6 +37,7 @@ __all__ = [
     "check_record_path",
     "experiment_live",
     "is_mcap",
+    "live_banner",
     "replay_command",
     "runtime_recording",
 ]
@@ -46,7 +53,9 @@ def add_arguments(p: argparse.ArgumentParser, *, live: bool = True) -> None:
         p.add_argument("--live", nargs="?", const=DEFAULT_LIVE, default=None,
                        metavar="HOST:PORT",
                        help="serve the topics to Foxglove while it runs (Foxglove WebSocket, "
-                       f"default {DEFAULT_LIVE}; layout: docs/foxglove-layout.json)")
+                       f"default {DEFAULT_LIVE}; ':PORT' or 'PORT' on 127.0.0.1, ':0' a free "
+                       "port, '0.0.0.0:PORT' every interface; layout: "
+                       "docs/foxglove-layout.json)")
 
 
 def check_record_path(path: str, option: str = "--record") -> str:
@@ -78,9 +87,17 @@ def check_arguments(args: argparse.Namespace) -> None:
     live = getattr(args, "live", None)
     if live is not None:
         try:
-            parse_live_address(live)
+            host, port = parse_live_address(live)
         except ConfigurationError as exc:
             raise ConfigurationError(f"--live: {exc}") from None
+        check_live_port(host, port)  # a taken port: now, not after the devices opened
+
+
+def live_banner(live: str | None, port: int | None) -> str:
+    """The line saying where to open the live view (every reachable address)."""
+    host = parse_live_address(live)[0]
+    urls = live_urls(host, int(port or 0))
+    return f"live view: {' or '.join(urls)} (Foxglove: Open connection > Foxglove WebSocket)"
 
 
 @contextlib.contextmanager
@@ -97,8 +114,7 @@ def runtime_recording(runtime: Runtime, record: str | None, live: str | None,
     out = sys.stderr if status is None else status
     with recorder:
         if recorder.server is not None:
-            print(f"live view: ws://{parse_live_address(live)[0]}:{recorder.live_port} "
-                  "(Foxglove: Open connection > Foxglove WebSocket)", file=out, flush=True)
+            print(live_banner(live, recorder.live_port), file=out, flush=True)
         runtime.publishers.append(publisher)
         try:
             yield recorder
@@ -121,8 +137,7 @@ def experiment_live(live: str | None, status: TextIO | None = None
 
     with Recorder(live=live) as rec:
         if status is not None:
-            print(f"live view: ws://{parse_live_address(live)[0]}:{rec.live_port} "
-                  "(Foxglove: Open connection > Foxglove WebSocket)", file=status, flush=True)
+            print(live_banner(live, rec.live_port), file=status, flush=True)
         yield lambda config: ExperimentLive(rec, config)
 
 

@@ -12,19 +12,28 @@ from a ``cmps03`` or the board's relay; its yaw variance: the r33 the EKF used),
 twist), ``/ground_truth`` (simulated board only) and, once a second, ``/diagnostics``.
 ``/tf_static`` (the sensors' mounting poses) is written before the first cycle.
 
-Stamps are the measurements' own (monotonic clock, shifted to UNIX time once at the
-start); the estimates carry the stamp of the board poll they were computed from.
+Stamps are on the loop's clock, shifted to UNIX time once at the start. On the wall clock
+(a robot, ``mssr run --sim``) they are the measurements' own (monotonic clock); the estimates
+carry the stamp of the board poll they were computed from. On a simulated clock
+(``mssr run --fast``: the host runs the loop faster than real time) they are simulated time,
+as the demo's are: what the loop measured itself (the board poll, a directly read compass)
+and every estimate and command carry the cycle's time; what a reader thread delivered (GPS,
+LMS, camera) is placed between the previous cycle and this one, in proportion to when it
+arrived on the wall clock; ``/diagnostics`` gives rates per simulated second.
 """
 
 from __future__ import annotations
 
+import bisect
+import dataclasses
 import math
 import time
+from collections import deque
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mssr.messages import Header, Heading
+from mssr.messages import Header, Heading, SonarSweep
 from mssr.record.convert import Transform
 from mssr.record.replay import FusionSettings
 from mssr.record.types import BASE_FRAME, ODOM_FRAME
@@ -37,6 +46,30 @@ if TYPE_CHECKING:
 __all__ = ["RuntimePublisher", "open_runtime_recorder", "runtime_settings"]
 
 _JOINTS = ("right_wheel_joint", "left_wheel_joint")
+
+
+def _restamp(msg: Any, stamp_ns: int) -> Any:
+    """``msg`` (an mssr message with a ``header``) stamped ``stamp_ns``; a sonar sweep's
+    ranges too."""
+    out = dataclasses.replace(msg, header=dataclasses.replace(msg.header, stamp_ns=stamp_ns))
+    if isinstance(out, SonarSweep):
+        out = dataclasses.replace(out, ranges=tuple(_restamp(r, stamp_ns) for r in out.ranges))
+    return out
+
+
+def simulated(runtime: Runtime) -> bool:
+    """True when ``runtime`` runs on a simulated clock (``mssr run --fast``)."""
+    from mssr.robot.loop import WallClock
+
+    return not isinstance(runtime.clock, WallClock)
+
+
+def loop_offset_ns(runtime: Runtime) -> int:
+    """What turns the loop clock's stamps into UNIX time now, ns: on the wall clock
+    :func:`unix_offset_ns`; on a simulated clock, UNIX time minus the simulated time."""
+    if simulated(runtime):
+        return time.time_ns() - round(runtime.clock.now() * 1e9)
+    return unix_offset_ns()
 
 
 def runtime_settings(runtime: Runtime) -> FusionSettings:
@@ -109,6 +142,49 @@ class RuntimePublisher:
         g = runtime.geometry
         self._rad_per_count = 2.0 * math.pi / (g.ticks_per_rev * g.gear_ratio)
         self._radius = g.wheel_radius
+        self._simulated = simulated(runtime)
+        # simulated clock: (wall ns, loop ns) at each cycle's publication, the last few s
+        self._anchors: deque[tuple[int, int]] = deque()
+
+    def _anchor(self) -> tuple[int, int]:
+        """This cycle's (wall monotonic ns, loop-clock ns); keeps the last 6 s of them."""
+        wall = time.monotonic_ns()
+        loop = round(self.runtime.clock.now() * 1e9) if self._simulated else wall
+        a = self._anchors
+        a.append((wall, loop))
+        while len(a) > 2 and a[1][0] < wall - 6_000_000_000:
+            a.popleft()
+        return wall, loop
+
+    def _arrived(self, wall_ns: int) -> int:
+        """A wall-clock stamp of a reader thread's measurement on the loop's clock: between
+        the previous cycle and this one, as far as it came between them on the wall clock."""
+        if not self._simulated:
+            return wall_ns
+        a = self._anchors
+        (w1, s1) = a[-1]
+        (w0, s0) = a[-2] if len(a) > 1 else (w1, s1)
+        if w1 <= w0 or wall_ns >= w1:
+            return s1
+        frac = max(0.0, (wall_ns - w0) / (w1 - w0))
+        return s0 + max(1, round(frac * (s1 - s0)))
+
+    def _health(self) -> dict[str, Any]:
+        """The runtime's device health; on a simulated clock, rates per simulated second
+        (the messages of the last wall seconds over the simulated time they spanned)."""
+        health = self.runtime.health()
+        a = self._anchors
+        if not self._simulated or len(a) < 2:
+            return health
+        from mssr.robot.health import RATE_WINDOW_S
+
+        w1, s1 = a[-1]
+        i = bisect.bisect_left(a, (w1 - int(RATE_WINDOW_S * 1e9), -1))
+        w0, s0 = a[min(i, len(a) - 2)]
+        if s1 <= s0:
+            return health
+        scale = (w1 - w0) / (s1 - s0)
+        return {k: dataclasses.replace(h, rate_hz=h.rate_hz * scale) for k, h in health.items()}
 
     def _start(self, stamp_ns: int) -> None:
         self.recorder.tf_static(stamp_ns, _static_transforms(self.runtime))
@@ -119,8 +195,16 @@ class RuntimePublisher:
         rec = self.recorder
         rt = self.runtime
         board = record.board
-        now = time.monotonic_ns()
-        stamp = board.ticks.header.stamp_ns if board is not None else now
+        _, now = self._anchor()
+        if self._simulated:  # the loop measured it at the cycle's (simulated) time
+            stamp = now
+            if board is not None:
+                board = dataclasses.replace(
+                    board, ticks=_restamp(board.ticks, now),
+                    sonar=None if board.sonar is None else _restamp(board.sonar, now),
+                    heading=None if board.heading is None else _restamp(board.heading, now))
+        else:
+            stamp = board.ticks.header.stamp_ns if board is not None else now
         if not self._started:
             self._start(stamp)
         v = omega = 0.0
@@ -149,14 +233,20 @@ class RuntimePublisher:
             rec.compass(Heading(Header(t, "compass"), yaw,
                                 r33 if math.isfinite(r33) else rt.fusion.r33.floor))
         if record.gps is not None:
-            rec.fix(record.gps)
+            gps = record.gps
+            rec.fix(_restamp(gps, self._arrived(gps.header.stamp_ns)) if self._simulated
+                    else gps)
         if record.scan is not None:
-            rec.scan(record.scan)
+            scan = record.scan
+            rec.scan(_restamp(scan, self._arrived(scan.header.stamp_ns)) if self._simulated
+                     else scan)
         if record.omni is not None:
             frame = rt.config.omni.frame_id if rt.config.omni is not None else "omni"
-            rec.bearings(record.omni.stamp_ns, record.omni.bearings, frame)
-            if record.omni.image is not None:
-                rec.image(record.omni.image)
+            t_omni = self._arrived(record.omni.stamp_ns)
+            rec.bearings(t_omni, record.omni.bearings, frame)
+            image = record.omni.image
+            if image is not None:
+                rec.image(_restamp(image, t_omni) if self._simulated else image)
         P = np.array(rt.fusion.ekf.P, dtype=np.float64)
         rec.odometry("/odom", stamp, record.odometry, v=v, omega=omega)
         rec.odometry("/odometry/filtered", stamp, record.pose, covariance=P, v=v, omega=omega)
@@ -168,7 +258,7 @@ class RuntimePublisher:
             rec.odometry("/ground_truth", stamp, record.truth, child_frame_id="base_link_truth")
         if now >= self._next_diag:
             self._next_diag = now + int(self.diagnostics_period * 1e9)
-            rec.diagnostics(now, rt.health())
+            rec.diagnostics(now, self._health())
 
 
 def open_runtime_recorder(runtime: Runtime, path: str | None, live: str | None, *,
@@ -176,7 +266,7 @@ def open_runtime_recorder(runtime: Runtime, path: str | None, live: str | None, 
     """A :class:`Recorder` (``path`` and/or ``live``) with the runtime's settings as
     metadata, and the publisher to hand to the runtime."""
     settings = runtime_settings(runtime)
-    recorder = Recorder(path, live=live, time_offset_ns=unix_offset_ns(),
+    recorder = Recorder(path, live=live, time_offset_ns=loop_offset_ns(runtime),
                         overwrite=overwrite, image_rate_hz=0.0,  # the omni device's rate
                         metadata=settings.metadata())
     return recorder, RuntimePublisher(recorder, runtime)

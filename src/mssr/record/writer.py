@@ -29,6 +29,7 @@ monotonic stamps become UNIX time in the file); the MCAP log time is that same s
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import threading
@@ -63,8 +64,11 @@ __all__ = [
     "COMPRESSIONS",
     "DEFAULT_LIVE",
     "LATCHED_TOPICS",
+    "LIVE_STOP_TIMEOUT",
     "Recorder",
     "TopicStats",
+    "check_live_port",
+    "live_urls",
     "parse_live_address",
     "unix_offset_ns",
 ]
@@ -75,6 +79,8 @@ LATCHED_TOPICS: Final = frozenset({"/tf_static"})
 #: where ``--live`` serves without an address
 DEFAULT_LIVE: Final = "127.0.0.1:8765"
 COMPRESSIONS: Final = ("zstd", "lz4", "none")
+#: the longest :meth:`Recorder.close` waits for the live view's clients, s
+LIVE_STOP_TIMEOUT: Final = 1.0
 
 #: rosbag2's QoS of a latched topic (transient local, reliable, keep last 1), so
 #: ``ros2 bag play`` republishes /tf_static for late subscribers
@@ -92,15 +98,17 @@ def unix_offset_ns() -> int:
 
 
 def parse_live_address(text: str | None) -> tuple[str, int]:
-    """``"HOST:PORT"`` (``":PORT"``, ``"HOST"``, ``"[::1]:PORT"``; None: :data:`DEFAULT_LIVE`)
-    -> (host, port); port 0 takes a free one.
+    """``"HOST:PORT"`` (``":PORT"``, ``"PORT"``, ``"HOST"``, ``"[::1]:PORT"``; None:
+    :data:`DEFAULT_LIVE`) -> (host, port); port 0 takes a free one.
 
     Raises:
         ConfigurationError: no valid port (0..65535) or an empty host.
     """
     s = DEFAULT_LIVE if text is None else str(text).strip()
     default_host, default_port = DEFAULT_LIVE.rsplit(":", 1)
-    if s.startswith("["):
+    if s.isdigit():  # a bare port: "8765" is no host name
+        host, port_s = default_host, s
+    elif s.startswith("["):
         host, _, rest = s[1:].partition("]")
         port_s = rest[1:] if rest.startswith(":") else (rest or default_port)
     elif s.count(":") == 1:
@@ -118,6 +126,63 @@ def parse_live_address(text: str | None) -> tuple[str, int]:
     if not 0 <= port <= 65535:
         raise ConfigurationError(f"live address {text!r}: port {port} is not in 0..65535")
     return host, port
+
+
+_WILDCARDS: Final = frozenset({"0.0.0.0", "::", "[::]", "*"})
+
+
+def _local_addresses() -> list[str]:
+    """This host's IPv4 addresses other clients may reach it at (loopback first)."""
+    import socket
+
+    found: list[str] = ["127.0.0.1"]
+    with contextlib.suppress(OSError):
+        for info in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET):
+            found.append(str(info[4][0]))
+    with contextlib.suppress(OSError), socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.connect(("192.0.2.1", 9))  # a documentation address: no packet is sent
+        found.append(str(s.getsockname()[0]))
+    return list(dict.fromkeys(a for a in found if a != "0.0.0.0"))
+
+
+def live_urls(host: str, port: int) -> list[str]:
+    """The ``ws://`` URLs a Foxglove client opens to reach a live view listening on
+    ``host``:``port``: the address itself, or for a wildcard (``0.0.0.0``, ``::``) this
+    host's reachable addresses (loopback first), never the wildcard."""
+    if host in _WILDCARDS:
+        urls = [f"ws://{a}:{port}" for a in _local_addresses()]
+        if ":" in host:
+            urls.insert(1, f"ws://[::1]:{port}")
+        return urls
+    return [f"ws://[{host}]:{port}" if ":" in host else f"ws://{host}:{port}"]
+
+
+def check_live_port(host: str, port: int) -> None:
+    """Fail now, before a run opens its devices, when ``host``:``port`` cannot be listened
+    on (port 0: any free port, always fine).
+
+    Raises:
+        DeviceError: the port is taken or the address is not this host's, with the hint
+            ``--live :0``.
+    """
+    import socket
+
+    if port == 0:
+        return
+    fam = socket.AF_INET6 if ":" in host else socket.AF_INET
+    try:
+        with socket.socket(fam, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server does
+            s.bind((host, port))
+            s.listen(1)
+    except OSError as exc:
+        raise DeviceError(_listen_error(host, port, exc)) from None
+
+
+def _listen_error(host: str, port: int, exc: BaseException) -> str:
+    why = getattr(exc, "strerror", None) or str(exc)
+    return (f"cannot serve the live view on {host}:{port}: {why} (another program may "
+            "serve there: '--live :0' takes a free port)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,6 +256,11 @@ class Recorder(Resource):
         if path is None and live is None:
             raise ConfigurationError("a recorder needs a file, a live view, or both")
         self._fg = foxglove
+        # runs last (callbacks run last-registered first): the file is finished before the
+        # live view stops, and a client that does not read cannot hold the file unfinished
+        self._on_close(self._stop_server)
+        #: the thread stopping the live view, when it outlasted :data:`LIVE_STOP_TIMEOUT`
+        self.live_stopper: threading.Thread | None = None
         # one context per sink, so that a latched message re-sent to a live client that
         # subscribes late does not go into the file a second time
         self._contexts: list[Any] = []
@@ -239,10 +309,22 @@ class Recorder(Resource):
                     server_listener=_late_subscribers(weakref.ref(self)),
                 )
             except Exception as exc:
-                raise DeviceError(f"cannot serve the live view on {host}:{port}: {exc}") \
-                    from exc
-            self._on_close(self.server.stop)
+                raise DeviceError(_listen_error(host, port, exc)) from exc
             self._contexts.append(ctx)  # the last: see _resend_latched
+
+    def _stop_server(self) -> None:
+        """Stop the live view, waiting at most :data:`LIVE_STOP_TIMEOUT` s: foxglove-sdk's
+        ``stop`` waits until every client took what was queued for it, which a client that
+        never reads never does. Past the bound the stop goes on in a daemon thread
+        (:attr:`live_stopper`; it ends when the client leaves, or with the process)."""
+        server, self.server = getattr(self, "server", None), None
+        if server is None:
+            return
+        t = threading.Thread(target=server.stop, name="mssr-live-stop", daemon=True)
+        t.start()
+        t.join(LIVE_STOP_TIMEOUT)
+        if t.is_alive():
+            self.live_stopper = t
 
     def _resource_label(self) -> str:
         where = [self.path or "", f"live :{self.live_port}" if self.server else ""]

@@ -715,7 +715,13 @@ def _from_tables(data: Mapping[str, Any]) -> RobotConfig:
                 raise _bad(key, value, "must be a table")
             kw[key] = _build(_SECTIONS[key], value, key)
         else:
-            raise _bad(key, value, "unknown table (known: devices, " + ", ".join(_SECTIONS) + ")")
+            import difflib
+
+            known = ["devices", *_SECTIONS]
+            close = difflib.get_close_matches(key, known, n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            raise ConfigurationError(  # the table's name only: its content may be long
+                f"unknown table {key!r} ({hint}known: {', '.join(known)})")
     cfg = RobotConfig(**kw)
     lim = cfg.limits
     if lim.clear_distance < lim.stop_distance:

@@ -151,8 +151,11 @@ class RunSummary:
         lat = self.latency_ms
         lines = [
             f"stopped ({self.stop_reason}) after {self.cycles} cycles in "
-            f"{self.duration_s:.1f} s ({self.rate_hz:.2f} Hz); wheels stopped and "
-            + ("acknowledged" if self.stopped_ack else "NOT acknowledged"),
+            f"{self.duration_s:.1f} s ({self.rate_hz:.2f} Hz); "
+            + (("wheels stopped and " + ("acknowledged" if self.stopped_ack
+                                         else "NOT acknowledged"))
+               if any(h.kind == "mssr_board" for h in self.devices.values())
+               else "no wheels (no board in the config)"),
             f"cycle latency p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms, max "
             f"{lat['max']:.2f} ms; jitter p99 {self.jitter_ms['p99']:.2f} ms; "
             f"{self.deadline_misses} deadlines missed; sonar guard stops: {self.guard_stops}",

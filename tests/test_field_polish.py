@@ -1,0 +1,176 @@
+"""What a new user tripped over in ``mssr run`` (issue 24): recordings of a ``--fast`` run on
+the loop's clock, no-device configs, the sonar guard's count, ``--live`` addresses, config
+typos, ``--laps`` without ``--path``."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mssr.cli import main
+
+
+def _run(argv: list[str]) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = main(argv)
+    return status, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def fast_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """One 4 s ``mssr run --sim --fast --record`` (standing still), shared by the tests."""
+    path = tmp_path_factory.mktemp("fast") / "run.mcap"
+    status, out, err = _run(["run", "--sim", "--fast", "--duration", "4", "--json", "--quiet",
+                             "--record", str(path)])
+    assert status == 0, err
+    return path, json.loads(out)
+
+
+def test_fast_recording_is_stamped_by_the_simulated_clock(
+    fast_run: tuple[Path, dict[str, Any]],
+) -> None:
+    from mssr.record.reader import RecordingFile
+
+    path, summary = fast_run
+    assert summary["clock"] == "simulated"
+    info = RecordingFile(path).info()
+    # 40 cycles at 10 Hz: 3.9 s from the first to the last cycle, whatever the host's speed
+    odo = info.topic("/odometry/filtered")
+    assert odo is not None
+    assert odo.count == 40
+    assert odo.last_ns - odo.first_ns == pytest.approx(3.9e9, abs=1e6)
+    assert odo.rate_hz == pytest.approx(10.0, rel=1e-3)
+    assert info.duration_s == pytest.approx(3.9, abs=0.11)
+    cmd = info.topic("/cmd_vel")
+    assert cmd is not None
+    assert cmd.rate_hz == pytest.approx(10.0, rel=1e-3)
+
+
+def test_fast_recording_joint_velocities_match_positions(tmp_path: Path) -> None:
+    from mssr.record.reader import RecordingFile
+
+    path = tmp_path / "drive.mcap"
+    status, _, err = _run(["run", "--sim", "--fast", "--duration", "3", "--quiet",
+                           "--path", "line", "--record", str(path)])
+    assert status == 0, err
+    msgs = list(RecordingFile(path).messages(["/joint_states"]))
+    t = np.array([m.msg.header.stamp.sec + m.msg.header.stamp.nanosec * 1e-9 for m in msgs])
+    pos = np.array([m.msg.position for m in msgs])
+    vel = np.array([m.msg.velocity for m in msgs])
+    assert np.all(np.diff(t) > 0)
+    dpos = np.diff(pos, axis=0) / np.diff(t)[:, None]
+    moving = np.abs(vel[1:]).min(axis=1) > 1.0  # rad/s: cruising
+    assert moving.sum() > 5
+    # the wheels' mean speed over a cycle agrees with the speeds the controllers report
+    assert np.allclose(dpos[moving], vel[1:][moving], rtol=0.25, atol=0.3)
+
+
+def test_fast_recording_diagnostics_rates_are_per_simulated_second(
+    fast_run: tuple[Path, dict[str, Any]],
+) -> None:
+    from mssr.record.reader import RecordingFile
+
+    path, _ = fast_run
+    last = list(RecordingFile(path).messages(["/diagnostics"]))[-1].msg
+    board = next(s for s in last.status if s.name == "board")
+    rate = float(next(kv.value for kv in board.values if kv.key == "rate_hz"))
+    assert rate == pytest.approx(10.0, rel=0.15)
+
+
+def test_standing_still_counts_no_sonar_guard_stop(
+    fast_run: tuple[Path, dict[str, Any]],
+) -> None:
+    _, summary = fast_run
+    assert summary["guard_stops"] == 0
+
+
+def test_sonar_guard_counts_obstacles_not_missing_data() -> None:
+    from mssr.control import SonarGuard
+    from mssr.messages import Header, Range, SonarSweep
+
+    def sweep(d: float) -> SonarSweep:
+        rs = tuple(Range(Header(0, f"sonar_{i}"), 0, 0.5, 0.02, 4.0, d) for i in range(8))
+        return SonarSweep(Header(0, "base_link"), rs, 1, False)
+
+    g = SonarGuard(0.3, 0.45)
+    assert g.update(None) is True  # no data yet: blocked, fail safe ...
+    assert g.stops == 0  # ... but that is no obstacle stop
+    assert g.update(sweep(2.0)) is False
+    assert g.update(sweep(0.2)) is True
+    assert g.stops == 1
+    assert g.update(None) is True  # the sensor board went silent
+    assert g.update(sweep(0.2)) is True
+    assert g.stops == 1  # the same obstacle, still there
+    assert g.update(sweep(2.0)) is False
+    assert g.update(sweep(0.1)) is True
+    assert g.stops == 2
+    assert not math.isnan(g.nearest)
+
+
+def test_a_config_without_devices_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / "robot.toml"
+    f.write_text("[loop]\nrate_hz = 10.0\n")
+    status, out, err = _run(["run", str(f), "--duration", "0.3"])
+    assert status == 2
+    assert "no devices" in err
+    assert "[devices]" in err
+    assert err.count("\n") == 1
+    assert "wheels" not in out
+
+
+def test_an_explicitly_empty_config_runs_without_wheels(tmp_path: Path) -> None:
+    f = tmp_path / "robot.toml"
+    f.write_text("[devices]  # none: a dry run of the loop\n")
+    status, out, err = _run(["run", str(f), "--duration", "0.3"])
+    assert status == 0, err
+    assert "wheels stopped" not in out
+    assert "no wheels" in out
+
+
+def test_misspelled_table_is_named_not_dumped(tmp_path: Path) -> None:
+    f = tmp_path / "robot.toml"
+    f.write_text('[device.gps]\nkind = "gps"\nport = "/dev/ttyUSB7"\nbaud = 4800\n')
+    status, _, err = _run(["run", str(f)])
+    assert status == 2
+    assert "'device'" in err
+    assert "did you mean 'devices'" in err
+    assert "ttyUSB7" not in err
+    assert "4800" not in err
+
+
+def test_laps_without_path_is_refused() -> None:
+    status, _, err = _run(["run", "--sim", "--fast", "--laps", "3", "--duration", "1"])
+    assert status == 2
+    assert "--laps" in err
+    assert "--path" in err
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [("8765", ("127.0.0.1", 8765)), (":8765", ("127.0.0.1", 8765)),
+     ("0.0.0.0:0", ("0.0.0.0", 0)), ("localhost", ("localhost", 8765)),
+     ("[::1]:9000", ("::1", 9000))],
+)
+def test_live_address_takes_a_bare_port(text: str, expected: tuple[str, int]) -> None:
+    from mssr.record.writer import parse_live_address
+
+    assert parse_live_address(text) == expected
+
+
+def test_live_urls_name_reachable_addresses() -> None:
+    from mssr.record.writer import live_urls
+
+    assert live_urls("127.0.0.1", 8765) == ["ws://127.0.0.1:8765"]
+    wild = live_urls("0.0.0.0", 9001)
+    assert wild
+    assert all(not u.startswith("ws://0.0.0.0") for u in wild)
+    assert "ws://127.0.0.1:9001" in wild
+    assert live_urls("::", 9001)[0].startswith("ws://")
