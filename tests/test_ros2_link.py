@@ -51,10 +51,10 @@ def zconfig(cfg: dict[str, Any]) -> Any:
     return zenoh.Config.from_json5(json.dumps(cfg))
 
 
-def peer_cfg(port: int, *, listen: bool, **mssr: Any) -> dict[str, Any]:
+def peer_cfg(port: int, *, listen: bool, mode: str = "peer", **mssr: Any) -> dict[str, Any]:
     cfg: dict[str, Any] = json.loads(json.dumps(BASE))
     ep = {"endpoints": [f"tcp/127.0.0.1:{port}"]}
-    cfg.update({"mode": "peer", "listen" if listen else "connect": ep})
+    cfg.update({"mode": mode, "listen" if listen else "connect": ep})
     if mssr:
         cfg["metadata"] = {"mssr": mssr}
     return cfg
@@ -101,8 +101,10 @@ class Robot:
 
     def __init__(self) -> None:
         self.port = free_port()
-        self.link = RobotLink(zconfig(peer_cfg(self.port, listen=True, robot=NS,
-                                               ros2={"namespace": f"/{NS}"})))
+        # as docs/zenoh/robot-ros2-router.json5: the robot's session is the router the
+        # ROS 2 nodes (peers) connect to, in rmw_zenohd's place
+        self.link = RobotLink(zconfig(peer_cfg(self.port, listen=True, mode="router",
+                                               robot=NS, ros2={"namespace": f"/{NS}"})))
         self.rt = Runtime(paper_config().all_simulated(), commands=self.link.commands)
         self.rt.publishers.append(self.link.publisher(self.rt))
         self.last: CycleRecord | None = None
@@ -152,7 +154,7 @@ def robot(zenoh_runtime: None) -> Iterator[Robot]:
 
 @pytest.fixture
 def ros_node(robot: Robot) -> Iterator[Any]:
-    """A Zenoh session in rmw_zenoh's place: a peer connected to the robot."""
+    """A Zenoh session in rmw_zenoh's place: a peer connected to the router (the robot)."""
     import zenoh
 
     with zenoh.open(zconfig(peer_cfg(robot.port, listen=False))) as session:
@@ -329,3 +331,42 @@ def test_a_ros2_twist_drives_the_robot_and_its_tokens_loss_stops_it(robot: Robot
     assert control()["operator_losses"] == losses + 1
     assert control()["holder"] is None
     reader.undeclare()
+
+
+def test_humble_keys_and_tokens_carry_the_placeholder(zenoh_runtime: None) -> None:
+    import zenoh
+
+    from mssr.record.convert import odometry
+    from mssr.telecontrol.ros2 import Ros2Node, load_ros2_settings
+
+    got: list[Any] = []
+    event = threading.Event()
+
+    def keep(sample: Any) -> None:
+        got.append(sample)
+        event.set()
+
+    settings = load_ros2_settings({"distro": "humble", "domain_id": 3, "commands": False},
+                                  "old")
+    assert settings is not None
+    port = free_port()
+    data = odometry(0, (1.0, 2.0, 0.5))
+    with zenoh.open(zconfig(peer_cfg(port, listen=True))) as session, \
+            Ros2Node(session, settings) as node, \
+            zenoh.open(zconfig(peer_cfg(port, listen=False))) as ros:
+        sub = ros.declare_subscriber("3/old/**", keep)
+        try:
+            def sent() -> bool | None:
+                node.publish("/odom", "nav_msgs/msg/Odometry", data)
+                return event.wait(0.05) or None
+
+            wait_for(sent, "a Humble-format sample")
+            found = [str(r.ok.key_expr) for r in ros.liveliness().get("@ros2_lv/3/**",
+                                                                    timeout=2.0) if r.ok]
+        finally:
+            sub.undeclare()
+    assert str(got[0].key_expr) == "3/old/odom/nav_msgs::msg::dds_::Odometry_/TypeHashNotSupported"
+    assert got[0].payload.to_bytes() == data  # Humble's own layout: the bytes as recorded
+    assert any(k.endswith("/NN/%/%old/mssr") for k in found), found
+    assert any(k.endswith("/MP/%/%old/mssr/%old%odom/nav_msgs::msg::dds_::Odometry_/"
+                          "TypeHashNotSupported/::,10:,:,:,,") for k in found), found

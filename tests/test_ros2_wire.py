@@ -286,3 +286,17 @@ def test_the_ros2_operator_in_the_arbiter() -> None:
     rc.operator_gone(ros.operator)  # the last ROS 2 publisher's token vanished: stop now
     assert rc.command(0.0) is None
     assert rc.holder is None
+
+
+def test_the_shipped_ros2_configs_load() -> None:
+    from pathlib import Path
+
+    from mssr.telecontrol.settings import load_settings, load_zenoh_config
+
+    docs = Path(__file__).resolve().parent.parent / "docs" / "zenoh"
+    files = sorted(docs.glob("robot-ros2-*.json5"))
+    assert len(files) == 2
+    for path in files:
+        s = load_settings(load_zenoh_config(path))
+        assert s.ros2 is not None, path
+        assert (s.ros2.namespace, s.ros2.distro, s.ros2.domain_id) == ("/mssr1", "jazzy", 0)

@@ -431,16 +431,18 @@ SENSOR_QOS: Final = QoS(reliability=BEST_EFFORT, depth=5)
 LATCHED_QOS: Final = QoS(durability=TRANSIENT_LOCAL, depth=1)
 #: tf2's broadcaster (keep last 100)
 TF_QOS: Final = QoS(depth=100)
+#: transient local on the ROS 2 side too (map_server's /map: a late RViz gets the map)
+_TRANSIENT_TOPICS: Final = frozenset({"/map"})
 _SENSOR_TOPICS: Final = ("/scan", "/points", "/sonar", "/compass", "/fix", "/omni")
 
 
 def qos_for_topic(topic: str) -> QoS:
     """The QoS the robot announces for a runtime topic: latched topics (the recorder's
-    ``LATCHED_TOPICS``) transient local, ``/tf`` as tf2, sensor streams as
+    ``LATCHED_TOPICS``) and ``/map`` transient local (depth 1), ``/tf`` as tf2, sensor streams as
     ``SensorDataQoS``, anything else rclcpp's default."""
     from mssr.record.writer import LATCHED_TOPICS
 
-    if topic in LATCHED_TOPICS:
+    if topic in LATCHED_TOPICS or topic in _TRANSIENT_TOPICS:
         return LATCHED_QOS
     if topic == "/tf":
         return TF_QOS
@@ -811,6 +813,7 @@ class _Publication:
     publisher: Any
     token: Any
     msgtype: str
+    gid: bytes
     sequence: int = 0
     bytes: int = 0
     converted: bool = False
@@ -919,8 +922,8 @@ class Ros2Node(Resource):
                 seq = pub.sequence
                 pub.bytes += len(data)
                 self._n["published"] += 1
-            pub.publisher.put(data, attachment=encode_attachment(seq, time.time_ns(),
-                                                                  pub.entity.gid))
+            pub.publisher.put(data, attachment=_ATTACHMENT.pack(seq, time.time_ns(),
+                                                                 _GID_SIZE, pub.gid))
         except (zenoh.ZError, ConfigurationError) as exc:
             with self._lock:
                 self._n["publish_errors"] += 1
@@ -950,7 +953,7 @@ class Ros2Node(Resource):
         else:
             publisher = self._session.declare_publisher(key, **options)
         token: Any = self._session.liveliness().declare_token(entity.keyexpr())
-        pub = _Publication(entity, key, publisher, token, msgtype,
+        pub = _Publication(entity, key, publisher, token, msgtype, entity.gid,
                            converted=_needs_conversion(msgtype, self.settings.distro))
         with self._lock:
             if self.closed or topic in self._pubs:  # closed meanwhile, or a racing writer
