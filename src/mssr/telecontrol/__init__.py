@@ -7,6 +7,8 @@
 * :mod:`mssr.telecontrol.robot`: :class:`RobotLink` (``mssr run --zenoh``): the runtime's
   topics, the command subscriber, the watchdog and arbiter :class:`RemoteCommands`, the
   liveliness token and the ``status``/``config`` queryables;
+* :mod:`mssr.telecontrol.ros2`: the robot as a ROS 2 node in rmw_zenoh's wire format
+  (``metadata.mssr.ros2``, ``docs/ros2.md``);
 * :mod:`mssr.telecontrol.operator`: :class:`Operator`, the library API for remote
   controllers (``mssr teleop``), and :func:`list_robots`.
 

@@ -25,7 +25,8 @@ push, the control loop reads once per cycle):
   speeds); the holder's liveliness token vanishing -> no command at once;
 * one operator holds control at a time: an identified operator (``op=`` in the command's
   attachment, see :mod:`mssr.telecontrol.wire`) from its first accepted command until its
-  token vanishes or it releases; plain (anonymous) commands hold it only while they come
+  token vanishes or it releases; plain (anonymous) commands, and ROS 2 commands through
+  :mod:`mssr.telecontrol.ros2` (one operator ``ros2:<topic>``), hold it only while they come
   (within ``command_timeout``). Another operator's commands are refused and counted, unless
   ``take_over`` is enabled and the command asks for it;
 * on top of Zenoh's access control, the robot believes an ``op`` only while that operator's
