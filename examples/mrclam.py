@@ -721,7 +721,7 @@ def record_replay(path: str, directory: Path, robot: int, duration: float | None
                   model: NoiseModel, start_error: tuple[float, float, float]) -> None:
     """Replay one robot and record it (MCAP, ROS 2 messages): the EKF, dead reckoning, the
     Vicon ground truth (its own topic) and the commands, in the dataset's UNIX times."""
-    from mssr.record.experiment import write_poses
+    from mssr.record.poses import write_poses
 
     log = load_robot(directory, robot)
     _, trace = replay(log, model, duration=duration, start_error=start_error)
@@ -827,7 +827,7 @@ def main(argv: list[str] | None = None) -> int:
     robots = list(ROBOTS) if args.all else [args.robot]
     try:
         if args.record:
-            from mssr.record.cli import check_record_path
+            from mssr.commands._recording import check_record_path
 
             check_record_path(args.record)
             if args.all:

@@ -11,9 +11,7 @@ import pytest
 
 from mssr.control import MeasurementSource, Path, PathFollower, min_turn_radius
 from mssr.errors import ConfigurationError
-from mssr.fusion import Fusion
-from mssr.kinematics import DiffDriveGeometry, integrate_odometry
-from mssr.sim.experiment import (
+from mssr.experiment import (
     ExperimentConfig,
     ExperimentResult,
     InProcessSource,
@@ -29,6 +27,8 @@ from mssr.sim.experiment import (
     write_figures,
     write_laser_map,
 )
+from mssr.fusion import Fusion
+from mssr.kinematics import DiffDriveGeometry, integrate_odometry
 from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import World
 

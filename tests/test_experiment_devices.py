@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from mssr.control import Path
-from mssr.robot.config import GpsDevice, LmsDevice
-from mssr.sim.experiment import (
+from mssr.experiment import (
     ExperimentConfig,
     ExperimentResult,
     Recording,
@@ -20,6 +19,7 @@ from mssr.sim.experiment import (
     robot_config,
     run_on_devices,
 )
+from mssr.robot.config import GpsDevice, LmsDevice
 
 # An L-shaped drive of ~4.6 m: ~16 s simulated, a few seconds through the device stack.
 L_PATH = Path(np.array([[2.0, 1.5], [4.0, 1.5], [5.0, 2.5], [5.0, 3.5]]), name="L")

@@ -2,6 +2,11 @@
 
 * no module reaches into another module's private names (``from mssr.x import _y``,
   ``x._y`` on an imported mssr module);
+* the layers of docs/architecture.md: no module imports a layer above its own (any import,
+  also inside a function or under ``TYPE_CHECKING``): ``sim/`` (the world, the simulated
+  robot, the device simulators) imports none of the applications, ``record/`` imports
+  neither ``sim/`` nor the experiment, and no library layer imports the experiment or the
+  commands;
 * codecs load only what they need: the NMEA and SICK codecs load neither pymodbus nor
   OpenCV, the board's register map does not load the MODBUS I/O stack, and ``mssr --help``
   and ``mssr gps decode`` do not load OpenCV;
@@ -91,6 +96,97 @@ def _private_reach_ins(path: Path) -> list[str]:
 def test_no_private_reach_in_across_modules() -> None:
     found = [hit for path in sorted(SRC.rglob("*.py")) for hit in _private_reach_ins(path)]
     assert found == []
+
+
+#: the package's layers, bottom first (docs/architecture.md); a module may import its own
+#: layer and the layers below it
+LAYERS: tuple[frozenset[str], ...] = (
+    frozenset({"mssr", "mssr.errors", "mssr._validate", "mssr.units", "mssr.resource",
+               "mssr.timing", "mssr._lazy", "mssr.data"}),
+    frozenset({"mssr.sensor", "mssr.transport", "mssr.messages"}),
+    # devices, estimation and control (a driver uses the geodesy and the wheel geometry)
+    frozenset({"mssr.drivers", "mssr.kinematics", "mssr.fusion", "mssr.control"}),
+    frozenset({"mssr.sim"}),  # the world, the simulated robot, the device simulators
+    frozenset({"mssr.robot", "mssr.record", "mssr.telecontrol"}),  # the applications
+    frozenset({"mssr.experiment"}),  # the paper's experiment, on the runtime and recorder
+    frozenset({"mssr.cli", "mssr.commands", "mssr.__main__"}),  # the programs
+)
+#: within a layer: unit -> the units of its own layer it must not import
+PEERS_FORBIDDEN = {
+    "mssr.record": {"mssr.telecontrol"},
+    "mssr.robot": {"mssr.telecontrol"},
+}
+#: below its layer: unit -> lower units it must not import (the recorder records any
+#: producer; it knows nothing of the simulators)
+BELOW_FORBIDDEN = {"mssr.record": {"mssr.sim"}}
+
+
+def _unit(module: str) -> str:
+    """The layer unit of a module: ``mssr.x`` (its top-level subpackage or module)."""
+    return ".".join(module.split(".")[:2])
+
+
+def _layer_of(unit: str) -> int:
+    return next(i for i, layer in enumerate(LAYERS) if unit in layer)
+
+
+def _mssr_imports(path: Path, me: str) -> list[tuple[int, str]]:
+    """(line, module) of every mssr module ``path`` (module ``me``) imports, anywhere in
+    the file."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    pkg = _package_of(me, path.name == "__init__.py")
+    out: list[tuple[int, str]] = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = pkg.split(".")
+                anchor = anchor[: len(anchor) - (node.level - 1)]
+                base = ".".join([*anchor, base] if base else anchor)
+            if base == "mssr":  # from mssr import x: the modules named
+                out += [(node.lineno, f"mssr.{a.name}") for a in node.names
+                        if _is_module(f"mssr.{a.name}")]
+            elif base.startswith("mssr."):
+                out.append((node.lineno, base))
+        elif isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names if a.name.startswith("mssr")]
+    return out
+
+
+def _layer_violations(path: Path, module_name: str | None = None) -> list[str]:
+    name = _module_name(path) if module_name is None else module_name
+    me = _unit(name)
+    mine = _layer_of(me)
+    found = []
+    for line, module in _mssr_imports(path, name):
+        unit = _unit(module)
+        theirs = _layer_of(unit)
+        if (theirs > mine
+                or (theirs == mine and unit in PEERS_FORBIDDEN.get(me, ()))
+                or (theirs < mine and unit in BELOW_FORBIDDEN.get(me, ()))):
+            found.append(f"{name}:{line}: {me} imports {module}")
+    return found
+
+
+def test_every_unit_has_a_layer() -> None:
+    units = {_unit(_module_name(p)) for p in SRC.rglob("*.py")}
+    assert units - set().union(*LAYERS) == set()
+
+
+def test_no_module_imports_a_layer_above_its_own() -> None:
+    found = [hit for path in sorted(SRC.rglob("*.py")) for hit in _layer_violations(path)]
+    assert found == []
+
+
+def test_the_layer_check_sees_lazy_and_type_checking_imports(tmp_path: Path) -> None:
+    # the check itself: a simulator importing the runtime inside a function is caught
+    fake = tmp_path / "probe.py"
+    fake.write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                    "    from mssr.record.writer import Recorder\n"
+                    "def f():\n    from mssr.robot import loop\n")
+    hits = _layer_violations(fake, "mssr.sim.probe")
+    assert [h.split(": ", 1)[1] for h in hits] == [
+        "mssr.sim imports mssr.record.writer", "mssr.sim imports mssr.robot"]
 
 
 def _loaded_after(code: str) -> set[str]:

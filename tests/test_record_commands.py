@@ -11,18 +11,19 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mssr.errors import ConfigurationError
-from mssr.record.cli import (
+from mssr.commands._recording import (
     add_arguments,
     check_arguments,
     check_record_path,
     is_mcap,
     replay_command,
 )
-from mssr.record.experiment import ExperimentLive, chain, write_experiment, write_poses
+from mssr.errors import ConfigurationError
+from mssr.experiment import ExperimentConfig, run_experiment
+from mssr.experiment.recorder import ExperimentLive, chain, write_experiment
+from mssr.record.poses import write_poses
 from mssr.record.reader import RecordingFile
 from mssr.record.writer import Recorder
-from mssr.sim.experiment import ExperimentConfig, run_experiment
 
 
 def test_record_and_live_options(tmp_path: Path) -> None:
@@ -61,8 +62,8 @@ def test_record_path_is_checked_by_a_real_write(tmp_path: Path) -> None:
 
 
 def test_runtime_recording_context(tmp_path: Path) -> None:
+    from mssr.commands._recording import runtime_recording
     from mssr.control import ScriptedCommands
-    from mssr.record.cli import runtime_recording
     from mssr.robot.config import paper_config
     from mssr.robot.loop import Runtime
 
@@ -133,8 +134,8 @@ def test_pose_histories(tmp_path: Path) -> None:
 
 def test_replay_command_on_a_demo_recording(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
-    from mssr.record.experiment import read_experiment
-    from mssr.sim.experiment import replay
+    from mssr.experiment import replay
+    from mssr.experiment.recorder import read_experiment
 
     res = run_experiment(ExperimentConfig(laps=1, max_time=5.0, seed=4))
     src = tmp_path / "demo.mcap"
@@ -194,8 +195,8 @@ def test_replay_command_on_a_demo_recording(tmp_path: Path,
 
 def test_replay_command_on_a_runtime_recording(tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
+    from mssr.commands._recording import runtime_recording
     from mssr.control import ScriptedCommands
-    from mssr.record.cli import runtime_recording
     from mssr.robot.config import paper_config
     from mssr.robot.loop import Runtime
 

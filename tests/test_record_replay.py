@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from mssr.errors import ConfigurationError
-from mssr.record.experiment import write_experiment
+from mssr.experiment import ExperimentConfig, Recording, fuse, run_experiment
+from mssr.experiment.recorder import write_experiment
 from mssr.record.reader import RecordingFile
 from mssr.record.replay import (
     FUSION_METADATA,
@@ -22,7 +23,6 @@ from mssr.record.replay import (
     replay_recording,
 )
 from mssr.record.writer import Recorder
-from mssr.sim.experiment import ExperimentConfig, Recording, fuse, run_experiment
 
 
 @pytest.fixture(scope="module")

@@ -70,7 +70,7 @@ def test_path_bounds_are_configuration_errors() -> None:
     ],
 )
 def test_experiment_room_bounds(room: tuple[float, float], match: str) -> None:
-    from mssr.sim.experiment import ExperimentConfig
+    from mssr.experiment import ExperimentConfig
 
     with pytest.raises(ConfigurationError, match=match):
         ExperimentConfig(room=room).default_path()

@@ -9,8 +9,8 @@ and ``ekf``.
 ``--source devices`` (the default) runs :class:`mssr.robot.Runtime` (the runtime a real
 robot runs) on the simulated clock: the simulated MSSR boards, LMS 221 and GPS on virtual
 serial pairs, read through the real drivers, with the experiment's filter and room
-(:func:`mssr.sim.experiment.devices.run_on_devices`); ``--source inprocess`` simulates the
-sensors directly (:class:`mssr.sim.experiment.InProcessSource`).
+(:func:`mssr.experiment.devices.run_on_devices`); ``--source inprocess`` simulates the
+sensors directly (:class:`mssr.experiment.InProcessSource`).
 """
 
 from __future__ import annotations
@@ -27,9 +27,7 @@ from typing import Any, TextIO
 from mssr.commands._options import add_command, check_output_dir
 from mssr.control import PAPER_CRUISE_SPEED, Path, Reading
 from mssr.errors import ConfigurationError
-from mssr.fusion.pipeline import FusionStep
-from mssr.record.experiment import chain
-from mssr.sim.experiment import (
+from mssr.experiment import (
     ExperimentConfig,
     ExperimentResult,
     run_experiment,
@@ -37,6 +35,8 @@ from mssr.sim.experiment import (
     write_laser_map,
     write_trajectory_comparison,
 )
+from mssr.experiment.recorder import chain
+from mssr.fusion.pipeline import FusionStep
 
 SOURCES = ("devices", "inprocess")
 
@@ -82,7 +82,7 @@ def register(sub: Any) -> None:
         help="pace simulated time: 1 = real time, 2 = twice as fast (default 0: flat out)",
     )
     p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")
-    from mssr.record.cli import add_arguments
+    from mssr.commands._recording import add_arguments
 
     add_arguments(p)  # --record FILE.mcap (for mssr replay), --live [HOST:PORT]
     p.add_argument(
@@ -211,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
     """
     if args.plot_dir:
         check_output_dir(args.plot_dir, "--plot-dir")
-    from mssr.record.cli import check_arguments, experiment_live
+    from mssr.commands._recording import check_arguments, experiment_live
 
     check_arguments(args)  # --record FILE.mcap / --live, before the run
     config = ExperimentConfig(
@@ -233,7 +233,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             steps = chain(progress, live(cfg))  # the bar, and --live's publisher
             if args.source == "devices":  # mssr.robot.Runtime on simulated devices
-                from mssr.sim.experiment.devices import run_on_devices
+                from mssr.experiment.devices import run_on_devices
 
                 return run_on_devices(cfg, path=path, progress=steps)
             return run_experiment(cfg, path=path, progress=steps)
@@ -249,7 +249,7 @@ def run(args: argparse.Namespace) -> int:
                 print("mssr demo: again, steered by odometry alone", file=sys.stderr)
             without = run_once(replace(config, steer_by="odometry"))
     if args.record:
-        from mssr.record.experiment import write_experiment
+        from mssr.experiment.recorder import write_experiment
 
         write_experiment(result.recording, args.record, overwrite=True)
     figures = write_outputs(result, args.plot_dir) if args.plot_dir else []

@@ -442,7 +442,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
     if args.ply is not None:
         check_output_file(args.ply, "--ply")
     if args.record is not None:
-        from mssr.record.cli import check_record_path
+        from mssr.commands._recording import check_record_path
 
         check_record_path(args.record)
     half = math.radians(args.sweep_deg) / 2.0

@@ -13,14 +13,14 @@ from typing import Any
 from mssr.commands import demo
 from mssr.commands._options import add_command, check_output_dir
 from mssr.errors import ConfigurationError
-from mssr.sim.experiment import Recording, replay
+from mssr.experiment import Recording, replay
 
 
 def register(sub: Any) -> None:
     """Add the ``replay`` subcommand."""
     p = add_command(sub, "replay")
     p.add_argument("file", help="the recording (.mcap; an old .npz is still read)")
-    from mssr.record.cli import add_replay_arguments
+    from mssr.commands._recording import add_replay_arguments
 
     add_replay_arguments(p)  # --config FILE.toml, --record OUT.mcap
     p.add_argument("--plot-dir", metavar="DIR", help="write the figures (PNG) into DIR")
@@ -30,7 +30,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Replay ``args.file`` and print the table (or JSON); returns 0."""
-    from mssr.record.cli import is_mcap, replay_command
+    from mssr.commands._recording import is_mcap, replay_command
 
     if is_mcap(args.file):  # MCAP: mssr.record (docs/recording.md)
         return replay_command(args)

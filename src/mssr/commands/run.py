@@ -64,7 +64,7 @@ def register(sub: Any) -> None:
                    help="telecontrol: publish the topics and take velocity commands on Zenoh "
                    "(a Zenoh config file; see docs/zenoh)")
     p.add_argument("--robot", metavar="NAME", help="the robot's name on Zenoh (with --zenoh)")
-    from mssr.record.cli import add_arguments
+    from mssr.commands._recording import add_arguments
 
     add_arguments(p)  # --record FILE.mcap, --live [HOST:PORT]
     p.set_defaults(func=run)
@@ -108,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigurationError("--laps counts the laps of a path: give --path too")
     if args.robot is not None and args.zenoh is None:
         raise ConfigurationError("--robot names the robot on Zenoh: give --zenoh too")
-    from mssr.record.cli import check_arguments, runtime_recording
+    from mssr.commands._recording import check_arguments, runtime_recording
 
     check_arguments(args)  # --record / --live, before any work
     cfg = paper_config() if args.config is None else load_config(args.config)

@@ -3,7 +3,7 @@
 :class:`Reading` is what the sensors report at the end of one step (raw encoder counters,
 compass, GPS fix, laser scan, sonars); :class:`MeasurementSource` is the protocol of a
 source that takes wheel speed commands and returns a reading per step (the experiment's
-in-process simulation, :class:`mssr.sim.experiment.InProcessSource`). A robot's drivers run
+in-process simulation, :class:`mssr.experiment.InProcessSource`). A robot's drivers run
 through :class:`mssr.robot.Runtime` (``mssr run``, and ``mssr demo`` on simulated devices).
 
 Units: metres, seconds, radians, REP-103 (x east/forward, yaw counter-clockwise from east).

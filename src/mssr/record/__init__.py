@@ -9,7 +9,7 @@
 * :mod:`mssr.record.reader`: :class:`RecordingFile` (``mssr record info``, a cut file);
 * :mod:`mssr.record.replay`: :func:`replay_recording` (``mssr replay FILE.mcap``);
 * :mod:`mssr.record.robot`: the runtime's publisher (``mssr run --record/--live``);
-* :mod:`mssr.record.experiment`: the experiment's recording (``mssr demo --record``);
+* :mod:`mssr.record.poses`: pose histories as a recording (``examples/mrclam.py``);
 * :mod:`mssr.record.live`: the live view's wire format (for clients and tests).
 
 See ``docs/recording.md``. Names load on first use: importing the package loads neither
@@ -23,14 +23,14 @@ from typing import TYPE_CHECKING
 from mssr._lazy import lazy_attributes
 
 if TYPE_CHECKING:
-    from mssr.record.experiment import write_experiment
+    from mssr.record.poses import write_poses
     from mssr.record.reader import RecordingFile, RecordingInfo, TopicInfo
     from mssr.record.replay import FusionSettings, ReplayResult, replay_recording
     from mssr.record.robot import RuntimePublisher, open_runtime_recorder
     from mssr.record.writer import DEFAULT_LIVE, Recorder, parse_live_address
 
 _HOMES = {
-    "write_experiment": "experiment",
+    "write_poses": "poses",
     "RecordingFile": "reader",
     "RecordingInfo": "reader",
     "TopicInfo": "reader",
@@ -56,7 +56,7 @@ __all__ = [
     "open_runtime_recorder",
     "parse_live_address",
     "replay_recording",
-    "write_experiment",
+    "write_poses",
 ]
 
 

@@ -29,30 +29,30 @@ Units: metres, seconds, radians, REP-103 (x east/forward, yaw counter-clockwise 
 
 from __future__ import annotations
 
-from mssr.sim.experiment.config import ExperimentConfig
-from mssr.sim.experiment.devices import robot_config, run_on_devices
-from mssr.sim.experiment.figures import draw_figures, write_figures, write_trajectory_comparison
-from mssr.sim.experiment.laser_map import (
+from mssr.experiment.config import ExperimentConfig
+from mssr.experiment.devices import robot_config, run_on_devices
+from mssr.experiment.figures import draw_figures, write_figures, write_trajectory_comparison
+from mssr.experiment.laser_map import (
     laser_map_points,
     laser_occupancy_grid,
     write_laser_map,
 )
-from mssr.sim.experiment.metrics import (
+from mssr.experiment.metrics import (
     Estimates,
     ExperimentResult,
     Metrics,
     Tracking,
     distance_to_path,
 )
-from mssr.sim.experiment.recording import RECORDING_VERSION, Recording
-from mssr.sim.experiment.run import (
+from mssr.experiment.recording import RECORDING_VERSION, Recording
+from mssr.experiment.run import (
     ProgressCallback,
     fuse,
     fuse_reading,
     replay,
     run_experiment,
 )
-from mssr.sim.experiment.sources import InProcessSource, SourceFactory
+from mssr.experiment.sources import InProcessSource, SourceFactory
 
 __all__ = [
     "RECORDING_VERSION",

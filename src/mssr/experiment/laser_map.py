@@ -9,8 +9,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mssr.errors import ConfigurationError
-from mssr.sim.experiment.metrics import ExperimentResult
-from mssr.sim.experiment.recording import Recording
+from mssr.experiment.metrics import ExperimentResult
+from mssr.experiment.recording import Recording
 
 __all__ = ["laser_map_points", "laser_occupancy_grid", "write_laser_map"]
 

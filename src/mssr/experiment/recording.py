@@ -15,7 +15,7 @@ import numpy.typing as npt
 
 from mssr.control.source import Reading
 from mssr.errors import ConfigurationError
-from mssr.sim.experiment.config import ExperimentConfig
+from mssr.experiment.config import ExperimentConfig
 
 __all__ = ["RECORDING_VERSION", "Recording"]
 

@@ -10,12 +10,12 @@ from dataclasses import replace
 from mssr.control.follower import PathFollower
 from mssr.control.path import Path
 from mssr.control.source import Reading
+from mssr.experiment.config import ExperimentConfig
+from mssr.experiment.metrics import Estimates, ExperimentResult
+from mssr.experiment.recording import Recording
+from mssr.experiment.sources import InProcessSource, SourceFactory
 from mssr.fusion.pipeline import Fusion, FusionStep
 from mssr.kinematics import DiffDriveGeometry
-from mssr.sim.experiment.config import ExperimentConfig
-from mssr.sim.experiment.metrics import Estimates, ExperimentResult
-from mssr.sim.experiment.recording import Recording
-from mssr.sim.experiment.sources import InProcessSource, SourceFactory
 
 __all__ = ["ProgressCallback", "fuse", "fuse_reading", "max_time", "replay", "run_experiment"]
 

@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 
 from mssr.errors import ConfigurationError
+from mssr.experiment.laser_map import laser_map_points
+from mssr.experiment.metrics import ExperimentResult
 from mssr.kinematics import wrap_angles
-from mssr.sim.experiment.laser_map import laser_map_points
-from mssr.sim.experiment.metrics import ExperimentResult
 from mssr.sim.world import World
 
 __all__ = ["draw_figures", "write_figures", "write_trajectory_comparison"]

@@ -4,7 +4,7 @@
 real robot runs (the real drivers over virtual serial pairs, the runtime's control loop),
 on the simulated rig's clock, with the experiment's own filter (:meth:`ExperimentConfig.fusion`)
 and room (:meth:`ExperimentConfig.world`). Each cycle becomes one row of the demo's
-:class:`~mssr.sim.experiment.recording.Recording`; :func:`~mssr.sim.experiment.run.replay`
+:class:`~mssr.experiment.recording.Recording`; :func:`~mssr.experiment.run.replay`
 of it reproduces the run's estimates exactly. :func:`robot_config` is the mapping of an
 :class:`ExperimentConfig` onto the paper's :class:`~mssr.robot.config.RobotConfig` with
 every device simulated.
@@ -25,12 +25,12 @@ import numpy.typing as npt
 from mssr.control.follower import PathFollower
 from mssr.control.path import Path
 from mssr.control.source import Reading
+from mssr.experiment.config import ExperimentConfig
+from mssr.experiment.metrics import Estimates, ExperimentResult
+from mssr.experiment.recording import Recording
+from mssr.experiment.run import ProgressCallback, max_time
 from mssr.fusion.pipeline import FusionStep
 from mssr.robot.config import GpsDevice, LmsDevice, Mount, RobotConfig, paper_config
-from mssr.sim.experiment.config import ExperimentConfig
-from mssr.sim.experiment.metrics import Estimates, ExperimentResult
-from mssr.sim.experiment.recording import Recording
-from mssr.sim.experiment.run import ProgressCallback, max_time
 
 if TYPE_CHECKING:
     from mssr.messages import LaserScan
@@ -96,7 +96,7 @@ def run_on_devices(
     The runtime runs ``config.fusion`` (the experiment's filter, ``r33_reference`` and
     ``gps_variance`` included) in ``config.world()``, steers by ``config.steer_by``, on the
     simulated clock paced by ``config.realtime_factor`` (0: flat out); the run lasts until
-    the path is done or :func:`~mssr.sim.experiment.run.max_time` of simulated time.
+    the path is done or :func:`~mssr.experiment.run.max_time` of simulated time.
     Every ``laser_every``-th cycle keeps the newest LMS scan. ``progress`` is called after
     every cycle from the second with (step, reading, fusion step).
     """

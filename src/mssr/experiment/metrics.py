@@ -12,9 +12,9 @@ import numpy as np
 import numpy.typing as npt
 
 from mssr.errors import ConfigurationError
+from mssr.experiment.recording import Recording
 from mssr.fusion.pipeline import FusionStep
 from mssr.kinematics import wrap_angles
-from mssr.sim.experiment.recording import Recording
 
 __all__ = ["Estimates", "ExperimentResult", "Metrics", "Tracking", "distance_to_path"]
 

@@ -4,7 +4,7 @@ A source is a :class:`~mssr.control.source.MeasurementSource`: it takes wheel sp
 commands and returns what the sensors report after each step. :class:`InProcessSource`
 simulates the sensors directly from the :class:`~mssr.sim.robot.SimulatedRobot`;
 the run on simulated devices goes through :class:`mssr.robot.Runtime` instead
-(:func:`mssr.sim.experiment.devices.run_on_devices`). A :data:`SourceFactory` makes a source
+(:func:`mssr.experiment.devices.run_on_devices`). A :data:`SourceFactory` makes a source
 for a run.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mssr.control.source import MeasurementSource, Reading
-from mssr.sim.experiment.config import ExperimentConfig
+from mssr.experiment.config import ExperimentConfig
 from mssr.sim.robot import SimClock
 from mssr.sim.world import World
 from mssr.units import bearing_deg_to_yaw, yaw_to_bearing_deg
@@ -27,7 +27,7 @@ __all__ = ["InProcessSource", "SourceFactory", "compass_tenths"]
 FloatArray = npt.NDArray[np.float64]
 
 #: ``(config, pose0, world) -> MeasurementSource``: how
-#: :func:`~mssr.sim.experiment.run_experiment` gets its source.
+#: :func:`~mssr.experiment.run_experiment` gets its source.
 SourceFactory = Callable[[ExperimentConfig, tuple[float, float, float], World], MeasurementSource]
 
 

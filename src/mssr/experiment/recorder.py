@@ -1,6 +1,6 @@
-"""The experiment's recording (``mssr demo --record FILE.mcap``, ``examples/mrclam.py``).
+"""The experiment's recording (``mssr demo --record FILE.mcap``) and live view.
 
-:func:`write_experiment` writes a :class:`~mssr.sim.experiment.Recording` (every
+:func:`write_experiment` writes a :class:`~mssr.experiment.Recording` (every
 measurement the experiment's fusion consumed, with the truth) as a ROS 2 MCAP recording. It
 runs the recording's own :class:`~mssr.fusion.pipeline.Fusion` step by step while writing
 (the fusion is deterministic: the same estimates as the run, now with their covariances),
@@ -15,7 +15,7 @@ file is written, so tools show a real date).
 The file also holds, in the ``mssr/experiment`` metadata record (JSON), the experiment's
 settings and the measurement table its fusion consumed, exactly (times, encoder counts,
 compass headings, GPS fixes, truth, path): :func:`read_experiment` gives the
-:class:`~mssr.sim.experiment.Recording` back, so ``mssr replay`` scores a demo run bit for
+:class:`~mssr.experiment.Recording` back, so ``mssr replay`` scores a demo run bit for
 bit as the run did (the ROS 2 topics carry the headings as quaternions, whose yaw comes
 back to the last bit only almost always).
 """
@@ -26,7 +26,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Final
 
@@ -39,8 +39,8 @@ from mssr.record.writer import Recorder
 
 if TYPE_CHECKING:
     from mssr.control.source import Reading
+    from mssr.experiment import ExperimentConfig, Recording
     from mssr.fusion.pipeline import FusionStep
-    from mssr.sim.experiment import ExperimentConfig, Recording
 
 __all__ = [
     "EXPERIMENT_METADATA",
@@ -51,7 +51,6 @@ __all__ = [
     "experiment_settings",
     "read_experiment",
     "write_experiment",
-    "write_poses",
 ]
 
 #: the ENU origin the experiment's fixes are given in (that of the simulated GPS), deg, m
@@ -76,7 +75,7 @@ class ExperimentFile:
 
 
 def read_experiment(path: str | os.PathLike[str]) -> ExperimentFile | None:
-    """The :class:`~mssr.sim.experiment.Recording` a :func:`write_experiment` file holds
+    """The :class:`~mssr.experiment.Recording` a :func:`write_experiment` file holds
     (None when it holds none: another producer): the settings and the measurements the
     fusion consumed exactly (``mssr/experiment`` metadata, so a replay scores the run bit
     for bit), the laser scans and sonars from ``/scan`` and ``/sonar/<n>`` (float32).
@@ -85,8 +84,8 @@ def read_experiment(path: str | os.PathLike[str]) -> ExperimentFile | None:
         ConfigurationError: not an MCAP recording, or a damaged ``mssr/experiment`` record.
     """
     from mssr.errors import ConfigurationError
+    from mssr.experiment import ExperimentConfig, Recording
     from mssr.record.reader import RecordingFile
-    from mssr.sim.experiment import ExperimentConfig, Recording
 
     f = RecordingFile(path)
     data = f.json_metadata(EXPERIMENT_METADATA)
@@ -298,52 +297,3 @@ def chain(*callbacks: Callable[..., Any] | None) -> Callable[..., None] | None:
             c(*args)
 
     return call
-
-
-def write_poses(
-    path: str | os.PathLike[str],
-    series: Mapping[str, tuple[npt.ArrayLike, npt.ArrayLike]],
-    *,
-    commands: tuple[npt.ArrayLike, npt.ArrayLike, npt.ArrayLike] | None = None,
-    tf_from: str | None = "/odometry/filtered",
-    overwrite: bool = False,
-    metadata: Mapping[str, Mapping[str, str]] | None = None,
-) -> None:
-    """Write pose histories as ``nav_msgs/Odometry`` topics (e.g. ``examples/mrclam.py``:
-    ``/odometry/filtered`` the EKF, ``/odom`` dead reckoning, ``/ground_truth`` the motion
-    capture), in time order across topics.
-
-    Args:
-        path: the ``.mcap`` file.
-        series: topic -> (times (N,) in s of the recording's clock, e.g. UNIX time; poses
-            (N, 3) x, y m, theta rad in the ``odom`` frame).
-        commands: (times s, v m/s, omega rad/s) written as ``/cmd_vel``.
-        tf_from: the topic whose poses also go to ``/tf`` (odom -> base_link), or None.
-        overwrite: replace an existing file.
-        metadata: MCAP metadata records.
-    """
-    events: list[tuple[int, int, str, tuple[float, float, float]]] = []
-    for order, (topic, (times, poses)) in enumerate(series.items()):
-        ts = np.asarray(times, dtype=np.float64).reshape(-1)
-        ps = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-        if ts.shape[0] != ps.shape[0]:
-            from mssr.errors import ConfigurationError
-
-            raise ConfigurationError(f"{topic}: {ts.shape[0]} times but {ps.shape[0]} poses")
-        for when, pose in zip(ts, ps, strict=True):
-            events.append((round(float(when) * 1e9), order, topic,
-                           (float(pose[0]), float(pose[1]), float(pose[2]))))
-    cmd: list[tuple[int, int, str, tuple[float, float, float]]] = []
-    if commands is not None:
-        ct, cv, cw = (np.asarray(c, dtype=np.float64).reshape(-1) for c in commands)
-        cmd = [(round(float(when) * 1e9), len(series), "/cmd_vel", (float(v), float(w), 0.0))
-               for when, v, w in zip(ct, cv, cw, strict=True)]
-    with Recorder(path, overwrite=overwrite, metadata=metadata) as out:
-        for t, _order, topic, value in sorted(events + cmd, key=lambda e: (e[0], e[1])):
-            if topic == "/cmd_vel":
-                out.cmd_vel(t, value[0], value[1])
-                continue
-            child = "base_link_truth" if topic == "/ground_truth" else BASE_FRAME
-            out.odometry(topic, t, value, child_frame_id=child)
-            if topic == tf_from:
-                out.tf(t, [(ODOM_FRAME, BASE_FRAME, value[0], value[1], 0.0, value[2])])

@@ -4,7 +4,7 @@
 Each command adds the options with :func:`add_arguments`, checks them before any work with
 :func:`check_arguments` (one line naming the option: a directory, a missing parent, a
 ``.npz`` name, a bad address) and wraps its run in :func:`runtime_recording` (the runtime)
-or writes the experiment with :func:`mssr.record.experiment.write_experiment`.
+or writes the experiment with :func:`mssr.experiment.recorder.write_experiment`.
 """
 
 from __future__ import annotations
@@ -129,11 +129,11 @@ def experiment_live(live: str | None, status: TextIO | None = None
                     ) -> Iterator[Callable[[Any], Callable[..., None] | None]]:
     """``mssr demo --live``: while the block runs, a live view (None: none); yields
     ``factory(config)`` -> the progress callback publishing the steps of a run with that
-    :class:`~mssr.sim.experiment.ExperimentConfig` (None without a live view)."""
+    :class:`~mssr.experiment.ExperimentConfig` (None without a live view)."""
     if live is None:
         yield lambda config: None
         return
-    from mssr.record.experiment import ExperimentLive
+    from mssr.experiment.recorder import ExperimentLive
 
     with Recorder(live=live) as rec:
         if status is not None:
@@ -203,7 +203,7 @@ def replay_command(args: argparse.Namespace) -> int:
     (:func:`mssr.record.replay.replay_recording`). Either way the text ends with the largest
     difference between the replayed and the recorded ``/odometry/filtered``.
     """
-    from mssr.record.experiment import read_experiment, write_experiment
+    from mssr.experiment.recorder import read_experiment, write_experiment
     from mssr.record.replay import load_overrides, replay_recording
 
     record = getattr(args, "record", None) or None
@@ -222,7 +222,7 @@ def replay_command(args: argparse.Namespace) -> int:
         overrides = load_overrides(args.config)
     found = read_experiment(args.file)
     if found is not None:
-        from mssr.sim.experiment import replay as score
+        from mssr.experiment import replay as score
 
         rec = found.recording
         if overrides:
