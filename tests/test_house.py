@@ -105,7 +105,8 @@ LAYERS: tuple[frozenset[str], ...] = (
                "mssr.timing", "mssr._lazy", "mssr.data"}),
     frozenset({"mssr.sensor", "mssr.transport", "mssr.messages"}),
     # devices, estimation and control (a driver uses the geodesy and the wheel geometry)
-    frozenset({"mssr.drivers", "mssr.kinematics", "mssr.fusion", "mssr.control"}),
+    frozenset({"mssr.drivers", "mssr.kinematics", "mssr.fusion", "mssr.perception",
+               "mssr.control"}),
     frozenset({"mssr.sim"}),  # the world, the simulated robot, the device simulators
     frozenset({"mssr.robot", "mssr.record", "mssr.telecontrol"}),  # the applications
     frozenset({"mssr.experiment"}),  # the paper's experiment, on the runtime and recorder
@@ -127,7 +128,9 @@ def _unit(module: str) -> str:
 
 
 def _layer_of(unit: str) -> int:
-    return next(i for i, layer in enumerate(LAYERS) if unit in layer)
+    """The layer of ``unit`` (a unit in no layer: test_every_unit_has_a_layer fails; it
+    counts as the top here, so that its imports are not checked twice)."""
+    return next((i for i, layer in enumerate(LAYERS) if unit in layer), len(LAYERS))
 
 
 def _mssr_imports(path: Path, me: str) -> list[tuple[int, str]]:
