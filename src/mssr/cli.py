@@ -47,6 +47,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "mssr.commands.omni",
         "omnidirectional camera: unwarp, landmark bearings, mirror calibration",
     ),
+    "map": ("mssr.commands.map", "occupancy maps: plan a path on a saved map, save a recording's"),
     "bench": (
         "mssr.commands.bench",
         "run the benchmarks (benchmarks/bench_*.py) and print their tables",

@@ -1,0 +1,144 @@
+"""mssr.control.planner: A* on the inflated grid, checked against a plain Dijkstra."""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+import pytest
+
+from mssr.control.planner import GridPlanner, path_length, plan_path
+from mssr.errors import ConfigurationError
+from mssr.perception import GridMap
+
+RES = 0.1
+
+
+def _dijkstra(occ: np.ndarray, s: tuple[int, int], g: tuple[int, int]) -> float:
+    """Shortest 8-connected path (cells) without cutting an occupied cell's corner."""
+    h, w = occ.shape
+    dist = np.full((h, w), np.inf)
+    dist[s] = 0.0
+    pq = [(0.0, s)]
+    while pq:
+        d, (r, c) = heapq.heappop(pq)
+        if d > dist[r, c]:
+            continue
+        if (r, c) == g:
+            return d
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                rr, cc = r + dr, c + dc
+                if (dr == dc == 0) or not (0 <= rr < h and 0 <= cc < w) or occ[rr, cc]:
+                    continue
+                if dr and dc and (occ[r, cc] or occ[rr, c]):
+                    continue
+                nd = d + (math.sqrt(2.0) if dr and dc else 1.0)
+                if nd < dist[rr, cc]:
+                    dist[rr, cc] = nd
+                    heapq.heappush(pq, (nd, (rr, cc)))
+    return math.inf
+
+
+def _cells_touched(points: np.ndarray, res: float) -> set[tuple[int, int]]:
+    u = np.linspace(0.0, 1.0, 400)[:, None, None]
+    p, q = points[:-1][None], points[1:][None]
+    xy = np.floor((p + (q - p) * u) / res).astype(int).reshape(-1, 2)
+    return {(int(r), int(c)) for c, r in np.unique(xy, axis=0)}
+
+
+def test_plans_match_dijkstra_and_never_enter_an_occupied_cell() -> None:
+    rng = np.random.default_rng(7)
+    found = 0
+    for _ in range(60):
+        occ = rng.random((16, 20)) < 0.3
+        grid = GridMap(np.where(occ, 100, 0).astype(np.int8), RES)
+        free = np.argwhere(~occ)
+        a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
+        start = ((a[1] + 0.5) * RES, (a[0] + 0.5) * RES)
+        goal = ((b[1] + 0.5) * RES, (b[0] + 0.5) * RES)
+        res = plan_path(grid, start, goal)
+        best = _dijkstra(occ, (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))) * RES
+        assert res.ok == math.isfinite(best), res.reason
+        if not res.ok:
+            assert "unreachable" in res.reason
+            continue
+        found += 1
+        assert res.length_m <= best + 1e-9
+        assert tuple(res.points[0]) == start
+        assert tuple(res.points[-1]) == goal
+        assert res.length_m == pytest.approx(path_length(res.points))
+        assert not any(occ[r, c] for r, c in _cells_touched(res.points, RES))
+    assert found > 20
+
+
+def test_exact_off_centre_end_points_and_any_angle_shortcut() -> None:
+    grid = GridMap(np.zeros((30, 40), dtype=np.int8), 0.05, (-1.0, -0.5))
+    res = plan_path(grid, (-0.93, -0.41), (0.87, 0.93))
+    # open space: one straight segment between the exact points
+    assert res.points.tolist() == [[-0.93, -0.41], [0.87, 0.93]]
+    assert res.length_m == pytest.approx(math.hypot(1.8, 1.34))
+
+
+def test_inflation_keeps_the_robot_off_the_wall() -> None:
+    data = np.zeros((40, 60), dtype=np.int8)
+    data[0:28, 30] = 100  # a wall with a 1.1 m gap at the top (rows 28..38)
+    data[39, :] = 100  # and the top wall
+    grid = GridMap(data, RES)
+    p = GridPlanner(grid, radius=0.45)
+    res = p.plan((1.0, 1.0), (5.0, 1.0))
+    assert res.ok
+    wall_x = 3.0
+    # every path point's disc of 0.45 m clears the wall cells
+    for x, y in res.points:
+        assert not (abs(x - (wall_x + 0.05)) < 0.45 + 0.05 and y < 2.8 + 0.45)
+    assert all(p.segment_free(a, b) for a, b in zip(res.points[:-1], res.points[1:],
+                                                    strict=True))
+    # a gap narrower than the robot: unreachable, with the reason
+    narrow = GridPlanner(grid, radius=0.65).plan((1.0, 1.0), (5.0, 1.0))
+    assert not narrow.ok
+    assert "unreachable" in narrow.reason
+    assert "0.65 m" in narrow.reason
+
+
+def test_no_path_reasons() -> None:
+    data = np.zeros((20, 20), dtype=np.int8)
+    data[10, 10] = 100
+    grid = GridMap(data, RES, (0.0, 0.0))
+    assert "outside the map" in plan_path(grid, (-1.0, 0.5), (1.5, 1.5)).reason
+    assert "goal (5, 1) is outside" in plan_path(grid, (0.5, 0.5), (5.0, 1.0)).reason
+    assert "occupied cell" in plan_path(grid, (1.05, 1.05), (0.5, 0.5)).reason
+    assert "within 0.3 m" in plan_path(grid, (0.5, 0.5), (1.2, 1.05), radius=0.3).reason
+    start_near = plan_path(grid, (1.2, 1.05), (0.5, 0.5), radius=0.3)
+    assert "start" in start_near.reason
+    # escaping a start inside the inflation band: the first move leaves it
+    esc = plan_path(grid, (1.2, 1.05), (1.9, 1.9), radius=0.3, escape_start=True)
+    assert esc.ok
+    assert tuple(esc.points[0]) == (1.2, 1.05)
+    res = plan_path(grid, (0.5, 0.5), (0.5, 0.5))
+    assert res.ok
+    assert res.length_m == 0.0
+    with pytest.raises(ConfigurationError, match="start"):
+        plan_path(grid, (0.5,), (0.5, 0.5))  # type: ignore[arg-type]
+    with pytest.raises(ConfigurationError, match="radius"):
+        GridPlanner(grid, radius=-1.0)
+
+
+def test_unknown_cells() -> None:
+    data = np.full((10, 30), -1, dtype=np.int8)
+    grid = GridMap(data, RES)
+    assert plan_path(grid, (0.5, 0.5), (2.5, 0.5)).ok
+    assert not plan_path(grid, (0.5, 0.5), (2.5, 0.5), unknown_is_free=False).ok
+
+
+@pytest.mark.kernel
+def test_line_of_sight_kernel_corner_rule() -> None:
+    from mssr.control.planner_kernels import line_of_sight
+
+    blocked = np.zeros(9, dtype=np.uint8)
+    blocked[1] = 1  # cell (0, 1) of a 3 x 3 grid
+    # the diagonal from (0.5, 0.5)-ish through the corner (1, 1) touches cell (0, 1)
+    assert not line_of_sight(blocked, 3, 3, 0.5, 0.5, 1.5, 1.5)
+    assert line_of_sight(blocked, 3, 3, 0.5, 0.5, 0.5, 2.5)
+    assert not line_of_sight(blocked, 3, 3, 0.5, 0.5, 2.5, 0.5)
