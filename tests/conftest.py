@@ -36,7 +36,14 @@ def _threads() -> set[threading.Thread]:
 
 @pytest.fixture(autouse=True)
 def no_leaks(request: pytest.FixtureRequest) -> Iterator[None]:
-    """Fail a test that leaves a thread running or a file descriptor open."""
+    """Fail a test that leaves a thread running or a file descriptor open.
+
+    What exists before the test is frozen out of the cyclic collector (``gc.freeze``), so
+    the collection after it walks only the objects the test made (a full collection of the
+    whole heap, numba's and OpenCV's included, costs about 0.1 s: minutes over the suite);
+    an object the test left open is still collected here and its ResourceWarning fails it.
+    """
+    gc.freeze()
     threads_before = _threads()
     fds_before = _open_fds()
     yield
