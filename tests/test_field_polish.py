@@ -174,3 +174,20 @@ def test_live_urls_name_reachable_addresses() -> None:
     assert all(not u.startswith("ws://0.0.0.0") for u in wild)
     assert "ws://127.0.0.1:9001" in wild
     assert live_urls("::", 9001)[0].startswith("ws://")
+
+
+def test_replay_of_a_cut_recording_says_it_was_cut(
+    fast_run: tuple[Path, dict[str, Any]], tmp_path: Path
+) -> None:
+    path, _ = fast_run
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    status, out, err = _run(["replay", str(cut)])
+    assert status == 0, err
+    assert "replayed" in out
+    assert "is incomplete (cut short" in err
+    assert f"mssr record recover {cut} " in err
+    status, _, err = _run(["replay", str(path)])
+    assert status == 0
+    assert "incomplete" not in err

@@ -193,6 +193,18 @@ def _same_file(a: str, b: str) -> bool:
         return os.path.abspath(a) == os.path.abspath(b)
 
 
+def _say_if_cut(path: str) -> None:
+    """One line on stderr when ``path`` was cut short or has damaged chunks: the replay
+    covers what it holds, up to its last complete chunk."""
+    from mssr.record.reader import RecordingFile
+
+    info = RecordingFile(path).info()
+    if not info.complete:
+        print(f"mssr replay: {path} is incomplete ({info.problem}): replaying its "
+              f"{info.duration_s:.1f} s of intact messages; '{info.recover_command}' writes a "
+              "complete copy", file=sys.stderr, flush=True)
+
+
 def replay_command(args: argparse.Namespace) -> int:
     """``mssr replay FILE.mcap [--config FILE.toml] [--record OUT.mcap] [--json]
     [--plot-dir DIR]``.
@@ -220,6 +232,7 @@ def replay_command(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = {}
     if getattr(args, "config", None):
         overrides = load_overrides(args.config)
+    _say_if_cut(args.file)
     found = read_experiment(args.file)
     if found is not None:
         from mssr.experiment import replay as score

@@ -112,11 +112,22 @@ class RecordingInfo:
             "start_ns": self.start_ns, "end_ns": self.end_ns,
             "duration_s": round(self.duration_s, 9), "chunks": self.chunks,
             "complete": self.complete, "problem": self.problem,
+            "recover": self.recover_command,
             "metadata": list(self.metadata),
             "topics": [{"topic": t.topic, "type": t.type, "encoding": t.encoding,
                         "count": t.count, "rate_hz": round(t.rate_hz, 3)}
                        for t in self.topics],
         }
+
+    @property
+    def recover_command(self) -> str | None:
+        """The command that writes a complete copy every MCAP tool reads (None: complete)."""
+        if self.complete:
+            return None
+        import shlex
+
+        root, _ = os.path.splitext(self.path)
+        return f"mssr record recover {shlex.quote(self.path)} {shlex.quote(root + '-fixed.mcap')}"
 
     def text(self) -> str:
         """Several lines, like ``ros2 bag info``."""
@@ -132,6 +143,9 @@ class RecordingInfo:
             f"Chunks:            {self.chunks}",
             f"State:             {state}",
         ]
+        if self.recover_command is not None:
+            lines.append(f"Recover:           {self.recover_command} (a complete copy, with "
+                         "summary and index, that every MCAP tool and rosbags read)")
         if self.metadata:
             lines.append(f"Metadata:          {', '.join(self.metadata)}")
         width = max((len(t.topic) for t in self.topics), default=0)
@@ -264,6 +278,12 @@ class RecordingFile:
             library=library, topics=tuple(sorted(topics, key=lambda t: t.topic)), messages=n,
             start_ns=start, end_ns=end, chunks=chunks, metadata=tuple(meta),
             complete=self._problem is None, problem=self._problem)
+
+    def records(self) -> Iterator[Any]:
+        """Every intact record (``mcap.records`` objects) in file order, each Chunk record
+        before the records it holds; a damaged chunk is skipped, a cut file read up to its
+        last complete chunk (:attr:`problem` says which, once the pass ended)."""
+        return self._records()
 
     def _records(self) -> Iterator[Any]:
         """Records in file order, each Chunk record before the records it holds.

@@ -17,10 +17,12 @@ send to one client: the clients already subscribed get the copy too (harmless fo
 
 Flush policy: chunks are finished when they reach ``chunk_size`` bytes (uncompressed) and,
 whatever their size, every ``flush_period`` seconds of wall time (the chunk is finished and
-the file flushed to the operating system). A recording cut by a crash, a SIGKILL or a power
-loss is therefore readable up to the last chunk written: it loses at most the last
-``flush_period`` s (plus what the operating system had not written to disk, on a power
-loss). :func:`mssr.record.reader.open_recording` reads such a file.
+the file flushed to the operating system: by the next write, or by a timer thread when
+nothing more is written). A recording cut by a crash, a SIGKILL or a power loss is
+therefore readable up to the last chunk written: it loses at most the last ``flush_period``
+s (plus what the operating system had not written to disk, on a power loss).
+:class:`mssr.record.reader.RecordingFile` reads such a file and
+:func:`mssr.record.recover.recover` (``mssr record recover``) writes a complete copy.
 
 Stamps: every typed method takes the mssr message's own stamp (the measurement time) and
 adds ``time_offset_ns`` (e.g. ``time.time_ns() - time.monotonic_ns()`` once at the start, so
@@ -55,7 +57,7 @@ from mssr.messages import (
 )
 from mssr.record import convert
 from mssr.record.types import BASE_FRAME, ODOM_FRAME, TOPIC_TYPES, msgdef, sonar_topic
-from mssr.resource import Resource
+from mssr.resource import Resource, Worker
 
 if TYPE_CHECKING:
     from mssr.robot.health import DeviceHealth
@@ -271,6 +273,7 @@ class Recorder(Resource):
         self._latched: dict[str, tuple[bytes, int]] = {}
         self._stats: dict[str, list[int]] = {}
         self._last_flush = time.monotonic()
+        self._dirty = False  # messages written since the last flush
         self._last_image_ns: int | None = None
         self.path: str | None = None
         self._writer: Any = None
@@ -294,6 +297,9 @@ class Recorder(Resource):
             except Exception as exc:  # foxglove raises its own error types
                 raise DeviceError(f"cannot record to {name!r}: {exc}") from exc
             self._own(self._writer)
+            # closed before the file: finishes the chunk of a recording that went quiet
+            self._own(Worker(self._flush_on_time, name="mssr-record-flush",
+                             what="the recording's flush timer"))
             self._contexts.append(ctx)
             self.path = name
             for rec_name, values in (metadata or {}).items():
@@ -369,9 +375,21 @@ class Recorder(Resource):
             st[0] += 1
             st[1] += len(data)
             if self._writer is not None:
+                self._dirty = True
                 now = time.monotonic()
                 if now - self._last_flush >= self.flush_period:
                     self._last_flush = now
+                    self._dirty = False
+                    self._writer.flush()
+
+    def _flush_on_time(self, stop: threading.Event) -> None:
+        """The flush timer's thread: a chunk holding messages is finished at most
+        ``flush_period`` s after the last flush even when nothing more is written."""
+        while not stop.wait(self.flush_period / 4):
+            with self._lock:
+                if self._dirty and time.monotonic() - self._last_flush >= self.flush_period:
+                    self._last_flush = time.monotonic()
+                    self._dirty = False
                     self._writer.flush()
 
     def _channel(self, topic: str, msgtype: str, ctx: Any) -> Any:
@@ -393,6 +411,7 @@ class Recorder(Resource):
         with self._lock:
             if self._writer is not None and not self.closed:
                 self._last_flush = time.monotonic()
+                self._dirty = False
                 self._writer.flush()
 
     def stats(self) -> dict[str, TopicStats]:
