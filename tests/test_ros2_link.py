@@ -370,3 +370,33 @@ def test_humble_keys_and_tokens_carry_the_placeholder(zenoh_runtime: None) -> No
     assert any(k.endswith("/NN/%/%old/mssr") for k in found), found
     assert any(k.endswith("/MP/%/%old/mssr/%old%odom/nav_msgs::msg::dds_::Odometry_/"
                           "TypeHashNotSupported/::,10:,:,:,,") for k in found), found
+
+
+def test_bad_input_from_the_network_is_counted(zenoh_runtime: None,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    import zenoh
+
+    from mssr.telecontrol import ros2
+    from mssr.telecontrol.ros2 import Ros2Node, load_ros2_settings
+
+    monkeypatch.setattr(ros2, "MAX_GRAPH", 2)
+    settings = load_ros2_settings({"commands": False}, "r")
+    assert settings is not None
+    port = free_port()
+    with zenoh.open(zconfig(peer_cfg(port, listen=True))) as session, \
+            Ros2Node(session, settings) as node, \
+            zenoh.open(zconfig(peer_cfg(port, listen=False))) as other:
+        zid = str(other.zid())
+        tokens = [other.liveliness().declare_token(k) for k in (
+            f"@ros2_lv/0/{zid}/0/0/NN/%/%/a", f"@ros2_lv/0/{zid}/0/0/NN/%/%/b",
+            f"@ros2_lv/0/{zid}/0/0/NN/%/%/c", f"@ros2_lv/0/{zid}/0/1/XX/%/%/a")]
+        wait_for(lambda: node.status()["graph_errors"] >= 2 or None, "the bad tokens counted")
+        assert len(node.status()["peers"]["nodes"]) == 2  # the cache is bounded
+        node.publish("/odd", "nope_msgs/msg/Nope", b"\0\1\0\0")
+        node.publish("/odd", "nope_msgs/msg/Nope", b"\0\1\0\0")
+        assert node.status()["publish_errors"] == 1  # counted once, then skipped
+        assert "nope_msgs/msg/Nope" in str(node.status()["last_error"])
+        assert "/odd" not in node.publications
+        for t in tokens:
+            t.undeclare()
+        wait_for(lambda: not node.status()["peers"]["nodes"] or None, "the tokens gone")

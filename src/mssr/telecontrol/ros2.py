@@ -50,6 +50,7 @@ __all__ = [
     "DISTROS",
     "HUMBLE_TYPE_HASH",
     "KINDS",
+    "MAX_GRAPH",
     "ROS2_OPERATOR_PREFIX",
     "Attachment",
     "CommandSink",
@@ -85,6 +86,8 @@ ADMIN_SPACE: Final = "@ros2_lv"
 KINDS: Final = ("NN", "MP", "MS", "SS", "SC")
 #: bytes of an rmw_zenoh attachment
 ATTACHMENT_SIZE: Final = 33
+#: most ROS 2 entities the graph cache holds (a flood of tokens cannot exhaust memory)
+MAX_GRAPH: Final = 10000
 #: the holder name of ROS 2 commands in :class:`~mssr.telecontrol.robot.RemoteCommands`
 #: (followed by the command topic; a ``:`` no mssr operator session id can contain)
 ROS2_OPERATOR_PREFIX: Final = "ros2:"
@@ -724,7 +727,7 @@ def xxh3_128(data: bytes) -> tuple[int, int]:
     return _xxh3_long(data, n)
 
 
-@functools.cache
+@functools.lru_cache(maxsize=1024)
 def entity_gid(keyexpr: str) -> bytes:
     """An entity's GID as rmw_zenoh computes it: XXH3-128 of its token's key expression,
     the low 64 bits then the high 64 bits, each little-endian."""
@@ -854,6 +857,8 @@ class Ros2Node(Resource):
         self._next_id = 1
         self._pubs: dict[str, _Publication] = {}
         self._graph: dict[str, Entity] = {}
+        self._gids: dict[bytes, str] = {}  # GID of a peer's publisher -> its node
+        self._skipped: set[str] = set()  # topics that cannot be published (their error kept)
         self._n = {"published": 0, "commands": 0, "malformed": 0, "graph_errors": 0,
                    "publish_errors": 0}
         self._last_error: str | None = None
@@ -882,12 +887,12 @@ class Ros2Node(Resource):
         return f"Ros2Node({self.node.node_fqn})"
 
     def _entity(self, kind: str, topic: str, msgtype: str, qos: QoS) -> Entity:
+        s = self.settings
+        name, hash_ = dds_type_name(msgtype), type_hash(msgtype, s.distro)  # may raise
         with self._lock:
             eid, self._next_id = self._next_id, self._next_id + 1
-        s = self.settings
         return Entity(s.domain_id, self._zid, 0, eid, kind, s.namespace, s.node,
-                      topic=topic, type_name=dds_type_name(msgtype),
-                      type_hash=type_hash(msgtype, s.distro), qos=qos)
+                      topic=topic, type_name=name, type_hash=hash_, qos=qos)
 
     def _token(self, entity: Entity) -> Any:
         token = self._session.liveliness().declare_token(entity.keyexpr())
@@ -905,16 +910,19 @@ class Ros2Node(Resource):
     def publish(self, topic: str, msgtype: str, data: bytes) -> None:
         """Put CDR ``data`` (ROS 2 type ``msgtype``) of runtime topic ``topic`` on its
         rmw_zenoh data key with the attachment; never raises for a Zenoh failure (it is
-        counted: ``status()["publish_errors"]``)."""
-        if self.closed:
+        counted: ``status()["publish_errors"]``); a topic that cannot be declared (a type
+        rosbags does not know) is counted once and then skipped."""
+        if self.closed or topic in self._skipped:
             return
-        import zenoh
-
         try:
             with self._lock:
                 pub = self._pubs.get(topic)
             if pub is None:
-                pub = self._declare(topic, msgtype)
+                try:
+                    pub = self._declare(topic, msgtype)
+                except ConfigurationError:
+                    self._skipped.add(topic)
+                    raise
             if pub.converted:
                 data = convert_cdr(data, msgtype, self.settings.distro)
             with self._lock:
@@ -924,10 +932,10 @@ class Ros2Node(Resource):
                 self._n["published"] += 1
             pub.publisher.put(data, attachment=_ATTACHMENT.pack(seq, time.time_ns(),
                                                                  _GID_SIZE, pub.gid))
-        except (zenoh.ZError, ConfigurationError) as exc:
+        except Exception as exc:  # Zenoh, a type rosbags lacks, a bug: counted, never raised
             with self._lock:
                 self._n["publish_errors"] += 1
-                self._last_error = f"{topic}: {exc}"
+                self._last_error = f"{topic}: {type(exc).__name__}: {exc}"
 
     def _declare(self, topic: str, msgtype: str) -> _Publication:
         import zenoh
@@ -993,10 +1001,7 @@ class Ros2Node(Resource):
 
     def _commander_of(self, gid: bytes) -> str:
         """The node whose publisher has ``gid`` (called with the lock held), or the GID."""
-        for e in self._graph.values():
-            if e.kind == "MP" and e.gid == gid:
-                return e.node_fqn
-        return gid.hex()
+        return self._gids.get(gid) or gid.hex()
 
     # -- the graph cache (Zenoh's thread; never raises) ------------------------------------
     def _on_token(self, sample: zenoh.Sample) -> None:
@@ -1012,20 +1017,31 @@ class Ros2Node(Resource):
             return
         if entity.session_id == self._zid:
             return
+        # the whole update under the lock, the arbiter's call included, so that a token's
+        # appearance and its loss reach the arbiter in the order they happened here
         with self._lock:
-            if sample.kind == zenoh.SampleKind.PUT:
-                self._graph[key] = entity
-            else:
-                self._graph.pop(key, None)
             was = bool(self._commanders)
-            self._commanders = {k for k, e in self._graph.items() if self._commands_us(e)}
-            now = bool(self._commanders)
-        sink = self._commands
-        if sink is not None and now != was:
-            if now:
-                sink.operator_alive(self.operator)
+            if sample.kind != zenoh.SampleKind.PUT:
+                self._graph.pop(key, None)
+                self._commanders.discard(key)
+                if entity.kind == "MP":
+                    self._gids.pop(entity_gid(key), None)
+            elif key in self._graph or len(self._graph) < MAX_GRAPH:
+                self._graph[key] = entity
+                if self._commands_us(entity):
+                    self._commanders.add(key)
+                if entity.kind == "MP":  # rmw_zenoh's GID: the hash of the token as sent
+                    self._gids[entity_gid(key)] = entity.node_fqn
             else:
-                sink.operator_gone(self.operator)
+                self._n["graph_errors"] += 1
+                self._last_error = f"graph full ({MAX_GRAPH} entities): {key} ignored"
+            now = bool(self._commanders)
+            sink = self._commands
+            if sink is not None and now != was:
+                if now:
+                    sink.operator_alive(self.operator)
+                else:
+                    sink.operator_gone(self.operator)
 
     def _commands_us(self, e: Entity) -> bool:
         return (e.kind == "MP" and e.topic == self.cmd_vel_topic
