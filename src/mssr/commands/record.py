@@ -47,7 +47,7 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``mssr record ACTION``; returns the exit status."""
     if args.record_command == "recover":
-        from mssr.record.cli import check_record_path
+        from mssr.commands._recording import check_record_path
         from mssr.record.recover import recover
 
         if not args.force:
