@@ -553,8 +553,11 @@ class EKFBase:
     ) -> UpdateResult:
         """Run :func:`mssr.fusion.kernels.update` (an m-dimensional measurement): first with
         the caller's objects, then, if they are not float64 C-contiguous arrays, checked and
-        converted; raise on an error code."""
-        if _FAST:
+        converted; raise on an error code. (Only arrays are tried as they are: for a list or
+        a tuple numba's failed dispatch, which explains itself, costs far more than the
+        conversion.)"""
+        if _FAST and type(z) is np.ndarray and type(R) is np.ndarray and (
+                type(landmark) is np.ndarray):
             try:
                 code = _update(self._s, model, a, b, z, R, landmark, gate2)  # type: ignore[arg-type]
             except TypeError:
