@@ -874,6 +874,8 @@ class Ros2Node(Resource):
         self.cmd_vel_key = data_key(s.domain_id, self.cmd_vel_topic, twist,
                                     type_hash(twist, s.distro))
         self._commanders: set[str] = set()
+        #: the cmd_vel subscription's entity (None: ``commands`` off)
+        self.cmd_vel: Entity | None = None
         if self._commands is not None:
             sub = session.declare_subscriber(self.cmd_vel_key, self._on_command)
             self._on_close(sub.undeclare)
