@@ -142,3 +142,103 @@ def test_line_of_sight_kernel_corner_rule() -> None:
     assert not line_of_sight(blocked, 3, 3, 0.5, 0.5, 1.5, 1.5)
     assert line_of_sight(blocked, 3, 3, 0.5, 0.5, 0.5, 2.5)
     assert not line_of_sight(blocked, 3, 3, 0.5, 0.5, 2.5, 0.5)
+
+
+# -- the local planner and the navigator, on a kinematic robot ---------------------------
+
+
+def _drive(world: object, start: tuple[float, float, float], goal: tuple[float, float],
+           *, prior: GridMap | None = None, max_t: float = 60.0
+           ) -> tuple[object, int, float]:
+    """Run Navigator + CollisionMonitor on a kinematic robot with a simulated 2D laser in
+    ``world`` (a mssr.sim.world.World); returns (final NavState, contacts, time s)."""
+    from mssr.control.monitor import MSSR_FOOTPRINT, CollisionMonitor
+    from mssr.control.navigator import Navigator
+    from mssr.messages import Header, LaserScan
+    from mssr.perception import Obstacles, OccupancyGridMap, scan_points
+
+    ang = np.radians(np.arange(-90.0, 90.5, 2.0))
+    fp = np.array(MSSR_FOOTPRINT)
+    nav, mon = Navigator(), CollisionMonitor()
+    xmin, ymin, xmax, ymax = world.bounds  # type: ignore[attr-defined]
+    grid = (OccupancyGridMap.like(prior) if prior is not None else
+            OccupancyGridMap(xmax - xmin + 1.0, ymax - ymin + 1.0, 0.05,
+                             (xmin - 0.5, ymin - 0.5)))
+    x, y, th = start
+    nav.set_goal(*goal)
+    snap, contacts, t, k = None, 0, 0.0, 0
+    st = nav.state
+    while t < max_t:
+        r = world.raycast(x, y, th + ang, 8.0)  # type: ignore[attr-defined]
+        scan = LaserScan(Header(0, "laser"), ang[0], ang[-1], ang[1] - ang[0], 0.0, 0.1, 0.05,
+                         8.0, r.astype(np.float32))
+        sp = scan_points(scan, None, (x, y, th))
+        obs = Obstacles(sp.base, np.zeros(len(sp), dtype=np.uint8))
+        grid.add_scan(sp)
+        if k % 10 == 0:
+            snap = grid.snapshot()
+        v, w, st = nav.step(t, (x, y, th), obs, snap)
+        if st.state in ("reached", "failed"):
+            break
+        v, w, _ = mon.filter(v, w, obs)
+        dt = 0.1
+        if abs(w) > 1e-9:
+            nx = x + v / w * (math.sin(th + w * dt) - math.sin(th))
+            ny = y - v / w * (math.cos(th + w * dt) - math.cos(th))
+        else:
+            nx, ny = x + v * dt * math.cos(th), y + v * dt * math.sin(th)
+        if world.contact(fp, (nx, ny, th + w * dt)) is not None:  # type: ignore[attr-defined]
+            contacts += 1
+        else:
+            x, y = nx, ny
+        th += w * dt
+        t += dt
+        k += 1
+    return st, contacts, t
+
+
+def test_navigator_reaches_a_goal_around_clutter() -> None:
+    from mssr.sim.world import Box, Cylinder, World
+
+    world = World.rectangle(7.0, 4.0).with_obstacles(
+        [Box(3.5, 2.0, 0.8, 1.2, 1.0), Cylinder(5.2, 1.2, 0.25, 1.0),
+         Box(1.8, 0.6, 0.4, 0.4, 0.2)])
+    st, contacts, t = _drive(world, (1.0, 2.0, 0.0), (6.2, 2.0))
+    assert st.state == "reached", st  # type: ignore[attr-defined]
+    assert contacts == 0
+    assert st.path_length_m > 0  # type: ignore[attr-defined]
+    assert t < 45.0
+
+
+def test_navigator_unreachable_goal_fails_quickly_with_a_reason() -> None:
+    from mssr.control.navigator import Navigator
+    from mssr.perception import Obstacles
+
+    data = np.zeros((40, 60), dtype=np.int8)
+    data[:, 30] = 100  # a wall across the whole map
+    prior = GridMap(data, RES)
+    nav = Navigator()
+    nav.set_goal(5.0, 2.0)
+    v, w, st = nav.step(0.0, (1.0, 2.0, 0.0), Obstacles.empty(), prior)
+    assert (v, w, st.state) == (0.0, 0.0, "failed")
+    assert "unreachable" in st.reason
+    nav.set_goal(3.02, 2.0)  # in the wall
+    _, _, st = nav.step(0.0, (1.0, 2.0, 0.0), Obstacles.empty(), prior)
+    assert st.state == "failed"
+    assert "occupied" in st.reason
+    nav.set_goal(2.0, 2.0, 1.0)
+    nav.cancel()
+    assert nav.step(0.1, (1.0, 2.0, 0.0), Obstacles.empty(), prior)[2].state == "idle"
+
+
+def test_navigator_dead_end_learnt_from_the_laser_fails_with_a_reason() -> None:
+    from mssr.sim.world import World
+
+    # a closed room: the goal lies outside its walls, the live map learns it is unreachable
+    world = World.rectangle(4.0, 3.0)
+    prior = GridMap(np.full((50, 80), -1, dtype=np.int8), RES, (-1.0, -1.0))
+    st, contacts, t = _drive(world, (1.0, 1.5, 0.0), (6.0, 1.5), prior=prior, max_t=30.0)
+    assert st.state == "failed"  # type: ignore[attr-defined]
+    assert "unreachable" in st.reason  # type: ignore[attr-defined]
+    assert contacts == 0
+    assert t < 10.0
