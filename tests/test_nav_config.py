@@ -17,14 +17,19 @@ from mssr.robot.config import (
 
 
 def test_defaults_round_trip_and_the_body_is_the_mssr() -> None:
+    from mssr.control.monitor import MSSR_FOOTPRINT as BODY
+    from mssr.control.monitor import MonitorParams
+    from mssr.robot.navigation import monitor_params
+
     cfg = paper_config()
-    assert cfg.robot.footprint == MSSR_FOOTPRINT
+    assert cfg.robot.footprint == MSSR_FOOTPRINT == BODY
+    assert monitor_params(cfg) == MonitorParams()  # the config's defaults are the library's
     assert (cfg.sim.world, cfg.sim.obstacles, cfg.navigation.map) == ("", 0, "")
     assert cfg.monitor.stop_margin < cfg.monitor.slowdown_margin
     text = (
         "[robot]\nfootprint = [[0.4, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.4, -0.3]]\n"
         "[sim]\nobstacles = 7\n[navigation]\nresolution = 0.1\nsize = [12.0, 8.0]\n"
-        "[monitor]\napproach_time = 2.0\nsonar = false\n"
+        "[monitor]\ntime_before_collision = 2.0\nsonar = false\n"
     )
     cfg = parse_config(text)
     assert cfg.robot.footprint[0] == (0.4, 0.3)

@@ -64,6 +64,12 @@ def register(sub: Any) -> None:
                    help="telecontrol: publish the topics and take velocity commands on Zenoh "
                    "(a Zenoh config file; see docs/zenoh)")
     p.add_argument("--robot", metavar="NAME", help="the robot's name on Zenoh (with --zenoh)")
+    p.add_argument("--world", metavar="MAP.yaml",
+                   help="with simulated devices: simulate this map_server map instead of the "
+                   "room (its occupied cells are obstacles; [sim] world)")
+    p.add_argument("--obstacles", type=int, metavar="N",
+                   help="with simulated devices: N seeded random boxes and cylinders in the "
+                   "world ([sim] obstacles)")
     from mssr.commands._recording import add_arguments
 
     add_arguments(p)  # --record FILE.mcap, --live [HOST:PORT]
@@ -116,6 +122,7 @@ def run(args: argparse.Namespace) -> int:
         _check_no_devices_meant(args.config)
     if args.sim:
         cfg = cfg.all_simulated()
+    cfg = _sim_world_options(cfg, args)
     check_ports_exist(cfg)  # before the drivers and the EKF are even imported
     path = None
     if args.path is not None:
@@ -174,6 +181,26 @@ def _check_no_devices_meant(config: str) -> None:
         raise ConfigurationError(
             f"{config}: no devices (no [devices.NAME] table, see --print-config); to run the "
             "loop without any device, say so with an empty [devices] table")
+
+
+def _sim_world_options(cfg: Any, args: argparse.Namespace) -> Any:
+    """``cfg`` with ``--world`` and ``--obstacles`` in its ``[sim]`` table."""
+    import dataclasses
+    import os
+
+    sim = cfg.sim
+    for flag, value in (("--world", args.world), ("--obstacles", args.obstacles)):
+        if value is not None and not cfg.simulated:
+            raise ConfigurationError(f"{flag} sets the simulated world: give --sim (or a "
+                                     'config with port = "sim" devices)')
+    if args.world is not None:
+        if not os.path.isfile(args.world):
+            raise ConfigurationError(f"--world {args.world!r}: no such file")
+        sim = dataclasses.replace(sim, world=os.path.abspath(args.world))
+    if args.obstacles is not None:
+        sim = dataclasses.replace(sim, obstacles=check_int(args.obstacles, "--obstacles",
+                                                           min=0, max=1000))
+    return dataclasses.replace(cfg, sim=sim)
 
 
 def _print_summary(summary: Any, as_json: bool) -> None:

@@ -9,7 +9,11 @@ from a ``cmps03`` or the board's relay; its yaw variance: the r33 the EKF used),
 ``/omni/image/compressed`` (its JPEG frames, at the omni device's ``image_rate_hz``), then
 ``/odom`` (odometry alone), ``/odometry/filtered`` (the EKF with its covariance), ``/tf``
 (odom -> base_link from the EKF), ``/cmd_vel`` (the wheel speeds in force as a body
-twist), ``/ground_truth`` (simulated board only) and, once a second, ``/diagnostics``.
+twist), ``/ground_truth`` (simulated board only) and, once a second, ``/diagnostics``;
+from the navigation stack (:mod:`mssr.robot.navigation`): ``/map`` (the occupancy grid,
+``nav_msgs/OccupancyGrid`` in the REP-105 ``map`` frame, every ``navigation.map_period``
+s, each with ``map -> odom`` in ``/tf``), ``/obstacles`` (each scan's object boundaries,
+``visualization_msgs/MarkerArray``) and ``/plan`` (``nav_msgs/Path``, when navigating).
 ``/tf_static`` (the sensors' mounting poses) is written before the first cycle.
 
 Stamps are on the loop's clock, shifted to UNIX time once at the start. On the wall clock
@@ -34,9 +38,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mssr.messages import Header, Heading, SonarSweep
+from mssr.record import convert
 from mssr.record.convert import Transform
 from mssr.record.replay import FusionSettings
-from mssr.record.types import BASE_FRAME, ODOM_FRAME
+from mssr.record.types import BASE_FRAME, MAP_FRAME, ODOM_FRAME, TOPIC_TYPES
 from mssr.record.writer import Recorder, unix_offset_ns
 
 if TYPE_CHECKING:
@@ -256,9 +261,25 @@ class RuntimePublisher:
         rec.cmd_vel(now, cv, comega)
         if record.truth is not None:
             rec.odometry("/ground_truth", stamp, record.truth, child_frame_id="base_link_truth")
+        self._navigation(record, stamp)
         if now >= self._next_diag:
             self._next_diag = now + int(self.diagnostics_period * 1e9)
             rec.diagnostics(now, self._health())
+
+
+    def _navigation(self, record: CycleRecord, stamp: int) -> None:
+        rec = self.recorder
+        t = rec.stamp(stamp)
+        if record.grid is not None:
+            # the EKF's world frame is the map frame: map -> odom is the identity
+            rec.tf(stamp, [(MAP_FRAME, ODOM_FRAME, 0.0, 0.0, 0.0, 0.0)])
+            rec.write("/map", TOPIC_TYPES["/map"], convert.occupancy_grid(record.grid, t), t)
+        if record.boundaries is not None:
+            rec.write("/obstacles", TOPIC_TYPES["/obstacles"],
+                      convert.obstacle_markers(record.boundaries, t), t)
+        if record.plan is not None:
+            rec.write("/plan", TOPIC_TYPES["/plan"],
+                      convert.nav_path(record.plan, t, MAP_FRAME), t)
 
 
 def open_runtime_recorder(runtime: Runtime, path: str | None, live: str | None, *,

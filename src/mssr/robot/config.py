@@ -10,7 +10,7 @@ Layout (see :func:`paper_config_text` for the paper's MSSR with every key commen
     [sim]       seed, room, gps_noise_std, compass_noise_std, world, obstacles
                 (used by ``port = "sim"``)
     [navigation]  map, resolution, size, inflation, goal and recovery parameters
-    [monitor]   the collision monitor: stop and slowdown margins, approach time
+    [monitor]   the collision monitor: stop and slowdown zones, approach time (s)
     [devices.NAME]  kind = "mssr_board" | "gps" | "lms2xx" | "omni" | "cmps03", port = ...,
                     and the kind's keys
 
@@ -333,16 +333,19 @@ class MonitorConfig:
     """The collision monitor that filters every command (Nav2 collision_monitor's zones)."""
 
     stop_margin: float = _opt(
-        "stop zone: the footprint grown by this, m (an obstacle inside it stops the robot)",
-        0.05, _float(lo=0.0, hi=5.0))
+        "stop zone: the footprint grown by this, m (a command that brings the body closer "
+        "to an obstacle in it is stopped)", 0.05, _float(lo=0.0, hi=5.0))
     slowdown_margin: float = _opt(
-        "slowdown zone: the footprint grown by this, m (>= stop_margin)", 0.35,
+        "slowdown zone: the footprint grown by this, m (>= stop_margin)", 0.3,
         _float(lo=0.0, hi=10.0))
-    slowdown_ratio: float = _opt("speed factor inside the slowdown zone", 0.4,
+    slowdown_ratio: float = _opt("speed factor inside the slowdown zone", 0.5,
                                  _float(lo=0.0, hi=1.0))
-    approach_time: float = _opt(
+    time_before_collision: float = _opt(
         "approach check: each command is simulated this far ahead and scaled so that the "
-        "footprint touches nothing within it, s (0: off)", 1.0, _float(lo=0.0, hi=10.0))
+        "footprint touches nothing within it, s (0: off)", 1.5, _float(lo=0.0, hi=10.0))
+    simulation_dt: float = _opt("step of that simulation, s", 0.1, _float(lo=0.001, hi=1.0))
+    min_points: int = _opt("obstacle points needed in a zone before it acts", 1,
+                           _int(lo=1, hi=10000))
     sonar: bool = _opt("sonar ranges enter the obstacles (cones)", True, _bool())
     laser: bool = _opt("laser points (2D scan and 3D sweep) enter the obstacles", True, _bool())
     max_height: float = _opt("3D points above this height are not obstacles, m", 1.5,

@@ -17,8 +17,10 @@ missed, counted, rather than run late cycles back to back). Each cycle:
    the bearing the sensor board relays) and with a GPS fix when one arrived
    (``noise.gps_variance`` > 0; corrected for the antenna's mounting offset) and with the
    bearing of each known landmark the camera saw (the EKF's gate rejects outliers);
-4. runs the controller: the path follower with a path, else the velocity command source
-   (none: the robot stands still); the sonar guard; the limits;
+4. perceives (:mod:`mssr.robot.navigation`: the scan, a 3D sweep and the sonars become
+   obstacle points around the EKF pose, and enter the occupancy grid), then runs the
+   controller: the path follower with a path, else the velocity command source (none: the
+   robot stands still); the collision monitor on whatever command that gave; the limits;
 5. commands the wheels (re-sent at least every third of the boards' watchdog);
 6. hands a :class:`~mssr.robot.outputs.CycleRecord` to every publisher.
 
@@ -51,7 +53,6 @@ from mssr.control import (
     CommandSource,
     Path,
     PathFollower,
-    SonarGuard,
     clamp_wheel_speeds,
     command_wheel_speeds,
 )
@@ -77,6 +78,7 @@ from mssr.robot.health import (
     SupervisedSensor,
     describe,
 )
+from mssr.robot.navigation import RuntimePerception
 from mssr.robot.outputs import CycleRecord, Publisher, RunSummary, status_line
 from mssr.robot.rig import geometry_of
 from mssr.units import wrap_angle
@@ -215,7 +217,9 @@ class Runtime(Resource):
             )
         )
         lim = config.limits
-        self.guard = SonarGuard(lim.stop_distance, lim.clear_distance)
+        #: obstacles, the collision monitor on every command, the occupancy grid
+        self.perception = RuntimePerception(config)
+        self._next_map = -math.inf
         n = config.noise
         #: the runtime made its estimator (None given): fuse by ``config.noise``
         self.owns_fusion = fusion is None
@@ -411,7 +415,7 @@ class Runtime(Resource):
                     status_count = cycles
                     next_status = end + self.config.loop.status_period
                     self.status(status_line(end - t0, rate, rec.pose, self.health(),
-                                            blocked=rec.guard_blocked))
+                                            blocked=rec.guard_blocked, monitor=rec.monitor))
         except BaseException as exc:
             error = exc
             self.request_stop(f"error: {describe(exc)}")
@@ -448,7 +452,8 @@ class Runtime(Resource):
             devices=self.health(),
             stopped_ack=acked,
             stop_reason=self.stop_reason or "stopped",
-            guard_stops=self.guard.stops,
+            guard_stops=self.perception.monitor.stops,
+            collisions=None if self.rig is None else self.rig.collisions,
             ekf=ekf,
             odometry=odo,
             events=tuple(self.events),
@@ -502,6 +507,14 @@ class Runtime(Resource):
                 entry.fuse(self, m)
             taken[entry.record] = m
         pose = f.pose
+        # -- perception: obstacles around the EKF pose, the occupancy grid ---------------
+        perc = self.perception
+        perc.perceive(start, pose, scan=taken.get("scan"),
+                      sonar=poll.sonar if poll is not None else None)
+        grid = None
+        if start >= self._next_map:
+            self._next_map = start + self.config.navigation.map_period
+            grid = perc.snapshot()
         # -- control --------------------------------------------------------------------
         v_right, v_left = 0.0, 0.0
         if self.follower is not None:
@@ -519,11 +532,13 @@ class Runtime(Resource):
                     max_wheel_speed=lim.max_wheel_speed, max_speed=lim.max_speed,
                     max_turn_rate=lim.max_turn_rate)
         blocked = False
-        if self.board is not None:
-            blocked = self.guard.update(poll.sonar if poll is not None else None)
-            if blocked:
-                v, omega = self.guard.apply(*self.geometry.twist(v_right, v_left))
-                v_right, v_left = self.geometry.wheel_speeds(v, omega)
+        monitor = None
+        if self.board is not None:  # the collision monitor, whatever gave the command
+            v, omega = self.geometry.twist(v_right, v_left)
+            v_safe, omega_safe, monitor = perc.filter(v, omega, start, pose)
+            blocked = monitor.action == "stop"
+            if (v_safe, omega_safe) != (v, omega):
+                v_right, v_left = self.geometry.wheel_speeds(v_safe, omega_safe)
         lim = self.config.limits
         v_right, v_left = clamp_wheel_speeds(
             v_right, v_left, wheelbase=self.config.robot.wheelbase,
@@ -544,6 +559,9 @@ class Runtime(Resource):
             cycle=n, t=t, pose=pose, odometry=f.odometry, command=sent,
             wheel_target=self._target, guard_blocked=blocked, board=poll, compass_yaw=yaw,
             truth=truth, latency_s=latency, compass_r33=r33, compass_accepted=accepted,
+            monitor=monitor, grid=grid,
+            boundaries=perc.boundaries if taken.get("scan") is not None else None,
+            collisions=None if self.rig is None else self.rig.collisions,
             **taken,
         )
 

@@ -15,10 +15,15 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
+import numpy as np
+import numpy.typing as npt
+
 from mssr.messages import BoardPoll, LaserScan, NavSatFix
 from mssr.robot.health import DeviceHealth
 
 if TYPE_CHECKING:
+    from mssr.control.monitor import MonitorState
+    from mssr.perception import Boundaries, GridMap
     from mssr.robot.rig import OmniReading
 
 __all__ = ["CycleRecord", "Publisher", "RunSummary", "status_line"]
@@ -39,7 +44,7 @@ class CycleRecord:
             and the limits), or None when nothing was sent (no board, or within the
             deadband of the last command).
         wheel_target: the (right, left) wheel speeds in force, m/s.
-        guard_blocked: the sonar guard blocks forward motion.
+        guard_blocked: the collision monitor stops the robot this cycle (action ``stop``).
         board: this cycle's board poll, or None (no board, or it failed).
         gps: a GPS fix that arrived since the last cycle, or None.
         scan: a laser scan that arrived since the last cycle, or None.
@@ -51,6 +56,15 @@ class CycleRecord:
         compass_r33: the compass variance the EKF used for ``compass_yaw``, rad^2 (NaN:
             no compass update this cycle).
         compass_accepted: the EKF accepted this cycle's compass update.
+        monitor: what the collision monitor did to this cycle's command (None: no board).
+        grid: the occupancy grid when a ``/map`` is due this cycle (every
+            ``navigation.map_period`` s), else None.
+        boundaries: the object boundaries of this cycle's new scan (world frame), or None.
+        collisions: the simulated body's contacts so far (simulated runs), else None.
+        plan: the global plan made this cycle, (N, 2) world points from the robot to the
+            goal, m, or None (no new plan).
+        navigation: the navigation state (``state``, ``reason``, ``goal``, ...), or None
+            when no goal was ever given.
     """
 
     cycle: int
@@ -69,6 +83,12 @@ class CycleRecord:
     latency_s: float = 0.0
     compass_r33: float = math.nan
     compass_accepted: bool = False
+    monitor: MonitorState | None = None
+    grid: GridMap | None = None
+    boundaries: Boundaries | None = None
+    collisions: int | None = None
+    plan: npt.NDArray[np.float64] | None = None
+    navigation: dict[str, Any] | None = None
 
 
 @runtime_checkable
@@ -94,7 +114,9 @@ class RunSummary:
         stopped_ack: zero wheel speeds were commanded and both motor controllers
             acknowledged them before the ports closed (False without a board).
         stop_reason: why the run ended (``duration``, ``path done``, ``SIGINT``, ...).
-        guard_stops: times the sonar guard stopped forward motion.
+        guard_stops: times the collision monitor stopped the robot.
+        collisions: contacts of the simulated body with the world (simulated runs; None
+            on the robot).
         ekf, odometry: ``{"position_rmse_m", "heading_rmse_rad"}`` against the
             simulator's truth (simulated board only), else None.
         events: health changes and failures as they happened, one line each.
@@ -121,6 +143,7 @@ class RunSummary:
     host_cost_ms: dict[str, float] = field(default_factory=dict)
     bearings_used: int = 0
     clock: str = "wall"
+    collisions: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``mssr run --json`` object."""
@@ -140,6 +163,8 @@ class RunSummary:
             "bearings_used": self.bearings_used,
             "clock": self.clock,
         }
+        if self.collisions is not None:
+            out["collisions"] = self.collisions
         if self.ekf is not None:
             out["ekf"] = self.ekf
         if self.odometry is not None:
@@ -158,8 +183,10 @@ class RunSummary:
                else "no wheels (no board in the config)"),
             f"cycle latency p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms, max "
             f"{lat['max']:.2f} ms; jitter p99 {self.jitter_ms['p99']:.2f} ms; "
-            f"{self.deadline_misses} deadlines missed; sonar guard stops: {self.guard_stops}",
+            f"{self.deadline_misses} deadlines missed; collision monitor stops: {self.guard_stops}",
         ]
+        if self.collisions is not None:
+            lines.append(f"  collisions of the simulated body: {self.collisions}")
         for name, h in self.devices.items():
             err = f", last error: {h.last_error}" if h.last_error else ""
             lines.append(
@@ -176,10 +203,14 @@ class RunSummary:
 
 
 def status_line(t: float, rate_hz: float, pose: Pose, devices: dict[str, DeviceHealth],
-                *, blocked: bool = False) -> str:
-    """One line: time, loop rate, EKF pose, each device's state (``mssr run``, each second)."""
+                *, blocked: bool = False, monitor: MonitorState | None = None) -> str:
+    """One line: time, loop rate, EKF pose, each device's state, what the collision monitor
+    does and why (``mssr run``, each second)."""
     devs = " ".join(f"{n}={h.state}" for n, h in devices.items()) or "no devices"
     guard = " GUARD" if blocked else ""
+    if monitor is not None and monitor.action != "free":
+        near = f" {monitor.nearest_m:.2f}m" if math.isfinite(monitor.nearest_m) else ""
+        guard += f" monitor={monitor.action}{near} {monitor.sensor}".rstrip()
     return (
         f"t={t:7.1f}s {rate_hz:5.1f}Hz x={pose[0]:+7.2f} y={pose[1]:+7.2f} "
         f"yaw={math.degrees(pose[2]):+7.1f}deg {devs}{guard}"

@@ -24,6 +24,7 @@ imports this module only when a device is simulated.
 
 from __future__ import annotations
 
+import math
 import selectors
 import threading
 import time
@@ -46,7 +47,9 @@ from mssr.sim.robot import SimulatedRobot
 from mssr.sim.world import Landmark, World
 from mssr.transport import VirtualSerialPair, virtual_serial_pair
 
-__all__ = ["SIM_GPS_DATUM", "RealtimeSimRig", "SimulatedCameraSource", "SimulatedClock"]
+__all__ = [
+    "SIM_GPS_DATUM", "RealtimeSimRig", "SimulatedCameraSource", "SimulatedClock", "sim_world",
+]
 
 #: (lat deg, lon deg, h m) of the simulated world frame's origin
 SIM_GPS_DATUM = (48.1371, 11.5754, 520.0)
@@ -60,6 +63,30 @@ def _entry(table: Mapping[str, _V], name: str, what: str) -> _V:
         return table[name]
     except KeyError:
         raise ConfigurationError(f"device {name!r} {what}") from None
+
+
+def sim_world(config: RobotConfig) -> World:
+    """The world of a config's ``[sim]`` table: the map of ``sim.world`` (its occupied cells
+    are obstacles), else the room of ``sim.room`` around the start pose with a landmark pole
+    0.5 m in from each corner; plus ``sim.obstacles`` seeded random boxes and cylinders
+    (seed ``sim.seed``) clear of the robot's footprint at ``robot.initial_pose``."""
+    g = config.robot
+    if config.sim.world:
+        world = World.from_map(config.sim.world)
+    else:
+        walls, marks = sim_room(g.initial_pose, config.sim.room)
+        colours = ((0, 0, 255), (0, 255, 0), (255, 0, 0), (0, 255, 255))
+        world = World(
+            walls,
+            [Landmark(i + 1, float(x), float(y), color=colours[i])
+             for i, (x, y) in enumerate(marks)],
+        )
+    if config.sim.obstacles:
+        x0, y0, _ = g.initial_pose
+        reach = max(math.hypot(x, y) for x, y in g.footprint)
+        world = world.with_clutter(config.sim.obstacles, seed=config.sim.seed,
+                                   keep_clear=[(x0, y0, reach + 0.3)])
+    return world
 
 
 class RealtimeSimRig(Resource):
@@ -101,13 +128,7 @@ class RealtimeSimRig(Resource):
         g = config.robot
         x0, y0, th0 = g.initial_pose
         if world is None:
-            walls, marks = sim_room(g.initial_pose, config.sim.room)
-            colours = ((0, 0, 255), (0, 255, 0), (255, 0, 0), (0, 255, 255))
-            world = World(
-                walls,
-                [Landmark(i + 1, float(x), float(y), color=colours[i])
-                 for i, (x, y) in enumerate(marks)],
-            )
+            world = sim_world(config)
         self.world = world
         self.geometry = geometry_of(config)
         self.robot = SimulatedRobot(
@@ -118,6 +139,7 @@ class RealtimeSimRig(Resource):
             radius_scale=(1.005, 0.995),
             slip_std=0.01,
             seed=config.sim.seed,
+            footprint=g.footprint,
         )
         self._lock = threading.RLock()
         self._pairs: dict[str, VirtualSerialPair | _SplitPair] = {}
@@ -190,6 +212,11 @@ class RealtimeSimRig(Resource):
     def truth(self) -> tuple[float, float, float]:
         """The robot's true pose (x, y, theta), m and rad."""
         return self.robot.pose
+
+    @property
+    def collisions(self) -> int:
+        """Contacts of the simulated body with the world so far (the bumper)."""
+        return self.robot.collisions
 
     def wheel_speeds(self) -> tuple[float, float]:
         """The true (right, left) wheel angular speeds, rad/s."""

@@ -188,7 +188,8 @@ class SimulatedRobot:
             if what is not None:
                 raise ConfigurationError(
                     f"the robot's footprint at its start pose ({x:g}, {y:g}, {theta:g}) "
-                    f"touches a {what} of the world: start it in free space"
+                    f"touches {'an' if what[0] in 'aeiou' else 'a'} {what} of the world: "
+                    "start it in free space"
                 )
 
     def set_wheel_rates(self, omega_right: float, omega_left: float) -> None:

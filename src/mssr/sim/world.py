@@ -274,6 +274,26 @@ class World:
         walls = [[x0, y0, x1, y0], [x1, y0, x1, y1], [x1, y1, x0, y1], [x0, y1, x0, y0]]
         return cls(walls, landmarks)
 
+    @classmethod
+    def from_map(
+        cls, path: str, *, height: float = math.inf, landmarks: Iterable[Landmark] = ()
+    ) -> World:
+        """The world of a map_server map (YAML + PGM, :func:`mssr.perception.load_map`): each
+        occupied cell (value 100: Nav2's lethal threshold) is a solid ``height`` m tall;
+        free and unknown cells are free space. No walls: the map is the whole world.
+
+        Raises:
+            ConfigurationError, FrameError: the map file or its image is bad (naming it).
+        """
+        from mssr.perception.mapfile import load_map
+
+        grid = load_map(path)
+        return cls(
+            np.zeros((0, 4)), landmarks,
+            grid=ObstacleGrid(grid.data >= 100, grid.resolution,
+                              (grid.origin[0], grid.origin[1], 0.0), height=height),
+        )
+
     @property
     def bounds(self) -> tuple[float, float, float, float]:
         """(xmin, ymin, xmax, ymax) of everything in the world (walls, landmarks, obstacles,

@@ -504,7 +504,8 @@ class RobotLink(Resource):
                 self.latencies.append(LatencySample(pending[0], pending[1], now_ns,
                                                     record.latency_s))
             v, omega = runtime.geometry.twist(*record.wheel_target)
-            near = runtime.guard.nearest
+            mon = record.monitor
+            near = mon.nearest_m if mon is not None else math.inf
             snapshot = {
                 "robot": self.settings.robot, "running": True, "cycle": record.cycle,
                 "t": round(record.t, 3), "rate_hz": round(rate(now_ns), 2),
@@ -512,6 +513,7 @@ class RobotLink(Resource):
                 "v": v, "omega": omega,
                 "nearest_sonar_m": near if math.isfinite(near) else None,
                 "guard_blocked": record.guard_blocked,
+                "monitor": mon.as_dict() if mon is not None else None,
                 "health": {n: h.state for n, h in runtime.health().items()},
             }
             with self._status_lock:
