@@ -73,7 +73,7 @@ def test_empty_config_is_a_robot_without_devices() -> None:
         ("[robot]\nticks_per_rev = 500.5\n", "robot.ticks_per_rev = 500.5: must be an int"),
         ("[robot]\ninitial_pose = [1, 2]\n", "robot.initial_pose = [1, 2]: must be a list of 3"),
         ("[noise]\nadaptive_r33 = 1\n", "noise.adaptive_r33 = 1: must be True or False"),
-        ("[motors]\nx = 1\n", "unknown table 'motors' (known: devices, "),
+        ("[xyzzy]\nx = 1\n", "unknown table 'xyzzy' (known: devices, "),
         (BOARD + "baud = '115200'\n", "devices.board.baud = '115200': must be an int"),
         (BOARD + "speed = 3\n", "devices.board.speed = 3: unknown key"),
         (BOARD + "left_id = 1\n", "devices.board.right_id/left_id/sensor_id = [1, 1, 3]"),

@@ -13,7 +13,8 @@ Given a ``footprint`` (the body's polygon in base_link), the robot has a body: a
 would make it touch anything in the world (a wall, a pole, an obstacle, an occupied map
 cell) does not happen, as if a bumper had stopped it there (the wheels stall, so the
 encoders stop too). Each new contact is counted in :attr:`SimulatedRobot.collisions` and
-described in :attr:`SimulatedRobot.contacts`; moving away (reversing out, turning free) is
+described in :attr:`SimulatedRobot.contacts` (touching again within :data:`CONTACT_RELEASE`
+of where it stopped is the same contact); moving away (reversing out, turning free) is
 possible at once.
 
 :class:`SimClock` steps simulated time by ``dt`` (the paper's dT = 100 ms) and can run
@@ -35,7 +36,11 @@ from mssr.errors import ConfigurationError
 from mssr.kinematics.geometry import wrap_angle
 from mssr.sim.world import World, footprint_array
 
-__all__ = ["Contact", "RobotState", "SimClock", "SimulatedRobot"]
+__all__ = ["CONTACT_RELEASE", "Contact", "RobotState", "SimClock", "SimulatedRobot"]
+
+#: a contact ends (the next one counts as a new collision) once the body has moved this far
+#: from where it stopped, m
+CONTACT_RELEASE = 0.02
 
 
 class SimClock:
@@ -226,7 +231,12 @@ class SimulatedRobot:
             if self.footprint is not None and (ds_r or ds_l):
                 what = self.world.contact(self.footprint, (x, y, theta))
                 if what is not None:  # the bumper: no motion, the wheels stall
-                    if self._contact is None:
+                    last = self.contacts[-1] if self.contacts else None
+                    # one collision per contact: pressing on (and the chatter of slip
+                    # turning the body a hair off and back on) is the same one until it
+                    # has backed off CONTACT_RELEASE m
+                    if last is None or (self._contact is None and math.hypot(
+                            self._x - last.x, self._y - last.y) > CONTACT_RELEASE):
                         self._collisions += 1
                         self.contacts.append(Contact(self._t, self._x, self._y, self._theta,
                                                      what))
