@@ -370,7 +370,7 @@ def test_a_sigkilled_operator_stops_the_robot(bare: tuple[RobotLink, int],
         assert proc.stdout is not None
         op_id = json.loads(proc.stdout.readline())["id"]
         wait_for(lambda: link.commands.holder == op_id or None, "the operator in control", 30)
-        assert link.commands.command(0.0) is not None
+        wait_for(lambda: link.commands.command(0.0) is not None or None, "its command")
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
         # the token vanishes with the killed process; command_timeout is 30 s here
@@ -408,31 +408,44 @@ def test_a_second_operator_is_refused(bare: tuple[RobotLink, int]) -> None:
             Operator(zconfig(operator_cfg(port)), "bare", take_over=True) as second:
         first.send(0.1, 0.0)
         wait_for(lambda: link.commands.holder == first.id or None, "the first in control")
-        second.send(0.3, 0.0)
-        wait_for(lambda: link.commands.stats.refused > refused or None, "the refusal")
+        with pytest.raises(DeviceError, match="take_over is off"):
+            second.send(0.3, 0.0)  # its lease request is refused (and counted)
+        assert link.commands.stats.refused == refused + 1
         assert link.commands.holder == first.id
         assert "take_over is off" in (link.commands.stats.last_refusal or "")
         assert second.status()["control"]["holder"] == first.id
         assert not second.in_control()
         first.release()
         wait_for(lambda: link.commands.holder is None or None, "the release")
+        assert "released" in (link.commands.stats.stopped_because or "")
         second.send(0.3, 0.0)
         wait_for(lambda: link.commands.holder == second.id or None, "the second in control")
 
 
 def test_take_over_when_the_config_allows_it() -> None:
+    from mssr.telecontrol.operator import ControlLostError
+
     port = free_port()
+    events: list[str] = []
     with RobotLink(zconfig(robot_cfg(port, robot="to", take_over=True))) as link, \
             Operator(zconfig(operator_cfg(port)), "to") as first, \
             Operator(zconfig(operator_cfg(port)), "to") as polite, \
             Operator(zconfig(operator_cfg(port)), "to", take_over=True) as bold:
+        link.commands.on_event = events.append
         first.send(0.1, 0.0)
         wait_for(lambda: link.commands.holder == first.id or None, "the first in control")
-        polite.send(0.2, 0.0)  # does not ask: refused
-        wait_for(lambda: link.commands.stats.refused == 1 or None, "the refusal")
+        with pytest.raises(DeviceError, match="held by"):
+            polite.send(0.2, 0.0)  # does not ask: refused
+        assert link.commands.stats.refused == 1
         bold.send(0.3, 0.0)
         wait_for(lambda: link.commands.holder == bold.id or None, "the take-over")
         assert link.commands.stats.take_overs == 1
+        # the first operator learns it lost control, and cannot drive without asking again
+        wait_for(lambda: first.lost, "the first operator told of the take-over")
+        assert "taken over" in (first.lost or "")
+        with pytest.raises(ControlLostError, match="acquire"):
+            first.send(0.1, 0.0)
+    assert any("taken over" in e for e in events)  # on the robot's console
 
 
 # -- the shipped TLS + users + roles configuration -----------------------------------------
@@ -526,9 +539,15 @@ def test_only_the_operator_role_drives(secured: dict[str, Any]) -> None:
                 s.put(key, twist(0.3, 0.0))
             replies = list(s.get(link.settings.key("status"), timeout=2.0))
             assert any(r.ok is not None for r in replies)
+            # nor may it ask for control: the lease query is denied, no answer comes
+            from mssr.telecontrol.wire import LeaseKey, encode_lease_request
+
+            replies = list(s.get(link.settings.key("lease"), payload=encode_lease_request(
+                str(s.zid()), LeaseKey()), timeout=1.0))
+            assert all(r.ok is None and r.err is None for r in replies)
         st = link.commands.stats
-        assert (st.accepted, st.refused, st.malformed) == (
-            before.accepted, before.refused, before.malformed)
+        assert (st.accepted, st.refused, st.malformed, st.leases) == (
+            before.accepted, before.refused, before.malformed, before.leases)
         assert st.holder is None
     with Operator(op("alice", "alice-pw")) as alice:
         alice.send(0.2, 0.0)

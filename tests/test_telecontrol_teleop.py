@@ -64,12 +64,15 @@ def test_status_text() -> None:
     st = {"robot": "r1", "running": True, "pose": [1.0, -2.0, 1.5707963],
           "v": 0.2, "omega": -0.1, "nearest_sonar_m": 0.75, "rate_hz": 10.0,
           "health": {"board": "ok", "lms": "stale"}, "guard_blocked": True,
-          "control": {"holder": "abcdef0123456789"}}
+          "control": {"holder": "abcdef0123456789", "stopped_because": None}}
     line = status_text(st, me="abcdef0123456789")
     for part in ("r1 x=+1.00 y=-2.00 yaw= +90.0deg", "v=+0.20 w=-0.10", "sonar=0.75m",
                  "board=ok lms=stale", "control=me GUARD"):
         assert part in line
     assert "control=abcdef01" in status_text(st, me="other")
+    assert "stopped" not in line
+    st["control"] = {"holder": None, "stopped_because": "link lost: operator x's token"}
+    assert status_text(st).endswith("control=nobody GUARD stopped: link lost: operator x's token")
 
 
 def test_keyboard_drives_through_a_terminal(link: tuple[RobotLink, Path]) -> None:
@@ -106,6 +109,21 @@ def test_keyboard_drives_through_a_terminal(link: tuple[RobotLink, Path]) -> Non
         os.write(master, b"\x1b[D")  # left arrow: turn counter-clockwise
         assert wait_for(lambda: ((c := cmd()) is not None and c[1] > 0 and c) or None,
                         "turn left") == (0.0, 0.8)
+        # the link is lost (as when a router restarts: the token vanishes, then comes
+        # back): the robot stops, the view says so, the held key does not drive again...
+        op_id = rc.holder
+        assert op_id is not None
+        rc.operator_gone(op_id)
+        rc.operator_alive(op_id)
+        assert rc.command(0.0) is None
+        wait_for(lambda: (drain(), b"link lost: stopped, press a key to drive again" in out)[1]
+                 or None, "the loss shown")
+        assert rc.command(0.0) is None
+        assert "link lost" in (rc.stats.stopped_because or "")
+        # ...until a key: control again, and the left arrow turns
+        os.write(master, b"\x1b[D")
+        assert wait_for(lambda: ((c := cmd()) is not None and c[1] > 0 and c) or None,
+                        "turn left again") == (0.0, 0.8)
         os.write(master, b"+ ")  # faster, then stop
         assert wait_for(lambda: ((c := cmd()) is not None and c == (0.0, 0.0) and c) or None,
                         "stop") == (0.0, 0.0)

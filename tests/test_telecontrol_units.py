@@ -17,9 +17,13 @@ from mssr.telecontrol.robot import RemoteCommands
 from mssr.telecontrol.settings import load_settings, topic_key
 from mssr.telecontrol.wire import (
     CommandMeta,
+    LeaseKey,
     decode_attachment,
     decode_twist,
     encode_attachment,
+    lease_secret,
+    sign_command,
+    verify_command,
 )
 
 
@@ -92,7 +96,7 @@ class Clock:
 def test_watchdog_stops_after_the_command_timeout() -> None:
     clock = Clock()
     rc = RemoteCommands(command_timeout=0.5, clock=clock)
-    assert rc.offer(0.2, 0.1)
+    assert rc.offer_plain(0.2, 0.1)
     clock.t += 0.5
     cmd = rc.command(0.0)
     assert cmd is not None
@@ -101,50 +105,153 @@ def test_watchdog_stops_after_the_command_timeout() -> None:
     assert rc.command(0.0) is None
     assert rc.stats.watchdog_stops == 1
     assert rc.holder is None  # anonymous control lapses with its commands
+    assert "watchdog" in (rc.stats.stopped_because or "")
 
 
-def test_one_operator_at_a_time_and_liveliness_loss() -> None:
+class Signer:
+    """An operator's side of a lease: signed commands with a rising sequence number."""
+
+    def __init__(self, rc: RemoteCommands, op: str, *, take_over: bool = False) -> None:
+        self.op, self.lease, self.secret, self.seq = op, f"L{op}", bytes(32 * [len(op)]), 0
+        self.refusal = rc.grant(op, self.lease, self.secret, take_over=take_over)
+
+    def cmd(self, v: float, w: float, **flags: Any) -> tuple[Any, ...]:
+        self.seq += 1
+        payload = twist(v, w)
+        att = sign_command(CommandMeta(self.op, lease=self.lease, seq=self.seq, **flags),
+                           payload, self.secret)
+        return v, w, decode_attachment(att), att, payload
+
+
+def test_one_lease_at_a_time_and_liveliness_loss() -> None:
     clock = Clock()
     rc = RemoteCommands(command_timeout=0.5, clock=clock)
-    assert not rc.offer(0.1, 0.0, CommandMeta("alice"))  # no liveliness token yet
+    assert "no liveliness token" in (Signer(rc, "alice").refusal or "")
     rc.operator_alive("alice")
     rc.operator_alive("bob")
-    assert rc.offer(0.1, 0.0, CommandMeta("alice"))
-    assert not rc.offer(0.3, 0.0, CommandMeta("bob"))
-    assert not rc.offer(0.3, 0.0, CommandMeta("bob", take_over=True))  # not allowed here
-    assert not rc.offer(0.3, 0.0)  # nor an anonymous command
+    alice = Signer(rc, "alice")
+    assert alice.refusal is None
+    assert rc.offer_signed(*alice.cmd(0.1, 0.0))
+    assert "take_over is off" in (Signer(rc, "bob").refusal or "")
+    assert Signer(rc, "bob", take_over=True).refusal is not None  # not allowed here
+    assert not rc.offer_plain(0.3, 0.0)  # nor a plain command
     assert rc.stats.refused == 4
     assert rc.holder == "alice"
-    clock.t += 5.0  # alice silent: stopped, but she keeps control while her token lives
+    clock.t += 0.4  # a keep-alive keeps the lease; the command expires
+    assert rc.offer_signed(*alice.cmd(0.0, 0.0, keepalive=True))
+    clock.t += 0.2
     assert rc.command(0.0) is None
     assert rc.holder == "alice"
-    assert rc.offer(0.1, 0.0, CommandMeta("alice"))
+    assert rc.offer_signed(*alice.cmd(0.1, 0.0))
     rc.operator_gone("alice")
     assert rc.command(0.0) is None
     st = rc.stats
     assert (st.operator_losses, st.holder, st.watchdog_stops) == (1, None, 1)
-    assert rc.offer(0.2, 0.0, CommandMeta("bob"))
+    assert "liveliness token vanished" in (st.stopped_because or "")
+    # the stale lease stays refused, even once the token is back: a new lease is needed
+    rc.operator_alive("alice")
+    assert not rc.offer_signed(*alice.cmd(0.1, 0.0))
+    assert "ended" in (rc.stats.last_refusal or "")
+    assert rc.command(0.0) is None
+    assert Signer(rc, "bob").refusal is None
     assert rc.holder == "bob"
+
+
+def test_a_silent_lease_ends_as_a_lost_link() -> None:
+    clock = Clock()
+    rc = RemoteCommands(command_timeout=0.5, clock=clock)
+    rc.operator_alive("alice")
+    alice = Signer(rc, "alice")
+    assert rc.offer_signed(*alice.cmd(0.2, 0.0))
+    clock.t += 0.6  # no command, no keep-alive: the link is lost
+    assert rc.command(0.0) is None
+    st = rc.stats
+    assert (st.operator_losses, st.holder) == (1, None)
+    assert "link lost" in (st.stopped_because or "")
+    assert not rc.offer_signed(*alice.cmd(0.2, 0.0))  # motion needs a new lease
+    assert any("link lost" in e for e in rc.events)
+
+
+def test_forged_and_replayed_commands_are_refused_and_counted() -> None:
+    clock = Clock()
+    rc = RemoteCommands(command_timeout=0.5, clock=clock)
+    rc.operator_alive("alice")
+    alice = Signer(rc, "alice")
+    v, w, meta, att, payload = alice.cmd(0.1, 0.0)
+    assert rc.offer_signed(v, w, meta, att, payload)
+    assert not rc.offer_signed(v, w, meta, att, payload)  # the same again: a replay
+    assert rc.stats.replayed == 1
+    v, w, meta, att, payload = alice.cmd(0.1, 0.0)
+    fast = twist(0.3, 0.0)  # the payload changed, the attachment kept: the MAC fails
+    assert not rc.offer_signed(0.3, 0.0, meta, att, fast)
+    bumped = att.replace(f"seq={meta.seq}".encode(), f"seq={meta.seq + 5}".encode())
+    assert not rc.offer_signed(v, w, decode_attachment(bumped), bumped, payload)
+    other = sign_command(CommandMeta("alice", lease=alice.lease, seq=99), payload,
+                         bytes(32))  # signed with another key
+    assert not rc.offer_signed(v, w, decode_attachment(other), other, payload)
+    unknown = sign_command(CommandMeta("alice", lease="Lnone", seq=1), payload, alice.secret)
+    assert not rc.offer_signed(v, w, decode_attachment(unknown), unknown, payload)
+    st = rc.stats
+    assert (st.forged, st.replayed, st.accepted) == (4, 1, 1)
+    cmd = rc.command(0.0)
+    assert cmd is not None
+    assert cmd.v == 0.1  # still alice's command
+    assert rc.offer_signed(v, w, meta, att, payload)  # the genuine one is still good
 
 
 def test_take_over_and_release() -> None:
     rc = RemoteCommands(take_over=True, anonymous=False, clock=Clock())
     for op in ("alice", "bob"):
         rc.operator_alive(op)
-    assert rc.offer(0.1, 0.0, CommandMeta("alice"))
-    assert not rc.offer(0.1, 0.0, CommandMeta("bob"))
-    assert rc.offer(0.2, 0.0, CommandMeta("bob", take_over=True))
+    alice = Signer(rc, "alice")
+    assert rc.offer_signed(*alice.cmd(0.1, 0.0))
+    assert Signer(rc, "bob").refusal is not None
+    bob = Signer(rc, "bob", take_over=True)
+    assert bob.refusal is None
     assert rc.holder == "bob"
     assert rc.stats.take_overs == 1
-    assert rc.offer(0.0, 0.0, CommandMeta("alice", release=True))  # not hers: no-op
+    assert not rc.offer_signed(*alice.cmd(0.0, 0.0, release=True))  # her lease ended
     assert rc.holder == "bob"
-    assert rc.stats.refused == 1
-    assert rc.offer(0.0, 0.0, CommandMeta("bob", release=True))
+    assert rc.offer_signed(*bob.cmd(0.2, 0.0))
+    assert rc.offer_signed(*bob.cmd(0.0, 0.0, release=True))
     assert rc.stats.holder is None
     assert rc.command(0.0) is None
-    assert not rc.offer(0.1, 0.0)  # anonymous commands are off
+    assert not rc.offer_plain(0.1, 0.0)  # anonymous commands are off
     assert rc.stats.last_refusal is not None
     assert "anonymous" in rc.stats.last_refusal
+    assert any("taken over" in e for e in rc.events)
+    assert any("released" in e for e in rc.events)
+
+
+def test_the_operator_tokens_are_bounded() -> None:
+    from mssr.telecontrol.robot import MAX_OPERATORS
+
+    rc = RemoteCommands(clock=Clock())
+    for i in range(MAX_OPERATORS + 10):
+        rc.operator_alive(f"op{i}")
+    assert len(rc.operators) == MAX_OPERATORS
+    assert rc.stats.operators_ignored == 10
+    rc.operator_gone("op0")
+    rc.operator_alive("late")
+    assert "late" in rc.operators
+
+
+def test_lease_key_exchange_and_signatures() -> None:
+    a, b = LeaseKey(), LeaseKey()
+    assert lease_secret(a, b.public, "L1") == lease_secret(b, a.public, "L1")
+    assert lease_secret(a, b.public, "L1") != lease_secret(a, b.public, "L2")
+    for bad in (b"", bytes(256), b"\xff" * 256, (1).to_bytes(256, "big")):
+        with pytest.raises(FrameError):
+            a.shared(bad)
+    att = sign_command(CommandMeta("op1", lease="L1", seq=7), b"pay", b"k" * 32)
+    assert verify_command(att, b"pay", b"k" * 32)
+    assert not verify_command(att, b"pax", b"k" * 32)
+    assert not verify_command(att, b"pay", b"j" * 32)
+    assert not verify_command(b"op=op1", b"pay", b"k" * 32)
+    for bad in (b"op=a;lease=L1", b"op=a;seq=1", b"op=a;lease=L1;seq=1;mac=zz",
+                b"op=a;op=b", att + b";t=1"):
+        with pytest.raises(FrameError):
+            decode_attachment(bad)
 
 
 def test_zenoh_config_path_errors_say_what_is_wrong(tmp_path: Path) -> None:

@@ -78,12 +78,16 @@ def status_text(status: dict[str, Any], me: str | None = None) -> str:
     near = status.get("nearest_sonar_m")
     sonar = "-" if near is None else f"{near:.2f}m"
     health = " ".join(f"{n}={s}" for n, s in status.get("health", {}).items())
-    holder = status.get("control", {}).get("holder")
+    control = status.get("control", {})
+    holder = control.get("holder")
     who = "nobody" if holder is None else ("me" if holder == me else holder[:8])
     guard = " GUARD" if status.get("guard_blocked") else ""
+    why = control.get("stopped_because")
+    stopped = f" stopped: {why}" if why else ""
     return (f"{name} x={x:+.2f} y={y:+.2f} yaw={math.degrees(th):+6.1f}deg "
             f"v={status.get('v', 0.0):+.2f} w={status.get('omega', 0.0):+.2f} "
-            f"sonar={sonar} {status.get('rate_hz', 0.0):.1f}Hz {health} control={who}{guard}")
+            f"sonar={sonar} {status.get('rate_hz', 0.0):.1f}Hz {health} control={who}{guard}"
+            f"{stopped}")
 
 
 def teleop(args: argparse.Namespace) -> int:
@@ -177,39 +181,66 @@ def _read_key(fd: int, timeout: float) -> str | None:
     return data.decode("latin-1")
 
 
+LOST = "link lost: stopped, press a key to drive again"
+
+
 def _drive(op: Any, speed: float, turn: float, out: TextIO) -> int:
+    """The keyboard loop. After a loss of control (a lost link, a take-over) the robot has
+    stopped and the view says so; the next key is the deliberate act that asks for control
+    again (then a motion key drives)."""
+    from mssr.errors import DeviceError, MssrError
+
     fd = sys.stdin.fileno()
     scale = 1.0
     motion: tuple[int, int] | None = None
     out.write(HELP + "\n")
     next_status = 0.0
+    notice: str | None = None  # shown instead of the status line until the next key
     with _raw_terminal(fd):
         try:
             while True:
                 key = _read_key(fd, 0.1)
+                lost = op.lost
+                if lost is not None and notice is None:
+                    notice = f"{LOST} ({lost})"
+                    motion = None
+                    _show(out, notice, True)
                 if key is not None:
                     if key in ("q", "\x03"):
                         break
-                    if key in ("+", "="):
-                        scale *= 1.1
-                    elif key == "-":
-                        scale /= 1.1
-                    elif key in KEYS:
-                        motion = KEYS[key]
-                    else:
-                        continue
-                    if motion is None:
-                        op.stop()
-                    else:
-                        op.hold(motion[0] * speed * scale, motion[1] * turn * scale)
+                    try:
+                        if op.lost is not None:
+                            op.acquire()  # the deliberate act: control again, standing still
+                            notice = None
+                            motion = None
+                            if key not in KEYS:
+                                op.stop()
+                                continue
+                        if key in ("+", "="):
+                            scale *= 1.1
+                        elif key == "-":
+                            scale /= 1.1
+                        elif key in KEYS:
+                            motion = KEYS[key]
+                        else:
+                            continue
+                        if motion is None:
+                            op.stop()
+                        else:
+                            op.hold(motion[0] * speed * scale, motion[1] * turn * scale)
+                        notice = None
+                    except DeviceError as exc:  # refused, or lost meanwhile
+                        notice = f"cannot drive: {exc}"
+                        _show(out, notice, True)
                 now = time.monotonic()
-                if now >= next_status:
+                if now >= next_status and notice is None:
                     next_status = now + 0.25
                     st = _status(op)
                     line = "no answer from the robot" if st is None else status_text(st, op.id)
                     _show(out, f"{line} [x{scale:.2f}]", True)
         finally:
-            op.release()
+            with contextlib.suppress(MssrError):
+                op.release()
             out.write("\n")
             out.flush()
     return 0

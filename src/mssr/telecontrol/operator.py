@@ -15,11 +15,23 @@ password, TLS root certificate, the robot's or the router's endpoint), waits unt
 robot's liveliness token ``<prefix>/alive`` is visible (else :class:`~mssr.errors.DeviceError`:
 wrong user or password, no route, robot off), declares its own token
 ``<prefix>/operators/<session id>`` (its loss stops the robot at once; the constructor
-returns once the robot's status lists it, so the first command is obeyed) and subscribes to
-``<prefix>/odometry/filtered``. :meth:`Operator.send` puts one command (the robot's
-watchdog stops it after ``command_timeout``, 0.5 s by default); :meth:`Operator.hold`
-repeats a command at ``repeat_hz`` in a thread until changed, :meth:`Operator.stop` or
-the close. With ``drive=False`` (watch only) no token is declared and nothing can be sent.
+returns once the robot's status lists it) and subscribes to ``<prefix>/odometry/filtered``.
+
+Control is a lease (:mod:`mssr.telecontrol.wire`): :meth:`Operator.acquire` asks the
+robot for one (the first :meth:`~Operator.send` or :meth:`~Operator.hold` does it), and
+every command is then signed with the lease's secret and a rising sequence number, so
+nobody else can drive in its name. While it holds the lease a thread sends keep-alives
+(or the held command) at ``repeat_hz``: when they stop (the process, the network, a
+router), the robot ends the lease and stops. :meth:`Operator.send` puts one command (the
+robot's watchdog stops it after ``command_timeout``, 0.5 s by default, the lease stays);
+:meth:`Operator.hold` repeats a command until changed, :meth:`Operator.stop` or the close.
+
+**A lost link stays lost**: when the robot's status no longer shows this operator's lease
+(its token vanished, its messages stopped, another operator took over) or the robot's
+liveliness token vanishes (robot or router gone), the hold ends, :attr:`Operator.lost`
+says why, and :meth:`~Operator.send`/:meth:`~Operator.hold` raise :class:`ControlLostError`
+until a deliberate :meth:`Operator.acquire` (the robot refuses the old lease anyway).
+With ``drive=False`` (watch only) no token is declared and nothing can be sent.
 
 :func:`list_robots` names the robots alive on the network (``mssr/*/alive``).
 
@@ -28,6 +40,7 @@ Units: m/s, rad/s, m, rad, s.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import threading
@@ -35,10 +48,17 @@ import time
 from typing import TYPE_CHECKING, Any
 
 from mssr._validate import check_finite, check_positive
-from mssr.errors import ConfigurationError, DeviceError, MssrError, MssrTimeoutError
+from mssr.errors import ConfigurationError, DeviceError, FrameError, MssrError, MssrTimeoutError
 from mssr.resource import Resource
-from mssr.telecontrol.settings import load_settings, load_zenoh_config
-from mssr.telecontrol.wire import CommandMeta, encode_attachment
+from mssr.telecontrol.settings import load_settings, load_zenoh_config, short_error
+from mssr.telecontrol.wire import (
+    CommandMeta,
+    LeaseKey,
+    decode_lease_grant,
+    encode_lease_request,
+    lease_secret,
+    sign_command,
+)
 from mssr.timing import poll_until
 
 if TYPE_CHECKING:
@@ -46,36 +66,76 @@ if TYPE_CHECKING:
 
     from mssr.record.convert import Transform
 
-__all__ = ["Operator", "list_robots", "open_session"]
+__all__ = ["ControlLostError", "Operator", "list_robots", "open_session"]
 
 Pose = tuple[float, float, float]
+#: s between two checks of the robot's status while holding a lease
+_CHECK_PERIOD = 0.5
 
 
-def open_session(config: zenoh.Config) -> zenoh.Session:
-    """``zenoh.open(config)``; a refused connection is a :class:`DeviceError`."""
+class ControlLostError(DeviceError):
+    """The operator lost control (a lost link, a take-over): the robot stopped, and it
+    obeys this operator again only after a deliberate :meth:`Operator.acquire`."""
+
+
+def open_session(config: zenoh.Config, timeout: float = 0.0) -> zenoh.Session:
+    """``zenoh.open(config)``, tried again until ``timeout`` s passed (a client whose
+    router or robot is not up yet); a refused connection is a :class:`DeviceError` with
+    Zenoh's reason in one short line."""
     import zenoh
 
+    deadline = time.monotonic() + timeout
+    wait = 0.05
+    while True:
+        try:
+            return zenoh.open(config)
+        except zenoh.ZError as exc:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise DeviceError(f"cannot connect (wrong user or password, certificate, or "
+                                  f"endpoint?): {short_error(exc)}") from None
+        time.sleep(min(wait, left))  # back-off between connection attempts
+        wait = min(0.5, wait * 2)
+
+
+def _alive_robots(session: zenoh.Session, key: str, timeout: float, *,
+                  first: bool = False) -> list[str]:
+    """The keys of the liveliness tokens matching ``key``: those seen within ``timeout``
+    s (``first``: as soon as one is seen). A subscriber with history, so a robot that
+    appears within the timeout is found too."""
+    found: list[str] = []
+    lock = threading.Lock()
+    seen = threading.Event()
+
+    def on(sample: zenoh.Sample) -> None:
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.PUT:
+            with lock:
+                found.append(str(sample.key_expr))
+            seen.set()
+
+    sub = session.liveliness().declare_subscriber(key, on, history=True)
     try:
-        return zenoh.open(config)
-    except zenoh.ZError as exc:
-        raise DeviceError(f"cannot connect (wrong user or password, certificate, or "
-                          f"endpoint?): {exc}") from None
-
-
-def _alive_robots(session: zenoh.Session, key: str, timeout: float) -> list[str]:
-    names = []
-    for reply in session.liveliness().get(key, timeout=timeout):
-        if reply.ok is not None:
-            names.append(str(reply.ok.key_expr))
-    return names
+        if first:
+            seen.wait(timeout)
+        else:
+            time.sleep(timeout)  # collecting the tokens that arrive within the timeout
+    finally:
+        sub.undeclare()  # type: ignore[no-untyped-call]
+    with lock:
+        return list(found)
 
 
 def list_robots(config: str | os.PathLike[str] | zenoh.Config, *,
                 timeout: float = 1.0) -> list[str]:
-    """The names of the robots whose ``mssr/<name>/alive`` token is visible, sorted."""
+    """The names of the robots whose ``mssr/<name>/alive`` token is visible within
+    ``timeout`` s, sorted (empty: none)."""
     t = check_positive(timeout, "timeout (s)")
-    with open_session(load_zenoh_config(config)) as session:
-        keys = _alive_robots(session, "mssr/*/alive", t)
+    start = time.monotonic()
+    with open_session(load_zenoh_config(config), t) as session:
+        keys = _alive_robots(session, "mssr/*/alive", max(0.05, t - (time.monotonic()
+                                                                      - start)))
     return sorted({k.split("/")[1] for k in keys})
 
 
@@ -86,10 +146,11 @@ class Operator(Resource):
         config: the operator's Zenoh JSON5 config file (or a ``zenoh.Config``).
         robot: the robot's name (default: the config's ``metadata.mssr.robot``; when that
             is not set either, the one robot alive, if there is exactly one).
-        timeout: s to wait for the robot's liveliness token.
+        timeout: s to wait for the connection and the robot's liveliness token (a robot
+            that appears within it is found).
         drive: declare an operator token and allow commands (False: watch only).
-        take_over: commands ask for control held by another operator (the robot allows it
-            only when its config does).
+        take_over: :meth:`acquire` asks for control held by another operator (the robot
+            allows it only when its config does).
         repeat_hz: rate of :meth:`hold`'s repeated commands, Hz.
 
     Raises:
@@ -108,21 +169,29 @@ class Operator(Resource):
         from mssr.record.types import TOPIC_TYPES, typestore
 
         t = check_positive(timeout, "timeout (s)")
+        deadline = time.monotonic() + t
+        self.timeout = t
         self.repeat_hz = check_positive(repeat_hz, "repeat_hz (Hz)")
         self.take_over = bool(take_over)
         self.drive = bool(drive)
         zcfg = load_zenoh_config(config)
         named = robot is not None or _names_robot(zcfg)
-        self.session: zenoh.Session = self._own(open_session(zcfg))
+        self.session: zenoh.Session = self._own(open_session(zcfg, t))
         if not named:
-            robot = self._only_robot(t)
+            robot = self._only_robot(max(0.05, deadline - time.monotonic()))
         self.settings = load_settings(zcfg, robot=robot)
         s = self.settings
-        alive = _alive_robots(self.session, s.key("alive"), t)
+        alive = _alive_robots(self.session, s.key("alive"),
+                              max(0.05, deadline - time.monotonic()), first=True)
         if not alive:
             raise DeviceError(f"no robot at {s.key('alive')} within {t:g} s (is it "
                               "running, and are the endpoint, user and password right?)")
         self.id = str(self.session.zid())
+        self._lease: tuple[str, bytes] | None = None  # (id, secret)
+        self._seq = 0
+        self._lost: str | None = None
+        self._put_lock = threading.Lock()
+        self._next_check = 0.0
         self._ts = typestore()
         self._odom_type = TOPIC_TYPES["/odometry/filtered"]
         self._lock = threading.Lock()
@@ -136,6 +205,9 @@ class Operator(Resource):
         self._pose_sub = self.session.declare_subscriber(s.key("odometry/filtered"),
                                                          self._on_pose)
         self._on_close(self._pose_sub.undeclare)
+        self._alive_sub = self.session.liveliness().declare_subscriber(s.key("alive"),
+                                                                       self._on_alive)
+        self._on_close(self._alive_sub.undeclare)
         self._pub: Any = None
         if self.drive:
             self._pub = self.session.declare_publisher(
@@ -146,8 +218,8 @@ class Operator(Resource):
             self._token = self.session.liveliness().declare_token(
                 f"{s.prefix}/operators/{self.id}")
             self._on_close(self._token.undeclare)
-            # the robot obeys an operator only once it sees its token: wait for that
-            if poll_until(self._seen, t, 0.02) is None:
+            # the robot grants a lease only once it sees the token: wait for that
+            if poll_until(self._seen, max(0.05, deadline - time.monotonic()), 0.02) is None:
                 raise DeviceError(
                     f"{s.prefix} does not see this operator's liveliness token within "
                     f"{t:g} s: this user may not drive (a viewer?); watch with drive=False")
@@ -179,8 +251,9 @@ class Operator(Resource):
             self._wake.set()
             thread.join(5.0)
             self._thread = None
-        if self._pub is not None and not self.session.is_closed():
-            self._put(0.0, 0.0, release=True)
+        if self._pub is not None and self._lease is not None and not self.session.is_closed():
+            with contextlib.suppress(MssrError):
+                self._put(0.0, 0.0, release=True)
 
     # -- the pose -------------------------------------------------------------------------
     def _on_pose(self, sample: zenoh.Sample) -> None:
@@ -266,57 +339,201 @@ class Operator(Resource):
         holder = self.status(timeout).get("control", {}).get("holder")
         return bool(holder == self.id)
 
-    # -- commands -------------------------------------------------------------------------
-    def _put(self, v: float, omega: float, *, release: bool = False) -> None:
-        from mssr.record.convert import twist
+    # -- control: the lease -----------------------------------------------------------------
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        import zenoh
 
-        if self._pub is None:
-            raise MssrError("this operator watches only (drive=False): it cannot send")
-        meta = CommandMeta(self.id, time.monotonic_ns(), self.take_over, release)
-        self._pub.put(twist(v, omega), attachment=encode_attachment(meta))
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self._lose("link lost: the robot's liveliness token vanished (the robot, the "
+                       "router or the network went away)")
 
-    def send(self, v: float, omega: float) -> None:
-        """Put one command: ``v`` m/s forward, ``omega`` rad/s counter-clockwise (the robot
-        obeys it for its ``command_timeout``, through its clamps and sonar guard).
+    def _lose(self, why: str) -> None:
+        with self._lock:
+            if self._lease is None:
+                return
+            self._lease = None
+            self._lost = why
+            self._hold = None
+        self._wake.set()
+
+    @property
+    def lost(self) -> str | None:
+        """Why control was lost (the robot stopped; :meth:`acquire` to drive again), or
+        None."""
+        with self._lock:
+            return self._lost
+
+    @property
+    def leased(self) -> bool:
+        """This operator holds a lease (as far as it knows: see :attr:`lost`)."""
+        with self._lock:
+            return self._lease is not None
+
+    def acquire(self, *, take_over: bool | None = None, timeout: float | None = None) -> None:
+        """Ask the robot for control (a lease, see the module docstring): the deliberate
+        act that starts driving, and the one that resumes it after a loss.
+
+        Args:
+            take_over: ask for control held by another operator (default: the
+                constructor's ``take_over``; the robot allows it only when configured).
+            timeout: s to wait for the answer (default: the constructor's).
 
         Raises:
-            ConfigurationError: a speed that is not finite.
             MssrError: closed, or a watch-only operator.
+            DeviceError: the robot refused (control held by another operator, ...: its
+                reason) or did not answer.
         """
-        vv = check_finite(v, "v (m/s)")
-        ww = check_finite(omega, "omega (rad/s)")
+        if self._pub is None:
+            raise MssrError("this operator watches only (drive=False): it cannot drive")
         if self.closed:
             raise MssrError(f"{self._resource_label()} is closed")
-        self._put(vv, ww)
+        take = self.take_over if take_over is None else bool(take_over)
+        t = self.timeout if timeout is None else check_positive(timeout, "timeout (s)")
+        key = LeaseKey()
+        lease_key = self.settings.key("lease")
+        refusal = None
+        for reply in self.session.get(lease_key, payload=encode_lease_request(
+                self.id, key, take_over=take), timeout=t):
+            if reply.ok is not None:
+                try:
+                    lease, public = decode_lease_grant(bytes(reply.ok.payload.to_bytes()))
+                    secret = lease_secret(key, public, lease)
+                except FrameError as exc:
+                    refusal = f"a bad lease grant: {exc}"
+                    continue
+                with self._lock:
+                    self._lease = (lease, secret)
+                    self._seq = 0
+                    self._lost = None
+                    self._hold = None
+                    self._next_check = time.monotonic() + _CHECK_PERIOD
+                self._start_repeating()
+                return
+            if reply.err is not None:
+                refusal = bytes(reply.err.payload.to_bytes()).decode("utf-8", "replace")[:300]
+        if refusal is None:
+            raise DeviceError(f"no answer from {lease_key} within {t:g} s (may this user "
+                              "drive? the access control must allow the lease query)")
+        raise DeviceError(f"{self.settings.prefix} refused control: {refusal}")
 
-    def hold(self, v: float, omega: float) -> None:
-        """Send ``(v, omega)`` now and again at ``repeat_hz`` until changed or stopped."""
-        self.send(v, omega)
+    def _check_lease(self) -> None:
+        """Ask the robot's status (answered on Zenoh's thread) whether the lease is still
+        the one in force."""
         with self._lock:
-            self._hold = (float(v), float(omega))
-        self._wake.set()
+            lease = self._lease
+        if lease is None:
+            return
+
+        def answer(reply: zenoh.Reply) -> None:
+            if reply.ok is None:
+                return
+            try:
+                control = json.loads(reply.ok.payload.to_bytes()).get("control", {})
+            except (ValueError, AttributeError):
+                return
+            if control.get("lease") != lease[0]:
+                with self._lock:
+                    mine = self._lease is not None and self._lease[0] == lease[0]
+                if mine:
+                    ended = control.get("ended")
+                    why = (ended.get(lease[0]) if isinstance(ended, dict) else None) or \
+                        control.get("stopped_because") or "the robot ended the lease"
+                    self._lose(str(why))
+
+        with contextlib.suppress(Exception):  # the session closing under us
+            self.session.get(self.settings.key("status"), answer, timeout=2.0)
+
+    def _start_repeating(self) -> None:
         if self._thread is None:
             self._thread = threading.Thread(target=self._repeat, name="mssr-operator-hold",
                                             daemon=True)
             self._thread.start()
 
+    # -- commands -------------------------------------------------------------------------
+    def _put(self, v: float, omega: float, *, release: bool = False,
+             keepalive: bool = False) -> None:
+        from mssr.record.convert import twist
+
+        if self._pub is None:
+            raise MssrError("this operator watches only (drive=False): it cannot send")
+        with self._put_lock:  # one sequence: the robot refuses a number that does not rise
+            with self._lock:
+                lease, lost = self._lease, self._lost
+                if lease is not None:
+                    self._seq += 1
+                    seq = self._seq
+                    if release:
+                        self._lease = None
+            if lease is None:
+                if lost is not None:
+                    raise ControlLostError(f"{lost}: the robot stopped; acquire() (a deliberate "
+                                      "act) to drive again")
+                raise MssrError("no lease: acquire() first")
+            payload = twist(v, omega)
+            meta = CommandMeta(self.id, time.monotonic_ns(), release=release,
+                               lease=lease[0], seq=seq, keepalive=keepalive)
+            self._pub.put(payload, attachment=sign_command(meta, payload, lease[1]))
+
+    def _ready(self) -> None:
+        """Acquire a lease for a first command (never after a loss: that needs an explicit
+        :meth:`acquire`)."""
+        if self.closed:
+            raise MssrError(f"{self._resource_label()} is closed")
+        with self._lock:
+            lease, lost = self._lease, self._lost
+        if lease is None and lost is None and self._pub is not None:
+            self.acquire()
+
+    def send(self, v: float, omega: float) -> None:
+        """Put one command: ``v`` m/s forward, ``omega`` rad/s counter-clockwise (the robot
+        obeys it for its ``command_timeout``, through its clamps and sonar guard). The first
+        command acquires control (:meth:`acquire`).
+
+        Raises:
+            ConfigurationError: a speed that is not finite.
+            ControlLostError: control was lost (see :attr:`lost`): :meth:`acquire` first.
+            DeviceError: the robot refused control.
+            MssrError: closed, or a watch-only operator.
+        """
+        vv = check_finite(v, "v (m/s)")
+        ww = check_finite(omega, "omega (rad/s)")
+        if self._pub is None:
+            raise MssrError("this operator watches only (drive=False): it cannot send")
+        self._ready()
+        self._put(vv, ww)
+
+    def hold(self, v: float, omega: float) -> None:
+        """Send ``(v, omega)`` now and again at ``repeat_hz`` until changed, stopped, or
+        control is lost (then :attr:`lost` says why). Raises as :meth:`send`."""
+        self.send(v, omega)
+        with self._lock:
+            self._hold = (float(v), float(omega))
+        self._wake.set()
+
     def stop(self) -> None:
-        """Stop repeating and command zero speeds (control is kept)."""
+        """Stop repeating and command zero speeds (control is kept). Raises as
+        :meth:`send`."""
         with self._lock:
             self._hold = None
         self._wake.set()
         self.send(0.0, 0.0)
 
     def release(self) -> None:
-        """Command zero speeds and give control back (another operator may drive)."""
+        """Command zero speeds and give control back (another operator may drive); a
+        later command acquires control again."""
         with self._lock:
             self._hold = None
+            self._lost = None
+            leased = self._lease is not None
         self._wake.set()
         if self.closed:
             raise MssrError(f"{self._resource_label()} is closed")
-        self._put(0.0, 0.0, release=True)
+        if leased:
+            self._put(0.0, 0.0, release=True)
 
     def _repeat(self) -> None:
+        """While leased: the held command or a keep-alive every period, and the lease
+        checked against the robot's status every :data:`_CHECK_PERIOD` s."""
         period = 1.0 / self.repeat_hz
         while True:
             self._wake.wait(period)
@@ -324,12 +541,23 @@ class Operator(Resource):
             with self._lock:
                 if self._closing:
                     return
-                cmd = self._hold
-            if cmd is not None:
-                try:
+                cmd, leased = self._hold, self._lease is not None
+                check = leased and time.monotonic() >= self._next_check
+                if check:
+                    self._next_check = time.monotonic() + _CHECK_PERIOD
+            if not leased:
+                continue
+            try:
+                if cmd is not None:
                     self._put(*cmd)
-                except Exception:  # the session is closing under us
-                    return
+                else:
+                    self._put(0.0, 0.0, keepalive=True)
+            except MssrError:  # lost or released meanwhile
+                continue
+            except Exception:  # the session is closing under us
+                return
+            if check:
+                self._check_lease()
 
 
 def _names_robot(config: zenoh.Config) -> bool:

@@ -40,9 +40,11 @@ Units: m/s, rad/s, s.
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import math
 import os
+import secrets
 import threading
 import time
 from collections.abc import Callable
@@ -60,7 +62,16 @@ from mssr.telecontrol.settings import (
     load_zenoh_config,
     topic_key,
 )
-from mssr.telecontrol.wire import CommandMeta, decode_attachment, decode_twist
+from mssr.telecontrol.wire import (
+    CommandMeta,
+    LeaseKey,
+    decode_attachment,
+    decode_lease_request,
+    decode_twist,
+    encode_lease_grant,
+    lease_secret,
+    verify_command,
+)
 
 if TYPE_CHECKING:
     import zenoh
@@ -70,6 +81,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "ANONYMOUS",
+    "MAX_OPERATORS",
     "CommandStats",
     "LatencySample",
     "RemoteCommands",
@@ -83,10 +95,10 @@ ANONYMOUS: Final = "anonymous"
 _NOT_PUBLISHED: Final = frozenset({"/cmd_vel"})
 
 
-def _lapses(holder: str | None) -> bool:
-    """Control held by plain (anonymous) or ROS 2 commands lapses with their commands."""
-    return holder == ANONYMOUS or (holder is not None
-                                   and holder.startswith(ROS2_OPERATOR_PREFIX))
+#: at most this many operator liveliness tokens are tracked (more are ignored, counted)
+MAX_OPERATORS: Final = 64
+#: ended leases remembered (so that their commands are refused with the reason)
+_ENDED_KEPT: Final = 64
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,55 +108,154 @@ class CommandStats:
     Attributes:
         accepted: commands obeyed.
         malformed: payloads or attachments that were not a command (ignored).
-        refused: valid commands refused (another operator holds control, an operator
-            without a liveliness token, an anonymous command where those are not obeyed).
+        refused: valid commands refused (another operator holds control, an unsigned
+            command naming an operator, a stale lease, a bad MAC, a replay, an anonymous
+            command where those are not obeyed, a wildcard key), and refused lease requests.
+        forged: of those, commands whose MAC or lease id was wrong.
+        replayed: of those, signed commands whose sequence number did not rise.
         watchdog_stops: times the command in force expired (``command_timeout`` silence).
-        operator_losses: times the holder's liveliness token vanished.
+        operator_losses: times the holder's link was lost (its liveliness token vanished,
+            or its lease heard nothing for ``command_timeout``): its lease ended.
         take_overs: times control passed to an operator that asked for it.
-        holder: who holds control (an operator's session id, :data:`ANONYMOUS`, or None).
+        leases: leases granted.
+        holder: who holds control (an operator's session id, a plain source's name such as
+            :data:`ANONYMOUS`, or None).
         last_refusal: why the last command was refused or ignored, or None.
+        stopped_because: why the robot stands still (no operator, a link loss, the
+            watchdog, a release), or None while a command is in force.
+        operators_ignored: liveliness tokens ignored beyond :data:`MAX_OPERATORS`.
     """
 
     accepted: int
     malformed: int
     refused: int
+    forged: int
+    replayed: int
     watchdog_stops: int
     operator_losses: int
     take_overs: int
+    leases: int
     holder: str | None
     last_refusal: str | None
+    stopped_because: str | None
+    operators_ignored: int
+
+
+@dataclass(slots=True)
+class _Lease:
+    id: str
+    operator: str
+    secret: bytes
+    heard: float
+    seq: int = 0
 
 
 class RemoteCommands:
-    """Network velocity commands with the watchdog and the control arbitration (see the
-    module docstring). A :class:`mssr.control.CommandSource`.
+    """Network velocity commands with the watchdog, the leases and the control arbitration
+    (see the module docstring). A :class:`mssr.control.CommandSource`.
+
+    Two ways in: :meth:`offer_signed` for a command signed with a lease's secret (the mssr
+    operator client), :meth:`offer_plain` for every source that cannot authenticate (a
+    plain Twist on Zenoh, a ROS 2 ``cmd_vel`` subscription: pass its ``source`` name; each
+    counts as one operator holding control only while its commands come).
 
     Args:
-        command_timeout: s a command stays in force, > 0.
-        take_over: an operator may take control by asking.
-        anonymous: obey commands that name no operator.
+        command_timeout: s a command stays in force, and a lease lives without a message
+            of its operator, > 0.
+        take_over: an operator may take control by asking when it acquires a lease.
+        anonymous: obey plain commands (:meth:`offer_plain`).
         clock: monotonic clock in s (commands are stamped with it on arrival; the
             ``now`` given to :meth:`command` is the runtime's clock, not used for that).
+        on_event: called (outside the lock) with a line when control changes hands or a
+            link is lost (:class:`RobotLink` gives the runtime's ``event``).
     """
 
     def __init__(self, *, command_timeout: float = 0.5, take_over: bool = False,
-                 anonymous: bool = True, clock: Callable[[], float] = time.monotonic) -> None:
+                 anonymous: bool = True, clock: Callable[[], float] = time.monotonic,
+                 on_event: Callable[[str], object] | None = None) -> None:
         from mssr._validate import check_positive
 
         self.command_timeout = check_positive(command_timeout, "command_timeout (s)")
         self.take_over = bool(take_over)
         self.anonymous = bool(anonymous)
+        self.on_event = on_event
+        #: the newest events (control changes, link losses), oldest first
+        self.events: collections.deque[str] = collections.deque(maxlen=256)
         self._clock = clock
         self._lock = threading.Lock()
         self._cmd: VelocityCommand | None = None
         self._at = -math.inf
-        self._holder: str | None = None
+        self._lease: _Lease | None = None
+        self._ended: collections.OrderedDict[str, str] = collections.OrderedDict()
+        self._plain: str | None = None  # the plain source holding control
         self._live: set[str] = set()
-        self._n = {"accepted": 0, "malformed": 0, "refused": 0, "watchdog_stops": 0,
-                   "operator_losses": 0, "take_overs": 0}
+        self._n = {"accepted": 0, "malformed": 0, "refused": 0, "forged": 0, "replayed": 0,
+                   "watchdog_stops": 0, "operator_losses": 0, "take_overs": 0, "leases": 0,
+                   "operators_ignored": 0}
         self._last_refusal: str | None = None
+        self._stopped_because: str | None = "no operator yet"
+        self._pending_events: list[str] = []
         #: (sent ns or None, arrival ns) of the newest accepted command, until a cycle took it
         self.pending: tuple[int | None, int] | None = None
+
+    # -- events (collected under the lock, emitted outside it) ----------------------------
+    def _event(self, text: str) -> None:
+        self._pending_events.append(text)
+
+    def _flush_events(self) -> None:
+        with self._lock:
+            out, self._pending_events = self._pending_events, []
+        for text in out:
+            self.events.append(text)
+            if self.on_event is not None:
+                with contextlib.suppress(Exception):
+                    self.on_event(text)
+
+    # -- the state (called with the lock held) --------------------------------------------
+    def _end_lease(self, reason: str) -> None:
+        lease = self._lease
+        if lease is None:
+            return
+        self._lease = None
+        self._cmd = None
+        self._ended[lease.id] = reason
+        while len(self._ended) > _ENDED_KEPT:
+            self._ended.popitem(last=False)
+        self._stopped_because = reason
+        self._event(f"control: {reason}; stopped")
+
+    def _expire(self, now: float) -> None:
+        lease = self._lease
+        if lease is not None and now - lease.heard > self.command_timeout:
+            self._n["operator_losses"] += 1
+            self._end_lease(f"link lost: nothing from operator {lease.operator} for "
+                            f"{self.command_timeout:g} s")
+        if self._cmd is not None and now - self._at > self.command_timeout:
+            self._cmd = None
+            self._n["watchdog_stops"] += 1
+            self._stopped_because = f"watchdog: no command for {self.command_timeout:g} s"
+        if self._plain is not None and now - self._at > self.command_timeout:
+            self._plain = None  # plain control lapses with its commands
+
+    def _holder(self) -> str | None:
+        if self._lease is not None:
+            return self._lease.operator
+        return self._plain
+
+    def _refuse(self, why: str, counter: str | None = None) -> bool:
+        self._n["refused"] += 1
+        if counter is not None:
+            self._n[counter] += 1
+        self._last_refusal = why
+        return False
+
+    def _obey(self, v: float, omega: float, now: float, sent_ns: int | None,
+              arrived_ns: int | None) -> bool:
+        self._cmd, self._at = VelocityCommand(v, omega), now
+        self._n["accepted"] += 1
+        self._stopped_because = None
+        self.pending = (sent_ns, time.monotonic_ns() if arrived_ns is None else arrived_ns)
+        return True
 
     # -- pushed by the network ------------------------------------------------------------
     def malformed(self, why: str) -> None:
@@ -153,79 +264,203 @@ class RemoteCommands:
             self._n["malformed"] += 1
             self._last_refusal = why
 
-    def offer(self, v: float, omega: float, meta: CommandMeta | None = None, *,
-              arrived_ns: int | None = None) -> bool:
-        """A command arrived (v m/s, omega rad/s; ``meta`` None: a plain command);
-        returns whether it is obeyed."""
-        if meta is None:
-            meta = CommandMeta()
-        cmd = VelocityCommand(v, omega)
+    def refuse(self, why: str) -> None:
+        """Count a valid command refused for ``why`` (e.g. it came on a wildcard key)."""
+        with self._lock:
+            self._refuse(why)
+
+    def lease_refusal(self, operator: str, *, take_over: bool = False) -> str | None:
+        """Why a lease for ``operator`` would be refused now, or None (a cheap check before
+        the key exchange; :meth:`grant` checks again)."""
+        with self._lock:
+            self._expire(self._clock())
+            return self._grant_refusal(operator, take_over)
+
+    def _grant_refusal(self, operator: str, take_over: bool) -> str | None:
+        if operator not in self._live:
+            return f"operator {operator} has no liveliness token"
+        holder = self._holder()
+        if holder is None:
+            return None
+        if take_over and self.take_over:
+            return None
+        return f"control is held by {holder}" + ("" if self.take_over else
+                                                 " (take_over is off)")
+
+    def grant(self, operator: str, lease: str, secret: bytes, *,
+              take_over: bool = False) -> str | None:
+        """Grant ``operator`` the lease ``lease`` (id) with ``secret`` (32 bytes, from the
+        key exchange); returns None, or why it is refused (counted). A take-over (asked for
+        and allowed) ends the holder's lease."""
+        with self._lock:
+            self._expire(self._clock())
+            why = self._grant_refusal(operator, take_over)
+            if why is not None:
+                self._refuse(f"lease for {operator} refused: {why}")
+            else:
+                holder = self._holder()
+                if holder is not None:
+                    self._n["take_overs"] += 1
+                    self._plain = None
+                    self._end_lease(f"control taken over by operator {operator} from "
+                                    f"{holder}")
+                self._lease = _Lease(lease, operator, bytes(secret), self._clock())
+                self._cmd = None
+                self._n["leases"] += 1
+                self._stopped_because = f"waiting for operator {operator}'s first command"
+                self._event(f"control: operator {operator} acquired control")
+        self._flush_events()
+        return why
+
+    def offer_signed(self, v: float, omega: float, meta: CommandMeta, attachment: bytes,
+                     payload: bytes, *, arrived_ns: int | None = None) -> bool:
+        """A command signed with a lease's secret arrived (v m/s, omega rad/s; ``meta``
+        decoded from ``attachment``, the raw bytes whose MAC covers ``payload``); returns
+        whether it is obeyed (a keep-alive or a release that is valid counts as obeyed).
+        Refused and counted: a lease that is not the one in force (ended ones say why), a
+        wrong MAC or operator, a sequence number that does not rise."""
         now = self._clock()
         with self._lock:
-            who = meta.operator or ANONYMOUS
-            if meta.release:  # giving back control one does not hold changes nothing
-                if self._holder == who:
-                    self._holder, self._cmd = None, None
-                return True
-            refusal = self._refusal(who, meta, now)
-            if refusal is not None:
-                self._n["refused"] += 1
-                self._last_refusal = refusal
-                return False
-            self._holder = who
-            self._cmd, self._at = cmd, now
-            self._n["accepted"] += 1
-            self.pending = (meta.sent_ns, time.monotonic_ns() if arrived_ns is None
-                            else arrived_ns)
-            return True
+            self._expire(now)
+            ok = self._signed(v, omega, meta, attachment, payload, now, arrived_ns)
+        self._flush_events()
+        return ok
 
-    def _refusal(self, who: str, meta: CommandMeta, now: float) -> str | None:
-        if who == ANONYMOUS and not self.anonymous:
-            return "an anonymous command (no operator named) and anonymous_commands is off"
-        if who != ANONYMOUS and who not in self._live:
-            return f"operator {who} has no liveliness token"
-        holder = self._holder
-        if _lapses(holder) and now - self._at > self.command_timeout:
-            holder = self._holder = None  # anonymous or ROS 2 control lapses with its commands
-        if holder is None or holder == who:
-            return None
-        if meta.take_over and self.take_over:
-            self._n["take_overs"] += 1
-            return None
-        return f"control is held by {holder}" + ("" if self.take_over
-                                                  else " (take_over is off)")
+    def _signed(self, v: float, omega: float, meta: CommandMeta, attachment: bytes,
+                payload: bytes, now: float, arrived_ns: int | None) -> bool:
+        lease = self._lease
+        if lease is None or meta.lease != lease.id:
+            ended = self._ended.get(meta.lease)
+            if ended is not None:
+                return self._refuse(f"lease of {meta.operator} ended ({ended}): a new "
+                                    "lease is needed (a deliberate acquire)")
+            return self._refuse(f"unknown lease {meta.lease[:16]}", "forged")
+        if meta.operator != lease.operator or not verify_command(attachment, payload,
+                                                                 lease.secret):
+            return self._refuse(f"a command for the lease of {lease.operator} with a wrong "
+                                "MAC (modified, or not signed with the lease's secret)",
+                                "forged")
+        if meta.seq is None or meta.seq <= lease.seq:
+            return self._refuse(f"a replayed command (seq {meta.seq} <= {lease.seq}) for "
+                                f"the lease of {lease.operator}", "replayed")
+        lease.seq = meta.seq
+        lease.heard = now
+        if meta.release:
+            self._end_lease(f"released by operator {lease.operator}")
+            return True
+        if meta.keepalive:
+            return True
+        return self._obey(v, omega, now, meta.sent_ns, arrived_ns)
+
+    def offer(self, v: float, omega: float, meta: CommandMeta | None = None, *,
+              arrived_ns: int | None = None) -> bool:
+        """A command from a source that names itself in ``meta.operator`` without a lease:
+        the ROS 2 node (``ros2:<topic>``, :mod:`mssr.telecontrol.ros2`) goes to
+        :meth:`offer_plain` as its own source, alive while its liveliness is (see
+        :meth:`operator_alive`); ``meta`` None or naming nobody is :data:`ANONYMOUS`. Any
+        other name is refused: a name without a lease proves nothing."""
+        who = "" if meta is None else meta.operator
+        sent = None if meta is None else meta.sent_ns
+        if not who:
+            return self.offer_plain(v, omega, sent_ns=sent, arrived_ns=arrived_ns)
+        if who.startswith(ROS2_OPERATOR_PREFIX):
+            return self.offer_plain(v, omega, source=who, sent_ns=sent, arrived_ns=arrived_ns)
+        with self._lock:
+            return self._refuse(f"a command naming operator {who} without a lease "
+                                "(unsigned): a name proves nothing")
+
+    def offer_plain(self, v: float, omega: float, *, source: str = ANONYMOUS,
+                    sent_ns: int | None = None, arrived_ns: int | None = None) -> bool:
+        """A plain command (v m/s, omega rad/s) from a source that does not authenticate:
+        a plain ``geometry_msgs/Twist`` on Zenoh (``source`` :data:`ANONYMOUS`, obeyed only
+        when ``anonymous`` is set), the ROS 2 node (``source`` ``ros2:<topic>``, obeyed
+        while its liveliness is alive: :meth:`operator_alive`). The one entry point for
+        such sources: each counts as one operator, holds control only while its commands
+        come (within ``command_timeout``; the loss of its liveliness stops at once), and
+        is refused while a lease or another source holds control. Returns whether it is
+        obeyed."""
+        now = self._clock()
+        with self._lock:
+            self._expire(now)
+            if source == ANONYMOUS and not self.anonymous:
+                ok = self._refuse(f"a plain command from {source} (no lease) and "
+                                  "anonymous_commands is off")
+            elif source != ANONYMOUS and source not in self._live:
+                ok = self._refuse(f"{source} has no liveliness (no publisher seen)")
+            elif self._holder() not in (None, source):
+                ok = self._refuse(f"control is held by {self._holder()}")
+            else:
+                if self._plain is None:
+                    self._event(f"control: {source} commands (plain, while they come)")
+                self._plain = source
+                ok = self._obey(v, omega, now, sent_ns, arrived_ns)
+        self._flush_events()
+        return ok
 
     def operator_alive(self, operator: str) -> None:
-        """An operator's liveliness token appeared."""
+        """An operator's liveliness token appeared (at most :data:`MAX_OPERATORS` are
+        tracked; more are ignored and counted: such an operator cannot get a lease)."""
         with self._lock:
-            self._live.add(operator)
+            if operator not in self._live:
+                if len(self._live) >= MAX_OPERATORS:
+                    self._n["operators_ignored"] += 1
+                    if self._n["operators_ignored"] == 1:
+                        self._event(f"control: more than {MAX_OPERATORS} operator tokens; "
+                                    "the others are ignored")
+                else:
+                    self._live.add(operator)
+        self._flush_events()
 
     def operator_gone(self, operator: str) -> None:
-        """An operator's liveliness token vanished: if it held control, stop at once."""
+        """An operator's liveliness token vanished: if it held the lease, the lease ends
+        (stop at once; its commands are refused until it acquires a new lease)."""
         with self._lock:
             self._live.discard(operator)
-            if self._holder == operator:
-                self._holder, self._cmd = None, None
+            lease = self._lease
+            if lease is not None and lease.operator == operator:
                 self._n["operator_losses"] += 1
+                self._end_lease(f"link lost: operator {operator}'s liveliness token "
+                                "vanished")
+            elif self._plain is not None and self._plain == operator:
+                self._n["operator_losses"] += 1
+                self._plain, self._cmd = None, None
+                why = f"link lost: {operator}'s liveliness vanished"
+                self._stopped_because = why
+                self._event(f"control: {why}; stopped")
+        self._flush_events()
 
     # -- read by the loop -----------------------------------------------------------------
     def command(self, now: float) -> VelocityCommand | None:
         """The command in force, or None (stand still): see the module docstring."""
-        t = self._clock()
         with self._lock:
+            self._expire(self._clock())
             cmd = self._cmd
-            if cmd is not None and t - self._at > self.command_timeout:
-                self._cmd = cmd = None
-                self._n["watchdog_stops"] += 1
-            return cmd
+        if self._pending_events:
+            self._flush_events()
+        return cmd
 
     @property
     def holder(self) -> str | None:
-        """Who holds control now (an operator's session id, :data:`ANONYMOUS`, or None)."""
+        """Who holds control now (an operator's session id, a plain source, or None)."""
         with self._lock:
-            if _lapses(self._holder) and self._clock() - self._at > self.command_timeout:
-                return None
-            return self._holder
+            self._expire(self._clock())
+            holder = self._holder()
+        self._flush_events()
+        return holder
+
+    @property
+    def lease_id(self) -> str | None:
+        """The id of the lease in force (not a secret: commands need its secret), or None."""
+        with self._lock:
+            self._expire(self._clock())
+            return None if self._lease is None else self._lease.id
+
+    def ended(self, n: int = 8) -> dict[str, str]:
+        """The ``n`` newest ended leases: id -> why it ended (the status shows them, so that
+        an operator learns why it lost control)."""
+        with self._lock:
+            items = list(self._ended.items())[-n:]
+        return dict(items)
 
     @property
     def operators(self) -> list[str]:
@@ -236,9 +471,12 @@ class RemoteCommands:
     @property
     def stats(self) -> CommandStats:
         """The counters now."""
-        holder = self.holder
         with self._lock:
-            return CommandStats(holder=holder, last_refusal=self._last_refusal, **self._n)
+            self._expire(self._clock())
+            out = CommandStats(holder=self._holder(), last_refusal=self._last_refusal,
+                               stopped_because=self._stopped_because, **self._n)
+        self._flush_events()
+        return out
 
 
 class ZenohTopicSink(Recorder):
@@ -408,8 +646,12 @@ class RobotLink(Resource):
         if s.ros2 is not None:
             self.ros2 = self._own(Ros2Node(self.session, s.ros2, self.commands))
             self.sink.mirror = self.ros2.publish
+        self._cmd_key = s.key("cmd_vel")
+        self._lease_key = s.key("lease")
         self._cmd_sub = self._own_undeclare(
-            self.session.declare_subscriber(s.key("cmd_vel"), self._on_command))
+            self.session.declare_subscriber(self._cmd_key, self._on_command))
+        self._lease_q = self._own_undeclare(
+            self.session.declare_queryable(self._lease_key, self._on_lease))
         self._op_sub = self._own_undeclare(self.session.liveliness().declare_subscriber(
             f"{s.prefix}/operators/*", self._on_operator, history=True))
         self._status_q = self._own_undeclare(
@@ -432,17 +674,61 @@ class RobotLink(Resource):
 
         arrived = time.monotonic_ns()
         try:
+            key = str(sample.key_expr)
+            if key != self._cmd_key:  # mssr/*/cmd_vel would drive every robot at once
+                self.commands.refuse(f"a command on {key[:80]!r}, not on {self._cmd_key!r} "
+                                     "(wildcard keys are refused)")
+                return
             if sample.kind != zenoh.SampleKind.PUT:
                 self.commands.malformed("a DELETE on cmd_vel")
                 return
-            v, omega = decode_twist(sample.payload.to_bytes())
+            payload = sample.payload.to_bytes()
+            v, omega = decode_twist(payload)
             att = sample.attachment
-            meta = decode_attachment(None if att is None else att.to_bytes())
-            self.commands.offer(v, omega, meta, arrived_ns=arrived)
+            raw = None if att is None else att.to_bytes()
+            meta = decode_attachment(raw)
+            if meta.mac and raw is not None:
+                self.commands.offer_signed(v, omega, meta, raw, payload, arrived_ns=arrived)
+            elif meta.operator:
+                self.commands.refuse(f"a command naming operator {meta.operator} without a "
+                                     "lease (unsigned): a name proves nothing")
+            else:
+                self.commands.offer_plain(v, omega, sent_ns=meta.sent_ns, arrived_ns=arrived)
         except (FrameError, ValueError) as exc:
             self.commands.malformed(str(exc))
         except Exception as exc:  # a bug must not kill Zenoh's thread silently: count it
             self.commands.malformed(f"{type(exc).__name__}: {exc}")
+
+    def _on_lease(self, query: zenoh.Query) -> None:
+        """A lease request (see :mod:`mssr.telecontrol.wire`): granted in the reply (which
+        only the querier receives) or refused with the reason."""
+        try:
+            key = str(query.key_expr)
+            if key != self._lease_key:
+                why = f"a lease request on {key[:80]!r}, not {self._lease_key!r}"
+                self.commands.refuse(why)
+                return  # no reply on a wildcard: the querier times out
+            payload = query.payload
+            op, take, public = decode_lease_request(b"" if payload is None
+                                                    else payload.to_bytes())
+            why_not = self.commands.lease_refusal(op, take_over=take)
+            if why_not is None:
+                mine = LeaseKey()
+                lease = secrets.token_hex(16)
+                why_not = self.commands.grant(op, lease, lease_secret(mine, public, lease),
+                                              take_over=take)
+                if why_not is None:
+                    query.reply(self._lease_key, encode_lease_grant(lease, mine))
+                    return
+            else:
+                self.commands.refuse(f"lease for {op} refused: {why_not}")
+            query.reply_err(why_not.encode())
+        except (FrameError, ValueError) as exc:
+            self.commands.malformed(f"lease request: {exc}")
+            with contextlib.suppress(Exception):
+                query.reply_err(f"not a lease request: {exc}".encode())
+        except Exception as exc:  # never raise into Zenoh's thread
+            self.commands.malformed(f"lease request: {type(exc).__name__}: {exc}")
 
     def _on_operator(self, sample: zenoh.Sample) -> None:
         import zenoh
@@ -467,11 +753,15 @@ class RobotLink(Resource):
         with self._status_lock:
             out = dict(self._status)
         st = self.commands.stats
-        out["control"] = {"holder": st.holder, "accepted": st.accepted,
-                          "malformed": st.malformed, "refused": st.refused,
-                          "watchdog_stops": st.watchdog_stops,
+        out["control"] = {"holder": st.holder, "lease": self.commands.lease_id,
+                          "ended": self.commands.ended(),
+                          "stopped_because": st.stopped_because,
+                          "accepted": st.accepted, "malformed": st.malformed,
+                          "refused": st.refused, "forged": st.forged,
+                          "replayed": st.replayed, "watchdog_stops": st.watchdog_stops,
                           "operator_losses": st.operator_losses, "take_overs": st.take_overs,
-                          "last_refusal": st.last_refusal,
+                          "leases": st.leases, "last_refusal": st.last_refusal,
+                          "operators_ignored": st.operators_ignored,
                           "command_timeout_s": self.commands.command_timeout,
                           "operators": self.commands.operators}
         if self.ros2 is not None:
@@ -492,6 +782,7 @@ class RobotLink(Resource):
                                   diagnostics_period=self.settings.diagnostics_period)
         self._runtime = runtime
         self._config_text = config_text(runtime.config)
+        self.commands.on_event = runtime.event  # control changes on the robot's console
         rate = _RateMeter()
 
         def publish(record: CycleRecord) -> None:

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Final
 
@@ -45,6 +46,7 @@ __all__ = [
     "TelecontrolSettings",
     "load_settings",
     "load_zenoh_config",
+    "short_error",
     "topic_key",
 ]
 
@@ -123,7 +125,25 @@ def load_zenoh_config(source: str | os.PathLike[str] | zenoh.Config) -> zenoh.Co
     try:
         return zenoh.Config.from_file(name)
     except zenoh.ZError as exc:
-        raise ConfigurationError(f"Zenoh config {name!r}: {exc}") from None
+        raise ConfigurationError(f"Zenoh config {name!r}: {short_error(exc)}") from None
+
+
+_RUST_WHERE: Final = re.compile(r"\s+at \S+\.rs:\d+\.?")
+_EXPECTED: Final = re.compile(r",?\s*expected (one of )?`.*$")
+_SHORT: Final = 200
+
+
+def short_error(exc: BaseException | str) -> str:
+    """One short line of a Zenoh error: its first line without the Rust source location
+    (`` at /root/.cargo/.../orchestrator.rs:447.``) and without serde's list of every
+    field it expected, at most 200 characters."""
+    text = str(exc).strip()
+    text = text.splitlines()[0].strip() if text else type(exc).__name__
+    text = _RUST_WHERE.sub("", text)
+    text = _EXPECTED.sub("", text).rstrip(" !.,")
+    if len(text) > _SHORT:
+        text = text[:_SHORT - 3].rstrip() + "..."
+    return text or type(exc).__name__
 
 
 def _get(config: zenoh.Config, key: str) -> Any:
