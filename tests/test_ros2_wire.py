@@ -262,8 +262,9 @@ def test_settings_read_the_ros2_table() -> None:
 
 
 def test_the_ros2_operator_in_the_arbiter() -> None:
+    from mssr.record.convert import twist
     from mssr.telecontrol.robot import RemoteCommands
-    from mssr.telecontrol.wire import CommandMeta
+    from mssr.telecontrol.wire import CommandMeta, decode_attachment, sign_command
 
     t = [0.0]
     rc = RemoteCommands(command_timeout=0.5, clock=lambda: t[0])
@@ -274,11 +275,15 @@ def test_the_ros2_operator_in_the_arbiter() -> None:
     assert rc.offer(0.2, 0.0, ros)
     assert rc.holder == ros.operator
     rc.operator_alive("abc123")
-    assert not rc.offer(0.1, 0.0, CommandMeta(operator="abc123"))  # an mssr operator waits
+    # an mssr operator (a lease, signed commands: docs/telecontrol.md) waits
+    assert "held by ros2:" in str(rc.grant("abc123", "L1", bytes(32)))
     t[0] = 0.6  # the ROS 2 commands stopped: the watchdog, and control lapses
     assert rc.command(0.0) is None
     assert rc.holder is None
-    assert rc.offer(0.1, 0.0, CommandMeta(operator="abc123"))  # now the mssr operator
+    assert rc.grant("abc123", "L1", bytes(32)) is None  # now the mssr operator
+    payload = twist(0.1, 0.0)
+    att = sign_command(CommandMeta("abc123", lease="L1", seq=1), payload, bytes(32))
+    assert rc.offer_signed(0.1, 0.0, decode_attachment(att), att, payload)
     assert not rc.offer(0.2, 0.0, ros)  # and ROS 2 is refused while it holds control
     assert "held by abc123" in str(rc.stats.last_refusal)
     rc.operator_gone("abc123")

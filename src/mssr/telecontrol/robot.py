@@ -386,7 +386,7 @@ class RemoteCommands:
                 ok = self._refuse(f"a plain command from {source} (no lease) and "
                                   "anonymous_commands is off")
             elif source != ANONYMOUS and source not in self._live:
-                ok = self._refuse(f"{source} has no liveliness (no publisher seen)")
+                ok = self._refuse(f"{source} has no liveliness token (no publisher seen)")
             elif self._holder() not in (None, source):
                 ok = self._refuse(f"control is held by {self._holder()}")
             else:
