@@ -567,7 +567,9 @@ def test_shipped_configs_load() -> None:
     names = sorted(p.name for p in DOCS.glob("*.json5"))
     assert names == ["operator-lan-peer.json5", "operator-tls.json5",
                      "operator-via-router.json5", "robot-behind-router.json5",
-                     "robot-lan-peer.json5", "robot-tls-users-roles.json5", "router.json5"]
+                     "robot-lan-peer.json5", "robot-ros2-router.json5",
+                     "robot-ros2-to-rmw-zenohd.json5", "robot-tls-users-roles.json5",
+                     "router.json5"]
     for name in names:
         s = load_settings(zenoh.Config.from_file(DOCS / name))
         if name.startswith("robot"):
