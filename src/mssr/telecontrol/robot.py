@@ -634,6 +634,7 @@ class RobotLink(Resource):
         self._status: dict[str, Any] = {"robot": s.robot, "running": False}
         self._config_text = ""
         self._runtime: Runtime | None = None
+        self._outbox: _Outbox | None = None
         try:
             self.session: zenoh.Session = zenoh.open(zcfg)
         except zenoh.ZError as exc:
@@ -766,12 +767,23 @@ class RobotLink(Resource):
                           "operators": self.commands.operators}
         if self.ros2 is not None:
             out["ros2"] = self.ros2.status()
+        box = self._outbox
+        if box is not None:
+            out["publishing"] = box.counts()
         return out
 
     def publisher(self, runtime: Runtime) -> Publisher:
         """The :class:`mssr.robot.Publisher` that puts ``runtime``'s cycles on Zenoh (add it
         to ``runtime.publishers`` before the run; ``runtime.commands`` should be
-        :attr:`commands`)."""
+        :attr:`commands`).
+
+        The loop's thread only updates the status and hands the cycle's record over: the
+        conversions and the puts run on a thread of their own (``mssr-zenoh-publish``),
+        which takes the newest record; a record it had no time for is dropped and counted
+        (``status.publishing``), so the loop never waits for the network, however many
+        subscribers or however slow the links."""
+        if self._outbox is not None:
+            raise MssrError(f"{self._resource_label()} already publishes a runtime")
         from mssr.record.robot import RuntimePublisher
         from mssr.record.writer import unix_offset_ns
         from mssr.robot.config import config_text
@@ -784,6 +796,7 @@ class RobotLink(Resource):
         self._config_text = config_text(runtime.config)
         self.commands.on_event = runtime.event  # control changes on the robot's console
         rate = _RateMeter()
+        box = self._outbox = self._own(_Outbox(topics))
 
         def publish(record: CycleRecord) -> None:
             if self.closed:
@@ -809,9 +822,65 @@ class RobotLink(Resource):
             }
             with self._status_lock:
                 self._status = snapshot
-            topics(record)
+            box.hand(record)  # the network is the publishing thread's business
 
         return publish
+
+
+class _Outbox(Resource):
+    """A newest-value slot between the control loop and the publishing thread.
+
+    :meth:`hand` (the loop) never blocks: it replaces a record not yet taken (counted as
+    dropped). The thread publishes each record it takes with ``publish``; an error there is
+    counted (the last one kept), never raised into the loop.
+    """
+
+    def __init__(self, publish: Callable[[CycleRecord], object]) -> None:
+        from mssr.resource import Worker
+
+        super().__init__()
+        self._publish = publish
+        self._lock = threading.Lock()
+        self._ready = threading.Event()
+        self._record: CycleRecord | None = None
+        self._n = {"handed": 0, "published": 0, "dropped": 0, "errors": 0}
+        self._last_error: str | None = None
+        self._worker = self._own(Worker(self._run, name="mssr-zenoh-publish",
+                                        what="the Zenoh publishing thread",
+                                        wake=self._ready.set))
+
+    def hand(self, record: CycleRecord) -> None:
+        """Give ``record`` to the publishing thread (the newest wins)."""
+        with self._lock:
+            self._n["handed"] += 1
+            if self._record is not None:
+                self._n["dropped"] += 1
+            self._record = record
+        self._ready.set()
+
+    def _run(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            self._ready.wait()
+            self._ready.clear()
+            with self._lock:
+                record, self._record = self._record, None
+            if record is None or stop.is_set():
+                continue
+            try:
+                self._publish(record)
+            except Exception as exc:  # counted; the loop goes on
+                with self._lock:
+                    self._n["errors"] += 1
+                    self._last_error = f"{type(exc).__name__}: {exc}"[:200]
+            else:
+                with self._lock:
+                    self._n["published"] += 1
+
+    def counts(self) -> dict[str, Any]:
+        """Records handed over, published, dropped (the thread was behind), publishing
+        errors and the last one."""
+        with self._lock:
+            return {**self._n, "last_error": self._last_error}
 
 
 def _warm_serializers() -> None:
