@@ -275,3 +275,88 @@ def test_progress_bar_on_a_terminal_and_lines_elsewhere() -> None:
     assert len(out) == 5  # every 10 % of the expected steps
     assert out[-1].startswith("  t=   10.0 s of ~20 s  EKF pose")
     assert "\r" not in plain.getvalue()
+
+
+# ------------------------------------------- the demo records through the runtime's publisher
+
+
+def _topics_and_frames(path: Path) -> tuple[dict[str, set[str]], set[str]]:
+    """topic -> the frame ids its messages carry (header and child frames), and the child
+    frames of /tf_static."""
+    from mssr.record.reader import RecordingFile
+
+    frames: dict[str, set[str]] = {}
+    static: set[str] = set()
+    for m in RecordingFile(path).messages():
+        seen = frames.setdefault(m.topic, set())
+        msg = m.msg
+        items = msg.transforms if m.topic in ("/tf", "/tf_static") else \
+            msg.markers if m.topic == "/sonar/cones" else \
+            msg.status if m.topic == "/diagnostics" else [msg]
+        for item in items:
+            header = getattr(item, "header", None)
+            if header is not None and header.frame_id:
+                seen.add(header.frame_id)
+            child = getattr(item, "child_frame_id", "")
+            if child:
+                seen.add(child)
+                if m.topic == "/tf_static":
+                    static.add(child)
+    return frames, static
+
+
+def test_a_demo_recording_carries_the_topics_and_frames_of_a_run_recording(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from mssr.cli import main
+
+    f = tmp_path / "short.csv"
+    f.write_text("x,y\n2.0,1.5\n3.0,1.5\n")
+    demo_rec, run_rec = tmp_path / "demo.mcap", tmp_path / "run.mcap"
+    assert main(["demo", "--path", str(f), "--quiet", "--record", str(demo_rec)]) == 0
+    assert main(["run", "--sim", "--fast", "--duration", "1.5", "--quiet",
+                 "--record", str(run_rec)]) == 0
+    capsys.readouterr()
+    d_frames, d_static = _topics_and_frames(demo_rec)
+    r_frames, r_static = _topics_and_frames(run_rec)
+    assert set(d_frames) == set(r_frames)  # /cmd_vel, /diagnostics, /sonar/cones, ...
+    assert {"/cmd_vel", "/diagnostics", "/fix", "/sonar/cones", "/ground_truth"} <= \
+        set(d_frames)
+    for topic, fr in d_frames.items():
+        if topic not in ("/diagnostics", "/tf_static"):
+            assert fr == r_frames[topic], topic
+    # every sensor frame is one /tf_static places (the sonars' included)
+    sensor_frames = set().union(*(fr for t, fr in d_frames.items()
+                                  if t not in ("/tf", "/tf_static", "/diagnostics")))
+    assert sensor_frames - d_static <= {"odom", "base_link", "base_link_truth"}
+    assert d_static == r_static
+
+
+def test_an_interrupted_demo_keeps_and_finishes_its_recording(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+    import signal
+
+    from mssr.cli import main
+    from mssr.record.reader import RecordingFile
+
+    step = demo.Progress.__call__
+
+    def ctrl_c_at_step_30(self: demo.Progress, k: int, r: object, st: object) -> None:
+        if k == 30:
+            os.kill(os.getpid(), signal.SIGINT)  # as a Ctrl-C in the terminal
+        step(self, k, r, st)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(demo.Progress, "__call__", ctrl_c_at_step_30)
+    rec = tmp_path / "cut.mcap"
+    assert main(["demo", "--laps", "1", "--record", str(rec)]) == 130
+    err = capsys.readouterr().err
+    # the cycle of step 30 (t = 3.0 s) was the last: the stop comes at the next boundary
+    assert f"stopped by SIGINT after 3.0 s simulated; kept and finished {rec} (31 cycles)" \
+        in err
+    info = RecordingFile(rec).info()
+    assert info.complete
+    assert 2.9 < info.duration_s < 3.1
+    assert main(["replay", str(rec), "--json"]) == 0  # the table of what ran, scored again
+    assert json.loads(capsys.readouterr().out)["steps"] == 30

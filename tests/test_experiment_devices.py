@@ -34,7 +34,8 @@ def device_run() -> ExperimentResult:
 def test_every_device_is_read(device_run: ExperimentResult) -> None:
     rec = device_run.recording
     n = len(rec)
-    assert rec.meta == {"source": "devices", "path": "L", "path_closed": False, "completed": True}
+    assert rec.meta == {"source": "devices", "path": "L", "path_closed": False, "completed": True,
+                        "stop_reason": "path done"}
     assert rec.config.encoder_bits == 32  # the board's counters, stated in the recording
     assert 130 < n < 200
     # Encoders: counts grow as the wheels turn forward (0.5 m/s max: < 160 ticks a step).

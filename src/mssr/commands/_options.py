@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import signal
 import tempfile
+from collections.abc import Callable, Iterator
+from types import FrameType
 from typing import Any
 
 from mssr.errors import ConfigurationError
@@ -15,6 +19,7 @@ __all__ = [
     "check_input_file",
     "check_output_dir",
     "check_output_file",
+    "stop_on_signals",
 ]
 
 
@@ -114,3 +119,26 @@ def check_output_file(path: str, option: str) -> str:
             f"{option} {path!r}: cannot write the file: {exc.strerror or exc}"
         ) from exc
     return path
+
+
+@contextlib.contextmanager
+def stop_on_signals(request_stop: Callable[[str], object]) -> Iterator[dict[str, str]]:
+    """While the block runs, SIGINT and SIGTERM call ``request_stop(name)`` (a runtime ends
+    its run at the next cycle, the wheels stopped, its recording finished); a second SIGINT
+    raises KeyboardInterrupt at once (the boards' watchdog still stops the motors). Yields
+    a dict that holds ``"signal"``: the first signal's name, once one came."""
+    got: dict[str, str] = {}
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        name = signal.Signals(signum).name
+        got.setdefault("signal", name)
+        request_stop(name)
+        if signum == signal.SIGINT:  # a second Ctrl-C interrupts even a stuck shutdown
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield got
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)

@@ -28,6 +28,7 @@ from mssr.record.writer import (
 )
 
 if TYPE_CHECKING:
+    from mssr.record.replay import FusionSettings
     from mssr.robot.loop import Runtime
 
 __all__ = [
@@ -102,15 +103,19 @@ def live_banner(live: str | None, port: int | None) -> str:
 
 @contextlib.contextmanager
 def runtime_recording(runtime: Runtime, record: str | None, live: str | None,
-                      *, status: TextIO | None = None) -> Iterator[Recorder | None]:
+                      *, status: TextIO | None = None, settings: FusionSettings | None = None,
+                      ) -> Iterator[Recorder | None]:
     """Record and/or serve ``runtime``'s cycles while the block runs (nothing when both
-    are None); the file is finished when the block ends, however it ends."""
+    are None); the file is finished when the block ends, however it ends (``settings``:
+    the estimator's, when it is not the runtime's own, see
+    :func:`mssr.record.robot.open_runtime_recorder`)."""
     if not record and live is None:
         yield None
         return
     from mssr.record.robot import open_runtime_recorder
 
-    recorder, publisher = open_runtime_recorder(runtime, record or None, live, overwrite=True)
+    recorder, publisher = open_runtime_recorder(runtime, record or None, live, overwrite=True,
+                                                settings=settings)
     out = sys.stderr if status is None else status
     with recorder:
         if recorder.server is not None:

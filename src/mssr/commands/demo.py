@@ -11,18 +11,25 @@ robot runs) on the simulated clock: the simulated MSSR boards, LMS 221 and GPS o
 serial pairs, read through the real drivers, with the experiment's filter and room
 (:func:`mssr.experiment.devices.run_on_devices`); ``--source inprocess`` simulates the
 sensors directly (:class:`mssr.experiment.InProcessSource`).
+
+``--record`` and ``--live`` of the devices run go through the runtime's publisher, as ``mssr
+run``'s do (the same topics and frames, and ``/ground_truth``), with the experiment's exact
+measurement table added at the end for ``mssr replay``. Ctrl-C (SIGINT) or SIGTERM stops
+the run at the next cycle: what was recorded is kept and the file finished (exit status
+130 after SIGINT, 0 after SIGTERM).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import replace
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from mssr.commands._options import add_command, check_output_dir
 from mssr.control import PAPER_CRUISE_SPEED, Path, Reading
@@ -37,6 +44,11 @@ from mssr.experiment import (
 )
 from mssr.experiment.recorder import chain
 from mssr.fusion.pipeline import FusionStep
+
+if TYPE_CHECKING:
+    from mssr.record.replay import FusionSettings
+    from mssr.record.writer import Recorder
+    from mssr.robot.loop import Runtime
 
 SOURCES = ("devices", "inprocess")
 
@@ -203,6 +215,33 @@ def write_outputs(result: ExperimentResult, directory: str) -> list[str]:
     return written
 
 
+@contextlib.contextmanager
+def _recorded(rt: Runtime, settings: FusionSettings, record: str | None, live: str | None,
+              got: dict[str, str]) -> Iterator[Recorder | None]:
+    """The devices run's context: ``--record`` / ``--live`` through the runtime's publisher
+    (:func:`mssr.commands._recording.runtime_recording`), and SIGINT / SIGTERM stopping the
+    run at the next cycle (the signal's name lands in ``got``)."""
+    from mssr.commands._options import stop_on_signals
+    from mssr.commands._recording import runtime_recording
+
+    with runtime_recording(rt, record, live, status=sys.stderr, settings=settings) as rec, \
+            stop_on_signals(rt.request_stop) as seen:
+        try:
+            yield rec
+        finally:
+            got.update(seen)
+
+
+def _interrupted(result: ExperimentResult, signal_name: str, record: str | None) -> int:
+    """Say that a signal stopped the run (and what was kept); 130 after SIGINT, else 0."""
+    rec = result.recording
+    t = float(rec.t[-1]) if len(rec) else 0.0
+    kept = f"; kept and finished {record} ({len(rec)} cycles)" if record else ""
+    print(f"mssr demo: stopped by {signal_name} after {t:.1f} s simulated{kept}",
+          file=sys.stderr, flush=True)
+    return 130 if signal_name == "SIGINT" else 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the experiment and print the table (or JSON); returns 0.
 
@@ -228,27 +267,41 @@ def run(args: argparse.Namespace) -> int:
     guess = int(path.length * laps / PAPER_CRUISE_SPEED / config.dt * 1.15)
     if not args.quiet:
         print(f"mssr demo: {path.name}, {laps} lap(s), source {args.source}", file=sys.stderr)
-    def run_once(cfg: ExperimentConfig) -> ExperimentResult:
+    devices = args.source == "devices"
+    got: dict[str, str] = {}  # the signal that stopped the run, if one did
+
+    def run_once(cfg: ExperimentConfig, *, recorded: bool) -> ExperimentResult:
         progress = None if args.quiet else Progress(guess)
         try:
-            steps = chain(progress, live(cfg))  # the bar, and --live's publisher
-            if args.source == "devices":  # mssr.robot.Runtime on simulated devices
+            if devices:  # mssr.robot.Runtime on simulated devices, its publisher recording
                 from mssr.experiment.devices import run_on_devices
 
-                return run_on_devices(cfg, path=path, progress=steps)
+                def recording(rt: Runtime, settings: FusionSettings
+                              ) -> contextlib.AbstractContextManager[Recorder | None]:
+                    return _recorded(rt, settings, args.record if recorded else None,
+                                     args.live if recorded else None, got)
+
+                return run_on_devices(cfg, path=path, progress=progress, recording=recording)
+            steps = chain(progress, live(cfg))  # the bar, and --live's publisher
             return run_experiment(cfg, path=path, progress=steps)
         finally:
             if progress is not None:
                 progress.close()
 
-    with experiment_live(args.live, None if args.quiet else sys.stderr) as live:
-        result = run_once(config)
+    with experiment_live(None if devices else args.live,
+                         None if args.quiet else sys.stderr) as live:
+        result = run_once(config, recorded=True)
+        if got:
+            return _interrupted(result, got["signal"], args.record)
         without = None
         if args.compare_steering:
             if not args.quiet:
                 print("mssr demo: again, steered by odometry alone", file=sys.stderr)
-            without = run_once(replace(config, steer_by="odometry"))
-    if args.record:
+            # (--record and --live carry the first run)
+            without = run_once(replace(config, steer_by="odometry"), recorded=False)
+            if got:
+                return _interrupted(without, got["signal"], None)
+    if args.record and not devices:
         from mssr.experiment.recorder import write_experiment
 
         write_experiment(result.recording, args.record, overwrite=True)

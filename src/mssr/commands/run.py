@@ -24,10 +24,7 @@ import argparse
 import contextlib
 import json
 import logging
-import signal
 import sys
-from collections.abc import Iterator
-from types import FrameType
 from typing import Any
 
 from mssr._validate import check_int, check_positive
@@ -76,27 +73,6 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-@contextlib.contextmanager
-def _stop_on_signals(request_stop: Any) -> Iterator[dict[str, str]]:
-    """SIGINT and SIGTERM end the run at the next cycle (the wheels are stopped); a second
-    SIGINT raises KeyboardInterrupt at once (the boards' watchdog still stops the motors)."""
-    got: dict[str, str] = {}
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        name = signal.Signals(signum).name
-        got.setdefault("signal", name)
-        request_stop(name)
-        if signum == signal.SIGINT:  # a second Ctrl-C interrupts even a stuck shutdown
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-
-    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield got
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the ``run`` subcommand; returns the exit status."""
     from mssr.robot.config import check_ports_exist, load_config, paper_config, paper_config_text
@@ -114,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigurationError("--laps counts the laps of a path: give --path too")
     if args.robot is not None and args.zenoh is None:
         raise ConfigurationError("--robot names the robot on Zenoh: give --zenoh too")
+    from mssr.commands._options import stop_on_signals
     from mssr.commands._recording import check_arguments, runtime_recording
 
     check_arguments(args)  # --record / --live, before any work
@@ -152,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
                 rt.commands = link.commands  # an operator's commands, clamped and guarded
             rt.publishers.append(link.publisher(rt))
         stack.enter_context(runtime_recording(rt, args.record, args.live, status=out))
-        got = stack.enter_context(_stop_on_signals(rt.request_stop))
+        got = stack.enter_context(stop_on_signals(rt.request_stop))
         try:
             summary = rt.run(args.duration)
         except RunAbortedError as exc:

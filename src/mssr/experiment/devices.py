@@ -9,14 +9,24 @@ of it reproduces the run's estimates exactly. :func:`robot_config` is the mappin
 :class:`ExperimentConfig` onto the paper's :class:`~mssr.robot.config.RobotConfig` with
 every device simulated.
 
+``recording`` records (or serves live) the run through the runtime's own publisher
+(:class:`mssr.record.RuntimePublisher`: the topics and frames of ``mssr run``, the
+experiment's fusion settings as metadata), and adds the exact measurement table at the end
+(:func:`mssr.experiment.recorder.experiment_metadata`) so ``mssr replay`` scores the run
+bit for bit; a run stopped early (:meth:`mssr.robot.Runtime.request_stop`, e.g. on SIGINT)
+keeps and finishes what it recorded.
+
 Units: metres, seconds, radians, REP-103.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -34,9 +44,18 @@ from mssr.robot.config import GpsDevice, LmsDevice, Mount, RobotConfig, paper_co
 
 if TYPE_CHECKING:
     from mssr.messages import LaserScan
+    from mssr.record.replay import FusionSettings
+    from mssr.record.writer import Recorder
+    from mssr.robot.loop import Runtime
     from mssr.robot.outputs import CycleRecord
 
-__all__ = ["robot_config", "run_on_devices"]
+#: ``recording(runtime, settings)``: the context to run in, giving the recorder the
+#: runtime's publisher writes to (None: nothing recorded), e.g.
+#: :func:`mssr.commands._recording.runtime_recording`
+RecordingFactory = Callable[["Runtime", "FusionSettings"],
+                            AbstractContextManager["Recorder | None"]]
+
+__all__ = ["RecordingFactory", "robot_config", "run_on_devices"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -89,6 +108,7 @@ def run_on_devices(
     *,
     path: Path | None = None,
     progress: ProgressCallback | None = None,
+    recording: RecordingFactory | None = None,
 ) -> ExperimentResult:
     """Drive ``path`` (default: the rounded rectangle, ``config.laps`` laps when closed)
     through :class:`mssr.robot.Runtime` on simulated devices and score it.
@@ -98,8 +118,15 @@ def run_on_devices(
     simulated clock paced by ``config.realtime_factor`` (0: flat out); the run lasts until
     the path is done or :func:`~mssr.experiment.run.max_time` of simulated time.
     Every ``laser_every``-th cycle keeps the newest LMS scan. ``progress`` is called after
-    every cycle from the second with (step, reading, fusion step).
+    every cycle from the second with (step, reading, fusion step). ``recording``: see the
+    module docstring; the result's ``recording.meta["stop_reason"]`` says how the run
+    ended (``"path done"``, ``"duration"``, or what stopped it).
     """
+    from mssr.experiment.recorder import (
+        EXPERIMENT_METADATA,
+        experiment_metadata,
+        experiment_settings,
+    )
     from mssr.robot.loop import Runtime
 
     cfg = config or ExperimentConfig()
@@ -114,6 +141,9 @@ def run_on_devices(
     angles: list[FloatArray] = []
     holder: list[Runtime] = []
     latest: list[LaserScan | None] = [None, None]  # the newest scan, the last one kept
+    stamps: list[int] = []  # each row's stamp on the loop's clock, ns (as the publisher's)
+    scans_seen = [0, -1]  # scans handed on so far, the index of the newest
+    kept: list[int] = []  # the index of each kept scan among them
 
     def publish(record: CycleRecord) -> None:
         if record.board is None:  # no board poll: no row (the encoders give the time base)
@@ -122,11 +152,14 @@ def run_on_devices(
         k = len(readings)
         if record.scan is not None:
             latest[0] = record.scan
+            scans_seen[1] = scans_seen[0]
+            scans_seen[0] += 1
         laser = None
         scan = latest[0]
         if (cfg.laser_every and k % cfg.laser_every == 0 and scan is not None
                 and scan is not latest[1]):
             latest[1] = scan
+            kept.append(scans_seen[1])
             laser = np.asarray(scan.ranges, dtype=np.float64)
             if not angles:
                 angles.append(scan.angle_min + scan.angle_increment
@@ -142,6 +175,7 @@ def run_on_devices(
             sonar=None if record.board.sonar is None else record.board.sonar.distances,
         )
         readings.append(r)
+        stamps.append(round(rt.clock.now() * 1e9))
         if k > 0:
             st = FusionStep(record.odometry, record.pose, record.compass_r33,
                             record.compass_accepted)
@@ -151,22 +185,33 @@ def run_on_devices(
 
     t0 = time.perf_counter()
     pace = cfg.realtime_factor if cfg.realtime_factor > 0 else None
+    settings = experiment_settings(cfg, pose0)
     with Runtime(
         robot_config(cfg, pose0), path=route, publishers=[publish], simulated_clock=True,
         pace=pace, fusion=fusion, steer_by=cfg.steer_by, sim_world=cfg.world(),
     ) as rt:
         holder.append(rt)
-        summary = rt.run(limit)
-    meta = {
-        "source": "devices",
-        "path": base.name,
-        "path_closed": base.closed,
-        "completed": summary.stop_reason == "path done",
-    }
-    rec = Recording.from_readings(
-        cfg, pose0, readings, laser_angles=angles[0] if angles else None,
-        path_points=base.points, meta=meta,
-    )
+        with (contextlib.nullcontext(None) if recording is None
+              else recording(rt, settings)) as recorder:
+            summary = None
+            try:
+                summary = rt.run(limit)
+            finally:  # however the run ended: the table of what it measured, in the file
+                stop = summary.stop_reason if summary is not None else rt.stop_reason
+                meta = {
+                    "source": "devices",
+                    "path": base.name,
+                    "path_closed": base.closed,
+                    "completed": stop == "path done",
+                    "stop_reason": stop or "error",
+                }
+                rec = Recording.from_readings(
+                    cfg, pose0, readings, laser_angles=angles[0] if angles else None,
+                    path_points=base.points, meta=meta,
+                )
+                if recorder is not None and len(rec):
+                    recorder.metadata(EXPERIMENT_METADATA, experiment_metadata(
+                        rec, recorder.time_offset_ns, stamps_ns=stamps, laser_scans=kept))
     return ExperimentResult.from_estimates(
         rec, Estimates.from_steps(pose0, steps), time.perf_counter() - t0
     )

@@ -12,9 +12,15 @@ longitude about :data:`GPS_DATUM`), then ``/odom``, ``/odometry/filtered``, ``/t
 Stamps: the step's simulated time plus ``time_offset_ns`` (default: the wall clock when the
 file is written, so tools show a real date).
 
+``mssr demo`` (``--source devices``) records the run itself through the runtime's publisher
+(:class:`mssr.record.RuntimePublisher`, the topics and frames of ``mssr run``) and adds the
+``mssr/experiment`` record at the end (:func:`experiment_metadata`); this module's
+:func:`write_experiment` writes ``--source inprocess`` runs and ``mssr replay --record``.
+
 The file also holds, in the ``mssr/experiment`` metadata record (JSON), the experiment's
 settings and the measurement table its fusion consumed, exactly (times, encoder counts,
-compass headings, GPS fixes, truth, path): :func:`read_experiment` gives the
+compass headings, GPS fixes, truth, path), with the log time of each row's messages and
+which ``/scan`` message each kept scan is: :func:`read_experiment` gives the
 :class:`~mssr.experiment.Recording` back, so ``mssr replay`` scores a demo run bit for
 bit as the run did (the ROS 2 topics carry the headings as quaternions, whose yaw comes
 back to the last bit only almost always).
@@ -26,7 +32,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Final
 
@@ -48,6 +54,7 @@ __all__ = [
     "ExperimentFile",
     "ExperimentLive",
     "chain",
+    "experiment_metadata",
     "experiment_settings",
     "read_experiment",
     "write_experiment",
@@ -104,19 +111,26 @@ def read_experiment(path: str | os.PathLike[str]) -> ExperimentFile | None:
         p = data["pose0"]
         pose0 = (float(p[0]), float(p[1]), float(p[2]))
         meta = dict(data["meta"])
+        # the log time of each row's messages (else: its time) and the /scan message each
+        # kept scan is (else: every one, in order)
+        stamps = [int(v) for v in data.get("stamps_ns", [round(float(t) * 1e9)
+                                                         for t in arrays["t"]])]
+        wanted = data.get("laser_scans")
+        picks = None if wanted is None else [int(i) for i in wanted]
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise ConfigurationError(
             f"{f.path!r}: damaged {EXPERIMENT_METADATA!r} metadata ({exc!r})") from None
-    scans: list[npt.NDArray[np.float64]] = []
+    every: list[npt.NDArray[np.float64]] = []
     sonar = np.full((n, width), np.nan)
-    step_of = {round(float(t) * 1e9) + offset: k for k, t in enumerate(arrays["t"])}
+    step_of = {stamp + offset: k for k, stamp in enumerate(stamps)}
     for m in f.messages(["/scan", *(f"/sonar/{i}" for i in range(width))]):
         if m.topic == "/scan":
-            scans.append(np.asarray(m.msg.ranges, dtype=np.float64))
+            every.append(np.asarray(m.msg.ranges, dtype=np.float64))
             continue
         k = step_of.get(m.log_time_ns)
         if k is not None:
             sonar[k, int(m.topic.rsplit("/", 1)[1])] = float(m.msg.range)
+    scans = every if picks is None else [every[i] for i in picks if 0 <= i < len(every)]
     beams = arrays["laser_angles"].shape[0]
     if len(scans) != arrays["laser_steps"].shape[0] or any(len(r) != beams for r in scans):
         why = "" if f.problem is None else f" (the file is incomplete: {f.problem})"
@@ -129,19 +143,45 @@ def read_experiment(path: str | os.PathLike[str]) -> ExperimentFile | None:
         sonar=sonar, meta=meta, **arrays), offset)
 
 
-def experiment_settings(rec: Recording, producer: str = "mssr demo") -> FusionSettings:
-    """The fusion settings of an experiment recording."""
-    c = rec.config
-    f = c.fusion(rec.pose0)
+def experiment_settings(config: ExperimentConfig, pose0: tuple[float, float, float],
+                        producer: str = "mssr demo") -> FusionSettings:
+    """The fusion settings of an experiment run with ``config`` from ``pose0``."""
+    c = config
+    f = c.fusion(pose0)
     P0 = np.array(f.ekf.P, dtype=np.float64)
     return FusionSettings(
-        pose0=rec.pose0, P0=tuple(tuple(float(v) for v in row) for row in P0),
+        pose0=pose0, P0=tuple(tuple(float(v) for v in row) for row in P0),
         wheelbase=c.wheelbase, delta=c.delta, r33_window=c.r33_window,
         r33_floor=c.r33_floor, r33_reference=c.r33_reference, adaptive_r33=True,
         fixed_r33=c.r33_floor, gps_variance=c.gps_variance or 0.0, gps_datum=GPS_DATUM,
         gps_mount=(0.0, 0.0), wheel_radius=c.wheel_radius, ticks_per_rev=c.ticks_per_rev,
         gear_ratio=c.gear_ratio, joints=_JOINTS, producer=producer,
     )
+
+
+def experiment_metadata(rec: Recording, time_offset_ns: int, *,
+                        stamps_ns: Sequence[int] | None = None,
+                        laser_scans: Sequence[int] | None = None) -> dict[str, str]:
+    """The ``mssr/experiment`` metadata record of ``rec``: its settings and exact table.
+
+    Args:
+        rec: the run's recording.
+        time_offset_ns: what the file adds to a stamp to make its log time, ns.
+        stamps_ns: each row's stamp in the file, ns (None: ``round(t * 1e9)``).
+        laser_scans: for each kept scan, the index of its message among the file's
+            ``/scan`` messages (None: the file holds exactly the kept scans).
+    """
+    data: dict[str, Any] = {
+        "config": rec.config.to_dict(), "pose0": list(rec.pose0), "meta": rec.meta,
+        "sonars": int(rec.sonar.shape[1]), "time_offset_ns": int(time_offset_ns),
+        **{name: np.asarray(getattr(rec, name)).tolist() for name in _EXACT}}
+    if stamps_ns is not None:
+        if len(stamps_ns) != len(rec):
+            raise ValueError(f"{len(stamps_ns)} stamps for {len(rec)} rows")
+        data["stamps_ns"] = [int(v) for v in stamps_ns]
+    if laser_scans is not None:
+        data["laser_scans"] = [int(i) for i in laser_scans]
+    return {"json": json.dumps(data)}
 
 
 def write_experiment(
@@ -154,6 +194,7 @@ def write_experiment(
 ) -> FusionSettings:
     """Write ``rec`` as an MCAP recording at ``path`` (see the module docstring); returns
     the settings stored in it."""
+    from mssr.drivers.board.regmap import SONAR_MOUNTS
     from mssr.fusion.geodesy import LocalTangentPlane
     from mssr.kinematics import DiffDriveGeometry
     from mssr.messages import (
@@ -168,13 +209,10 @@ def write_experiment(
         SonarSweep,
     )
 
-    settings = experiment_settings(rec, producer)
+    settings = experiment_settings(rec.config, rec.pose0, producer)
     offset = time.time_ns() if time_offset_ns is None else int(time_offset_ns)
     meta = settings.metadata()
-    meta[EXPERIMENT_METADATA] = {"json": json.dumps({
-        "config": rec.config.to_dict(), "pose0": list(rec.pose0), "meta": rec.meta,
-        "sonars": int(rec.sonar.shape[1]), "time_offset_ns": offset,
-        **{name: np.asarray(getattr(rec, name)).tolist() for name in _EXACT}})}
+    meta[EXPERIMENT_METADATA] = experiment_metadata(rec, offset)
     c = rec.config
     geo = c.geometry
     bits = c.encoder_bits
@@ -187,7 +225,9 @@ def write_experiment(
     with Recorder(path, time_offset_ns=offset, overwrite=overwrite, metadata=meta) as out:
         out.tf_static(0, [(BASE_FRAME, "laser", 0.0, 0.0, 0.0, 0.0),
                           (BASE_FRAME, "compass", 0.0, 0.0, 0.0, 0.0),
-                          (BASE_FRAME, "gps", 0.0, 0.0, 0.0, 0.0)])
+                          (BASE_FRAME, "gps", 0.0, 0.0, 0.0, 0.0),
+                          *((BASE_FRAME, m.name, m.x, m.y, 0.0, m.yaw)
+                            for m in SONAR_MOUNTS)])
         counts = (int(rec.ticks_right[0]), int(rec.ticks_left[0]))
         prev = rec.reading(0)
         for k in range(len(rec)):
@@ -206,8 +246,8 @@ def write_experiment(
                     rec.laser_ranges[laser_at[k]]))
             if rec.sonar.shape[1] and np.isfinite(rec.sonar[k]).any():
                 out.sonar(SonarSweep(Header(t_ns, BASE_FRAME), tuple(
-                    Range(Header(t_ns, f"sonar_{i}"), RadiationType.ULTRASOUND, fov, lo, hi,
-                          float(d)) for i, d in enumerate(rec.sonar[k])), k, False))
+                    Range(Header(t_ns, SONAR_MOUNTS[i].name), RadiationType.ULTRASOUND, fov,
+                          lo, hi, float(d)) for i, d in enumerate(rec.sonar[k])), k, False))
             if k == 0:
                 prev = r
                 continue

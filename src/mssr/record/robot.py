@@ -283,10 +283,13 @@ class RuntimePublisher:
 
 
 def open_runtime_recorder(runtime: Runtime, path: str | None, live: str | None, *,
-                          overwrite: bool = False) -> tuple[Recorder, Any]:
-    """A :class:`Recorder` (``path`` and/or ``live``) with the runtime's settings as
-    metadata, and the publisher to hand to the runtime."""
-    settings = runtime_settings(runtime)
+                          overwrite: bool = False, settings: FusionSettings | None = None
+                          ) -> tuple[Recorder, Any]:
+    """A :class:`Recorder` (``path`` and/or ``live``) with the runtime's settings (or
+    ``settings``: those of a given estimator, e.g. the experiment's) as metadata, and the
+    publisher to hand to the runtime."""
+    if settings is None:
+        settings = runtime_settings(runtime)
     recorder = Recorder(path, live=live, time_offset_ns=loop_offset_ns(runtime),
                         overwrite=overwrite, image_rate_hz=0.0,  # the omni device's rate
                         metadata=settings.metadata())

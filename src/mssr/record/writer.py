@@ -341,6 +341,13 @@ class Recorder(Resource):
         """The live view's TCP port, or None without one."""
         return None if self.server is None else int(self.server.port)
 
+    def metadata(self, name: str, values: Mapping[str, str]) -> None:
+        """Write an MCAP metadata record ``name`` now (e.g. what is known only at the end
+        of a run); nothing without a file."""
+        if self._writer is not None:
+            with self._lock:
+                self._writer.write_metadata(name, {str(k): str(v) for k, v in values.items()})
+
     # -- the one way in -----------------------------------------------------------------
     def write(self, topic: str, msgtype: str, data: bytes, log_time_ns: int) -> None:
         """Log CDR ``data`` of ROS 2 type ``msgtype`` on ``topic`` at ``log_time_ns`` (the
