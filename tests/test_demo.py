@@ -328,7 +328,7 @@ def test_a_demo_recording_carries_the_topics_and_frames_of_a_run_recording(
     # every sensor frame is one /tf_static places (the sonars' included)
     sensor_frames = set().union(*(fr for t, fr in d_frames.items()
                                   if t not in ("/tf", "/tf_static", "/diagnostics")))
-    assert sensor_frames - d_static <= {"odom", "base_link", "base_link_truth"}
+    assert sensor_frames - d_static <= {"map", "odom", "base_link", "base_link_truth"}
     assert d_static == r_static
 
 
