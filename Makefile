@@ -40,7 +40,7 @@ test: $(VENV)/.dev-installed
 
 demo: $(VENV)/.demo-installed
 	@echo "== running the paper's experiment (simulated robot, real drivers on virtual serial"
-	@echo "   links; about 30-40 s, the first run also compiles the numba kernels)"
+	@echo "   links; about 40 s, 1 min on the first run, which also compiles the numba kernels)"
 	$(BIN)/mssr demo --plot-dir $(DEMO_DIR)
 
 bench: $(VENV)/.dev-installed

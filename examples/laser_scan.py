@@ -66,4 +66,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from mssr.cli import run_script  # one-line errors, --debug, Ctrl-C: exit 130
+
+    raise SystemExit(run_script(main))

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from mssr.cli import main
+from mssr.errors import MssrError
 
 
 def _run(argv: list[str]) -> tuple[int, str, str]:
@@ -191,3 +192,103 @@ def test_replay_of_a_cut_recording_says_it_was_cut(
     status, _, err = _run(["replay", str(path)])
     assert status == 0
     assert "incomplete" not in err
+
+
+# -- the examples follow the CLI's rule ------------------------------------------------------
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+WITH_PORT = ("odometry.py", "ekf_compass.py", "laser_scan.py", "sweep_ply.py", "gps_enu.py",
+             "sonar_stop.py")
+
+
+def _example(script: str) -> Any:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"example_{script[:-3]}", EXAMPLES / script)
+    assert spec is not None
+    assert spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_every_example_ends_in_run_script() -> None:
+    import ast
+
+    for script in sorted(p.name for p in EXAMPLES.glob("*.py")):
+        tree = ast.parse((EXAMPLES / script).read_text())
+        last = tree.body[-1]
+        assert isinstance(last, ast.If), script
+        assert "raise SystemExit(run_script(main))" in ast.unparse(last), script
+
+
+@pytest.mark.parametrize("script", WITH_PORT)
+def test_an_example_with_a_wrong_port_says_one_line(
+    script: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mssr.cli import run_script
+
+    mod = _example(script)
+    status = run_script(mod.main, ["--port", "/dev/mssr-no-such-port"], name=script)
+    err = capsys.readouterr().err
+    assert status == 1
+    assert err.startswith(f"{script}: error: cannot open")
+    assert err.count("\n") == 1
+    # the device that did not open, named (ekf_compass.py opens its compass's I2C bus first)
+    assert ("/dev/i2c-1" if script == "ekf_compass.py" else "/dev/mssr-no-such-port") in err
+    with pytest.raises(MssrError):  # --debug: the exception itself, for its traceback
+        run_script(mod.main, ["--port", "/dev/mssr-no-such-port", "--debug"], name=script)
+
+
+def test_an_interrupted_script_exits_130_and_stays_quiet(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from pymodbus.logging import Log
+
+    from mssr.cli import run_script
+
+    def main(argv: list[str]) -> int:
+        # what a MODBUS link being torn down logs (with its last 20 frames as hex dumps)
+        Log.transport_dump(Log.RECV_DATA, b"\x01\x03\x02\x00\x01", b"")
+        Log.error("ERROR: request ask for id=1 but got id=2, Skipping.")
+        raise KeyboardInterrupt
+
+    assert run_script(main, [], name="x.py") == 130
+    captured = capsys.readouterr()
+    assert captured.err == ""
+    assert captured.out == ""
+
+
+def test_ctrl_c_of_an_example_exits_130_without_a_traceback() -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from mssr.timing import poll_until
+    from mssr.transport import virtual_serial_pair
+
+    with virtual_serial_pair() as pair:  # a port nobody answers on: the example waits
+        proc = subprocess.Popen(
+            [sys.executable, str(EXAMPLES / "gps_enu.py"), "--port", pair.b,
+             "--duration", "600", "--out", os.devnull],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            def opened() -> bool | None:  # main() runs: it opened the port
+                try:
+                    fds = os.listdir(f"/proc/{proc.pid}/fd")
+                    return any(os.readlink(f"/proc/{proc.pid}/fd/{fd}") == pair.b
+                               for fd in fds) or None
+                except OSError:
+                    return None
+
+            assert poll_until(opened, 60.0, 0.05), "the example never opened the port"
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert "KeyboardInterrupt" not in err

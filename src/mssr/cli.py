@@ -22,7 +22,7 @@ import argparse
 import importlib
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import mssr
 from mssr.errors import ConfigurationError, MssrError
@@ -109,6 +109,68 @@ def _quiet_broken_pipe() -> None:
         pass
 
 
+def quiet_libraries(debug: bool = False) -> None:
+    """Silence the libraries that log on their own what mssr reports itself: pymodbus logs
+    an unanswered request or a stray frame during a shutdown (``ERROR ... Skipping.`` and
+    20 lines of hex dumps); the error, when it matters, reaches the user as one line.
+    With ``debug`` nothing is silenced."""
+    import logging
+
+    if not debug:
+        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+
+
+def guarded(call: Callable[[], int], where: str, *, debug: bool = False,
+            debug_hint: str = "run 'mssr --debug ...' for the traceback") -> int:
+    """Run ``call()`` under the rules of the ``mssr`` command (see the module docstring)
+    and return its exit status: an :class:`~mssr.errors.MssrError` or :class:`OSError` is
+    one line ``<where>: error: <message>`` on stderr (exit 2 for a
+    :class:`~mssr.errors.ConfigurationError`, else 1), any other exception one line
+    ``internal error`` with ``debug_hint``, Ctrl-C exit 130 quietly, a closed output pipe
+    exit 0; ``debug`` re-raises instead (the traceback)."""
+    quiet_libraries(debug)
+    try:
+        status = int(call())
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        _quiet_broken_pipe()
+        return 0
+    except KeyboardInterrupt:
+        return 130
+    except MssrError as exc:
+        if debug:
+            raise
+        print(f"{where}: error: {exc}", file=sys.stderr)
+        return 2 if isinstance(exc, ConfigurationError) else 1
+    except OSError as exc:  # a file or port the command was given
+        if debug:
+            raise
+        print(f"{where}: error: {exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:
+        if debug:
+            raise
+        print(f"{where}: internal error: {type(exc).__name__}: {exc} ({debug_hint}, and "
+              "please report it)", file=sys.stderr)
+        return 1
+
+
+def run_script(main: Callable[[list[str]], int], argv: Sequence[str] | None = None, *,
+               name: str | None = None) -> int:
+    """A script's ``main(argv)`` under the rules of the ``mssr`` command (:func:`guarded`):
+    what the examples end with, ``raise SystemExit(run_script(main))``. ``--debug``
+    anywhere in ``argv`` (default ``sys.argv[1:]``) is taken out and shows the traceback
+    of an error; errors are named after the script (``name``, default the basename of
+    ``sys.argv[0]``: ``odometry.py: error: ...``)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    args = [a for a in args if a != "--debug"]
+    where = name or os.path.basename(sys.argv[0]) or "script"
+    return guarded(lambda: main(args), where, debug=debug,
+                   debug_hint="run it again with --debug for the traceback")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``mssr`` command; returns the exit status."""
     args_list = list(sys.argv[1:] if argv is None else argv)
@@ -125,31 +187,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     where = " ".join(
         [args.command] + [str(v) for k, v in vars(args).items() if k.endswith("_command") and v]
     )
-    try:
-        status = int(func(args))
-        sys.stdout.flush()
-        return status
-    except BrokenPipeError:
-        _quiet_broken_pipe()
-        return 0
-    except KeyboardInterrupt:
-        return 130
-    except MssrError as exc:
-        if args.debug:
-            raise
-        print(f"mssr {where}: error: {exc}", file=sys.stderr)
-        return 2 if isinstance(exc, ConfigurationError) else 1
-    except OSError as exc:  # a file or port the command was given
-        if args.debug:
-            raise
-        print(f"mssr {where}: error: {exc}", file=sys.stderr)
-        return 1
-    except Exception as exc:
-        if args.debug:
-            raise
-        print(
-            f"mssr {where}: internal error: {type(exc).__name__}: {exc} "
-            "(run 'mssr --debug ...' for the traceback, and please report it)",
-            file=sys.stderr,
-        )
-        return 1
+    return guarded(lambda: func(args), f"mssr {where}", debug=args.debug)
