@@ -559,7 +559,7 @@ class EKFBase:
         if _FAST and type(z) is np.ndarray and type(R) is np.ndarray and (
                 type(landmark) is np.ndarray):
             try:
-                code = _update(self._s, model, a, b, z, R, landmark, gate2)  # type: ignore[arg-type]
+                code = _update(self._s, model, a, b, z, R, landmark, gate2)
             except TypeError:
                 code = _update(self._s, model, a, b, *_checked(m, z, R, landmark, z_name), gate2)
         else:
