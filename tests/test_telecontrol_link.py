@@ -219,7 +219,13 @@ def test_silence_stops_the_robot(robot: Robot, tmp_path: Path) -> None:
         wait_for(robot.still, "the watchdog stop")
         st = robot.link.commands.stats
         assert st.watchdog_stops == before + 1
-        assert st.holder == op.id  # stopped, still in control while its token lives
+        assert st.holder == op.id  # stopped, still in control while its lease lives
+        assert "watchdog" in (st.stopped_because or "")
+    # taking and giving back control are events on the robot's console
+    wait_for(lambda: any(f"operator {op.id} acquired" in e for e in robot.rt.events) or None,
+             "the acquisition on the console")
+    wait_for(lambda: any(f"released by operator {op.id}" in e for e in robot.rt.events)
+             or None, "the release on the console")
 
 
 def test_malformed_commands_are_counted_and_ignored(robot: Robot) -> None:
@@ -504,15 +510,15 @@ def secured(zenoh_runtime: None,
 def test_wrong_password_or_certificate_is_refused(secured: dict[str, Any]) -> None:
     op = secured["operator"]
     with pytest.raises(DeviceError, match="cannot connect"):
-        Operator(op("alice", "wrong"))
+        Operator(op("alice", "wrong"), timeout=0.5)
     with pytest.raises(DeviceError, match="cannot connect"):
-        Operator(op("mallory", "alice-pw"))
+        Operator(op("mallory", "alice-pw"), timeout=0.5)
     # a CA that did not sign the robot's certificate
     _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "other-key.pem",
              "-out", "other-ca.pem", "-days", "1", "-subj", "/CN=other CA",
              cwd=secured["dir"])
     with pytest.raises(DeviceError, match="cannot connect"):
-        Operator(op("alice", "alice-pw", ca="other-ca.pem"))
+        Operator(op("alice", "alice-pw", ca="other-ca.pem"), timeout=0.5)
 
 
 def test_only_the_operator_role_drives(secured: dict[str, Any]) -> None:
@@ -523,6 +529,8 @@ def test_only_the_operator_role_drives(secured: dict[str, Any]) -> None:
     link: RobotLink = secured["link"]
     op = secured["operator"]
     assert link.settings.access_control
+    assert "authenticated (users and passwords, TLS, access control on): driving takes " \
+        "the operator role and a lease" in link.reachability()
     assert not link.settings.anonymous_commands
     key = link.settings.key("cmd_vel")
     with pytest.raises(DeviceError, match="may not drive"):

@@ -8,8 +8,10 @@ import os
 import pty
 import subprocess
 import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from tests.test_telecontrol_link import free_port as _free_port
@@ -141,3 +143,79 @@ def test_keyboard_drives_through_a_terminal(link: tuple[RobotLink, Path]) -> Non
     assert err == ""
     assert b"space: stop" in out
     wait_for(lambda: rc.holder is None or None, "control given back")
+
+
+def test_list_with_no_robot_and_short_errors(zenoh_runtime: None, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    """No robot: --list says so (exit 1); a refused connection and a bad config are one
+    short line each, without Zenoh's Rust source paths or serde's field lists."""
+    peer = tmp_path / "peer.json5"  # a peer that listens for a robot that never comes
+    peer.write_text(json.dumps({"mode": "peer", "scouting": {"multicast": {"enabled": False}},
+                                "listen": {"endpoints": [f"tcp/127.0.0.1:{_free_port()}"]}}))
+    assert main(["teleop", str(peer), "--list", "--timeout", "0.3"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "no robot alive within 0.3 s" in captured.err
+    client = tmp_path / "client.json5"  # a client whose router is not there
+    client.write_text(json.dumps(operator_cfg(_free_port())))
+    assert main(["teleop", str(client), "--list", "--timeout", "0.3"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert "cannot connect" in err
+    assert len(err.splitlines()) == 1
+    assert ".rs:" not in err
+    assert len(err) < 250
+    bad = tmp_path / "bad.json5"
+    bad.write_text('{ mode: "peer", listn: {} }')
+    assert main(["teleop", str(bad), "--list"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown field `listn`" in err
+    assert "expected one of" not in err
+    assert len(err) < 250
+
+
+def test_an_operator_started_before_the_robot_finds_it(zenoh_runtime: None) -> None:
+    """Operator(timeout=S) waits S for the connection and the robot's token: a robot that
+    starts within S is found (it used to give up after ~0.9 s, or at once in client mode)."""
+    from mssr.telecontrol import Operator
+
+    port = _free_port()
+    got: list[Any] = []
+    failed: list[BaseException] = []
+
+    def start() -> None:
+        try:
+            got.append(Operator(zconfig(operator_cfg(port)), "late", timeout=20.0))
+        except BaseException as exc:
+            failed.append(exc)
+
+    thread = threading.Thread(target=start, name="test-early-operator")
+    thread.start()
+    try:
+        # the operator is trying (client mode: its router, the robot, is not up yet)
+        with RobotLink(zconfig(robot_cfg(port, robot="late"))) as robot:
+            thread.join(30.0)
+            assert not failed, failed
+            assert got
+            op = got[0]
+            try:
+                op.send(0.1, 0.0)
+                wait_for(lambda: robot.commands.holder == op.id or None, "in control")
+            finally:
+                op.close()
+    finally:
+        thread.join(30.0)
+        for op in got:
+            op.close()
+
+
+def test_run_zenoh_says_how_it_is_reachable(zenoh_runtime: None, tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    port = _free_port()
+    cfg = tmp_path / "robot.json5"
+    cfg.write_text(json.dumps(robot_cfg(port, robot="r9")))
+    assert main(["run", "--sim", "--fast", "--duration", "0.3", "--quiet", "--zenoh",
+                 str(cfg)]) == 0
+    lines = [x for x in capsys.readouterr().out.splitlines() if "on Zenoh" in x]
+    assert lines == [f"r9 on Zenoh: keys mssr/r9/..., peer listening on tcp/127.0.0.1:{port}; "
+                     "NO authentication: anyone who reaches it can drive (plain Twists "
+                     "obeyed)"]

@@ -125,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
             from mssr.telecontrol.robot import RobotLink
 
             link = stack.enter_context(RobotLink(args.zenoh, robot=args.robot))
+            print(link.reachability(), file=out, flush=True)  # who can reach and drive it
             if path is None:
                 rt.commands = link.commands  # an operator's commands, clamped and guarded
             rt.publishers.append(link.publisher(rt))

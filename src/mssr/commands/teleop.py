@@ -8,7 +8,8 @@ gives control back and quits. A key sets the motion, which is repeated (the robo
 watchdog stops it when the repetitions stop) until another key. The robot's pose, speed,
 nearest sonar range, health and who holds control are refreshed live on one line.
 
-``--list`` prints the robots alive on the network (one name a line); ``--follow`` only
+``--list`` prints the robots alive on the network (one name a line; none: a line on stderr
+and exit status 1); ``--follow`` only
 watches (no operator token, nothing can be sent: what a viewer may do), with
 ``--duration S`` it stops after S seconds.
 
@@ -65,7 +66,8 @@ def register(sub: Any) -> None:
     p.add_argument("--turn", type=float, default=0.8, metavar="RAD/S",
                    help="turn rate of a key, rad/s (default 0.8)")
     p.add_argument("--timeout", type=float, default=5.0, metavar="S",
-                   help="wait this long for the robot (default 5 s)")
+                   help="wait this long for the connection and the robot: one that starts "
+                   "within S is found (default 5 s; with --list: how long to listen)")
     p.set_defaults(func=teleop)
 
 
@@ -105,8 +107,13 @@ def teleop(args: argparse.Namespace) -> int:
     if args.robot is not None:
         check_robot_name(args.robot, "--robot")
     if args.list:
-        for name in list_robots(args.config, timeout=min(timeout, 2.0)):
+        names = list_robots(args.config, timeout=timeout)
+        for name in names:
             print(name)
+        if not names:
+            print(f"mssr teleop: no robot alive within {timeout:g} s (is one running, and "
+                  "are the endpoints, user and password right?)", file=sys.stderr)
+            return 1
         return 0
     if args.follow:
         with Operator(args.config, args.robot, timeout=timeout, drive=False) as op:

@@ -71,6 +71,8 @@ __all__ = ["ControlLostError", "Operator", "list_robots", "open_session"]
 Pose = tuple[float, float, float]
 #: s between two checks of the robot's status while holding a lease
 _CHECK_PERIOD = 0.5
+#: s to collect more liveliness tokens after the first
+_SETTLE = 0.3
 
 
 class ControlLostError(DeviceError):
@@ -100,9 +102,9 @@ def open_session(config: zenoh.Config, timeout: float = 0.0) -> zenoh.Session:
 
 def _alive_robots(session: zenoh.Session, key: str, timeout: float, *,
                   first: bool = False) -> list[str]:
-    """The keys of the liveliness tokens matching ``key``: those seen within ``timeout``
-    s (``first``: as soon as one is seen). A subscriber with history, so a robot that
-    appears within the timeout is found too."""
+    """The keys of the liveliness tokens matching ``key``, once one is seen within
+    ``timeout`` s (``first``: at once; else those seen :data:`_SETTLE` s more). A
+    subscriber with history, so a robot that appears within the timeout is found too."""
     found: list[str] = []
     lock = threading.Lock()
     seen = threading.Event()
@@ -115,12 +117,12 @@ def _alive_robots(session: zenoh.Session, key: str, timeout: float, *,
                 found.append(str(sample.key_expr))
             seen.set()
 
+    end = time.monotonic() + timeout
     sub = session.liveliness().declare_subscriber(key, on, history=True)
     try:
-        if first:
-            seen.wait(timeout)
-        else:
-            time.sleep(timeout)  # collecting the tokens that arrive within the timeout
+        if seen.wait(timeout) and not first:
+            # the others come in the same burst as the first: a short while more for them
+            time.sleep(max(0.0, min(_SETTLE, end - time.monotonic())))
     finally:
         sub.undeclare()  # type: ignore[no-untyped-call]
     with lock:
@@ -251,9 +253,20 @@ class Operator(Resource):
             self._wake.set()
             thread.join(5.0)
             self._thread = None
-        if self._pub is not None and self._lease is not None and not self.session.is_closed():
+        lease = self._lease
+        if self._pub is not None and lease is not None and not self.session.is_closed():
             with contextlib.suppress(MssrError):
                 self._put(0.0, 0.0, release=True)
+                # closing the session at once could drop the release before it left (the
+                # robot would see a lost link instead): wait, briefly, until it took it
+                poll_until(lambda: self._released(lease[0]), 1.0, 0.01)
+
+    def _released(self, lease: str) -> bool | None:
+        try:
+            control = self.status(0.2).get("control", {})
+        except MssrTimeoutError:
+            return None
+        return True if control.get("lease") != lease else None
 
     # -- the pose -------------------------------------------------------------------------
     def _on_pose(self, sample: zenoh.Sample) -> None:

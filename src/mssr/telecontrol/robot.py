@@ -626,6 +626,7 @@ class RobotLink(Resource):
 
         zcfg = load_zenoh_config(config)
         self.settings: TelecontrolSettings = load_settings(zcfg, robot=robot)
+        self._reach = _reachability(zcfg, self.settings)
         s = self.settings
         self.commands = RemoteCommands(command_timeout=s.command_timeout,
                                        take_over=s.take_over, anonymous=s.anonymous_commands)
@@ -661,6 +662,11 @@ class RobotLink(Resource):
             self.session.declare_queryable(s.key("config"), self._on_config))
         self._alive = self._own_undeclare(
             self.session.liveliness().declare_token(s.key("alive")))
+
+    def reachability(self) -> str:
+        """One line: the robot's name and key prefix, how it is reached (mode, endpoints,
+        scouting), and who can drive it (``mssr run --zenoh`` prints it at the start)."""
+        return self._reach
 
     def _own_undeclare(self, entity: Any) -> Any:
         self._on_close(entity.undeclare)
@@ -881,6 +887,45 @@ class _Outbox(Resource):
         errors and the last one."""
         with self._lock:
             return {**self._n, "last_error": self._last_error}
+
+
+def _reachability(config: zenoh.Config, s: TelecontrolSettings) -> str:
+    """See :meth:`RobotLink.reachability`."""
+    from mssr.telecontrol.settings import config_value
+
+    mode = str(config_value(config, "mode") or "peer")
+
+    def endpoints(key: str) -> list[str]:
+        value = config_value(config, key)
+        if isinstance(value, dict):  # per-mode endpoints: {router: [...], peer: [...]}
+            value = value.get(mode)
+        return [str(e) for e in value] if isinstance(value, list) else []
+
+    listen, connect = endpoints("listen/endpoints"), endpoints("connect/endpoints")
+    where = []
+    if listen:
+        where.append("listening on " + ", ".join(listen))
+    if connect:
+        where.append("connecting to " + ", ".join(connect))
+    multicast = config_value(config, "scouting/multicast/enabled")
+    if multicast:
+        where.append("multicast scouting on")
+    users = bool(config_value(config, "transport/auth/usrpwd/dictionary_file"))
+    mtls = bool(config_value(config, "transport/link/tls/enable_mtls"))
+    tls = bool(listen + connect) and all(e.split("/", 1)[0] in ("tls", "quic")
+                                          for e in listen + connect)
+    if users or mtls:
+        how = "users and passwords" if users else "client certificates"
+        who = (f"authenticated ({how}{', TLS' if tls else ''}"
+               f"{', access control on' if s.access_control else ''}): driving takes "
+               f"{'the operator role and ' if s.access_control else ''}a lease"
+               f"{'; plain Twists obeyed too' if s.anonymous_commands else ''}")
+    else:
+        who = ("NO authentication: anyone who reaches it can drive"
+               + (" (plain Twists obeyed)" if s.anonymous_commands
+                  else " with an mssr operator (a lease; plain Twists refused)"))
+    return (f"{s.robot} on Zenoh: keys {s.prefix}/..., {mode} "
+            f"{'; '.join(where) if where else 'with no endpoint'}; {who}")
 
 
 def _warm_serializers() -> None:

@@ -44,6 +44,7 @@ if TYPE_CHECKING:
 __all__ = [
     "DEFAULT_ROBOT",
     "TelecontrolSettings",
+    "config_value",
     "load_settings",
     "load_zenoh_config",
     "short_error",
@@ -144,6 +145,11 @@ def short_error(exc: BaseException | str) -> str:
     if len(text) > _SHORT:
         text = text[:_SHORT - 3].rstrip() + "..."
     return text or type(exc).__name__
+
+
+def config_value(config: zenoh.Config, key: str) -> Any:
+    """The JSON value at ``key`` (``"listen/endpoints"``) of a Zenoh config, or None."""
+    return _get(config, key)
 
 
 def _get(config: zenoh.Config, key: str) -> Any:
