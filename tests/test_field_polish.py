@@ -292,3 +292,59 @@ def test_ctrl_c_of_an_example_exits_130_without_a_traceback() -> None:
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     assert "KeyboardInterrupt" not in err
+
+
+# -- NMEA: a sentence without checksum needs a real address field --------------------------
+
+
+@pytest.mark.parametrize("text", ["$wjj", "$wjj,1,2", "$gpgga,1,2", "$GP1GA,1", "$GPGGAX,1",
+                                  "$G,1", "$PGR", "$P12A,3"])
+def test_a_bare_sentence_with_no_valid_address_is_malformed(text: str) -> None:
+    from mssr.drivers import nmea
+    from mssr.errors import FrameError
+
+    with pytest.raises(FrameError, match="bad NMEA address field"):
+        nmea.parse(text)
+    dec = nmea.NmeaStreamDecoder()
+    assert dec.decode(text.encode() + b"\r\n") == []
+    assert dec.stats.malformed == 1
+    assert dec.stats.sentences == 0
+
+
+def test_bare_sentences_with_valid_addresses_parse() -> None:
+    from mssr.drivers import nmea
+
+    for text, talker, stype in [("$GPTXT,01,01,02,hello", "GP", "TXT"),
+                                ("$PGRME,15.0,M,45.0,M,25.0,M", "P", "GRME"),
+                                ("$PMTK001,604,3", "P", "MTK001"), ("$PUBX,00", "P", "UBX")]:
+        s = nmea.parse(text)
+        assert (s.talker, s.sentence_type, s.checksum_present) == (talker, stype, False)
+    # with a checksum the framing is vouched for: an odd talker id stays accepted
+    body = "gpxyz,1"
+    cs = 0
+    for ch in body:
+        cs ^= ord(ch)
+    assert nmea.parse(f"${body}*{cs:02X}").checksum_present
+
+
+def test_a_learned_address_does_not_let_a_bare_sentence_through() -> None:
+    from mssr.drivers import nmea
+
+    body = "GPGGAX,1,2"  # checksum ok: a RawSentence, its address field then in the table
+    cs = 0
+    for ch in body:
+        cs ^= ord(ch)
+    dec = nmea.NmeaStreamDecoder()
+    got = dec.decode(f"${body}*{cs:02X}\r\n${body}\r\n".encode())
+    assert len(got) == 1
+    assert dec.stats.malformed == 1
+
+
+def test_gps_read_errors_name_the_port() -> None:
+    from mssr.transport import virtual_serial_pair
+
+    with virtual_serial_pair() as pair:  # a receiver that says nothing
+        status, _, err = _run(["gps", "read", "--port", pair.b, "--timeout", "0.3"])
+    assert status == 1
+    assert err.startswith("mssr gps read: error: no complete NMEA epoch on ")
+    assert repr(pair.b) in err

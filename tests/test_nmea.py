@@ -640,8 +640,10 @@ _OLD_PARSE: list[tuple[str, ...]] = [
         'RawSentence P|-X|1|True',
     ),
     (
-        '$P-X,1',  # (issue 17: proprietary sentences pass through, never an error)
-        'RawSentence P|-X|1|False',
+        '$P-X,1',  # (issue 17: proprietary sentences pass through with a checksum; without
+        # one, issue 24: the address field must be P + a maker, or it is no sentence)
+        "FrameError: bad NMEA address field 'P-X' for a sentence without checksum (needs "
+        "talker + type, e.g. GPGGA, or P + maker) in '$P-X,1'",
         "ChecksumError: missing checksum in '$P-X,1' (strict mode)",
     ),
     (
@@ -963,10 +965,10 @@ def test_address_field_table_keeps_no_long_fields(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(parser.ADDRESS_TABLE, "entries", {})  # empty; restored after
     for letter in "ABCDEFGHIJKLMNOQRSTU":  # each would keep 2 x 100 kB (key, type) if learned
         head = letter * 100_000
-        r = nmea.parse("$" + head)
+        r = nmea.parse(s(head))
         assert (r.talker, r.sentence_type, r.fields) == (head[:2], head[2:], [])
         dec = nmea.NmeaStreamDecoder(max_length=200_000)
-        assert [x.talker for x in dec.decode(("$" + head + ",1\r\n").encode())] == [head[:2]]
+        assert [x.talker for x in dec.decode((s(head + ",1") + "\r\n").encode())] == [head[:2]]
     assert sum(map(len, parser.ADDRESS_TABLE.entries)) == 0
     nmea.parse(s("PMTK001,604,3"))  # a real one is learned
     nmea.parse(s("PQTMCFGMSGRATE,W,GGA,1"))
@@ -994,6 +996,14 @@ def test_seeded_address_fields_decode_as_the_general_path() -> None:
         assert len(head) <= parser.ADDRESS_TABLE.max_length
         body = ",".join([head, *["1"] * max(least, 1)])
         for text in (s(body), "$" + body):
+            if "*" not in text and not parser.bare_address_ok(head):  # learned with a checksum
+                with pytest.raises(FrameError, match="without checksum"):
+                    nmea.parse(text)
+                with pytest.raises(FrameError, match="without checksum"):
+                    parser.parse_text(text, False)
+                with pytest.raises(FrameError, match="without checksum"):
+                    parser.ADDRESS_TABLE.make(text[1:], False)
+                continue
             assert _show(nmea.parse(text)) == _show(parser.parse_text(text, False))
             assert _show(parser.ADDRESS_TABLE.make(text.split("*")[0][1:], "*" in text)) == _show(
                 parser.parse_text(text, False))

@@ -158,8 +158,11 @@ def test_every_constellation_talker_decodes(talker: str) -> None:
     assert gsv.signal_id == "1"
 
 
-@pytest.mark.parametrize("text", ["$P-X,1", "$PXYZ-1,a b,c", "$PGRMZ,93,f,3*21", "$P"])
+@pytest.mark.parametrize("text", [s("P-X,1"), s("PXYZ-1,a b,c"), "$PGRMZ,93,f,3*21", s("P"),
+                                  "$PGRMZ,93,f,3", "$PMTK001,604,3"])
 def test_proprietary_sentences_pass_through(text: str) -> None:
+    """With a checksum whatever the address field holds; without one (the last two) with
+    a valid one, P + a maker (issue 24: random bytes like ``$P-X`` are no sentence)."""
     r = nmea.parse(text)
     assert isinstance(r, nmea.RawSentence)
     assert r.talker == "P"

@@ -190,7 +190,8 @@ class GpsReceiver(SensorBase[NavSatFix]):
             self._serial.write(format_sentence(body))
             self._serial.flush()
         except (serial.SerialException, OSError) as exc:
-            raise DeviceError(f"cannot write to GPS port: {exc}") from exc
+            raise DeviceError(f"cannot write to the GPS on {self._serial.port!r}: {exc}") \
+                from exc
 
     def read_epoch(self, timeout: float | None = None) -> Epoch:
         """Like :meth:`read`, but return the whole epoch (everything its sentences said,
@@ -235,7 +236,7 @@ class GpsReceiver(SensorBase[NavSatFix]):
                 deadline.excuse(time.monotonic() - started)  # a stall of ours is not the GPS's
             if last and not self._ready:
                 raise MssrTimeoutError(
-                    f"no complete NMEA epoch on the GPS port within {timeout:.3g} s "
+                    f"no complete NMEA epoch on {self._serial.port!r} within {timeout:.3g} s "
                     f"({self.decoder.stats.sentences} sentences so far)"
                 )
         return self._fix(self._ready.popleft())

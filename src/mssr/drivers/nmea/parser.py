@@ -9,7 +9,9 @@ the error that says what is wrong; both paths give the same result for every inp
 
 from __future__ import annotations
 
+import re
 import sys
+from typing import Final
 
 from mssr.drivers.nmea.framing import LINE_NO_STAR, line_kernel
 from mssr.drivers.nmea.sentences import (
@@ -25,6 +27,7 @@ __all__ = [
     "ADDRESS_TABLE",
     "AddressTable",
     "HeadInfo",
+    "bare_address_ok",
     "build_sentence",
     "parse",
     "parse_text",
@@ -46,12 +49,34 @@ _SEED_OTHER = (  # common untyped address fields (all of them in the gpsd corpus
 )
 
 
+#: the address field a sentence without checksum needs: a talker (two letters) and a type
+#: (three), or ``P``, a manufacturer (three letters) and the maker's own type
+_BARE_ADDRESS: Final = re.compile(r"[A-Z]{5}|P[A-Z]{3}[A-Z0-9]*")
+
+
+def bare_address_ok(head: str) -> bool:
+    """True when ``head`` is an address field a sentence without checksum may carry
+    (:data:`_BARE_ADDRESS`): with nothing to vouch for the framing, random bytes such as
+    ``$wjj`` are no sentence."""
+    return _BARE_ADDRESS.fullmatch(head) is not None
+
+
+def _check_bare(head: str, present: bool) -> None:
+    """Raise FrameError when a sentence without checksum has no valid address field."""
+    if not present and not bare_address_ok(head):
+        shown = repr(head) if len(head) <= 40 else f"{head[:40]!r}... ({len(head)} characters)"
+        raise FrameError(f"bad NMEA address field {shown} for a sentence without checksum "
+                         "(needs talker + type, e.g. GPGGA, or P + maker)")
+
+
 def build_sentence(body: str, present: bool) -> NmeaSentence:
     """The general path: the sentence object from the text between ``$`` and ``*``.
 
-    ``present`` says whether a checksum came (and matched). Any talker id is accepted; a
-    proprietary sentence (``P`` + manufacturer + type) is a :class:`RawSentence` whatever its
-    address field holds.
+    ``present`` says whether a checksum came (and matched). With a checksum any talker id
+    is accepted and a proprietary sentence (``P`` + manufacturer + type) is a
+    :class:`RawSentence` whatever its address field holds; without one the address field
+    must be a talker + type (five uppercase letters, ``GPGGA``) or ``P`` + a manufacturer
+    (``PGRME``, ``PUBX``, ``PMTK001``).
 
     Raises:
         FrameError: a bad address field, or fewer fields than the sentence type needs.
@@ -61,15 +86,18 @@ def build_sentence(body: str, present: bool) -> NmeaSentence:
     stype = head[2:]
     cls = SENTENCE_TYPES.get(stype)
     if cls is not None and head.isalnum():
+        _check_bare(head, present)
         if len(fields) < cls.MIN_FIELDS:
             raise FrameError(
                 f"{head} needs at least {cls.MIN_FIELDS} fields, got {len(fields)}"
             )
         return _tuple_new(cls, (head[:2], stype, fields, present))
     if head[0:1] == "P":  # proprietary: P + manufacturer + type, passed through as it is
+        _check_bare(head, present)
         return _tuple_new(RawSentence, ("P", head[1:], fields, present))
     if len(head) < 3 or not head.isalnum() or not head.isascii():
         raise FrameError(f"bad NMEA address field {head!r}")
+    _check_bare(head, present)
     return _tuple_new(RawSentence, (head[:2], head[2:], fields, present))
 
 
@@ -78,7 +106,8 @@ class AddressTable:
 
     :attr:`entries` maps an address field to its :data:`HeadInfo`. Only address fields
     whose outcome in :func:`build_sentence` does not depend on the checksum being present are
-    kept. The table starts with the talker + type combinations of the typed sentences and
+    kept (a sentence without checksum also needs :func:`bare_address_ok`, checked before a
+    look-up). The table starts with the talker + type combinations of the typed sentences and
     other common address fields (so garbage cannot crowd them out) and learns others as they
     arrive, up to :attr:`max_entries`, and only plausible ones: uppercase letters and digits,
     at most :attr:`max_length` characters (the longest in the gpsd corpus are 7, e.g.
@@ -132,7 +161,7 @@ class AddressTable:
         """
         parts = body.split(",")
         info = self.entries.get(parts[0]) or self.learn(parts[0])
-        if info is None or len(parts) <= info[3]:
+        if info is None or len(parts) <= info[3] or not (present or bare_address_ok(parts[0])):
             return build_sentence(body, present)  # a bad address field or too few fields
         del parts[0]  # the fields after the address field, as partition + split gives them
         return _tuple_new(info[0], (info[1], info[2], parts, present))
@@ -217,7 +246,7 @@ def parse(
         return parse_text(text, strict)
     parts = body.split(",")  # AddressTable.make inlined for a known address field
     cls, talker, stype, least = ADDRESS_TABLE.entries.get(parts[0], _UNSEEN)
-    if len(parts) > least:
+    if len(parts) > least and (present or bare_address_ok(parts[0])):
         del parts[0]
         return _tuple_new(cls, (talker, stype, parts, present))
     try:

@@ -12,7 +12,13 @@ from dataclasses import dataclass
 
 from mssr._validate import check_bool, check_int
 from mssr.drivers.nmea.framing import BAD_CHECKSUM, NO_CHECKSUM, OK, OVERLONG, frame
-from mssr.drivers.nmea.parser import ADDRESS_TABLE, AddressTable, HeadInfo, build_sentence
+from mssr.drivers.nmea.parser import (
+    ADDRESS_TABLE,
+    AddressTable,
+    HeadInfo,
+    bare_address_ok,
+    build_sentence,
+)
 from mssr.drivers.nmea.sentences import ChecksumError, NmeaSentence
 from mssr.errors import ConfigurationError, FrameError
 
@@ -157,6 +163,7 @@ class NmeaStreamDecoder:
         append = out.append
         strict = self.strict
         build = build_sentence
+        bare_ok = bare_address_ok
         table = ADDRESS_TABLE
         learn = table.learn
         heads = table.entries
@@ -208,7 +215,7 @@ class NmeaStreamDecoder:
             # '*' and the body of a candidate without checksum (len(line): '$' and body)
             if not strict:
                 head = parts[0][1:]
-                info = heads.get(head)
+                info = heads.get(head) if bare_ok(head) else None
                 if info is not None and len(parts) > info[3]:  # table.make(line[1:], False)
                     del parts[0]
                     append(new(info[0], (info[1], info[2], parts, False)))
