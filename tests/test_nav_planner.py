@@ -242,3 +242,15 @@ def test_navigator_dead_end_learnt_from_the_laser_fails_with_a_reason() -> None:
     assert "unreachable" in st.reason  # type: ignore[attr-defined]
     assert contacts == 0
     assert t < 10.0
+
+
+def test_goal_inside_the_inflation_band_is_joined_by_the_shortest_way() -> None:
+    data = np.zeros((20, 30), dtype=np.int8)
+    data[:, 20] = 100
+    grid = GridMap(data, RES)
+    near = (1.85, 1.0)  # 0.15 m from the wall, inside a 0.3 m band
+    assert "within 0.3 m" in plan_path(grid, (0.5, 1.0), near, radius=0.3).reason
+    res = plan_path(grid, (0.5, 1.0), near, radius=0.3, escape_goal=True)
+    assert res.ok
+    assert tuple(res.points[-1]) == near
+    assert 1.35 <= res.length_m <= 1.35 * 1.1

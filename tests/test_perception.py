@@ -338,3 +338,23 @@ def test_map_obstacles_and_plan_messages_open_in_rosbags() -> None:
                               TOPIC_TYPES["/plan"])
     assert [(p.pose.position.x, p.pose.position.y) for p in path.poses] == [
         (0, 0), (1, 0), (1, 1)]
+
+
+def test_point_memory_thinning_and_grid_obstacles() -> None:
+    from mssr.perception import PointMemory, grid_obstacles
+
+    mem = PointMemory(keep=1.0)
+    seen = Obstacles(np.array([[1.01, 0.0], [1.02, 0.01], [2.0, 0.5]]),
+                     np.full(3, ObstacleSource.POINTS3D, dtype=np.uint8))
+    mem.add(0.0, seen, (0.0, 0.0, 0.0))
+    # the robot moved 0.5 m forward and turned left by 90 deg: the points follow
+    now = mem.obstacles(0.5, (0.5, 0.0, math.pi / 2))
+    assert now.points[0] == pytest.approx([0.0, -0.51])
+    assert len(seen.thinned(0.05)) == 2  # the two close points share a 5 cm cell
+    assert len(mem.obstacles(1.6, (0.0, 0.0, 0.0))) == 0  # forgotten after keep s
+    data = np.zeros((20, 20), dtype=np.int8)
+    data[10, 15] = 100  # the cell centred at (1.55, 1.05)
+    data[0, 0] = 100  # out of the radius
+    g = grid_obstacles(GridMap(data, 0.1), (1.05, 1.05, 0.0), radius=1.0)
+    assert g.points == pytest.approx(np.array([[0.5, 0.0]]))
+    assert g.sources.tolist() == [ObstacleSource.MAP]

@@ -131,7 +131,8 @@ class MonitorState:
         action: ``"free"`` (passed as it was), ``"slow"`` (scaled) or ``"stop"``.
         nearest_m: distance of the nearest obstacle point from the footprint, m (negative:
             inside it; inf: none within reach).
-        sensor: which sensor saw that point (``"laser"``, ``"3d"``, ``"sonar"``, or ``""``).
+        sensor: which sensor saw that point (``"laser"``, ``"3d"``, ``"sonar"``, ``"map"``
+            (an occupied cell of the grid), or ``""``).
         scale: the factor applied to v and omega (0..1).
         reason: one line saying why (empty when free).
     """

@@ -29,6 +29,7 @@ Units: m, s, rad, m/s, rad/s; poses (x, y, yaw) in the map frame (REP-105).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -52,7 +53,7 @@ FloatArray = npt.NDArray[np.float64]
 NAV_STATES = ("idle", "planning", "driving", "reached", "failed")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True)  # not slots: tight_radii is a cached_property
 class NavigatorParams:
     """Parameters of :class:`Navigator` (names as the config's ``[navigation]`` table).
 
@@ -114,6 +115,28 @@ class NavigatorParams:
         """The planning radius: the footprint's circumscribed radius plus the inflation, m."""
         poly = np.asarray(self.footprint)
         return float(np.sqrt((poly * poly).sum(axis=1)).max()) + self.inflation
+
+    @functools.cached_property
+    def tight_radii(self) -> tuple[float, ...]:
+        """The radii tried, smallest last, when the goal is unreachable at :attr:`radius`:
+        the circumscribed radius, then the inscribed one plus 2 cm, m."""
+        poly = check_footprint(self.footprint)
+        circ = float(np.sqrt((poly * poly).sum(axis=1)).max())
+        k = poly.shape[0]
+        inscribed = float(min(-_edge_distance(poly, i) for i in range(k)))
+        out = [r for r in (circ, inscribed + 0.02) if r < self.radius - 1e-9]
+        return tuple(sorted(set(out), reverse=True))
+
+
+def _edge_distance(poly: FloatArray, i: int) -> float:
+    """Signed distance of base_link from the line of edge i (negative: on the inside)."""
+    a, b = poly[i], poly[(i + 1) % poly.shape[0]]
+    e = b - a
+    n = math.hypot(e[0], e[1])
+    cross = float((e[0] * (0.0 - a[1]) - e[1] * (0.0 - a[0])) / n)
+    ccw = 0.5 * float(np.sum(poly[:, 0] * np.roll(poly[:, 1], -1)
+                             - np.roll(poly[:, 0], -1) * poly[:, 1])) > 0
+    return -cross if ccw else cross
 
 
 def _with_footprint(p: DwaParams, fp: tuple[tuple[float, float], ...]) -> DwaParams:
@@ -182,6 +205,7 @@ class Navigator:
         self._t_best = 0.0
         self._recoveries = 0
         self._replans = 0
+        self.grid_updates = 0
         self._recovery: tuple[str, float, float] | None = None  # (phase, until, sign)
         self._cmd = (0.0, 0.0)
         self.path = None
@@ -232,23 +256,35 @@ class Navigator:
             self.path = np.array([[pose[0], pose[1]], [gx, gy]])
             return ""
         if self._planner is None or grid is not self._grid:
-            self._planner = GridPlanner(grid, radius=self.params.radius,
-                                        occupied_threshold=self.params.occupied_threshold,
-                                        unknown_is_free=self.params.unknown_is_free)
+            self._planner = self._make_planner(grid, self.params.radius)
             self._grid = grid
-        res = self._planner.plan((pose[0], pose[1]), (gx, gy), escape_start=True)
+            self.grid_updates += 1
+        res = self._planner.plan((pose[0], pose[1]), (gx, gy), escape_start=True,
+                                 escape_goal=True)
+        first = res
+        # a tight passage: the footprint's circumscribed radius without the margin, then
+        # the inscribed one (a square body fits through when it goes straight; the local
+        # planner and the monitor check the real polygon)
+        for radius in self.params.tight_radii:
+            if res.ok or "unreachable" not in res.reason:
+                break
+            res = self._make_planner(grid, radius).plan(
+                (pose[0], pose[1]), (gx, gy), escape_start=True, escape_goal=True)
         if not res.ok:
-            return res.reason
+            return first.reason
         self.path = np.array(res.points)
         return ""
+
+    def _make_planner(self, grid: GridMap, radius: float) -> GridPlanner:
+        return GridPlanner(grid, radius=radius, occupied_threshold=self.params.occupied_threshold,
+                           unknown_is_free=self.params.unknown_is_free)
 
     def _blocked_ahead(self, grid: GridMap | None, seg: int) -> bool:
         if grid is None or self.path is None or grid is self._grid:
             return False
-        planner = GridPlanner(grid, radius=self.params.radius,
-                              occupied_threshold=self.params.occupied_threshold,
-                              unknown_is_free=self.params.unknown_is_free)
+        planner = self._make_planner(grid, self.params.radius)
         self._planner, self._grid = planner, grid
+        self.grid_updates += 1
         p = self.path
         return any(not planner.segment_free(p[k], p[k + 1]) for k in range(seg + 1, len(p) - 1))
 

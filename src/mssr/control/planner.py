@@ -105,6 +105,7 @@ class GridPlanner:
         _k.inflate(self._lethal, h, w, self.radius / grid.resolution, self._blocked)
         self._came = np.empty(h * w, dtype=np.int64)
         self._g = np.empty(h * w)
+        self._labels: npt.NDArray[np.int64] | None = None  # regions, made on first use
 
     @property
     def blocked(self) -> npt.NDArray[np.bool_]:
@@ -139,8 +140,12 @@ class GridPlanner:
         return x, y, cell[0] * self.grid.width + cell[1]
 
     def plan(self, start: Sequence[float], goal: Sequence[float], *,
-             escape_start: bool = False) -> PlanResult:
-        """A path from ``start`` (x, y) to ``goal`` (x, y), world m (see the module)."""
+             escape_start: bool = False, escape_goal: bool = False) -> PlanResult:
+        """A path from ``start`` (x, y) to ``goal`` (x, y), world m (see the module).
+
+        ``escape_start`` / ``escape_goal``: a start or goal inside the inflation band (but
+        not in an occupied cell) is joined to the nearest free cell by the shortest way
+        through the band instead of failing."""
         g = self.grid
         h, w = g.height, g.width
         s = self._where("start", start)
@@ -154,8 +159,20 @@ class GridPlanner:
         for name, (x, y, i) in (("start", s), ("goal", e)):
             if self._lethal[i]:
                 return _fail(f"{name} ({x:g}, {y:g}) is in an occupied cell")
+        suffix: list[int] = []
         if self._blocked[gi]:
-            return _fail(f"goal ({gx:g}, {gy:g}) is within {self.radius:g} m of an obstacle")
+            if not escape_goal:
+                return _fail(f"goal ({gx:g}, {gy:g}) is within {self.radius:g} m of an "
+                             "obstacle")
+            out = _k.escape(self._lethal, self._blocked, h, w, gi, self._came)
+            if out < 0:
+                return _fail(f"goal ({gx:g}, {gy:g}) is enclosed: no way into it through "
+                             f"the {self.radius:g} m inflation band")
+            k = out
+            while k >= 0:
+                suffix.append(int(k))  # out ... gi
+                k = int(self._came[k])
+            gi = out
         prefix: list[int] = []
         if self._blocked[si]:
             if not escape_start:
@@ -171,10 +188,16 @@ class GridPlanner:
                 k = int(self._came[k])
             prefix.reverse()  # si ... out
             si = out
-        exp = _k.astar(self._blocked, h, w, si, gi, self._came, self._g)
+        if self._labels is None:
+            self._labels = np.empty(h * w, dtype=np.int64)
+            _k.components(self._blocked, h, w, self._labels)
+        if self._labels[si] != self._labels[gi]:  # known at once, without a search
+            exp = -1
+        else:
+            exp = _k.astar(self._blocked, h, w, si, gi, self._came, self._g)
         if exp < 0:
             return _fail(f"goal ({gx:g}, {gy:g}) is unreachable from start ({sx:g}, {sy:g}) "
-                         f"for a robot of radius {self.radius:g} m", -exp)
+                         f"for a robot of radius {self.radius:g} m", max(0, -exp))
         cells = []
         k = gi
         while k >= 0:
@@ -193,14 +216,18 @@ class GridPlanner:
         # the free part: from the first free cell (the start's, or the escape's end)
         mid = centres(cells)
         head = np.array([start_c]) if not prefix else centres(prefix[-1:])
-        poly = np.ascontiguousarray(np.vstack([head, mid[1:-1], [goal_c]])
-                                    if len(cells) > 1 else np.vstack([head, [goal_c]]))
+        tail = np.array([goal_c]) if not suffix else centres(suffix[:1])
+        poly = np.ascontiguousarray(np.vstack([head, mid[1:-1], tail])
+                                    if len(cells) > 1 else np.vstack([head, tail]))
         keep = np.empty(poly.shape[0], dtype=np.bool_)
         _k.smooth(self._blocked, h, w, poly, keep)
         path = poly[keep]
         if prefix:
             esc = centres(prefix[:-1])
             path = np.vstack([[start_c], esc[1:] if len(esc) else esc, path])
+        if suffix:
+            esc = centres(suffix[1:])
+            path = np.vstack([path, esc[:-1] if len(esc) else esc, [goal_c]])
         pts = np.column_stack([ox + path[:, 0] * res, oy + path[:, 1] * res])
         pts[0] = (sx, sy)
         pts[-1] = (gx, gy)
@@ -214,8 +241,9 @@ class GridPlanner:
 
 def plan_path(grid: GridMap, start: Sequence[float], goal: Sequence[float], *,
               radius: float = 0.0, occupied_threshold: int = 65,
-              unknown_is_free: bool = True, escape_start: bool = False) -> PlanResult:
+              unknown_is_free: bool = True, escape_start: bool = False,
+              escape_goal: bool = False) -> PlanResult:
     """One plan on ``grid`` (see :class:`GridPlanner`)."""
     planner = GridPlanner(grid, radius=radius, occupied_threshold=occupied_threshold,
                           unknown_is_free=unknown_is_free)
-    return planner.plan(start, goal, escape_start=escape_start)
+    return planner.plan(start, goal, escape_start=escape_start, escape_goal=escape_goal)

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["astar", "escape", "inflate", "line_of_sight", "smooth"]
+__all__ = ["astar", "components", "escape", "inflate", "line_of_sight", "smooth"]
 
 U8Array = NDArray[np.uint8]
 IntArray = NDArray[np.int64]
@@ -304,4 +304,47 @@ def smooth(blocked: U8Array, h: int, w: int, pts: FloatArray, keep: NDArray[np.b
             keep[j] = True
             count += 1
         i = j
+    return count
+
+
+@njit(cache=True)
+def components(blocked: U8Array, h: int, w: int, labels: IntArray) -> int:
+    """Label the connected free regions under A*'s moves (8-connected, a diagonal only
+    between two free side cells; reachability is symmetric): ``labels[i]`` is the region of
+    cell i (-1 blocked). Returns the number of regions. One flood fill, O(cells)."""
+    n = h * w
+    for i in range(n):
+        labels[i] = -1
+    queue = np.empty(n, dtype=np.int64)
+    count = 0
+    for seed in range(n):
+        if blocked[seed] != 0 or labels[seed] >= 0:
+            continue
+        labels[seed] = count
+        head = 0
+        tail = 1
+        queue[0] = seed
+        while head < tail:
+            node = queue[head]
+            head += 1
+            r = node // w
+            c = node % w
+            for dr in range(-1, 2):
+                rr = r + dr
+                if rr < 0 or rr >= h:
+                    continue
+                for dc in range(-1, 2):
+                    cc = c + dc
+                    if (dr == 0 and dc == 0) or cc < 0 or cc >= w:
+                        continue
+                    nb = rr * w + cc
+                    if blocked[nb] != 0 or labels[nb] >= 0:
+                        continue
+                    if dr != 0 and dc != 0 and (blocked[r * w + cc] != 0
+                                                or blocked[rr * w + c] != 0):
+                        continue
+                    labels[nb] = count
+                    queue[tail] = nb
+                    tail += 1
+        count += 1
     return count

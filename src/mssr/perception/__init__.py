@@ -4,8 +4,8 @@ surroundings. Nothing here imports :mod:`mssr.sim` or the runtime; nothing does 
 
 - :func:`scan_points`, :class:`ScanPoints`, :class:`Obstacles`, :class:`ObstacleSource`,
   :func:`scan_obstacles`, :func:`cloud_obstacles`, :func:`sonar_obstacles`,
-  :func:`to_world` (:mod:`mssr.perception.scan`): beams and points to obstacle points in
-  ``base_link`` and the world frame.
+  :func:`to_world`, :class:`PointMemory` (:mod:`mssr.perception.scan`): beams and points
+  to obstacle points in ``base_link`` and the world frame.
 - :func:`extract_boundaries`, :class:`Boundaries`, :class:`Cluster`, :class:`Segment`,
   :class:`BoundaryParams` (:mod:`mssr.perception.boundaries`): clusters and line segments.
 - :class:`OccupancyGridMap`, :class:`GridMap`, :class:`GridParams`
@@ -25,12 +25,13 @@ from mssr.perception.boundaries import (
     Segment,
     extract_boundaries,
 )
-from mssr.perception.grid import LAYERS, GridMap, GridParams, OccupancyGridMap
+from mssr.perception.grid import LAYERS, GridMap, GridParams, OccupancyGridMap, grid_obstacles
 from mssr.perception.mapfile import load_map, read_pgm, save_map
 from mssr.perception.scan import (
     MountLike,
     Obstacles,
     ObstacleSource,
+    PointMemory,
     ScanPoints,
     SonarMountLike,
     check_pose,
@@ -53,12 +54,14 @@ __all__ = [
     "ObstacleSource",
     "Obstacles",
     "OccupancyGridMap",
+    "PointMemory",
     "ScanPoints",
     "Segment",
     "SonarMountLike",
     "check_pose",
     "cloud_obstacles",
     "extract_boundaries",
+    "grid_obstacles",
     "load_map",
     "read_pgm",
     "save_map",

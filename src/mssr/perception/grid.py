@@ -38,13 +38,15 @@ from mssr.messages import LaserScan, Range
 from mssr.perception import kernels as _k
 from mssr.perception.scan import (
     MountLike,
+    Obstacles,
+    ObstacleSource,
     ScanPoints,
     check_pose,
     scan_points,
     sonar_arc,
 )
 
-__all__ = ["LAYERS", "GridMap", "GridParams", "OccupancyGridMap"]
+__all__ = ["LAYERS", "GridMap", "GridParams", "OccupancyGridMap", "grid_obstacles"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -345,3 +347,31 @@ class OccupancyGridMap:
         data = np.rint(prob * 100.0).astype(np.int8)
         data[lo == 0.0] = -1
         return GridMap(data, self.resolution, self.origin, frame_id)
+
+
+def grid_obstacles(grid: GridMap, pose: Sequence[float], radius: float = 2.0, *,
+                   threshold: int = 65) -> Obstacles:
+    """The occupied cells of ``grid`` within ``radius`` m of the robot at ``pose``, as
+    obstacle points (cell centres, source MAP) in its ``base_link``: what the robot saw
+    before and no sensor sees now (a low box beside it, below the scan plane and the
+    sonars), for the local planner and the collision monitor."""
+    if not isinstance(grid, GridMap):
+        raise ConfigurationError(f"grid must be a GridMap, got {type(grid).__name__}")
+    x, y, th = check_pose(pose)
+    r = check_positive(radius, "radius (m)")
+    res = grid.resolution
+    ox, oy = grid.origin
+    c0 = max(0, math.floor((x - r - ox) / res))
+    c1 = min(grid.width, math.ceil((x + r - ox) / res) + 1)
+    r0 = max(0, math.floor((y - r - oy) / res))
+    r1 = min(grid.height, math.ceil((y + r - oy) / res) + 1)
+    if c1 <= c0 or r1 <= r0:
+        return Obstacles.empty()
+    rows, cols = np.nonzero(grid.data[r0:r1, c0:c1] >= threshold)
+    wx = ox + (cols + c0 + 0.5) * res
+    wy = oy + (rows + r0 + 0.5) * res
+    dx, dy = wx - x, wy - y
+    keep = dx * dx + dy * dy <= r * r
+    c, s = math.cos(th), math.sin(th)
+    pts = np.column_stack([c * dx[keep] + s * dy[keep], -s * dx[keep] + c * dy[keep]])
+    return Obstacles(pts, np.full(pts.shape[0], ObstacleSource.MAP, dtype=np.uint8))

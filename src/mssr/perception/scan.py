@@ -37,6 +37,7 @@ __all__ = [
     "MountLike",
     "ObstacleSource",
     "Obstacles",
+    "PointMemory",
     "ScanPoints",
     "SonarMountLike",
     "check_pose",
@@ -76,11 +77,12 @@ class ObstacleSource(IntEnum):
     LASER = 0
     POINTS3D = 1
     SONAR = 2
+    MAP = 3  #: an occupied cell of the occupancy grid (what was seen before)
 
     @property
     def label(self) -> str:
-        """``"laser"``, ``"3d"`` or ``"sonar"``."""
-        return ("laser", "3d", "sonar")[int(self)]
+        """``"laser"``, ``"3d"``, ``"sonar"`` or ``"map"``."""
+        return ("laser", "3d", "sonar", "map")[int(self)]
 
 
 def check_pose(pose: Any, name: str = "pose") -> tuple[float, float, float]:
@@ -230,6 +232,17 @@ class Obstacles:
     def __len__(self) -> int:
         return int(self.points.shape[0])
 
+    def thinned(self, cell: float = 0.05) -> Obstacles:
+        """One point per ``cell`` m square (the first in each; a voxel filter): what the
+        local planner and the monitor need from a dense cloud, at a fraction of the cost."""
+        c = check_positive(cell, "cell (m)")
+        if len(self) < 2:
+            return self
+        keys = np.floor(self.points / c).astype(np.int64)
+        _, first = np.unique(keys, axis=0, return_index=True)
+        first.sort()
+        return Obstacles(self.points[first], self.sources[first])
+
     def within(self, radius: float) -> Obstacles:
         """The points within ``radius`` m of ``base_link``."""
         r = check_positive(radius, "radius (m)")
@@ -303,3 +316,45 @@ def sonar_obstacles(
             parts.append(pts)
     xy = np.concatenate(parts) if parts else np.zeros((0, 2))
     return Obstacles(xy, np.full(xy.shape[0], ObstacleSource.SONAR, dtype=np.uint8))
+
+
+class PointMemory:
+    """Obstacle points remembered in the world frame for ``keep`` s, handed out in the
+    robot's current ``base_link``: for a sensor that sees one slice at a time (the pitching
+    3D sweep, a sonar fired in turn), so that what it saw a moment ago still counts.
+
+    Args:
+        keep: how long a point is remembered, s.
+        max_points: the most points kept (the oldest go first).
+    """
+
+    def __init__(self, keep: float = 1.0, max_points: int = 20000) -> None:
+        self.keep = check_positive(keep, "keep (s)")
+        self.max_points = int(check_positive(max_points, "max_points"))
+        self._parts: list[tuple[float, FloatArray, npt.NDArray[np.uint8]]] = []
+
+    def add(self, now: float, obstacles: Obstacles, pose: Sequence[float]) -> None:
+        """Remember ``obstacles`` (base_link of the robot at ``pose``) seen at ``now`` s."""
+        t = check_finite(now, "now (s)")
+        if len(obstacles):
+            self._parts.append((t, to_world(obstacles.points, pose),
+                                np.array(obstacles.sources)))
+        self._trim(t)
+
+    def _trim(self, now: float) -> None:
+        self._parts = [p for p in self._parts if now - p[0] <= self.keep]
+        while len(self._parts) > 1 and sum(p[1].shape[0] for p in self._parts) > self.max_points:
+            self._parts.pop(0)
+
+    def obstacles(self, now: float, pose: Sequence[float]) -> Obstacles:
+        """The remembered points (not older than ``keep`` at ``now``) in base_link at
+        ``pose``."""
+        self._trim(check_finite(now, "now (s)"))
+        if not self._parts:
+            return Obstacles.empty()
+        x, y, th = check_pose(pose)
+        w = np.concatenate([p[1] for p in self._parts])
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = w[:, 0] - x, w[:, 1] - y
+        base = np.column_stack([c * dx + s * dy, -s * dx + c * dy])
+        return Obstacles(base, np.concatenate([p[2] for p in self._parts]))
