@@ -64,7 +64,7 @@ def test_full_run_with_every_device() -> None:
     assert summary.cycles == len(watch.records)
     assert summary.cycles + summary.deadline_misses == 30  # deadlines 0.0, 0.1, ... 2.9 s
     assert {n: h.state for n, h in summary.devices.items()} == {
-        "gps": OK, "lms": OK, "board": OK}
+        "gps": OK, "lms": OK, "board": OK, "board.sensors": OK}
     assert summary.devices["board"].messages == summary.cycles
     assert summary.devices["gps"].messages >= 1  # 1 Hz (the first epoch answered the check)
     assert summary.devices["lms"].messages >= 5  # 5 Hz on request

@@ -75,7 +75,7 @@ def test_simulated_run_json_summary(capsys: pytest.CaptureFixture[str]) -> None:
     assert summary["cycles"] >= 1
     assert set(summary["cycle_latency_ms"]) == {"p50", "p99", "max"}
     assert {n: d["state"] for n, d in summary["devices"].items()} == {
-        "board": "ok", "gps": "ok", "lms": "ok"}
+        "board": "ok", "board.sensors": "ok", "gps": "ok", "lms": "ok"}
     assert set(summary["ekf"]) == {"position_rmse_m", "heading_rmse_rad"}
     assert set(summary["odometry"]) == {"position_rmse_m", "heading_rmse_rad"}
     assert "t=" in cap.err  # the status lines go to stderr with --json

@@ -262,7 +262,7 @@ def test_status_config_and_list(robot: Robot) -> None:
         assert viewer.settings.prefix == "mssr/r1"
         st = viewer.status()
         assert st["running"]
-        assert set(st["health"]) == {"board", "gps", "lms"}
+        assert set(st["health"]) == {"board", "board.sensors", "gps", "lms"}
         assert len(st["pose"]) == 3
         assert st["nearest_sonar_m"] is None or st["nearest_sonar_m"] > 0
         conf = viewer.robot_config()

@@ -16,6 +16,10 @@
   doubles from ``backoff[0]`` to ``backoff[1]`` s, and reads it again once it answers.
 * :class:`Reopener` reopens a polled device (the board set, polled by the loop itself) in
   the background with the same back-off, and hands the new driver to the loop.
+* :class:`PartHealth` tracks one part of a polled device set whose absence shows in the
+  readings instead of as an error: the MSSR sensor board (the set's poll goes on without
+  it, with no sonars and no compass relay), so that the health names the board that is
+  gone (``board`` the motor controllers, ``board.sensors`` the sensor board).
 
 Drivers are read through the one shape every mssr driver has: ``read(timeout)``,
 ``close()``, and ``stats`` with ``messages`` and ``errors``.
@@ -39,6 +43,7 @@ __all__ = [
     "STALE",
     "DeviceHealth",
     "HealthTracker",
+    "PartHealth",
     "Reopener",
     "SupervisedSensor",
 ]
@@ -171,6 +176,11 @@ class HealthTracker:
             self._failed = True
             self._last_error = reason
 
+    def recovered(self) -> None:
+        """A part that failed without being closed answers again (:class:`PartHealth`)."""
+        with self._lock:
+            self._failed = False
+
     @property
     def failed(self) -> bool:
         """True while the device is failed."""
@@ -205,6 +215,43 @@ class HealthTracker:
                 self.name, self.kind, state, rate, self._messages, self._errors,
                 self._reopens, self._last_error, age,
             )
+
+
+class PartHealth:
+    """The health of one part of a polled device set that reports its absence in the
+    set's readings, not by raising (the MSSR sensor board: a poll without sonars).
+
+    :meth:`update` with each reading of the set: the part ``ok`` while it answers,
+    ``failed`` (with ``gone`` as the reason) once it was silent for ``fail_after`` s, ``ok``
+    again when it answers again. It returns an event line on each change.
+
+    Args:
+        tracker: the part's tracker (its name is the part's, e.g. ``board.sensors``).
+        fail_after: silence this long fails the part, s.
+        gone: what its absence means, for the reason and the event.
+    """
+
+    def __init__(self, tracker: HealthTracker, *, fail_after: float, gone: str,
+                 now: float | None = None) -> None:
+        self.tracker = tracker
+        self.fail_after = check_positive(fail_after, "fail_after")
+        self.gone = gone
+        tracker.opened(time.monotonic() if now is None else now)
+
+    def update(self, present: bool, now: float) -> str | None:
+        """The set answered at ``now``, with the part (``present``) or without it; returns
+        an event line when the part failed or came back, else None."""
+        tr = self.tracker
+        if present:
+            tr.message(now)
+            if tr.failed:
+                tr.recovered()
+                return f"{tr.name}: answering again"
+            return None
+        if not tr.failed and tr.silent_for(now) > self.fail_after:
+            tr.fail(self.gone)
+            return f"{tr.name}: failed ({self.gone})"
+        return None
 
 
 class _Backoff:

@@ -74,6 +74,7 @@ from mssr.robot.devices import (
 from mssr.robot.health import (
     DeviceHealth,
     HealthTracker,
+    PartHealth,
     Reopener,
     SupervisedSensor,
     describe,
@@ -277,6 +278,13 @@ class Runtime(Resource):
             else:
                 polled = _PolledDevice(entry, opener(True), tracker)
                 tracker.opened(time.monotonic())
+                if entry.role == "drive":  # the sensor board's own health (sonars, relay)
+                    polled.part = PartHealth(
+                        self._tracker(f"{dev.name}.sensors", "mssr_sensor_board",
+                                      tracker.stale_after),
+                        fail_after=tracker.stale_after,
+                        gone=f"no answer from the sensor board (id "
+                             f"{getattr(dev, 'sensor_id', '?')}): no sonars, no compass relay")
                 self._polled[kind] = polled
                 self._on_close(polled.close)
                 polled.reopener = self._own(Reopener(functools.partial(opener, False), tracker))
@@ -596,6 +604,10 @@ class Runtime(Resource):
             self._failed(p, exc)
             return None
         p.tracker.message(now)
+        if p.part is not None:
+            change = p.part.update(getattr(reading, "sonar", None) is not None, now)
+            if change is not None:
+                self.event(change)
         return reading
 
     def _failed(self, p: _PolledDevice, exc: BaseException) -> None:
@@ -671,6 +683,8 @@ class _PolledDevice:
         self.driver: Any = driver
         self.tracker = tracker
         self.reopener: Reopener[Any] | None = None
+        #: a part whose absence shows in the readings (the board set's sensor board)
+        self.part: PartHealth | None = None
 
     def close(self) -> None:
         """Close the driver (the runtime's close, after the reopener stopped)."""
