@@ -358,3 +358,19 @@ def test_point_memory_thinning_and_grid_obstacles() -> None:
     g = grid_obstacles(GridMap(data, 0.1), (1.05, 1.05, 0.0), radius=1.0)
     assert g.points == pytest.approx(np.array([[0.5, 0.0]]))
     assert g.sources.tolist() == [ObstacleSource.MAP]
+
+
+def test_load_a_png_map(tmp_path: Path) -> None:
+    import cv2
+
+    img = np.full((2, 3, 3), 254, dtype=np.uint8)
+    img[0, 0] = (0, 0, 0)  # black: occupied (top-left pixel = the map's top row)
+    img[1, 2] = (205, 205, 205)  # unknown grey
+    cv2.imwrite(str(tmp_path / "m.png"), img)
+    (tmp_path / "m.yaml").write_text("image: m.png\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    g = load_map(tmp_path / "m.yaml")
+    assert g.data.tolist() == [[0, 0, -1], [100, 0, 0]]
+    (tmp_path / "bad.png").write_bytes(b"not a png")
+    (tmp_path / "b.yaml").write_text("image: bad.png\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    with pytest.raises(FrameError, match=r"bad\.png"):
+        load_map(tmp_path / "b.yaml")

@@ -8,8 +8,9 @@ yaw 0 is supported: a rotated map is refused), ``negate`` (0/1), ``occupied_thre
 ``negate``): trinary maps p > occupied_thresh to 100, p < free_thresh to 0, else -1
 (unknown); scale maps the band between the thresholds to 0..99 proportionally; raw takes
 x as the value (0..100, anything else unknown). Images: binary (P5) or ASCII (P2) PGM with
-any maxval up to 65535 (scaled to 0-255), comments allowed. The image's first row is the
-map's top (highest y).
+any maxval up to 65535 (scaled to 0-255), comments allowed, read here; any other format
+(PNG, BMP, ...) through OpenCV, colour channels averaged, a transparent pixel unknown in
+scale mode, as map_server does. The image's first row is the map's top (highest y).
 
 :func:`save_map` writes trinary P5 maps as ROS's map_saver does (occupied 0, free 254,
 unknown 205). Errors name the file and the value: :class:`~mssr.errors.ConfigurationError`
@@ -29,7 +30,7 @@ import numpy.typing as npt
 from mssr.errors import ConfigurationError, FrameError
 from mssr.perception.grid import MAX_CELLS, GridMap
 
-__all__ = ["load_map", "read_pgm", "save_map"]
+__all__ = ["load_map", "read_image", "read_pgm", "save_map"]
 
 _MODES = ("trinary", "scale", "raw")
 
@@ -107,6 +108,35 @@ def read_pgm(path: str | os.PathLike[str]) -> npt.NDArray[np.uint8]:
     return px.astype(np.uint8).reshape(h, w)
 
 
+def read_image(path: str | os.PathLike[str]
+               ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.uint8] | None]:
+    """Any other image format OpenCV reads (PNG, BMP, TIFF, JPEG ...) as map_server reads it:
+    the colour channels averaged to (H, W) uint8 (16-bit scaled to 8), and the alpha channel
+    (None without one)."""
+    import cv2
+
+    p = os.fspath(path)
+    if not os.path.isfile(p):
+        raise ConfigurationError(f"{p}: cannot read the map image: no such file")
+    img = cv2.imread(p, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise FrameError(f"{p}: not an image OpenCV can read")
+    arr = np.asarray(img)
+    if arr.dtype == np.uint16:
+        arr = np.rint(arr / 257.0)
+    elif arr.dtype != np.uint8:
+        raise FrameError(f"{p}: unsupported image depth {arr.dtype}")
+    alpha = None
+    if arr.ndim == 3:
+        if arr.shape[2] == 4:
+            alpha = arr[:, :, 3].astype(np.uint8)
+            arr = arr[:, :, :3]
+        arr = np.rint(arr.astype(np.float64).mean(axis=2))
+    if arr.ndim != 2 or arr.size == 0 or arr.size > MAX_CELLS:
+        raise FrameError(f"{p}: bad image shape {arr.shape}")
+    return arr.astype(np.uint8), alpha
+
+
 def _yaml(path: str) -> dict[str, Any]:
     from ruamel.yaml import YAML
     from ruamel.yaml.error import YAMLError
@@ -158,9 +188,11 @@ def load_map(path: str | os.PathLike[str]) -> GridMap:
     if mode not in _MODES:
         raise ConfigurationError(f"{p}: mode must be one of {', '.join(_MODES)}, got {mode!r}")
     img_path = image if os.path.isabs(image) else os.path.join(os.path.dirname(p), image)
-    if not img_path.lower().endswith((".pgm", ".pnm")):
-        raise ConfigurationError(f"{p}: image {image!r}: only PGM images are supported")
-    px = read_pgm(img_path)
+    alpha = None
+    if img_path.lower().endswith((".pgm", ".pnm")):
+        px = read_pgm(img_path)
+    else:
+        px, alpha = read_image(img_path)
     x = px.astype(np.float64)
     if mode == "raw":
         data = np.where(px <= 100, px, -1).astype(np.int8)
@@ -172,6 +204,8 @@ def load_map(path: str | os.PathLike[str]) -> GridMap:
         if mode == "scale" and occ > free:
             band = (prob >= free) & (prob <= occ)
             data[band] = np.rint(99.0 * (prob[band] - free) / (occ - free)).astype(np.int8)
+            if alpha is not None:
+                data[alpha < 255] = -1  # map_server: a transparent pixel is unknown
     return GridMap(data[::-1], res, (float(origin[0]), float(origin[1])), "map")
 
 
