@@ -83,7 +83,7 @@ def test_fast_recording_diagnostics_rates_are_per_simulated_second(
     last = list(RecordingFile(path).messages(["/diagnostics"]))[-1].msg
     board = next(s for s in last.status if s.name == "board")
     rate = float(next(kv.value for kv in board.values if kv.key == "rate_hz"))
-    assert rate == pytest.approx(10.0, rel=0.15)
+    assert rate == pytest.approx(10.0, rel=0.02)  # one poll per cycle, 10 cycles per s
 
 
 def test_standing_still_counts_no_sonar_guard_stop(

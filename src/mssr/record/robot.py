@@ -23,12 +23,12 @@ carry the stamp of the board poll they were computed from. On a simulated clock
 as the demo's are: what the loop measured itself (the board poll, a directly read compass)
 and every estimate and command carry the cycle's time; what a reader thread delivered (GPS,
 LMS, camera) is placed between the previous cycle and this one, in proportion to when it
-arrived on the wall clock; ``/diagnostics`` gives rates per simulated second.
+arrived on the wall clock; ``/diagnostics`` gives rates per simulated second (messages
+counted between two diagnostics over the simulated time between them).
 """
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import math
 import time
@@ -150,6 +150,8 @@ class RuntimePublisher:
         self._simulated = simulated(runtime)
         # simulated clock: (wall ns, loop ns) at each cycle's publication, the last few s
         self._anchors: deque[tuple[int, int]] = deque()
+        # simulated clock: (loop ns, messages per device) at each /diagnostics
+        self._counts_past: deque[tuple[int, dict[str, int]]] = deque()
 
     def _anchor(self) -> tuple[int, int]:
         """This cycle's (wall monotonic ns, loop-clock ns); keeps the last 6 s of them."""
@@ -174,22 +176,25 @@ class RuntimePublisher:
         frac = max(0.0, (wall_ns - w0) / (w1 - w0))
         return s0 + max(1, round(frac * (s1 - s0)))
 
-    def _health(self) -> dict[str, Any]:
-        """The runtime's device health; on a simulated clock, rates per simulated second
-        (the messages of the last wall seconds over the simulated time they spanned)."""
+    def _health(self, now_ns: int) -> dict[str, Any]:
+        """The runtime's device health at loop time ``now_ns``; on a simulated clock with
+        rates per simulated second: the messages counted since the diagnostics of
+        :data:`~mssr.robot.health.RATE_WINDOW_S` simulated seconds ago (or since the
+        first) over the simulated time between (0 at the first)."""
         health = self.runtime.health()
-        a = self._anchors
-        if not self._simulated or len(a) < 2:
+        if not self._simulated:
             return health
         from mssr.robot.health import RATE_WINDOW_S
 
-        w1, s1 = a[-1]
-        i = bisect.bisect_left(a, (w1 - int(RATE_WINDOW_S * 1e9), -1))
-        w0, s0 = a[min(i, len(a) - 2)]
-        if s1 <= s0:
-            return health
-        scale = (w1 - w0) / (s1 - s0)
-        return {k: dataclasses.replace(h, rate_hz=h.rate_hz * scale) for k, h in health.items()}
+        past = self._counts_past
+        past.append((now_ns, {k: h.messages for k, h in health.items()}))
+        while len(past) > 2 and past[1][0] <= now_ns - int(RATE_WINDOW_S * 1e9):
+            past.popleft()
+        t0, before = past[0]
+        span = (now_ns - t0) * 1e-9
+        return {k: dataclasses.replace(
+                    h, rate_hz=(h.messages - before.get(k, 0)) / span if span > 0 else 0.0)
+                for k, h in health.items()}
 
     def _start(self, stamp_ns: int) -> None:
         self.recorder.tf_static(stamp_ns, _static_transforms(self.runtime))
@@ -264,7 +269,7 @@ class RuntimePublisher:
         self._navigation(record, stamp)
         if now >= self._next_diag:
             self._next_diag = now + int(self.diagnostics_period * 1e9)
-            rec.diagnostics(now, self._health())
+            rec.diagnostics(now, self._health(now))
 
 
     def _navigation(self, record: CycleRecord, stamp: int) -> None:
