@@ -451,7 +451,8 @@ def test_cli_missing_port_is_one_line_exit_1(capsys: pytest.CaptureFixture[str])
 
 def test_cli_output_into_a_closed_pipe_ends_quietly() -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "mssr", "board", "--sim"],
+        # (a reply timeout a loaded machine cannot miss: this test is about the pipe)
+        [sys.executable, "-m", "mssr", "board", "--sim", "--timeout", "2"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
