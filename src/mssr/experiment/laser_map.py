@@ -11,8 +11,11 @@ import numpy.typing as npt
 from mssr.errors import ConfigurationError
 from mssr.experiment.metrics import ExperimentResult
 from mssr.experiment.recording import Recording
+from mssr.messages import Header, LaserScan
+from mssr.perception.grid import GridMap, OccupancyGridMap
+from mssr.perception.mapfile import save_map
 
-__all__ = ["laser_map_points", "laser_occupancy_grid", "write_laser_map"]
+__all__ = ["laser_grid", "laser_map_points", "laser_occupancy_grid", "write_laser_map"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -30,6 +33,34 @@ def laser_map_points(rec: Recording, poses: FloatArray) -> FloatArray:
     return np.column_stack([x[ok], y[ok]])
 
 
+def laser_grid(
+    rec: Recording,
+    poses: FloatArray,
+    *,
+    resolution: float = 0.05,
+    margin: float = 0.5,
+) -> GridMap:
+    """The occupancy grid (:class:`~mssr.perception.grid.OccupancyGridMap`, log-odds: each
+    beam clears the cells it crosses and marks its end cell) of the recorded laser scans
+    placed with ``poses`` (N+1, 3), over the room plus ``margin`` m, ``resolution`` m cells."""
+    if not (resolution > 0 and math.isfinite(resolution)):
+        raise ConfigurationError(f"resolution must be positive, got {resolution!r}")
+    if poses.shape != (len(rec), 3):
+        raise ConfigurationError(f"poses must have shape ({len(rec)}, 3), got {poses.shape}")
+    w, h = rec.config.room
+    grid = OccupancyGridMap(w + 2 * margin, h + 2 * margin, resolution, (-margin, -margin))
+    ang = rec.laser_angles
+    if rec.laser_steps.shape[0] and ang.shape[0] > 1:
+        finite = rec.laser_ranges[np.isfinite(rec.laser_ranges)]
+        r_max = float(finite.max()) * 1.001 if finite.size else 1.0
+        for k, ranges in zip(rec.laser_steps, rec.laser_ranges, strict=True):
+            scan = LaserScan(Header(0, "laser"), float(ang[0]), float(ang[-1]),
+                             float(ang[1] - ang[0]), 0.0, 0.0, 0.0, r_max,
+                             np.where(np.isfinite(ranges), ranges, np.nan))
+            grid.add_scan(scan, tuple(poses[k]))
+    return grid.snapshot()
+
+
 def laser_occupancy_grid(
     rec: Recording,
     poses: FloatArray,
@@ -37,12 +68,8 @@ def laser_occupancy_grid(
     resolution: float = 0.05,
     margin: float = 0.5,
 ) -> tuple[npt.NDArray[np.uint8], tuple[float, float]]:
-    """A 2-D occupancy map of the room from the recorded laser scans placed with ``poses``.
-
-    Every finite return marks its cell as hit; the cells along the beam before it as seen
-    free. A cell is drawn occupied (0) when at least half of its observations were hits,
-    free (254) below a fifth, 128 in between, and unknown (205) when never observed: the
-    ROS ``map_server`` convention.
+    """:func:`laser_grid` in the ROS ``map_server`` pixel convention: occupied (p >= 0.65)
+    0, free (p < 0.2) 254, 128 in between, unknown (never observed) 205.
 
     Args:
         rec: the recording (its laser scans and room size).
@@ -54,46 +81,13 @@ def laser_occupancy_grid(
         (grid, origin): grid (H, W) uint8 with row 0 at the lowest y; origin (x, y) of the
         lower-left corner of cell (0, 0), m.
     """
-    if not (resolution > 0 and math.isfinite(resolution)):
-        raise ConfigurationError(f"resolution must be positive, got {resolution!r}")
-    if poses.shape != (len(rec), 3):
-        raise ConfigurationError(f"poses must have shape ({len(rec)}, 3), got {poses.shape}")
-    w, h = rec.config.room
-    x0, y0 = -margin, -margin
-    nx = math.ceil((w + 2 * margin) / resolution)
-    ny = math.ceil((h + 2 * margin) / resolution)
-    hits = np.zeros(nx * ny, dtype=np.int64)
-    free = np.zeros(nx * ny, dtype=np.int64)
-    if rec.laser_steps.shape[0]:
-        finite = rec.laser_ranges[np.isfinite(rec.laser_ranges)]
-        r_max = float(finite.max()) if finite.size else 0.0
-        t = np.arange(0.0, r_max, resolution)
-
-        def cells(px: FloatArray, py: FloatArray) -> npt.NDArray[np.int64]:
-            ix = np.floor((px - x0) / resolution).astype(np.int64)
-            iy = np.floor((py - y0) / resolution).astype(np.int64)
-            inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
-            return (iy * nx + ix)[inside]
-
-        for k, ranges in zip(rec.laser_steps, rec.laser_ranges, strict=True):
-            px, py, th = poses[k]
-            ok = np.isfinite(ranges)
-            r = ranges[ok]
-            ang = th + rec.laser_angles[ok]
-            c, s_ = np.cos(ang), np.sin(ang)
-            hits += np.bincount(cells(px + r * c, py + r * s_), minlength=nx * ny)
-            before = t[None, :] < (r[:, None] - resolution)
-            fx = (px + t[None, :] * c[:, None])[before]
-            fy = (py + t[None, :] * s_[:, None])[before]
-            free += np.bincount(cells(fx, fy), minlength=nx * ny)
-    seen = hits + free
-    grid = np.full(nx * ny, 205, dtype=np.uint8)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(seen > 0, hits / np.maximum(seen, 1), 0.0)
-    grid[(seen > 0) & (ratio < 0.2)] = 254
-    grid[(seen > 0) & (ratio >= 0.2) & (ratio < 0.5)] = 128
-    grid[(seen > 0) & (ratio >= 0.5)] = 0
-    return grid.reshape(ny, nx), (x0, y0)
+    g = laser_grid(rec, poses, resolution=resolution, margin=margin)
+    d = g.data
+    px = np.full(d.shape, 128, dtype=np.uint8)
+    px[d < 0] = 205
+    px[(d >= 0) & (d < 20)] = 254
+    px[d >= 65] = 0
+    return px, g.origin
 
 
 def write_laser_map(
@@ -112,20 +106,9 @@ def write_laser_map(
     rec = result.recording
     if rec.laser_steps.shape[0] == 0:
         return []
-    grid, (ox, oy) = laser_occupancy_grid(rec, result.estimates.ekf, resolution=resolution)
+    grid = laser_grid(rec, result.estimates.ekf, resolution=resolution)
     out_dir = os.fspath(directory)
     os.makedirs(out_dir, exist_ok=True)
-    pgm = os.path.join(out_dir, f"{name}.pgm")
-    yaml = os.path.join(out_dir, f"{name}.yaml")
-    h, w = grid.shape
-    with open(pgm, "wb") as fh:
-        fh.write(f"P5\n{w} {h}\n255\n".encode("ascii"))
-        fh.write(np.ascontiguousarray(grid[::-1]).tobytes())
-    with open(yaml, "w", encoding="utf-8") as fh:
-        fh.write(
-            f"image: {name}.pgm\nresolution: {resolution!r}\norigin: [{ox!r}, {oy!r}, 0.0]\n"
-            "negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
-            "# drawn by mssr from the laser scans placed with the EKF poses\n"
-        )
+    yaml, pgm = save_map(os.path.join(out_dir, f"{name}.yaml"), grid)
     return [pgm, yaml]
 
