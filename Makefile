@@ -5,6 +5,8 @@ BIN := $(VENV)/bin
 DEMO_DIR ?= demo-output
 # pytest processes (pytest-xdist; each test file runs whole in one of them)
 TEST_WORKERS ?= 2
+# the files holding `kernel` tests (re-run without JIT): collecting only these halves that pass
+KERNEL_TEST_FILES = $(shell grep -l 'mark\.kernel' tests/test_*.py)
 
 .PHONY: test demo bench lint clean
 
@@ -36,7 +38,7 @@ test: $(VENV)/.dev-installed
 	$(BIN)/ruff check .
 	$(BIN)/mypy --strict src
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
-	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -m kernel -p no:cacheprovider
+	NUMBA_DISABLE_JIT=1 $(BIN)/python -m pytest -q -m kernel -p no:cacheprovider $(KERNEL_TEST_FILES)
 
 demo: $(VENV)/.demo-installed
 	@echo "== running the paper's experiment (simulated robot, real drivers on virtual serial"
