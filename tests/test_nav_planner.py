@@ -254,3 +254,24 @@ def test_goal_inside_the_inflation_band_is_joined_by_the_shortest_way() -> None:
     assert res.ok
     assert tuple(res.points[-1]) == near
     assert 1.35 <= res.length_m <= 1.35 * 1.1
+
+
+def test_navigator_turns_to_the_goal_yaw_and_fails_when_the_turn_is_blocked() -> None:
+    from mssr.control.navigator import Navigator
+    from mssr.perception import Obstacles
+
+    grid = GridMap(np.zeros((40, 40), dtype=np.int8), RES)
+    nav = Navigator()
+    nav.set_goal(2.0, 2.0, math.pi / 2)
+    v, w, st = nav.step(0.0, (2.05, 2.0, 0.0), Obstacles.empty(), grid)
+    assert (v, st.state, st.reason) == (0.0, "driving", "turning to the goal's yaw")
+    assert w > 0.0
+    assert nav.step(0.1, (2.05, 2.0, 1.5), Obstacles.empty(), grid)[2].state == "reached"
+    # the robot never turns (a monitor stops it): failed, with the reason
+    nav.set_goal(2.0, 2.0, math.pi / 2)
+    t = 0.0
+    while nav.active and t < 20.0:
+        st = nav.step(t, (2.05, 2.0, 0.0), Obstacles.empty(), grid)[2]
+        t += 0.1
+    assert st.state == "failed"
+    assert "yaw" in st.reason

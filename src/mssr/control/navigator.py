@@ -207,6 +207,7 @@ class Navigator:
         self._replans = 0
         self.grid_updates = 0
         self._recovery: tuple[str, float, float] | None = None  # (phase, until, sign)
+        self._yaw_best: tuple[float, float] | None = None  # (|yaw error|, when)
         self._cmd = (0.0, 0.0)
         self.path = None
 
@@ -354,6 +355,13 @@ class Navigator:
             err = math.atan2(math.sin(gyaw - th), math.cos(gyaw - th))
             if abs(err) <= p.yaw_tolerance:
                 return self._finish("reached", "", now, d_goal)
+            # progress of the turn: the yaw error shrinking by 0.05 rad
+            if self._yaw_best is None or abs(err) < self._yaw_best[0] - 0.05:
+                self._yaw_best = (abs(err), now)
+            elif now - self._yaw_best[1] > p.progress_timeout:
+                return self._finish(
+                    "failed", f"at the goal but the turn to its yaw is blocked ({abs(err):.2f} "
+                    f"rad off for {p.progress_timeout:g} s)", now, d_goal)
             w = math.copysign(min(p.local.max_turn_rate, max(0.2, 1.5 * abs(err))), err)
             return self._emit(0.0, w, "turning to the goal's yaw", now, remaining)
         # progress and recovery
