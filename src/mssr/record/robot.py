@@ -5,7 +5,8 @@
 the estimator consumed them (what ``mssr replay`` relies on): ``/joint_states`` (from the
 board poll), ``/sonar/<n>`` and ``/sonar/cones``, ``/compass`` (the heading the EKF fused,
 from a ``cmps03`` or the board's relay; its yaw variance: the r33 the EKF used), ``/fix``,
-``/scan``, ``/omni/bearings`` (the camera's landmark bearings) and
+``/scan``, ``/points`` (each whole sweep of a pitching scanner, in ``base_link``),
+``/omni/bearings`` (the camera's landmark bearings) and
 ``/omni/image/compressed`` (its JPEG frames, at the omni device's ``image_rate_hz``), then
 ``/odom`` (odometry alone), ``/odometry/filtered`` (the EKF with its covariance), ``/tf``
 (odom -> base_link from the EKF), ``/cmd_vel`` (the wheel speeds in force as a body
@@ -37,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mssr.messages import Header, Heading, SonarSweep
+from mssr.messages import Header, Heading, PointCloud, SonarSweep
 from mssr.record import convert
 from mssr.record.convert import Transform
 from mssr.record.replay import FusionSettings
@@ -115,7 +116,7 @@ def _static_transforms(runtime: Runtime) -> list[Transform]:
 
     cfg = runtime.config
     out: list[Transform] = []
-    for dev in (cfg.lms, cfg.gps, cfg.omni):
+    for dev in (cfg.lms, cfg.gps, cfg.omni, cfg.pitching_lms):
         if dev is not None:
             m = dev.mount
             out.append((BASE_FRAME, dev.frame_id, m.x, m.y, m.z, m.yaw))
@@ -250,6 +251,11 @@ class RuntimePublisher:
             scan = record.scan
             rec.scan(_restamp(scan, self._arrived(scan.header.stamp_ns)) if self._simulated
                      else scan)
+        if record.sweep is not None:  # a pitching scanner's whole sweep, in base_link
+            sweep = record.sweep
+            t_sweep = self._arrived(sweep.stamp_ns)
+            rec.points(PointCloud(Header(t_sweep, BASE_FRAME),
+                                  sweep.points.astype(np.float32)))
         if record.omni is not None:
             frame = rt.config.omni.frame_id if rt.config.omni is not None else "omni"
             t_omni = self._arrived(record.omni.stamp_ns)

@@ -11,8 +11,8 @@ Layout (see :func:`paper_config_text` for the paper's MSSR with every key commen
                 (used by ``port = "sim"``)
     [navigation]  map, resolution, size, inflation, goal and recovery parameters
     [monitor]   the collision monitor: stop and slowdown zones, approach time (s)
-    [devices.NAME]  kind = "mssr_board" | "gps" | "lms2xx" | "omni" | "cmps03", port = ...,
-                    and the kind's keys
+    [devices.NAME]  kind = "mssr_board" | "gps" | "lms2xx" | "lms_pitching" | "omni" |
+                    "cmps03", port = ..., and the kind's keys
 
 Every device table has a ``kind`` and a ``port``: a device path (``/dev/ttyUSB0``), any
 pyserial URL (``socket://host:4001``, ``rfc2217://...``) or ``"sim"`` (the runtime starts a
@@ -58,6 +58,7 @@ __all__ = [
     "NavigationConfig",
     "NoiseConfig",
     "OmniDevice",
+    "PitchingLmsDevice",
     "RobotConfig",
     "SimConfig",
     "check_ports_exist",
@@ -441,6 +442,47 @@ class LmsDevice(DeviceConfig):
                              _float(positive=True))
 
 
+def _offset(value: Any, where: str) -> tuple[float, ...]:
+    xyz: tuple[float, ...] = _floats(3)(value, where)
+    if any(abs(v) > 10.0 for v in xyz):
+        raise _bad(where, value, "must be [dx, dy, dz] of at most 10 m each")
+    return xyz
+
+
+@dataclass(frozen=True)
+class PitchingLmsDevice(LmsDevice):
+    """The paper's 3D laser scanner: a SICK LMS 2xx on a pitching mount (180 deg across,
+    ``sweep_deg`` up and down). Its scans are pitched planes: they are not used as level
+    scans; each whole sweep becomes a point cloud in ``base_link`` (``/points``).
+
+    The pitch follows a known triangular profile from ``center_deg - sweep_deg / 2`` to
+    ``center_deg + sweep_deg / 2`` and back every ``period`` s (positive: nose down),
+    starting at its bottom when the runtime first opens the scanner (on the robot: the
+    drive, e.g. the MSSR board's servo output, runs the profile from then on; with ``port =
+    "sim"`` the simulated mount runs it on the simulated clock and the pitch of each scan is
+    the mount's when it was sent). ``mount`` is where the pitch axis sits on the robot.
+    """
+
+    baud: int = _opt("session line rate, bit/s (9600, 19200, 38400, 500000)", 500000,
+                     _int(lo=1))
+    frame_id: str = _opt("frame of the scanner (its pitch axis)", "laser_3d", _str())
+    stream: bool = _opt("continuous output (else one scan on request after another)", True,
+                        _bool())
+    stale_after: float = _opt("no whole sweep for this long: stale, s", 6.0,
+                              _float(positive=True))
+    fail_after: float = _opt("no whole sweep for this long: failed (closed, reopened), s",
+                             10.0, _float(positive=True))
+    sweep_deg: float = _opt("vertical span of a sweep, deg (the paper: 25)", 25.0,
+                            _float(lo=0.5, hi=90.0))
+    center_deg: float = _opt("pitch in the middle of the sweep, deg (positive: nose down)",
+                             0.0, _float(lo=-45.0, hi=45.0))
+    period: float = _opt("seconds for a full up-and-down cycle (two sweeps)", 4.0,
+                         _float(lo=0.1, hi=600.0))
+    mirror_offset: tuple[float, float, float] = _opt(
+        "[dx, dy, dz] of the mirror centre from the pitch axis in the pitching frame, m "
+        "(the simulated mount: 0)", (0.0, 0.0, 0.0), _offset)
+
+
 @dataclass(frozen=True)
 class LandmarkSpec:
     """A known landmark the omnidirectional camera sees: a coloured pole.
@@ -538,6 +580,7 @@ DEVICE_KINDS: Final[dict[str, type[DeviceConfig]]] = {
     "mssr_board": BoardDevice,
     "gps": GpsDevice,
     "lms2xx": LmsDevice,
+    "lms_pitching": PitchingLmsDevice,
     "omni": OmniDevice,
     "cmps03": CompassDevice,
 }
@@ -593,6 +636,7 @@ class RobotConfig:
     board = _DeviceOf(BoardDevice, "The board set, or None.")
     gps = _DeviceOf(GpsDevice, "The GPS, or None.")
     lms = _DeviceOf(LmsDevice, "The laser scanner, or None.")
+    pitching_lms = _DeviceOf(PitchingLmsDevice, "The pitching 3D laser scanner, or None.")
     compass = _DeviceOf(CompassDevice, "The directly read CMPS03, or None (the board's relay).")
     omni = _DeviceOf(OmniDevice, "The omnidirectional camera, or None.")
 

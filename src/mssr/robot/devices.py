@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Generic, Literal, TypeVar
@@ -45,6 +46,7 @@ from mssr.robot.config import (
     LimitsConfig,
     LmsDevice,
     OmniDevice,
+    PitchingLmsDevice,
     RobotConfig,
 )
 from mssr.robot.rig import (
@@ -55,6 +57,8 @@ from mssr.robot.rig import (
     open_gps,
     open_lms,
     open_omni,
+    open_pitching_lms,
+    sweep_profile,
 )
 
 if TYPE_CHECKING:
@@ -214,6 +218,20 @@ def _open_lms(site: Site, dev: LmsDevice) -> Callable[[bool], Any]:
     return open_
 
 
+def _open_pitching(site: Site, dev: PitchingLmsDevice) -> Callable[[bool], Any]:
+    rig = site.sim_rig(dev)
+    # the simulated mount knows each scan's pitch; on the robot the drive runs the known
+    # profile from the first open on (a reopen does not restart the drive)
+    pitch = rig.pitch_mount(dev.name) if rig is not None else sweep_profile(
+        dev, time.monotonic_ns())
+
+    def open_(first: bool) -> Any:
+        return open_pitching_lms(dev, site.port(dev), pitch, simulated=dev.simulated,
+                                 probe_timeout=1.0 if first else 0.5, tries=2 if first else 1)
+
+    return open_
+
+
 def _open_omni(site: Site, dev: OmniDevice) -> Callable[[bool], Any]:
     detector = omni_detector(dev, omni_landmarks(site, dev))
     rig = site.sim_rig(dev)
@@ -328,6 +346,18 @@ def _sim_lms(rig: RealtimeSimRig, dev: LmsDevice, port: str, seed: int) -> Any:
                         range_noise=0.01, clock_driven=True)
 
 
+def _sim_pitching(rig: RealtimeSimRig, dev: PitchingLmsDevice, port: str, seed: int) -> Any:
+    from mssr.drivers.sick_lms.frame import build_telegram
+    from mssr.sim.lms import SimulatedLms
+
+    build_telegram(0x20, b"\x25")  # (see _sim_lms)
+    m = dev.mount
+    return SimulatedLms(port, rig.robot, rig.world, mount=(m.x, m.y, m.yaw), seed=seed + 5,
+                        range_noise=0.01, clock_driven=True,
+                        pitch=rig.pitch_mount(dev.name).simulator_side,
+                        height=m.z if m.z > 0 else 0.5)  # base_link on the floor
+
+
 # -- the table -----------------------------------------------------------------------------
 
 
@@ -346,6 +376,9 @@ DEVICES: dict[str, DeviceKind[Any]] = {
         Threaded(read_timeout=0.5,
                  period=lambda d: 0.0 if d.stream else 1.0 / d.rate_hz),
         role="hand_on", record="scan", link="serial", simulator=_sim_lms),
+    "lms_pitching": DeviceKind(
+        "lms_pitching", PitchingLmsDevice, _open_pitching, Threaded(read_timeout=0.5),
+        role="hand_on", record="sweep", link="serial", simulator=_sim_pitching),
     "omni": DeviceKind(
         "omni", OmniDevice, _open_omni,
         Threaded(read_timeout=0.5, period=lambda d: 1.0 / d.rate_hz),

@@ -24,7 +24,7 @@ from mssr.robot.health import DeviceHealth
 if TYPE_CHECKING:
     from mssr.control.monitor import MonitorState
     from mssr.perception import Boundaries, GridMap
-    from mssr.robot.rig import OmniReading
+    from mssr.robot.rig import OmniReading, PointSweep
 
 __all__ = ["CycleRecord", "Publisher", "RunSummary", "status_line"]
 
@@ -89,6 +89,13 @@ class CycleRecord:
     collisions: int | None = None
     plan: npt.NDArray[np.float64] | None = None
     navigation: dict[str, Any] | None = None
+    sweep: PointSweep | None = None
+
+    @property
+    def points(self) -> npt.NDArray[np.float64] | None:
+        """The points of the pitching scanner's sweep finished since the last cycle,
+        (N, 3) float64 in ``base_link``, m (read-only), or None (no sweep finished)."""
+        return None if self.sweep is None else self.sweep.points
 
 
 @runtime_checkable

@@ -9,6 +9,9 @@ one, or the simulated rig's pty for ``port = "sim"``):
   the read timeout;
 * ``lms2xx``: :class:`~mssr.drivers.sick_lms.Lms2xx` (connects, probing the baud rates,
   sets the variant; on request by default);
+* ``lms_pitching``: the same scanner behind :class:`PitchingScanner`, which gathers its
+  pitched scans into whole sweeps (:class:`PointSweep`, points in ``base_link``) in the
+  reader thread;
 * ``cmps03``: :class:`~mssr.drivers.cmps03.Cmps03` on a Linux I2C adapter (identity = its
   revision and a bearing in range);
 * ``omni``: :class:`~mssr.drivers.omnicam.OmniCamera` (identity = a first frame within the
@@ -22,9 +25,13 @@ and the driver's reason (``mssr run`` exits with status 1).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
 
 from mssr.errors import ConfigurationError, DeviceError, MssrError
 from mssr.kinematics import DiffDriveGeometry
@@ -36,6 +43,7 @@ from mssr.robot.config import (
     LimitsConfig,
     LmsDevice,
     OmniDevice,
+    PitchingLmsDevice,
     RobotConfig,
 )
 
@@ -46,6 +54,7 @@ if TYPE_CHECKING:
     from mssr.drivers.i2c import I2cBus
     from mssr.drivers.omnicam import LandmarkDetector
     from mssr.drivers.sick_lms import Lms2xx
+    from mssr.drivers.sick_lms.pitching import PitchSource
     from mssr.messages import CompressedImage, Heading, Image, LandmarkBearing
 
 __all__ = [
@@ -53,12 +62,16 @@ __all__ = [
     "DeviceOpenError",
     "OmniBearings",
     "OmniReading",
+    "PitchingScanner",
+    "PointSweep",
     "geometry_of",
     "open_board",
     "open_compass",
     "open_gps",
     "open_lms",
     "open_omni",
+    "open_pitching_lms",
+    "sweep_profile",
 ]
 
 
@@ -175,6 +188,109 @@ def open_lms(
         )
     except (MssrError, OSError) as exc:
         raise DeviceOpenError(dev, port, exc) from exc
+
+
+@dataclass(frozen=True)
+class PointSweep:
+    """One whole sweep of a pitching scanner.
+
+    Attributes:
+        stamp_ns: the stamp of its last scan, ns (the driver's clock).
+        points: (N, 3) float64 points in ``base_link``, m (read-only): every beam of every
+            scan of the sweep that met something (REP-117 invalid ranges give none).
+        scans: how many scans made it.
+    """
+
+    stamp_ns: int
+    points: npt.NDArray[np.float64]
+    scans: int
+
+
+class PitchingScanner:
+    """A laser scanner on a pitching mount as one sensor of whole sweeps (:class:`PointSweep`).
+
+    Each :meth:`read` reads scans, each with the mount's pitch at its stamp (``pitch``), until
+    they cover the sweep, and returns its points in ``base_link`` (the cloud of
+    :class:`~mssr.drivers.sick_lms.SweepAccumulator` in the mount frame, turned by the
+    mount's yaw and moved to its position); the scans of an unfinished sweep are kept for
+    the next call. It runs in whatever thread reads (the runtime's reader thread).
+
+    Args:
+        lms: the scanner (owned: closed with this).
+        pitch: the mount's pitch at a stamp, rad.
+        sweep: the vertical span that makes a sweep, rad.
+        mount: (x, y, z, yaw) of the pitch axis in ``base_link``, m and rad.
+        mirror_offset: (dx, dy, dz) of the mirror centre from the pitch axis, m.
+    """
+
+    def __init__(self, lms: Lms2xx, pitch: PitchSource, *, sweep: float,
+                 mount: tuple[float, float, float, float],
+                 mirror_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        from mssr.drivers.sick_lms.pitching import MountGeometry, SweepAccumulator
+
+        self.lms = lms
+        self.accumulator = SweepAccumulator(pitch, geometry=MountGeometry(*mirror_offset),
+                                            sweep=sweep, frame_id=lms.frame_id)
+        x, y, z, yaw = mount
+        c, s = math.cos(yaw), math.sin(yaw)
+        self._rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self._shift = np.array([x, y, z])
+
+    def read(self, timeout: float | None = None) -> PointSweep:
+        """The next whole sweep; MssrTimeoutError when none was finished within ``timeout``
+        s (None: the scanner's timeout); the scans read meanwhile count towards it."""
+        from mssr.errors import MssrTimeoutError
+        from mssr.timing import Deadline
+
+        deadline = Deadline(self.lms.default_timeout if timeout is None else timeout)
+        acc = self.accumulator
+        while True:
+            left = deadline.remaining()
+            if left <= 0:
+                raise MssrTimeoutError(
+                    f"no whole sweep within {timeout} s ({len(acc)} scans, "
+                    f"{math.degrees(acc.span):.1f} of {math.degrees(acc.sweep):.1f} deg)")
+            if acc.add(self.lms.read(left)):
+                cloud, scans = acc.cloud(), len(acc)
+                acc.reset()
+                pts = cloud.points.astype(np.float64) @ self._rot.T + self._shift
+                pts.flags.writeable = False
+                return PointSweep(cloud.header.stamp_ns, pts, scans)
+
+    def close(self) -> None:
+        """Close the scanner."""
+        self.lms.close()
+
+    @property
+    def stats(self) -> Any:
+        """The scanner's counters."""
+        return self.lms.stats
+
+
+def sweep_profile(dev: PitchingLmsDevice, t0_ns: int = 0) -> Any:
+    """The known triangular pitch profile of ``dev``, at its bottom at ``t0_ns``
+    (:class:`~mssr.drivers.sick_lms.SweepProfile`)."""
+    from mssr.drivers.sick_lms.pitching import SweepProfile
+
+    half = math.radians(dev.sweep_deg) / 2.0
+    mid = math.radians(dev.center_deg)
+    return SweepProfile(alpha_min=mid - half, alpha_max=mid + half, period=dev.period,
+                        t0_ns=t0_ns)
+
+
+def open_pitching_lms(dev: PitchingLmsDevice, port: str, pitch: PitchSource, *,
+                      simulated: bool = False, probe_timeout: float = 1.0,
+                      tries: int = 2) -> PitchingScanner:
+    """The pitching scanner on ``port`` (opened as :func:`open_lms`) with the pitch source
+    ``pitch``.
+
+    Raises:
+        DeviceOpenError: no scanner answers at any rate, or it refuses a setting.
+    """
+    lms = open_lms(dev, port, simulated=simulated, probe_timeout=probe_timeout, tries=tries)
+    m = dev.mount
+    return PitchingScanner(lms, pitch, sweep=math.radians(dev.sweep_deg),
+                           mount=(m.x, m.y, m.z, m.yaw), mirror_offset=dev.mirror_offset)
 
 
 @dataclass(frozen=True)

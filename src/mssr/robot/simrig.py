@@ -37,10 +37,10 @@ from mssr.drivers.i2c import RegisterFileBus
 from mssr.errors import ConfigurationError, DeviceError
 from mssr.messages import Header, Image
 from mssr.resource import Resource, Worker
-from mssr.robot.config import LandmarkSpec, OmniDevice, RobotConfig
+from mssr.robot.config import LandmarkSpec, OmniDevice, PitchingLmsDevice, RobotConfig
 from mssr.robot.devices import DEVICES
 from mssr.robot.paths import sim_room
-from mssr.robot.rig import geometry_of
+from mssr.robot.rig import geometry_of, sweep_profile
 from mssr.sensor import SensorStats
 from mssr.sim.omnicam import SimulatedOmniCamera
 from mssr.sim.robot import SimulatedRobot
@@ -48,7 +48,8 @@ from mssr.sim.world import Landmark, World
 from mssr.transport import VirtualSerialPair, virtual_serial_pair
 
 __all__ = [
-    "SIM_GPS_DATUM", "RealtimeSimRig", "SimulatedCameraSource", "SimulatedClock", "sim_world",
+    "SIM_GPS_DATUM", "RealtimeSimRig", "SimulatedCameraSource", "SimulatedClock",
+    "SimulatedMount", "sim_world",
 ]
 
 #: (lat deg, lon deg, h m) of the simulated world frame's origin
@@ -153,6 +154,7 @@ class RealtimeSimRig(Resource):
         self.board_silenced = False
         self._buses: dict[str, RegisterFileBus] = {}
         self._cables: dict[str, _Cable] = {}
+        self._mounts: dict[str, SimulatedMount] = {}
         for name, d in self._devices.items():
             link = DEVICES[d.kind].link
             if link == "i2c":  # an I2C device: on a register-file bus
@@ -190,6 +192,18 @@ class RealtimeSimRig(Resource):
         if not isinstance(self._devices.get(name), OmniDevice):
             raise ConfigurationError(f"device {name!r} is not a simulated camera")
         return SimulatedCameraSource(self, name)
+
+    def pitch_mount(self, name: str) -> SimulatedMount:
+        """The pitching mount of simulated scanner ``name`` (an ``lms_pitching`` device)."""
+        with self._lock:
+            mount = self._mounts.get(name)
+            if mount is None:
+                dev = self._devices.get(name)
+                if not isinstance(dev, PitchingLmsDevice):
+                    raise ConfigurationError(f"device {name!r} is not a simulated pitching "
+                                             "scanner")
+                mount = self._mounts[name] = SimulatedMount(self, name, sweep_profile(dev))
+            return mount
 
     def i2c_bus(self, name: str) -> RegisterFileBus:
         """The simulated I2C bus of compass ``name``."""
@@ -397,6 +411,54 @@ class SimulatedClock:
                 return True
         self.rig.advance_to(t)
         return stop.is_set()
+
+
+class SimulatedMount:
+    """The pitching mount of a rig's simulated scanner: its pitch follows ``profile``
+    (:class:`~mssr.drivers.sick_lms.SweepProfile`) on the rig's simulated time.
+
+    The simulator builds each scan at the pitch now (:attr:`simulator_side`). As the
+    runtime's :class:`~mssr.drivers.sick_lms.PitchSource`, :meth:`pitch_at` gives a
+    received scan the pitch it was taken at, whatever the clock (a simulated clock sends
+    a cycle's scans in a burst): the pitch of the oldest scan the simulator sent at or
+    before the stamp that no scan took yet (one sent more than a second before the stamp
+    was lost on the line and is passed over).
+    """
+
+    #: a scan sent this long before a reception was lost, ns
+    LOST_AFTER_NS = 1_000_000_000
+
+    def __init__(self, rig: RealtimeSimRig, name: str, profile: Any) -> None:
+        self._rig = rig
+        self._name = name
+        self.profile = profile
+        self.simulator_side = _PitchNow(self)
+
+    def pitch_now(self) -> float:
+        """The mount's pitch at the rig's time, rad."""
+        return float(self.profile.pitch_at(round(self._rig.t * 1e9)))
+
+    def pitch_at(self, stamp_ns: int) -> float:
+        """The pitch of the scan received at ``stamp_ns`` (time.monotonic_ns), rad."""
+        sent = getattr(self._rig.sims.get(self._name), "sent_pitches", None)
+        while sent:
+            when, alpha = sent[0]
+            if when > stamp_ns:
+                break
+            sent.popleft()
+            if when >= stamp_ns - self.LOST_AFTER_NS:
+                return float(alpha)
+        return self.pitch_now()
+
+
+class _PitchNow:
+    """The simulator's side of a :class:`SimulatedMount`: the pitch now."""
+
+    def __init__(self, mount: SimulatedMount) -> None:
+        self._mount = mount
+
+    def pitch_at(self, stamp_ns: int) -> float:
+        return self._mount.pitch_now()
 
 
 class SimulatedCameraSource:

@@ -170,6 +170,9 @@ class SimulatedLms(SerialSimulator):
         self.ceiling = None if ceiling is None else float(ceiling)
         #: Pitch of the last scan built, rad.
         self.last_alpha = 0.0
+        #: (time.monotonic_ns() just before it was sent, pitch rad) of each scan sent (the
+        #: newest 4096), for a host that takes each received scan's pitch from the mount
+        self.sent_pitches: deque[tuple[int, float]] = deque(maxlen=4096)
         self._rng = np.random.default_rng(seed)
         # Device state.
         self.baudrate = baudrate
@@ -373,6 +376,7 @@ class SimulatedLms(SerialSimulator):
             return
         if fault is Fault.NAK:
             fault = None
+        self.sent_pitches.append((time.monotonic_ns(), self.last_alpha))  # before it goes
         self._send(self._mangle(tg, fault))
         self.scans_sent += 1
 
@@ -409,7 +413,9 @@ class SimulatedLms(SerialSimulator):
                 2, "little")
             self._reply(ReplyCode.VARIANT, bytes((1 if ok else 0,)) + echo)
         elif cmd == Command.REQUEST_VALUES and data[:1] == b"\x01":
-            self._answer(self._scan_telegram())
+            scan = self._scan_telegram()
+            self.sent_pitches.append((time.monotonic_ns(), self.last_alpha))  # before it goes
+            self._answer(scan)
         elif cmd == Command.STATUS:
             self._reply(ReplyCode.STATUS, self._status_block())
         elif cmd == Command.TYPE:
