@@ -108,6 +108,9 @@ def test_obstacles_from_3d_points_and_sonars() -> None:
     assert d == pytest.approx(np.ones(len(s)))
     assert np.abs(np.arctan2(s.points[:, 1], s.points[:, 0] - 0.35)).max() == pytest.approx(
         math.radians(15))
+    # below min_range (invalid): nothing; -inf (too close): a hit at min_range
+    bad = sonar_obstacles([_sonar(0.01), _sonar(-math.inf)], [_Mount(), _Mount(x=1.0)])
+    assert np.hypot(bad.points[:, 0] - 1.0, bad.points[:, 1]) == pytest.approx(0.04)
     both = Obstacles.concat([o, s])
     assert len(both) == len(o) + len(s)
     assert len(both.within(0.5)) == 0
