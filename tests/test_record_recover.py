@@ -138,6 +138,25 @@ def test_a_quiet_recording_still_closes_its_chunk(tmp_path: Path) -> None:
             rec.cmd_vel(T0 + k, 0.1, 0.0)
         on_disk = poll_until(lambda: len(_stream_messages(path)) == 3 or None, 20.0, 0.02)
         assert on_disk, "the chunk was not finished while the recording went quiet"
+        # and synced to the disk by the timer (a power loss loses at most ~2 flush periods)
+        assert poll_until(lambda: rec.syncs or None, 20.0, 0.02)
+
+
+def test_the_timer_syncs_the_file_not_the_writers_thread(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+    import threading
+
+    synced: list[tuple[int, str]] = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(
+        (fd, threading.current_thread().name)), real(fd))[1])
+    with Recorder(tmp_path / "s.mcap", flush_period=0.05) as rec:
+        for k in range(50):
+            rec.cmd_vel(T0 + k, 0.1, 0.0)
+        assert poll_until(lambda: synced or None, 20.0, 0.02)
+    assert {name for _, name in synced} == {"mssr-record-flush"}
 
 
 def test_the_default_flush_period_bounds_the_loss_to_a_second() -> None:

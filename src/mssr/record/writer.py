@@ -18,9 +18,10 @@ send to one client: the clients already subscribed get the copy too (harmless fo
 Flush policy: chunks are finished when they reach ``chunk_size`` bytes (uncompressed) and,
 whatever their size, every ``flush_period`` seconds of wall time (the chunk is finished and
 the file flushed to the operating system: by the next write, or by a timer thread when
-nothing more is written). A recording cut by a crash, a SIGKILL or a power loss is
-therefore readable up to the last chunk written: it loses at most the last ``flush_period``
-s (plus what the operating system had not written to disk, on a power loss).
+nothing more is written), and the timer thread syncs it to the disk (``fsync``) at most
+``flush_period`` s later. A recording cut by a crash or a SIGKILL is therefore readable up to
+the last chunk written: it loses at most the last ``flush_period`` s; a power loss at most
+twice that (plus what the disk's own cache held).
 :class:`mssr.record.reader.RecordingFile` reads such a file and
 :func:`mssr.record.recover.recover` (``mssr record recover``) writes a complete copy.
 
@@ -297,6 +298,10 @@ class Recorder(Resource):
             except Exception as exc:  # foxglove raises its own error types
                 raise DeviceError(f"cannot record to {name!r}: {exc}") from exc
             self._own(self._writer)
+            self._sync_fd = os.open(name, os.O_RDONLY)  # fsync of the file's data
+            self._on_close(lambda: os.close(self._sync_fd))
+            #: times the flush timer synced the file to the disk
+            self.syncs = 0
             # closed before the file: finishes the chunk of a recording that went quiet
             self._own(Worker(self._flush_on_time, name="mssr-record-flush",
                              what="the recording's flush timer"))
@@ -391,13 +396,22 @@ class Recorder(Resource):
 
     def _flush_on_time(self, stop: threading.Event) -> None:
         """The flush timer's thread: a chunk holding messages is finished at most
-        ``flush_period`` s after the last flush even when nothing more is written."""
+        ``flush_period`` s after the last flush even when nothing more is written, and what
+        was flushed is synced to the disk (``fsync``, here: never in the writer's thread,
+        which may be a control loop) at most ``flush_period`` s later."""
+        synced = time.monotonic()
         while not stop.wait(self.flush_period / 4):
             with self._lock:
                 if self._dirty and time.monotonic() - self._last_flush >= self.flush_period:
                     self._last_flush = time.monotonic()
                     self._dirty = False
                     self._writer.flush()
+                flushed = self._last_flush
+            if flushed > synced and time.monotonic() - synced >= self.flush_period:
+                synced = time.monotonic()
+                with contextlib.suppress(OSError):  # a full or failing disk: writes say so
+                    os.fsync(self._sync_fd)
+                self.syncs += 1
 
     def _channel(self, topic: str, msgtype: str, ctx: Any) -> Any:
         fg = self._fg
