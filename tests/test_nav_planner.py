@@ -51,15 +51,20 @@ def _cells_touched(points: np.ndarray, res: float) -> set[tuple[int, int]]:
 def test_plans_match_dijkstra_and_never_enter_an_occupied_cell() -> None:
     rng = np.random.default_rng(7)
     found = 0
-    for _ in range(60):
+    for _ in range(80):
         occ = rng.random((16, 20)) < 0.3
         grid = GridMap(np.where(occ, 100, 0).astype(np.int8), RES)
         free = np.argwhere(~occ)
         a, b = free[rng.integers(len(free))], free[rng.integers(len(free))]
-        start = ((a[1] + 0.5) * RES, (a[0] + 0.5) * RES)
-        goal = ((b[1] + 0.5) * RES, (b[0] + 0.5) * RES)
+        # anywhere in the cells (the centres every other time)
+        fa, fb = (rng.uniform(0.01, 0.99, 2), rng.uniform(0.01, 0.99, 2)) if _ % 2 else (
+            np.full(2, 0.5), np.full(2, 0.5))
+        start = ((a[1] + fa[0]) * RES, (a[0] + fa[1]) * RES)
+        goal = ((b[1] + fb[0]) * RES, (b[0] + fb[1]) * RES)
         res = plan_path(grid, start, goal)
-        best = _dijkstra(occ, (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))) * RES
+        # the shortest 8-connected path between the cells' centres, joined to the points
+        ends = math.hypot(*(fa - 0.5)) * RES + math.hypot(*(fb - 0.5)) * RES
+        best = _dijkstra(occ, (int(a[0]), int(a[1])), (int(b[0]), int(b[1]))) * RES + ends
         assert res.ok == math.isfinite(best), res.reason
         if not res.ok:
             assert "unreachable" in res.reason
