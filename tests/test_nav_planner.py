@@ -280,3 +280,15 @@ def test_navigator_turns_to_the_goal_yaw_and_fails_when_the_turn_is_blocked() ->
         t += 0.1
     assert st.state == "failed"
     assert "yaw" in st.reason
+
+
+def test_navigator_takes_a_new_grid_at_most_every_grid_period() -> None:
+    from mssr.control.navigator import Navigator
+    from mssr.perception import Obstacles
+
+    data = np.zeros((40, 40), dtype=np.int8)
+    nav = Navigator()
+    nav.set_goal(3.5, 3.5)
+    for k in range(20):  # a fresh snapshot every 100 ms cycle, for 2 s
+        nav.step(0.1 * k, (0.5, 0.5, 0.0), Obstacles.empty(), GridMap(data, RES))
+    assert 4 <= nav.grid_updates <= 6  # one per 0.5 s

@@ -67,6 +67,8 @@ class NavigatorParams:
         recoveries: recoveries before navigation fails.
         timeout: navigation fails after this long, s (0: never).
         replan_failures: failed replans in a row (after a first good plan) that fail it.
+        grid_period: a new grid object is taken at most this often, s (each costs an
+            inflation; a runtime that hands a fresh snapshot every cycle stays cheap).
         recovery_turn: the recovery's turn in place, rad; recovery_turn_rate: rad/s.
         backoff_distance: the recovery's back-off, m; backoff_speed: m/s.
         occupied_threshold: grid cells at or above this (percent) are obstacles.
@@ -84,6 +86,7 @@ class NavigatorParams:
     recoveries: int = 3
     timeout: float = 0.0
     replan_failures: int = 3
+    grid_period: float = 0.5
     recovery_turn: float = math.pi / 2
     recovery_turn_rate: float = 0.6
     backoff_distance: float = 0.2
@@ -102,6 +105,7 @@ class NavigatorParams:
             check_positive(getattr(self, name), name)
         check_nonnegative(self.backoff_distance, "backoff_distance (m)")
         check_nonnegative(self.timeout, "timeout (s)")
+        check_nonnegative(self.grid_period, "grid_period (s)")
         check_int(self.recoveries, "recoveries", min=0)
         check_int(self.replan_failures, "replan_failures", min=1)
         check_int(self.occupied_threshold, "occupied_threshold", min=1, max=100)
@@ -185,6 +189,7 @@ class Navigator:
         path: the current global plan, (N, 2) map-frame points (None without one): what
             the runtime publishes as ``/plan``.
         state: the last :class:`NavState`.
+        grid_updates: how many new grids it has taken (each an inflation).
     """
 
     def __init__(self, params: NavigatorParams | None = None) -> None:
@@ -200,6 +205,7 @@ class Navigator:
         self._last_plan = -math.inf
         self._planner: GridPlanner | None = None
         self._grid: GridMap | None = None
+        self._grid_t = -math.inf
         self._fails = 0
         self._best = math.inf
         self._t_best = 0.0
@@ -305,7 +311,8 @@ class Navigator:
             pose: the robot's (x, y, yaw) in the map frame, m, rad.
             obstacles: the newest obstacle points in base_link.
             grid: the newest occupancy grid (None: plan straight at the goal). Pass the
-                same object until the map changes: a new object costs an inflation.
+                same object until the map changes: a new object costs an inflation (taken
+                at most every ``grid_period`` s).
             velocity: the robot's (v, omega) (None: the last command).
 
         Returns:
@@ -330,6 +337,12 @@ class Navigator:
         if p.timeout > 0.0 and self._elapsed(now) > p.timeout:
             return self._finish("failed", f"timeout: goal not reached in {p.timeout:g} s", now,
                                 d_goal)
+        # a new map at most every grid_period s (each costs an inflation)
+        if (grid is not None and self._grid is not None and grid is not self._grid
+                and now - self._grid_t < p.grid_period):
+            grid = self._grid
+        elif grid is not None and grid is not self._grid:
+            self._grid_t = now
         # global plan
         seg = 0
         if self.path is not None:
