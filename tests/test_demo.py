@@ -360,3 +360,27 @@ def test_an_interrupted_demo_keeps_and_finishes_its_recording(
     assert 2.9 < info.duration_s < 3.1
     assert main(["replay", str(rec), "--json"]) == 0  # the table of what ran, scored again
     assert json.loads(capsys.readouterr().out)["steps"] == 30
+
+
+def test_a_demo_interrupted_before_its_first_step_says_so(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+    import signal
+
+    from mssr.cli import main
+    from mssr.robot.loop import Runtime
+
+    run = Runtime.run
+
+    def ctrl_c_first(self: Runtime, duration: float | None = None) -> object:
+        os.kill(os.getpid(), signal.SIGINT)  # the devices are open, no cycle ran
+        return run(self, duration)
+
+    monkeypatch.setattr(Runtime, "run", ctrl_c_first)
+    rec = tmp_path / "none.mcap"
+    assert main(["demo", "--laps", "1", "--quiet", "--record", str(rec)]) == 130
+    err = capsys.readouterr().err
+    assert f"stopped by SIGINT before its first step; kept and finished {rec} (0 cycles)" \
+        in err
+    assert "Traceback" not in err

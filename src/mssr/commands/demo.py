@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 from mssr.commands._options import add_command, check_output_dir
 from mssr.control import PAPER_CRUISE_SPEED, Path, Reading
-from mssr.errors import ConfigurationError
+from mssr.errors import ConfigurationError, MssrError
 from mssr.experiment import (
     ExperimentConfig,
     ExperimentResult,
@@ -232,13 +232,17 @@ def _recorded(rt: Runtime, settings: FusionSettings, record: str | None, live: s
             got.update(seen)
 
 
-def _interrupted(result: ExperimentResult, signal_name: str, record: str | None) -> int:
-    """Say that a signal stopped the run (and what was kept); 130 after SIGINT, else 0."""
-    rec = result.recording
-    t = float(rec.t[-1]) if len(rec) else 0.0
-    kept = f"; kept and finished {record} ({len(rec)} cycles)" if record else ""
-    print(f"mssr demo: stopped by {signal_name} after {t:.1f} s simulated{kept}",
-          file=sys.stderr, flush=True)
+def _interrupted(result: ExperimentResult | None, signal_name: str, record: str | None
+                 ) -> int:
+    """Say that a signal stopped the run (and what was kept); 130 after SIGINT, else 0
+    (``result`` None: stopped before its first step)."""
+    rec = None if result is None else result.recording
+    if rec is None:
+        when, cycles = "before its first step", 0
+    else:
+        when, cycles = f"after {float(rec.t[-1]):.1f} s simulated", len(rec)
+    kept = f"; kept and finished {record} ({cycles} cycles)" if record else ""
+    print(f"mssr demo: stopped by {signal_name} {when}{kept}", file=sys.stderr, flush=True)
     return 130 if signal_name == "SIGINT" else 0
 
 
@@ -290,7 +294,12 @@ def run(args: argparse.Namespace) -> int:
 
     with experiment_live(None if devices else args.live,
                          None if args.quiet else sys.stderr) as live:
-        result = run_once(config, recorded=True)
+        try:
+            result = run_once(config, recorded=True)
+        except MssrError:
+            if got:  # stopped before its first step
+                return _interrupted(None, got["signal"], args.record)
+            raise
         if got:
             return _interrupted(result, got["signal"], args.record)
         without = None
@@ -298,7 +307,12 @@ def run(args: argparse.Namespace) -> int:
             if not args.quiet:
                 print("mssr demo: again, steered by odometry alone", file=sys.stderr)
             # (--record and --live carry the first run)
-            without = run_once(replace(config, steer_by="odometry"), recorded=False)
+            try:
+                without = run_once(replace(config, steer_by="odometry"), recorded=False)
+            except MssrError:
+                if got:
+                    return _interrupted(None, got["signal"], None)
+                raise
             if got:
                 return _interrupted(without, got["signal"], None)
     if args.record and not devices:

@@ -35,6 +35,7 @@ import numpy.typing as npt
 from mssr.control.follower import PathFollower
 from mssr.control.path import Path
 from mssr.control.source import Reading
+from mssr.errors import MssrError
 from mssr.experiment.config import ExperimentConfig
 from mssr.experiment.metrics import Estimates, ExperimentResult
 from mssr.experiment.recording import Recording
@@ -209,9 +210,11 @@ def run_on_devices(
                     cfg, pose0, readings, laser_angles=angles[0] if angles else None,
                     path_points=base.points, meta=meta,
                 )
-                if recorder is not None and len(rec):
+                if recorder is not None and steps:  # (no step: nothing to score)
                     recorder.metadata(EXPERIMENT_METADATA, experiment_metadata(
                         rec, recorder.time_offset_ns, stamps_ns=stamps, laser_scans=kept))
+    if not steps:
+        raise MssrError(f"the run stopped ({meta['stop_reason']}) before its first step")
     return ExperimentResult.from_estimates(
         rec, Estimates.from_steps(pose0, steps), time.perf_counter() - t0
     )
