@@ -116,3 +116,15 @@ def test_signed_distance_kernel() -> None:
     assert signed_distance(0.0, 0.0, sq) == pytest.approx(-0.35)
     assert signed_distance(0.45, 0.0, sq) == pytest.approx(0.1)
     assert signed_distance(0.45, 0.45, sq) == pytest.approx(0.1 * math.sqrt(2))
+
+
+def test_min_points_rejects_a_lone_point() -> None:
+    one = Obstacles(np.array([[0.5, 0.0]]), np.zeros(1, dtype=np.uint8))
+    mon = CollisionMonitor(MonitorParams(min_points=3, time_before_collision=0.0))
+    v, _, st = mon.filter(0.3, 0.0, one)  # one noisy point 0.15 m ahead: ignored
+    assert (v, st.action) == (0.3, "free")
+    three = Obstacles(np.array([[0.5, 0.0], [0.5, 0.05], [0.5, -0.05]]),
+                      np.zeros(3, dtype=np.uint8))
+    v, _, st = mon.filter(0.3, 0.0, three)
+    assert st.action == "slow"
+    assert v == pytest.approx(0.15)

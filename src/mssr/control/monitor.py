@@ -242,6 +242,6 @@ class CollisionMonitor:
         """How many points lie within ``margin`` of the footprint (only when min_points > 1)."""
         if self.params.min_points == 1:
             return 1
-        poly = self.params.polygon
-        return sum(1 for x, y in obstacles.points
-                   if _k.signed_distance(float(x), float(y), poly) < margin)
+        p = self.params
+        return int(_k.count_within(obstacles.points, p.polygon, p.radius + margin + 1e-6,
+                                   margin))

@@ -12,7 +12,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["signed_distance", "sweep"]
+__all__ = ["count_within", "signed_distance", "sweep"]
 
 FloatArray = NDArray[np.float64]
 
@@ -113,3 +113,17 @@ def sweep(
             out[2] = t
             break
     return i0
+
+
+@njit(cache=True)
+def count_within(pts: FloatArray, poly: FloatArray, reach: float, margin: float) -> int:
+    """How many points (within ``reach`` m of base_link) lie nearer than ``margin`` m to
+    the polygon (inside it included)."""
+    r2 = reach * reach
+    k = 0
+    for i in range(pts.shape[0]):
+        x = pts[i, 0]
+        y = pts[i, 1]
+        if x * x + y * y <= r2 and signed_distance(x, y, poly) < margin:
+            k += 1
+    return k
