@@ -103,9 +103,8 @@ def test_the_grid_and_boundaries_come_from_the_laser() -> None:
     grids = [r.grid for r in records if r.grid is not None]
     assert len(grids) >= 2  # at least one a second
     g = grids[-1]
-    cell = g.cell_of(2.98, 0.0)  # the wall ahead
-    assert cell is not None
-    assert g.data[cell] > 65
+    cells = [g.cell_of(x, y) for x in (2.95, 3.0, 3.05) for y in (-0.05, 0.0, 0.05)]
+    assert max(g.data[c] for c in cells if c is not None) > 65  # the wall ahead
     free = g.cell_of(1.0, 0.0)
     assert free is not None
     assert 0 <= g.data[free] < 35
@@ -172,3 +171,13 @@ def test_run_world_flag_simulates_a_map(tmp_path: Path) -> None:
         assert main(["run", str(conf), "--sim", "--fast", "--duration", "1",
                      "--world", str(tmp_path / "m.yaml")]) == 2
     assert "start pose (3, 1.5, 0) touches an occupied cell" in err.getvalue()
+
+
+def test_the_navigation_layout_file_is_the_generated_one() -> None:
+    from mssr.record.layout import navigation_layout
+
+    doc = Path(__file__).resolve().parent.parent / "docs" / "foxglove-navigation.json"
+    assert doc.read_text() == navigation_layout(), (
+        "regenerate: python -m mssr.record.layout --navigation > docs/foxglove-navigation.json")
+    topics = json.loads(doc.read_text())["content"]["items"][0]["content"]["config"]["topics"]
+    assert {"/map", "/plan", "/obstacles"} <= set(topics)

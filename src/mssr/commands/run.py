@@ -12,6 +12,11 @@ loop on the simulated clock, faster than real time.
 ``--zenoh CONFIG.json5`` puts the topics on Zenoh and takes velocity commands from it
 (:mod:`mssr.telecontrol`; without ``--path``).
 
+``--goal X,Y[,YAW]`` navigates to that point (map frame, m, rad; docs/navigation.md): the
+run ends when it is reached (exit 0) or when navigation fails (exit 1, the reason in the
+summary's ``navigation``). ``--world MAP.yaml`` and ``--obstacles N`` set the simulated
+world (``[sim] world``, ``[sim] obstacles``).
+
 Exit status: 0 after a normal stop (the duration, the end of the path, SIGTERM); 130 after
 Ctrl-C (SIGINT); 2 for a bad config or argument; 1 when a device does not open or answer
 its identity check, when the stop was not acknowledged by the motor controllers, or after
@@ -61,6 +66,10 @@ def register(sub: Any) -> None:
                    help="telecontrol: publish the topics and take velocity commands on Zenoh "
                    "(a Zenoh config file; see docs/zenoh)")
     p.add_argument("--robot", metavar="NAME", help="the robot's name on Zenoh (with --zenoh)")
+    p.add_argument("--goal", metavar="X,Y[,YAW]",
+                   help="navigate to this point of the map frame (m; yaw rad): the run ends "
+                   "when it is reached (exit 0) or navigation fails (exit 1); a negative X: "
+                   "--goal=-2,1")
     p.add_argument("--world", metavar="MAP.yaml",
                    help="with simulated devices: simulate this map_server map instead of the "
                    "room (its occupied cells are obstacles; [sim] world)")
@@ -91,6 +100,9 @@ def run(args: argparse.Namespace) -> int:
     if args.robot is not None and args.zenoh is None:
         raise ConfigurationError("--robot names the robot on Zenoh: give --zenoh too")
     from mssr.commands._options import stop_on_signals
+    goal = None if args.goal is None else parse_goal(args.goal)
+    if goal is not None and args.path is not None:
+        raise ConfigurationError("--goal and --path both say where to drive: give one")
     from mssr.commands._recording import check_arguments, runtime_recording
 
     check_arguments(args)  # --record / --live, before any work
@@ -130,6 +142,8 @@ def run(args: argparse.Namespace) -> int:
                 rt.commands = link.commands  # an operator's commands, clamped and guarded
             rt.publishers.append(link.publisher(rt))
         stack.enter_context(runtime_recording(rt, args.record, args.live, status=out))
+        if goal is not None:
+            rt.go_to(*goal, end_run=True)
         got = stack.enter_context(stop_on_signals(rt.request_stop))
         try:
             summary = rt.run(args.duration)
@@ -141,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
         return 130
     if cfg.board is not None and not summary.stopped_ack:
         return 1
+    if goal is not None and (summary.navigation or {}).get("state") != "reached":
+        return 1  # navigation failed (or the run ended before the goal)
     return 0
 
 
@@ -159,6 +175,25 @@ def _check_no_devices_meant(config: str) -> None:
         raise ConfigurationError(
             f"{config}: no devices (no [devices.NAME] table, see --print-config); to run the "
             "loop without any device, say so with an empty [devices] table")
+
+
+def parse_goal(text: str) -> tuple[float, float, float | None]:
+    """``X,Y`` or ``X,Y,YAW`` (m, m, rad) as (x, y, yaw or None).
+
+    Raises:
+        ConfigurationError: not two or three finite numbers.
+    """
+    import math
+
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) not in (2, 3) or not all(math.isfinite(v) for v in vals):
+        raise ConfigurationError(f"--goal {text!r}: must be X,Y or X,Y,YAW (finite numbers: "
+                                 "m, m, rad)")
+    return vals[0], vals[1], vals[2] if len(vals) == 3 else None
 
 
 def _sim_world_options(cfg: Any, args: argparse.Namespace) -> Any:

@@ -4,7 +4,9 @@ over Zenoh from a terminal.
 Keyboard teleoperation like ROS's teleop_twist_keyboard: ``w``/``s`` or the up/down arrows
 drive forward/backward, ``a``/``d`` or left/right turn on the spot (counter-clockwise /
 clockwise), ``+``/``-`` step both speeds by 10 %, space stops, ``q`` (or Ctrl-C) stops,
-gives control back and quits. A key sets the motion, which is repeated (the robot's
+gives control back and quits. With ``--goal X,Y[,YAW]``, ``g`` sends that navigation goal
+(the robot drives itself there around what it sees) and ``c`` cancels it; a motion key
+cancels it too. A key sets the motion, which is repeated (the robot's
 watchdog stops it when the repetitions stop) until another key. The robot's pose, speed,
 nearest sonar range, health and who holds control are refreshed live on one line.
 
@@ -45,7 +47,7 @@ KEYS: dict[str, tuple[int, int] | None] = {
     " ": None,
 }
 HELP = ("w/s or up/down: forward/backward, a/d or left/right: turn, +/-: speed +-10 %, "
-        "space: stop, q: quit")
+        "space: stop, g: go to --goal, c: cancel the goal, q: quit")
 
 
 def register(sub: Any) -> None:
@@ -65,6 +67,9 @@ def register(sub: Any) -> None:
                    help="forward speed of a key, m/s (default 0.2)")
     p.add_argument("--turn", type=float, default=0.8, metavar="RAD/S",
                    help="turn rate of a key, rad/s (default 0.8)")
+    p.add_argument("--goal", metavar="X,Y[,YAW]",
+                   help="the navigation goal that g sends (map frame, m, rad; c cancels it, "
+                   "a motion key takes over)")
     p.add_argument("--timeout", type=float, default=5.0, metavar="S",
                    help="wait this long for the connection and the robot: one that starts "
                    "within S is found (default 5 s; with --list: how long to listen)")
@@ -86,6 +91,11 @@ def status_text(status: dict[str, Any], me: str | None = None) -> str:
     guard = " GUARD" if status.get("guard_blocked") else ""
     why = control.get("stopped_because")
     stopped = f" stopped: {why}" if why else ""
+    nav = status.get("navigation")
+    if isinstance(nav, dict) and nav.get("state"):
+        guard += f" nav={nav['state']}"
+        if isinstance(nav.get("distance_remaining_m"), int | float):
+            guard += f" {nav['distance_remaining_m']:.2f}m"
     return (f"{name} x={x:+.2f} y={y:+.2f} yaw={math.degrees(th):+6.1f}deg "
             f"v={status.get('v', 0.0):+.2f} w={status.get('omega', 0.0):+.2f} "
             f"sonar={sonar} {status.get('rate_hz', 0.0):.1f}Hz {health} control={who}{guard}"
@@ -118,10 +128,15 @@ def teleop(args: argparse.Namespace) -> int:
     if args.follow:
         with Operator(args.config, args.robot, timeout=timeout, drive=False) as op:
             return _follow(op, args.duration, sys.stdout)
+    goal = None
+    if args.goal is not None:
+        from mssr.commands.run import parse_goal
+
+        goal = parse_goal(args.goal)
     if not sys.stdin.isatty():
         raise ConfigurationError("driving needs a terminal on stdin (or use --follow)")
     with Operator(args.config, args.robot, timeout=timeout) as op:
-        return _drive(op, speed, turn, sys.stdout)
+        return _drive(op, speed, turn, sys.stdout, goal)
 
 
 def _show(out: TextIO, line: str, tty: bool) -> None:
@@ -191,7 +206,8 @@ def _read_key(fd: int, timeout: float) -> str | None:
 LOST = "link lost: stopped, press a key to drive again"
 
 
-def _drive(op: Any, speed: float, turn: float, out: TextIO) -> int:
+def _drive(op: Any, speed: float, turn: float, out: TextIO,
+           goal: tuple[float, float, float | None] | None = None) -> int:
     """The keyboard loop. After a loss of control (a lost link, a take-over) the robot has
     stopped and the view says so; the next key is the deliberate act that asks for control
     again (then a motion key drives)."""
@@ -203,6 +219,7 @@ def _drive(op: Any, speed: float, turn: float, out: TextIO) -> int:
     out.write(HELP + "\n")
     next_status = 0.0
     notice: str | None = None  # shown instead of the status line until the next key
+    navigating = False
     with _raw_terminal(fd):
         try:
             while True:
@@ -227,8 +244,19 @@ def _drive(op: Any, speed: float, turn: float, out: TextIO) -> int:
                             scale *= 1.1
                         elif key == "-":
                             scale /= 1.1
+                        elif key == "g" and goal is not None:
+                            op.go_to(*goal)
+                            navigating = True
+                            continue
+                        elif key == "c":
+                            op.cancel()
+                            navigating = False
+                            continue
                         elif key in KEYS:
                             motion = KEYS[key]
+                            if navigating:  # the operator takes over from the navigator
+                                op.cancel()
+                                navigating = False
                         else:
                             continue
                         if motion is None:

@@ -14,14 +14,21 @@ Foxglove imports (*Layouts > Import from file*):
 
 ``python -m mssr.record.layout > docs/foxglove-layout.json`` writes the file; a test keeps it
 equal to :func:`foxglove_layout`.
+
+:func:`navigation_layout` (``docs/foxglove-navigation.json``, ``python -m
+mssr.record.layout --navigation``) is the navigation view: a 3D panel in the ``map``
+frame with the occupancy grid (``/map``), the global plan (``/plan``), the object
+boundaries (``/obstacles``), the scan, the sweeps and the sonar cones around the EKF pose
+and the truth, and a top-down 2D view of the same.
 """
 
 from __future__ import annotations
 
 import json
 import sys
+from typing import Literal
 
-__all__ = ["foxglove_layout"]
+__all__ = ["foxglove_layout", "navigation_layout"]
 
 
 def foxglove_layout() -> str:
@@ -96,9 +103,57 @@ def foxglove_layout() -> str:
     return json.dumps(json.loads(layout.to_json()), indent=2) + "\n"
 
 
-def main() -> int:
-    """Print the layout (``python -m mssr.record.layout``)."""
-    sys.stdout.write(foxglove_layout())
+def navigation_layout() -> str:
+    """The navigation layout as JSON text (indented, one trailing newline)."""
+    import foxglove.layouts as fl
+
+    def view(title: str, distance: float, perspective: bool,
+             follow: Literal["follow-position", "follow-none"]) -> fl.ThreeDeePanel:
+        return fl.ThreeDeePanel(
+            title=title,
+            config=fl.ThreeDeeConfig(
+                follow_tf="base_link", fixed_frame="map", follow_mode=follow,
+                camera_state=fl.ThreeDeeCameraState(distance=distance, perspective=perspective,
+                                                    phi=0.0 if not perspective else 45.0,
+                                                    theta_offset=0.0),
+                layers={"grid": fl.BaseRendererGridLayerSettings(
+                    instance_id="grid", layer_id="foxglove.Grid", frame_id="map", size=20.0,
+                    divisions=20, color="#ffffff22")},
+                topics={
+                    "/map": fl.BaseRendererRosOccupancyGridTopicSettings(
+                        visible=True, color_mode="map", alpha=0.8, draw_behind=True),
+                    "/plan": fl.BaseRendererPosesTopicSettings(
+                        visible=True, type="line", line_width=0.05),
+                    "/obstacles": fl.BaseRendererRosMarkerTopicSettings(visible=True),
+                    "/scan": fl.BaseRendererLaserScanTopicSettings(
+                        visible=True, point_size=3.0, color_mode="flat",
+                        flat_color="#ff4040ff", decay_time=0.0),
+                    "/points": fl.BaseRendererPointCloudTopicSettings(
+                        visible=True, point_size=2.0, color_mode="colormap", color_field="z",
+                        color_map="turbo", decay_time=0.0),
+                    "/sonar/cones": fl.BaseRendererRosMarkerTopicSettings(visible=True),
+                    "/odometry/filtered": fl.BaseRendererPoseTopicSettings(
+                        visible=True, type="arrow", color="#40a0ffff", show_covariance=True,
+                        covariance_color="#40a0ff40"),
+                    "/ground_truth": fl.BaseRendererPoseTopicSettings(
+                        visible=True, type="arrow", color="#40ff40ff"),
+                },
+            ),
+        )
+
+    layout = fl.Layout(content=fl.SplitContainer(direction="row", items=[
+        fl.SplitItem(proportion=3, content=view(
+            "navigation: map, plan, obstacles (3D)", 10.0, True, "follow-position")),
+        fl.SplitItem(proportion=2, content=view(
+            "navigation: top-down", 14.0, False, "follow-none")),
+    ]))
+    return json.dumps(json.loads(layout.to_json()), indent=2) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the layout (``python -m mssr.record.layout [--navigation]``)."""
+    args = sys.argv[1:] if argv is None else argv
+    sys.stdout.write(navigation_layout() if "--navigation" in args else foxglove_layout())
     return 0
 
 

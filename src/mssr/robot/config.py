@@ -327,6 +327,9 @@ class NavigationConfig:
                           "(0: never)", 0.0, _float(lo=0.0))
     map_period: float = _opt("seconds between /map messages (<= 1: at least 1 Hz)", 1.0,
                              _float(lo=0.05, hi=1.0))
+    sonar_range: float = _opt(
+        "sonar echoes nearer than this enter the map, m (a far echo's cone is too wide to "
+        "place it)", 1.2, _float(lo=0.0, hi=10.0))
 
 
 @dataclass(frozen=True)

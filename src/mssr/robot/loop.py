@@ -79,7 +79,7 @@ from mssr.robot.health import (
     SupervisedSensor,
     describe,
 )
-from mssr.robot.navigation import RuntimePerception
+from mssr.robot.navigation import GoalNavigation, RuntimePerception
 from mssr.robot.outputs import CycleRecord, Publisher, RunSummary, status_line
 from mssr.robot.rig import geometry_of
 from mssr.units import wrap_angle
@@ -87,6 +87,7 @@ from mssr.units import wrap_angle
 if TYPE_CHECKING:
     from mssr.drivers.board import MssrBoard
     from mssr.messages import BoardPoll, Heading
+    from mssr.perception import GridMap
     from mssr.robot.simrig import RealtimeSimRig
     from mssr.sim.world import World
 
@@ -221,6 +222,9 @@ class Runtime(Resource):
         #: obstacles, the collision monitor on every command, the occupancy grid
         self.perception = RuntimePerception(config)
         self._next_map = -math.inf
+        #: navigation to a goal (:meth:`go_to`, :meth:`cancel_goal`)
+        self.navigation = GoalNavigation(config)
+        self._nav_grid: GridMap | None = None
         n = config.noise
         #: the runtime made its estimator (None given): fuse by ``config.noise``
         self.owns_fusion = fusion is None
@@ -332,6 +336,19 @@ class Runtime(Resource):
             self.stop_reason = reason
         self._stop.set()
 
+    def go_to(self, x: float, y: float, yaw: float | None = None, *,
+              end_run: bool = False) -> None:
+        """Navigate to (x m, y m) in the map frame (and turn to ``yaw`` rad there, if
+        given), from the next cycle on; a new goal replaces the old. ``end_run``: the run
+        ends when the goal is reached (stop reason ``goal reached``) or navigation fails
+        (``navigation failed: <reason>``). Thread-safe. Without a path the navigator's
+        commands take precedence over the command source while a goal is active."""
+        self.navigation.go_to(x, y, yaw, end_run=end_run)
+
+    def cancel_goal(self) -> None:
+        """Stop navigating (from the next cycle; the robot stands still). Thread-safe."""
+        self.navigation.cancel()
+
     def event(self, text: str) -> None:
         """Record (and show on the status line's stream) a health change or failure."""
         with self._events_lock:
@@ -423,7 +440,8 @@ class Runtime(Resource):
                     status_count = cycles
                     next_status = end + self.config.loop.status_period
                     self.status(status_line(end - t0, rate, rec.pose, self.health(),
-                                            blocked=rec.guard_blocked, monitor=rec.monitor))
+                                            blocked=rec.guard_blocked, monitor=rec.monitor,
+                                            navigation=rec.navigation))
         except BaseException as exc:
             error = exc
             self.request_stop(f"error: {describe(exc)}")
@@ -462,6 +480,7 @@ class Runtime(Resource):
             stop_reason=self.stop_reason or "stopped",
             guard_stops=self.perception.monitor.stops,
             collisions=None if self.rig is None else self.rig.collisions,
+            navigation=self.navigation.summary(),
             ekf=ekf,
             odometry=odo,
             events=tuple(self.events),
@@ -520,17 +539,31 @@ class Runtime(Resource):
         perc.perceive(start, pose, scan=taken.get("scan"),
                       sonar=poll.sonar if poll is not None else None)
         grid = None
+        nav = self.navigation
+        if nav.apply() == "goal":
+            self._next_map = -math.inf  # plan on the map as it is now
         if start >= self._next_map:
             self._next_map = start + self.config.navigation.map_period
-            grid = perc.snapshot()
+            grid = self._nav_grid = perc.snapshot()
         # -- control --------------------------------------------------------------------
         v_right, v_left = 0.0, 0.0
+        plan = None
         if self.follower is not None:
             v_right, v_left = self.follower.command(
                 pose if self.steer_by == "ekf" else f.odometry
             )
             if self.follower.done:
                 self.request_stop("path done")
+        elif nav.active:
+            v, omega, st, plan = nav.step(start, pose, perc.obstacles(start, pose),
+                                          self._nav_grid, self.geometry.twist(*self._target))
+            v_right, v_left = self.geometry.wheel_speeds(v, omega)
+            if st.state in ("reached", "failed"):
+                text = "goal reached" if st.state == "reached" else (
+                    f"navigation failed: {st.reason}")
+                self.event(f"navigation: {text}")
+                if nav.end_run:
+                    self.request_stop(text)
         elif self.commands is not None:
             cmd = self.commands.command(start)  # the loop's clock (mssr.control.commands)
             if cmd is not None:  # clamped on the way: any finite command stays finite
@@ -567,7 +600,8 @@ class Runtime(Resource):
             cycle=n, t=t, pose=pose, odometry=f.odometry, command=sent,
             wheel_target=self._target, guard_blocked=blocked, board=poll, compass_yaw=yaw,
             truth=truth, latency_s=latency, compass_r33=r33, compass_accepted=accepted,
-            monitor=monitor, grid=grid,
+            monitor=monitor, grid=grid, plan=plan,
+            navigation=nav.state.as_dict() if nav.ever else None,
             boundaries=perc.boundaries if taken.get("scan") is not None else None,
             collisions=None if self.rig is None else self.rig.collisions,
             **taken,

@@ -1,7 +1,10 @@
-"""The runtime's eyes and its collision monitor: what the laser, the 3D sweep and the sonars
-say, turned into obstacle points for :class:`~mssr.control.monitor.CollisionMonitor` (which
-filters every command, whatever its source) and into the occupancy grid (``/map``), with
-the object boundaries of each scan (``/obstacles``).
+"""The runtime's eyes, its collision monitor and its navigation to a goal: what the laser,
+the 3D sweep and the sonars say, turned into obstacle points for
+:class:`~mssr.control.monitor.CollisionMonitor` (which filters every command, whatever its
+source) and into the occupancy grid (``/map``), with the object boundaries of each scan
+(``/obstacles``); and :class:`GoalNavigation`, the runtime's
+:class:`~mssr.control.navigator.Navigator` (a goal -> ``/plan`` -> commands -> reached or
+failed), fed with those obstacles and that grid.
 
 :class:`RuntimePerception` is one per :class:`~mssr.robot.loop.Runtime`. Each cycle the
 loop hands it the newest scan, 3D sweep and sonar sweep with the EKF pose
@@ -15,13 +18,16 @@ Units: m, s, rad; poses (x, y, yaw) in the world frame (REP-105 ``map``: the EKF
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from mssr.control.local_planner import DwaParams
 from mssr.control.monitor import CollisionMonitor, MonitorParams, MonitorState
+from mssr.control.navigator import Navigator, NavigatorParams, NavState
 from mssr.drivers.board.regmap import SONAR_MOUNTS
 from mssr.messages import Header, LaserScan, RadiationType, Range, SonarSweep
 from mssr.perception import (
@@ -38,7 +44,7 @@ from mssr.perception import (
 )
 from mssr.robot.config import RobotConfig
 
-__all__ = ["RuntimePerception", "monitor_params"]
+__all__ = ["GoalNavigation", "RuntimePerception", "monitor_params", "navigator_params"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -52,6 +58,24 @@ def monitor_params(config: RobotConfig) -> MonitorParams:
         slowdown_margin=m.slowdown_margin, slowdown_ratio=m.slowdown_ratio,
         time_before_collision=m.time_before_collision, simulation_dt=m.simulation_dt,
         min_points=m.min_points,
+    )
+
+
+def navigator_params(config: RobotConfig) -> NavigatorParams:
+    """The navigator's parameters of ``config`` (``[navigation]``, the footprint, and the
+    robot's ``[limits]`` and loop period for the local planner)."""
+    nav = config.navigation
+    lim = config.limits
+    local = DwaParams(
+        footprint=config.robot.footprint, max_speed=min(lim.max_speed, lim.max_wheel_speed),
+        max_turn_rate=lim.max_turn_rate, period=config.loop.period, horizon=nav.horizon,
+    )
+    return NavigatorParams(
+        footprint=config.robot.footprint, inflation=nav.inflation,
+        replan_period=nav.replan_period, goal_tolerance=nav.goal_tolerance,
+        yaw_tolerance=nav.yaw_tolerance, progress_timeout=nav.progress_timeout,
+        progress_distance=nav.progress_distance, recoveries=nav.recoveries,
+        timeout=nav.timeout, local=local,
     )
 
 
@@ -161,9 +185,23 @@ class RuntimePerception:
             self._sonar = sonar_obstacles(sonar, SONAR_MOUNTS)
             if sonar.sweep_counter != self._sonar_counter and not sonar.stale:
                 self._sonar_counter = sonar.sweep_counter
-                self.grid.add_sonar(sonar, SONAR_MOUNTS, pose)
+                self.grid.add_sonar(self._near(sonar), SONAR_MOUNTS, pose)
         elif mon.sonar and self.config.board is not None:
             self._sonar = None  # the sensor board is silent: no sonar data this cycle
+
+    def _near(self, sonar: SonarSweep) -> list[Range]:
+        """The sweep as the map takes it: an echo beyond ``navigation.sonar_range`` is
+        left out (its cone is too wide there to place it: it would paint an arc across a
+        doorway), and no cone clears beyond that range either."""
+        reach = self.config.navigation.sonar_range
+        out = []
+        for r in sonar.ranges:
+            if r.max_range > reach:
+                far = not math.isnan(r.range) and r.range > reach
+                r = replace(r, max_range=max(reach, r.min_range),
+                            range=math.inf if far else r.range)
+            out.append(r)
+        return out
 
     def _hold(self, held: _Held) -> None:
         self._held = [h for h in self._held if h.source != held.source] + [held]
@@ -197,3 +235,113 @@ class RuntimePerception:
     def status(self) -> dict[str, Any]:
         """The monitor's state for a status line or JSON."""
         return self.monitor.state.as_dict()
+
+
+class GoalNavigation:
+    """The runtime's navigation to a goal (thread-safe requests, applied in the loop).
+
+    :meth:`go_to` and :meth:`cancel` may be called from any thread (the CLI before the run,
+    Zenoh's callback threads, a script); the loop applies the newest request at the start
+    of its next cycle (:meth:`apply`) and then steps the navigator (:meth:`step`).
+
+    Attributes:
+        navigator: the :class:`~mssr.control.navigator.Navigator`.
+        state: the last :class:`~mssr.control.navigator.NavState`.
+        ever: a goal was given during this run.
+        end_run: the run ends when the current goal is reached or fails (``--goal``).
+    """
+
+    def __init__(self, config: RobotConfig) -> None:
+        params = navigator_params(config)
+        self._warm_up(params)
+        self.navigator = Navigator(params)
+        self.state: NavState = self.navigator.state
+        self.ever = False
+        self.end_run = False
+        self._lock = threading.Lock()
+        self._request: tuple[str, tuple[float, float, float | None], bool] | None = None
+        self._path: FloatArray | None = None
+        #: distance driven (EKF pose) since the current goal was given, m
+        self.driven_m = 0.0
+        self._last_xy: tuple[float, float] | None = None
+
+    @staticmethod
+    def _warm_up(params: NavigatorParams) -> None:
+        """Plan and drive once on a throwaway map, so that compiling the planner's and the
+        local planner's kernels (seconds from a cold cache) happens now, not mid-run."""
+        data = np.zeros((40, 40), dtype=np.int8)
+        data[10:30, 20] = 100
+        nav = Navigator(params)
+        nav.set_goal(1.6, 1.0)
+        obs = Obstacles(np.array([[1.0, 0.2]]), np.zeros(1, dtype=np.uint8))
+        for k in range(2):
+            nav.step(0.1 * k, (0.4, 1.0, 0.0), obs, GridMap(data, 0.05, (0.0, 0.0)))
+
+    def go_to(self, x: float, y: float, yaw: float | None = None, *,
+              end_run: bool = False) -> None:
+        """Drive to (x m, y m) in the map frame (and turn to ``yaw`` rad, if given); a new
+        goal replaces the old. ``end_run``: the run ends when it is reached or fails.
+
+        Raises:
+            ConfigurationError: a coordinate that is not a finite number.
+        """
+        from mssr._validate import check_finite
+
+        goal = (check_finite(x, "goal x (m)"), check_finite(y, "goal y (m)"),
+                None if yaw is None else check_finite(yaw, "goal yaw (rad)"))
+        with self._lock:
+            self._request = ("goal", goal, bool(end_run))
+
+    def cancel(self) -> None:
+        """Stop navigating (the robot stands still until the next command or goal)."""
+        with self._lock:
+            self._request = ("cancel", (0.0, 0.0, None), False)
+
+    def apply(self) -> str | None:
+        """Take the newest request (in the loop): ``"goal"``, ``"cancel"`` or None."""
+        with self._lock:
+            req, self._request = self._request, None
+        if req is None:
+            return None
+        kind, (x, y, yaw), end_run = req
+        if kind == "goal":
+            self.navigator.set_goal(x, y, yaw)
+            self.ever = True
+            self.end_run = end_run
+            self.driven_m = 0.0
+            self._last_xy = None
+        else:
+            self.navigator.cancel()
+            self.end_run = False
+        self.state = self.navigator.state
+        return kind
+
+    @property
+    def active(self) -> bool:
+        """True while planning or driving to a goal."""
+        return self.navigator.active
+
+    def step(self, now: float, pose: tuple[float, float, float], obstacles: Obstacles | None,
+             grid: GridMap | None, velocity: tuple[float, float]
+             ) -> tuple[float, float, NavState, FloatArray | None]:
+        """One cycle of the navigator: (v m/s, omega rad/s, state, the new plan or None)."""
+        if self._last_xy is not None:
+            self.driven_m += math.hypot(pose[0] - self._last_xy[0], pose[1] - self._last_xy[1])
+        self._last_xy = (pose[0], pose[1])
+        v, omega, st = self.navigator.step(
+            now, pose, obstacles if obstacles is not None else Obstacles.empty(), grid,
+            velocity=velocity)
+        self.state = st
+        path = self.navigator.path
+        new_plan = None
+        if path is not None and path is not self._path:
+            self._path = path
+            new_plan = path
+        return v, omega, st, new_plan
+
+    def summary(self) -> dict[str, Any] | None:
+        """The run summary's ``navigation`` (None when no goal was given): the navigator's
+        state, and ``driven_m``, the distance driven for the last goal (m)."""
+        if not self.ever:
+            return None
+        return {**self.state.as_dict(), "driven_m": round(self.driven_m, 3)}

@@ -124,6 +124,9 @@ class RunSummary:
         guard_stops: times the collision monitor stopped the robot.
         collisions: contacts of the simulated body with the world (simulated runs; None
             on the robot).
+        navigation: the navigation state at the end ``{state, reason, goal,
+            distance_remaining_m, time_s, path_length_m, recoveries, replans}`` (None when
+            no goal was given).
         ekf, odometry: ``{"position_rmse_m", "heading_rmse_rad"}`` against the
             simulator's truth (simulated board only), else None.
         events: health changes and failures as they happened, one line each.
@@ -151,6 +154,7 @@ class RunSummary:
     bearings_used: int = 0
     clock: str = "wall"
     collisions: int | None = None
+    navigation: dict[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The ``mssr run --json`` object."""
@@ -172,6 +176,8 @@ class RunSummary:
         }
         if self.collisions is not None:
             out["collisions"] = self.collisions
+        if self.navigation is not None:
+            out["navigation"] = self.navigation
         if self.ekf is not None:
             out["ekf"] = self.ekf
         if self.odometry is not None:
@@ -194,6 +200,13 @@ class RunSummary:
         ]
         if self.collisions is not None:
             lines.append(f"  collisions of the simulated body: {self.collisions}")
+        nav = self.navigation
+        if nav is not None:
+            why = f" ({nav['reason']})" if nav.get("reason") else ""
+            lines.append(
+                f"  navigation: {nav['state']}{why}, goal {nav['goal']}, "
+                f"{nav['distance_remaining_m']:.2f} m left, {nav['time_s']:.1f} s, path "
+                f"{nav['path_length_m']:.2f} m")
         for name, h in self.devices.items():
             err = f", last error: {h.last_error}" if h.last_error else ""
             lines.append(
@@ -210,14 +223,17 @@ class RunSummary:
 
 
 def status_line(t: float, rate_hz: float, pose: Pose, devices: dict[str, DeviceHealth],
-                *, blocked: bool = False, monitor: MonitorState | None = None) -> str:
+                *, blocked: bool = False, monitor: MonitorState | None = None,
+                navigation: dict[str, Any] | None = None) -> str:
     """One line: time, loop rate, EKF pose, each device's state, what the collision monitor
-    does and why (``mssr run``, each second)."""
+    does and why, the navigation state (``mssr run``, each second)."""
     devs = " ".join(f"{n}={h.state}" for n, h in devices.items()) or "no devices"
     guard = " GUARD" if blocked else ""
     if monitor is not None and monitor.action != "free":
         near = f" {monitor.nearest_m:.2f}m" if math.isfinite(monitor.nearest_m) else ""
         guard += f" monitor={monitor.action}{near} {monitor.sensor}".rstrip()
+    if navigation is not None:
+        guard += f" nav={navigation['state']} {navigation['distance_remaining_m']:.2f}m"
     return (
         f"t={t:7.1f}s {rate_hz:5.1f}Hz x={pose[0]:+7.2f} y={pose[1]:+7.2f} "
         f"yaw={math.degrees(pose[2]):+7.1f}deg {devs}{guard}"

@@ -464,7 +464,7 @@ class Operator(Resource):
 
     # -- commands -------------------------------------------------------------------------
     def _put(self, v: float, omega: float, *, release: bool = False,
-             keepalive: bool = False) -> None:
+             keepalive: bool = False, goal: tuple[str, bytes] | None = None) -> None:
         from mssr.record.convert import twist
 
         if self._pub is None:
@@ -482,10 +482,14 @@ class Operator(Resource):
                     raise ControlLostError(f"{lost}: the robot stopped; acquire() (a deliberate "
                                       "act) to drive again")
                 raise MssrError("no lease: acquire() first")
-            payload = twist(v, omega)
+            payload = twist(v, omega) if goal is None else goal[1]
             meta = CommandMeta(self.id, time.monotonic_ns(), release=release,
                                lease=lease[0], seq=seq, keepalive=keepalive)
-            self._pub.put(payload, attachment=sign_command(meta, payload, lease[1]))
+            signed = sign_command(meta, payload, lease[1])
+            if goal is None:
+                self._pub.put(payload, attachment=signed)
+            else:  # a navigation goal or its cancel, signed in the same sequence
+                self.session.put(self.settings.key(goal[0]), payload, attachment=signed)
 
     def _ready(self) -> None:
         """Acquire a lease for a first command (never after a loss: that needs an explicit
@@ -543,6 +547,40 @@ class Operator(Resource):
             raise MssrError(f"{self._resource_label()} is closed")
         if leased:
             self._put(0.0, 0.0, release=True)
+
+    def go_to(self, x: float, y: float, yaw: float | None = None) -> None:
+        """Send a navigation goal: drive to (x m, y m) in the robot's map frame and turn to
+        ``yaw`` rad there (None: any heading). A new goal replaces the old; the robot's
+        ``status()["navigation"]`` tells how it goes. While its goal is active the robot
+        ignores velocity commands; :meth:`cancel` ends it, and so does the end of this
+        operator's lease (the goal is signed with it; the first goal acquires control).
+
+        Raises:
+            ConfigurationError: a coordinate that is not finite.
+            ControlLostError: control was lost (see :attr:`lost`): :meth:`acquire` first.
+            DeviceError: the robot refused control.
+            MssrError: closed, or a watch-only operator.
+        """
+        from mssr.telecontrol.wire import encode_pose_stamped
+
+        gx, gy = check_finite(x, "goal x (m)"), check_finite(y, "goal y (m)")
+        gyaw = None if yaw is None else check_finite(yaw, "goal yaw (rad)")
+        if self._pub is None:
+            raise MssrError("this operator watches only (drive=False): it cannot send")
+        self._ready()
+        self._put(0.0, 0.0, goal=("goal_pose", encode_pose_stamped(
+            gx, gy, gyaw, stamp_ns=time.time_ns())))
+
+    def cancel(self) -> None:
+        """Cancel the robot's navigation goal (it stands still until the next command).
+
+        Raises:
+            ControlLostError, DeviceError, MssrError: as :meth:`go_to`.
+        """
+        if self._pub is None:
+            raise MssrError("this operator watches only (drive=False): it cannot send")
+        self._ready()
+        self._put(0.0, 0.0, goal=("goal_cancel", b""))
 
     def _repeat(self) -> None:
         """While leased: the held command or a keep-alive every period, and the lease

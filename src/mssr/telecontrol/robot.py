@@ -13,6 +13,11 @@
 * a subscriber on ``<prefix>/cmd_vel`` (``geometry_msgs/Twist`` CDR) feeding
   :class:`RemoteCommands`, the runtime's velocity command source: malformed payloads are
   counted and ignored, commands then pass through the runtime's clamps and sonar guard;
+* subscribers on ``<prefix>/goal_pose`` (``geometry_msgs/PoseStamped`` CDR in the ``map``
+  frame, Nav2's goal topic; the all-zero quaternion asks for no final yaw) and
+  ``<prefix>/goal_cancel``: navigation goals for the runtime
+  (:meth:`mssr.robot.Runtime.go_to`) from the source in control, signed with its lease like
+  commands (:meth:`RemoteCommands.authorize`); a goal ends with the lease that gave it;
 * a liveliness subscriber on ``<prefix>/operators/*`` (the mssr operator client's tokens);
 * its own liveliness token ``<prefix>/alive`` and the queryables ``<prefix>/status``
   (health, pose, speed, nearest sonar, who holds control, counters; JSON) and
@@ -67,6 +72,7 @@ from mssr.telecontrol.wire import (
     LeaseKey,
     decode_attachment,
     decode_lease_request,
+    decode_pose_stamped,
     decode_twist,
     encode_lease_grant,
     lease_secret,
@@ -326,8 +332,31 @@ class RemoteCommands:
         self._flush_events()
         return ok
 
+    def authorize(self, meta: CommandMeta, attachment: bytes | None, payload: bytes) -> bool:
+        """Whether a request that is not a velocity command (a navigation goal, its cancel)
+        comes from the source in control: signed (``meta.mac``), the lease checks of
+        :meth:`offer_signed` (it counts as the lease's traffic); unsigned and naming nobody,
+        the checks of :meth:`offer_plain` for :data:`ANONYMOUS`. Refusals are counted."""
+        now = self._clock()
+        with self._lock:
+            self._expire(now)
+            if meta.mac and attachment is not None:
+                ok = self._signed(0.0, 0.0, meta, attachment, payload, now, None, obey=False)
+            elif meta.operator:
+                ok = self._refuse(f"a request naming operator {meta.operator} without a lease "
+                                  "(unsigned): a name proves nothing")
+            elif not self.anonymous:
+                ok = self._refuse("a plain request (no lease) and anonymous_commands is off")
+            elif self._holder() not in (None, ANONYMOUS):
+                ok = self._refuse(f"control is held by {self._holder()}")
+            else:
+                ok = True
+        self._flush_events()
+        return ok
+
     def _signed(self, v: float, omega: float, meta: CommandMeta, attachment: bytes,
-                payload: bytes, now: float, arrived_ns: int | None) -> bool:
+                payload: bytes, now: float, arrived_ns: int | None, *,
+                obey: bool = True) -> bool:
         lease = self._lease
         if lease is None or meta.lease != lease.id:
             ended = self._ended.get(meta.lease)
@@ -348,7 +377,7 @@ class RemoteCommands:
         if meta.release:
             self._end_lease(f"released by operator {lease.operator}")
             return True
-        if meta.keepalive:
+        if meta.keepalive or not obey:
             return True
         return self._obey(v, omega, now, meta.sent_ns, arrived_ns)
 
@@ -654,6 +683,14 @@ class RobotLink(Resource):
             self.session.declare_subscriber(self._cmd_key, self._on_command))
         self._lease_q = self._own_undeclare(
             self.session.declare_queryable(self._lease_key, self._on_lease))
+        #: the lease whose navigation goal is in force (the goal ends with the lease)
+        self._goal_lease: str | None = None
+        self._goal_key = s.key("goal_pose")
+        self._cancel_key = s.key("goal_cancel")
+        self._goal_sub = self._own_undeclare(
+            self.session.declare_subscriber(self._goal_key, self._on_goal))
+        self._cancel_sub = self._own_undeclare(
+            self.session.declare_subscriber(self._cancel_key, self._on_goal))
         self._op_sub = self._own_undeclare(self.session.liveliness().declare_subscriber(
             f"{s.prefix}/operators/*", self._on_operator, history=True))
         self._status_q = self._own_undeclare(
@@ -701,6 +738,41 @@ class RobotLink(Resource):
                                      "lease (unsigned): a name proves nothing")
             else:
                 self.commands.offer_plain(v, omega, sent_ns=meta.sent_ns, arrived_ns=arrived)
+        except (FrameError, ValueError) as exc:
+            self.commands.malformed(str(exc))
+        except Exception as exc:  # a bug must not kill Zenoh's thread silently: count it
+            self.commands.malformed(f"{type(exc).__name__}: {exc}")
+
+    def _on_goal(self, sample: zenoh.Sample) -> None:
+        """A navigation goal (``goal_pose``: a PoseStamped in the map frame) or its cancel
+        (``goal_cancel``), from the source in control (:meth:`RemoteCommands.authorize`)."""
+        import zenoh
+
+        try:
+            key = str(sample.key_expr)
+            if key not in (self._goal_key, self._cancel_key):
+                self.commands.refuse(f"a goal on {key[:80]!r} (wildcard keys are refused)")
+                return
+            if sample.kind != zenoh.SampleKind.PUT:
+                self.commands.malformed(f"a DELETE on {key}")
+                return
+            payload = sample.payload.to_bytes()
+            goal = decode_pose_stamped(payload) if key == self._goal_key else None
+            if goal is not None and goal[3] not in ("map", ""):
+                self.commands.malformed(f"a goal in frame {goal[3]!r} (map expected)")
+                return
+            att = sample.attachment
+            raw = None if att is None else att.to_bytes()
+            meta = decode_attachment(raw)
+            rt = self._runtime
+            if rt is None or not self.commands.authorize(meta, raw, payload):
+                return
+            if goal is None:
+                rt.cancel_goal()
+                self._goal_lease = None
+            else:
+                rt.go_to(goal[0], goal[1], goal[2])
+                self._goal_lease = meta.lease or None
         except (FrameError, ValueError) as exc:
             self.commands.malformed(str(exc))
         except Exception as exc:  # a bug must not kill Zenoh's thread silently: count it
@@ -824,8 +896,13 @@ class RobotLink(Resource):
                 "nearest_sonar_m": near if math.isfinite(near) else None,
                 "guard_blocked": record.guard_blocked,
                 "monitor": mon.as_dict() if mon is not None else None,
+                "navigation": record.navigation,
                 "health": {n: h.state for n, h in runtime.health().items()},
             }
+            goal_lease = self._goal_lease
+            if goal_lease is not None and self.commands.lease_id != goal_lease:
+                self._goal_lease = None  # the lease that gave the goal ended: so does it
+                runtime.cancel_goal()
             with self._status_lock:
                 self._status = snapshot
             box.hand(record)  # the network is the publishing thread's business

@@ -25,6 +25,10 @@ a command), ``release=1`` to give control back, and last ``mac=<hex>``: HMAC-SHA
 16 bytes) with the lease's secret over the attachment before ``;mac=`` and the payload.
 :func:`verify_command` checks it: a modified command fails. An attachment without ``mac``
 (``op`` and ``t`` only) names a session but proves nothing: the robot refuses it.
+
+A navigation goal is a ``geometry_msgs/PoseStamped`` (:func:`encode_pose_stamped`,
+:func:`decode_pose_stamped`: Nav2's ``goal_pose``), signed the same way (its MAC covers the
+PoseStamped payload; goals share the lease's sequence with commands).
 """
 
 from __future__ import annotations
@@ -46,10 +50,12 @@ __all__ = [
     "decode_attachment",
     "decode_lease_grant",
     "decode_lease_request",
+    "decode_pose_stamped",
     "decode_twist",
     "encode_attachment",
     "encode_lease_grant",
     "encode_lease_request",
+    "encode_pose_stamped",
     "lease_secret",
     "sign_command",
     "verify_command",
@@ -93,6 +99,67 @@ def decode_twist(data: bytes) -> tuple[float, float]:
     if not all(math.isfinite(x) for x in vals):
         raise FrameError(f"a Twist component is not finite: {vals}")
     return vals[0], vals[5]
+
+
+_POSE_LE: Final = struct.Struct("<7d")
+_POSE_BE: Final = struct.Struct(">7d")
+_MAX_FRAME_ID: Final = 256
+
+
+def encode_pose_stamped(x: float, y: float, yaw: float | None, *, stamp_ns: int = 0,
+                        frame_id: str = "map") -> bytes:
+    """A ``geometry_msgs/PoseStamped`` CDR payload (little-endian): a navigation goal at
+    (x m, y m) in ``frame_id`` facing ``yaw`` rad; ``yaw`` None is the all-zero quaternion
+    (no yaw asked for: what :func:`decode_pose_stamped` reads back as None)."""
+    name = frame_id.encode("utf-8") + b"\x00"
+    head = struct.pack("<iI", stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+    body = head + struct.pack("<I", len(name)) + name
+    body += b"\x00" * (-len(body) % 8)
+    q = (0.0, 0.0, 0.0, 0.0) if yaw is None else (
+        0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+    return b"\x00\x01\x00\x00" + body + _POSE_LE.pack(x, y, 0.0, *q)
+
+
+def decode_pose_stamped(data: bytes) -> tuple[float, float, float | None, str]:
+    """``(x m, y m, yaw rad or None, frame_id)`` of a ``geometry_msgs/PoseStamped`` CDR
+    payload (Nav2's ``goal_pose``), read strictly: a CDR header, a frame id of at most 256
+    bytes, exactly the pose after it, every number finite. The yaw is the quaternion's
+    (normalised); the all-zero quaternion means no yaw.
+
+    Raises:
+        FrameError: not such a payload.
+    """
+    if len(data) < 4 + 12 + 1 + 56:
+        raise FrameError(f"a geometry_msgs/PoseStamped is at least 73 bytes of CDR, got "
+                         f"{len(data)}")
+    head = data[:2]
+    if head == b"\x00\x01":
+        end, pose = "<", _POSE_LE
+    elif head == b"\x00\x00":
+        end, pose = ">", _POSE_BE
+    else:
+        raise FrameError(f"not a CDR encapsulation header: {data[:4].hex()}")
+    body = data[4:]
+    (n,) = struct.unpack_from(end + "I", body, 8)
+    if not 1 <= n <= _MAX_FRAME_ID or 12 + n > len(body) or body[12 + n - 1] != 0:
+        raise FrameError(f"a PoseStamped frame id of {n} bytes does not fit")
+    try:
+        frame_id = body[12:12 + n - 1].decode("utf-8")
+    except UnicodeDecodeError:
+        raise FrameError("the PoseStamped frame id is not UTF-8") from None
+    off = 12 + n + (-(12 + n) % 8)
+    if len(body) != off + 56:
+        raise FrameError(f"a PoseStamped with a {n}-byte frame id is {4 + off + 56} bytes, "
+                         f"got {len(data)}")
+    x, y, z, qx, qy, qz, qw = pose.unpack_from(body, off)
+    if not all(math.isfinite(v) for v in (x, y, z, qx, qy, qz, qw)):
+        raise FrameError(f"a PoseStamped component is not finite: {(x, y, qx, qy, qz, qw)}")
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if norm == 0.0:
+        return x, y, None, frame_id
+    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return x, y, yaw, frame_id
 
 
 @dataclass(frozen=True, slots=True)
