@@ -384,3 +384,50 @@ def test_a_demo_interrupted_before_its_first_step_says_so(
     assert f"stopped by SIGINT before its first step; kept and finished {rec} (0 cycles)" \
         in err
     assert "Traceback" not in err
+
+
+@pytest.fixture(scope="module")
+def foxglove_runtime() -> None:
+    """foxglove-sdk keeps its network runtime (6 descriptors) for the process's lifetime
+    from its first server on: start it before the test's descriptor check."""
+    from mssr.record.writer import Recorder
+
+    Recorder(live="127.0.0.1:0").close()
+
+
+@pytest.mark.usefixtures("foxglove_runtime")
+def test_demo_live_serves_the_runtime_topics(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import asyncio
+
+    import websockets
+
+    from mssr.cli import main
+    from mssr.record.live import SUBPROTOCOL
+
+    wanted = {"/cmd_vel", "/diagnostics", "/fix", "/sonar/0", "/sonar/cones", "/compass",
+              "/joint_states", "/odometry/filtered", "/tf", "/tf_static", "/ground_truth"}
+    seen: set[str] = set()
+
+    async def advertised(url: str) -> None:
+        async with websockets.connect(url, subprotocols=[SUBPROTOCOL]) as ws:  # type: ignore[list-item]
+            while not wanted <= seen:
+                msg = json.loads(await asyncio.wait_for(ws.recv(), 10.0))
+                if msg["op"] == "advertise":
+                    seen.update(c["topic"] for c in msg["channels"])
+
+    step = demo.Progress.__call__
+
+    def look_at_step_15(self: demo.Progress, k: int, r: object, st: object) -> None:
+        if k == 15:  # every topic was written once by now (the loop waits meanwhile)
+            banner = next(line for line in capsys.readouterr().err.splitlines()
+                          if line.startswith("live view: "))
+            asyncio.run(advertised(banner.split()[2]))
+        step(self, k, r, st)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(demo.Progress, "__call__", look_at_step_15)
+    f = tmp_path / "short.csv"
+    f.write_text("x,y\n2.0,1.5\n3.0,1.5\n")
+    assert main(["demo", "--path", str(f), "--live", "127.0.0.1:0"]) == 0
+    assert wanted <= seen  # was: 8 channels, none of /fix, /sonar/*, /diagnostics, /cmd_vel
