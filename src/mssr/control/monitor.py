@@ -14,7 +14,9 @@ checks, applied to the obstacle points of every sensor (laser, 3D sweep, sonars)
   within ``stop_margin`` of one (or nearer than it is now, when already inside) after ``t``
   s, v and omega are both scaled by ``t / time_before_collision`` (the path stays the same,
   the robot arrives at the stop zone's edge no sooner than after the whole horizon), so a
-  robot driven at full speed at a wall slows down and stops at ``stop_margin`` before it.
+  robot driven at full speed at a wall slows down and stops short of it; once the scaled
+  command would move the body slower than ``min_approach_speed`` it stops (action "stop")
+  rather than creep on.
 
 No obstacle data at all (``None``) is treated as blocked ahead: forward motion is removed,
 turning and reversing pass (fail safe, as the sonar guard did). The result is the filtered
@@ -87,6 +89,8 @@ class MonitorParams:
         time_before_collision: approach horizon, s (0: no approach check).
         simulation_dt: step of the approach simulation, s.
         min_points: points needed in a zone before it acts (noise rejection).
+        min_approach_speed: an approach-scaled command whose fastest footprint point
+            would move slower than this is a stop instead (no endless creeping), m/s.
     """
 
     footprint: tuple[tuple[float, float], ...] = MSSR_FOOTPRINT
@@ -96,6 +100,7 @@ class MonitorParams:
     time_before_collision: float = 1.5
     simulation_dt: float = 0.1
     min_points: int = 1
+    min_approach_speed: float = 0.02
     _poly: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -111,6 +116,7 @@ class MonitorParams:
         check_nonnegative(self.time_before_collision, "time_before_collision (s)")
         check_positive(self.simulation_dt, "simulation_dt (s)")
         check_int(self.min_points, "min_points", min=1)
+        check_nonnegative(self.min_approach_speed, "min_approach_speed (m/s)")
 
     @property
     def polygon(self) -> FloatArray:
@@ -230,6 +236,9 @@ class CollisionMonitor:
             t_hit = float(out[2])
             if t_hit < T:
                 s = t_hit / T
+                # creeping up on it is stopping short of it (a deliberate, steady stop)
+                if s * (abs(v) + abs(omega) * p.radius) < p.min_approach_speed:
+                    s = 0.0
                 if s < scale:
                     scale = s
                     reason = f"approach: {sensor} obstacle would be reached in {t_hit:.1f} s"
