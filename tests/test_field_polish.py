@@ -53,6 +53,12 @@ def test_fast_recording_is_stamped_by_the_simulated_clock(
     cmd = info.topic("/cmd_vel")
     assert cmd is not None
     assert cmd.rate_hz == pytest.approx(10.0, rel=1e-3)
+    # every stamp on the same (simulated) clock: within the run, the header's = the log time
+    for m in RecordingFile(path).messages():
+        assert odo.first_ns - 100_000_000 < m.log_time_ns <= odo.last_ns, m.topic
+        header = getattr(m.msg, "header", None)
+        if header is not None:
+            assert header.stamp.sec * 10**9 + header.stamp.nanosec == m.log_time_ns, m.topic
 
 
 def test_fast_recording_joint_velocities_match_positions(tmp_path: Path) -> None:

@@ -149,19 +149,16 @@ class RuntimePublisher:
         self._rad_per_count = 2.0 * math.pi / (g.ticks_per_rev * g.gear_ratio)
         self._radius = g.wheel_radius
         self._simulated = simulated(runtime)
-        # simulated clock: (wall ns, loop ns) at each cycle's publication, the last few s
-        self._anchors: deque[tuple[int, int]] = deque()
+        # simulated clock: (wall ns, loop ns) at the last two cycles' publication
+        self._anchors: deque[tuple[int, int]] = deque(maxlen=2)
         # simulated clock: (loop ns, messages per device) at each /diagnostics
         self._counts_past: deque[tuple[int, dict[str, int]]] = deque()
 
     def _anchor(self) -> tuple[int, int]:
-        """This cycle's (wall monotonic ns, loop-clock ns); keeps the last 6 s of them."""
+        """This cycle's (wall monotonic ns, loop-clock ns), kept with the previous one's."""
         wall = time.monotonic_ns()
         loop = round(self.runtime.clock.now() * 1e9) if self._simulated else wall
-        a = self._anchors
-        a.append((wall, loop))
-        while len(a) > 2 and a[1][0] < wall - 6_000_000_000:
-            a.popleft()
+        self._anchors.append((wall, loop))
         return wall, loop
 
     def _arrived(self, wall_ns: int) -> int:
