@@ -469,7 +469,7 @@ class PitchingLmsDevice(LmsDevice):
     baud: int = _opt("session line rate, bit/s (9600, 19200, 38400, 500000)", 500000,
                      _int(lo=1))
     frame_id: str = _opt("frame of the scanner (its pitch axis)", "laser_3d", _str())
-    stream: bool = _opt("continuous output (else one scan on request after another)", True,
+    stream: bool = _opt("continuous output (else scans on request at rate_hz)", True,
                         _bool())
     stale_after: float = _opt("no whole sweep for this long: stale, s", 6.0,
                               _float(positive=True))

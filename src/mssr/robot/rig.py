@@ -26,6 +26,7 @@ and the driver's reason (``mssr run`` exits with status 1).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
@@ -221,11 +222,14 @@ class PitchingScanner:
         sweep: the vertical span that makes a sweep, rad.
         mount: (x, y, z, yaw) of the pitch axis in ``base_link``, m and rad.
         mirror_offset: (dx, dy, dz) of the mirror centre from the pitch axis, m.
+        request_period: s between two scans requested (a scanner on request; 0: as fast as
+            they come, a streaming scanner).
     """
 
     def __init__(self, lms: Lms2xx, pitch: PitchSource, *, sweep: float,
                  mount: tuple[float, float, float, float],
-                 mirror_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+                 mirror_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 request_period: float = 0.0) -> None:
         from mssr.drivers.sick_lms.pitching import MountGeometry, SweepAccumulator
 
         self.lms = lms
@@ -235,6 +239,8 @@ class PitchingScanner:
         c, s = math.cos(yaw), math.sin(yaw)
         self._rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self._shift = np.array([x, y, z])
+        self.request_period = float(request_period)
+        self._next_request = 0.0
 
     def read(self, timeout: float | None = None) -> PointSweep:
         """The next whole sweep; MssrTimeoutError when none was finished within ``timeout``
@@ -250,6 +256,13 @@ class PitchingScanner:
                 raise MssrTimeoutError(
                     f"no whole sweep within {timeout} s ({len(acc)} scans, "
                     f"{math.degrees(acc.span):.1f} of {math.degrees(acc.sweep):.1f} deg)")
+            if self.request_period > 0:  # a scanner on request: at its rate
+                wait = self._next_request - time.monotonic()
+                if wait > 0:
+                    time.sleep(min(wait, left))
+                    continue
+                self._next_request = max(self._next_request + self.request_period,
+                                         time.monotonic())
             if acc.add(self.lms.read(left)):
                 cloud, scans = acc.cloud(), len(acc)
                 acc.reset()
@@ -290,7 +303,8 @@ def open_pitching_lms(dev: PitchingLmsDevice, port: str, pitch: PitchSource, *,
     lms = open_lms(dev, port, simulated=simulated, probe_timeout=probe_timeout, tries=tries)
     m = dev.mount
     return PitchingScanner(lms, pitch, sweep=math.radians(dev.sweep_deg),
-                           mount=(m.x, m.y, m.z, m.yaw), mirror_offset=dev.mirror_offset)
+                           mount=(m.x, m.y, m.z, m.yaw), mirror_offset=dev.mirror_offset,
+                           request_period=0.0 if dev.stream else 1.0 / dev.rate_hz)
 
 
 @dataclass(frozen=True)
