@@ -122,7 +122,8 @@ def _cli(*argv: str) -> tuple[int, dict[str, object]]:
     return code, json.loads(out.getvalue())
 
 
-def test_a_recording_carries_map_obstacles_and_map_to_odom(tmp_path: Path) -> None:
+def test_a_recording_carries_map_obstacles_map_to_odom_and_diagnostics(tmp_path: Path
+                                                                       ) -> None:
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -134,7 +135,7 @@ def test_a_recording_carries_map_obstacles_and_map_to_odom(tmp_path: Path) -> No
     seen: dict[str, list[object]] = {}
     with AnyReader([rec], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
         for conn, _, raw in reader.messages():
-            if conn.topic in ("/map", "/obstacles", "/tf"):
+            if conn.topic in ("/map", "/obstacles", "/tf", "/diagnostics"):
                 seen.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
     assert len(seen["/map"]) >= 2
     m = seen["/map"][-1]
@@ -146,6 +147,11 @@ def test_a_recording_carries_map_obstacles_and_map_to_odom(tmp_path: Path) -> No
               for msg in seen["/tf"] for t in msg.transforms}  # type: ignore[attr-defined]
     assert ("map", "odom") in frames
     assert ("odom", "base_link") in frames
+    status = {s.name: s for s in seen["/diagnostics"][-1].status}  # type: ignore[attr-defined]
+    assert {"collision monitor", "simulated body"} <= set(status)
+    values = {kv.key: kv.value for kv in status["collision monitor"].values}
+    assert {"action", "nearest_m", "sensor", "reason"} <= set(values)
+    assert status["simulated body"].message == "0 collisions"
 
 
 def test_run_world_flag_simulates_a_map(tmp_path: Path) -> None:
@@ -181,3 +187,20 @@ def test_the_navigation_layout_file_is_the_generated_one() -> None:
         "regenerate: python -m mssr.record.layout --navigation > docs/foxglove-navigation.json")
     topics = json.loads(doc.read_text())["content"]["items"][0]["content"]["config"]["topics"]
     assert {"/map", "/plan", "/obstacles"} <= set(topics)
+
+
+def test_a_low_box_is_seen_by_the_3d_sweep_without_sonars() -> None:
+    cfg = parse_config(
+        '[devices.board]\nkind = "mssr_board"\nport = "sim"\n'
+        '[devices.lms3d]\nkind = "lms_pitching"\nport = "sim"\nperiod = 2.0\n'
+        "mount = { x = 0.2, y = 0.0, z = 0.4, yaw = 0.0 }\n[monitor]\nsonar = false\n")
+    world = World.rectangle(6.0, 4.0, origin=(-2.0, -2.0)).with_obstacles(
+        [Box(1.5, 0.0, 0.4, 0.8, height=0.2)])  # under a level plane at 0.4 m
+    records, collisions = drive(cfg, world, 0.3, 0.0, 5.0)
+    assert collisions == 0
+    last = records[-1]
+    assert last.monitor is not None
+    assert last.monitor.sensor == "3d"
+    assert last.truth is not None
+    assert 0.0 < 1.3 - BODY_HALF - last.truth[0] < 0.3  # it drove, and stopped short
+    assert any(r.points is not None for r in records)

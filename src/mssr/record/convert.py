@@ -596,9 +596,11 @@ def bearings(stamp_ns: int, frame_id: str, seen: Iterable[LandmarkBearing]) -> b
 DIAGNOSTIC_LEVELS: Final[dict[str, int]] = {"ok": 0, "stale": 1, "failed": 2}
 
 
-def diagnostics(stamp_ns: int, devices: Mapping[str, DeviceHealth]) -> bytes:
+def diagnostics(stamp_ns: int, devices: Mapping[str, DeviceHealth],
+                extra: Iterable[tuple[str, int, str, Mapping[str, str]]] = ()) -> bytes:
     """``diagnostic_msgs/DiagnosticArray`` CDR: one status per device (level OK / WARN /
-    ERROR for ok / stale / failed), its counters as key-value pairs."""
+    ERROR for ok / stale / failed), its counters as key-value pairs; then each ``extra``
+    status (name, level 0..3, message, key-values: the collision monitor, navigation)."""
     T = _types()
     kv = T["diagnostic_msgs/msg/KeyValue"]
     status = []
@@ -611,6 +613,10 @@ def diagnostics(stamp_ns: int, devices: Mapping[str, DeviceHealth]) -> bytes:
             message=h.state if not h.last_error else f"{h.state}: {h.last_error}",
             hardware_id=h.kind, values=values,
         ))
+    for name, level, message, kvs in extra:
+        status.append(T["diagnostic_msgs/msg/DiagnosticStatus"](
+            level=int(level), name=name, message=message, hardware_id="",
+            values=[kv(key=k, value=str(v)) for k, v in kvs.items()]))
     msg = T["diagnostic_msgs/msg/DiagnosticArray"](header=_header(stamp_ns, ""), status=status)
     return _serialize(msg, "diagnostic_msgs/msg/DiagnosticArray")
 

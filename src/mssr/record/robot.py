@@ -272,8 +272,7 @@ class RuntimePublisher:
         self._navigation(record, stamp)
         if now >= self._next_diag:
             self._next_diag = now + int(self.diagnostics_period * 1e9)
-            rec.diagnostics(now, self._health(now))
-
+            rec.diagnostics(now, self._health(now), _navigation_status(record))
 
     def _navigation(self, record: CycleRecord, stamp: int) -> None:
         rec = self.recorder
@@ -288,6 +287,26 @@ class RuntimePublisher:
         if record.plan is not None:
             rec.write("/plan", TOPIC_TYPES["/plan"],
                       convert.nav_path(record.plan, t, MAP_FRAME), t)
+
+
+def _navigation_status(record: CycleRecord) -> list[tuple[str, int, str, dict[str, str]]]:
+    """The ``/diagnostics`` statuses of the collision monitor, the navigation and the
+    simulated body (the ground truth's collisions) of ``record``."""
+    out: list[tuple[str, int, str, dict[str, str]]] = []
+    mon = record.monitor
+    if mon is not None:
+        level = {"free": 0, "slow": 1}.get(mon.action, 2)
+        out.append(("collision monitor", level, mon.reason or mon.action,
+                    {k: str(v) for k, v in mon.as_dict().items()}))
+    nav = record.navigation
+    if nav is not None:
+        level = 2 if nav.get("state") == "failed" else 0
+        out.append(("navigation", level, f"{nav.get('state')}: {nav.get('reason')}".rstrip(": "),
+                    {k: str(v) for k, v in nav.items()}))
+    if record.collisions is not None:
+        out.append(("simulated body", 1 if record.collisions else 0,
+                    f"{record.collisions} collisions", {"collisions": str(record.collisions)}))
+    return out
 
 
 def open_runtime_recorder(runtime: Runtime, path: str | None, live: str | None, *,

@@ -539,10 +539,12 @@ class Recorder(Resource):
         t = self.stamp(stamp_ns)
         self.write("/cmd_vel", TOPIC_TYPES["/cmd_vel"], convert.twist(v, omega), t)
 
-    def diagnostics(self, stamp_ns: int, devices: Mapping[str, DeviceHealth]) -> None:
+    def diagnostics(self, stamp_ns: int, devices: Mapping[str, DeviceHealth],
+                    extra: Iterable[tuple[str, int, str, Mapping[str, str]]] = ()) -> None:
         """Device health (:meth:`mssr.robot.Runtime.health`) as
-        ``diagnostic_msgs/DiagnosticArray``."""
+        ``diagnostic_msgs/DiagnosticArray`` (and ``extra`` statuses: see
+        :func:`mssr.record.convert.diagnostics`)."""
         t = self.stamp(stamp_ns)
         self.write("/diagnostics", TOPIC_TYPES["/diagnostics"],
-                   convert.diagnostics(t, devices), t)
+                   convert.diagnostics(t, devices, extra), t)
 

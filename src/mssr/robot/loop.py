@@ -536,8 +536,10 @@ class Runtime(Resource):
         pose = f.pose
         # -- perception: obstacles around the EKF pose, the occupancy grid ---------------
         perc = self.perception
+        sweep = taken.get("sweep")
         perc.perceive(start, pose, scan=taken.get("scan"),
-                      sonar=poll.sonar if poll is not None else None)
+                      sonar=poll.sonar if poll is not None else None,
+                      cloud=None if sweep is None else sweep.points)
         grid = None
         nav = self.navigation
         if nav.apply() == "goal":

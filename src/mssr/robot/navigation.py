@@ -17,6 +17,7 @@ Units: m, s, rad; poses (x, y, yaw) in the world frame (REP-105 ``map``: the EKF
 
 from __future__ import annotations
 
+import collections
 import math
 import threading
 from dataclasses import dataclass, replace
@@ -47,6 +48,9 @@ from mssr.robot.config import RobotConfig
 __all__ = ["GoalNavigation", "RuntimePerception", "monitor_params", "navigator_params"]
 
 FloatArray = npt.NDArray[np.float64]
+
+#: a grid cell with more log-odds than this (p > 0.65) is an obstacle
+_OCCUPIED_LOGODDS = math.log(0.65 / 0.35)
 
 
 def monitor_params(config: RobotConfig) -> MonitorParams:
@@ -109,7 +113,8 @@ class RuntimePerception:
     Args:
         config: the runtime's config (``[robot] footprint``, ``[monitor]``,
             ``[navigation]``: the grid's resolution and extent, a prior map; the LMS mount).
-        stale_after: laser and 3D points older than this no longer count, s.
+        stale_after: laser points older than this no longer count, s (3D points: the
+            pitching scanner's ``period``, in which two whole sweeps come, or this).
 
     Attributes:
         monitor: the collision monitor (its ``state``, ``stops``).
@@ -132,12 +137,22 @@ class RuntimePerception:
         lms = config.lms
         self.lms_mount = lms.mount if lms is not None else None
         self.stale_after = float(stale_after)
+        pitching = config.device("lms_pitching")
+        period = getattr(pitching, "period", 0.0)
+        self._stale = {int(ObstacleSource.LASER): self.stale_after,
+                       int(ObstacleSource.POINTS3D): max(self.stale_after, float(period))}
+        #: s a whole sweep takes (half the pitching period): a sweep is placed with the
+        #: pose of its first scan, so that driving on during it never makes its points
+        #: look farther away than they are
+        self._sweep_time = 0.5 * float(period)
+        self._poses: collections.deque[tuple[float, tuple[float, float, float]]] = (
+            collections.deque())
         self.boundaries: Boundaries | None = None
         self._held: list[_Held] = []
         self._sonar: Obstacles | None = None
         self._sonar_counter: int | None = None
         self.has_sensors = (config.board is not None and config.monitor.sonar) or (
-            lms is not None and config.monitor.laser)
+            (lms is not None or pitching is not None) and config.monitor.laser)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -169,6 +184,9 @@ class RuntimePerception:
         and enter the grid; a sonar sweep replaces the sonar obstacles (and enters the grid
         when its counter moved on)."""
         mon = self.config.monitor
+        self._poses.append((t, pose))
+        while self._poses and self._poses[0][0] < t - self._sweep_time - 1.0:
+            self._poses.popleft()
         if scan is not None:
             sp = scan_points(scan, self.lms_mount, pose)
             self.grid.add_scan(sp)
@@ -177,10 +195,11 @@ class RuntimePerception:
                 self._hold(_Held(np.array(sp.world), int(ObstacleSource.LASER), t))
         if cloud is not None:
             pts = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
-            self.grid.add_points3d(pts, pose, floor=mon.min_height, height=mon.max_height)
+            at = self._pose_at(t - self._sweep_time)
+            self.grid.add_points3d(pts, at, floor=mon.min_height, height=mon.max_height)
             if mon.laser:
                 obs = cloud_obstacles(pts, floor=mon.min_height, height=mon.max_height)
-                self._hold(_Held(_to_world(obs.points, pose), int(ObstacleSource.POINTS3D), t))
+                self._hold(_Held(_to_world(obs.points, at), int(ObstacleSource.POINTS3D), t))
         if sonar is not None and mon.sonar:
             self._sonar = sonar_obstacles(sonar, SONAR_MOUNTS)
             if sonar.sweep_counter != self._sonar_counter and not sonar.stale:
@@ -188,6 +207,36 @@ class RuntimePerception:
                 self.grid.add_sonar(self._near(sonar), SONAR_MOUNTS, pose)
         elif mon.sonar and self.config.board is not None:
             self._sonar = None  # the sensor board is silent: no sonar data this cycle
+
+    def _remembered_3d(self, pose: tuple[float, float, float], reach: float = 2.0
+                       ) -> Obstacles:
+        """The grid's 3D-sweep obstacles within ``reach`` m (cell centres, source ``3d``):
+        a pitching scanner's sweep cannot see a low box once the robot is close to it (it
+        is below the lowest beam), so what earlier sweeps put in the map still counts."""
+        g = self.grid
+        res = g.resolution
+        layer = g.layer("points3d")
+        x, y, _ = pose
+        c0 = max(0, math.floor((x - reach - g.origin[0]) / res))
+        c1 = min(layer.shape[1], math.ceil((x + reach - g.origin[0]) / res))
+        r0 = max(0, math.floor((y - reach - g.origin[1]) / res))
+        r1 = min(layer.shape[0], math.ceil((y + reach - g.origin[1]) / res))
+        if c0 >= c1 or r0 >= r1:
+            return Obstacles.empty()
+        rows, cols = np.nonzero(layer[r0:r1, c0:c1] > _OCCUPIED_LOGODDS)
+        world = np.column_stack([g.origin[0] + (cols + c0 + 0.5) * res,
+                                 g.origin[1] + (rows + r0 + 0.5) * res])
+        base = _to_base(world, pose)
+        return Obstacles(base, np.full(base.shape[0], ObstacleSource.POINTS3D, dtype=np.uint8))
+
+    def _pose_at(self, t: float) -> tuple[float, float, float]:
+        """The newest pose taken at or before ``t`` (the oldest kept, if none)."""
+        best = self._poses[0][1]
+        for tp, p in self._poses:
+            if tp > t:
+                break
+            best = p
+        return best
 
     def _near(self, sonar: SonarSweep) -> list[Range]:
         """The sweep as the map takes it: an echo beyond ``navigation.sonar_range`` is
@@ -210,10 +259,12 @@ class RuntimePerception:
         """Every sensor's obstacle points around ``pose`` now, in ``base_link``; None when
         there is no obstacle data at all (the monitor then blocks forward motion)."""
         parts: list[Obstacles] = []
-        self._held = [h for h in self._held if t - h.t <= self.stale_after]
+        self._held = [h for h in self._held if t - h.t <= self._stale[h.source]]
         for h in self._held:
             base = _to_base(h.world, pose)
             parts.append(Obstacles(base, np.full(base.shape[0], h.source, dtype=np.uint8)))
+        if self._sweep_time > 0 and self.config.monitor.laser:
+            parts.append(self._remembered_3d(pose))
         if self._sonar is not None:
             parts.append(self._sonar)
         if not parts:
