@@ -20,19 +20,28 @@ topics and taking commands), an operator process drives it through the library A
   with zero wheel speeds (its liveliness token vanishes with the process); and an operator
   that goes silent (no token loss): time from its last command's arrival to the stop
   (the watchdog: target <= command_timeout + one cycle = 0.6 s);
-* ``robot-side CPU``: the loop thread's CPU per cycle spent in the Zenoh publisher
-  (serialising every topic as CDR and putting it) as a fraction of the 100 ms cycle
-  (target <= 5 %), in the steady state (the first 10 cycles, which declare the publishers
-  and let rosbags build its serializers, reported apart); and the process's CPU share (all threads,
-  Zenoh's included) with the link and with the publisher detached, alternating windows.
+* ``robot-side CPU``: the loop thread's CPU per cycle spent in the Zenoh publisher as a
+  fraction of the 100 ms cycle (target <= 5 %): since publishing moved to its own thread
+  this is the status update and the hand-over only (serialising every topic as CDR and
+  putting it runs on ``mssr-zenoh-publish``), in the steady state (the first 10 cycles
+  reported apart); and the process's CPU share (all threads, Zenoh's and the publishing
+  thread included) with the link and with the publisher detached, alternating windows;
+* ``viewers``: N viewer sessions (in another process) subscribed to every topic of the
+  robot (``mssr/bench/**``), either connected to the robot directly or through a Zenoh
+  router (a third process, the Python package in router mode, connected to the robot):
+  the fraction of the loop's deadlines met over a window while they receive (cycles run /
+  deadlines passed), against the same window with no viewer in the same run, and the
+  messages each viewer got. Publishing runs on its own thread (newest record, dropping
+  when behind), so the loop should keep >= 99 % of its deadlines.
 
-Run: ``python benchmarks/bench_telecontrol.py [--json] [--quick] [--seconds S]`` or
-``mssr bench telecontrol``.
+Run: ``python benchmarks/bench_telecontrol.py [--json] [--quick] [--seconds S]
+[--viewers N]`` or ``mssr bench telecontrol``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -83,6 +92,55 @@ with Operator(cfg, "bench") as op:
 """
 
 
+VIEWERS = r"""
+import json, sys, threading
+import zenoh
+
+endpoint, n = sys.argv[1], int(sys.argv[2])
+counts = [0] * n
+lock = threading.Lock()
+ready = threading.Event()
+
+def counter(i):
+    def count(sample):
+        with lock:
+            counts[i] += 1
+            if min(counts) >= 1:
+                ready.set()
+    return count
+
+cfg = {"mode": "client", "connect": {"endpoints": [endpoint]},
+       "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+       "transport": {"shared_memory": {"enabled": False}}}
+sessions = [zenoh.open(zenoh.Config.from_json5(json.dumps(cfg))) for _ in range(n)]
+subs = [s.declare_subscriber("mssr/bench/**", counter(i)) for i, s in enumerate(sessions)]
+print("ready" if ready.wait(120) else "not ready", flush=True)
+with lock:
+    start = list(counts)
+sys.stdin.readline()  # the window ends
+with lock:
+    got = [c - s0 for c, s0 in zip(counts, start)]
+print(json.dumps({"min": min(got), "median": sorted(got)[n // 2], "max": max(got)}),
+      flush=True)
+for s in sessions:
+    s.close()
+"""
+
+ROUTER = r"""
+import json, sys
+import zenoh
+
+listen, robot = sys.argv[1], sys.argv[2]
+cfg = {"mode": "router", "listen": {"endpoints": [listen]},
+       "connect": {"endpoints": [robot]},
+       "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+       "transport": {"shared_memory": {"enabled": False}}}
+with zenoh.open(zenoh.Config.from_json5(json.dumps(cfg))):
+    print("ready", flush=True)
+    sys.stdin.readline()
+"""
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -120,12 +178,14 @@ class Robot:
         self.cycle_cpu: list[float] = []
         self.stops: list[int] = []  # monotonic ns of each nonzero -> zero transition
         self._moving = False
+        self.last: tuple[int, float] = (0, 0.0)
         self._c0 = time.thread_time()
         self.rt.publishers.append(self._publish)
         self.thread = threading.Thread(target=self.rt.run, name="bench-runtime", daemon=True)
         self.thread.start()
 
     def _publish(self, record: Any) -> None:
+        self.last = (record.cycle, record.t)
         c = time.thread_time()
         if self.attached:
             self._zenoh(record)
@@ -229,7 +289,68 @@ def _cpu_windows(robot: Robot, seconds: float, rounds: int) -> dict[str, float]:
             "ratio_attached_detached": round(a / d, 3) if d > 0 else float("nan")}
 
 
-def run(seconds: float, quick: bool) -> dict[str, Any]:
+def _deadlines_met(robot: Robot, seconds: float) -> float:
+    """Cycles run / deadlines passed over a window of ``seconds``."""
+    c0, t0 = robot.last
+    time.sleep(seconds)  # the window being measured
+    c1, t1 = robot.last
+    deadlines = round((t1 - t0) / robot.rt.period)
+    return (c1 - c0) / deadlines if deadlines > 0 else float("nan")
+
+
+def _elsewhere() -> None:
+    """The viewers' and the router's processes at the lowest CPU priority: they stand for
+    other machines (200 Python subscriber callbacks at ~14 messages/s each are a CPU load
+    of their own, which on the robot's host would compete with any program); what is
+    measured is what they cost the robot's process."""
+    os.nice(19)
+
+
+def _viewers(robot: Robot, port: int, n: int, seconds: float, *,
+             via_router: bool) -> dict[str, Any]:
+    """N viewer sessions receiving every topic, directly or through a router process."""
+    procs: list[subprocess.Popen[str]] = []
+    endpoint = f"tcp/127.0.0.1:{port}"
+    try:
+        if via_router:
+            rport = _free_port()
+            router = subprocess.Popen([sys.executable, "-c", ROUTER,
+                                       f"tcp/127.0.0.1:{rport}", endpoint],
+                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                      text=True, preexec_fn=_elsewhere)
+            procs.append(router)
+            assert router.stdout is not None
+            router.stdout.readline()
+            endpoint = f"tcp/127.0.0.1:{rport}"
+        viewers = subprocess.Popen([sys.executable, "-c", VIEWERS, endpoint, str(n)],
+                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                   preexec_fn=_elsewhere)
+        procs.append(viewers)
+        assert viewers.stdout is not None
+        assert viewers.stdin is not None
+        ready = viewers.stdout.readline().strip() == "ready"
+        met = _deadlines_met(robot, seconds)
+        viewers.stdin.write("\n")
+        viewers.stdin.flush()
+        got = json.loads(viewers.stdout.readline())
+        dropped = robot.link.status().get("publishing", {}).get("dropped")
+        return {"n": n, "via_router": via_router, "ready": ready,
+                "deadlines_met": round(met, 4), "messages_per_viewer": got,
+                "records_dropped_so_far": dropped}
+    finally:
+        for proc in reversed(procs):
+            if proc.poll() is None and proc.stdin is not None:
+                with contextlib.suppress(OSError):
+                    proc.stdin.close()
+            try:
+                proc.wait(60)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def run(seconds: float, quick: bool, viewers: int = 200,
+        only_viewers: bool = False) -> dict[str, Any]:
     import logging
 
     # pymodbus logs every unanswered request on its own (as mssr run, keep it quiet)
@@ -244,9 +365,9 @@ def run(seconds: float, quick: bool) -> dict[str, Any]:
         robot = Robot(port)
         try:
             _wait(lambda: robot.link.status().get("running"), 20.0)
-            lat = _latency(robot, cfg_path, seconds)
-            kill = _kill_to_stop(robot, cfg_path, 1 if quick else 3)
-            silent = _silence_to_stop(robot, cfg_path, 1 if quick else 3)
+            lat = _latency(robot, cfg_path, 2.0 if only_viewers else seconds)
+            kill = _kill_to_stop(robot, cfg_path, 1 if quick or only_viewers else 3)
+            silent = _silence_to_stop(robot, cfg_path, 1 if quick or only_viewers else 3)
             period_ms = robot.rt.period * 1e3
             # the first cycles declare a publisher per topic and let rosbags build its
             # serializers (once per process): reported apart from the steady state
@@ -254,6 +375,10 @@ def run(seconds: float, quick: bool) -> dict[str, Any]:
             first = [c * 1e3 for c in robot.pub_cpu[:warm]]
             pub = _pct([c * 1e3 for c in robot.pub_cpu[warm:]])
             cpu = _cpu_windows(robot, 1.0 if quick else 2.0, 1 if quick else 3)
+            window = 3.0 if quick else 10.0
+            alone = _deadlines_met(robot, window)
+            crowd = [_viewers(robot, port, viewers, window, via_router=via)
+                     for via in (False, True)] if viewers > 0 else []
         finally:
             robot.close()
     timeout_ms = robot.link.commands.command_timeout * 1e3
@@ -268,6 +393,7 @@ def run(seconds: float, quick: bool) -> dict[str, Any]:
         "publish_cpu_pct_of_cycle_p50": round(100 * pub["p50"] / period_ms, 2),
         "publish_cpu_pct_of_cycle_p99": round(100 * pub["p99"] / period_ms, 2),
         **cpu,
+        "deadlines_met_alone": round(alone, 4), "viewers": crowd,
     }
 
 
@@ -292,7 +418,7 @@ def _table(r: dict[str, Any]) -> str:
              f"target <= {r['stop_target_ms']:.0f} ms"),
         _row("silence -> zero speeds", r["silence_to_stop_ms"],
              f"target <= {r['stop_target_ms']:.0f} ms"),
-        _row("publisher CPU per cycle (steady)", r["publish_cpu_ms"],
+        _row("loop's publishing CPU (steady)", r["publish_cpu_ms"],
              f"{r['publish_cpu_pct_of_cycle_p50']:.2f} % / "
              f"{r['publish_cpu_pct_of_cycle_p99']:.2f} % of the cycle (p50/p99), "
              "target <= 5 %"),
@@ -303,7 +429,15 @@ def _table(r: dict[str, Any]) -> str:
         f"process CPU: {r['process_cpu_attached_pct']:.2f} % with the Zenoh publisher, "
         f"{r['process_cpu_detached_pct']:.2f} % without (ratio "
         f"{r['ratio_attached_detached']:.3f})",
+        f"deadlines met, no viewer: {100 * r['deadlines_met_alone']:.1f} %",
     ]
+    for v in r["viewers"]:
+        m = v["messages_per_viewer"]
+        lines.append(
+            f"{v['n']} viewers {'through a router' if v['via_router'] else 'direct':<16}: "
+            f"deadlines met {100 * v['deadlines_met']:.1f} % (target >= 99 %); messages "
+            f"per viewer min/median/max {m['min']}/{m['median']}/{m['max']}; records "
+            f"dropped by the publishing thread so far {v['records_dropped_so_far']}")
     return "\n".join(lines)
 
 
@@ -314,9 +448,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="a short smoke run")
     parser.add_argument("--seconds", type=float, default=10.0,
                         help="seconds of commands for the latency (default 10)")
+    parser.add_argument("--viewers", type=int, default=200,
+                        help="viewer sessions of the viewers rows (default 200; 0: none)")
+    parser.add_argument("--only-viewers", action="store_true",
+                        help="short latency and stop rows, full viewers rows")
     args = parser.parse_args(argv)
     seconds = 2.0 if args.quick else args.seconds
-    result = run(seconds, args.quick)
+    result = run(seconds, args.quick, args.viewers, args.only_viewers)
     print(json.dumps(result, indent=2) if args.json else _table(result))
     return 0
 
