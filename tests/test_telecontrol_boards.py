@@ -4,6 +4,7 @@ compass relay) while the motor controllers answer is ``board.sensors: failed`` n
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from mssr.robot.config import paper_config
@@ -40,9 +41,13 @@ def test_a_dead_sensor_board_is_named_in_the_health() -> None:
                 seen["dead"] = {n: h.state for n, h in rt.health().items()}
                 seen["sonar"] = rec.board.sonar if rec.board is not None else "no poll"
                 board.set_present(board.sensor_id, True)
+            elif rec.cycle > 20 and (any("answering again" in e for e in rt.events)
+                                     or time.monotonic() > give_up):
+                rt.request_stop("seen")  # the master probes the dead board on its back-off
 
+        give_up = time.monotonic() + 30.0
         rt.publishers.append(script)
-        summary = rt.run(4.0)
+        summary = rt.run()
     assert seen["before"]["board.sensors"] == OK
     assert seen["dead"]["board"] == OK  # the motor controllers answer: odometry goes on
     assert seen["dead"]["board.sensors"] == FAILED

@@ -193,7 +193,8 @@ class Operator(Resource):
         self._seq = 0
         self._lost: str | None = None
         self._put_lock = threading.Lock()
-        self._next_check = 0.0
+        self._checker: threading.Thread | None = None
+        self._check_wake = threading.Event()
         self._ts = typestore()
         self._odom_type = TOPIC_TYPES["/odometry/filtered"]
         self._lock = threading.Lock()
@@ -245,14 +246,15 @@ class Operator(Resource):
         return f"Operator({self.settings.prefix})" if hasattr(self, "settings") else "Operator"
 
     def _before_close(self) -> None:
-        thread = self._thread
-        if thread is not None:
-            with self._lock:
-                self._closing = True
-                self._hold = None
-            self._wake.set()
-            thread.join(5.0)
-            self._thread = None
+        with self._lock:
+            self._closing = True
+            self._hold = None
+        self._wake.set()
+        self._check_wake.set()
+        for thread in (self._thread, self._checker):
+            if thread is not None:
+                thread.join(5.0)
+        self._thread = self._checker = None
         lease = self._lease
         if self._pub is not None and lease is not None and not self.session.is_closed():
             with contextlib.suppress(MssrError):
@@ -419,7 +421,6 @@ class Operator(Resource):
                     self._seq = 0
                     self._lost = None
                     self._hold = None
-                    self._next_check = time.monotonic() + _CHECK_PERIOD
                 self._start_repeating()
                 return
             if reply.err is not None:
@@ -430,37 +431,48 @@ class Operator(Resource):
         raise DeviceError(f"{self.settings.prefix} refused control: {refusal}")
 
     def _check_lease(self) -> None:
-        """Ask the robot's status (answered on Zenoh's thread) whether the lease is still
-        the one in force."""
+        """Ask the robot's status whether the lease is still the one in force (else: lost,
+        with the robot's reason)."""
         with self._lock:
             lease = self._lease
         if lease is None:
             return
+        try:
+            control = self.status(1.0).get("control", {})
+        except (MssrTimeoutError, ValueError):  # no answer: the liveliness tells a loss
+            return
+        if control.get("lease") == lease[0]:
+            return
+        with self._lock:
+            mine = self._lease is not None and self._lease[0] == lease[0]
+        if mine:
+            ended = control.get("ended")
+            why = (ended.get(lease[0]) if isinstance(ended, dict) else None) or \
+                control.get("stopped_because") or "the robot ended the lease"
+            self._lose(str(why))
 
-        def answer(reply: zenoh.Reply) -> None:
-            if reply.ok is None:
-                return
+    def _check(self) -> None:
+        """The checking thread: the lease against the robot's status every
+        :data:`_CHECK_PERIOD` s while this operator holds one."""
+        while True:
+            self._check_wake.wait(_CHECK_PERIOD)
+            with self._lock:
+                if self._closing:
+                    return
             try:
-                control = json.loads(reply.ok.payload.to_bytes()).get("control", {})
-            except (ValueError, AttributeError):
+                self._check_lease()
+            except Exception:  # the session is closing under us
                 return
-            if control.get("lease") != lease[0]:
-                with self._lock:
-                    mine = self._lease is not None and self._lease[0] == lease[0]
-                if mine:
-                    ended = control.get("ended")
-                    why = (ended.get(lease[0]) if isinstance(ended, dict) else None) or \
-                        control.get("stopped_because") or "the robot ended the lease"
-                    self._lose(str(why))
-
-        with contextlib.suppress(Exception):  # the session closing under us
-            self.session.get(self.settings.key("status"), answer, timeout=2.0)
 
     def _start_repeating(self) -> None:
         if self._thread is None:
             self._thread = threading.Thread(target=self._repeat, name="mssr-operator-hold",
                                             daemon=True)
             self._thread.start()
+        if self._checker is None:
+            self._checker = threading.Thread(target=self._check, name="mssr-operator-check",
+                                             daemon=True)
+            self._checker.start()
 
     # -- commands -------------------------------------------------------------------------
     def _put(self, v: float, omega: float, *, release: bool = False,
@@ -583,8 +595,7 @@ class Operator(Resource):
         self._put(0.0, 0.0, goal=("goal_cancel", b""))
 
     def _repeat(self) -> None:
-        """While leased: the held command or a keep-alive every period, and the lease
-        checked against the robot's status every :data:`_CHECK_PERIOD` s."""
+        """While leased: the held command or a keep-alive every period."""
         period = 1.0 / self.repeat_hz
         while True:
             self._wake.wait(period)
@@ -593,9 +604,6 @@ class Operator(Resource):
                 if self._closing:
                     return
                 cmd, leased = self._hold, self._lease is not None
-                check = leased and time.monotonic() >= self._next_check
-                if check:
-                    self._next_check = time.monotonic() + _CHECK_PERIOD
             if not leased:
                 continue
             try:
@@ -607,8 +615,6 @@ class Operator(Resource):
                 continue
             except Exception:  # the session is closing under us
                 return
-            if check:
-                self._check_lease()
 
 
 def _names_robot(config: zenoh.Config) -> bool:
