@@ -23,11 +23,12 @@ from typing import TYPE_CHECKING
 from mssr._lazy import lazy_attributes
 
 if TYPE_CHECKING:
-    from mssr.telecontrol.operator import Operator, list_robots
+    from mssr.telecontrol.operator import ControlLostError, Operator, list_robots
     from mssr.telecontrol.robot import CommandStats, RemoteCommands, RobotLink
     from mssr.telecontrol.settings import TelecontrolSettings, load_settings, topic_key
 
 _HOMES = {
+    "ControlLostError": "operator",
     "Operator": "operator",
     "list_robots": "operator",
     "CommandStats": "robot",
@@ -40,6 +41,7 @@ _HOMES = {
 
 __all__ = [
     "CommandStats",
+    "ControlLostError",
     "Operator",
     "RemoteCommands",
     "RobotLink",

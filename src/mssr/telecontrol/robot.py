@@ -7,12 +7,17 @@
 * the runtime's topics, with the recording's CDR payloads (:class:`ZenohTopicSink` is the
   recorder's typed writer over Zenoh: the same :class:`mssr.record.RuntimePublisher` and
   :mod:`mssr.record.convert`, one conversion for both), key names as zenoh-bridge-ros2dds
-  maps ROS topics (``/scan`` -> ``<prefix>/scan``); congestion control DROP: a slow
-  subscriber loses old sensor data, the control loop never waits for the network;
-  ``/cmd_vel`` (the command in force) is not put back on the command key;
+  maps ROS topics (``/scan`` -> ``<prefix>/scan``), put by a thread of their own (the loop
+  hands each cycle's record over, the newest wins, what the thread had no time for is
+  dropped and counted); congestion control DROP: a slow subscriber loses old sensor data,
+  the control loop never waits for the network; ``/cmd_vel`` (the command in force) is not
+  put back on the command key;
 * a subscriber on ``<prefix>/cmd_vel`` (``geometry_msgs/Twist`` CDR) feeding
-  :class:`RemoteCommands`, the runtime's velocity command source: malformed payloads are
-  counted and ignored, commands then pass through the runtime's clamps and sonar guard;
+  :class:`RemoteCommands`, the runtime's velocity command source: malformed payloads and
+  commands on another key (a wildcard) are counted and ignored, commands then pass through
+  the runtime's clamps and collision monitor;
+* a queryable ``<prefix>/lease``: an operator asks for control, the reply (which only it
+  receives) grants a lease (see :mod:`mssr.telecontrol.wire`) or says why not;
 * subscribers on ``<prefix>/goal_pose`` (``geometry_msgs/PoseStamped`` CDR in the ``map``
   frame, Nav2's goal topic; the all-zero quaternion asks for no final yaw) and
   ``<prefix>/goal_cancel``: navigation goals for the runtime
@@ -27,17 +32,21 @@
 push, the control loop reads once per cycle):
 
 * no valid command for ``command_timeout`` s -> no command (the runtime commands zero
-  speeds); the holder's liveliness token vanishing -> no command at once;
-* one operator holds control at a time: an identified operator (``op=`` in the command's
-  attachment, see :mod:`mssr.telecontrol.wire`) from its first accepted command until its
-  token vanishes or it releases; plain (anonymous) commands, and ROS 2 commands through
-  :mod:`mssr.telecontrol.ros2` (one operator ``ros2:<topic>``), hold it only while they come
-  (within ``command_timeout``). Another operator's commands are refused and counted, unless
-  ``take_over`` is enabled and the command asks for it;
-* on top of Zenoh's access control, the robot believes an ``op`` only while that operator's
-  liveliness token is alive (the shipped access control lets only the ``operator`` role
-  declare one), and obeys anonymous commands only when ``anonymous_commands`` is set
-  (default: only without access control).
+  speeds);
+* control is a lease: granted (:meth:`RemoteCommands.grant`) to an operator whose
+  liveliness token the robot sees, when nobody holds control or, with ``take_over``, when
+  it asks; every command of it is signed with the lease's secret and a rising sequence
+  number (:meth:`RemoteCommands.offer_signed`): a forged, modified or replayed command is
+  refused and counted, and so is a command that names an operator without a lease;
+* a lost link ends the lease (the holder's token vanishing, or nothing from it, its
+  keep-alives included, for ``command_timeout``): zero speeds at once, and the old lease's
+  commands are refused until the operator acquires a new one (a deliberate act); the
+  status says why the robot stopped;
+* plain commands (anonymous, obeyed only when ``anonymous_commands`` is set: by default
+  only without access control) and ROS 2 commands through :mod:`mssr.telecontrol.ros2`
+  (one operator ``ros2:<topic>``) enter through :meth:`RemoteCommands.offer_plain` and
+  hold control only while they come (within ``command_timeout``);
+* control changes and link losses are events (the runtime's console).
 
 Units: m/s, rad/s, s.
 """
@@ -65,6 +74,7 @@ from mssr.telecontrol.settings import (
     TelecontrolSettings,
     load_settings,
     load_zenoh_config,
+    short_error,
     topic_key,
 )
 from mssr.telecontrol.wire import (
@@ -668,7 +678,7 @@ class RobotLink(Resource):
         try:
             self.session: zenoh.Session = zenoh.open(zcfg)
         except zenoh.ZError as exc:
-            raise DeviceError(f"cannot open the Zenoh session: {exc}") from None
+            raise DeviceError(f"cannot open the Zenoh session: {short_error(exc)}") from None
         self._on_close(self.session.close)
         self.sink = self._own(ZenohTopicSink(self.session, s.prefix,
                                              image_rate_hz=s.image_rate_hz))
