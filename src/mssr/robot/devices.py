@@ -343,7 +343,8 @@ def _sim_lms(rig: RealtimeSimRig, dev: LmsDevice, port: str, seed: int) -> Any:
     build_telegram(0x20, b"\x25")
     mount = (dev.mount.x, dev.mount.y, dev.mount.yaw)
     return SimulatedLms(port, rig.robot, rig.world, mount=mount, seed=seed + 1,
-                        range_noise=0.01, clock_driven=True)
+                        range_noise=0.01, clock_driven=True,
+                        height=dev.mount.z if dev.mount.z > 0 else 0.5)  # the scan plane
 
 
 def _sim_pitching(rig: RealtimeSimRig, dev: PitchingLmsDevice, port: str, seed: int) -> Any:

@@ -133,7 +133,15 @@ class RuntimePerception:
         else:
             x0, y0, _ = config.robot.initial_pose
             w, h = nav.size
-            self.grid = OccupancyGridMap(w, h, nav.resolution, (x0 - w / 2.0, y0 - h / 2.0))
+            xmin, ymin, xmax, ymax = x0 - w / 2.0, y0 - h / 2.0, x0 + w / 2.0, y0 + h / 2.0
+            if config.sim.world and config.simulated:
+                # a simulated map world: the grid spans it too (its extent, not its content)
+                world = load_map(config.sim.world)
+                wx0, wy0, wx1, wy1 = world.extent
+                xmin, ymin = min(xmin, wx0), min(ymin, wy0)
+                xmax, ymax = max(xmax, wx1), max(ymax, wy1)
+            self.grid = OccupancyGridMap(xmax - xmin, ymax - ymin, nav.resolution,
+                                         (xmin, ymin))
         lms = config.lms
         self.lms_mount = lms.mount if lms is not None else None
         self.stale_after = float(stale_after)
