@@ -261,3 +261,16 @@ def test_zenoh_config_path_errors_say_what_is_wrong(tmp_path: Path) -> None:
         load_zenoh_config(tmp_path / "absent.json5")
     with pytest.raises(ConfigurationError, match=r"Zenoh config .*: is a directory, not a file$"):
         load_zenoh_config(tmp_path)
+
+
+def test_zenoh_errors_in_one_short_line() -> None:
+    from mssr.telecontrol.settings import short_error
+
+    rust = ("Unable to connect to any of [Single(tcp/127.0.0.1:7447)]!  at /root/.cargo/git/"
+            "checkouts/zenoh-9c599d5ef3e0480e/cc83980/zenoh/src/net/runtime/orchestrator.rs"
+            ":447.")
+    assert short_error(rust) == "Unable to connect to any of [tcp/127.0.0.1:7447]"
+    serde = "unknown field `listn`, expected one of " + ", ".join(f"`f{i}`" for i in range(60))
+    assert short_error(serde) == "unknown field `listn`"
+    assert len(short_error("x" * 1000)) == 200
+    assert short_error(RuntimeError("")) == "RuntimeError"

@@ -94,8 +94,9 @@ def open_session(config: zenoh.Config, timeout: float = 0.0) -> zenoh.Session:
         except zenoh.ZError as exc:
             left = deadline - time.monotonic()
             if left <= 0:
-                raise DeviceError(f"cannot connect (wrong user or password, certificate, or "
-                                  f"endpoint?): {short_error(exc)}") from None
+                within = f" within {timeout:g} s" if timeout > 0 else ""
+                raise DeviceError(f"cannot connect{within} (wrong user or password, "
+                                  f"certificate, or endpoint?): {short_error(exc)}") from None
         time.sleep(min(wait, left))  # back-off between connection attempts
         wait = min(0.5, wait * 2)
 

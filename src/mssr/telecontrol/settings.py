@@ -131,6 +131,7 @@ def load_zenoh_config(source: str | os.PathLike[str] | zenoh.Config) -> zenoh.Co
 
 _RUST_WHERE: Final = re.compile(r"\s+at \S+\.rs:\d+\.?")
 _EXPECTED: Final = re.compile(r",?\s*expected (one of )?`.*$")
+_SINGLE: Final = re.compile(r"Single\(([^()]*)\)")
 _SHORT: Final = 200
 
 
@@ -141,6 +142,7 @@ def short_error(exc: BaseException | str) -> str:
     text = str(exc).strip()
     text = text.splitlines()[0].strip() if text else type(exc).__name__
     text = _RUST_WHERE.sub("", text)
+    text = _SINGLE.sub(r"\1", text)  # "[Single(tcp/host:7447)]" -> "[tcp/host:7447]"
     text = _EXPECTED.sub("", text).rstrip(" !.,")
     if len(text) > _SHORT:
         text = text[:_SHORT - 3].rstrip() + "..."
