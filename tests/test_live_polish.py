@@ -124,3 +124,15 @@ def test_mssr_run_exits_while_a_client_never_reads(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
+
+
+def test_the_port_is_free_once_close_returns() -> None:
+    """foxglove-sdk's stop returns before its runtime closed the listening socket (about 1
+    in 15 times, for a few ms): close waits for it, so a new live view can take the port at
+    once (and no descriptor is left for the leak check)."""
+    for _ in range(30):
+        rec = Recorder(live="127.0.0.1:0")
+        port = rec.live_port
+        rec.close()
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", port))  # EADDRINUSE while the old listener lives

@@ -160,6 +160,23 @@ def live_urls(host: str, port: int) -> list[str]:
     return [f"ws://[{host}]:{port}" if ":" in host else f"ws://{host}:{port}"]
 
 
+def _listening(port: int) -> bool:
+    """True while a TCP socket of this host listens on ``port`` (Linux: /proc/net/tcp and
+    tcp6; elsewhere always False)."""
+    suffix = f":{port:04X}"
+    for name in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            with open(name) as fh:
+                next(fh, None)  # the header line
+                for line in fh:
+                    f = line.split(None, 4)
+                    if len(f) > 3 and f[3] == "0A" and f[1].endswith(suffix):  # LISTEN
+                        return True
+        except OSError:
+            continue
+    return False
+
+
 def check_live_port(host: str, port: int) -> None:
     """Fail now, before a run opens its devices, when ``host``:``port`` cannot be listened
     on (port 0: any free port, always fine).
@@ -331,11 +348,21 @@ class Recorder(Resource):
         server, self.server = getattr(self, "server", None), None
         if server is None:
             return
+        port = int(server.port)
+        started = time.monotonic()
         t = threading.Thread(target=server.stop, name="mssr-live-stop", daemon=True)
         t.start()
         t.join(LIVE_STOP_TIMEOUT)
         if t.is_alive():
             self.live_stopper = t
+            return
+        # foxglove-sdk's stop returns before its runtime closed the listening socket (1 in
+        # 15 times, for a few ms): wait for it, so that the port is free once close returns
+        from mssr.timing import poll_until
+
+        left = LIVE_STOP_TIMEOUT - (time.monotonic() - started)
+        if left > 0:
+            poll_until(lambda: None if _listening(port) else True, left, 0.001)
 
     def _resource_label(self) -> str:
         where = [self.path or "", f"live :{self.live_port}" if self.server else ""]
