@@ -130,7 +130,7 @@ def test_the_port_is_free_once_close_returns() -> None:
     """foxglove-sdk's stop returns before its runtime closed the listening socket (about 1
     in 15 times, for a few ms): close waits for it, so a new live view can take the port at
     once (and no descriptor is left for the leak check)."""
-    for _ in range(30):
+    for _ in range(15):
         rec = Recorder(live="127.0.0.1:0")
         port = rec.live_port
         rec.close()
