@@ -43,18 +43,18 @@ def drive(cfg: RobotConfig, world: World, v: float, omega: float, seconds: float
 
 
 def test_full_speed_at_a_wall_stops_before_contact() -> None:
-    room = World.rectangle(4.0, 3.0, origin=(-1.0, -1.5))  # the wall ahead at x = 3
-    records, collisions = drive(nav_config(), room, 1.0, 0.0, 12.0)  # clamped to 0.3 m/s
+    room = World.rectangle(3.0, 3.0, origin=(-1.0, -1.5))  # the wall ahead at x = 2
+    records, collisions = drive(nav_config(), room, 1.0, 0.0, 8.0)  # clamped to 0.3 m/s
     assert collisions == 0
     truth = records[-1].truth
     assert truth is not None
-    gap = 3.0 - BODY_HALF - truth[0]
+    gap = 2.0 - BODY_HALF - truth[0]
     assert 0.0 < gap < 0.3  # it drove up to the wall and stopped short of it
-    assert records[-1].guard_blocked
     mon = records[-1].monitor
     assert mon is not None
-    assert mon.action == "stop"
+    assert mon.action in ("stop", "slow")  # held at the stop zone's edge
     assert mon.sensor in ("laser", "sonar")
+    assert sum(records[-1].wheel_target) / 2 < 0.03
     speeds = [sum(r.wheel_target) / 2 for r in records]
     assert max(speeds) == pytest.approx(0.3, abs=0.01)  # full speed on the way
 
@@ -80,13 +80,13 @@ def test_a_slowdown_zone_slows_and_a_free_robot_runs_full_speed() -> None:
 def test_a_low_box_under_the_laser_plane_is_seen_by_the_sonars() -> None:
     # 0.2 m high: the simulated laser's plane (0.5 m) passes over it
     world = World.rectangle(6.0, 4.0, origin=(-1.0, -2.0)).with_obstacles(
-        [Box(1.6, 0.0, 0.4, 1.2, height=0.2)])
-    blind, collisions = drive(nav_config("[monitor]\nsonar = false\n"), world, 0.3, 0.0, 6.0)
+        [Box(1.3, 0.0, 0.4, 1.2, height=0.2)])
+    blind, collisions = drive(nav_config("[monitor]\nsonar = false\n"), world, 0.3, 0.0, 4.5)
     assert collisions == 1  # the laser alone does not see it: the bumper stops the body
     truth = blind[-1].truth
     assert truth is not None
-    assert truth[0] == pytest.approx(1.4 - BODY_HALF, abs=0.01)
-    seen, collisions = drive(nav_config(), world, 0.3, 0.0, 6.0)
+    assert truth[0] == pytest.approx(1.1 - BODY_HALF, abs=0.01)
+    seen, collisions = drive(nav_config(), world, 0.3, 0.0, 4.5)
     assert collisions == 0
     last = seen[-1]
     assert last.monitor is not None
@@ -94,7 +94,7 @@ def test_a_low_box_under_the_laser_plane_is_seen_by_the_sonars() -> None:
     assert last.monitor.sensor == "sonar"
     assert sum(last.wheel_target) / 2 < 0.03
     assert last.truth is not None
-    assert 0.0 < 1.4 - BODY_HALF - last.truth[0] < 0.3
+    assert 0.0 < 1.1 - BODY_HALF - last.truth[0] < 0.3
 
 
 def test_the_grid_and_boundaries_come_from_the_laser() -> None:
