@@ -292,3 +292,16 @@ def test_navigator_takes_a_new_grid_at_most_every_grid_period() -> None:
     for k in range(20):  # a fresh snapshot every 100 ms cycle, for 2 s
         nav.step(0.1 * k, (0.5, 0.5, 0.0), Obstacles.empty(), GridMap(data, RES))
     assert 4 <= nav.grid_updates <= 6  # one per 0.5 s
+
+
+def test_max_escape_refuses_a_long_way_through_the_band() -> None:
+    data = np.full((20, 60), 100, dtype=np.int8)
+    data[8:12, 1:59] = 0  # a 0.4 m corridor: all of it inside a 0.3 m band
+    data[2:18, 50:59] = 0  # opening into a room at its far end
+    grid = GridMap(data, RES)
+    start, goal = (0.5, 1.0), (5.45, 1.0)
+    far = plan_path(grid, start, goal, radius=0.3, escape_start=True)
+    assert far.ok  # along the whole corridor inside the band
+    near = plan_path(grid, start, goal, radius=0.3, escape_start=True, max_escape=0.3)
+    assert not near.ok
+    assert "more than 0.3 m into the inflation band" in near.reason

@@ -55,7 +55,9 @@ class DwaParams:
         lookahead: carrot distance along the path, m.
         w_goal, w_path, w_heading, w_clearance, w_speed: cost weights.
         clearance_cap: clearance beyond this earns nothing more, m.
-        safety: a sample nearer than this to an obstacle point is inadmissible, m.
+        safety: a sample nearer than this to an obstacle point is inadmissible, m (keep
+            it above the collision monitor's ``stop_margin``, or the monitor stops what the
+            planner chose).
     """
 
     footprint: tuple[tuple[float, float], ...] = MSSR_FOOTPRINT
@@ -76,7 +78,7 @@ class DwaParams:
     w_clearance: float = 1.0
     w_speed: float = 0.3
     clearance_cap: float = 0.25
-    safety: float = 0.02
+    safety: float = 0.06
 
     def __post_init__(self) -> None:
         poly = check_footprint(self.footprint)

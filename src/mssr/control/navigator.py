@@ -123,12 +123,13 @@ class NavigatorParams:
     @functools.cached_property
     def tight_radii(self) -> tuple[float, ...]:
         """The radii tried, smallest last, when the goal is unreachable at :attr:`radius`:
-        the circumscribed radius, then the inscribed one plus 2 cm, m."""
+        the circumscribed radius, then the inscribed one plus 10 cm (room for the
+        monitor's stop zone), then plus 2 cm, m."""
         poly = check_footprint(self.footprint)
         circ = float(np.sqrt((poly * poly).sum(axis=1)).max())
         k = poly.shape[0]
         inscribed = float(min(-_edge_distance(poly, i) for i in range(k)))
-        out = [r for r in (circ, inscribed + 0.02) if r < self.radius - 1e-9]
+        out = [r for r in (circ, inscribed + 0.1, inscribed + 0.02) if r < self.radius - 1e-9]
         return tuple(sorted(set(out), reverse=True))
 
 
@@ -206,6 +207,8 @@ class Navigator:
         self._planner: GridPlanner | None = None
         self._grid: GridMap | None = None
         self._grid_t = -math.inf
+        self._tight: dict[float, GridPlanner] = {}
+        self._tight_grid: GridMap | None = None
         self._fails = 0
         self._best = math.inf
         self._t_best = 0.0
@@ -266,21 +269,34 @@ class Navigator:
             self._planner = self._make_planner(grid, self.params.radius)
             self._grid = grid
             self.grid_updates += 1
-        res = self._planner.plan((pose[0], pose[1]), (gx, gy), escape_start=True,
-                                 escape_goal=True)
-        first = res
-        # a tight passage: the footprint's circumscribed radius without the margin, then
-        # the inscribed one (a square body fits through when it goes straight; the local
-        # planner and the monitor check the real polygon)
+        start, goal = (pose[0], pose[1]), (gx, gy)
+        # At the planning radius (a start or goal inside the inflation band joined to the
+        # free cells by at most the band's width); then, for a tight passage, at the
+        # footprint's circumscribed radius without the margin and at the inscribed one
+        # plus a margin (a square body fits through going straight; the local planner and
+        # the monitor check the real polygon).
+        first = self._planner.plan(start, goal, escape_start=True, escape_goal=True,
+                                   max_escape=self.params.radius)
+        res = first
         for radius in self.params.tight_radii:
-            if res.ok or "unreachable" not in res.reason:
+            if res.ok or "occupied" in res.reason or "outside" in res.reason:
                 break
-            res = self._make_planner(grid, radius).plan(
-                (pose[0], pose[1]), (gx, gy), escape_start=True, escape_goal=True)
+            res = self._tight_planner(grid, radius).plan(
+                start, goal, escape_start=True, escape_goal=True, max_escape=radius)
         if not res.ok:
             return first.reason
         self.path = np.array(res.points)
         return ""
+
+    def _tight_planner(self, grid: GridMap, radius: float) -> GridPlanner:
+        """The planner of ``grid`` at a tight ``radius`` (kept while the grid is the same)."""
+        if self._tight_grid is not grid:
+            self._tight = {}
+            self._tight_grid = grid
+        planner = self._tight.get(radius)
+        if planner is None:
+            planner = self._tight[radius] = self._make_planner(grid, radius)
+        return planner
 
     def _make_planner(self, grid: GridMap, radius: float) -> GridPlanner:
         return GridPlanner(grid, radius=radius, occupied_threshold=self.params.occupied_threshold,
@@ -349,6 +365,7 @@ class Navigator:
             _, seg, _ = carrot_on_path(self.path, x, y, 0.0)
         need = (self.path is None or now - self._last_plan >= p.replan_period
                 or self._blocked_ahead(grid, seg))
+        replanned = False
         if need and self._recovery is None:
             why = self._plan(now, (x, y, th), grid)
             if why:
@@ -357,10 +374,14 @@ class Navigator:
                     return self._finish("failed", why, now, d_goal)
             else:
                 self._fails = 0
+                replanned = True
         assert self.path is not None
         _, seg, remain = carrot_on_path(self.path, x, y, 0.0)
         nx, ny = self._nearest(x, y)
         remaining = remain + math.hypot(x - nx, y - ny)
+        if replanned and remaining > self._best + p.progress_distance:
+            # the map showed the way is longer than thought: progress counts from here
+            self._best, self._t_best = remaining, now
         # reached?
         if d_goal <= p.goal_tolerance:
             if gyaw is None:

@@ -127,6 +127,15 @@ class GridPlanner:
         return bool(_k.line_of_sight(self._blocked, g.height, g.width, (a[0] - ox) / r,
                                      (a[1] - oy) / r, (b[0] - ox) / r, (b[1] - oy) / r))
 
+    def _cells_length(self, cells: list[int]) -> float:
+        """Length of a path through cell centres (flat indices), m."""
+        if len(cells) < 2:
+            return 0.0
+        a = np.asarray(cells, dtype=np.int64)
+        w = self.grid.width
+        return path_length(np.column_stack([a % w, a // w]).astype(np.float64)) * \
+            self.grid.resolution
+
     def _where(self, name: str, p: Sequence[float]) -> tuple[float, float, int] | PlanResult:
         try:
             x, y = (check_finite(v, f"{name} (m)") for v in p)
@@ -140,12 +149,15 @@ class GridPlanner:
         return x, y, cell[0] * self.grid.width + cell[1]
 
     def plan(self, start: Sequence[float], goal: Sequence[float], *,
-             escape_start: bool = False, escape_goal: bool = False) -> PlanResult:
+             escape_start: bool = False, escape_goal: bool = False,
+             max_escape: float | None = None) -> PlanResult:
         """A path from ``start`` (x, y) to ``goal`` (x, y), world m (see the module).
 
         ``escape_start`` / ``escape_goal``: a start or goal inside the inflation band (but
         not in an occupied cell) is joined to the nearest free cell by the shortest way
-        through the band instead of failing."""
+        through the band instead of failing; ``max_escape`` (m, None: any) refuses a way
+        through the band longer than that (in a corridor narrower than the band the way
+        out leads far along it, maybe into the unknown)."""
         g = self.grid
         h, w = g.height, g.width
         s = self._where("start", start)
@@ -156,6 +168,8 @@ class GridPlanner:
             return e
         sx, sy, si = s
         gx, gy, gi = e
+        if max_escape is not None:
+            max_escape = check_nonnegative(max_escape, "max_escape (m)")
         for name, (x, y, i) in (("start", s), ("goal", e)):
             if self._lethal[i]:
                 return _fail(f"{name} ({x:g}, {y:g}) is in an occupied cell")
@@ -172,6 +186,9 @@ class GridPlanner:
             while k >= 0:
                 suffix.append(int(k))  # out ... gi
                 k = int(self._came[k])
+            if max_escape is not None and self._cells_length(suffix) > max_escape:
+                return _fail(f"goal ({gx:g}, {gy:g}) is within {self.radius:g} m of an "
+                             f"obstacle, more than {max_escape:g} m into the inflation band")
             gi = out
         prefix: list[int] = []
         if self._blocked[si]:
@@ -187,6 +204,9 @@ class GridPlanner:
                 prefix.append(int(k))
                 k = int(self._came[k])
             prefix.reverse()  # si ... out
+            if max_escape is not None and self._cells_length(prefix) > max_escape:
+                return _fail(f"start ({sx:g}, {sy:g}) is within {self.radius:g} m of an "
+                             f"obstacle, more than {max_escape:g} m into the inflation band")
             si = out
         if self._labels is None:
             self._labels = np.empty(h * w, dtype=np.int64)
@@ -242,8 +262,9 @@ class GridPlanner:
 def plan_path(grid: GridMap, start: Sequence[float], goal: Sequence[float], *,
               radius: float = 0.0, occupied_threshold: int = 65,
               unknown_is_free: bool = True, escape_start: bool = False,
-              escape_goal: bool = False) -> PlanResult:
+              escape_goal: bool = False, max_escape: float | None = None) -> PlanResult:
     """One plan on ``grid`` (see :class:`GridPlanner`)."""
     planner = GridPlanner(grid, radius=radius, occupied_threshold=occupied_threshold,
                           unknown_is_free=unknown_is_free)
-    return planner.plan(start, goal, escape_start=escape_start, escape_goal=escape_goal)
+    return planner.plan(start, goal, escape_start=escape_start, escape_goal=escape_goal,
+                        max_escape=max_escape)
