@@ -182,6 +182,8 @@ def run_episode(world: World, start: tuple[float, float, float], goal: tuple[flo
         memory.add(t, cloud_obstacles(cloud, floor=FLOOR, height=TOP), pose)
         grid.add_scan(sp)
         grid.add_points3d(cloud, pose, floor=FLOOR, height=TOP)
+        # the sonars feed the local obstacles, not the grid: their 30 degree arcs would
+        # widen every obstacle in the map (narrow passages close; see docs/navigation.md)
         if k % 10 == 0:
             snap = grid.snapshot()
         assert snap is not None

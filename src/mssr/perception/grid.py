@@ -324,6 +324,10 @@ class OccupancyGridMap:
                 continue
             w = np.empty_like(arc)
             _k.transform_points(arc, x, y, th, w)
+            # one ray per cell of the arc: an echo counts once per cell and sweep
+            cells = np.floor((w - self.origin) / self.resolution).astype(np.int64)
+            _, first = np.unique(cells, axis=0, return_index=True)
+            w = np.ascontiguousarray(w[np.sort(first)])
             mx, my = float(m.x), float(m.y)
             x0, y0 = x + c * mx - s * my, y + s * mx + c * my
             hits = np.full(w.shape[0], hit, dtype=np.bool_)
