@@ -49,6 +49,9 @@ __all__ = ["GoalNavigation", "RuntimePerception", "monitor_params", "navigator_p
 
 FloatArray = npt.NDArray[np.float64]
 
+#: the navigation grid spans a simulated map world up to this many cells a side
+_MAX_SPAN_CELLS = 1000
+
 #: a grid cell with more log-odds than this (p > 0.65) is an obstacle
 _OCCUPIED_LOGODDS = math.log(0.65 / 0.35)
 
@@ -140,6 +143,11 @@ class RuntimePerception:
                 wx0, wy0, wx1, wy1 = world.extent
                 xmin, ymin = min(xmin, wx0), min(ymin, wy0)
                 xmax, ymax = max(xmax, wx1), max(ymax, wy1)
+                # at most _MAX_SPAN_CELLS cells a side around the start: the grid is mapped,
+                # snapshot and inflated every second
+                half = 0.5 * _MAX_SPAN_CELLS * nav.resolution
+                xmin, xmax = max(xmin, x0 - half), min(xmax, x0 + half)
+                ymin, ymax = max(ymin, y0 - half), min(ymax, y0 + half)
             self.grid = OccupancyGridMap(xmax - xmin, ymax - ymin, nav.resolution,
                                          (xmin, ymin))
         lms = config.lms
