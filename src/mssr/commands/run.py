@@ -14,7 +14,8 @@ loop on the simulated clock, faster than real time.
 
 ``--goal X,Y[,YAW]`` navigates to that point (map frame, m, rad; docs/navigation.md): the
 run ends when it is reached (exit 0) or when navigation fails (exit 1, the reason in the
-summary's ``navigation``). ``--world MAP.yaml`` and ``--obstacles N`` set the simulated
+summary's ``navigation``; at the latest after ``[navigation] timeout`` s, 600 s when that is
+0). ``--world MAP.yaml`` and ``--obstacles N`` set the simulated
 world (``[sim] world``, ``[sim] obstacles``).
 
 Exit status: 0 after a normal stop (the duration, the end of the path, SIGTERM); 130 after
@@ -36,7 +37,10 @@ from mssr._validate import check_int, check_positive
 from mssr.commands._options import add_command
 from mssr.errors import ConfigurationError
 
-__all__ = ["register", "run"]
+__all__ = ["GOAL_TIMEOUT", "parse_goal", "register", "run"]
+
+#: with --goal and no [navigation] timeout, navigation fails after this long, s
+GOAL_TIMEOUT = 600.0
 
 
 def register(sub: Any) -> None:
@@ -112,6 +116,12 @@ def run(args: argparse.Namespace) -> int:
     if args.sim:
         cfg = cfg.all_simulated()
     cfg = _sim_world_options(cfg, args)
+    if goal is not None and cfg.navigation.timeout == 0:
+        import dataclasses
+
+        # a run that ends at the goal must end: give up after GOAL_TIMEOUT s at the latest
+        cfg = dataclasses.replace(cfg, navigation=dataclasses.replace(
+            cfg.navigation, timeout=GOAL_TIMEOUT))
     check_ports_exist(cfg)  # before the drivers and the EKF are even imported
     path = None
     if args.path is not None:
