@@ -274,3 +274,23 @@ def test_zenoh_errors_in_one_short_line() -> None:
     assert short_error(serde) == "unknown field `listn`"
     assert len(short_error("x" * 1000)) == 200
     assert short_error(RuntimeError("")) == "RuntimeError"
+
+
+def test_a_new_lease_may_wait_a_little_for_its_first_message() -> None:
+    """The operator derives the secret and builds its first command after the grant (a
+    loaded machine: tenths of a second): a lease waits FIRST_MESSAGE_GRACE s more than
+    command_timeout for it, then lives by command_timeout like any other."""
+    from mssr.telecontrol.robot import FIRST_MESSAGE_GRACE
+
+    clock = Clock()
+    rc = RemoteCommands(command_timeout=0.5, clock=clock)
+    rc.operator_alive("alice")
+    alice = Signer(rc, "alice")
+    clock.t += 0.5 + FIRST_MESSAGE_GRACE - 0.01
+    assert rc.holder == "alice"
+    assert rc.command(0.0) is None  # a lease commands nothing before its first command
+    assert rc.offer_signed(*alice.cmd(0.1, 0.0))
+    clock.t += 0.51
+    assert rc.command(0.0) is None
+    assert rc.holder is None
+    assert rc.stats.operator_losses == 1

@@ -219,6 +219,9 @@ class Operator(Resource):
                 congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
             self._on_close(self._pub.undeclare)
+            from mssr.record.convert import twist
+
+            twist(0.0, 0.0)  # rosbags builds its serializer now, not after a lease grant
             self._token = self.session.liveliness().declare_token(
                 f"{s.prefix}/operators/{self.id}")
             self._on_close(self._token.undeclare)

@@ -115,6 +115,10 @@ _NOT_PUBLISHED: Final = frozenset({"/cmd_vel"})
 MAX_OPERATORS: Final = 64
 #: ended leases remembered (so that their commands are refused with the reason)
 _ENDED_KEPT: Final = 64
+#: s a new lease may wait for its first message beyond ``command_timeout`` (the operator
+#: derives the secret and builds its first command after the grant; the robot stands
+#: still meanwhile: a lease commands nothing before its first command)
+FIRST_MESSAGE_GRACE: Final = 1.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -320,7 +324,8 @@ class RemoteCommands:
                     self._plain = None
                     self._end_lease(f"control taken over by operator {operator} from "
                                     f"{holder}")
-                self._lease = _Lease(lease, operator, bytes(secret), self._clock())
+                self._lease = _Lease(lease, operator, bytes(secret),
+                                     self._clock() + FIRST_MESSAGE_GRACE)
                 self._cmd = None
                 self._n["leases"] += 1
                 self._stopped_because = f"waiting for operator {operator}'s first command"
