@@ -93,7 +93,8 @@ def test_empty_config_is_a_robot_without_devices() -> None:
         ('[devices.l]\nkind = "lms2xx"\nport = "sim"\nbaud = 115200\n',
          "devices.l.baud = 115200: must be 9600, 19200, 38400 or 500000"),
         ("[limits]\nstop_distance = 1.0\n",
-         "limits.clear_distance = 0.4: must be >= limits.stop_distance (1.0)"),
+         "limits.stop_distance = 1.0: the sonar guard is gone: the collision monitor's "
+         "[monitor] stop_margin"),
         ('[devices.g]\nkind = "gps"\nport = "sim"\ndatum = [999.0, 999.0, 0.0]\n',
          "devices.g.datum = [999.0, 999.0, 0.0]: must be [lat deg in -90..90, lon deg in"),
         ('[devices.l]\nkind = "lms2xx"\nport = "sim"\nmount = {x = 1e308}\n',

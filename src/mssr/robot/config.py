@@ -5,7 +5,7 @@ Layout (see :func:`paper_config_text` for the paper's MSSR with every key commen
     [loop]      rate_hz, status_period
     [robot]     wheel_diameter, wheelbase, ticks_per_rev, gear_ratio, initial_pose, footprint
     [noise]     delta, compass_std, adaptive_r33, r33_window, gps_variance
-    [limits]    max_wheel_speed, max_speed, max_turn_rate, stop_distance, clear_distance,
+    [limits]    max_wheel_speed, max_speed, max_turn_rate,
                 watchdog
     [sim]       seed, room, gps_noise_std, compass_noise_std, world, obstacles
                 (used by ``port = "sim"``)
@@ -270,11 +270,6 @@ class LimitsConfig:
     max_speed: float = _opt("forward/backward speed of the robot, m/s", 0.3,
                             _float(positive=True))
     max_turn_rate: float = _opt("turn rate, rad/s", 1.0, _float(positive=True))
-    stop_distance: float = _opt(
-        "sonar guard: stop forward motion when an obstacle ahead is nearer, m", 0.3,
-        _float(lo=0.0))
-    clear_distance: float = _opt(
-        "sonar guard: move forward again once it is farther than this, m", 0.4, _float(lo=0.0))
     watchdog: float = _opt("the motor boards' command watchdog, s", 0.5,
                            _float(lo=0.02, hi=60.0))
 
@@ -671,6 +666,15 @@ _SECTIONS: Final[dict[str, type]] = {
 }
 
 
+#: keys that are gone, and what took their place
+_REPLACED: Final = {
+    "limits.stop_distance": "the sonar guard is gone: the collision monitor's [monitor] "
+                            "stop_margin (m around the footprint) took its place",
+    "limits.clear_distance": "the sonar guard is gone: the collision monitor's [monitor] "
+                             "slowdown_margin (m around the footprint) took its place",
+}
+
+
 def _build(cls: type, table: Mapping[str, Any], where: str, **fixed: Any) -> Any:
     """``cls(**checked values)``; unknown keys and bad values name ``where.key = value``."""
     opts = {f.name: f for f in fields(cls) if "check" in f.metadata}
@@ -679,6 +683,8 @@ def _build(cls: type, table: Mapping[str, Any], where: str, **fixed: Any) -> Any
         if key in fixed:
             continue
         f = opts.get(key)
+        if f is None and f"{where}.{key}" in _REPLACED:
+            raise _bad(f"{where}.{key}", value, _REPLACED[f"{where}.{key}"])
         if f is None:
             known = ", ".join(sorted(set(opts) | set(fixed)))
             raise _bad(f"{where}.{key}", value, f"unknown key (known: {known})")
@@ -773,10 +779,6 @@ def _from_tables(data: Mapping[str, Any]) -> RobotConfig:
             raise ConfigurationError(  # the table's name only: its content may be long
                 f"unknown table {key!r} ({hint}known: {', '.join(known)})")
     cfg = RobotConfig(**kw)
-    lim = cfg.limits
-    if lim.clear_distance < lim.stop_distance:
-        raise _bad("limits.clear_distance", lim.clear_distance,
-                   f"must be >= limits.stop_distance ({lim.stop_distance})")
     mon = cfg.monitor
     if mon.slowdown_margin < mon.stop_margin:
         raise _bad("monitor.slowdown_margin", mon.slowdown_margin,
