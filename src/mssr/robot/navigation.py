@@ -41,6 +41,7 @@ from mssr.perception import (
     extract_boundaries,
     load_map,
     scan_points,
+    sonar_arc,
     sonar_obstacles,
 )
 from mssr.robot.config import RobotConfig
@@ -167,6 +168,7 @@ class RuntimePerception:
         self._held: list[_Held] = []
         self._sonar: Obstacles | None = None
         self._sonar_counter: int | None = None
+        self._arcs: dict[int, tuple[tuple[float, bool, float], FloatArray]] = {}
         self.has_sensors = (config.board is not None and config.monitor.sonar) or (
             (lms is not None or pitching is not None) and config.monitor.laser)
         self._warm_up()
@@ -217,7 +219,7 @@ class RuntimePerception:
                 obs = cloud_obstacles(pts, floor=mon.min_height, height=mon.max_height)
                 self._hold(_Held(_to_world(obs.points, at), int(ObstacleSource.POINTS3D), t))
         if sonar is not None and mon.sonar:
-            self._sonar = sonar_obstacles(sonar, SONAR_MOUNTS)
+            self._sonar = self._sonar_arcs(sonar)
             if sonar.sweep_counter != self._sonar_counter and not sonar.stale:
                 self._sonar_counter = sonar.sweep_counter
                 self.grid.add_sonar(self._near(sonar), SONAR_MOUNTS, pose)
@@ -253,6 +255,22 @@ class RuntimePerception:
                 break
             best = p
         return best
+
+    def _sonar_arcs(self, sonar: SonarSweep) -> Obstacles:
+        """:func:`mssr.perception.sonar_obstacles` of the sweep, each sonar's arc computed
+        again only when its reading changed (two of the eight change per 50 ms slot)."""
+        parts = []
+        for i, (r, m) in enumerate(zip(sonar.ranges, SONAR_MOUNTS, strict=False)):
+            key = (r.range, r.valid, r.max_range)
+            got = self._arcs.get(i)
+            if got is None or got[0] != key:
+                pts, hit = sonar_arc(r, m)
+                got = (key, pts if hit else np.zeros((0, 2)))
+                self._arcs[i] = got
+            if got[1].shape[0]:
+                parts.append(got[1])
+        xy = np.concatenate(parts) if parts else np.zeros((0, 2))
+        return Obstacles(xy, np.full(xy.shape[0], ObstacleSource.SONAR, dtype=np.uint8))
 
     def _near(self, sonar: SonarSweep) -> list[Range]:
         """The sweep as the map takes it: an echo beyond ``navigation.sonar_range`` is
