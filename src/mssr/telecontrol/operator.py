@@ -192,6 +192,7 @@ class Operator(Resource):
         self.id = str(self.session.zid())
         self._lease: tuple[str, bytes] | None = None  # (id, secret)
         self._seq = 0
+        self._goal_seq = 0  # goals and cancels: their own sequence (other keys)
         self._lost: str | None = None
         self._put_lock = threading.Lock()
         self._checker: threading.Thread | None = None
@@ -423,6 +424,7 @@ class Operator(Resource):
                 with self._lock:
                     self._lease = (lease, secret)
                     self._seq = 0
+                    self._goal_seq = 0
                     self._lost = None
                     self._hold = None
                 self._start_repeating()
@@ -489,8 +491,12 @@ class Operator(Resource):
             with self._lock:
                 lease, lost = self._lease, self._lost
                 if lease is not None:
-                    self._seq += 1
-                    seq = self._seq
+                    if goal is None:
+                        self._seq += 1
+                        seq = self._seq
+                    else:
+                        self._goal_seq += 1
+                        seq = self._goal_seq
                     if release:
                         self._lease = None
             if lease is None:

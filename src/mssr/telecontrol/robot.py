@@ -168,6 +168,8 @@ class _Lease:
     secret: bytes
     heard: float
     seq: int = 0
+    #: the goals' own sequence (they travel on other keys: no order with the commands)
+    goal_seq: int = 0
 
 
 class RemoteCommands:
@@ -384,10 +386,14 @@ class RemoteCommands:
             return self._refuse(f"a command for the lease of {lease.operator} with a wrong "
                                 "MAC (modified, or not signed with the lease's secret)",
                                 "forged")
-        if meta.seq is None or meta.seq <= lease.seq:
-            return self._refuse(f"a replayed command (seq {meta.seq} <= {lease.seq}) for "
-                                f"the lease of {lease.operator}", "replayed")
-        lease.seq = meta.seq
+        last = lease.seq if obey else lease.goal_seq
+        if meta.seq is None or meta.seq <= last:
+            return self._refuse(f"a replayed {'command' if obey else 'goal'} (seq {meta.seq} "
+                                f"<= {last}) for the lease of {lease.operator}", "replayed")
+        if obey:
+            lease.seq = meta.seq
+        else:
+            lease.goal_seq = meta.seq
         lease.heard = now
         if meta.release:
             self._end_lease(f"released by operator {lease.operator}")

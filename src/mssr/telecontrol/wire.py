@@ -28,7 +28,8 @@ a command), ``release=1`` to give control back, and last ``mac=<hex>``: HMAC-SHA
 
 A navigation goal is a ``geometry_msgs/PoseStamped`` (:func:`encode_pose_stamped`,
 :func:`decode_pose_stamped`: Nav2's ``goal_pose``), signed the same way (its MAC covers the
-PoseStamped payload; goals share the lease's sequence with commands).
+PoseStamped payload; goals and cancels have a rising sequence of their own within the
+lease: they travel on other keys than the commands, so the two arrive in no common order).
 """
 
 from __future__ import annotations
