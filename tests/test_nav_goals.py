@@ -170,3 +170,54 @@ def test_a_goal_over_zenoh_is_reached_and_cancel_stops() -> None:
             runner.join(30.0)
     assert summary[0].collisions == 0
     assert summary[0].navigation["state"] == "idle"
+
+
+class _Goals:
+    """A runtime's goal interface that only records what it was asked."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[Any, ...]] = []
+
+    def go_to(self, x: float, y: float, yaw: float | None = None) -> None:
+        self.calls.append(("go_to", x, y, yaw))
+
+    def cancel_goal(self) -> None:
+        self.calls.append(("cancel",))
+
+
+def test_teleop_keys_send_and_cancel_a_goal(monkeypatch: pytest.MonkeyPatch) -> None:
+    import io
+    import os
+    import pty
+    import sys
+
+    from mssr.commands import teleop
+    from mssr.telecontrol import Operator, RobotLink
+    from test_telecontrol_link import free_port, operator_cfg, robot_cfg, wait_for, zconfig
+
+    port = free_port()
+    goals = _Goals()
+    master, slave = pty.openpty()
+    stdin = os.fdopen(slave, "r")
+    monkeypatch.setattr(sys, "stdin", stdin)
+    try:
+        with RobotLink(zconfig(robot_cfg(port, robot="tk"))) as link:
+            link._runtime = goals  # type: ignore[assignment]  # what publisher() sets
+            with Operator(zconfig(operator_cfg(port)), "tk") as op:
+                done: list[int] = []
+                keys = threading.Thread(target=lambda: done.append(teleop._drive(
+                    op, 0.2, 0.8, io.StringIO(), (1.5, 2.0, None))))
+                keys.start()
+                try:  # goal, cancel, goal, then a motion key takes over (cancels it)
+                    for n, key in enumerate(b"gcgw", 1):
+                        os.write(master, bytes([key]))
+                        wait_for(lambda n=n: len(goals.calls) >= n or None, f"call {n}")
+                finally:
+                    os.write(master, b"q")
+                    keys.join(15.0)
+                assert done == [0]
+    finally:
+        stdin.close()
+        os.close(master)
+    assert goals.calls == [("go_to", 1.5, 2.0, None), ("cancel",),
+                           ("go_to", 1.5, 2.0, None), ("cancel",)]
