@@ -46,8 +46,9 @@ GOAL_TIMEOUT = 600.0
 def register(sub: Any) -> None:
     """Add the ``run`` subcommand."""
     p = add_command(sub, "run", description="Open every device of CONFIG.toml, localise "
-                    "(odometry + EKF with compass), steer (a path, or velocity commands), stay "
-                    "safe (sonar guard, limits, stop on exit) and report each device's health.")
+                    "(odometry + EKF with compass), steer (a path, velocity commands, or to a "
+                    "goal), stay safe (collision monitor on every command, limits, stop on "
+                    "exit) and report each device's health.")
     p.add_argument("config", nargs="?", metavar="CONFIG.toml",
                    help="the robot's config (default with --sim: the paper's MSSR)")
     p.add_argument("--sim", action="store_true",

@@ -40,9 +40,9 @@ class CycleRecord:
         t: cycle start, s since the run started (monotonic clock).
         pose: the EKF's pose (x, y, theta), m and rad.
         odometry: the odometry-alone pose, m and rad.
-        command: the wheel speeds (right, left) commanded this cycle, m/s (after the guard
-            and the limits), or None when nothing was sent (no board, or within the
-            deadband of the last command).
+        command: the wheel speeds (right, left) commanded this cycle, m/s (after the
+            collision monitor and the limits), or None when nothing was sent (no board, or
+            within the deadband of the last command).
         wheel_target: the (right, left) wheel speeds in force, m/s.
         guard_blocked: the collision monitor stops the robot this cycle (action ``stop``).
         board: this cycle's board poll, or None (no board, or it failed).
