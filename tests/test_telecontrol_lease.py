@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import threading
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -35,12 +36,36 @@ from mssr.telecontrol.wire import (
 __all__ = ["zenoh_runtime"]  # the fixture, used by this module too
 
 
+def _sockets() -> int:
+    import os
+
+    n = 0
+    for name in os.listdir("/proc/self/fd"):
+        try:
+            n += os.readlink(f"/proc/self/fd/{name}").startswith("socket:")
+        except OSError:
+            continue
+    return n
+
+
+@pytest.fixture
+def settled() -> Iterator[None]:
+    """After the test, wait (bounded) until Zenoh has closed the sockets of the sessions
+    the test closed: it closes a link's socket on its own thread when it sees the peer go,
+    a moment after the close returned (the leak check would see it still open)."""
+    from mssr.timing import poll_until
+
+    before = _sockets()
+    yield
+    poll_until(lambda: _sockets() <= before or None, 5.0, 0.01)
+
+
 def _v(link: RobotLink) -> float | None:
     cmd = link.commands.command(0.0)
     return None if cmd is None else cmd.v
 
 
-def test_nobody_drives_by_copying_what_it_sees(zenoh_runtime: None) -> None:
+def test_nobody_drives_by_copying_what_it_sees(zenoh_runtime: None, settled: None) -> None:
     """The issue's attack (commands naming the holder's session id, read from the status)
     and every copy a sniffer can make of the holder's own command samples are refused and
     counted; the holder keeps driving."""
@@ -125,7 +150,8 @@ def _via(port: int, **mssr: Any) -> Any:
     return zconfig(cfg)
 
 
-def test_no_motion_by_itself_after_the_router_comes_back(zenoh_runtime: None) -> None:
+def test_no_motion_by_itself_after_the_router_comes_back(zenoh_runtime: None,
+                                                         settled: None) -> None:
     """The router killed mid-drive: the robot stops and says why, the operator's hold ends
     and reports the loss; the router back on the same port: the still-running operator
     reconnects, but the robot stays still until the operator acquires control again."""
@@ -162,7 +188,7 @@ def test_no_motion_by_itself_after_the_router_comes_back(zenoh_runtime: None) ->
         router.close()
 
 
-def test_a_refused_acquire_says_why(zenoh_runtime: None) -> None:
+def test_a_refused_acquire_says_why(zenoh_runtime: None, settled: None) -> None:
     port = free_port()
     with RobotLink(zconfig(robot_cfg(port, robot="ra"))) as link, \
             Operator(zconfig(operator_cfg(port)), "ra") as first, \
@@ -173,7 +199,7 @@ def test_a_refused_acquire_says_why(zenoh_runtime: None) -> None:
         assert link.commands.holder == first.id
 
 
-def test_commands_on_a_wildcard_key_are_refused(zenoh_runtime: None) -> None:
+def test_commands_on_a_wildcard_key_are_refused(zenoh_runtime: None, settled: None) -> None:
     """One put on mssr/*/cmd_vel would drive every robot that shares the network: each
     robot obeys only its exact key (item 7), plain commands allowed or not."""
     import zenoh

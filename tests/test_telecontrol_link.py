@@ -510,15 +510,15 @@ def secured(zenoh_runtime: None,
 def test_wrong_password_or_certificate_is_refused(secured: dict[str, Any]) -> None:
     op = secured["operator"]
     with pytest.raises(DeviceError, match="cannot connect"):
-        Operator(op("alice", "wrong"), timeout=0.2)
+        Operator(op("alice", "wrong"), timeout=0.01)
     with pytest.raises(DeviceError, match="cannot connect"):
-        Operator(op("mallory", "alice-pw"), timeout=0.2)
+        Operator(op("mallory", "alice-pw"), timeout=0.01)
     # a CA that did not sign the robot's certificate
     _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "other-key.pem",
              "-out", "other-ca.pem", "-days", "1", "-subj", "/CN=other CA",
              cwd=secured["dir"])
     with pytest.raises(DeviceError, match="cannot connect"):
-        Operator(op("alice", "alice-pw", ca="other-ca.pem"), timeout=0.2)
+        Operator(op("alice", "alice-pw", ca="other-ca.pem"), timeout=0.01)
 
 
 def test_only_the_operator_role_drives(secured: dict[str, Any]) -> None:

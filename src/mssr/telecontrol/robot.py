@@ -558,12 +558,14 @@ class ZenohTopicSink(Recorder):
         self._pubs: dict[str, tuple[Any, str]] = {}
         self._stats: dict[str, list[int]] = {}
         # latched topic -> (its queryable, the last CDR bytes put)
-        self._answers: dict[str, tuple[Any, bytes]] = {}
+        self._answers: dict[str, tuple[Any, bytes | None]] = {}
         self.path = None
         self.server = None
         #: also called with each message put (the ROS 2 node's publish), or None
         self.mirror: Callable[[str, str, bytes], None] | None = None
         self._on_close(self._undeclare)
+        for topic in sorted(LATCHED_TOPICS - _NOT_PUBLISHED):
+            self._answers[topic] = (self._declare_latched(topic), None)
 
     def _resource_label(self) -> str:
         return f"ZenohTopicSink({self.prefix})"
@@ -605,22 +607,24 @@ class ZenohTopicSink(Recorder):
             self.mirror(topic, msgtype, data)
 
     def _latch(self, topic: str, data: bytes) -> None:
-        """Keep ``data`` as ``topic``'s answer to a get on its key (declared on first use);
-        called with the lock held."""
+        """Keep ``data`` as ``topic``'s answer to a get on its key; called with the lock
+        held."""
         entry = self._answers.get(topic)
-        if entry is None:
-            import zenoh
-
-            def answer(query: zenoh.Query) -> None:  # Zenoh's thread: one atomic read
-                last = self._answers.get(topic)
-                if last is not None:
-                    query.reply(query.key_expr, last[1],
-                                encoding=zenoh.Encoding.APPLICATION_CDR)
-
-            queryable = self._session.declare_queryable(topic_key(self.prefix, topic), answer)
-        else:
-            queryable = entry[0]
+        queryable = self._declare_latched(topic) if entry is None else entry[0]
         self._answers[topic] = (queryable, data)
+
+    def _declare_latched(self, topic: str) -> Any:
+        """The queryable answering a get on latched ``topic``'s key with its last message
+        (none yet: no answer). Declared with the sink (Zenoh starts a thread per Python
+        callback: at the start, not in the middle of a run)."""
+        import zenoh
+
+        def answer(query: zenoh.Query) -> None:  # Zenoh's thread: one atomic read
+            last = self._answers.get(topic)
+            if last is not None and last[1] is not None:
+                query.reply(query.key_expr, last[1], encoding=zenoh.Encoding.APPLICATION_CDR)
+
+        return self._session.declare_queryable(topic_key(self.prefix, topic), answer)
 
     def flush(self) -> None:
         """Nothing to flush (Zenoh batches and sends on its own)."""
