@@ -130,6 +130,37 @@ class Robot:
         self.link.close()
 
 
+def _sockets() -> set[str]:
+    import os
+
+    out = set()
+    for name in os.listdir("/proc/self/fd"):
+        try:
+            target = os.readlink(f"/proc/self/fd/{name}")
+        except OSError:
+            continue
+        if target.startswith("socket:"):
+            out.add(f"{name}:{target}")
+    return out
+
+
+def _callback_threads() -> set[threading.Thread]:
+    return {t for t in threading.enumerate() if "pyo3-closure" in t.name and t.is_alive()}
+
+
+@pytest.fixture(autouse=True)
+def zenoh_settled() -> Iterator[None]:
+    """Zenoh closes a closed session's TCP links on its own runtime threads, and ends the
+    threads of Python callbacks when the Rust side drops them, shortly after ``close()``
+    or a query's end (on a loaded machine: after the leak check looked): wait, bounded, for
+    the sockets and callback threads a test started to go before the leak check
+    (tests/conftest.py), which still fails what remains."""
+    sockets, threads = _sockets(), _callback_threads()
+    yield
+    poll_until(lambda: (not (_sockets() - sockets) and not (_callback_threads() - threads))
+               or None, 3.0, 0.01)
+
+
 @pytest.fixture(scope="module", autouse=True)
 def zenoh_runtime() -> None:
     """Zenoh's runtime threads and their file descriptors start with the first listening
@@ -183,8 +214,9 @@ def test_the_graph_shows_the_node_its_publishers_and_cmd_vel(robot: Robot,
     assert [(t["node"], t["enclave"], t["nid"], t["id"]) for t in nodes] == [
         ("mssr", "%", "0", "0")]
     subs = [t for t in found.values() if t["kind"] == "MS"]
-    assert [(t["topic"], t["type"], t["qos"]) for t in subs] == [
-        (f"/{NS}/cmd_vel", TWIST_DDS, "::,10:,:,:,,")]
+    assert sorted((t["topic"], t["type"], t["qos"]) for t in subs) == [
+        (f"/{NS}/cmd_vel", TWIST_DDS, "::,10:,:,:,,"),
+        (f"/{NS}/goal_pose", "geometry_msgs::msg::dds_::PoseStamped_", "::,10:,:,:,,")]
     pubs = {t["topic"]: t for t in found.values() if t["kind"] == "MP"}
     assert f"/{NS}/cmd_vel" not in pubs  # the command in force is not put back
     for topic, t in pubs.items():
@@ -305,7 +337,7 @@ def test_a_ros2_twist_drives_the_robot_and_its_tokens_loss_stops_it(robot: Robot
     wait_for(lambda: link.status()["ros2"]["malformed"] > malformed or None, "a malformed")
     put(0.2)  # no MP token yet: a put alone does not drive
     wait_for(lambda: control()["refused"] > before["refused"] or None, "a refusal")
-    assert "no liveliness token" in str(control()["last_refusal"])
+    assert "not a live geometry_msgs/msg/Twist publisher" in str(control()["last_refusal"])
     assert robot.still()
 
     token = ros_node.liveliness().declare_token(mp)
@@ -400,3 +432,148 @@ def test_bad_input_from_the_network_is_counted(zenoh_runtime: None,
         for t in tokens:
             t.undeclare()
         wait_for(lambda: not node.status()["peers"]["nodes"] or None, "the tokens gone")
+
+
+# -- the ROS 2 inputs against the real arbiter, without a runtime (simulated clock) -------
+POSE_DDS = "geometry_msgs::msg::dds_::PoseStamped_"
+
+
+class Goals:
+    """A goal sink that records the calls (the runtime's part is tested elsewhere)."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[Any, ...]] = []
+
+    def go_to(self, x: float, y: float, yaw: float | None) -> bool:
+        self.calls.append(("go_to", x, y, yaw))
+        return True
+
+    def cancel_goal(self) -> None:
+        self.calls.append(("cancel",))
+
+
+class Publisher:
+    """A ROS 2 publisher as rmw_zenoh makes one: its MP token (the GID is the hash of it),
+    puts on the data key with the 33-byte attachment, sequence numbers from 1."""
+
+    def __init__(self, session: Any, node: str, topic: str, dds: str, msgtype: str,
+                 eid: int) -> None:
+        h = jazzy_store().hash_rihs01(msgtype)
+        zid = str(session.zid())
+        self.token_key = (f"@ros2_lv/0/{zid}/0/{eid}/MP/%/%/{node}/{topic.replace('/', '%')}/"
+                          f"{dds}/{h}/::,10:,:,:,,")
+        self.gid = entity_gid(self.token_key)
+        self.key = f"0/{topic.strip('/')}/{dds}/{h}"
+        self.session = session
+        self.seq = 0
+        self.token: Any = session.liveliness().declare_token(self.token_key)
+
+    def put(self, payload: bytes, *, seq: int | None = None, gid: bytes | None = None,
+            attachment: bytes | None = None) -> None:
+        if seq is None:
+            self.seq += 1
+            seq = self.seq
+        att = attachment or struct.pack("<qqB16s", seq, time.time_ns(), 16, gid or self.gid)
+        self.session.put(self.key, payload, attachment=att)
+
+    def close(self) -> None:
+        self.token.undeclare()
+
+
+@pytest.fixture
+def arbiter(zenoh_runtime: None) -> Iterator[Any]:
+    """A Ros2Node (namespace /r) on a router session feeding a real RemoteCommands on a
+    simulated clock and a recording goal sink, and a ROS 2 peer session."""
+    import types
+
+    import zenoh
+
+    from mssr.telecontrol.robot import RemoteCommands
+    from mssr.telecontrol.ros2 import Ros2Node, load_ros2_settings
+
+    t = [0.0]
+    rc = RemoteCommands(command_timeout=0.5, clock=lambda: t[0])
+    goals = Goals()
+    settings = load_ros2_settings({"namespace": "/r"}, "r")
+    assert settings is not None
+    port = free_port()
+    with zenoh.open(zconfig(peer_cfg(port, listen=True, mode="router"))) as session, \
+            Ros2Node(session, settings, rc, goals) as node, \
+            zenoh.open(zconfig(peer_cfg(port, listen=False))) as ros:
+        yield types.SimpleNamespace(rc=rc, t=t, goals=goals, node=node, ros=ros)
+
+
+def speed(a: Any) -> float | None:
+    cmd = a.rc.command(a.t[0])
+    return None if cmd is None else float(cmd.v)
+
+
+def test_a_ros2_command_needs_its_publishers_gid_and_a_rising_sequence(arbiter: Any) -> None:
+    a = arbiter
+    pub = Publisher(a.ros, "teleop", "/r/cmd_vel", TWIST_DDS, "geometry_msgs/msg/Twist", 1)
+    wait_for(lambda: a.node.status()["peers"]["commanders"] or None, "the publisher's token")
+    pub.put(twist(0.2, 0.0))
+    wait_for(lambda: speed(a) == 0.2 or None, "the command obeyed")
+
+    def refused(n: int) -> bool | None:
+        return a.node.status()["refused"] >= n or None
+
+    pub.put(twist(0.5, 0.0), seq=1)  # a replay of the sample just obeyed
+    wait_for(lambda: refused(1), "the replay refused")
+    assert "does not rise" in str(a.rc.stats.last_refusal)
+    pub.put(twist(0.5, 0.0), seq=7, gid=bytes(16))  # a GID no publisher in the graph has
+    wait_for(lambda: refused(2), "the unknown GID refused")
+    assert "not a live geometry_msgs/msg/Twist publisher" in str(a.rc.stats.last_refusal)
+    pub.put(twist(0.5, 0.0), attachment=bytes(range(33)))  # 33 bytes that parse, any GID
+    wait_for(lambda: refused(3), "the garbled attachment refused")
+    assert speed(a) == 0.2
+    pub.put(twist(0.4, 0.0))  # the publisher's next message
+    wait_for(lambda: speed(a) == 0.4 or None, "the fresh command obeyed")
+    pub.close()
+
+
+def test_the_commanding_publishers_loss_stops_though_another_remains(arbiter: Any) -> None:
+    a = arbiter
+    teleop = Publisher(a.ros, "teleop", "/r/cmd_vel", TWIST_DDS, "geometry_msgs/msg/Twist", 1)
+    other = Publisher(a.ros, "nav", "/r/cmd_vel", TWIST_DDS, "geometry_msgs/msg/Twist", 2)
+    wait_for(lambda: len(a.node.status()["peers"]["commanders"]) == 2 or None, "2 publishers")
+    teleop.put(twist(0.3, 0.0))
+    wait_for(lambda: speed(a) == 0.3 or None, "teleop's command obeyed")
+    teleop.close()  # teleop dies while it drives: the robot stops at once
+    wait_for(lambda: speed(a) is None or None, "the stop on teleop's loss")
+    assert a.rc.stats.operator_losses == 1
+    assert a.node.status()["peers"]["commanders"] == ["/nav"]
+    other.put(twist(0.1, 0.0))  # the remaining publisher's fresh command resumes
+    wait_for(lambda: speed(a) == 0.1 or None, "the other publisher's command obeyed")
+    other.close()
+
+
+def test_goal_pose_from_ros2_follows_the_command_rules(arbiter: Any) -> None:
+    from mssr.telecontrol.wire import encode_pose_stamped
+
+    a = arbiter
+    assert a.node.status()["goal_pose"] == "/r/goal_pose"
+    found = [str(r.ok.key_expr) for r in a.ros.liveliness().get("@ros2_lv/0/**", timeout=2.0)
+             if r.ok]
+    assert any(k.endswith(f"/MS/%/%r/mssr/%r%goal_pose/{POSE_DDS}/"
+                          f"{jazzy_store().hash_rihs01('geometry_msgs/msg/PoseStamped')}/"
+                          "::,10:,:,:,,") for k in found), found
+    rviz = Publisher(a.ros, "rviz", "/r/goal_pose", POSE_DDS, "geometry_msgs/msg/PoseStamped",
+                     3)
+    wait_for(lambda: a.node.status()["peers"]["goal_publishers"] or None, "rviz's token")
+    a.rc.offer_plain(0.1, 0.0)  # another source (a plain Twist) holds control
+    rviz.put(encode_pose_stamped(1.0, 2.0, None))
+    wait_for(lambda: a.rc.stats.refused >= 1 or None, "the goal refused")
+    assert "control is held by anonymous" in str(a.rc.stats.last_refusal)
+    a.t[0] += 1.0  # the plain source's control lapses (no command for command_timeout)
+    rviz.put(encode_pose_stamped(1.0, 2.0, 0.5, frame_id="odom"))
+    wait_for(lambda: a.node.status()["malformed"] >= 1 or None, "the odom-frame goal")
+    rviz.put(encode_pose_stamped(1.0, 2.0, 0.5))
+    wait_for(lambda: a.goals.calls or None, "the goal")
+    assert a.goals.calls[0][:3] == ("go_to", 1.0, 2.0)
+    assert a.goals.calls[0][3] == pytest.approx(0.5)
+    assert a.node.goal_active
+    assert a.node.status()["last_commander"] == "/rviz"
+    rviz.close()  # RViz quits: its goal ends
+    wait_for(lambda: a.goals.calls[-1] == ("cancel",) or None, "the goal cancelled")
+    assert not a.node.goal_active

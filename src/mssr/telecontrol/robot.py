@@ -359,6 +359,14 @@ class RemoteCommands:
             self._expire(now)
             if meta.mac and attachment is not None:
                 ok = self._signed(0.0, 0.0, meta, attachment, payload, now, None, obey=False)
+            elif meta.operator.startswith(ROS2_OPERATOR_PREFIX):  # ROS 2's goal_pose
+                if meta.operator not in self._live:
+                    ok = self._refuse(f"{meta.operator} has no liveliness token (no "
+                                      "publisher seen)")
+                elif self._holder() not in (None, meta.operator):
+                    ok = self._refuse(f"control is held by {self._holder()}")
+                else:
+                    ok = True
             elif meta.operator:
                 ok = self._refuse(f"a request naming operator {meta.operator} without a lease "
                                   "(unsigned): a name proves nothing")
@@ -700,7 +708,8 @@ class RobotLink(Resource):
         #: the robot as an rmw_zenoh ROS 2 node (docs/ros2.md), or None
         self.ros2: Ros2Node | None = None
         if s.ros2 is not None:
-            self.ros2 = self._own(Ros2Node(self.session, s.ros2, self.commands))
+            self.ros2 = self._own(Ros2Node(self.session, s.ros2, self.commands,
+                                           _RuntimeGoals(self)))
             self.sink.mirror = self.ros2.publish
         self._cmd_key = s.key("cmd_vel")
         self._lease_key = s.key("lease")
@@ -798,6 +807,8 @@ class RobotLink(Resource):
             else:
                 rt.go_to(goal[0], goal[1], goal[2])
                 self._goal_lease = meta.lease or None
+            if self.ros2 is not None:
+                self.ros2.forget_goal()  # ROS 2's goal, if any, is replaced or cancelled
         except (FrameError, ValueError) as exc:
             self.commands.malformed(str(exc))
         except Exception as exc:  # a bug must not kill Zenoh's thread silently: count it
@@ -928,11 +939,35 @@ class RobotLink(Resource):
             if goal_lease is not None and self.commands.lease_id != goal_lease:
                 self._goal_lease = None  # the lease that gave the goal ended: so does it
                 runtime.cancel_goal()
+            ros2 = self.ros2
+            if ros2 is not None and ros2.goal_active and self.commands.lease_id is not None:
+                ros2.end_goal("an mssr operator holds control")
             with self._status_lock:
                 self._status = snapshot
             box.hand(record)  # the network is the publishing thread's business
 
         return publish
+
+
+class _RuntimeGoals:
+    """ROS 2's ``goal_pose`` goals to the runtime a :class:`RobotLink` serves
+    (:class:`~mssr.telecontrol.ros2.GoalSink`)."""
+
+    def __init__(self, link: RobotLink) -> None:
+        self._link = link
+
+    def go_to(self, x: float, y: float, yaw: float | None) -> bool:
+        rt = self._link._runtime
+        if rt is None:
+            return False
+        self._link._goal_lease = None  # no lease gave it: a lease's end does not end it
+        rt.go_to(x, y, yaw)
+        return True
+
+    def cancel_goal(self) -> None:
+        rt = self._link._runtime
+        if rt is not None:
+            rt.cancel_goal()
 
 
 class _Outbox(Resource):

@@ -34,7 +34,7 @@ import re
 import struct
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Final, Protocol
 
 from mssr._validate import check_bool, check_choice, check_int, check_str
@@ -802,11 +802,48 @@ class CommandSink(Protocol):
     def offer(self, v: float, omega: float, meta: Any = None, *,
               arrived_ns: int | None = None) -> bool: ...
 
+    def authorize(self, meta: Any, attachment: bytes | None, payload: bytes) -> bool: ...
+
     def malformed(self, why: str) -> None: ...
+
+    def refuse(self, why: str) -> None: ...
 
     def operator_alive(self, operator: str) -> None: ...
 
     def operator_gone(self, operator: str) -> None: ...
+
+
+class GoalSink(Protocol):
+    """Where :class:`Ros2Node` sends navigation goals from ROS 2 ``goal_pose``
+    (:class:`~mssr.telecontrol.robot.RobotLink` forwards them to the runtime)."""
+
+    def go_to(self, x: float, y: float, yaw: float | None) -> bool:
+        """Navigate to (x m, y m) in the map frame, facing ``yaw`` rad if given; False:
+        no runtime to navigate."""
+
+    def cancel_goal(self) -> None:
+        """Stop navigating (the robot stands still)."""
+
+
+@dataclass(slots=True)
+class _Input:
+    """A topic the robot subscribes to for commands (``cmd_vel``, ``goal_pose``): its
+    subscription entity, the live ROS 2 publishers on it (GID -> their token), the newest
+    sequence number seen from each, and the publisher whose message is in force."""
+
+    topic: str
+    msgtype: str
+    type_hash: str
+    key: str
+    operator: str
+    entity: Entity | None = None
+    publishers: dict[bytes, str] = field(default_factory=dict)
+    last_seq: dict[bytes, int] = field(default_factory=dict)
+    driver: bytes | None = None
+
+    def matches(self, e: Entity) -> bool:
+        return (e.kind == "MP" and e.topic == self.topic
+                and e.type_name == dds_type_name(self.msgtype) and e.type_hash == self.type_hash)
 
 
 @dataclass(slots=True)
@@ -848,7 +885,7 @@ class Ros2Node(Resource):
     """
 
     def __init__(self, session: zenoh.Session, settings: Ros2Settings,
-                 commands: CommandSink | None = None) -> None:
+                 commands: CommandSink | None = None, goals: GoalSink | None = None) -> None:
         super().__init__()
         self.settings = settings
         self._session = session
@@ -859,31 +896,46 @@ class Ros2Node(Resource):
         self._graph: dict[str, Entity] = {}
         self._gids: dict[bytes, str] = {}  # GID of a peer's publisher -> its node
         self._skipped: set[str] = set()  # topics that cannot be published (their error kept)
-        self._n = {"published": 0, "commands": 0, "malformed": 0, "graph_errors": 0,
-                   "publish_errors": 0}
+        self._n = {"published": 0, "commands": 0, "goals": 0, "malformed": 0, "refused": 0,
+                   "graph_errors": 0, "publish_errors": 0}
         self._last_error: str | None = None
         self._last_commander: str | None = None
         self._commands: CommandSink | None = commands if settings.commands else None
+        self._goals: GoalSink | None = goals if self._commands is not None else None
         s = settings
         self.node = Entity(s.domain_id, self._zid, 0, 0, "NN", s.namespace, s.node)
         self._on_close(self._undeclare_publications)
         self._token(self.node)
-        self.cmd_vel_topic = fully_qualified(s.namespace, "/cmd_vel")
-        self.operator = ROS2_OPERATOR_PREFIX + self.cmd_vel_topic
-        twist = "geometry_msgs/msg/Twist"
-        self.cmd_vel_key = data_key(s.domain_id, self.cmd_vel_topic, twist,
-                                    type_hash(twist, s.distro))
-        self._commanders: set[str] = set()
-        #: the cmd_vel subscription's entity (None: ``commands`` off)
-        self.cmd_vel: Entity | None = None
+        self._cmd = self._input("/cmd_vel", "geometry_msgs/msg/Twist")
+        self.cmd_vel_topic, self.cmd_vel_key = self._cmd.topic, self._cmd.key
+        #: the holder name of ROS 2's velocity commands in the command arbiter
+        self.operator = self._cmd.operator
+        self._goal = self._input("/goal_pose", "geometry_msgs/msg/PoseStamped")
+        #: the ``goal_pose`` publisher whose goal is in force (its token's loss cancels it)
+        self._goal_gid: bytes | None = None
+        self._inputs = [self._cmd] + ([self._goal] if self._goals is not None else [])
         if self._commands is not None:
-            sub = session.declare_subscriber(self.cmd_vel_key, self._on_command)
-            self._on_close(sub.undeclare)
-            self.cmd_vel = self._entity("MS", self.cmd_vel_topic, twist, DEFAULT_QOS)
-            self._token(self.cmd_vel)
+            for inp, callback in ((self._cmd, self._on_command), (self._goal, self._on_goal)):
+                if inp is self._goal and self._goals is None:
+                    continue
+                sub = session.declare_subscriber(inp.key, callback)
+                self._on_close(sub.undeclare)
+                inp.entity = self._entity("MS", inp.topic, inp.msgtype, DEFAULT_QOS)
+                self._token(inp.entity)
+        #: the cmd_vel subscription's entity (None: ``commands`` off)
+        self.cmd_vel: Entity | None = self._cmd.entity
+        #: the goal_pose subscription's entity (None: ``commands`` off or no goal sink)
+        self.goal_pose: Entity | None = self._goal.entity
         graph = session.liveliness().declare_subscriber(
             f"{ADMIN_SPACE}/{s.domain_id}/**", self._on_token, history=True)
         self._on_close(graph.undeclare)
+
+    def _input(self, topic: str, msgtype: str) -> _Input:
+        s = self.settings
+        fqn = fully_qualified(s.namespace, topic)
+        h = type_hash(msgtype, s.distro)
+        return _Input(fqn, msgtype, h, data_key(s.domain_id, fqn, msgtype, h),
+                      ROS2_OPERATOR_PREFIX + fqn)
 
     def _resource_label(self) -> str:
         return f"Ros2Node({self.node.node_fqn})"
@@ -977,8 +1029,6 @@ class Ros2Node(Resource):
 
     # -- commands (Zenoh's thread; never raises) -------------------------------------------
     def _on_command(self, sample: zenoh.Sample) -> None:
-        import zenoh
-
         from mssr.telecontrol.wire import CommandMeta, decode_twist
 
         sink = self._commands
@@ -986,24 +1036,115 @@ class Ros2Node(Resource):
             return
         arrived = time.monotonic_ns()
         try:
-            if sample.kind != zenoh.SampleKind.PUT:
-                raise FrameError("a DELETE on the ROS 2 cmd_vel key")
-            att = sample.attachment
-            meta = decode_attachment(None if att is None else att.to_bytes())
-            v, omega = decode_twist(sample.payload.to_bytes())
+            payload, gid, seq = self._read(sample, self._cmd)
+            v, omega = decode_twist(payload)
         except (FrameError, ValueError) as exc:
-            with self._lock:
-                self._n["malformed"] += 1
-            sink.malformed(f"ROS 2 cmd_vel: {exc}")
+            self._malformed(f"ROS 2 cmd_vel: {exc}")
+            return
+        # under the lock, as the graph's updates: a publisher's token loss and its
+        # commands reach the arbiter in the order they happened here
+        with self._lock:
+            why = self._check_sender(self._cmd, gid, seq)
+            if why is None:
+                self._n["commands"] += 1
+                self._last_commander = self._commander_of(gid)
+                if sink.offer(v, omega, CommandMeta(operator=self._cmd.operator),
+                              arrived_ns=arrived):
+                    self._cmd.driver = gid
+                return
+            self._n["refused"] += 1
+        sink.refuse(f"ROS 2 cmd_vel: {why}")
+
+    def _on_goal(self, sample: zenoh.Sample) -> None:
+        """A ``geometry_msgs/PoseStamped`` on ``goal_pose`` (RViz's 2D Goal Pose, Nav2's
+        topic): a navigation goal in the ``map`` frame, under the same rules as cmd_vel
+        (a live publisher's GID and a rising sequence, the arbiter's consent); the goal ends
+        when its publisher's token vanishes."""
+        from mssr.telecontrol.wire import CommandMeta, decode_pose_stamped
+
+        sink, goals = self._commands, self._goals
+        if sink is None or goals is None:
+            return
+        try:
+            payload, gid, seq = self._read(sample, self._goal)
+            x, y, yaw, frame = decode_pose_stamped(payload)
+            if frame not in ("map", ""):
+                raise FrameError(f"a goal in frame {frame!r} (map expected)")
+        except (FrameError, ValueError) as exc:
+            self._malformed(f"ROS 2 goal_pose: {exc}")
             return
         with self._lock:
-            self._n["commands"] += 1
-            self._last_commander = self._commander_of(meta.gid)
-        sink.offer(v, omega, CommandMeta(operator=self.operator), arrived_ns=arrived)
+            why = self._check_sender(self._goal, gid, seq)
+            if why is None:
+                if not sink.authorize(CommandMeta(operator=self._goal.operator), None,
+                                      payload):
+                    return  # refused and counted by the arbiter
+                if goals.go_to(x, y, yaw):
+                    self._n["goals"] += 1
+                    self._goal_gid = gid
+                    self._last_commander = self._commander_of(gid)
+                return
+            self._n["refused"] += 1
+        sink.refuse(f"ROS 2 goal_pose: {why}")
+
+    def _read(self, sample: zenoh.Sample, inp: _Input) -> tuple[bytes, bytes, int]:
+        """A command sample's payload, its publisher's GID and sequence number.
+
+        Raises:
+            FrameError: a DELETE, or no valid rmw_zenoh attachment.
+        """
+        import zenoh
+
+        if sample.kind != zenoh.SampleKind.PUT:
+            raise FrameError(f"a DELETE on {inp.topic}")
+        att = sample.attachment
+        meta = decode_attachment(None if att is None else att.to_bytes())
+        return sample.payload.to_bytes(), meta.gid, meta.sequence
+
+    def _check_sender(self, inp: _Input, gid: bytes, seq: int) -> str | None:
+        """Why a message from publisher ``gid`` (sequence ``seq``) on ``inp`` is refused,
+        or None (then ``seq`` is its newest). Called with the lock held."""
+        if gid not in inp.publishers:
+            return (f"publisher GID {gid.hex()} is not a live {inp.msgtype} publisher of "
+                    f"{inp.topic} in the graph")
+        last = inp.last_seq.get(gid)
+        if last is not None and seq <= last:
+            return (f"sequence number {seq} of {self._commander_of(gid)} does not rise "
+                    f"(last {last}): replayed or out of order")
+        inp.last_seq[gid] = seq
+        return None
+
+    def _malformed(self, why: str) -> None:
+        with self._lock:
+            self._n["malformed"] += 1
+        if self._commands is not None:
+            self._commands.malformed(why)
 
     def _commander_of(self, gid: bytes) -> str:
         """The node whose publisher has ``gid`` (called with the lock held), or the GID."""
         return self._gids.get(gid) or gid.hex()
+
+    def end_goal(self, why: str) -> None:
+        """Cancel the navigation goal from ROS 2, if one is in force (``why``: for the
+        record: e.g. an mssr operator took control)."""
+        with self._lock:
+            gid, self._goal_gid = self._goal_gid, None
+            if gid is not None:
+                self._last_error = f"ROS 2 goal cancelled: {why}"
+        if gid is not None and self._goals is not None:
+            self._goals.cancel_goal()
+
+    def forget_goal(self) -> None:
+        """A goal from elsewhere (an mssr operator) replaced ROS 2's: its publisher's
+        token no longer cancels anything."""
+        with self._lock:
+            self._goal_gid = None
+
+    @property
+    def goal_active(self) -> bool:
+        """Whether a navigation goal from ROS 2 is in force."""
+        with self._lock:
+            return self._goal_gid is not None
 
     # -- the graph cache (Zenoh's thread; never raises) ------------------------------------
     def _on_token(self, sample: zenoh.Sample) -> None:
@@ -1019,36 +1160,52 @@ class Ros2Node(Resource):
             return
         if entity.session_id == self._zid:
             return
-        # the whole update under the lock, the arbiter's call included, so that a token's
+        gid = entity_gid(key)  # rmw_zenoh's GID: the hash of the token as sent
+        cancel_goal = False
+        # the whole update under the lock, the arbiter's calls included, so that a token's
         # appearance and its loss reach the arbiter in the order they happened here
         with self._lock:
-            was = bool(self._commanders)
+            sink = self._commands
             if sample.kind != zenoh.SampleKind.PUT:
                 self._graph.pop(key, None)
-                self._commanders.discard(key)
                 if entity.kind == "MP":
-                    self._gids.pop(entity_gid(key), None)
+                    self._gids.pop(gid, None)
+                for inp in self._inputs:
+                    if inp.publishers.pop(gid, None) is None:
+                        continue
+                    inp.last_seq.pop(gid, None)
+                    driving = inp.driver == gid
+                    if driving:
+                        inp.driver = None
+                    if sink is not None and (driving or not inp.publishers):
+                        # the link of the publisher in force is lost: stop at once (the
+                        # others, if any, may command again with a fresh message)
+                        sink.operator_gone(inp.operator)
+                        if inp.publishers:
+                            sink.operator_alive(inp.operator)
+                    if inp is self._goal and self._goal_gid == gid:
+                        self._goal_gid = None
+                        cancel_goal = True
             elif key in self._graph or len(self._graph) < MAX_GRAPH:
                 self._graph[key] = entity
-                if self._commands_us(entity):
-                    self._commanders.add(key)
-                if entity.kind == "MP":  # rmw_zenoh's GID: the hash of the token as sent
-                    self._gids[entity_gid(key)] = entity.node_fqn
+                if entity.kind == "MP":
+                    self._gids[gid] = entity.node_fqn
+                for inp in self._inputs:
+                    if inp.matches(entity) and gid not in inp.publishers:
+                        inp.publishers[gid] = key
+                        if sink is not None and len(inp.publishers) == 1:
+                            sink.operator_alive(inp.operator)
             else:
                 self._n["graph_errors"] += 1
                 self._last_error = f"graph full ({MAX_GRAPH} entities): {key} ignored"
-            now = bool(self._commanders)
-            sink = self._commands
-            if sink is not None and now != was:
-                if now:
-                    sink.operator_alive(self.operator)
-                else:
-                    sink.operator_gone(self.operator)
+            if cancel_goal:
+                self._last_error = (f"ROS 2 goal cancelled: its publisher "
+                                    f"{entity.node_fqn} left the graph")
+        if cancel_goal and self._goals is not None:
+            self._goals.cancel_goal()
 
     def _commands_us(self, e: Entity) -> bool:
-        return (e.kind == "MP" and e.topic == self.cmd_vel_topic
-                and e.type_name == "geometry_msgs::msg::dds_::Twist_"
-                and e.type_hash == type_hash("geometry_msgs/msg/Twist", self.settings.distro))
+        return self._cmd.matches(e)
 
     # -- status ---------------------------------------------------------------------------
     @property
@@ -1079,11 +1236,14 @@ class Ros2Node(Resource):
             if e.kind == "MS" and e.topic in ours:
                 subs.setdefault(str(e.topic), []).append(e.node_fqn)
         commanders = sorted({e.node_fqn for e in entities if self._commands_us(e)})
+        goal_senders = sorted({e.node_fqn for e in entities if self._goal.matches(e)})
         return {"node": self.node.node_fqn, "domain_id": self.settings.domain_id,
                 "distro": self.settings.distro,
                 "cmd_vel": self.cmd_vel_topic if self._commands is not None else None,
+                "goal_pose": self._goal.topic if self.goal_pose is not None else None,
                 "topics": topics, **n, "last_error": last_error, "last_commander": last,
                 "peers": {"nodes": nodes,
                           "subscriptions": {k: sorted(v) for k, v in sorted(subs.items())},
-                          "commanders": commanders}}
+                          "commanders": commanders,
+                          "goal_publishers": goal_senders if self.goal_pose else []}}
 
