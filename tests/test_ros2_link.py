@@ -577,3 +577,24 @@ def test_goal_pose_from_ros2_follows_the_command_rules(arbiter: Any) -> None:
     rviz.close()  # RViz quits: its goal ends
     wait_for(lambda: a.goals.calls[-1] == ("cancel",) or None, "the goal cancelled")
     assert not a.node.goal_active
+
+
+def test_a_ros2_goal_reaches_the_runtime_and_ends_with_its_publisher(robot: Robot,
+                                                                    ros_node: Any) -> None:
+    from mssr.telecontrol.wire import encode_pose_stamped
+
+    link = robot.link
+    rviz = Publisher(ros_node, "rviz", f"/{NS}/goal_pose", POSE_DDS,
+                     "geometry_msgs/msg/PoseStamped", 30)
+    wait_for(lambda: link.status()["ros2"]["peers"]["goal_publishers"] or None, "rviz")
+    rec = wait_for(lambda: robot.last, "a cycle")
+
+    def nav() -> dict[str, Any]:
+        return dict(robot.rt.navigation.state.as_dict())
+
+    rviz.put(encode_pose_stamped(rec.pose[0] + 1.0, rec.pose[1], None))
+    wait_for(lambda: nav()["goal"] is not None or None, "the goal in the runtime")
+    assert link.status()["ros2"]["goals"] == 1
+    rviz.close()  # RViz quits: its goal ends
+    wait_for(lambda: nav()["reason"] == "cancelled" or None, "the goal cancelled")
+    wait_for(robot.still, "the robot standing")

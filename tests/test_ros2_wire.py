@@ -197,6 +197,64 @@ def test_type_hashes_and_names() -> None:
     assert ros2.fully_qualified("/mssr1", "/sonar/7") == "/mssr1/sonar/sonar_7"
 
 
+#: RIHS01 hashes of Jazzy's installed message packages (their type-description JSON under
+#: /opt/ros/jazzy/share/<pkg>/msg, or `ros2 topic info -v` on Jazzy), as published in
+#: public sources; every type the robot publishes or subscribes to, nested ones included
+JAZZY_HASHES = {
+    "geometry_msgs/msg/Twist": "9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a",
+    "geometry_msgs/msg/PoseStamped":
+        "10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+    "nav_msgs/msg/Odometry": "3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
+    "nav_msgs/msg/OccupancyGrid":
+        "8d348150c12913a31ee0ec170fbf25089e4745d17035792a1ba94d6f0bc0cfc7",
+    "nav_msgs/msg/Path": "1957a5bb3cee5da65c4e52e52b65a93df227efce4c20f8458b36e73066ca334b",
+    "sensor_msgs/msg/LaserScan":
+        "64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828",
+    "sensor_msgs/msg/JointState":
+        "a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
+    "sensor_msgs/msg/NavSatFix":
+        "62223ab3fe210a15976021da7afddc9e200dc9ec75231c1b6a557fc598a65404",
+    "sensor_msgs/msg/PointCloud2":
+        "9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5",
+    "sensor_msgs/msg/Imu": "7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b",
+    "sensor_msgs/msg/Range": "b42b62562e93cbfe9d42b82fe5994dfa3d63d7d5c90a317981703f7388adff3a",
+    "sensor_msgs/msg/CompressedImage":
+        "15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a",
+    "tf2_msgs/msg/TFMessage": "e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+    "visualization_msgs/msg/MarkerArray":
+        "86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf",
+    "diagnostic_msgs/msg/DiagnosticArray":
+        "5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e",
+    "std_msgs/msg/Header": "f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01",
+}
+
+
+def test_type_hashes_equal_jazzys_installed_packages() -> None:
+    for msgtype, digest in JAZZY_HASHES.items():
+        assert type_hash(msgtype) == f"RIHS01_{digest}", msgtype
+    ours = {t for t in TOPIC_TYPES.values() if not t.startswith("mssr_msgs/")}
+    assert ours <= set(JAZZY_HASHES), sorted(ours - set(JAZZY_HASHES))
+
+
+def test_a_namespace_of_several_levels() -> None:
+    ns = "/lab/floor2/mssr1"
+    assert ros2.check_namespace(ns) == ns
+    fqn = ros2.fully_qualified(ns, "/sonar/3")
+    assert fqn == "/lab/floor2/mssr1/sonar/sonar_3"
+    assert data_key(0, fqn, "sensor_msgs/msg/Range", HUMBLE_TYPE_HASH) == (
+        "0/lab/floor2/mssr1/sonar/sonar_3/sensor_msgs::msg::dds_::Range_/TypeHashNotSupported")
+    e = Entity(0, "ab", 0, 2, "MP", ns, "mssr", topic=fqn,
+               type_name="sensor_msgs::msg::dds_::Range_", type_hash=HUMBLE_TYPE_HASH,
+               qos=ros2.SENSOR_QOS)
+    assert e.keyexpr() == ("@ros2_lv/0/ab/0/2/MP/%/%lab%floor2%mssr1/mssr/"
+                           "%lab%floor2%mssr1%sonar%sonar_3/sensor_msgs::msg::dds_::Range_/"
+                           "TypeHashNotSupported/2::,5:,:,:,,")
+    assert parse_token(e.keyexpr()) == e
+    assert e.node_fqn == "/lab/floor2/mssr1/mssr"
+    with pytest.raises(ConfigurationError):
+        ros2.check_namespace("/lab//mssr1")
+
+
 def test_a_type_whose_layout_changed_after_humble_is_reencoded() -> None:
     from mssr.record import convert
     from mssr.record.types import typestore
