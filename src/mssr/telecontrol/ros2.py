@@ -870,11 +870,19 @@ class Ros2Node(Resource):
       advanced publisher with a one-sample cache and publisher detection, which is how
       rmw_zenoh serves a transient-local topic to late subscribers;
     * with ``commands``: a subscriber on ``<namespace>/cmd_vel`` (``geometry_msgs/Twist``)
-      and its ``MS`` token; a command counts only with a valid attachment, and is offered
-      to the :class:`~mssr.telecontrol.robot.RemoteCommands` as one operator,
-      ``ros2:<cmd_vel topic>``, alive while at least one ROS 2 publisher's ``MP`` token on
-      that topic (same type and hash) is in the graph: the last one vanishing stops the
-      robot at once, like an mssr operator's token;
+      and its ``MS`` token; a command counts only with a valid attachment whose GID is that
+      of a ROS 2 publisher's ``MP`` token on that topic (same type and hash) in the graph
+      now, and whose sequence number rises for that publisher (else refused and counted);
+      it is offered to the :class:`~mssr.telecontrol.robot.RemoteCommands` as one
+      operator, ``ros2:<cmd_vel topic>``, alive while such a token is in the graph; the
+      token's loss of the publisher whose command is in force stops the robot at once
+      (like an mssr operator's token), even while other publishers remain;
+    * with ``commands`` and ``goals``: ``<namespace>/goal_pose``
+      (``geometry_msgs/PoseStamped``, the ``map`` frame) under the same rules, its own
+      operator ``ros2:<goal_pose topic>`` authorized by the arbiter
+      (:meth:`~mssr.telecontrol.robot.RemoteCommands.authorize`), the goal sent to
+      ``goals`` and cancelled when its publisher's token vanishes (:meth:`end_goal` for
+      the runtime's other reasons);
     * the graph cache: every rmw_zenoh token of the domain but its own (who is there, who
       subscribes to the robot's topics, who publishes its commands): :meth:`status`.
 
@@ -882,6 +890,7 @@ class Ros2Node(Resource):
         session: the robot's Zenoh session (not owned).
         settings: the ROS 2 setting.
         commands: where commands go (None: the ROS 2 side only watches).
+        goals: where navigation goals go (None: ``goal_pose`` is not subscribed).
     """
 
     def __init__(self, session: zenoh.Session, settings: Ros2Settings,
