@@ -719,6 +719,10 @@ class RobotLink(Resource):
             self.session.declare_queryable(self._lease_key, self._on_lease))
         #: the lease whose navigation goal is in force (the goal ends with the lease)
         self._goal_lease: str | None = None
+        #: the goal in force came from an anonymous (plain) request: it ends as soon as an
+        #: operator holds a lease (a holder's stop must not be overridden by a goal that
+        #: somebody who has left gave)
+        self._goal_anonymous = False
         self._goal_key = s.key("goal_pose")
         self._cancel_key = s.key("goal_cancel")
         self._goal_sub = self._own_undeclare(
@@ -804,9 +808,11 @@ class RobotLink(Resource):
             if goal is None:
                 rt.cancel_goal()
                 self._goal_lease = None
+                self._goal_anonymous = False
             else:
                 rt.go_to(goal[0], goal[1], goal[2])
                 self._goal_lease = meta.lease or None
+                self._goal_anonymous = not meta.mac and not meta.operator
             if self.ros2 is not None:
                 self.ros2.forget_goal()  # ROS 2's goal, if any, is replaced or cancelled
         except (FrameError, ValueError) as exc:
@@ -939,6 +945,11 @@ class RobotLink(Resource):
             if goal_lease is not None and self.commands.lease_id != goal_lease:
                 self._goal_lease = None  # the lease that gave the goal ended: so does it
                 runtime.cancel_goal()
+            elif self._goal_anonymous and self.commands.lease_id is not None:
+                self._goal_anonymous = False  # an operator took control: its commands rule
+                runtime.cancel_goal()
+                runtime.event("navigation: the anonymous goal is cancelled: an operator "
+                              "holds control")
             ros2 = self.ros2
             if ros2 is not None and ros2.goal_active and self.commands.lease_id is not None:
                 ros2.end_goal("an mssr operator holds control")
@@ -961,6 +972,7 @@ class _RuntimeGoals:
         if rt is None:
             return False
         self._link._goal_lease = None  # no lease gave it: a lease's end does not end it
+        self._link._goal_anonymous = False  # ROS 2's goals end by their own rule
         rt.go_to(x, y, yaw)
         return True
 
