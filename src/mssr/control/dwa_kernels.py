@@ -99,7 +99,8 @@ def evaluate(
 ) -> int:
     """Score every (vs[i], ws[j]) over ``steps`` x ``dt`` s; write one row per sample to
     ``out`` (v, w, cost, clearance, end x, end y; cost inf: it would come nearer than
-    ``weights[SAFETY]`` to an obstacle point) and return the index of the best row.
+    ``weights[SAFETY]`` to an obstacle point, or, when the robot is already nearer than
+    that, nearer than it is now) and return the index of the best row.
 
     Cost = W_GOAL * |end - carrot| + W_PATH * distance(end, path) + W_HEADING * |heading
     error to the carrot at the end| + W_CLEAR * (CLEAR_CAP - min(clearance, CLEAR_CAP))
@@ -118,6 +119,16 @@ def evaluate(
         if pts[i, 0] * pts[i, 0] + pts[i, 1] * pts[i, 1] <= r2:
             near[m] = i
             m += 1
+    # the clearance now: a robot already nearer than the safety margin (it drove close to
+    # something, or something came close) may take any trajectory that gets no closer, so
+    # it can turn away, back out or slide along instead of freezing
+    clear0 = cap
+    for q in range(m):
+        i = near[q]
+        d = _sd(pts[i, 0], pts[i, 1], poly)
+        if d < clear0:
+            clear0 = d
+    limit = min(safety, clear0 - 1e-6)  # as the collision monitor judges "closer"
     best = -1
     best_cost = math.inf
     row = 0
@@ -151,7 +162,7 @@ def evaluate(
                     d = _sd(c * dx + s * dy, -s * dx + c * dy, poly)
                     if d < clear:
                         clear = d
-                if clear < safety:
+                if clear < limit:
                     ok = False
                     break
             out[row, 0] = v
