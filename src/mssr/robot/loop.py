@@ -544,7 +544,9 @@ class Runtime(Resource):
         nav = self.navigation
         if nav.apply() == "goal":
             self._next_map = -math.inf  # plan on the map as it is now
-        if start >= self._next_map:
+        # due half a cycle early at most: a cycle's start (wall jitter, the simulated
+        # clock's rounding) a hair before the due time must not put /map a cycle late
+        if start >= self._next_map - 0.5 * self.period:
             self._next_map = start + self.config.navigation.map_period
             grid = self._nav_grid = perc.snapshot()
         # -- control --------------------------------------------------------------------
