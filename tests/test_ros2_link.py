@@ -497,9 +497,12 @@ def arbiter(zenoh_runtime: None) -> Iterator[Any]:
     settings = load_ros2_settings({"namespace": "/r"}, "r")
     assert settings is not None
     port = free_port()
-    with zenoh.open(zconfig(peer_cfg(port, listen=True, mode="router"))) as session, \
+    robot_cfg, ros_cfg = peer_cfg(port, listen=True, mode="router"), peer_cfg(port, listen=False)
+    for cfg in (robot_cfg, ros_cfg):  # open at once (no 0.5 s scouting): each test waits
+        cfg["scouting"]["delay"] = 0  # for the tokens it needs before it acts
+    with zenoh.open(zconfig(robot_cfg)) as session, \
             Ros2Node(session, settings, rc, goals) as node, \
-            zenoh.open(zconfig(peer_cfg(port, listen=False))) as ros:
+            zenoh.open(zconfig(ros_cfg)) as ros:
         yield types.SimpleNamespace(rc=rc, t=t, goals=goals, node=node, ros=ros)
 
 
@@ -553,11 +556,11 @@ def test_goal_pose_from_ros2_follows_the_command_rules(arbiter: Any) -> None:
 
     a = arbiter
     assert a.node.status()["goal_pose"] == "/r/goal_pose"
-    found = [str(r.ok.key_expr) for r in a.ros.liveliness().get("@ros2_lv/0/**", timeout=2.0)
-             if r.ok]
-    assert any(k.endswith(f"/MS/%/%r/mssr/%r%goal_pose/{POSE_DDS}/"
-                          f"{jazzy_store().hash_rihs01('geometry_msgs/msg/PoseStamped')}/"
-                          "::,10:,:,:,,") for k in found), found
+    want = (f"/MS/%/%r/mssr/%r%goal_pose/{POSE_DDS}/"
+            f"{jazzy_store().hash_rihs01('geometry_msgs/msg/PoseStamped')}/::,10:,:,:,,")
+    wait_for(lambda: [k for k in (str(r.ok.key_expr) for r in a.ros.liveliness().get(
+        "@ros2_lv/0/**", timeout=2.0) if r.ok) if k.endswith(want)] or None,
+        "the goal_pose subscription's token")
     rviz = Publisher(a.ros, "rviz", "/r/goal_pose", POSE_DDS, "geometry_msgs/msg/PoseStamped",
                      3)
     wait_for(lambda: a.node.status()["peers"]["goal_publishers"] or None, "rviz's token")
