@@ -3,7 +3,8 @@
 * ``mssr map plan MAP.yaml X1,Y1 X2,Y2 [--radius R] [--json]``: the global planner's path
   between two world points (m; the map's origin and resolution applied). ``--json`` prints
   ``{"length_m": L, "points": [[x, y], ...]}`` from the start point to the goal point
-  exactly; no path: exit status 1 and the reason.
+  exactly; no path: exit status 1 and the reason. A point with a negative X looks like an
+  option to the argument parser: put ``--`` before the points (``-- -2,1 3,1``).
 * ``mssr map save REC.mcap OUT.yaml [--resolution R]``: the last ``/map`` of a recording, or
   (when it has none) a map rebuilt from its ``/scan`` messages placed with
   ``/odometry/filtered`` and the laser's mount from ``/tf_static``.
@@ -37,7 +38,8 @@ def register(sub: Any) -> None:
     acts = p.add_subparsers(dest="map_command", required=True, metavar="ACTION")
     plan = acts.add_parser("plan", help="plan a path on a saved map")
     plan.add_argument("map", help="the map's YAML file (map_server format)")
-    plan.add_argument("start", type=_point, help="start X,Y in the map frame, m")
+    plan.add_argument("start", type=_point, help="start X,Y in the map frame, m (a negative X: "
+                      "put -- before the points, mssr map plan MAP.yaml -- -2,1 3,1)")
     plan.add_argument("goal", type=_point, help="goal X,Y in the map frame, m")
     plan.add_argument("--radius", type=float, default=0.0,
                       help="robot radius the obstacles are inflated by, m (default 0)")
