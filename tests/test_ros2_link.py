@@ -580,6 +580,20 @@ def test_goal_pose_from_ros2_follows_the_command_rules(arbiter: Any) -> None:
     rviz.close()  # RViz quits: its goal ends
     wait_for(lambda: a.goals.calls[-1] == ("cancel",) or None, "the goal cancelled")
     assert not a.node.goal_active
+    # a ROS 2 velocity command takes over from a ROS 2 goal
+    rviz = Publisher(a.ros, "rviz", "/r/goal_pose", POSE_DDS, "geometry_msgs/msg/PoseStamped",
+                     4)
+    teleop = Publisher(a.ros, "teleop", "/r/cmd_vel", TWIST_DDS, "geometry_msgs/msg/Twist", 5)
+    wait_for(lambda: a.node.status()["peers"]["commanders"] or None, "teleop's token")
+    wait_for(lambda: a.node.status()["peers"]["goal_publishers"] or None, "rviz's token")
+    rviz.put(encode_pose_stamped(3.0, 0.0, None))
+    wait_for(lambda: a.node.goal_active or None, "the second goal")
+    teleop.put(twist(0.1, 0.0))
+    wait_for(lambda: not a.node.goal_active or None, "teleop taking over")
+    assert a.goals.calls[-1] == ("cancel",)
+    assert speed(a) == 0.1
+    rviz.close()
+    teleop.close()
 
 
 def test_a_ros2_goal_reaches_the_runtime_and_ends_with_its_publisher(robot: Robot,

@@ -1052,17 +1052,24 @@ class Ros2Node(Resource):
             return
         # under the lock, as the graph's updates: a publisher's token loss and its
         # commands reach the arbiter in the order they happened here
+        obeyed = False
         with self._lock:
             why = self._check_sender(self._cmd, gid, seq)
             if why is None:
                 self._n["commands"] += 1
                 self._last_commander = self._commander_of(gid)
-                if sink.offer(v, omega, CommandMeta(operator=self._cmd.operator),
-                              arrived_ns=arrived):
+                obeyed = sink.offer(v, omega, CommandMeta(operator=self._cmd.operator),
+                                    arrived_ns=arrived)
+                if obeyed:
                     self._cmd.driver = gid
-                return
-            self._n["refused"] += 1
-        sink.refuse(f"ROS 2 cmd_vel: {why}")
+            else:
+                self._n["refused"] += 1
+        if why is not None:
+            sink.refuse(f"ROS 2 cmd_vel: {why}")
+        elif obeyed and self.goal_active:
+            # a velocity command takes over from ROS 2's navigation goal (as a motion key
+            # of mssr teleop does): the navigator would otherwise keep the wheels
+            self.end_goal(f"a cmd_vel command from {self._last_commander} took over")
 
     def _on_goal(self, sample: zenoh.Sample) -> None:
         """A ``geometry_msgs/PoseStamped`` on ``goal_pose`` (RViz's 2D Goal Pose, Nav2's
