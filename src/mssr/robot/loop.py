@@ -542,8 +542,13 @@ class Runtime(Resource):
                       cloud=None if sweep is None else sweep.points)
         grid = None
         nav = self.navigation
-        if nav.apply() == "goal":
+        ends_run = nav.end_run
+        request = nav.apply()
+        if request == "goal":
             self._next_map = -math.inf  # plan on the map as it is now
+        elif request == "cancel" and ends_run:  # --goal: a cancel ends the run too
+            self.event("navigation: cancelled")
+            self.request_stop("navigation cancelled")
         # due half a cycle early at most: a cycle's start (wall jitter, the simulated
         # clock's rounding) a hair before the due time must not put /map a cycle late
         if start >= self._next_map - 0.5 * self.period:

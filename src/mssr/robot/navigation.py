@@ -297,12 +297,12 @@ class RuntimePerception:
         for h in self._held:
             base = _to_base(h.world, pose)
             parts.append(Obstacles(base, np.full(base.shape[0], h.source, dtype=np.uint8)))
-        if self._sweep_time > 0 and self.config.monitor.laser:
-            parts.append(self._remembered_3d(pose))
         if self._sonar is not None:
             parts.append(self._sonar)
-        if not parts:
+        if not parts:  # no live sensor data: what the map remembers is not enough
             return None
+        if self._sweep_time > 0 and self.config.monitor.laser:
+            parts.append(self._remembered_3d(pose))
         return Obstacles.concat(parts)
 
     def filter(self, v: float, omega: float, t: float,
@@ -392,7 +392,7 @@ class GoalNavigation:
         if kind == "goal":
             self.navigator.set_goal(x, y, yaw)
             self.ever = True
-            self.end_run = end_run
+            self.end_run = end_run or self.end_run  # a goal replacing --goal's ends it too
             self.driven_m = 0.0
             self._last_xy = None
         else:
