@@ -1,6 +1,7 @@
-"""Safety rules the review of the navigation runtime found broken (each test failed before
-its fix): a robot whose only obstacle sensor is the pitching scanner does not drive blind
-before its first sweep; a cancel of a ``--goal`` run's goal ends the run."""
+"""Safety rules the review of today's runtime found broken (each test failed before its
+fix): a robot whose only obstacle sensor is the pitching scanner does not drive blind
+before its first sweep; a cancel of a ``--goal`` run's goal ends the run; a ROS 2
+``cmd_vel`` on a wildcard key is refused."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import Any
 from mssr.control import ScriptedCommands
 from mssr.robot.config import parse_config
 from mssr.robot.loop import Runtime
+from test_telecontrol_link import zenoh_runtime  # noqa: F401 (Zenoh's threads before the leak check)
 
 
 def test_no_sweep_yet_and_no_sonar_blocks_forward_motion() -> None:
@@ -55,3 +57,43 @@ def test_cancelling_the_goal_of_a_goal_run_ends_the_run() -> None:
     assert summary.stop_reason == "navigation cancelled"
     assert summary.navigation["state"] == "idle"
     assert summary.stopped_ack
+
+
+def test_a_ros2_cmd_vel_on_a_wildcard_key_is_refused() -> None:
+    # one put on 0/*/cmd_vel/... would drive every robot of the ROS 2 domain at once: the
+    # robot's own cmd_vel refuses wildcard keys (issue 23), its ROS 2 cmd_vel too
+    import struct
+    import time
+
+    import zenoh
+
+    from mssr.record.convert import twist
+    from mssr.telecontrol.ros2 import entity_gid
+    from test_ros2_link import NS, TWIST_DDS, Robot, jazzy_store, peer_cfg, wait_for, zconfig
+
+    r = Robot()
+    try:
+        wait_for(lambda: r.last, "the first cycle")
+        with zenoh.open(zconfig(peer_cfg(r.port, listen=False))) as node:
+            h = jazzy_store().hash_rihs01("geometry_msgs/msg/Twist")
+            mp = (f"@ros2_lv/0/{node.zid()}/0/10/MP/%/%/teleop/%{NS}%cmd_vel/{TWIST_DDS}/{h}/"
+                  "::,10:,:,:,,")
+            token = node.liveliness().declare_token(mp)  # a ROS 2 publisher on cmd_vel
+            try:
+                gid = entity_gid(mp)
+                seq = iter(range(1, 10_000))
+
+                def put_wild() -> bool | None:
+                    node.put(f"0/*/cmd_vel/{TWIST_DDS}/*", twist(0.2, 0.0),
+                             attachment=struct.pack("<qqB16s", next(seq), time.time_ns(), 16,
+                                                    gid))
+                    ros2 = r.link.status()["ros2"]
+                    return True if ros2["malformed"] >= 3 else None
+
+                wait_for(put_wild, "wildcard samples counted")
+                assert r.link.status()["control"]["holder"] is None
+                assert r.still()
+            finally:
+                token.undeclare()
+    finally:
+        r.close()

@@ -1113,6 +1113,10 @@ class Ros2Node(Resource):
 
         if sample.kind != zenoh.SampleKind.PUT:
             raise FrameError(f"a DELETE on {inp.topic}")
+        key = str(sample.key_expr)
+        if key != inp.key:  # a wildcard put would command every robot of the domain at once
+            raise FrameError(f"a sample on {key[:80]!r}, not on {inp.key!r} (wildcard keys "
+                             "are refused)")
         att = sample.attachment
         meta = decode_attachment(None if att is None else att.to_bytes())
         return sample.payload.to_bytes(), meta.gid, meta.sequence
