@@ -56,6 +56,7 @@ __all__ = [
     "CommandSink",
     "DataKey",
     "Entity",
+    "GoalSink",
     "QoS",
     "Ros2Node",
     "Ros2Settings",
