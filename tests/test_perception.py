@@ -108,9 +108,13 @@ def test_obstacles_from_3d_points_and_sonars() -> None:
     assert d == pytest.approx(np.ones(len(s)))
     assert np.abs(np.arctan2(s.points[:, 1], s.points[:, 0] - 0.35)).max() == pytest.approx(
         math.radians(15))
-    # below min_range (invalid): nothing; -inf (too close): a hit at min_range
-    bad = sonar_obstacles([_sonar(0.01), _sonar(-math.inf)], [_Mount(), _Mount(x=1.0)])
-    assert np.hypot(bad.points[:, 0] - 1.0, bad.points[:, 1]) == pytest.approx(0.04)
+    # -inf (too close) and an echo below min_range (a wall at the bumper): a hit at
+    # min_range (was: nothing below min_range, so the monitor lost a wall it touched)
+    close = sonar_obstacles([_sonar(0.01), _sonar(-math.inf)], [_Mount(), _Mount(x=1.0)])
+    near = close.points[:, 0] < 0.5
+    assert near.any()
+    assert np.hypot(*close.points[near].T) == pytest.approx(0.04)
+    assert np.hypot(close.points[~near, 0] - 1.0, close.points[~near, 1]) == pytest.approx(0.04)
     both = Obstacles.concat([o, s])
     assert len(both) == len(o) + len(s)
     assert len(both.within(0.5)) == 0

@@ -279,14 +279,15 @@ def sonar_arc(
 ) -> tuple[FloatArray, bool]:
     """The arc of one sonar reading in ``base_link``: points across the beam's
     ``field_of_view`` at its range (hit True), or at ``max_range`` for no echo / beyond its
-    limits (hit False: free out to there). NaN (not measured) and a finite range below
-    ``min_range`` (invalid) give no points; -inf (too close, REP-117) is a hit at
-    ``min_range``."""
+    limits (hit False: free out to there). NaN (not measured) gives no points; -inf (too
+    close, REP-117) and a finite echo below ``min_range`` are a hit at ``min_range``: an
+    echo came back, from something nearer than the sonar measures (a wall at the bumper
+    reads so, and must not vanish from the monitor)."""
     mx, my, myaw = _mount(mount)
     rng = float(r.range)
-    if math.isnan(rng) or (math.isfinite(rng) and rng < float(r.min_range)):
-        return np.zeros((0, 2)), False  # not measured, or an invalid reading: nothing
-    hit = bool(r.valid) or rng == -math.inf
+    if math.isnan(rng):
+        return np.zeros((0, 2)), False  # not measured: nothing
+    hit = bool(r.valid) or rng == -math.inf or (math.isfinite(rng) and rng < float(r.min_range))
     dist = max(float(r.min_range), rng) if hit else float(r.max_range)
     fov = max(float(r.field_of_view), 0.0)
     n = max(1, math.ceil(fov * dist / spacing) + 1)
