@@ -97,3 +97,38 @@ def test_a_ros2_cmd_vel_on_a_wildcard_key_is_refused() -> None:
                 token.undeclare()
     finally:
         r.close()
+
+
+def test_a_publisher_running_late_publishes_each_cycle_as_it_was(tmp_path: Any) -> None:
+    # the Zenoh sink publishes on a thread of its own, records after the loop made them:
+    # the covariance, the compass variance and the stamps must be the cycle's, not read
+    # from the filter and the clock at publishing time (found by review)
+    import numpy as np
+    from rosbags.highlevel import AnyReader
+
+    from mssr.record.robot import open_runtime_recorder
+    from mssr.robot.config import paper_config
+
+    records: list[Any] = []
+    cfg = paper_config().all_simulated().without("gps").without("lms")
+    out = tmp_path / "late.mcap"
+    with Runtime(cfg, publishers=[records.append], simulated_clock=True) as rt:
+        rt.run(1.5)
+        recorder, publish = open_runtime_recorder(rt, str(out), None)
+        with recorder:
+            for r in records:  # every record published after the whole run
+                publish(r)
+    assert all(r.covariance is not None and not r.covariance.flags.writeable
+               for r in records)
+    with AnyReader([out]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/odometry/filtered"]
+        got = [reader.deserialize(raw, c.msgtype)
+               for c, _, raw in reader.messages(connections=conns)]
+    assert len(got) == len(records)
+    for r, msg in zip(records, got, strict=True):
+        cov = np.asarray(msg.pose.covariance).reshape(6, 6)
+        assert cov[0, 0] == r.covariance[0, 0]
+        assert cov[5, 5] == r.covariance[2, 2]
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
+    steps = np.diff(stamps)  # the cycles' own simulated times: 0.1 s apart
+    assert np.all(np.abs(steps - 100_000_000) <= 1_000), steps

@@ -154,10 +154,17 @@ class RuntimePublisher:
         # simulated clock: (loop ns, messages per device) at each /diagnostics
         self._counts_past: deque[tuple[int, dict[str, int]]] = deque()
 
-    def _anchor(self) -> tuple[int, int]:
-        """This cycle's (wall monotonic ns, loop-clock ns), kept with the previous one's."""
-        wall = time.monotonic_ns()
-        loop = round(self.runtime.clock.now() * 1e9) if self._simulated else wall
+    def _anchor(self, record: CycleRecord) -> tuple[int, int]:
+        """This cycle's (wall monotonic ns, loop-clock ns), kept with the previous one's:
+        the cycle's own start (the record's), else now (a record made elsewhere)."""
+        wall = (round(record.wall_s * 1e9) if math.isfinite(record.wall_s)
+                else time.monotonic_ns())
+        if not self._simulated:
+            loop = wall
+        elif math.isfinite(record.clock_s):
+            loop = round(record.clock_s * 1e9)
+        else:
+            loop = round(self.runtime.clock.now() * 1e9)
         self._anchors.append((wall, loop))
         return wall, loop
 
@@ -203,7 +210,7 @@ class RuntimePublisher:
         rec = self.recorder
         rt = self.runtime
         board = record.board
-        _, now = self._anchor()
+        _, now = self._anchor(record)
         if self._simulated:  # the loop measured it at the cycle's (simulated) time
             stamp = now
             if board is not None:
@@ -237,7 +244,7 @@ class RuntimePublisher:
         if yaw is not None:  # its variance: the r33 the EKF used
             relay = board.heading if board is not None else None
             t = relay.header.stamp_ns if relay is not None and relay.yaw == yaw else now
-            r33 = rt.fusion.r33.value if rt.config.noise.adaptive_r33 else math.nan
+            r33 = record.compass_r33  # (the filter's own is the next cycle's by now)
             rec.compass(Heading(Header(t, "compass"), yaw,
                                 r33 if math.isfinite(r33) else rt.fusion.r33.floor))
         if record.gps is not None:
@@ -260,7 +267,8 @@ class RuntimePublisher:
             image = record.omni.image
             if image is not None:
                 rec.image(_restamp(image, t_omni) if self._simulated else image)
-        P = np.array(rt.fusion.ekf.P, dtype=np.float64)
+        P = (record.covariance if record.covariance is not None
+             else np.array(rt.fusion.ekf.P, dtype=np.float64))
         rec.odometry("/odom", stamp, record.odometry, v=v, omega=omega)
         rec.odometry("/odometry/filtered", stamp, record.pose, covariance=P, v=v, omega=omega)
         x, y, th = record.pose

@@ -47,6 +47,7 @@ from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 from mssr._validate import check_choice, check_instance
 from mssr.control import (
@@ -97,6 +98,13 @@ __all__ = ["LoopClock", "RunAbortedError", "Runtime", "WallClock", "percentiles_
 COMMAND_DEADBAND = 0.002
 #: the 0.1 deg quantisation of the CMPS03 bearing, as a variance, rad^2
 _COMPASS_QUANTISATION = math.radians(0.1) ** 2 / 12.0
+
+def _frozen_copy(a: Any) -> npt.NDArray[np.float64]:
+    """A read-only float64 copy of ``a``."""
+    out = np.array(a, dtype=np.float64)
+    out.flags.writeable = False
+    return out
+
 
 class LoopClock(Protocol):
     """The loop's time: ``now()`` in s, and ``sleep_until(t, stop)``, which returns at ``t``
@@ -613,6 +621,7 @@ class Runtime(Resource):
             navigation=nav.state.as_dict() if nav.ever else None,
             boundaries=perc.boundaries if taken.get("scan") is not None else None,
             collisions=None if self.rig is None else self.rig.collisions,
+            covariance=_frozen_copy(f.ekf.P), clock_s=start, wall_s=wall0,
             **taken,
         )
 

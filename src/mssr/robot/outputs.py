@@ -65,6 +65,13 @@ class CycleRecord:
             goal, m, or None (no new plan).
         navigation: the navigation state (``state``, ``reason``, ``goal``, ...), or None
             when no goal was ever given.
+        sweep: a pitching scanner's newest whole sweep, or None.
+        covariance: the EKF's covariance ``P`` after this cycle (a read-only copy; m^2,
+            m rad, rad^2), or None. Publishers read it here, not from the filter, which
+            the next cycle changes (a publisher may run on a thread of its own).
+        clock_s: the cycle's start on the loop's clock (s; simulated time on a simulated
+            clock), NaN when not known.
+        wall_s: the cycle's start on ``time.monotonic()``, s, NaN when not known.
     """
 
     cycle: int
@@ -90,6 +97,9 @@ class CycleRecord:
     plan: npt.NDArray[np.float64] | None = None
     navigation: dict[str, Any] | None = None
     sweep: PointSweep | None = None
+    covariance: npt.NDArray[np.float64] | None = None
+    clock_s: float = math.nan
+    wall_s: float = math.nan
 
     @property
     def points(self) -> npt.NDArray[np.float64] | None:
