@@ -132,3 +132,29 @@ def test_a_publisher_running_late_publishes_each_cycle_as_it_was(tmp_path: Any) 
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in got]
     steps = np.diff(stamps)  # the cycles' own simulated times: 0.1 s apart
     assert np.all(np.abs(steps - 100_000_000) <= 1_000), steps
+
+
+def test_a_publishing_error_is_told_to_the_runtime_events() -> None:
+    # the Zenoh sink's thread counted a failing conversion and said nothing: every topic
+    # could go silent with the console none the wiser (found by review)
+    import threading
+
+    from mssr.telecontrol.robot import _Outbox  # the thread under test
+
+    events: list[str] = []
+    done = threading.Event()
+
+    def publish(record: Any) -> None:
+        raise ValueError(f"cannot convert {record!r}")
+
+    def told(text: str) -> None:
+        events.append(text)
+        done.set()
+
+    with _Outbox(publish, on_error=told) as box:
+        box.hand("record 1")  # type: ignore[arg-type]
+        assert done.wait(10.0)
+        counts = box.counts()
+    assert counts["errors"] == 1
+    assert events == ["zenoh: publishing failed (1 so far): ValueError: cannot convert "
+                      "'record 1'"]

@@ -916,7 +916,7 @@ class RobotLink(Resource):
         self._config_text = config_text(runtime.config)
         self.commands.on_event = runtime.event  # control changes on the robot's console
         rate = _RateMeter()
-        box = self._outbox = self._own(_Outbox(topics))
+        box = self._outbox = self._own(_Outbox(topics, on_error=runtime.event))
 
         def publish(record: CycleRecord) -> None:
             if self.closed:
@@ -982,19 +982,28 @@ class _RuntimeGoals:
             rt.cancel_goal()
 
 
+#: a publishing error is told to the runtime's events the first time and then once in so
+#: many
+_ERROR_EVENT_EVERY: Final = 1000
+
+
 class _Outbox(Resource):
     """A newest-value slot between the control loop and the publishing thread.
 
     :meth:`hand` (the loop) never blocks: it replaces a record not yet taken (counted as
     dropped). The thread publishes each record it takes with ``publish``; an error there is
-    counted (the last one kept), never raised into the loop.
+    counted (the last one kept), never raised into the loop; the first one, and then one
+    in every :data:`_ERROR_EVENT_EVERY`, is told to ``on_error`` (the runtime's events: a
+    conversion that fails on every cycle must not leave the topics silent unnoticed).
     """
 
-    def __init__(self, publish: Callable[[CycleRecord], object]) -> None:
+    def __init__(self, publish: Callable[[CycleRecord], object], *,
+                 on_error: Callable[[str], object] | None = None) -> None:
         from mssr.resource import Worker
 
         super().__init__()
         self._publish = publish
+        self._on_error = on_error
         self._lock = threading.Lock()
         self._ready = threading.Event()
         self._record: CycleRecord | None = None
@@ -1027,6 +1036,10 @@ class _Outbox(Resource):
                 with self._lock:
                     self._n["errors"] += 1
                     self._last_error = f"{type(exc).__name__}: {exc}"[:200]
+                    n, why = self._n["errors"], self._last_error
+                if self._on_error is not None and (n - 1) % _ERROR_EVENT_EVERY == 0:
+                    with contextlib.suppress(Exception):
+                        self._on_error(f"zenoh: publishing failed ({n} so far): {why}")
             else:
                 with self._lock:
                     self._n["published"] += 1
