@@ -159,3 +159,22 @@ def test_a_plan_across_the_origin_offset_and_out_of_the_map(tmp_path: Path) -> N
     code, err = _plan(yaml, start, (ORIGIN[0] - 0.01, ORIGIN[1] + 1.0))
     assert code == 1
     assert "outside the map" in str(err)
+
+
+def test_map_save_keeps_the_resolution_its_author_wrote(tmp_path: Path) -> None:
+    from mssr.perception import GridMap, load_map
+    from mssr.record import convert
+    from mssr.record.writer import Recorder
+
+    data = np.zeros((30, 40), dtype=np.int8)
+    data[10:12, 5:30] = 100
+    rec = tmp_path / "run.mcap"
+    with Recorder(rec) as r:  # /map carries its resolution as a float32
+        r.write("/map", "nav_msgs/msg/OccupancyGrid",
+                convert.occupancy_grid(GridMap(data, RES, ORIGIN), 1_000), 1_000)
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["map", "save", str(rec), str(tmp_path / "saved.yaml")]) == 0
+    assert "resolution: 0.05\n" in (tmp_path / "saved.yaml").read_text()  # not 0.0500000007
+    g = load_map(tmp_path / "saved.yaml")
+    assert (g.resolution, g.origin) == (RES, ORIGIN)
+    assert g.data.tolist() == data.tolist()

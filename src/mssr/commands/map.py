@@ -87,7 +87,10 @@ def _grid_from_msg(msg: Any) -> Any:
         raise ConfigurationError("the recording's /map has a rotated origin; only yaw 0 is "
                                  "supported")
     data = np.asarray(msg.data, dtype=np.int8).reshape(int(info.height), int(info.width))
-    return GridMap(data, float(info.resolution),
+    # the message's resolution is a float32: 0.05 arrives as 0.05000000074505806; take the
+    # shortest decimal that is the same float32 (0.05), as the map's author wrote it
+    resolution = float(str(np.float32(info.resolution)))
+    return GridMap(data, resolution,
                    (float(info.origin.position.x), float(info.origin.position.y)), "map")
 
 
