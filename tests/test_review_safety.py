@@ -8,6 +8,8 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+import pytest
+
 from mssr.control import ScriptedCommands
 from mssr.robot.config import parse_config
 from mssr.robot.loop import Runtime
@@ -158,3 +160,19 @@ def test_a_publishing_error_is_told_to_the_runtime_events() -> None:
     assert counts["errors"] == 1
     assert events == ["zenoh: publishing failed (1 so far): ValueError: cannot convert "
                       "'record 1'"]
+
+
+@pytest.mark.parametrize("radius", [1e10, 1e300])
+def test_a_planner_radius_beyond_the_map_is_refused(radius: float) -> None:
+    # 1e10 ended `mssr map plan` with an internal error (an array too big), 1e300
+    # overflowed the inflation kernel and planned as if the radius were 0 (found by review)
+    import numpy as np
+
+    from mssr.control.planner import GridPlanner
+    from mssr.errors import ConfigurationError
+    from mssr.perception import GridMap
+
+    grid = GridMap(np.zeros((30, 40), dtype=np.int8), 0.05, (0.0, 0.0))
+    with pytest.raises(ConfigurationError, match=r"radius .* larger than the map"):
+        GridPlanner(grid, radius=radius)
+    assert GridPlanner(grid, radius=0.3).radius == 0.3

@@ -96,6 +96,10 @@ class GridPlanner:
             raise ConfigurationError(f"grid must be a GridMap, got {type(grid).__name__}")
         self.grid = grid
         self.radius = check_nonnegative(radius, "radius (m)")
+        span = math.hypot(grid.width, grid.height) * grid.resolution
+        if self.radius > span:  # (1e300 overflowed the inflation kernel's cell count)
+            raise ConfigurationError(f"radius {radius!r} m is larger than the map "
+                                     f"({span:.6g} m across): nothing could move")
         thr = check_int(occupied_threshold, "occupied_threshold", min=1, max=100)
         self.unknown_is_free = check_bool(unknown_is_free, "unknown_is_free")
         h, w = grid.height, grid.width
