@@ -89,6 +89,10 @@ def test_save_the_last_map_of_a_recording(tmp_path: Path,
     _recording(rec, with_map=True)
     assert main(["map", "save", str(rec), str(tmp_path / "out.yaml")]) == 0
     assert "the last /map" in capsys.readouterr().out
+    # --resolution asks for a rebuild from the scans (it was silently ignored)
+    assert main(["map", "save", str(rec), str(tmp_path / "r.yaml"), "--resolution", "0.1"]) == 0
+    assert "rebuilt from /scan" in capsys.readouterr().out
+    assert load_map(tmp_path / "r.yaml").resolution == 0.1
     g = load_map(tmp_path / "out.yaml")
     assert g.origin == (-1.0, 0.5)
     assert g.data.tolist() == [[0, 0, 0, 0], [0, 0, 100, 0], [0, 0, 0, 0]]

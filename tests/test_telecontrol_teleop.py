@@ -68,7 +68,7 @@ def test_status_text() -> None:
           "health": {"board": "ok", "lms": "stale"}, "guard_blocked": True,
           "control": {"holder": "abcdef0123456789", "stopped_because": None}}
     line = status_text(st, me="abcdef0123456789")
-    for part in ("r1 x=+1.00 y=-2.00 yaw= +90.0deg", "v=+0.20 w=-0.10", "sonar=0.75m",
+    for part in ("r1 x=+1.00 y=-2.00 yaw= +90.0deg", "v=+0.20 w=-0.10", "nearest=0.75m",
                  "board=ok lms=stale", "control=me GUARD"):
         assert part in line
     assert "control=abcdef01" in status_text(st, me="other")

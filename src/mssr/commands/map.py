@@ -5,7 +5,8 @@
   ``{"length_m": L, "points": [[x, y], ...]}`` from the start point to the goal point
   exactly; no path: exit status 1 and the reason. A point with a negative X looks like an
   option to the argument parser: put ``--`` before the points (``-- -2,1 3,1``).
-* ``mssr map save REC.mcap OUT.yaml [--resolution R]``: the last ``/map`` of a recording, or
+* ``mssr map save REC.mcap OUT.yaml [--resolution R]``: the last ``/map`` of a recording
+  (with ``--resolution``: rebuilt from its scans at R m cells), or
   (when it has none) a map rebuilt from its ``/scan`` messages placed with
   ``/odometry/filtered`` and the laser's mount from ``/tf_static``.
 """
@@ -50,8 +51,10 @@ def register(sub: Any) -> None:
     save = acts.add_parser("save", help="save the map of a recording")
     save.add_argument("recording", help="an MCAP recording (mssr run --record)")
     save.add_argument("out", help="the map's YAML file to write (the PGM goes beside it)")
-    save.add_argument("--resolution", type=float, default=0.05,
-                      help="cell size when rebuilding from scans, m (default 0.05)")
+    save.add_argument("--resolution", type=float, default=None,
+                      help="rebuild the map from the recording's scans at this cell size, m "
+                           "(even when it has a /map; default: its last /map, else rebuilt "
+                           "at 0.05)")
     save.set_defaults(func=run_save)
 
 
@@ -144,7 +147,8 @@ def run_save(args: argparse.Namespace) -> int:
     from mssr.perception.mapfile import save_map
     from mssr.record.reader import RecordingFile
 
-    if not (math.isfinite(args.resolution) and args.resolution > 0):
+    if args.resolution is not None and not (math.isfinite(args.resolution)
+                                            and args.resolution > 0):
         raise ConfigurationError(
             f"--resolution must be a finite number > 0 m, got {args.resolution!r}")
     if not args.out.lower().endswith((".yaml", ".yml")):
@@ -152,12 +156,14 @@ def run_save(args: argparse.Namespace) -> int:
     check_output_file(args.out, "OUT")
     rec = RecordingFile(check_input_file(args.recording, "recording"))
     last = None
-    for m in rec.messages(["/map"]):
-        last = m.msg
+    if args.resolution is None:  # (--resolution asks for a rebuild from the scans)
+        for m in rec.messages(["/map"]):
+            last = m.msg
     if last is not None:
         grid, how = _grid_from_msg(last), "the last /map"
     else:
-        grid, how = _rebuild(rec, args.recording, args.resolution), "rebuilt from /scan"
+        resolution = 0.05 if args.resolution is None else args.resolution
+        grid, how = _rebuild(rec, args.recording, resolution), "rebuilt from /scan"
     ypath, pgm = save_map(args.out, grid)
     print(f"wrote {ypath} and {pgm} ({grid.width} x {grid.height} cells at "
           f"{grid.resolution:g} m, {how})")

@@ -98,7 +98,7 @@ def status_text(status: dict[str, Any], me: str | None = None) -> str:
             guard += f" {nav['distance_remaining_m']:.2f}m"
     return (f"{name} x={x:+.2f} y={y:+.2f} yaw={math.degrees(th):+6.1f}deg "
             f"v={status.get('v', 0.0):+.2f} w={status.get('omega', 0.0):+.2f} "
-            f"sonar={sonar} {status.get('rate_hz', 0.0):.1f}Hz {health} control={who}{guard}"
+            f"nearest={sonar} {status.get('rate_hz', 0.0):.1f}Hz {health} control={who}{guard}"
             f"{stopped}")
 
 
