@@ -84,11 +84,17 @@ def sonar_topic(index: int) -> str:
 
 
 @functools.cache
-def typestore() -> Any:
-    """rosbags' ROS 2 Humble typestore with ``mssr_msgs`` registered (built once)."""
+def typestore(distro: str = "humble") -> Any:
+    """rosbags' ROS 2 typestore of ``distro`` (``"humble"``, the recordings' layouts, or
+    ``"jazzy"``) with ``mssr_msgs`` registered (built once per distro)."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    ts = get_typestore(Stores.ROS2_HUMBLE)
+    stores = {"humble": Stores.ROS2_HUMBLE, "jazzy": Stores.ROS2_JAZZY}
+    if distro not in stores:
+        from mssr.errors import ConfigurationError
+
+        raise ConfigurationError(f"distro must be one of {sorted(stores)}, got {distro!r}")
+    ts = get_typestore(stores[distro])
     types: dict[str, Any] = {}
     for name, text in MSSR_MSG_DEFINITIONS.items():
         types.update(get_types_from_msg(text, name))

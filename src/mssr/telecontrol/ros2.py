@@ -185,19 +185,12 @@ def fully_qualified(namespace: str, topic: str) -> str:
 
 
 # -- type hashes --------------------------------------------------------------------------
-@functools.cache
 def _store(distro: str) -> Any:
-    """rosbags' typestore of ``distro`` with the mssr_msgs types registered."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    """rosbags' typestore of ``distro`` with the mssr_msgs types registered (the
+    recordings' one, :func:`mssr.record.types.typestore`)."""
+    from mssr.record.types import typestore
 
-    from mssr.record.types import MSSR_MSG_DEFINITIONS
-
-    ts = get_typestore({"jazzy": Stores.ROS2_JAZZY, "humble": Stores.ROS2_HUMBLE}[distro])
-    types: dict[str, Any] = {}
-    for name, text in MSSR_MSG_DEFINITIONS.items():
-        types.update(get_types_from_msg(text, name))
-    ts.register(types)
-    return ts
+    return typestore(distro)
 
 
 @functools.cache
