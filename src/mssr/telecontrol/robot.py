@@ -930,6 +930,11 @@ class RobotLink(Resource):
             v, omega = runtime.geometry.twist(*record.wheel_target)
             mon = record.monitor
             near = mon.nearest_m if mon is not None else math.inf
+            sonar = record.board.sonar if record.board is not None else None
+            if not math.isfinite(near) and sonar is not None:
+                # nothing within the monitor's reach (about 0.5 m from the body standing
+                # still): the nearest sonar echo, as far as the sonars see (4 m)
+                near = min((r.range for r in sonar.ranges if r.valid), default=math.inf)
             snapshot = {
                 "robot": self.settings.robot, "running": True, "cycle": record.cycle,
                 "t": round(record.t, 3), "rate_hz": round(rate(now_ns), 2),
