@@ -827,7 +827,7 @@ def main(argv: list[str] | None = None) -> int:
     robots = list(ROBOTS) if args.all else [args.robot]
     try:
         if args.record:
-            from mssr.commands._recording import check_record_path
+            from mssr.cli import check_record_path
 
             check_record_path(args.record)
             if args.all:

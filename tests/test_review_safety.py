@@ -176,3 +176,18 @@ def test_a_planner_radius_beyond_the_map_is_refused(radius: float) -> None:
     with pytest.raises(ConfigurationError, match=r"radius .* larger than the map"):
         GridPlanner(grid, radius=radius)
     assert GridPlanner(grid, radius=0.3).radius == 0.3
+
+
+def test_the_examples_use_only_public_modules() -> None:
+    # examples/mrclam.py imported mssr.commands._recording once record/cli.py moved
+    import ast
+    from pathlib import Path
+
+    found = []
+    for path in sorted((Path(__file__).resolve().parents[1] / "examples").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([node.module or ""] if isinstance(node, ast.ImportFrom) else
+                     [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+            found += [f"{path.name}: {n}" for n in names
+                      if n.startswith("mssr") and any(p.startswith("_") for p in n.split("."))]
+    assert found == []

@@ -156,6 +156,18 @@ def guarded(call: Callable[[], int], where: str, *, debug: bool = False,
         return 1
 
 
+def check_record_path(path: str, option: str = "--record") -> str:
+    """For a script's ``--record``: the check ``mssr run --record`` makes before any work
+    (an ``.mcap`` name, an existing directory, a real write); returns ``path``.
+
+    Raises:
+        ConfigurationError: naming ``option`` and ``path``.
+    """
+    from mssr.commands._recording import check_record_path as check
+
+    return check(path, option)
+
+
 def run_script(main: Callable[[list[str]], int], argv: Sequence[str] | None = None, *,
                name: str | None = None) -> int:
     """A script's ``main(argv)`` under the rules of the ``mssr`` command (:func:`guarded`):
