@@ -38,15 +38,52 @@ def _files(root: Path) -> set[str]:
     return {str(p.relative_to(root)) for p in root.rglob("*") if p.is_file()}
 
 
+# Every example's ``--help`` in one interpreter (``python X.py --help`` each, as runpy runs
+# a script: ``__name__ == "__main__"``, ``sys.argv`` its own): nine interpreters importing
+# numba, OpenCV and mssr cost ~15 s of the suite for the same output.
+_HELP = r"""
+import contextlib, io, json, runpy, sys
+out = {}
+for path in sys.argv[1:]:
+    buf = io.StringIO()
+    sys.argv = [path, "--help"]
+    code = "no exit"
+    with contextlib.redirect_stdout(buf):
+        try:
+            runpy.run_path(path, run_name="__main__")
+        except SystemExit as exc:
+            code = exc.code
+    out[path] = {"code": code, "out": buf.getvalue()}
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def helps(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, object]]:
+    """Each script's ``--help`` exit status and output (run in an empty directory, which
+    stays empty)."""
+    cwd = tmp_path_factory.mktemp("help")
+    proc = subprocess.run(
+        [sys.executable, "-c", _HELP, *(str(EXAMPLES / s) for s in SCRIPTS)],
+        capture_output=True, text=True, timeout=120, cwd=cwd,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert _files(cwd) == set()
+    got: dict[str, dict[str, object]] = json.loads(proc.stdout)
+    return {Path(k).name: v for k, v in got.items()}
+
+
 @pytest.mark.parametrize("script", SCRIPTS)
-def test_every_example_says_what_it_does(script: str, tmp_path: Path) -> None:
-    out = run(script, "--help", cwd=tmp_path)
+def test_every_example_says_what_it_does(script: str,
+                                         helps: dict[str, dict[str, object]]) -> None:
+    got = helps[script]
+    assert got["code"] == 0
+    out = str(got["out"])
     first = ast.get_docstring(ast.parse((EXAMPLES / script).read_text()))
     assert first is not None
     summary = " ".join(first.split("\n\n")[0].split())
     assert summary in " ".join(out.split())  # the docstring's first paragraph
     assert "usage:" in out
-    assert _files(tmp_path) == set()
 
 
 def test_every_example_is_covered_here() -> None:
