@@ -1,6 +1,8 @@
 """Goals over Zenoh as an operator gives them (issue 22, acceptance): a second goal_pose
 while the robot drives to the first replaces it and is reached; the status says what the
-collision monitor does (action, nearest obstacle, sensor); a cancel stops the robot."""
+collision monitor does (action, nearest obstacle, sensor); a cancel stops the robot; a
+viewer's subscription gets ``map``, ``plan`` and ``obstacles`` (ROS 2 CDR, rosbags reads
+them)."""
 
 from __future__ import annotations
 
@@ -9,7 +11,9 @@ import threading
 from typing import Any
 
 import pytest
+import zenoh
 
+from mssr.record.types import TOPIC_TYPES, typestore
 from test_telecontrol_link import zenoh_runtime  # noqa: F401 (Zenoh's threads before the leak check)
 
 
@@ -31,8 +35,14 @@ def test_a_new_goal_replaces_the_old_and_cancel_stops() -> None:
         summary: list[Any] = []
         runner = threading.Thread(target=lambda: summary.append(rt.run(120.0)))
         runner.start()
+        got: dict[str, list[bytes]] = {"map": [], "plan": [], "obstacles": []}
         try:
-            with Operator(zconfig(operator_cfg(port)), "goals") as op:
+            with zenoh.open(zconfig(operator_cfg(port))) as viewer, \
+                    Operator(zconfig(operator_cfg(port)), "goals") as op:
+                subs = [viewer.declare_subscriber(
+                    f"mssr/goals/{k}",
+                    lambda sample, k=k: got[k].append(sample.payload.to_bytes()))
+                    for k in got]
 
                 def status_when(want: str, goal: Any = None) -> dict[str, Any] | None:
                     st = op.status()
@@ -65,7 +75,19 @@ def test_a_new_goal_replaces_the_old_and_cancel_stops() -> None:
                 idle = wait_for(lambda: status_when("idle"), "the goal cancelled", 30.0)
                 assert idle["navigation"]["reason"] == "cancelled"
                 wait_for(lambda: (abs(op.status()["v"]) < 1e-3) or None, "stopped", 30.0)
+                for sub in subs:
+                    sub.undeclare()
         finally:
             rt.request_stop("test over")
             runner.join(30.0)
     assert summary[0].collisions == 0
+    ts = typestore()
+    maps = [ts.deserialize_cdr(b, TOPIC_TYPES["/map"]) for b in got["map"]]
+    assert maps
+    assert {m.header.frame_id for m in maps} == {"map"}
+    plans = [ts.deserialize_cdr(b, TOPIC_TYPES["/plan"]) for b in got["plan"]]
+    ends = {(round(p.poses[-1].pose.position.x, 6), round(p.poses[-1].pose.position.y, 6))
+            for p in plans}
+    assert {first, second[:2]} <= ends  # the plans to both goals
+    obstacles = [ts.deserialize_cdr(b, TOPIC_TYPES["/obstacles"]) for b in got["obstacles"]]
+    assert any(m.markers for m in obstacles)
