@@ -21,8 +21,9 @@ Measured in one run:
   same 8-connected graph in the same run.
 
 Targets (issue 22, this 2-core machine): success >= 95 % of the worlds with a path, 0
-collisions, path <= 1.3 x the shortest, perception + local planning p99 <= 10 ms per
-cycle, a global plan over 400 x 400 cells <= 50 ms.
+collisions, path <= 1.3 x the shortest in every world reached (the verdict counts the
+worlds over it, not the mean), perception + local planning p99 <= 10 ms per cycle in CPU
+time and in wall time, a global plan over 400 x 400 cells <= 50 ms.
 
 Run: ``python benchmarks/bench_nav.py [--json] [--quick] [--worlds N]`` or
 ``mssr bench nav``.
@@ -264,7 +265,11 @@ def measure_worlds(n: int) -> dict[str, Any]:
         "blocked_cycles": int(sum(r["blocked_cycles"] for r in rows)),
         "path_ratio": {"mean": float(np.mean(ratios)) if ratios else math.nan,
                        "p50": q(ratios, 50), "max": max(ratios) if ratios else math.nan,
-                       "over_1_3": sum(1 for r in ratios if r > 1.3)},
+                       "over_1_3": sum(1 for r in ratios if r > TARGETS["path_ratio"]),
+                       "worst": [(r["seed"], r["ratio"]) for r in sorted(
+                           (r for r in ok if r["ratio"] is not None
+                            and r["ratio"] > TARGETS["path_ratio"]),
+                           key=lambda r: -r["ratio"])]},
         "time_s": {"mean": float(np.mean([r["time_s"] for r in ok])) if ok else math.nan},
         "cycle_ms": {"p50": q(local, 50), "p99": q(local, 99), "max": max(local)},
         "cycle_wall_ms": {"p50": q(wall, 50), "p99": q(wall, 99), "max": max(wall)},
@@ -371,11 +376,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     n = 5 if args.quick else max(1, args.worlds)
     plan = measure_plan(3 if args.quick else 10)
     worlds = measure_worlds(n)
+    # honest verdicts: the path ratio of every world (not the mean) within the target, and
+    # the cycle's cost within it both in CPU time and in wall time (a loaded machine's
+    # wall time is what the 100 ms cycle has)
     verdict = {
         "success": worlds["success"] >= TARGETS["success"],
         "collisions": worlds["collisions"] == TARGETS["collisions"],
-        "path_ratio": worlds["path_ratio"]["mean"] <= TARGETS["path_ratio"],
+        "path_ratio": worlds["path_ratio"]["over_1_3"] == 0,
         "cycle_p99_ms": worlds["cycle_ms"]["p99"] <= TARGETS["cycle_p99_ms"],
+        "cycle_wall_p99_ms": worlds["cycle_wall_ms"]["p99"] <= TARGETS["cycle_p99_ms"],
         "plan_400_ms": plan["astar_ms"]["best"] <= TARGETS["plan_400_ms"],
     }
     if args.json:
@@ -388,8 +397,9 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"collisions {w['collisions']}, mean time {w['time_s']['mean']:.1f} s")
     pr = w["path_ratio"]
     print(f"path / shortest: mean {pr['mean']:.3f}, p50 {pr['p50']:.3f}, max {pr['max']:.3f} "
-          f"({pr['over_1_3']} of {w['reached']} over 1.3); {w['blocked_cycles']} cycles with "
-          "the body against something")
+          f"({pr['over_1_3']} of {w['reached']} worlds over 1.3: "
+          f"{', '.join(f'seed {k} x{r:.2f}' for k, r in pr['worst']) or 'none'}); "
+          f"{w['blocked_cycles']} cycles with the body against something")
     c, rc, cw = w["cycle_ms"], w["replan_cycle_ms"], w["cycle_wall_ms"]
     print(f"perception + local planning + monitor per cycle (CPU time): p50 {c['p50']:.2f} "
           f"ms, p99 {c['p99']:.2f} ms, max {c['max']:.2f} ms (wall time p50 {cw['p50']:.2f}, "

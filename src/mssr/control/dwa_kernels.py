@@ -131,6 +131,7 @@ def evaluate(
     limit = min(safety, clear0 - 1e-6)  # as the collision monitor judges "closer"
     best = -1
     best_cost = math.inf
+    still = -1
     row = 0
     for a in range(vs.shape[0]):
         v = vs[a]
@@ -181,8 +182,14 @@ def evaluate(
                         + weights[W_CLEAR] * (cap - clear)
                         + weights[W_SPEED] * (v_max - v) / v_max)
                 out[row, 2] = cost
-                if cost < best_cost:
+                if abs(v) < 1e-9 and abs(w) < 1e-9:
+                    # standing still: only when nothing else is admissible (it makes no
+                    # progress; a robot that cannot turn towards its path must turn the
+                    # other way first)
+                    if still < 0:
+                        still = row
+                elif cost < best_cost:
                     best_cost = cost
                     best = row
             row += 1
-    return best
+    return best if best >= 0 else still

@@ -215,10 +215,11 @@ class DwaPlanner:
         w_hi = min(p.max_turn_rate, w0 + dw)
         if w_hi < w_lo:  # the current turn rate is outside the limits: brake towards them
             w_lo = w_hi = max(-p.max_turn_rate, min(p.max_turn_rate, w0))
-        vs = np.unique(np.append(np.linspace(v_lo, v_hi, p.v_samples),
-                                 0.0 if v_lo <= 0.0 <= v_hi else v_lo))
-        ws = np.unique(np.append(np.linspace(w_lo, w_hi, p.w_samples),
-                                 0.0 if w_lo <= 0.0 <= w_hi else w_lo))
+        vs = np.append(np.linspace(v_lo, v_hi, p.v_samples), 0.0 if v_lo <= 0.0 <= v_hi else v_lo)
+        ws = np.append(np.linspace(w_lo, w_hi, p.w_samples), 0.0 if w_lo <= 0.0 <= w_hi else w_lo)
+        vs[np.abs(vs) < 1e-9] = 0.0  # linspace's rounding: one sample of exactly 0
+        ws[np.abs(ws) < 1e-9] = 0.0
+        vs, ws = np.unique(vs), np.unique(ws)
         out = self._out
         if out.shape[0] < vs.shape[0] * ws.shape[0]:
             out = self._out = np.empty((vs.shape[0] * ws.shape[0], 6))

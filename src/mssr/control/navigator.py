@@ -73,6 +73,10 @@ class NavigatorParams:
         backoff_distance: the recovery's back-off, m; backoff_speed: m/s.
         occupied_threshold: grid cells at or above this (percent) are obstacles.
         unknown_is_free: plan through unknown cells.
+        cost_distance: the global plans prefer cells farther than ``radius`` +
+            ``cost_distance`` from obstacles, m (the planner's ``cost_radius``: a cost
+            gradient, as Nav2's inflation layer; 0: shortest paths that graze the band).
+        cost_weight: the planner's ``cost_weight``.
         local: the local planner's parameters (the robot's limits live there).
     """
 
@@ -93,6 +97,8 @@ class NavigatorParams:
     backoff_speed: float = 0.1
     occupied_threshold: int = 65
     unknown_is_free: bool = True
+    cost_distance: float = 0.3
+    cost_weight: float = 3.0
     local: DwaParams = field(default_factory=DwaParams)
 
     def __post_init__(self) -> None:
@@ -106,6 +112,8 @@ class NavigatorParams:
         check_nonnegative(self.backoff_distance, "backoff_distance (m)")
         check_nonnegative(self.timeout, "timeout (s)")
         check_nonnegative(self.grid_period, "grid_period (s)")
+        check_nonnegative(self.cost_distance, "cost_distance (m)")
+        check_nonnegative(self.cost_weight, "cost_weight")
         check_int(self.recoveries, "recoveries", min=0)
         check_int(self.replan_failures, "replan_failures", min=1)
         check_int(self.occupied_threshold, "occupied_threshold", min=1, max=100)
@@ -278,15 +286,32 @@ class Navigator:
         first = self._planner.plan(start, goal, escape_start=True, escape_goal=True,
                                    max_escape=self.params.radius)
         res = first
-        for radius in self.params.tight_radii:
-            if res.ok or "occupied" in res.reason or "outside" in res.reason:
-                break
-            res = self._tight_planner(grid, radius).plan(
-                start, goal, escape_start=True, escape_goal=True, max_escape=radius)
+        tiers = self.params.tight_radii
+        if tiers and "occupied" not in first.reason and "outside" not in first.reason:
+            # the tightest radius first: a way round at a wider radius may be far longer
+            # than the way through a door the body fits (a 1 m door: closed at 0.6 m and
+            # at 0.5 m, open at 0.45 m; the way round may lead through the unknown outside
+            # a building); the widest radius whose path is not much longer wins
+            tight = self._tight_planner(grid, tiers[-1]).plan(
+                start, goal, escape_start=True, escape_goal=True, max_escape=tiers[-1])
+            if tight.ok and not (first.ok and first.length_m <= self._detour(tight.length_m)):
+                res = tight
+                for radius in tiers[:-1]:
+                    alt = self._tight_planner(grid, radius).plan(
+                        start, goal, escape_start=True, escape_goal=True, max_escape=radius)
+                    if alt.ok and alt.length_m <= self._detour(tight.length_m):
+                        res = alt
+                        break
         if not res.ok:
             return first.reason
         self.path = np.array(res.points)
         return ""
+
+    @staticmethod
+    def _detour(length: float) -> float:
+        """The longest path worth its wider clearance, against a tight path of ``length``
+        m: 20 % and 1 m longer, m."""
+        return 1.2 * length + 1.0
 
     def _tight_planner(self, grid: GridMap, radius: float) -> GridPlanner:
         """The planner of ``grid`` at a tight ``radius`` (kept while the grid is the same)."""
@@ -299,8 +324,11 @@ class Navigator:
         return planner
 
     def _make_planner(self, grid: GridMap, radius: float) -> GridPlanner:
-        return GridPlanner(grid, radius=radius, occupied_threshold=self.params.occupied_threshold,
-                           unknown_is_free=self.params.unknown_is_free)
+        p = self.params
+        return GridPlanner(grid, radius=radius, occupied_threshold=p.occupied_threshold,
+                           unknown_is_free=p.unknown_is_free,
+                           cost_radius=p.radius + p.cost_distance if p.cost_distance else 0.0,
+                           cost_weight=p.cost_weight)
 
     def _blocked_ahead(self, grid: GridMap | None, seg: int) -> bool:
         if grid is None or self.path is None or grid is self._grid:
@@ -368,7 +396,12 @@ class Navigator:
         replanned = False
         if need and self._recovery is None:
             why = self._plan(now, (x, y, th), grid)
-            if why:
+            if why and self.path is not None and why.startswith("start ("):
+                # the robot is deep in the inflation band (it squeezed past something):
+                # that says nothing about the goal; drive on along the last plan (the
+                # local planner and the monitor check the real body)
+                why = ""
+            elif why:
                 self._fails += 1
                 if self.state.state == "planning" or self._fails >= p.replan_failures:
                     return self._finish("failed", why, now, d_goal)

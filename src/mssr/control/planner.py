@@ -88,10 +88,19 @@ class GridPlanner:
             only the occupied cells are blocked).
         occupied_threshold: cells at or above this value (percent) are occupied.
         unknown_is_free: plan through unknown (-1) cells (Nav2's ``allow_unknown``).
+        cost_radius: a free cell nearer than this to an occupied cell (centre to centre, m)
+            costs more to cross, the more the nearer (0: off, the path is a shortest one):
+            a move into it costs its length times 1 + ``cost_weight`` * f^2, f rising from
+            0 at ``cost_radius`` to 1 at ``radius`` (Nav2's inflation cost gradient). The
+            path then keeps to the middle of a corridor or door and swings wide round
+            corners where there is room, and the shortcuts never bring it nearer to an
+            obstacle than the cells they replace.
+        cost_weight: the cost factor at ``radius`` (see ``cost_radius``).
     """
 
     def __init__(self, grid: GridMap, *, radius: float = 0.0, occupied_threshold: int = 65,
-                 unknown_is_free: bool = True) -> None:
+                 unknown_is_free: bool = True, cost_radius: float = 0.0,
+                 cost_weight: float = 3.0) -> None:
         if not isinstance(grid, GridMap):
             raise ConfigurationError(f"grid must be a GridMap, got {type(grid).__name__}")
         self.grid = grid
@@ -107,6 +116,16 @@ class GridPlanner:
         self._lethal = np.ascontiguousarray(lethal.reshape(-1), dtype=np.uint8)
         self._blocked = np.empty_like(self._lethal)
         _k.inflate(self._lethal, h, w, self.radius / grid.resolution, self._blocked)
+        self.cost_radius = check_nonnegative(cost_radius, "cost_radius (m)")
+        self.cost_weight = check_nonnegative(cost_weight, "cost_weight")
+        self._penalty = np.zeros(h * w)
+        self._costly = self.cost_radius > self.radius and self.cost_weight > 0.0
+        if self._costly:
+            dist = np.empty(h * w)
+            _k.distance(self._lethal, h, w, dist)
+            f = np.clip((self.cost_radius - dist * grid.resolution)
+                        / (self.cost_radius - self.radius), 0.0, 1.0)
+            self._penalty = np.ascontiguousarray(self.cost_weight * f * f)
         self._came = np.empty(h * w, dtype=np.int64)
         self._g = np.empty(h * w)
         self._labels: npt.NDArray[np.int64] | None = None  # regions, made on first use
@@ -218,7 +237,7 @@ class GridPlanner:
         if self._labels[si] != self._labels[gi]:  # known at once, without a search
             exp = -1
         else:
-            exp = _k.astar(self._blocked, h, w, si, gi, self._came, self._g)
+            exp = _k.astar(self._blocked, h, w, si, gi, self._came, self._g, self._penalty)
         if exp < 0:
             return _fail(f"goal ({gx:g}, {gy:g}) is unreachable from start ({sx:g}, {sy:g}) "
                          f"for a robot of radius {self.radius:g} m", max(0, -exp))
@@ -244,7 +263,10 @@ class GridPlanner:
         poly = np.ascontiguousarray(np.vstack([head, mid[1:-1], tail])
                                     if len(cells) > 1 else np.vstack([head, tail]))
         keep = np.empty(poly.shape[0], dtype=np.bool_)
-        _k.smooth(self._blocked, h, w, poly, keep)
+        if self._costly:
+            _k.smooth_cost(self._blocked, self._penalty, h, w, poly, keep)
+        else:
+            _k.smooth(self._blocked, h, w, poly, keep)
         path = poly[keep]
         if prefix:
             esc = centres(prefix[:-1])
@@ -266,9 +288,11 @@ class GridPlanner:
 def plan_path(grid: GridMap, start: Sequence[float], goal: Sequence[float], *,
               radius: float = 0.0, occupied_threshold: int = 65,
               unknown_is_free: bool = True, escape_start: bool = False,
-              escape_goal: bool = False, max_escape: float | None = None) -> PlanResult:
+              escape_goal: bool = False, max_escape: float | None = None,
+              cost_radius: float = 0.0, cost_weight: float = 3.0) -> PlanResult:
     """One plan on ``grid`` (see :class:`GridPlanner`)."""
     planner = GridPlanner(grid, radius=radius, occupied_threshold=occupied_threshold,
-                          unknown_is_free=unknown_is_free)
+                          unknown_is_free=unknown_is_free, cost_radius=cost_radius,
+                          cost_weight=cost_weight)
     return planner.plan(start, goal, escape_start=escape_start, escape_goal=escape_goal,
                         max_escape=max_escape)

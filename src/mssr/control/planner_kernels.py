@@ -14,7 +14,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["astar", "components", "escape", "inflate", "line_of_sight", "smooth"]
+__all__ = ["astar", "components", "distance", "escape", "inflate", "line_of_sight", "smooth",
+           "smooth_cost"]
 
 U8Array = NDArray[np.uint8]
 IntArray = NDArray[np.int64]
@@ -127,10 +128,12 @@ def _pop(heap_f: FloatArray, heap_i: IntArray, pos: IntArray, size: int) -> tupl
 
 @njit(cache=True)
 def astar(blocked: U8Array, h: int, w: int, start: int, goal: int, came: IntArray,
-          g: FloatArray) -> int:
+          g: FloatArray, penalty: FloatArray) -> int:
     """A* over the 8-connected grid from cell ``start`` to ``goal`` (flat indices), moves
     of length 1 and sqrt 2, a diagonal only when both cells beside it are free (no corner
-    cutting); the octile heuristic (admissible and consistent: the path is a shortest one).
+    cutting), each move costing its length times 1 + ``penalty`` of the cell it enters
+    (all 0: lengths only); the octile heuristic (admissible and consistent: the path is a
+    cheapest one, with zero penalties a shortest one).
 
     Writes each reached cell's predecessor to ``came`` (-1: none) and its cost to ``g``;
     returns the number of expansions, negative when the goal was not reached."""
@@ -173,7 +176,7 @@ def astar(blocked: U8Array, h: int, w: int, start: int, goal: int, came: IntArra
                     step = _SQRT2
                 else:
                     step = 1.0
-                ng = gn + step
+                ng = gn + step * (1.0 + penalty[nb])
                 if ng < g[nb]:
                     g[nb] = ng
                     came[nb] = node
@@ -347,4 +350,89 @@ def components(blocked: U8Array, h: int, w: int, labels: IntArray) -> int:
                     queue[tail] = nb
                     tail += 1
         count += 1
+    return count
+
+
+@njit(cache=True)
+def distance(lethal: U8Array, h: int, w: int, out: FloatArray) -> None:
+    """``out``: each cell's distance (cells, centre to centre) to the nearest lethal cell,
+    by a two-pass chamfer transform with steps 1 and sqrt 2 (at most ~8 % over the
+    Euclidean distance); inf when there is none."""
+    for i in range(h * w):
+        out[i] = 0.0 if lethal[i] != 0 else math.inf
+    for r in range(h):
+        for c in range(w):
+            i = r * w + c
+            d = out[i]
+            if c > 0:
+                d = min(d, out[i - 1] + 1.0)
+            if r > 0:
+                d = min(d, out[i - w] + 1.0)
+                if c > 0:
+                    d = min(d, out[i - w - 1] + _SQRT2)
+                if c < w - 1:
+                    d = min(d, out[i - w + 1] + _SQRT2)
+            out[i] = d
+    for r in range(h - 1, -1, -1):
+        for c in range(w - 1, -1, -1):
+            i = r * w + c
+            d = out[i]
+            if c < w - 1:
+                d = min(d, out[i + 1] + 1.0)
+            if r < h - 1:
+                d = min(d, out[i + w] + 1.0)
+                if c < w - 1:
+                    d = min(d, out[i + w + 1] + _SQRT2)
+                if c > 0:
+                    d = min(d, out[i + w - 1] + _SQRT2)
+            out[i] = d
+
+
+@njit(cache=True)
+def _segment_cost(penalty: FloatArray, w: int, x0: float, y0: float, x1: float,
+                  y1: float) -> float:
+    """The integral of 1 + ``penalty`` along the segment (cell units), sampled at most a
+    quarter cell apart (the cost A* gives a path through those cells)."""
+    d = math.hypot(x1 - x0, y1 - y0)
+    n = max(1, math.ceil(d / 0.25))
+    total = 0.0
+    for k in range(n):
+        f = (k + 0.5) / n
+        total += 1.0 + penalty[math.floor(y0 + f * (y1 - y0)) * w + math.floor(x0 + f * (x1 - x0))]
+    return total * d / n
+
+
+@njit(cache=True)
+def smooth_cost(blocked: U8Array, penalty: FloatArray, h: int, w: int, pts: FloatArray,
+                keep: NDArray[np.bool_]) -> int:
+    """:func:`smooth` that never makes the path costlier: a shortcut from point i to point
+    j is taken only when it is in line of sight and its cost (the integral of 1 +
+    ``penalty`` along it) is no more than that of the points i..j it replaces, so the
+    path stays as far from obstacles as A* put it. Marks ``keep`` and returns how many
+    points are kept."""
+    n = pts.shape[0]
+    cum = np.zeros(n)
+    for k in range(1, n):
+        cum[k] = cum[k - 1] + _segment_cost(penalty, w, pts[k - 1, 0], pts[k - 1, 1],
+                                            pts[k, 0], pts[k, 1])
+    for i in range(n):
+        keep[i] = False
+    keep[0] = True
+    keep[n - 1] = True
+    count = 2 if n > 1 else 1
+    i = 0
+    while i < n - 1:
+        j = i + 1
+        while j + 1 < n:
+            a = pts[i]
+            b = pts[j + 1]
+            if not line_of_sight(blocked, h, w, a[0], a[1], b[0], b[1]):
+                break
+            if _segment_cost(penalty, w, a[0], a[1], b[0], b[1]) > cum[j + 1] - cum[i] + 1e-9:
+                break
+            j += 1
+        if j < n - 1:
+            keep[j] = True
+            count += 1
+        i = j
     return count
