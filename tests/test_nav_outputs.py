@@ -192,6 +192,8 @@ def test_the_recording_opens_in_rosbags_with_the_map_at_1_hz(nav_run: dict[str, 
     span = (poses[-1][0] - poses[0][0]) * 1e-9
     assert len(maps) >= math.floor(span)  # one at the start, then every second
     assert np.diff(stamps).max() <= 1.0 + 1e-6  # was 1.1 s: a cycle late in rounding
+    diag = [t for t, _, _ in _file_messages(nav_run["path"], ("/diagnostics",))["/diagnostics"]]
+    assert np.diff(diag).max() <= 1.0e9 + 1e3  # /diagnostics once a second too
     g = maps[-1]
     data = np.asarray(g.data)
     assert (data > 65).any()
