@@ -178,3 +178,25 @@ def test_map_save_keeps_the_resolution_its_author_wrote(tmp_path: Path) -> None:
     g = load_map(tmp_path / "saved.yaml")
     assert (g.resolution, g.origin) == (RES, ORIGIN)
     assert g.data.tolist() == data.tolist()
+
+
+def test_map_save_reads_a_recording_still_being_written(tmp_path: Path) -> None:
+    """What docs/robot.md promises: a running robot's map saved from its recording (no
+    MCAP footer yet: the chunks flushed so far)."""
+    from mssr.perception import GridMap, load_map
+    from mssr.record import convert
+    from mssr.record.writer import Recorder
+
+    data = np.zeros((20, 30), dtype=np.int8)
+    data[5, 3:20] = 100
+    rec_path = tmp_path / "running.mcap"
+    with Recorder(rec_path) as rec:
+        for k in range(3):
+            data[6 + k, 3:20] = 100  # a map that grows
+            t = (k + 1) * 1_000_000_000
+            rec.write("/map", "nav_msgs/msg/OccupancyGrid",
+                      convert.occupancy_grid(GridMap(data, RES, ORIGIN), t), t)
+        rec.flush()
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert main(["map", "save", str(rec_path), str(tmp_path / "now.yaml")]) == 0
+        assert load_map(tmp_path / "now.yaml").data.tolist() == data.tolist()  # the last
