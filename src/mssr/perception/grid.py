@@ -326,7 +326,8 @@ class OccupancyGridMap:
             _k.transform_points(arc, x, y, th, w)
             # one ray per cell of the arc: an echo counts once per cell and sweep
             cells = np.floor((w - self.origin) / self.resolution).astype(np.int64)
-            _, first = np.unique(cells, axis=0, return_index=True)
+            # (a 1-D key: np.unique(axis=0) costs ~50 us a sonar, 8 sonars a sweep)
+            _, first = np.unique(cells[:, 1] * (1 << 32) + cells[:, 0], return_index=True)
             w = np.ascontiguousarray(w[np.sort(first)])
             mx, my = float(m.x), float(m.y)
             x0, y0 = x + c * mx - s * my, y + s * mx + c * my

@@ -169,6 +169,9 @@ class RuntimePerception:
         self._sonar: Obstacles | None = None
         self._sonar_counter: int | None = None
         self._arcs: dict[int, tuple[tuple[float, bool, float], FloatArray]] = {}
+        #: the obstacles of the last (t, pose) asked for, until new data comes
+        self._cached: tuple[tuple[float, tuple[float, float, float]], Obstacles | None] | None = (
+            None)
         self.has_sensors = (config.board is not None and config.monitor.sonar) or (
             (lms is not None or pitching is not None) and config.monitor.laser)
         self._warm_up()
@@ -202,6 +205,7 @@ class RuntimePerception:
         and enter the grid; a sonar sweep replaces the sonar obstacles (and enters the grid
         when its counter moved on)."""
         mon = self.config.monitor
+        self._cached = None  # new data: the obstacles around the robot change
         self._poses.append((t, pose))
         while self._poses and self._poses[0][0] < t - self._sweep_time - 1.0:
             self._poses.popleft()
@@ -260,6 +264,7 @@ class RuntimePerception:
         """:func:`mssr.perception.sonar_obstacles` of the sweep, each sonar's arc computed
         again only when its reading changed (two of the eight change per 50 ms slot)."""
         parts = []
+        changed = self._sonar is None
         for i, (r, m) in enumerate(zip(sonar.ranges, SONAR_MOUNTS, strict=False)):
             key = (r.range, r.valid, r.max_range)
             got = self._arcs.get(i)
@@ -267,8 +272,11 @@ class RuntimePerception:
                 pts, hit = sonar_arc(r, m)
                 got = (key, pts if hit else np.zeros((0, 2)))
                 self._arcs[i] = got
+                changed = True
             if got[1].shape[0]:
                 parts.append(got[1])
+        if not changed and self._sonar is not None:
+            return self._sonar  # no reading changed: the same arcs
         xy = np.concatenate(parts) if parts else np.zeros((0, 2))
         return Obstacles(xy, np.full(xy.shape[0], ObstacleSource.SONAR, dtype=np.uint8))
 
@@ -292,6 +300,14 @@ class RuntimePerception:
     def obstacles(self, t: float, pose: tuple[float, float, float]) -> Obstacles | None:
         """Every sensor's obstacle points around ``pose`` now, in ``base_link``; None when
         there is no obstacle data at all (the monitor then blocks forward motion)."""
+        key = (t, pose)
+        if self._cached is not None and self._cached[0] == key:
+            return self._cached[1]  # the navigator's and the monitor's, in one cycle
+        out = self._obstacles(t, pose)
+        self._cached = (key, out)
+        return out
+
+    def _obstacles(self, t: float, pose: tuple[float, float, float]) -> Obstacles | None:
         parts: list[Obstacles] = []
         self._held = [h for h in self._held if t - h.t <= self._stale[h.source]]
         for h in self._held:
