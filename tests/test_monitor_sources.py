@@ -80,9 +80,9 @@ def test_an_operator_held_at_a_wall_can_reverse_out_and_turn_away() -> None:
 
 
 def test_a_wall_nearer_than_the_sonars_minimum_range_still_stops() -> None:
-    # no laser: the front sonars alone; the body 6 cm from the wall, pushed on: once they
-    # read below 4 cm (was: an invalid reading, the wall gone, the robot driven into it)
-    cfg = _config("lms", x0=WALL_X - BODY_HALF - 0.06)
+    # no laser: the front sonars alone; the body 3 cm from the wall, pushed on: they read
+    # below 4 cm (was: an invalid reading, the wall gone, the robot driven into it)
+    cfg = _config("lms", x0=WALL_X - BODY_HALF - 0.03)
     records: list[CycleRecord] = []
     with Runtime(cfg, commands=ScriptedCommands([(4.0, 0.3, 0.0)]),
                  publishers=[records.append], simulated_clock=True, sim_world=ROOM) as rt:

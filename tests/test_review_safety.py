@@ -191,3 +191,56 @@ def test_the_examples_use_only_public_modules() -> None:
             found += [f"{path.name}: {n}" for n in names
                       if n.startswith("mssr") and any(p.startswith("_") for p in n.split("."))]
     assert found == []
+
+
+def _scan(ranges: float = 3.0) -> Any:
+    import math
+
+    import numpy as np
+
+    from mssr.messages import Header, LaserScan
+
+    n = 181
+    return LaserScan(Header(0, "laser"), -math.pi / 2, math.pi / 2, math.pi / (n - 1), 0.0,
+                     0.2, 0.1, 8.0, np.full(n, ranges, dtype=np.float32))
+
+
+def _sweep(value: float) -> Any:
+    from mssr.drivers.board.regmap import SONAR_MOUNTS
+    from mssr.messages import Header, RadiationType, Range, SonarSweep
+
+    echo = Range(Header(0, "sonar"), RadiationType.ULTRASOUND, 0.5, 0.04, 4.0, value)
+    return SonarSweep(Header(0, "base_link"), (echo,) * len(SONAR_MOUNTS), 1, False)
+
+
+def test_a_configured_source_that_goes_quiet_blocks_forward_motion() -> None:
+    # Nav2's source_timeout: a laser whose scans stopped (its points expired) left the
+    # monitor free with the sonars alone, and the first cycle (every sonar still NaN) was
+    # taken for "nothing near" (found by the acceptance run: 1 m/s into a wall)
+    import math
+
+    from mssr.robot.navigation import RuntimePerception
+
+    cfg = parse_config('[devices.board]\nkind = "mssr_board"\nport = "sim"\n'
+                       '[devices.lms]\nkind = "lms2xx"\nport = "sim"\n')
+    perc = RuntimePerception(cfg)
+    pose = (0.0, 0.0, 0.0)
+    perc.perceive(0.0, pose, scan=_scan(), sonar=_sweep(math.nan))
+    assert perc.blind(0.0) == "sonar"  # nothing measured yet
+    assert perc.filter(0.3, 0.0, 0.0, pose)[0] == 0.0
+    t = 0.0
+    for _ in range(5):  # scans and sweeps as they come: free
+        t += 0.1
+        perc.perceive(t, pose, scan=_scan(), sonar=_sweep(3.0))
+        assert perc.blind(t) is None
+    assert perc.filter(0.3, 0.0, t, pose)[0] == 0.3
+    for _ in range(20):  # the laser goes quiet, the sonars go on
+        t += 0.1
+        perc.perceive(t, pose, sonar=_sweep(3.0))
+    assert perc.blind(t) == "laser"
+    v, omega, state = perc.filter(0.3, 0.4, t, pose)
+    assert (v, state.action) == (0.0, "stop")
+    assert omega == 0.4  # turning stays possible
+    assert perc.filter(-0.1, 0.0, t, pose)[0] == -0.1  # and so does reversing
+    perc.perceive(t + 0.1, pose, scan=_scan())  # it is back: free again
+    assert perc.blind(t + 0.1) is None

@@ -87,6 +87,11 @@ def navigator_params(config: RobotConfig) -> NavigatorParams:
     )
 
 
+#: sonar data older than this (s) no longer counts (the board is polled every cycle: a
+#: poll or two without the sensor board's answer is not yet blindness)
+_SONAR_STALE_S = 0.5
+
+
 @dataclass
 class _Held:
     """Obstacle points in the world frame from one scan or sweep, and when they came."""
@@ -168,6 +173,19 @@ class RuntimePerception:
         self._held: list[_Held] = []
         self._sonar: Obstacles | None = None
         self._sonar_counter: int | None = None
+        #: per configured obstacle source: when its newest data came (loop time, s) and
+        #: the intervals between its last few, s (Nav2's source_timeout: a configured source
+        #: whose data is late blocks forward motion; see :meth:`blind`)
+        self._seen: dict[int, float] = {}
+        self._gaps: dict[int, collections.deque[float]] = {}
+        self._sources: list[int] = []
+        if (lms is not None) and config.monitor.laser:
+            self._sources.append(int(ObstacleSource.LASER))
+        if pitching is not None and config.monitor.laser:
+            self._sources.append(int(ObstacleSource.POINTS3D))
+        if config.board is not None and config.monitor.sonar:
+            self._sources.append(int(ObstacleSource.SONAR))
+        self._stale[int(ObstacleSource.SONAR)] = _SONAR_STALE_S
         self._arcs: dict[int, tuple[tuple[float, bool, float], FloatArray]] = {}
         #: the obstacles of the last (t, pose) asked for, until new data comes
         self._cached: tuple[tuple[float, tuple[float, float, float]], Obstacles | None] | None = (
@@ -210,25 +228,30 @@ class RuntimePerception:
         while self._poses and self._poses[0][0] < t - self._sweep_time - 1.0:
             self._poses.popleft()
         if scan is not None:
+            self._saw(int(ObstacleSource.LASER), t)
             sp = scan_points(scan, self.lms_mount, pose)
             self.grid.add_scan(sp)
             self.boundaries = extract_boundaries(sp, world=True)
             if mon.laser and sp.world is not None:
                 self._hold(_Held(np.array(sp.world), int(ObstacleSource.LASER), t))
         if cloud is not None:
+            self._saw(int(ObstacleSource.POINTS3D), t)
             pts = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
             at = self._pose_at(t - self._sweep_time)
             self.grid.add_points3d(pts, at, floor=mon.min_height, height=mon.max_height)
             if mon.laser:
                 obs = cloud_obstacles(pts, floor=mon.min_height, height=mon.max_height)
                 self._hold(_Held(_to_world(obs.points, at), int(ObstacleSource.POINTS3D), t))
-        if sonar is not None and mon.sonar:
+        if sonar is not None and mon.sonar and not all(
+                math.isnan(r.range) for r in sonar.ranges):  # (all NaN: nothing measured yet)
+            self._saw(int(ObstacleSource.SONAR), t)
             self._sonar = self._sonar_arcs(sonar)
             if sonar.sweep_counter != self._sonar_counter and not sonar.stale:
                 self._sonar_counter = sonar.sweep_counter
                 self.grid.add_sonar(self._near(sonar), SONAR_MOUNTS, pose)
-        elif mon.sonar and self.config.board is not None:
-            self._sonar = None  # the sensor board is silent: no sonar data this cycle
+        elif mon.sonar and self.config.board is not None and self._late(
+                int(ObstacleSource.SONAR), t):
+            self._sonar = None  # the sensor board is silent: no sonar data
 
     def _remembered_3d(self, pose: tuple[float, float, float], reach: float = 2.0
                        ) -> Obstacles:
@@ -294,12 +317,43 @@ class RuntimePerception:
             out.append(r)
         return out
 
+    def _saw(self, source: int, t: float) -> None:
+        """Data from ``source`` came at loop time ``t`` s."""
+        last = self._seen.get(source)
+        if last is not None and t > last:
+            self._gaps.setdefault(source, collections.deque(maxlen=8)).append(t - last)
+        self._seen[source] = t
+
+    def _late(self, source: int, t: float) -> bool:
+        """Whether ``source``'s newest data is older than its timeout at ``t``: its own
+        stale time, or three of its recent intervals when it delivers slower than that
+        (a loaded link, a simulated clock running faster than the line)."""
+        last = self._seen.get(source)
+        if last is None:
+            return True
+        gaps = self._gaps.get(source)
+        timeout = self._stale[source]
+        if gaps:
+            timeout = max(timeout, 3.0 * float(np.median(np.asarray(gaps))))
+        return t - last > timeout
+
+    def blind(self, t: float) -> str | None:
+        """The configured obstacle source (``laser``, ``3d``, ``sonar``) whose data is late
+        at loop time ``t`` s, or None: with one, :meth:`obstacles` is None and the monitor
+        blocks forward motion (Nav2 collision_monitor's ``source_timeout``), whatever the
+        other sources see."""
+        for source in self._sources:
+            if self._late(source, t):
+                return ObstacleSource(source).label
+        return None
+
     def _hold(self, held: _Held) -> None:
         self._held = [h for h in self._held if h.source != held.source] + [held]
 
     def obstacles(self, t: float, pose: tuple[float, float, float]) -> Obstacles | None:
         """Every sensor's obstacle points around ``pose`` now, in ``base_link``; None when
-        there is no obstacle data at all (the monitor then blocks forward motion)."""
+        there is no obstacle data at all, or a configured source's data is late
+        (:meth:`blind`; the monitor then blocks forward motion)."""
         key = (t, pose)
         if self._cached is not None and self._cached[0] == key:
             return self._cached[1]  # the navigator's and the monitor's, in one cycle
@@ -309,7 +363,9 @@ class RuntimePerception:
 
     def _obstacles(self, t: float, pose: tuple[float, float, float]) -> Obstacles | None:
         parts: list[Obstacles] = []
-        self._held = [h for h in self._held if t - h.t <= self._stale[h.source]]
+        self._held = [h for h in self._held if not self._late(h.source, t)]
+        if self.blind(t) is not None:
+            return None
         for h in self._held:
             base = _to_base(h.world, pose)
             parts.append(Obstacles(base, np.full(base.shape[0], h.source, dtype=np.uint8)))
