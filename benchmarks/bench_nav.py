@@ -366,13 +366,214 @@ def measure_plan(repeats: int) -> dict[str, Any]:
             "astar_vs_scipy": best / base if base else None}
 
 
+# -- independent map worlds (--maps): nobody tuned for these -------------------------------
+
+
+class _Canvas:
+    """An occupancy raster being drawn (row 0 the lowest y), m."""
+
+    def __init__(self, w: float, h: float, res: float) -> None:
+        self.res = res
+        self.occ = np.zeros((round(h / res), round(w / res)), dtype=bool)
+
+    def rect(self, x0: float, y0: float, x1: float, y1: float, v: bool = True) -> None:
+        r = self.res
+        self.occ[max(0, round(y0 / r)):round(y1 / r), max(0, round(x0 / r)):round(x1 / r)] = v
+
+    def border(self, t: float) -> None:
+        h, w = self.occ.shape[0] * self.res, self.occ.shape[1] * self.res
+        self.rect(0, 0, w, t)
+        self.rect(0, h - t, w, h)
+        self.rect(0, 0, t, h)
+        self.rect(w - t, 0, w, h)
+
+    def disc(self, cx: float, cy: float, rad: float) -> None:
+        yy, xx = np.mgrid[0:self.occ.shape[0], 0:self.occ.shape[1]]
+        d2 = ((xx + 0.5) * self.res - cx) ** 2 + ((yy + 0.5) * self.res - cy) ** 2
+        self.occ |= d2 <= rad * rad
+
+
+MapWorld = tuple[str, np.ndarray, float, tuple[float, float], tuple[float, float]]
+
+
+def _maze(res: float, cw: float, nx: int, ny: int, seed: int, t: float = 0.15) -> MapWorld:
+    rng = np.random.default_rng(seed)
+    pitch = cw + t
+    c = _Canvas(nx * pitch + t, ny * pitch + t, res)
+    wv = np.ones((ny, nx + 1), dtype=bool)
+    wh = np.ones((ny + 1, nx), dtype=bool)
+    seen = np.zeros((ny, nx), dtype=bool)
+    stack = [(0, 0)]
+    seen[0, 0] = True
+    while stack:  # a depth-first maze: every cell reachable
+        i, j = stack[-1]
+        nb = [(i + a, j + b) for a, b in ((0, 1), (0, -1), (1, 0), (-1, 0))
+              if 0 <= i + a < ny and 0 <= j + b < nx and not seen[i + a, j + b]]
+        if not nb:
+            stack.pop()
+            continue
+        a, b = nb[int(rng.integers(len(nb)))]
+        if a == i:
+            wv[i, max(j, b)] = False
+        else:
+            wh[max(i, a), j] = False
+        seen[a, b] = True
+        stack.append((a, b))
+    for i in range(ny):
+        for j in range(nx + 1):
+            if wv[i, j]:
+                c.rect(j * pitch, i * pitch, j * pitch + t, (i + 1) * pitch + t)
+    for i in range(ny + 1):
+        for j in range(nx):
+            if wh[i, j]:
+                c.rect(j * pitch, i * pitch, (j + 1) * pitch + t, i * pitch + t)
+
+    def centre(i: int, j: int) -> tuple[float, float]:
+        return j * pitch + t + cw / 2, i * pitch + t + cw / 2
+
+    return f"maze {nx}x{ny}, {cw:g} m", c.occ, res, centre(0, 0), centre(ny - 1, nx - 1)
+
+
+def _office(res: float, seed: int, doors: tuple[float, float] = (1.0, 1.4)) -> MapWorld:
+    rng = np.random.default_rng(seed)
+    t, w, h = 0.15, 16.0, 10.0
+    c = _Canvas(w, h, res)
+    c.border(t)
+    y0, y1 = 4.2, 5.8  # the corridor; four rooms each side, each with a door and a desk
+    c.rect(0, y0 - t, w, y0)
+    c.rect(0, y1, w, y1 + t)
+    for x in (4.0, 8.0, 12.0):
+        c.rect(x, 0, x + t, y0)
+        c.rect(x, y1, x + t, h)
+    for k in range(4):
+        for lower in (True, False):
+            d = float(rng.uniform(*doors))
+            x0 = k * 4 + float(rng.uniform(0.5, 3.5 - d))
+            c.rect(x0, *((y0 - t, x0 + d, y0) if lower else (y1, x0 + d, y1 + t)), v=False)
+        c.rect(k * 4 + 1.0, 1.0, k * 4 + 2.2, 1.6)
+        c.rect(k * 4 + 1.5, 8.2, k * 4 + 3.0, 8.8)
+    return f"office, doors {doors[0]:g}-{doors[1]:g} m", c.occ, res, (2.0, 2.6), (14.0, 7.5)
+
+
+def _cylinders(res: float, seed: int, n: int = 24, gap: float = 1.0) -> MapWorld:
+    rng = np.random.default_rng(seed)
+    c = _Canvas(12.0, 7.0, res)
+    c.border(0.1)
+    placed: list[tuple[float, float, float]] = []
+    while len(placed) < n:
+        x, y, r = float(rng.uniform(2, 10)), float(rng.uniform(0.4, 6.6)), float(
+            rng.uniform(0.1, 0.25))
+        if all(math.hypot(x - a, y - b) > r + q + gap for a, b, q in placed):
+            placed.append((x, y, r))
+    for x, y, r in placed:
+        c.disc(x, y, r)
+    return "cylinder field", c.occ, res, (1.0, 3.5), (11.0, float(rng.uniform(1.5, 5.5)))
+
+
+def _uturns(res: float, cw: float, legs: int = 4, length: float = 10.0) -> MapWorld:
+    t = 0.15
+    h, w = legs * (cw + t) + t, length + 2 * t + cw
+    c = _Canvas(w, h, res)
+    c.border(t)
+    for k in range(1, legs):
+        y = k * (cw + t)
+        if k % 2:
+            c.rect(t, y, w - t - cw, y + t)
+        else:
+            c.rect(t + cw, y, w - t, y + t)
+    gy = (legs - 1) * (cw + t) + t + cw / 2
+    gx = t + cw / 2 + 0.3 if legs % 2 == 0 else w - t - cw / 2 - 0.3
+    return f"U-turns {cw:g} m", c.occ, res, (t + 0.6, t + cw / 2), (gx, gy)
+
+
+def _pocket(res: float, pw: float = 1.2, depth: float = 1.6) -> MapWorld:
+    t = 0.15
+    c = _Canvas(10.0, 7.0, res)
+    c.border(t)
+    c.rect(4.0, 0, 4.15, 4.0)
+    px, py = 7.5, 4.5
+    c.rect(px, py - pw / 2 - t, px + depth + t, py - pw / 2)
+    c.rect(px, py + pw / 2, px + depth + t, py + pw / 2 + t)
+    c.rect(px + depth, py - pw / 2 - t, px + depth + t, py + pw / 2 + t)
+    return f"dead-end pocket {pw:g} m", c.occ, res, (1.5, 1.5), (px + depth - 0.5, py)
+
+
+def _enclosed(res: float) -> MapWorld:
+    c = _Canvas(10.0, 7.0, res)
+    c.border(0.15)
+    c.rect(6.0, 2.0, 9.0, 2.15)
+    c.rect(6.0, 5.0, 9.0, 5.15)
+    c.rect(6.0, 2.0, 6.15, 5.15)
+    c.rect(8.85, 2.0, 9.0, 5.15)
+    return "enclosed goal", c.occ, res, (1.5, 3.5), (7.5, 3.5)
+
+
+def map_worlds() -> list[MapWorld]:
+    """The independent map worlds, at 0.05 and 0.1 m a cell (seeded)."""
+    out: list[MapWorld] = []
+    for res in (0.05, 0.1):
+        out += [_maze(res, 1.2, 6, 4, 1), _maze(res, 1.6, 6, 4, 2), _maze(res, 2.0, 6, 4, 3),
+                _maze(res, 1.6, 12, 8, 7), _office(res, 11), _office(res, 12),
+                _office(res, 13, (1.0, 1.0)), _cylinders(res, 21), _cylinders(res, 22),
+                _cylinders(res, 23), _uturns(res, 1.2), _uturns(res, 1.5), _pocket(res),
+                _enclosed(res)]
+    return out
+
+
+def measure_maps(max_t: float = 300.0) -> dict[str, Any]:
+    """The navigator in :func:`map_worlds`; the shortest path for the footprint is the
+    planner's on the true map at the navigator's tightest radius (the inscribed one + 2
+    cm: the square body fits going straight), from the start to the goal."""
+    from mssr.control.navigator import NavigatorParams
+    from mssr.sim.world import ObstacleGrid
+
+    radius = NavigatorParams().tight_radii[-1]
+    rows = []
+    for name, occ, res, start, goal in map_worlds():
+        world = World(np.zeros((0, 4)), (), grid=ObstacleGrid(occ, res))
+        truth = plan_path(GridMap(np.where(occ, 100, 0).astype(np.int8), res), start, goal,
+                          radius=radius)
+        yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
+        ep = run_episode(world, (start[0], start[1], yaw), goal, max_t=max_t)
+        ratio = ep["travelled_m"] / truth.length_m if truth.ok and ep["state"] == "reached" \
+            else None
+        rows.append({"world": f"{name} @ {res:g} m", "path_exists": truth.ok,
+                     "state": ep["state"], "reason": ep["reason"], "time_s": ep["time_s"],
+                     "collisions": ep["collisions"], "recoveries": ep["recoveries"],
+                     "shortest_m": truth.length_m if truth.ok else None, "ratio": ratio})
+    with_path = [r for r in rows if r["path_exists"]]
+    ok = [r for r in with_path if r["state"] == "reached"]
+    return {"worlds": len(rows), "with_path": len(with_path), "reached": len(ok),
+            "success": len(ok) / len(with_path) if with_path else math.nan,
+            "collisions": int(sum(r["collisions"] for r in rows)),
+            "over_1_3": sum(1 for r in ok if r["ratio"] > TARGETS["path_ratio"]),
+            "rows": rows}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the tables (or JSON with ``--json``); returns 0."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     ap.add_argument("--quick", action="store_true", help="5 worlds, 3 plan repeats")
     ap.add_argument("--worlds", type=int, default=50, help="random worlds (default 50)")
+    ap.add_argument("--maps", action="store_true",
+                    help="only the independent map worlds (mazes, offices, cylinder fields, "
+                         "U-turns, a pocket, an enclosed goal; 0.05 and 0.1 m cells)")
     args = ap.parse_args(argv)
+    if args.maps:
+        m = measure_maps()
+        if args.json:
+            print(json.dumps({"area": AREA, "maps": m}))
+            return 0
+        for r in m["rows"]:
+            ratio = f"x{r['ratio']:.2f}" if r["ratio"] is not None else "-"
+            print(f"{r['world']:34s} {r['state']:8s} {r['time_s']:6.1f} s  {ratio:6s} "
+                  f"collisions {r['collisions']}  recoveries {r['recoveries']}"
+                  f"{'' if r['path_exists'] else '  (no path)'}  {r['reason']}")
+        print(f"reached {m['reached']} of {m['with_path']} worlds with a path "
+              f"({100 * m['success']:.0f} %), collisions {m['collisions']}, "
+              f"{m['over_1_3']} over 1.3x the shortest")
+        return 0
     n = 5 if args.quick else max(1, args.worlds)
     plan = measure_plan(3 if args.quick else 10)
     worlds = measure_worlds(n)

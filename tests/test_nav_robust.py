@@ -8,7 +8,7 @@ import numpy as np
 
 from mssr.control.local_planner import DwaParams, DwaPlanner
 from mssr.control.monitor import CollisionMonitor
-from mssr.control.navigator import Navigator
+from mssr.control.navigator import Navigator, NavigatorParams
 from mssr.control.planner import GridPlanner, path_length, plan_path
 from mssr.perception import GridMap, Obstacles
 
@@ -98,3 +98,25 @@ def test_a_replan_from_deep_in_the_inflation_band_keeps_the_last_plan() -> None:
     for k in range(1, 5):
         _, _, st = nav.step(1.1 * k, (4.0, 2.0, 0.0), Obstacles.empty(), grid)
         assert st.state == "driving", st.reason
+
+
+def _stuck_commands(data: np.ndarray) -> list[float]:
+    """The navigator's speeds for a robot that never moves (a recovery follows)."""
+    nav = Navigator(NavigatorParams(progress_timeout=1.0))
+    nav.set_goal(4.0, 2.0)
+    grid = GridMap(data, 0.05)
+    out = []
+    for k in range(80):
+        v, _, _ = nav.step(0.1 * k, (2.0, 2.0, 0.0), Obstacles.empty(), grid)
+        out.append(v)
+    return out
+
+
+def test_a_recovery_backs_off_only_into_what_the_map_has_seen_free() -> None:
+    seen = _grid(6.0, 4.0)
+    assert min(_stuck_commands(seen)) < 0.0  # the back-off, behind is seen free
+    unseen = seen.copy()
+    unseen[:, :round(1.7 / 0.05)] = -1  # nothing seen behind the body (x < 1.7 m)
+    speeds = _stuck_commands(unseen)
+    assert min(speeds) >= 0.0
+    assert max(speeds) > 0.0

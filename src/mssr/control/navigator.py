@@ -436,7 +436,7 @@ class Navigator:
             self._best = remaining
             self._t_best = now
         if self._recovery is not None:
-            return self._recover(now, remaining, obstacles)
+            return self._recover(now, remaining, obstacles, (x, y, th))
         if now - self._t_best > p.progress_timeout:
             if self._recoveries >= p.recoveries:
                 return self._finish(
@@ -448,7 +448,7 @@ class Navigator:
             left = int((pts[:, 1] > 0).sum()) if len(obstacles) else 0
             sign = -1.0 if left > len(obstacles) - left else 1.0
             self._recovery = ("turn", now + p.recovery_turn / p.recovery_turn_rate, sign)
-            return self._recover(now, remaining, obstacles)
+            return self._recover(now, remaining, obstacles, (x, y, th))
         vel = self._cmd if velocity is None else (check_finite(velocity[0], "velocity v"),
                                                   check_finite(velocity[1], "velocity omega"))
         lp = self.local.compute((x, y, th), vel, self.path, obstacles, goal_distance=remaining)
@@ -468,8 +468,35 @@ class Navigator:
         out: FloatArray = q[int(np.argmin(((q - (x, y)) ** 2).sum(axis=1)))]
         return out
 
-    def _recover(self, now: float, remaining: float, obstacles: Obstacles
-                 ) -> tuple[float, float, NavState]:
+    def _behind_seen_free(self, pose: tuple[float, float, float]) -> bool:
+        """True when the map has seen free every cell the body would sweep backing off
+        ``backoff_distance`` from ``pose`` (or there is no map): what no sensor has seen
+        behind the robot (the laser looks forward, the rear sonars' cones miss a post
+        behind a corner) is not backed into."""
+        g = self._grid
+        if g is None:
+            return True
+        p = self.params
+        poly = np.asarray(p.footprint)
+        step = 0.5 * g.resolution
+        back = float(poly[:, 0].min())
+        bx = np.arange(back - p.backoff_distance - 0.05, back + 1e-9, step)
+        by = np.arange(float(poly[:, 1].min()), float(poly[:, 1].max()) + 1e-9, step)
+        gx, gy = np.meshgrid(bx, by)
+        x, y, th = pose
+        c, s = math.cos(th), math.sin(th)
+        wx = x + c * gx - s * gy
+        wy = y + s * gx + c * gy
+        cols = np.floor((wx - g.origin[0]) / g.resolution).astype(np.int64)
+        rows = np.floor((wy - g.origin[1]) / g.resolution).astype(np.int64)
+        if (cols < 0).any() or (rows < 0).any() or (cols >= g.width).any() or (
+                rows >= g.height).any():
+            return False
+        v = np.asarray(g.data)[rows, cols]
+        return bool(((v >= 0) & (v < p.occupied_threshold)).all())
+
+    def _recover(self, now: float, remaining: float, obstacles: Obstacles,
+                 pose: tuple[float, float, float]) -> tuple[float, float, NavState]:
         assert self._recovery is not None
         p = self.params
         phase, until, sign = self._recovery
@@ -478,7 +505,9 @@ class Navigator:
                 return self._emit(0.0, sign * p.recovery_turn_rate,
                                   f"recovery {self._recoveries}: turning in place", now,
                                   remaining)
-            phase, until = "back", now + p.backoff_distance / p.backoff_speed
+            # back off only into what the map has seen free
+            phase = "back" if self._behind_seen_free(pose) else "replan"
+            until = now + p.backoff_distance / p.backoff_speed
             self._recovery = (phase, until, sign)
         if phase == "back" and now < until:
             return self._emit(-p.backoff_speed, 0.0,
