@@ -274,9 +274,15 @@ def test_ctrl_c_of_an_example_exits_130_without_a_traceback() -> None:
     from mssr.timing import poll_until
     from mssr.transport import virtual_serial_pair
 
+    # A terminal's Ctrl-C: SIGINT at its default disposition in the example. (A test run
+    # started in the background of a non-interactive shell inherits SIGINT *ignored*, and
+    # Python then keeps it ignored: the example never saw the signal and the test hung.)
+    terminal = ("import runpy, signal, sys; signal.signal(signal.SIGINT, "
+                "signal.default_int_handler); sys.argv = sys.argv[1:]; "
+                "runpy.run_path(sys.argv[0], run_name='__main__')")
     with virtual_serial_pair() as pair:  # a port nobody answers on: the example waits
         proc = subprocess.Popen(
-            [sys.executable, str(EXAMPLES / "gps_enu.py"), "--port", pair.b,
+            [sys.executable, "-c", terminal, str(EXAMPLES / "gps_enu.py"), "--port", pair.b,
              "--duration", "600", "--out", os.devnull],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
