@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 
 from mssr.control.local_planner import DwaParams, DwaPlanner
 from mssr.control.monitor import CollisionMonitor
@@ -44,6 +45,7 @@ def _fill(data: np.ndarray, x0: float, y0: float, x1: float, y1: float,
     data[round(y0 / res):round(y1 / res), round(x0 / res):round(x1 / res)] = 100
 
 
+@pytest.mark.kernel  # the distance transform, the costly A* and smoothing, also without JIT
 def test_cost_gradient_keeps_the_path_in_the_middle_of_a_corridor() -> None:
     # a 1.2 m corridor (y 0.5 .. 1.7): the straight line from an off-centre start to an
     # off-centre goal is a shortest path; with the cost gradient the path keeps the middle
