@@ -223,3 +223,26 @@ def test_commands_on_a_wildcard_key_are_refused(zenoh_runtime: None, settled: No
         replies = list(s.get("mssr/*/lease", payload=encode_lease_request(
             str(s.zid()), LeaseKey()), timeout=1.0))
         assert all(r.ok is None for r in replies)
+
+
+def test_no_lease_in_another_operators_name(zenoh_runtime: None, settled: None) -> None:
+    """The session ids of connected operators are public (``status.control.operators``,
+    their tokens): a lease asked for in the name of one of them, with the asker's own key,
+    is refused (an operator's id is the hash of its key), and the console names only the
+    operators that really acquired control."""
+    import zenoh
+
+    port = free_port()
+    with RobotLink(zconfig(robot_cfg(port, robot="im", command_timeout=30.0))) as link, \
+            Operator(zconfig(operator_cfg(port)), "im") as victim, \
+            zenoh.open(zconfig(operator_cfg(port))) as mallory:
+        assert victim.id in link.commands.operators
+        replies = list(mallory.get(link.settings.key("lease"), payload=encode_lease_request(
+            victim.id, LeaseKey()), timeout=2.0))
+        assert replies
+        assert all(r.ok is None for r in replies)
+        assert b"not the hash of its key" in replies[0].err.payload.to_bytes()
+        assert link.commands.holder is None
+        assert not [e for e in link.commands.events if "acquired" in e]
+        victim.send(0.1, 0.0)  # the real operator still acquires
+        assert link.commands.holder == victim.id

@@ -57,6 +57,7 @@ from mssr.telecontrol.wire import (
     decode_lease_grant,
     encode_lease_request,
     lease_secret,
+    operator_id,
     sign_command,
 )
 from mssr.timing import poll_until
@@ -189,7 +190,9 @@ class Operator(Resource):
         if not alive:
             raise DeviceError(f"no robot at {s.key('alive')} within {t:g} s (is it "
                               "running, and are the endpoint, user and password right?)")
-        self.id = str(self.session.zid())
+        #: this operator's key pair (one for its life; the robot's side is fresh per lease)
+        self._key = LeaseKey()
+        self.id = operator_id(self._key.public)  # its token's name: the hash of its key
         self._lease: tuple[str, bytes] | None = None  # (id, secret)
         self._seq = 0
         self._goal_seq = 0  # goals and cancels: their own sequence (other keys)
@@ -409,7 +412,7 @@ class Operator(Resource):
             raise MssrError(f"{self._resource_label()} is closed")
         take = self.take_over if take_over is None else bool(take_over)
         t = self.timeout if timeout is None else check_positive(timeout, "timeout (s)")
-        key = LeaseKey()
+        key = self._key
         lease_key = self.settings.key("lease")
         refusal = None
         for reply in self.session.get(lease_key, payload=encode_lease_request(

@@ -86,6 +86,7 @@ from mssr.telecontrol.wire import (
     decode_twist,
     encode_lease_grant,
     lease_secret,
+    operator_id,
     verify_command,
 )
 
@@ -832,7 +833,11 @@ class RobotLink(Resource):
             payload = query.payload
             op, take, public = decode_lease_request(b"" if payload is None
                                                     else payload.to_bytes())
-            why_not = self.commands.lease_refusal(op, take_over=take)
+            if op != operator_id(public):  # a copied id: the public status lists them
+                why_not = (f"operator id {op} is not the hash of its key (a lease is asked "
+                           "for in one's own name)")
+            else:
+                why_not = self.commands.lease_refusal(op, take_over=take)
             if why_not is None:
                 mine = LeaseKey()
                 lease = secrets.token_hex(16)

@@ -9,11 +9,13 @@ components are ignored, as ROS 2's diff-drive controllers do.
 
 **Leases.** Control is a lease the robot grants in a query reply (replies reach only the
 querier): the operator asks ``<prefix>/lease`` with :func:`encode_lease_request` (its
-session id, whether it asks to take control over, and a Diffie-Hellman public value), the
-robot answers with :func:`encode_lease_grant` (a lease id and its own public value). Both
-sides derive the lease's secret (:func:`lease_secret`, RFC 3526 group 14 and SHA-256): the
-secret never crosses the network, so a session that sniffs the reply (a LAN without TLS)
-cannot compute it either (an active man in the middle can: that is what TLS is for).
+id, :func:`operator_id` of its public value; whether it asks to take control over; a
+Diffie-Hellman public value, the one the id hashes: an id copied from the status or a
+token gives no lease), the robot answers with :func:`encode_lease_grant` (a lease id and
+its own public value). Both sides derive the lease's secret (:func:`lease_secret`, RFC
+3526 group 14 and SHA-256): the secret never crosses the network, so a session that
+sniffs the reply (a LAN without TLS) cannot compute it either (an active man in the
+middle can: that is what TLS is for).
 
 The operator client adds a Zenoh attachment to each command (:func:`sign_command`),
 ASCII ``key=value`` pairs separated by ``;``: ``op=<its session id>`` (the operator whose
@@ -58,6 +60,7 @@ __all__ = [
     "encode_lease_request",
     "encode_pose_stamped",
     "lease_secret",
+    "operator_id",
     "sign_command",
     "verify_command",
 ]
@@ -299,6 +302,17 @@ class LeaseKey:
         if not 1 < y < _P - 1:
             raise FrameError("a lease public value out of range")
         return pow(y, self._private, _P).to_bytes(_DH_BYTES, "big")
+
+
+def operator_id(public: bytes) -> str:
+    """An operator's id: 32 hex digits of SHA-256 of its public value (:class:`LeaseKey`).
+
+    The id names the operator's liveliness token and is public (the robot's status lists
+    it); a lease request must carry the public value the id was made from, so a session
+    that copies another operator's id cannot ask for a lease in its name (it lacks the
+    private exponent, so it could not use the lease either way, but the robot would tie the
+    lease to the other's token and name the other on its console)."""
+    return hashlib.sha256(b"mssr operator\x00" + public).digest()[:16].hex()
 
 
 def lease_secret(key: LeaseKey, peer_public: bytes, lease: str) -> bytes:
