@@ -833,6 +833,7 @@ class RobotLink(Resource):
             payload = query.payload
             op, take, public = decode_lease_request(b"" if payload is None
                                                     else payload.to_bytes())
+            why_not: str | None
             if op != operator_id(public):  # a copied id: the public status lists them
                 why_not = (f"operator id {op} is not the hash of its key (a lease is asked "
                            "for in one's own name)")
