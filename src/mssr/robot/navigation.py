@@ -53,6 +53,11 @@ FloatArray = npt.NDArray[np.float64]
 #: the navigation grid spans a simulated map world up to this many cells a side
 _MAX_SPAN_CELLS = 1000
 
+#: the middle of each sonar cone that enters the grid, rad (the monitor takes the whole
+#: cone: the whole 30 degree arc of an echo off a wall or a door post closes 1.2 m
+#: corridors in the map)
+_GRID_SONAR_FOV = math.radians(10.0)
+
 #: a grid cell with more log-odds than this (p > 0.65) is an obstacle
 _OCCUPIED_LOGODDS = math.log(0.65 / 0.35)
 
@@ -314,6 +319,8 @@ class RuntimePerception:
                 far = not math.isnan(r.range) and r.range > reach
                 r = replace(r, max_range=max(reach, r.min_range),
                             range=math.inf if far else r.range)
+            if r.field_of_view > _GRID_SONAR_FOV:
+                r = replace(r, field_of_view=_GRID_SONAR_FOV)
             out.append(r)
         return out
 
