@@ -334,13 +334,16 @@ class RuntimePerception:
     def _late(self, source: int, t: float) -> bool:
         """Whether ``source``'s newest data is older than its timeout at ``t``: its own
         stale time, or three of its recent intervals when it delivers slower than that
-        (a loaded link, a simulated clock running faster than the line)."""
+        (a loaded link, a simulated clock running faster than the line); twice its stale
+        time while fewer than two intervals are known."""
         last = self._seen.get(source)
         if last is None:
             return True
         gaps = self._gaps.get(source)
         timeout = self._stale[source]
-        if gaps:
+        if gaps is None or len(gaps) < 2:  # its pace not known yet: twice its stale time
+            timeout *= 2.0
+        else:
             timeout = max(timeout, 3.0 * float(np.median(np.asarray(gaps))))
         return t - last > timeout
 
