@@ -314,7 +314,9 @@ def test_a_demo_recording_carries_the_topics_and_frames_of_a_run_recording(
     f.write_text("x,y\n2.0,1.5\n3.0,1.5\n")
     demo_rec, run_rec = tmp_path / "demo.mcap", tmp_path / "run.mcap"
     assert main(["demo", "--path", str(f), "--quiet", "--record", str(demo_rec)]) == 0
-    assert main(["run", "--sim", "--fast", "--duration", "1.5", "--quiet",
+    # (4 simulated s: the GPS's 1 Hz fixes come through a reader thread as they come, and
+    # 1.5 s on the simulated clock sometimes ended before the first: no /fix in the run)
+    assert main(["run", "--sim", "--fast", "--duration", "4", "--quiet",
                  "--record", str(run_rec)]) == 0
     capsys.readouterr()
     d_frames, d_static = _topics_and_frames(demo_rec)
