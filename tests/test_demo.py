@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -420,16 +421,25 @@ def test_demo_live_serves_the_runtime_topics(
                     seen.update(c["topic"] for c in msg["channels"])
 
     step = demo.Progress.__call__
+    client: list[threading.Thread] = []
 
-    def look_at_step_15(self: demo.Progress, k: int, r: object, st: object) -> None:
-        if k == 15:  # every topic was written once by now (the loop waits meanwhile)
+    def look_from_step_15(self: demo.Progress, k: int, r: object, st: object) -> None:
+        if k == 15:  # a viewer connects and collects what is advertised from now on
             banner = next(line for line in capsys.readouterr().err.splitlines()
                           if line.startswith("live view: "))
-            asyncio.run(advertised(banner.split()[2]))
+            url = banner.split()[2]
+            client.append(threading.Thread(target=lambda: asyncio.run(advertised(url))))
+            client[0].start()
+        elif client and client[0].is_alive():
+            # pace the simulated clock while it looks: the GPS's fixes come through its
+            # reader thread at the line's rate (a demo flat out can outrun the first one)
+            client[0].join(0.05)
         step(self, k, r, st)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(demo.Progress, "__call__", look_at_step_15)
+    monkeypatch.setattr(demo.Progress, "__call__", look_from_step_15)
     f = tmp_path / "short.csv"
     f.write_text("x,y\n2.0,1.5\n3.0,1.5\n")
     assert main(["demo", "--path", str(f), "--live", "127.0.0.1:0"]) == 0
+    assert client
+    client[0].join(15.0)
     assert wanted <= seen  # was: 8 channels, none of /fix, /sonar/*, /diagnostics, /cmd_vel

@@ -37,11 +37,15 @@ def test_a_dead_sensor_board_is_named_in_the_health() -> None:
             if rec.cycle == 3:
                 seen["before"] = {n: h.state for n, h in rt.health(rec.t).items()}
                 board.set_present(board.sensor_id, False)
-            elif rec.cycle == 20:
+            elif rec.cycle >= 20 and "dead" not in seen and (
+                    any("board.sensors: failed" in e for e in rt.events)
+                    or time.monotonic() > give_up):
+                # (health counts silence on the wall clock: flat out, 17 simulated cycles
+                # may take less than the part's fail_after, so wait for its failure)
                 seen["dead"] = {n: h.state for n, h in rt.health().items()}
                 seen["sonar"] = rec.board.sonar if rec.board is not None else "no poll"
                 board.set_present(board.sensor_id, True)
-            elif rec.cycle > 20 and (any("answering again" in e for e in rt.events)
+            elif "dead" in seen and (any("answering again" in e for e in rt.events)
                                      or time.monotonic() > give_up):
                 rt.request_stop("seen")  # the master probes the dead board on its back-off
 
