@@ -171,6 +171,30 @@ class GridPlanner:
                          f"[{xmin:g}, {xmax:g}] x [{ymin:g}, {ymax:g}] m")
         return x, y, cell[0] * self.grid.width + cell[1]
 
+    def _escaped(self, name: str, x: float, y: float, i: int, allowed: bool,
+                 max_escape: float | None) -> tuple[list[int], int] | PlanResult:
+        """The shortest way from cell ``i`` (the ``name`` point at x, y m, inside the
+        inflation band) to the first cell out of it: (its cells, that cell first and ``i``
+        last; that cell), or why not (escaping not ``allowed``, enclosed, longer than
+        ``max_escape`` m)."""
+        where = f"{name} ({x:g}, {y:g})"
+        if not allowed:
+            return _fail(f"{where} is within {self.radius:g} m of an obstacle")
+        g = self.grid
+        out = int(_k.escape(self._lethal, self._blocked, g.height, g.width, i, self._came))
+        if out < 0:
+            how = "no way into it through" if name == "goal" else "no way out of"
+            return _fail(f"{where} is enclosed: {how} the {self.radius:g} m inflation band")
+        cells: list[int] = []
+        k = out
+        while k >= 0:
+            cells.append(k)
+            k = int(self._came[k])
+        if max_escape is not None and self._cells_length(cells) > max_escape:
+            return _fail(f"{where} is within {self.radius:g} m of an obstacle, more than "
+                         f"{max_escape:g} m into the inflation band")
+        return cells, out
+
     def plan(self, start: Sequence[float], goal: Sequence[float], *,
              escape_start: bool = False, escape_goal: bool = False,
              max_escape: float | None = None) -> PlanResult:
@@ -198,39 +222,16 @@ class GridPlanner:
                 return _fail(f"{name} ({x:g}, {y:g}) is in an occupied cell")
         suffix: list[int] = []
         if self._blocked[gi]:
-            if not escape_goal:
-                return _fail(f"goal ({gx:g}, {gy:g}) is within {self.radius:g} m of an "
-                             "obstacle")
-            out = _k.escape(self._lethal, self._blocked, h, w, gi, self._came)
-            if out < 0:
-                return _fail(f"goal ({gx:g}, {gy:g}) is enclosed: no way into it through "
-                             f"the {self.radius:g} m inflation band")
-            k = out
-            while k >= 0:
-                suffix.append(int(k))  # out ... gi
-                k = int(self._came[k])
-            if max_escape is not None and self._cells_length(suffix) > max_escape:
-                return _fail(f"goal ({gx:g}, {gy:g}) is within {self.radius:g} m of an "
-                             f"obstacle, more than {max_escape:g} m into the inflation band")
-            gi = out
+            way = self._escaped("goal", gx, gy, gi, escape_goal, max_escape)
+            if isinstance(way, PlanResult):
+                return way
+            suffix, gi = way  # out ... gi
         prefix: list[int] = []
         if self._blocked[si]:
-            if not escape_start:
-                return _fail(f"start ({sx:g}, {sy:g}) is within {self.radius:g} m of an "
-                             "obstacle")
-            out = _k.escape(self._lethal, self._blocked, h, w, si, self._came)
-            if out < 0:
-                return _fail(f"start ({sx:g}, {sy:g}) is enclosed: no way out of the "
-                             f"{self.radius:g} m inflation band")
-            k = out
-            while k >= 0:
-                prefix.append(int(k))
-                k = int(self._came[k])
-            prefix.reverse()  # si ... out
-            if max_escape is not None and self._cells_length(prefix) > max_escape:
-                return _fail(f"start ({sx:g}, {sy:g}) is within {self.radius:g} m of an "
-                             f"obstacle, more than {max_escape:g} m into the inflation band")
-            si = out
+            way = self._escaped("start", sx, sy, si, escape_start, max_escape)
+            if isinstance(way, PlanResult):
+                return way
+            prefix, si = way[0][::-1], way[1]  # si ... out
         if self._labels is None:
             self._labels = np.empty(h * w, dtype=np.int64)
             _k.components(self._blocked, h, w, self._labels)
