@@ -67,6 +67,19 @@ def inflate(blocked: U8Array, h: int, w: int, radius: float, out: U8Array) -> No
 
 
 @njit(cache=True)
+def _swap(heap_f: FloatArray, heap_i: IntArray, pos: IntArray, p: int, q: int) -> None:
+    """Swap heap slots ``p`` and ``q`` and keep ``pos`` (node -> slot) right."""
+    tf = heap_f[q]
+    ti = heap_i[q]
+    heap_f[q] = heap_f[p]
+    heap_i[q] = heap_i[p]
+    heap_f[p] = tf
+    heap_i[p] = ti
+    pos[heap_i[p]] = p
+    pos[heap_i[q]] = q
+
+
+@njit(cache=True)
 def _push(heap_f: FloatArray, heap_i: IntArray, pos: IntArray, size: int, f: float,
           node: int) -> int:
     """Insert or decrease ``node`` to key ``f`` in the indexed binary heap; returns size."""
@@ -83,14 +96,7 @@ def _push(heap_f: FloatArray, heap_i: IntArray, pos: IntArray, size: int, f: flo
         q = (p - 1) >> 1
         if heap_f[q] <= heap_f[p]:
             break
-        tf = heap_f[q]
-        ti = heap_i[q]
-        heap_f[q] = heap_f[p]
-        heap_i[q] = heap_i[p]
-        heap_f[p] = tf
-        heap_i[p] = ti
-        pos[heap_i[p]] = p
-        pos[heap_i[q]] = q
+        _swap(heap_f, heap_i, pos, p, q)
         p = q
     return size
 
@@ -114,14 +120,7 @@ def _pop(heap_f: FloatArray, heap_i: IntArray, pos: IntArray, size: int) -> tupl
             s = a if (b >= size or heap_f[a] <= heap_f[b]) else b
             if heap_f[p] <= heap_f[s]:
                 break
-            tf = heap_f[s]
-            ti = heap_i[s]
-            heap_f[s] = heap_f[p]
-            heap_i[s] = heap_i[p]
-            heap_f[p] = tf
-            heap_i[p] = ti
-            pos[heap_i[p]] = p
-            pos[heap_i[s]] = s
+            _swap(heap_f, heap_i, pos, p, s)
             p = s
     return top, size
 
