@@ -359,32 +359,41 @@ def sonar_cones(ranges: Sequence[Range], stamp_ns: int) -> bytes:
     return c.bytes()
 
 
+def _marker(header: Any, ns: str, ident: int, kind: int, action: int, pts: list[Any],
+            pos: tuple[float, float], scale: tuple[float, float, float],
+            color: tuple[float, float, float, float], *, frame_locked: bool = False) -> Any:
+    """One ``visualization_msgs/Marker`` (rosbags' class) at ``pos`` (x, y m, no rotation)
+    with ``pts`` (geometry_msgs/Point), a 1 s lifetime and no texture or mesh."""
+    T = _types()
+    return T["visualization_msgs/msg/Marker"](
+        header=header, ns=ns, id=ident, type=kind, action=action,
+        pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=pos[0], y=pos[1], z=0.0),
+            orientation=_quat(0.0)),
+        scale=_vec3(*scale),
+        color=T["std_msgs/msg/ColorRGBA"](r=color[0], g=color[1], b=color[2], a=color[3]),
+        lifetime=T["builtin_interfaces/msg/Duration"](sec=1, nanosec=0),
+        frame_locked=frame_locked, points=pts, colors=[], texture_resource="",
+        texture=T["sensor_msgs/msg/CompressedImage"](
+            header=_header(0, ""), format="", data=np.zeros(0, dtype=np.uint8)),
+        uv_coordinates=[], text="", mesh_resource="",
+        mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
+                                                       data=np.zeros(0, dtype=np.uint8)),
+        mesh_use_embedded_materials=False)
+
+
 def sonar_cones_rosbags(ranges: Sequence[Range], stamp_ns: int) -> bytes:
     """The same bytes as :func:`sonar_cones`, through rosbags' generic serializer."""
     T = _types()
     point = T["geometry_msgs/msg/Point"]
-    rgba = T["std_msgs/msg/ColorRGBA"]
     markers = []
     for i, r in enumerate(ranges):
         ok, (cr, cg, cb, ca), xyz = _cone(r)
         pts = [point(x=float(xyz[k]), y=float(xyz[k + 1]), z=float(xyz[k + 2]))
                for k in range(0, len(xyz), 3)]
-        color = rgba(r=cr, g=cg, b=cb, a=ca)
-        markers.append(T["visualization_msgs/msg/Marker"](
-            header=_header(stamp_ns, r.header.frame_id), ns="sonar", id=i, type=11,
-            action=0 if ok else 2,
-            pose=T["geometry_msgs/msg/Pose"](position=point(x=0.0, y=0.0, z=0.0),
-                                             orientation=_quat(0.0)),
-            scale=_vec3(1.0, 1.0, 1.0), color=color,
-            lifetime=T["builtin_interfaces/msg/Duration"](sec=1, nanosec=0),
-            frame_locked=True, points=pts, colors=[], texture_resource="",
-            texture=T["sensor_msgs/msg/CompressedImage"](
-                header=_header(0, ""), format="", data=np.zeros(0, dtype=np.uint8)),
-            uv_coordinates=[], text="", mesh_resource="",
-            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
-                                                           data=np.zeros(0, dtype=np.uint8)),
-            mesh_use_embedded_materials=False,
-        ))
+        markers.append(_marker(_header(stamp_ns, r.header.frame_id), "sonar", i, 11,
+                               0 if ok else 2, pts, (0.0, 0.0), (1.0, 1.0, 1.0),
+                               (cr, cg, cb, ca), frame_locked=True))
     return _serialize(T["visualization_msgs/msg/MarkerArray"](markers=markers),
                       "visualization_msgs/msg/MarkerArray")
 
@@ -660,25 +669,13 @@ def obstacle_markers(bounds: Boundaries, stamp_ns: int) -> bytes:
     ``bounds.frame_id``): a DELETEALL, then the segments as one LINE_LIST (ns
     ``segments``, orange) and each cluster as a CYLINDER of its radius (ns ``clusters``)."""
     T = _types()
-    point, rgba = T["geometry_msgs/msg/Point"], T["std_msgs/msg/ColorRGBA"]
+    point = T["geometry_msgs/msg/Point"]
     header = _header(stamp_ns, bounds.frame_id)
 
     def marker(ns: str, ident: int, kind: int, action: int, pts: list[Any],
                pos: tuple[float, float], scale: tuple[float, float, float],
                color: tuple[float, float, float, float]) -> Any:
-        return T["visualization_msgs/msg/Marker"](
-            header=header, ns=ns, id=ident, type=kind, action=action,
-            pose=T["geometry_msgs/msg/Pose"](position=point(x=pos[0], y=pos[1], z=0.0),
-                                             orientation=_quat(0.0)),
-            scale=_vec3(*scale), color=rgba(r=color[0], g=color[1], b=color[2], a=color[3]),
-            lifetime=T["builtin_interfaces/msg/Duration"](sec=1, nanosec=0),
-            frame_locked=False, points=pts, colors=[], texture_resource="",
-            texture=T["sensor_msgs/msg/CompressedImage"](
-                header=_header(0, ""), format="", data=np.zeros(0, dtype=np.uint8)),
-            uv_coordinates=[], text="", mesh_resource="",
-            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
-                                                           data=np.zeros(0, dtype=np.uint8)),
-            mesh_use_embedded_materials=False)
+        return _marker(header, ns, ident, kind, action, pts, pos, scale, color)
 
     markers = [marker("", 0, 0, 3, [], (0.0, 0.0), (1.0, 1.0, 1.0), (0, 0, 0, 0))]
     seg_pts = []
