@@ -183,6 +183,7 @@ class RuntimePerception:
         #: whose data is late blocks forward motion; see :meth:`blind`)
         self._seen: dict[int, float] = {}
         self._gaps: dict[int, collections.deque[float]] = {}
+        self._timeout: dict[int, float] = {}  # from the gaps (_saw), s
         self._sources: list[int] = []
         if (lms is not None) and config.monitor.laser:
             self._sources.append(int(ObstacleSource.LASER))
@@ -325,27 +326,26 @@ class RuntimePerception:
         return out
 
     def _saw(self, source: int, t: float) -> None:
-        """Data from ``source`` came at loop time ``t`` s."""
+        """Data from ``source`` came at loop time ``t`` s (its timeout follows its pace:
+        its own stale time, or three of its recent intervals when it delivers slower than
+        that (a loaded link, a simulated clock running faster than the line); twice its
+        stale time while fewer than two intervals are known)."""
         last = self._seen.get(source)
         if last is not None and t > last:
-            self._gaps.setdefault(source, collections.deque(maxlen=8)).append(t - last)
+            gaps = self._gaps.setdefault(source, collections.deque(maxlen=8))
+            gaps.append(t - last)
+            if len(gaps) >= 2:
+                self._timeout[source] = max(self._stale[source],
+                                            3.0 * float(np.median(np.asarray(gaps))))
         self._seen[source] = t
 
     def _late(self, source: int, t: float) -> bool:
-        """Whether ``source``'s newest data is older than its timeout at ``t``: its own
-        stale time, or three of its recent intervals when it delivers slower than that
-        (a loaded link, a simulated clock running faster than the line); twice its stale
-        time while fewer than two intervals are known."""
+        """Whether ``source``'s newest data is older than its timeout at ``t`` s."""
         last = self._seen.get(source)
         if last is None:
             return True
-        gaps = self._gaps.get(source)
-        timeout = self._stale[source]
-        if gaps is None or len(gaps) < 2:  # its pace not known yet: twice its stale time
-            timeout *= 2.0
-        else:
-            timeout = max(timeout, 3.0 * float(np.median(np.asarray(gaps))))
-        return t - last > timeout
+        timeout = self._timeout.get(source)
+        return t - last > (2.0 * self._stale[source] if timeout is None else timeout)
 
     def blind(self, t: float) -> str | None:
         """The configured obstacle source (``laser``, ``3d``, ``sonar``) whose data is late
